@@ -1,0 +1,69 @@
+"""The ``lvs`` command line: one parser, one error boundary.
+
+Each subcommand lives in its own module of :mod:`servo.commands` with a one-line
+``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``. Errors that a user can
+cause (bad arguments, bad files, unreachable targets, lost features) end as one line on
+standard error and exit status 2; set ``LVS_DEBUG=1`` to see the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+# Subcommands in the order ``lvs --help`` lists them: name -> module in servo.commands.
+COMMANDS = {
+    "analyze": "analyze",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line: ``lvs servo: error: ...``."""
+
+    def error(self, message: str):  # noqa: D102 - argparse API
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full ``lvs`` parser with every subcommand."""
+    parser = _Parser(prog="lvs", description="Linear Visual Servoing on a binocular "
+                     "PyBullet hand-eye system (Mitsuda et al.).")
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        v = version("binocular-lvs")
+    except PackageNotFoundError:  # running from a source tree
+        v = "source"
+    parser.add_argument("--version", action="version", version=f"binocular-lvs {v}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name, module_name in COMMANDS.items():
+        module = importlib.import_module(f"servo.commands.{module_name}")
+        p = sub.add_parser(name, help=module.HELP, description=module.__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.add_arguments(p)
+        p.set_defaults(run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``lvs`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except KeyboardInterrupt:
+        print(f"lvs {args.command}: interrupted; what was recorded so far is on disk",
+              file=sys.stderr)
+        return 130
+    except Exception as exc:  # the one error boundary: one line, never a traceback
+        if os.environ.get("LVS_DEBUG"):
+            raise
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"lvs {args.command}: error: {text}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

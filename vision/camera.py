@@ -1,0 +1,114 @@
+"""Pinhole camera in ViSP's terms, and the pan-tilt stereo head model.
+
+Camera parameters ``px, py, u0, v0``: focal lengths in pixels and principal point.
+Pixel -> normalised metre: ``x = (u - u0)/px``, ``y = (v - v0)/py``; and back.
+
+Pixel convention: (u, v) with u to the right and v down, pixel *centres* at integer
+coordinates, so the top-left pixel's centre is (0, 0) and a symmetric frustum's optical
+axis meets the image at ``u0 = (width - 1)/2``, ``v0 = (height - 1)/2``. This is OpenCV's
+convention; ViSP's ``vpImagePoint(i, j)`` is (row, column) = (v, u), the other order.
+Every array here is (u, v) unless a name says ``ij``.
+
+Camera frame: x right, y down, z along the optical axis (as Sigma_0 itself).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["CameraParameters", "stereo_poses", "project"]
+
+
+@dataclass(frozen=True)
+class CameraParameters:
+    """Intrinsics ``px, py, u0, v0`` [px] and image size ``width, height`` [px]."""
+
+    px: float
+    py: float
+    u0: float
+    v0: float
+    width: int
+    height: int
+
+    @classmethod
+    def from_sensor(cls, focal: float, sensor: tuple[float, float],
+                    resolution: tuple[int, int]) -> CameraParameters:
+        """From focal length [m], sensor size (w, h) [m] and resolution (w, h) [px].
+
+        ``px = focal * width / sensor_w``; principal point at the image centre.
+        """
+        w, h = resolution
+        return cls(px=focal * w / sensor[0], py=focal * h / sensor[1],
+                   u0=(w - 1) / 2, v0=(h - 1) / 2, width=int(w), height=int(h))
+
+    @classmethod
+    def from_fov(cls, hfov: float, resolution: tuple[int, int]) -> CameraParameters:
+        """From the full horizontal field of view [rad], square pixels."""
+        w, h = resolution
+        px = 0.5 * w / math.tan(0.5 * hfov)
+        return cls(px=px, py=px, u0=(w - 1) / 2, v0=(h - 1) / 2, width=int(w), height=int(h))
+
+    @property
+    def K(self) -> np.ndarray:
+        """3x3 intrinsic matrix mapping normalised (x, y, 1) to (u, v, 1)."""
+        return np.array([[self.px, 0, self.u0], [0, self.py, self.v0], [0, 0, 1.0]])
+
+    def pixel_to_meter(self, uv: np.ndarray) -> np.ndarray:
+        """(u, v) [px], shape (..., 2) -> normalised (x, y), shape (..., 2)."""
+        uv = np.asarray(uv, dtype=float)
+        return np.stack([(uv[..., 0] - self.u0) / self.px, (uv[..., 1] - self.v0) / self.py],
+                        axis=-1)
+
+    def meter_to_pixel(self, xy: np.ndarray) -> np.ndarray:
+        """Normalised (x, y), shape (..., 2) -> (u, v) [px], shape (..., 2)."""
+        xy = np.asarray(xy, dtype=float)
+        return np.stack([xy[..., 0] * self.px + self.u0, xy[..., 1] * self.py + self.v0],
+                        axis=-1)
+
+
+def stereo_poses(alpha: np.ndarray, head: np.ndarray, E: float) -> tuple[np.ndarray, np.ndarray]:
+    """Poses of the left and right cameras of the pan-tilt head in Sigma_0.
+
+    The common tilt ``alpha_D`` turns both cameras about the baseline (x) axis, each pan
+    about its camera's own y axis; both axes pass through the optical centre, which
+    therefore stays at ``head -+ (E, 0, 0)``. Rotation of a camera:
+    ``0_R_c = Rx(-alpha_D) @ Ry(alpha)`` (positive pan turns the optical axis to +x,
+    positive tilt to +y, down).
+
+    Parameters
+    ----------
+    alpha : array_like, shape (3,)
+        (alpha_L, alpha_R, alpha_D) [rad].
+    head : array_like, shape (3,)
+        Baseline centre [m].
+    E : float
+        Half baseline [m].
+
+    Returns
+    -------
+    o_M_l, o_M_r : ndarray, shape (4, 4)
+        Homogeneous poses (camera frame in Sigma_0), ViSP's ``aMb`` naming.
+    """
+    aL, aR, aD = (float(a) for a in alpha)
+    head = np.asarray(head, dtype=float)
+    cd, sd = math.cos(aD), math.sin(aD)
+    Rx = np.array([[1, 0, 0], [0, cd, sd], [0, -sd, cd]])  # Rx(-alpha_D)
+    poses = []
+    for a, sign in ((aL, -1.0), (aR, 1.0)):
+        ca, sa = math.cos(a), math.sin(a)
+        Ry = np.array([[ca, 0, sa], [0, 1, 0], [-sa, 0, ca]])
+        M = np.eye(4)
+        M[:3, :3] = Rx @ Ry
+        M[:3, 3] = head + np.array([sign * E, 0.0, 0.0])
+        poses.append(M)
+    return poses[0], poses[1]
+
+
+def project(o_M_c: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Normalised image coordinates (x, y) of Sigma_0 points P, shape (..., 3) -> (..., 2)."""
+    P = np.asarray(P, dtype=float)
+    Pc = (P - o_M_c[:3, 3]) @ o_M_c[:3, :3]
+    return Pc[..., :2] / Pc[..., 2:3]
