@@ -53,6 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.run(args) or 0)
+    except BrokenPipeError:  # e.g. `lvs ... --json | head`
+        return 0
     except KeyboardInterrupt:
         print(f"lvs {args.command}: interrupted; what was recorded so far is on disk",
               file=sys.stderr)
