@@ -1,0 +1,124 @@
+"""Gaze control from image features only, and the unmeasured camera-turning disturbance.
+
+:class:`GazeControl` turns the cameras so that each fixates the midpoint of hand and target:
+a proportional law on the normalised image midpoint, per camera for pan, common for the
+tilt. It reads only the features of a :class:`servo.task.Measurement`, never the arm law,
+the camera angles or the joints. :class:`GazeOff` holds the cameras still.
+:class:`CameraTurn` is a sinusoidal pan disturbance that the loop adds on top and no law
+is told about (the paper's Sec 5.3: cameras turned by hand at about 1 Hz).
+
+Signs (those of :mod:`vision.binocular`): a positive pan turns the optical axis to +x, a
+positive tilt to +y (down); a point right of the image centre (x > 0) is fixated by a
+positive pan, one below it (y > 0) by a positive tilt.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from servo.task import Measurement, normalise_features
+from vision.camera import CameraParameters
+
+__all__ = ["GazeControl", "GazeOff", "CameraTurn"]
+
+
+class GazeControl:
+    """Fixate the hand-target midpoint in both cameras.
+
+    ``alpha_L' = k m_x^L``, ``alpha_R' = k m_x^R``, ``alpha_D' = k (m_y^L + m_y^R)/2``, where
+    ``m = (I_hand + I_target)/2`` in normalised coordinates, then the vector is scaled down
+    (direction kept) so no rate exceeds ``vmax``.
+
+    Parameters
+    ----------
+    camera : CameraParameters
+        Intrinsics for pixel -> normalised coordinates.
+    gain : float
+        k [1/s]; k * dt well below 1 (default 4/s at 30 Hz: 0.13 per frame).
+    vmax : float
+        Largest pan/tilt rate [rad/s].
+    """
+
+    def __init__(self, camera: CameraParameters, gain: float = 4.0, vmax: float = 3.0) -> None:
+        if not (gain > 0 and vmax > 0):
+            raise ValueError(f"GazeControl: gain and vmax must be positive, got {gain}, {vmax}")
+        self.camera, self.gain, self.vmax = camera, float(gain), float(vmax)
+
+    def reset(self) -> None:
+        """No state."""
+
+    def control(self, m: Measurement) -> np.ndarray:
+        """Camera rates ``(alpha_L', alpha_R', alpha_D')`` [rad/s], shape (3,); zero if a
+        feature is not finite."""
+        if not m.features_finite:
+            return np.zeros(3)
+        mid = 0.5 * (normalise_features(m.I_hand_px, self.camera)
+                     + normalise_features(m.I_target_px, self.camera))
+        w = self.gain * np.array([mid[0], mid[1], 0.5 * (mid[2] + mid[3])])
+        peak = float(np.max(np.abs(w)))
+        return w * (self.vmax / peak) if peak > self.vmax else w
+
+
+class GazeOff:
+    """Cameras held still."""
+
+    def reset(self) -> None:
+        """No state."""
+
+    def control(self, m: Measurement) -> np.ndarray:
+        """Zero rates, shape (3,)."""
+        return np.zeros(3)
+
+
+@dataclass(frozen=True)
+class CameraTurn:
+    """Sinusoidal pan disturbance ``A sin(2 pi f t)`` on both pans.
+
+    Parameters
+    ----------
+    amp_deg : float
+        Amplitude A [deg].
+    freq_hz : float
+        Frequency f [Hz].
+    phase : {"in-phase", "opposite"}
+        Both pans turn together, or the right one mirrored (vergence changes).
+    """
+
+    amp_deg: float
+    freq_hz: float
+    phase: str = "in-phase"
+
+    def __post_init__(self) -> None:
+        if self.phase not in ("in-phase", "opposite"):
+            raise ValueError(f"CameraTurn: phase must be 'in-phase' or 'opposite', got {self.phase!r}")
+        if not (math.isfinite(self.amp_deg) and math.isfinite(self.freq_hz) and self.freq_hz >= 0):
+            raise ValueError(f"CameraTurn: need a finite amplitude and a frequency >= 0, got "
+                             f"{self.amp_deg}, {self.freq_hz}")
+
+    @classmethod
+    def parse(cls, text: str) -> CameraTurn:
+        """``AMP_DEG,FREQ_HZ[,in-phase|opposite]`` (the ``--camera-turn`` argument)."""
+        parts = [p.strip() for p in text.split(",")]
+        try:
+            if len(parts) not in (2, 3):
+                raise ValueError
+            return cls(float(parts[0]), float(parts[1]), parts[2] if len(parts) == 3 else "in-phase")
+        except ValueError:
+            raise ValueError(f"--camera-turn {text}: expected AMP_DEG,FREQ_HZ[,in-phase|opposite], "
+                             "for example 5,1,opposite") from None
+
+    @property
+    def _signs(self) -> np.ndarray:
+        return np.array([1.0, 1.0 if self.phase == "in-phase" else -1.0, 0.0])
+
+    def angles(self, t: float) -> np.ndarray:
+        """Pan offsets ``(dalpha_L, dalpha_R, 0)`` at time t [rad], shape (3,)."""
+        return math.radians(self.amp_deg) * math.sin(2 * math.pi * self.freq_hz * t) * self._signs
+
+    def rates(self, t: float) -> np.ndarray:
+        """Time derivative of :meth:`angles` [rad/s], shape (3,)."""
+        w = 2 * math.pi * self.freq_hz
+        return math.radians(self.amp_deg) * w * math.cos(w * t) * self._signs

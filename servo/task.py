@@ -1,0 +1,291 @@
+"""The servo task, in ViSP's manner: error, gain, control law, saturation, joint-limit guard.
+
+One control period (30 Hz): the loop hands a :class:`Measurement` to
+:meth:`ServoTask.compute_control_law`, which asks its law (:class:`servo.laws.LinearVS`
+or :class:`servo.laws.ConventionalVS`) for the error ``e`` and the unit-gain command
+``u1 = law.control(m, 1.0)`` (every law is linear in its gain), evaluates the gain on
+``||u1||_inf`` (ViSP evaluates it on the infinity norm of the commanded step), forms
+``u = lambda * u1``, saturates it keeping its direction and clips any joint that would pass
+its limit within one frame.
+
+Non-finite inputs (a feature lost, an angle reading absent where the law needs it) and
+non-finite or singular law outputs never become a command: the task returns **zero joint
+velocities**, sets :attr:`ServoTask.valid` to False and names the reason in
+:attr:`ServoTask.flags` (``"invalid_input"``). It does not raise, so the loop can keep its
+clock and decide (``feature_lost``) from the flag. Laws themselves raise
+:class:`ServoInputError`; the task is the one place that turns it into a zero command.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from vision.camera import CameraParameters
+
+__all__ = ["Measurement", "ServoError", "ServoInputError", "AdaptiveGain", "adaptive_gain",
+           "saturate", "joint_limit_guard", "ServoTask", "Law", "normalise_features"]
+
+
+class ServoError(RuntimeError):
+    """Base of the servo package's errors."""
+
+
+class ServoInputError(ServoError):
+    """A period's input cannot give a command (non-finite feature, missing reading, singular
+    Jacobian). The task answers it with a zero command."""
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the loop hands every law in one control period.
+
+    Attributes
+    ----------
+    I_hand_px, I_target_px : ndarray, shape (4,)
+        Stereo point features of hand and target in pixels, ordered as eq (8)'s
+        ``I = (X^L, X^R, Y^L, Y^R)``, i.e. ``(u^L, u^R, v^L, v^R)`` (u right, v down, pixel
+        centres at integers). NaN where the tracker has nothing.
+    camera_angles : ndarray, shape (3,)
+        Camera angle readings ``(alpha_L, alpha_R, alpha_D)`` [rad] as the encoders report
+        them (pan left, pan right, common tilt); NaN if not measured. Only C-VS reads them.
+    joints : ndarray, shape (3,)
+        Joint angle readings ``(j0, j1, j2)`` [rad] as the encoders report them. Only C-VS
+        (robot Jacobian) and the task's joint-limit guard read them.
+    """
+
+    I_hand_px: np.ndarray
+    I_target_px: np.ndarray
+    camera_angles: np.ndarray
+    joints: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name, n in (("I_hand_px", 4), ("I_target_px", 4), ("camera_angles", 3), ("joints", 3)):
+            a = np.asarray(getattr(self, name), dtype=float).reshape(-1)
+            if a.shape != (n,):
+                raise ValueError(f"Measurement.{name} must have {n} entries, got shape {a.shape}")
+            object.__setattr__(self, name, a)
+
+    @property
+    def features_finite(self) -> bool:
+        """True if both hand and target features are finite numbers."""
+        return bool(np.all(np.isfinite(self.I_hand_px)) and np.all(np.isfinite(self.I_target_px)))
+
+
+def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray:
+    """Pixel features ``(u^L, u^R, v^L, v^R)`` -> normalised ``(x^L, x^R, y^L, y^R)``.
+
+    ``x = (u - u0)/px``, ``y = (v - v0)/py`` (ViSP's pixel-to-metre), both cameras sharing one
+    set of intrinsics. Shape (..., 4) -> (..., 4).
+    """
+    I_px = np.asarray(I_px, dtype=float)
+    x = (I_px[..., :2] - camera.u0) / camera.px
+    y = (I_px[..., 2:] - camera.v0) / camera.py
+    return np.concatenate([x, y], axis=-1)
+
+
+class Law(Protocol):
+    """What a control law offers the task (both laws of :mod:`servo.laws` follow it)."""
+
+    error_size: int  # entries of e
+    def error(self, m: Measurement) -> np.ndarray:
+        """The task error e of this period."""
+
+    def control(self, m: Measurement, lambda_: float) -> np.ndarray:
+        """Joint velocities (3,) [rad/s] for gain ``lambda_``, linear in ``lambda_``."""
+
+    def reset(self) -> None:
+        """Forget any state kept between periods."""
+
+
+def adaptive_gain(x: float, l0: float, linf: float, dl0: float) -> float:
+    """ViSP's adaptive gain ``lambda(x) = (l0 - linf) exp(-(dl0/(l0 - linf)) x) + linf``.
+
+    ``lambda(0) = l0``, ``lambda(inf) = linf``, ``lambda'(0) = -dl0``.
+    """
+    if l0 == linf:
+        return float(l0)
+    return float((l0 - linf) * math.exp(-(dl0 / (l0 - linf)) * x) + linf)
+
+
+@dataclass(frozen=True)
+class AdaptiveGain:
+    """Gain that is ``l0`` for a small step and falls to ``linf`` for a large one.
+
+    Parameters
+    ----------
+    l0 : float
+        Gain at zero [1/s].
+    linf : float
+        Gain at infinity [1/s].
+    dl0 : float
+        Magnitude of the slope at zero (``lambda'(0) = -dl0``).
+    """
+
+    l0: float = 1.666
+    linf: float = 0.1666
+    dl0: float = 1.666
+
+    def __post_init__(self) -> None:
+        if not (self.l0 > 0 and self.linf > 0 and self.dl0 >= 0):
+            raise ValueError(f"AdaptiveGain needs l0 > 0, linf > 0, dl0 >= 0; got "
+                             f"{self.l0}, {self.linf}, {self.dl0}")
+
+    def __call__(self, x: float) -> float:
+        """Gain for a commanded step of infinity norm ``x``."""
+        return adaptive_gain(x, self.l0, self.linf, self.dl0)
+
+
+def saturate(v: np.ndarray, vmax: np.ndarray | float | None) -> tuple[np.ndarray, bool]:
+    """Scale the whole vector so that ``|v_i| <= vmax_i``, keeping its direction.
+
+    Factor ``min(1, min_i vmax_i / |v_i|)`` (ViSP's velocity saturation).
+
+    Returns
+    -------
+    v_sat : ndarray, same shape as ``v``
+    saturated : bool
+        True if the vector was scaled down.
+    """
+    v = np.asarray(v, dtype=float)
+    if vmax is None:
+        return v, False
+    vmax = np.broadcast_to(np.asarray(vmax, dtype=float), v.shape)
+    a = np.abs(v)
+    with np.errstate(divide="ignore"):
+        ratios = np.where(a > 0, vmax / np.where(a > 0, a, 1.0), np.inf)
+    k = float(np.min(ratios)) if ratios.size else math.inf
+    if k >= 1.0:
+        return v, False
+    return v * k, True
+
+
+def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                      dt: float) -> tuple[np.ndarray, bool]:
+    """Never drive a joint through its limit within the next frame.
+
+    A component moving *outward* (``u_i > 0`` towards ``upper_i``, ``u_i < 0`` towards
+    ``lower_i``) is clipped so that ``j_i + u_i dt`` stays inside ``[lower_i, upper_i]``;
+    at or beyond the limit it becomes zero. Inward motion is never touched. The other
+    components are left as they are, so the direction changes when the guard acts.
+
+    Parameters
+    ----------
+    u : ndarray, shape (3,)
+        Joint velocities [rad/s].
+    j : ndarray, shape (3,)
+        Measured joint angles [rad].
+    lower, upper : array_like, shape (3,)
+        Joint limits [rad] (``Geometry.joint_lower``, ``Geometry.joint_upper``).
+    dt : float
+        Control period [s].
+
+    Returns
+    -------
+    u_guarded : ndarray, shape (3,)
+    acted : bool
+    """
+    u = np.asarray(u, dtype=float).copy()
+    j = np.asarray(j, dtype=float)
+    up = np.maximum((np.asarray(upper) - j) / dt, 0.0)
+    lo = np.minimum((np.asarray(lower) - j) / dt, 0.0)
+    clipped = np.clip(u, lo, up)
+    return clipped, bool(np.any(clipped != u))
+
+
+class ServoTask:
+    """One law, a gain, saturation and the joint-limit guard; one call per period.
+
+    Parameters
+    ----------
+    law : Law
+        :class:`servo.laws.LinearVS` or :class:`servo.laws.ConventionalVS`.
+    gain : float or AdaptiveGain
+        Constant lambda [1/s], or a gain evaluated on ``||u1||_inf`` of the unit-gain
+        command ``u1``.
+    vmax : float or array_like (3,), optional
+        Joint speed limits [rad/s] for :func:`saturate`.
+    joint_lower, joint_upper : array_like (3,), optional
+        Joint limits [rad] for :func:`joint_limit_guard` (``Geometry.joint_lower/upper``).
+    dt : float
+        Control period [s] (1/30, the paper's frame rate).
+
+    Attributes (outputs of the last period)
+    ----------
+    error : ndarray
+        The law's error e (L-VS: e_V, 2 or 3 entries [rad]; C-VS: I - I_d, 4 normalised
+        entries). NaN-filled when the input was invalid.
+    gain_value : float
+        lambda used (0 when the input was invalid).
+    valid : bool
+        False if the period's input gave no command (then ``u`` was zero).
+    flags : frozenset of str
+        Any of ``"saturated"``, ``"joint_limit"``, ``"invalid_input"``.
+    reason : str
+        One-line text of the last :class:`ServoInputError`, or "".
+    """
+
+    def __init__(self, law: Law, gain: float | AdaptiveGain = 1.5,
+                 vmax: float | np.ndarray | None = None,
+                 joint_lower: np.ndarray | None = None, joint_upper: np.ndarray | None = None,
+                 dt: float = 1.0 / 30.0) -> None:
+        if not (dt > 0):
+            raise ValueError(f"ServoTask: dt must be positive, got {dt}")
+        if not callable(gain) and not (math.isfinite(gain) and gain > 0):
+            raise ValueError(f"ServoTask: a constant gain must be positive, got {gain}")
+        if (joint_lower is None) != (joint_upper is None):
+            raise ValueError("ServoTask: give both joint_lower and joint_upper, or neither")
+        self.law = law
+        self.gain = gain
+        self.vmax = vmax
+        self.joint_lower = None if joint_lower is None else np.asarray(joint_lower, dtype=float)
+        self.joint_upper = None if joint_upper is None else np.asarray(joint_upper, dtype=float)
+        self.dt = float(dt)
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear the outputs and the law's state (e.g. C-VS's frozen angle reading)."""
+        self.error = np.full(self.law.error_size, np.nan)
+        self.gain_value = 0.0
+        self.valid = False
+        self.flags: frozenset[str] = frozenset()
+        self.reason = ""
+        self.law.reset()
+
+    def _gain(self, step_inf: float) -> float:
+        return float(self.gain(step_inf)) if callable(self.gain) else float(self.gain)
+
+    def compute_control_law(self, m: Measurement) -> np.ndarray:
+        """Joint velocities (3,) [rad/s] for this period; zero if the input is invalid.
+
+        ``u = sat(lambda(||u1||_inf) u1)`` with ``u1 = law.control(m, 1)`` (the law's
+        equation at unit gain, e.g. ``-R e_V`` for eq 7), then the joint-limit guard.
+        """
+        flags = set()
+        try:
+            e = np.asarray(self.law.error(m), dtype=float)
+            u1 = np.asarray(self.law.control(m, 1.0), dtype=float)
+            if not (np.all(np.isfinite(e)) and np.all(np.isfinite(u1))):
+                raise ServoInputError("the law gave a non-finite error or command")
+            if self.joint_lower is not None and not np.all(np.isfinite(m.joints)):
+                raise ServoInputError("joint readings are not finite: the joint-limit guard "
+                                      "cannot act")
+        except ServoInputError as exc:
+            self.error = np.full(self.law.error_size, np.nan)
+            self.gain_value, self.valid = 0.0, False
+            self.flags, self.reason = frozenset({"invalid_input"}), str(exc)
+            return np.zeros(3)
+        lam = self._gain(float(np.max(np.abs(u1))) if u1.size else 0.0)
+        u, sat = saturate(lam * u1, self.vmax)
+        if sat:
+            flags.add("saturated")
+        if self.joint_lower is not None:
+            u, acted = joint_limit_guard(u, m.joints, self.joint_lower, self.joint_upper, self.dt)
+            if acted:
+                flags.add("joint_limit")
+        self.error, self.gain_value, self.valid = e, lam, True
+        self.flags, self.reason = frozenset(flags), ""
+        return u
