@@ -4,9 +4,15 @@
               (j0 = 0, 20 <= j1 <= 60 deg, 60 <= j2 <= 100 deg), the 10-degree grid that
               reproduces eq (6), and the design study of Figs 7 and 8.
 
+  attraction  Sec 4: dU/dt of eq (12) for planar L-VS (the model-based R of eq 6) on a
+              joint grid around the target; the largest level set U < U0 (eq 13) on which
+              dU/dt <= 0, strictly and within the movable area; the share of the fitting
+              region inside; a simulated basin (kinematic closed loop); Figs 9 and 10.
+
 Examples:
   lvs analyze geometry --json
   lvs analyze geometry --grid-deg 10 --set W_mm=-160 --out out/geometry
+  lvs analyze attraction --target-joints 0,40,80 --movable j2>=30 --out out/attraction
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import numpy as np
 from calibration.design import geometry_study
 from plant.geometry import Geometry
 
-HELP = "model-based analyses: geometry (eq 5-6, Figs 2-8)"
+HELP = "model-based analyses: geometry (eq 5-6, Figs 2-8), attraction (Sec 4, Figs 9-10)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -29,6 +35,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="joint grid step of the fit [deg] (default 0.5, dense)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter, e.g. W_mm=-160 (repeatable)")
+    p.add_argument("--target-joints", default="0,40,80", metavar="J0,J1,J2",
+                   help="attraction: target joints [deg], J0 = 0 (default 0,40,80, the centre "
+                   "of the fitting region)")
+    p.add_argument("--movable", default="j2>=30", metavar="CONSTRAINTS",
+                   help="attraction: the movable area besides the joint limits, e.g. j2>=30 or "
+                   "'j2>=30,j1<=120' (deg); '' for the joint limits alone (default j2>=30)")
     p.add_argument("--out", metavar="DIR", help="write plots (PNG) and result.json here")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
@@ -57,7 +69,46 @@ def _geometry(args) -> dict:
     return result
 
 
-ANALYSES = {"geometry": _geometry}
+def _attraction(args) -> dict:
+    import time
+
+    from calibration.design import model_fit
+    from servo.stability import attraction_analysis, parse_movable
+
+    if not (np.isfinite(args.grid_deg) and 0.1 <= args.grid_deg <= 5):
+        raise ValueError(f"--grid-deg {args.grid_deg}: use a step between 0.1 and 5 deg for "
+                         "the attraction grid")
+    try:
+        target = np.radians([float(v) for v in args.target_joints.split(",")])
+    except ValueError:
+        target = np.array([])
+    if target.shape != (3,) or not np.all(np.isfinite(target)):
+        raise ValueError(f"--target-joints {args.target_joints}: expected J0,J1,J2 in degrees, "
+                         "for example 0,40,80")
+    t0 = time.perf_counter()
+    g = Geometry().with_overrides(args.set)
+    fit = model_fit(g, args.grid_deg)
+    a = attraction_analysis(g, fit.R, target, parse_movable(args.movable), step_deg=args.grid_deg)
+    if args.out:
+        a.plot(args.out)
+    result = a.to_dict()
+    result["wall_time_s"] = round(time.perf_counter() - t0, 3)
+    if not args.json:
+        print(f"planar L-VS around j = {result['target_joints_deg']} deg, R = {result['R']}")
+        print(f"  strict:  U0 = {result['U0']:.4g} rad^2, fitting region inside: "
+              f"{100 * result['region_fraction']:.1f} %")
+        print(f"  movable area ({', '.join(result['movable']) or 'joint limits'}): U0 = "
+              f"{result['U0_movable']:.4g} rad^2, fitting region inside: "
+              f"{100 * result['region_fraction_movable']:.1f} %")
+        print(f"  dU/dt <= 0 everywhere in the fitting region: {result['dUdt_nonpositive_in_region']}")
+        print(f"  simulated basin: {100 * result['simulated_basin_fraction']:.1f} % of "
+              f"{result['basin_starts']} starts converge "
+              f"({100 * result['simulated_basin_fraction_in_region']:.1f} % of those in the region)")
+        print(f"  ({result['wall_time_s']:.1f} s)")
+    return result
+
+
+ANALYSES = {"geometry": _geometry, "attraction": _attraction}
 
 
 def run(args) -> int:
