@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from plant.geometry import Geometry, GeometryError
-from plant.kinematics import jacobian
+from plant.kinematics import forward, jacobian
 from servo.task import Measurement, ServoInputError, normalise_features
 from vision.binocular import Form, T_matrix, binocular_error
 from vision.camera import CameraParameters, stereo_poses
@@ -361,12 +361,18 @@ class ConventionalVS:
         Command (j1, j2) only, hand motion in its arm plane (rows x, z); else all joints.
     miscalibration : Miscalibration
         What is believed wrongly; applied to ``geometry`` and ``camera`` here, once.
+    depth : {"stereo", "kinematic"}
+        Where the hand's depth in the image Jacobian comes from: triangulation of the
+        measured features in the believed camera poses (default), or the believed forward
+        kinematics at the joint readings. With "stereo" a wrong head *position* changes
+        nothing (a common translation of both believed cameras moves the triangulated point
+        with them, so every depth and J_I stay the same); with "kinematic" it does.
 
     Notes
     -----
     Per period: normalised features from the believed intrinsics; camera poses from the
     believed head and baseline and the angle readings (plus the offset; or the first
-    reading when frozen); the hand's depth by triangulation in those poses;
+    reading when frozen); the hand's depth by triangulation in those poses (or ``depth``);
     :func:`stereo_image_jacobian`; the robot Jacobian at the joint readings with the
     believed links; then :func:`cvs_law`. ``error`` is ``I_hand - I_target``, normalised,
     shape (4,).
@@ -375,7 +381,10 @@ class ConventionalVS:
     error_size = 4
 
     def __init__(self, geometry: Geometry, camera: CameraParameters, planar: bool = True,
-                 miscalibration: Miscalibration | None = None) -> None:
+                 miscalibration: Miscalibration | None = None, depth: str = "stereo") -> None:
+        if depth not in ("stereo", "kinematic"):
+            raise ValueError(f"ConventionalVS: depth must be 'stereo' or 'kinematic', got {depth!r}")
+        self.depth = depth
         self.miscalibration = miscalibration or Miscalibration()
         self.geometry = self.miscalibration.believed_geometry(geometry)
         self.camera = self.miscalibration.believed_camera(camera)
@@ -412,7 +421,8 @@ class ConventionalVS:
         g = self.geometry
         o_M_l, o_M_r = stereo_poses(self.believed_angles(m), g.head, g.E)
         I = normalise_features(m.I_hand_px, self.camera)
-        P = triangulate(o_M_l, o_M_r, I[[0, 2]], I[[1, 3]])
+        P = (triangulate(o_M_l, o_M_r, I[[0, 2]], I[[1, 3]]) if self.depth == "stereo"
+             else forward(m.joints, g.Lu, g.Lf))
         return jacobian(m.joints, g.Lu, g.Lf), stereo_image_jacobian(o_M_l, o_M_r, I, P)
 
     def control(self, m: Measurement, lambda_: float) -> np.ndarray:
