@@ -318,3 +318,19 @@ def test_feature_lost_stops_with_zero_command():
                    alpha_start=np.radians([60, 60, -40]))
     assert run.stop_reason == "feature_lost" and len(run.t) == 1
     assert np.array_equal(run.u[-1], np.zeros(3))
+
+
+def test_3d_target_converges_with_both_laws():
+    """j0 != 0: a 3x3 R fitted over a 3-D region (eq 5) and the 3-D C-VS both reach the
+    target; the final joints match eq (1)'s joints of the target (ground truth)."""
+    from calibration.design import model_dataset
+    from calibration.fit import fit_R
+
+    j, V = model_dataset(G, 5.0, {"j0": (-20.0, 20.0), "j1": (20.0, 60.0), "j2": (60.0, 100.0)})
+    R3 = fit_R(V, j).R
+    j_target = np.radians([15.0, 30.0, 70.0])
+    for law in (LinearVS(R3, camera=CAM), ConventionalVS(G, CAM, planar=False)):
+        run = simulate(ServoTask(law), G, np.radians([-10.0, 50.0, 90.0]),
+                       forward(j_target, G.Lu, G.Lf), camera=CAM, gaze=GazeControl(CAM))
+        assert run.converged and run.final_error_mm < 0.2
+        assert np.degrees(run.joints[-1]) == pytest.approx(np.degrees(j_target), abs=0.1)
