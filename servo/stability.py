@@ -14,7 +14,9 @@ edge, provided the flow there points inward, the paper's "slope of the tangent t
 trajectory on its boundaries"), the share of the fitting region inside each, and a
 simulated basin: the share of a grid of starts that converge in the kinematic closed loop of
 eq (7) with exact binocular coordinates, 30 Hz Euler steps and joints clipped at their
-limits. Planar throughout (the paper's Figs 9 and 10): ``V = (gamma, theta)``,
+limits, and, beside it, the same share in the image-feature kinematic loop of
+:mod:`servo.kinematic` (model cameras, gaze on: features that leave a view end a run).
+Planar throughout (the paper's Figs 9 and 10): ``V = (gamma, theta)``,
 ``j = (j1, j2)``, j0 = 0, R the 2x2 map of eq (6).
 """
 
@@ -137,7 +139,12 @@ class AttractionAnalysis:
     U0, U0_movable : float, the largest admissible levels (strict, movable)
     omega, omega_movable : (n1, n2) bool, the domains of attraction
     in_region : (n1, n2) bool, the fitting region's cells
+    limits : dict, for "strict" and "movable": the cell that bounds U0 (joints [deg] and
+        why: "dUdt>0", "grid edge" or "flow leaves the movable area"), or None
     basin_starts : (N, 3) [rad]; basin_converged, basin_converged_movable : (N,) bool
+    image_loop : dict, the basin in :func:`servo.kinematic.simulate` (model cameras, pixel
+        features, atan-form L-VS, gaze on; features leaving a view end a run): its start
+        step [deg], number of starts and converged share, overall and within the region
     lambda_, dt : gain [1/s] and period [s] of the simulated basin
     """
 
@@ -155,9 +162,11 @@ class AttractionAnalysis:
     omega_movable: np.ndarray
     in_region: np.ndarray
     movable_mask: np.ndarray
+    limits: dict
     basin_starts: np.ndarray
     basin_converged: np.ndarray
     basin_converged_movable: np.ndarray
+    image_loop: dict
     lambda_: float
     dt: float
     figures: list[str] = field(default_factory=list)
@@ -175,6 +184,7 @@ class AttractionAnalysis:
         return {
             "U0": self.U0,
             "U0_movable": self.U0_movable,
+            "U0_limited_by": self.limits,
             "region_fraction": self._frac(self.omega),
             "region_fraction_movable": self._frac(self.omega_movable),
             "dUdt_nonpositive_in_region": bool(np.all(self.dUdt[region] <= 0.0)),
@@ -189,6 +199,7 @@ class AttractionAnalysis:
             "certified_movable_starts_converged": float(np.mean(self.basin_converged_movable[cert_m]))
             if cert_m.any() else None,
             "basin_starts": int(len(self.basin_starts)),
+            "simulated_basin_image_loop": self.image_loop,
             "target_joints_deg": np.round(np.degrees(self.target_joints), 6).tolist(),
             "target_mm": np.round(forward(self.target_joints, self.geometry.Lu,
                                           self.geometry.Lf) * 1e3, 3).tolist(),
@@ -238,6 +249,24 @@ def _largest_level(U: np.ndarray, allowed: np.ndarray, bad: np.ndarray, seed: tu
     return float(levels[lo])
 
 
+def _limiting_cell(U: np.ndarray, allowed: np.ndarray, reasons: dict[str, np.ndarray],
+                   seed: tuple[int, int], U0: float, j1: np.ndarray, j2: np.ndarray) -> dict | None:
+    """The lowest bad cell that joins the target's component at level U0 (what bounds U0)."""
+    labels, _ = ndimage.label((U <= U0) & allowed)
+    comp = labels == labels[seed]
+    best = None
+    for why, bad in reasons.items():
+        idx = np.argwhere(comp & bad)
+        if len(idx):
+            k = idx[np.argmin(U[comp & bad])]
+            if best is None or U[tuple(k)] < best[0]:
+                best = (U[tuple(k)], why, k)
+    if best is None:
+        return None
+    return {"j_deg": [round(math.degrees(j1[best[2][0]]), 6), round(math.degrees(j2[best[2][1]]), 6)],
+            "reason": best[1]}
+
+
 def _simulate_basin(starts: np.ndarray, geometry: Geometry, R: np.ndarray, V_d: np.ndarray,
                     j_d: np.ndarray, movable: list[Constraint], lambda_: float, dt: float,
                     max_time: float, tol_deg: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
@@ -259,10 +288,39 @@ def _simulate_basin(starts: np.ndarray, geometry: Geometry, R: np.ndarray, V_d: 
     return conv, conv & stayed
 
 
+def _image_loop_basin(geometry: Geometry, R: np.ndarray, j_d: np.ndarray, step_deg: float,
+                      lambda_: float, max_time: float) -> dict:
+    """Share of a start grid that converges in the image-feature kinematic loop."""
+    from servo.gaze import GazeControl
+    from servo.kinematic import simulate
+    from servo.laws import LinearVS
+    from servo.task import ServoTask
+    from vision.camera import CameraParameters
+
+    cam = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
+    lower, upper = np.array(geometry.joint_lower), np.array(geometry.joint_upper)
+    target = forward(j_d, geometry.Lu, geometry.Lf)
+    step = math.radians(step_deg)
+    ok, in_region = [], []
+    (r1lo, r1hi), (r2lo, r2hi) = (np.radians(PAPER_REGION_DEG[k]) for k in ("j1", "j2"))
+    for a in np.arange(lower[1], upper[1] + 1e-9, step):
+        for b in np.arange(lower[2], upper[2] + 1e-9, step):
+            task = ServoTask(LinearVS(R, camera=cam), gain=lambda_, joint_lower=lower,
+                             joint_upper=upper)
+            run = simulate(task, geometry, np.array([0.0, a, b]), target, camera=cam,
+                           gaze=GazeControl(cam), max_time=max_time, tol_px=0.05)
+            ok.append(run.converged and run.final_error_mm < 1.0)
+            in_region.append(r1lo <= a <= r1hi and r2lo <= b <= r2hi)
+    ok, in_region = np.array(ok), np.array(in_region)
+    return {"start_step_deg": step_deg, "starts": int(len(ok)), "fraction": float(np.mean(ok)),
+            "fraction_in_region": float(np.mean(ok[in_region])) if in_region.any() else None}
+
+
 def attraction_analysis(geometry: Geometry, R: np.ndarray, target_joints: np.ndarray,
                         movable: list[Constraint] | None = None, step_deg: float = 0.5,
                         basin_step_deg: float = 5.0, lambda_: float = 1.5, dt: float = 1 / 30,
-                        basin_time: float = 20.0) -> AttractionAnalysis:
+                        basin_time: float = 20.0, image_step_deg: float | None = 15.0
+                        ) -> AttractionAnalysis:
     """Sec 4 domain of attraction of planar L-VS around ``target_joints``.
 
     Parameters
@@ -280,6 +338,8 @@ def attraction_analysis(geometry: Geometry, R: np.ndarray, target_joints: np.nda
         Grid step of the starts of the simulated basin.
     lambda_, dt, basin_time :
         Gain [1/s], period [s] and duration [s] of the simulated closed loop.
+    image_step_deg : float or None
+        Start grid step of the basin in the image-feature kinematic loop (None: skip it).
     """
     R = np.asarray(R, dtype=float)
     j_d = np.asarray(target_joints, dtype=float)
@@ -342,9 +402,16 @@ def attraction_analysis(geometry: Geometry, R: np.ndarray, target_joints: np.nda
     b2 = np.arange(lower[2], upper[2] + 1e-9, bstep)
     starts = np.stack(np.meshgrid(np.zeros(1), b1, b2, indexing="ij"), axis=-1).reshape(-1, 3)
     conv, conv_m = _simulate_basin(starts, geometry, R, V_d, j_d, movable, lambda_, dt, basin_time)
+    image_loop = (_image_loop_basin(geometry, R, j_d, image_step_deg, lambda_, basin_time)
+                  if image_step_deg else None)
     return AttractionAnalysis(
         geometry=geometry, R=R, target_joints=j_d, movable=movable, j1_grid=j1, j2_grid=j2,
         U=U, dUdt=dUdt, U0=U0, U0_movable=U0_m, omega=component(U0, everywhere),
         omega_movable=component(U0_m, inside), in_region=in_region, movable_mask=inside,
+        limits={"strict": _limiting_cell(U, everywhere, {"dUdt>0": rising, "grid edge": edge},
+                                         seed, U0, j1, j2),
+                "movable": _limiting_cell(U, inside, {"dUdt>0": rising & inside,
+                                                      "flow leaves the movable area": out},
+                                          seed, U0_m, j1, j2)},
         basin_starts=starts, basin_converged=conv, basin_converged_movable=conv_m,
-        lambda_=lambda_, dt=dt)
+        image_loop=image_loop, lambda_=lambda_, dt=dt)

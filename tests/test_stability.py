@@ -122,7 +122,7 @@ def test_parse_movable():
 @pytest.fixture(scope="module")
 def analysis():
     return attraction_analysis(G, R2, TARGET, parse_movable("j2>=30"), step_deg=1.0,
-                               basin_step_deg=10.0)
+                               basin_step_deg=10.0, image_step_deg=40.0)
 
 
 def test_attraction_domains_are_consistent(analysis):
@@ -142,6 +142,14 @@ def test_attraction_domains_are_consistent(analysis):
     edge = np.zeros_like(comp)
     edge[[0, -1], :] = edge[:, [0, -1]] = True
     assert np.any(comp & ((a.dUdt > 0) | edge))
+    # what bounds U0 is a cell with dU/dt > 0 or on the grid's edge, joined to the target
+    # at the level U <= U0 but not within U < U0
+    lim = d["U0_limited_by"]["strict"]
+    k = (int(np.argmin(abs(np.degrees(a.j1_grid) - lim["j_deg"][0]))),
+         int(np.argmin(abs(np.degrees(a.j2_grid) - lim["j_deg"][1]))))
+    assert (a.dUdt[k] > 0) if lim["reason"] == "dUdt>0" else edge[k]
+    lab, _ = ndimage.label(a.U <= a.U0)
+    assert lab[k] == lab[i] and not a.omega[k]
     # every start that the analysis certifies converges in the simulated closed loop
     assert d["certified_starts_converged"] == 1.0
     assert d["certified_movable_starts_converged"] == 1.0
@@ -149,6 +157,7 @@ def test_attraction_domains_are_consistent(analysis):
                 "dUdt_nonpositive_in_region", "simulated_basin_fraction"):
         assert key in d
     assert 0 < d["region_fraction"] <= d["region_fraction_movable"] <= 1
+    assert d["simulated_basin_image_loop"]["starts"] == 20
     # the paper's "light shade": dU/dt <= 0 over the whole fitting region (independent check
     # at points off the analysis grid)
     rng = np.random.default_rng(2)

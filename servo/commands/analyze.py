@@ -95,10 +95,13 @@ def _attraction(args) -> dict:
     result["wall_time_s"] = round(time.perf_counter() - t0, 3)
     if not args.json:
         print(f"planar L-VS around j = {result['target_joints_deg']} deg, R = {result['R']}")
-        print(f"  strict:  U0 = {result['U0']:.4g} rad^2, fitting region inside: "
+        def why(key):
+            lim = result["U0_limited_by"][key]
+            return f"bounded by {lim['reason']} at (j1, j2) = {lim['j_deg']} deg" if lim else "unbounded"
+        print(f"  strict:  U0 = {result['U0']:.4g} rad^2 ({why('strict')}), fitting region inside: "
               f"{100 * result['region_fraction']:.1f} %")
         print(f"  movable area ({', '.join(result['movable']) or 'joint limits'}): U0 = "
-              f"{result['U0_movable']:.4g} rad^2, fitting region inside: "
+              f"{result['U0_movable']:.4g} rad^2 ({why('movable')}), fitting region inside: "
               f"{100 * result['region_fraction_movable']:.1f} %")
         print(f"  dU/dt <= 0 everywhere in the fitting region: {result['dUdt_nonpositive_in_region']}")
         print(f"  simulated basin: {100 * result['simulated_basin_fraction']:.1f} % of "
