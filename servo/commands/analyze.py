@@ -32,7 +32,8 @@ HELP = "model-based analyses: geometry (eq 5-6, Figs 2-8), attraction (Sec 4, Fi
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("what", choices=sorted(ANALYSES), help="which analysis")
     p.add_argument("--grid-deg", type=float, default=0.5, metavar="STEP",
-                   help="joint grid step of the fit [deg] (default 0.5, dense)")
+                   help="joint grid step of the fit, and of the attraction grid [deg] (default "
+                   "0.5, dense)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter, e.g. W_mm=-160 (repeatable)")
     p.add_argument("--target-joints", default="0,40,80", metavar="J0,J1,J2",
@@ -106,7 +107,11 @@ def _attraction(args) -> dict:
         print(f"  dU/dt <= 0 everywhere in the fitting region: {result['dUdt_nonpositive_in_region']}")
         print(f"  simulated basin: {100 * result['simulated_basin_fraction']:.1f} % of "
               f"{result['basin_starts']} starts converge "
-              f"({100 * result['simulated_basin_fraction_in_region']:.1f} % of those in the region)")
+              f"({100 * result['simulated_basin_fraction_in_region']:.1f} % of those in the region) "
+              "with exact binocular coordinates")
+        img = result["simulated_basin_image_loop"]
+        print(f"  image-feature loop (gaze on): {100 * img['fraction']:.1f} % of {img['starts']} starts "
+              f"converge ({100 * img['fraction_in_region']:.1f} % of those in the region)")
         print(f"  ({result['wall_time_s']:.1f} s)")
     return result
 
