@@ -1,0 +1,643 @@
+"""The PyBullet hand-eye system: a 3-DOF arm and a head with two pan-tilt cameras (paper Fig. 1).
+
+Everything runs in PyBullet's DIRECT mode (no GUI); the meshes are shipped in ``plant/assets/``
+(written once by ``plant/assets/make_meshes.py``, committed).
+
+Frames
+------
+Sigma_0 (the paper's): origin at the shoulder, x lateral, y *down*, z forward. PyBullet's world is
+z-up. The one transform between them is :data:`SIGMA_TO_WORLD`::
+
+    world = (x0, z0, -y0)      i.e.  world X = Sigma x,  world Y = Sigma z,  world Z = -Sigma y
+
+(a rotation of -90 deg about x). Both multibodies have their base frames oriented as Sigma_0, so
+every link frame and joint axis below is written in Sigma_0 axes; :func:`sigma_to_world` and
+:func:`world_to_sigma` are the only places the transform is applied.
+
+Arm
+---
+Joints ``j = (j0, j1, j2)`` as in eq (1) (:func:`plant.kinematics.forward`): j0 turns the arm plane
+about the lateral x axis (positive j0 moves the hand down, +y), j1 is the shoulder (from +x towards
++z in the arm plane), j2 the elbow. Shoulder at the Sigma_0 origin, upper arm ``Lu``, forearm ``Lf``
+(from :class:`plant.geometry.Geometry`). A fixed "hand" link sits at the forearm tip: its origin is
+the hand point of eq (1) and the centre of the hand marker. Joints are velocity controlled: a
+command set by :meth:`HandEyeSim.set_joint_velocities` is held until changed, PyBullet's velocity
+motor tracks it with a force limit of :data:`ARM_FORCE_LIMIT` (50 Nm; the gravity load is below
+10 Nm, so the motors never saturate). Joint limits ``Geometry.joint_lower/upper`` are enforced by
+the plant: a command pushing a joint past its limit is replaced by zero for that joint (the joint
+stops within one physics step, 1/240 s, of the limit). No collisions are simulated.
+
+Head
+----
+A fixed base at the head centre ``(W, K, G)``, a neck joint (vertical axis, held at 0), a common tilt
+``alpha_D`` about the baseline (x) axis, and two pans ``alpha_L``, ``alpha_R`` about each camera's own
+y axis. The optical centres lie on the gimbal axes, at ``head -+ (E, 0, 0)``; camera frame x right,
+y down, z along the optical axis; rotation ``0_R_c = Rx(-alpha_D) Ry(alpha)``: positive pan turns the
+optical axis to +x, positive tilt to +y (down). This is exactly ``vision.camera.stereo_poses``.
+
+Rendering
+---------
+Pinhole intrinsics from focal length, sensor size and resolution (:class:`Intrinsics`, the formula of
+``vision.camera.CameraParameters.from_sensor``: ``px = focal W / sensor_w``, ``u0 = (W - 1)/2``;
+pixel centres at integer coordinates). The projection matrix is a frustum computed from them with
+``pybullet.computeProjectionMatrix(left, right, bottom, top, near, far)``, never a free field of
+view. TinyRenderer draws its image +0.5 px right and -0.5 px up of the frustum it is given (it
+samples pixel corners and flips rows); the frustum is shifted by the opposite amount
+(:data:`RENDERER_OFFSET_PX`) so the rendered image is the ideal pinhole image, and
+:meth:`HandEyeSim.project` is what is drawn (the tests prove it).
+
+Colours are flat and unlit by default (ambient 1, diffuse 0, specular 0, no shadow): a pixel
+covered by a marker has exactly the marker's colour, so a marker acts like an emissive LED. Hand
+marker pure red :data:`HAND_RGB` (255, 0, 0), target ring pure green :data:`TARGET_RGB` (0, 255, 0);
+every other object of the lean scene is achromatic: arm grey :data:`ARM_RGB` (128), head
+:data:`HEAD_RGB` (96), background white :data:`BACKGROUND_RGB` (TinyRenderer's clear colour). In a
+supersampled window a pixel is a mixture of these, and :func:`coverage` recovers each marker's
+covered fraction exactly: ``(R - B)/255`` for the hand, ``(G - B)/255`` for the ring.
+``lighting="lit"`` shades with a directional light instead (for robustness tests).
+
+:meth:`HandEyeSim.render_window` renders a window of pixels through an off-axis sub-frustum of the
+same camera, ``k x k`` supersampled and box-filtered: each output pixel is the average of ``k**2``
+samples over its area, like a real pixel integrating light. With ``k = 1`` it equals the crop of
+:meth:`HandEyeSim.render` pixel for pixel.
+
+Markers
+-------
+Hand: a sphere of radius :data:`HAND_RADIUS` (8 mm), a level-3 icosphere. Target: a torus, ring radius
+20 mm, tube 3.5 mm, whose axis points from its centre to the head centre ``(W, K, G)`` (it faces the
+head; at convergence the hand sphere sits in its hole and neither hides the other). The forearm is
+drawn as a truncated cone, 14 mm radius at the elbow, 4 mm near the wrist, ending
+:data:`FOREARM_GAP` (45 mm) short of the hand centre, so that it does not hide the hand marker.
+
+Scenes
+------
+``scene="lean"`` (default): arm, head, markers and nothing else: rendering cost grows with the pixels
+covered, so no big surfaces. ``scene="cluttered"``: a floor, a table and seeded distractor objects
+of other colours behind the workspace.
+
+Ground truth (:meth:`HandEyeSim.joint_angles`, :meth:`~HandEyeSim.camera_angles`,
+:meth:`~HandEyeSim.hand_position`, :meth:`~HandEyeSim.target_position`,
+:meth:`~HandEyeSim.camera_pose`, :meth:`~HandEyeSim.project`) is for evaluation only; a controller
+sees images.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import sys
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from plant.geometry import Geometry
+
+
+@contextmanager
+def _quiet_fds(fds: tuple[int, ...] = (2,)):
+    """Send C-level output on the given file descriptors to /dev/null (Python's sys.stderr
+    redirection does not catch what a C extension prints)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    saved = [os.dup(fd) for fd in fds]
+    try:
+        for fd in fds:
+            os.dup2(devnull, fd)
+        yield
+    finally:
+        for fd, s in zip(fds, saved, strict=True):
+            os.dup2(s, fd)
+            os.close(s)
+        os.close(devnull)
+
+
+with _quiet_fds():  # pybullet prints "pybullet build time: ..." on stderr when imported
+    import pybullet
+    from pybullet_utils import bullet_client
+
+__all__ = [
+    "HandEyeSim", "Intrinsics", "PlantError", "SIGMA_TO_WORLD", "sigma_to_world", "world_to_sigma",
+    "coverage", "BACKGROUND_RGB", "BACKGROUND_RGB_BY_RENDERER", "HAND_RGB", "TARGET_RGB", "ARM_RGB",
+    "HEAD_RGB", "HAND_RADIUS",
+    "RING_RADIUS", "RING_TUBE_RADIUS", "FOREARM_GAP", "ARM_FORCE_LIMIT", "RENDERER_OFFSET_PX",
+]
+
+ASSETS = Path(__file__).resolve().parent / "assets"
+
+#: world = SIGMA_TO_WORLD @ sigma: world X = x0, world Y = z0, world Z = -y0.
+SIGMA_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+_SIGMA_TO_WORLD_QUAT = (-math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5))  # (x, y, z, w): Rx(-90 deg)
+
+BACKGROUND_RGB = (255, 255, 255)  # TinyRenderer's clear colour, measured (checked by a test)
+#: Background colour per renderer (EGL clears to PyBullet's blue-grey and shades with its own light).
+BACKGROUND_RGB_BY_RENDERER = {"tiny": BACKGROUND_RGB, "egl": (178, 178, 204)}
+HAND_RGB = (255, 0, 0)
+TARGET_RGB = (0, 255, 0)
+ARM_RGB = (128, 128, 128)
+HEAD_RGB = (96, 96, 96)
+
+HAND_RADIUS = 0.008          # hand marker sphere [m]
+RING_RADIUS = 0.020          # target torus ring radius [m] (must match assets/torus.obj)
+RING_TUBE_RADIUS = 0.0035    # target torus tube radius [m]
+UPPER_ARM_RADIUS = 0.018     # [m]
+FOREARM_GAP = 0.045          # the drawn forearm ends this far short of the hand centre [m]
+ARM_FORCE_LIMIT = 50.0       # [N m] velocity-motor force limit of each arm joint
+CAMERA_FORCE_LIMIT = 5.0     # [N m] for the head joints
+NEAR, FAR = 0.01, 10.0       # clipping planes [m]
+
+#: Where each renderer draws its image relative to the frustum it is given, in pixels of the
+#: rendered image (u right, v down); the frustum is shifted by the opposite amount.
+RENDERER_OFFSET_PX = {"tiny": (0.5, -0.5), "egl": (0.0, 0.0)}
+
+# Link indices of the two multibodies.
+_ARM_JOINTS = (0, 1, 2)
+_HAND_LINK = 3
+_NECK, _TILT, _LEFT, _RIGHT = 0, 1, 2, 3
+_CAMERA_LINK = {"left": _LEFT, "right": _RIGHT}
+
+
+class PlantError(ValueError):
+    """A bad argument to the simulated plant (shape, side, window, option)."""
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics [px]: ``u = px X/Z + u0``, ``v = py Y/Z + v0`` (pixel centres at integers)."""
+
+    px: float
+    py: float
+    u0: float
+    v0: float
+    width: int
+    height: int
+
+    @classmethod
+    def from_geometry(cls, g: Geometry) -> Intrinsics:
+        """``px = focal W / sensor_w``, ``py = focal H / sensor_h``, ``u0 = (W-1)/2``, ``v0 = (H-1)/2``."""
+        w, h = g.resolution
+        return cls(px=g.focal * w / g.sensor[0], py=g.focal * h / g.sensor[1],
+                   u0=(w - 1) / 2, v0=(h - 1) / 2, width=int(w), height=int(h))
+
+
+def sigma_to_world(P: np.ndarray) -> np.ndarray:
+    """Sigma_0 coordinates (..., 3) -> PyBullet world coordinates (..., 3): ``(x0, z0, -y0)``."""
+    return np.asarray(P, dtype=float) @ SIGMA_TO_WORLD.T
+
+
+def world_to_sigma(Pw: np.ndarray) -> np.ndarray:
+    """PyBullet world coordinates (..., 3) -> Sigma_0 (..., 3): ``(X, -Z, Y)``."""
+    return np.asarray(Pw, dtype=float) @ SIGMA_TO_WORLD
+
+
+def coverage(window: np.ndarray, marker: str) -> np.ndarray:
+    """Fraction of each pixel covered by the hand or the target marker, from its colour.
+
+    ``c_hand = (R - B) / 255`` and ``c_target = (G - B) / 255``. In flat lighting this is exact for
+    any mixture, within a pixel, of the red hand, the green ring and achromatic surfaces (the
+    background, arm and head have equal R, G, B), because both markers have B = 0 and one full
+    channel. (Projecting ``pixel - background`` onto ``marker - background`` instead would count a
+    grey arm pixel as half covered.) In the cluttered scene or with ``lighting="lit"`` it is an
+    approximation.
+
+    Parameters
+    ----------
+    window : ndarray, shape (h, w, 3)
+        RGB values 0..255 (uint8 or float), e.g. from :meth:`HandEyeSim.render_window`.
+    marker : {"hand", "target"}
+
+    Returns
+    -------
+    ndarray, float64, shape (h, w), clipped to 0..1.
+    """
+    if marker not in ("hand", "target"):
+        raise PlantError(f"coverage: marker {marker!r}: choose 'hand' or 'target'")
+    win = np.asarray(window, dtype=float)
+    ch = 0 if marker == "hand" else 1
+    return np.clip((win[..., ch] - win[..., 2]) / 255.0, 0.0, 1.0)
+
+
+def _quat_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Rotation matrix -> PyBullet quaternion (x, y, z, w)."""
+    w = math.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    x = math.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2
+    y = math.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2
+    z = math.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2
+    x = math.copysign(x, R[2, 1] - R[1, 2])
+    y = math.copysign(y, R[0, 2] - R[2, 0])
+    z = math.copysign(z, R[1, 0] - R[0, 1])
+    return (x, y, z, w)
+
+
+def _vec3(a, name: str) -> np.ndarray:
+    v = np.asarray(a, dtype=float).reshape(-1)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise PlantError(f"{name} must be 3 finite numbers, got {a!r}")
+    return v
+
+
+class HandEyeSim:
+    """The simulated hand-eye system (see the module docstring for frames and conventions).
+
+    Parameters
+    ----------
+    geometry : Geometry
+        Link lengths, head position, baseline, camera (focal, sensor, resolution), joint limits.
+    renderer : {"tiny", "egl"}
+        TinyRenderer (default, CPU) or the EGL plugin (software Mesa here; colours are then lit by
+        its own shader and not exactly flat).
+    scene : {"lean", "cluttered"}
+        Markers, arm and head only; or add a floor, a table and seeded distractors.
+    lighting : {"flat", "lit"}
+        Flat unlit colours (default; coverage recoverable from colour) or directional lighting.
+    draw_arm : bool
+        Draw the upper arm and forearm (the hand marker is always drawn). ``False`` gives a
+        markers-only reference image, used to measure what the arm hides.
+    seed : int
+        Seeds the distractor layout of the cluttered scene; nothing else is random.
+
+    Attributes
+    ----------
+    camera : Intrinsics
+    background_rgb : tuple of int
+        Colour of empty pixels for this renderer (:data:`BACKGROUND_RGB` for TinyRenderer).
+    FRAME_DT, PHYSICS_DT : float
+        Control period 1/30 s, physics step 1/240 s (8 steps per frame).
+    time : float
+        Simulated time since the last reset [s].
+    """
+
+    FRAME_DT = 1.0 / 30.0
+    PHYSICS_DT = 1.0 / 240.0
+    STEPS_PER_FRAME = 8
+
+    def __init__(self, geometry: Geometry = Geometry(), *, renderer: str = "tiny",  # noqa: B008 (frozen)
+                 scene: str = "lean", lighting: str = "flat", draw_arm: bool = True,
+                 seed: int = 0) -> None:
+        if renderer not in RENDERER_OFFSET_PX:
+            raise PlantError(f"renderer {renderer!r}: choose 'tiny' or 'egl'")
+        if scene not in ("lean", "cluttered"):
+            raise PlantError(f"scene {scene!r}: choose 'lean' or 'cluttered'")
+        if lighting not in ("flat", "lit"):
+            raise PlantError(f"lighting {lighting!r}: choose 'flat' or 'lit'")
+        self.geometry = geometry
+        self.camera = Intrinsics.from_geometry(geometry)
+        self.renderer = renderer
+        self.background_rgb = BACKGROUND_RGB_BY_RENDERER[renderer]
+        self.scene = scene
+        self.lighting = lighting
+        self.seed = int(seed)
+        with _quiet_fds((1, 2)):  # connecting prints "argv[0]=" on stdout
+            self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self._p.setGravity(0, 0, -9.81)
+        self._p.setTimeStep(self.PHYSICS_DT)
+        self._p.setPhysicsEngineParameter(fixedTimeStep=self.PHYSICS_DT, numSubSteps=0,
+                                          deterministicOverlappingPairs=1,
+                                          # solve the motor constraints fully: the default residual
+                                          # threshold left the elbow 5e-4 rad/s off its command
+                                          numSolverIterations=200, solverResidualThreshold=1e-12)
+        if renderer == "egl":
+            origin = importlib.util.find_spec("eglRenderer").origin
+            with _quiet_fds((1, 2)):
+                self._egl_plugin = self._p.loadPlugin(origin, "_eglRendererPlugin")
+            self._render_flag = pybullet.ER_BULLET_HARDWARE_OPENGL
+        else:
+            self._render_flag = pybullet.ER_TINY_RENDERER
+        with _quiet_fds((1, 2)):  # quiet, in case the OBJ loader speaks
+            self._arm = self._build_arm(draw_arm)
+            self._head = self._build_head()
+            self._target_visual = self._p.createVisualShape(
+                pybullet.GEOM_MESH, fileName=str(ASSETS / "torus.obj"), rgbaColor=_rgba(TARGET_RGB))
+            if scene == "cluttered":
+                self._build_clutter()
+        self._target_body: int | None = None
+        self._u = np.zeros(3)
+        self._w = np.zeros(3)
+        self._camera_mode = "velocity"
+        self._alpha_cmd = np.zeros(3)
+        self.time = 0.0
+        self.reset(np.array([0.0, math.radians(40), math.radians(80)]))
+
+    # ----- construction ----------------------------------------------------------------------
+    def _link_inertia(self, body: int, link: int, mass: float, length: float, radius: float) -> None:
+        """Give a link the inertia of a solid rod along its x axis (no collision shape to derive it)."""
+        ixx = 0.5 * mass * radius ** 2
+        iyy = mass * (3 * radius ** 2 + length ** 2) / 12
+        self._p.changeDynamics(body, link, localInertiaDiagonal=[ixx, iyy, iyy],
+                               linearDamping=0.0, angularDamping=0.0, jointDamping=0.0)
+
+    def _build_arm(self, draw_arm: bool) -> int:
+        g = self.geometry
+        p = self._p
+        forearm_len = g.Lf - FOREARM_GAP
+        if draw_arm:
+            upper = p.createVisualShape(
+                pybullet.GEOM_CYLINDER, radius=UPPER_ARM_RADIUS, length=g.Lu, rgbaColor=_rgba(ARM_RGB),
+                visualFramePosition=[g.Lu / 2, 0, 0],
+                visualFrameOrientation=p.getQuaternionFromEuler([0, math.pi / 2, 0]))
+            fore = p.createVisualShape(
+                pybullet.GEOM_MESH, fileName=str(ASSETS / "taper.obj"), meshScale=[forearm_len, 1, 1],
+                rgbaColor=_rgba(ARM_RGB))
+        else:
+            upper = fore = -1
+        hand = p.createVisualShape(pybullet.GEOM_MESH, fileName=str(ASSETS / "icosphere3.obj"),
+                                   meshScale=[HAND_RADIUS] * 3, rgbaColor=_rgba(HAND_RGB))
+        revolute, fixed = pybullet.JOINT_REVOLUTE, pybullet.JOINT_FIXED
+        # link:            plane       upper arm     forearm      hand
+        masses = [0.2, 1.5, 1.0, 0.05]
+        visuals = [-1, upper, fore, hand]
+        positions = [[0, 0, 0], [0, 0, 0], [g.Lu, 0, 0], [g.Lf, 0, 0]]
+        inertial = [[0, 0, 0], [g.Lu / 2, 0, 0], [g.Lf / 2, 0, 0], [0, 0, 0]]
+        parents = [0, 1, 2, 3]
+        types = [revolute, revolute, revolute, fixed]
+        # j0: Rx(-j0) turns z towards +y (eq 1: y = z~ sin j0); j1, j2: turn x towards +z, about -y.
+        axes = [[-1, 0, 0], [0, -1, 0], [0, -1, 0], [0, 0, 1]]
+        n = len(masses)
+        body = p.createMultiBody(
+            baseMass=0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=-1,
+            basePosition=[0, 0, 0], baseOrientation=_SIGMA_TO_WORLD_QUAT,
+            linkMasses=masses, linkCollisionShapeIndices=[-1] * n, linkVisualShapeIndices=visuals,
+            linkPositions=positions, linkOrientations=[[0, 0, 0, 1]] * n,
+            linkInertialFramePositions=inertial, linkInertialFrameOrientations=[[0, 0, 0, 1]] * n,
+            linkParentIndices=parents, linkJointTypes=types, linkJointAxis=axes,
+            useMaximalCoordinates=False)
+        for link, (m, length) in enumerate(zip(masses, [0.05, g.Lu, g.Lf, 0.016], strict=True)):
+            self._link_inertia(body, link, m, length, 0.02)
+        return body
+
+    def _build_head(self) -> int:
+        g = self.geometry
+        p = self._p
+        E = g.E
+        box = pybullet.GEOM_BOX
+        neck = p.createVisualShape(box, halfExtents=[0.02, 0.03, 0.02], rgbaColor=_rgba(HEAD_RGB),
+                                   visualFramePosition=[0, -0.05, -0.03])
+        bar = p.createVisualShape(box, halfExtents=[E + 0.012, 0.006, 0.006], rgbaColor=_rgba(HEAD_RGB),
+                                  visualFramePosition=[0, 0, -0.035])
+        cam = p.createVisualShape(box, halfExtents=[0.012, 0.012, 0.01], rgbaColor=_rgba(HEAD_RGB),
+                                  visualFramePosition=[0, 0, -0.016])
+        revolute = pybullet.JOINT_REVOLUTE
+        masses = [0.5, 0.2, 0.05, 0.05]
+        body = p.createMultiBody(
+            baseMass=0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=-1,
+            basePosition=sigma_to_world(g.head).tolist(), baseOrientation=_SIGMA_TO_WORLD_QUAT,
+            linkMasses=masses, linkCollisionShapeIndices=[-1] * 4,
+            linkVisualShapeIndices=[neck, bar, cam, cam],
+            linkPositions=[[0, 0, 0], [0, 0, 0], [-E, 0, 0], [E, 0, 0]],
+            linkOrientations=[[0, 0, 0, 1]] * 4,
+            linkInertialFramePositions=[[0, 0, 0]] * 4, linkInertialFrameOrientations=[[0, 0, 0, 1]] * 4,
+            linkParentIndices=[0, 1, 2, 2], linkJointTypes=[revolute] * 4,
+            # neck about the vertical; tilt Rx(-alpha_D); pans Ry(alpha) about each camera's y axis
+            linkJointAxis=[[0, 1, 0], [-1, 0, 0], [0, 1, 0], [0, 1, 0]])
+        for link, m in enumerate(masses):
+            self._link_inertia(body, link, m, 0.03, 0.02)
+        return body
+
+    def _build_clutter(self) -> None:
+        """Floor, table and distractors, all in Sigma_0 (y down); colours avoid the markers'."""
+        rng = np.random.default_rng(self.seed)
+        p = self._p
+
+        def box(centre, half, rgb):
+            vis = p.createVisualShape(pybullet.GEOM_BOX, halfExtents=list(half), rgbaColor=_rgba(rgb))
+            p.createMultiBody(baseMass=0, baseVisualShapeIndex=vis,
+                              basePosition=sigma_to_world(centre).tolist(),
+                              baseOrientation=_SIGMA_TO_WORLD_QUAT)
+
+        box([0.0, 0.60, 0.5], [1.5, 0.01, 1.5], (150, 140, 120))            # floor, 600 mm down
+        box([-0.1, 0.15, 0.55], [0.5, 0.01, 0.35], (170, 120, 80))          # table top, 150 mm down
+        palette = [(255, 140, 0), (200, 0, 200), (0, 160, 200), (230, 230, 0), (40, 40, 220),
+                   (90, 60, 30), (220, 220, 220), (180, 40, 60)]
+        for i in range(8):
+            half = rng.uniform(0.015, 0.05, size=3)
+            x, z = rng.uniform(-0.55, 0.35), rng.uniform(0.55, 0.85)
+            box([x, 0.14 - half[1], z], half, palette[i % len(palette)])
+
+    # ----- state -----------------------------------------------------------------------------
+    def reset(self, joints, camera_angles=(0.0, 0.0, 0.0), target=None) -> None:
+        """Put the arm at ``joints`` (3,) [rad], the cameras at ``camera_angles``
+        (alpha_L, alpha_R, alpha_D) [rad], all at rest, commands zero; ``target`` (3,) Sigma_0 [m]
+        places the ring, ``None`` draws no target."""
+        j = _vec3(joints, "joints")
+        lo, hi = np.array(self.geometry.joint_lower), np.array(self.geometry.joint_upper)
+        if np.any(j < lo - 1e-9) or np.any(j > hi + 1e-9):
+            raise PlantError(f"joints {np.degrees(j).round(2).tolist()} deg outside the limits "
+                             f"{np.degrees(lo).round(1).tolist()} .. {np.degrees(hi).round(1).tolist()} deg")
+        a = _vec3(camera_angles, "camera_angles")
+        for i, q in zip(_ARM_JOINTS, j, strict=True):
+            self._p.resetJointState(self._arm, i, float(q), 0.0)
+        self._p.resetJointState(self._head, _NECK, 0.0, 0.0)
+        for i, q in zip((_LEFT, _RIGHT, _TILT), a, strict=True):
+            self._p.resetJointState(self._head, i, float(q), 0.0)
+        self._u = np.zeros(3)
+        self._w = np.zeros(3)
+        self._camera_mode = "velocity"
+        self._alpha_cmd = a.copy()
+        self.time = 0.0
+        if target is None:
+            if self._target_body is not None:
+                self._p.removeBody(self._target_body)
+                self._target_body = None
+        else:
+            self.set_target(target)
+
+    def set_target(self, P) -> None:
+        """Move the target ring centre to ``P`` (3,) Sigma_0 [m], its axis pointing at the head centre."""
+        P = _vec3(P, "target")
+        n = self.geometry.head - P
+        n /= np.linalg.norm(n)
+        ref = np.array([0.0, 1.0, 0.0]) if abs(n[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        x = np.cross(ref, n)
+        x /= np.linalg.norm(x)
+        R = SIGMA_TO_WORLD @ np.column_stack([x, np.cross(n, x), n])
+        pos, quat = sigma_to_world(P).tolist(), _quat_from_matrix(R)
+        if self._target_body is None:
+            self._target_body = self._p.createMultiBody(
+                baseMass=0, baseVisualShapeIndex=self._target_visual, basePosition=pos,
+                baseOrientation=quat)
+        else:
+            self._p.resetBasePositionAndOrientation(self._target_body, pos, quat)
+
+    def set_joint_velocities(self, u) -> None:
+        """Command arm joint velocities ``u`` (3,) [rad/s], held until changed."""
+        self._u = _vec3(u, "joint velocities")
+
+    def set_camera_velocities(self, w) -> None:
+        """Command camera velocities (d alpha_L, d alpha_R, d alpha_D)/dt (3,) [rad/s], held until changed."""
+        self._w = _vec3(w, "camera velocities")
+        self._camera_mode = "velocity"
+
+    def set_camera_angles(self, alpha) -> None:
+        """Servo the cameras to (alpha_L, alpha_R, alpha_D) [rad] (position mode; reached within a
+        frame for steps of a few degrees)."""
+        self._alpha_cmd = _vec3(alpha, "camera angles")
+        self._camera_mode = "position"
+
+    def step_frame(self) -> None:
+        """Advance one frame, 1/30 s = 8 physics steps, holding the commands."""
+        p = self._p
+        lo, hi = self.geometry.joint_lower, self.geometry.joint_upper
+        cam_joints = [_LEFT, _RIGHT, _TILT]
+        for _ in range(self.STEPS_PER_FRAME):
+            q = [s[0] for s in p.getJointStates(self._arm, _ARM_JOINTS)]
+            u = [0.0 if (qi >= h and ui > 0) or (qi <= lw and ui < 0) else float(ui)
+                 for qi, ui, lw, h in zip(q, self._u, lo, hi, strict=True)]
+            p.setJointMotorControlArray(self._arm, _ARM_JOINTS, pybullet.VELOCITY_CONTROL,
+                                        targetVelocities=u, forces=[ARM_FORCE_LIMIT] * 3)
+            p.setJointMotorControl2(self._head, _NECK, pybullet.POSITION_CONTROL, targetPosition=0.0,
+                                    force=CAMERA_FORCE_LIMIT)
+            if self._camera_mode == "velocity":
+                p.setJointMotorControlArray(self._head, cam_joints, pybullet.VELOCITY_CONTROL,
+                                            targetVelocities=self._w.tolist(),
+                                            forces=[CAMERA_FORCE_LIMIT] * 3)
+            else:
+                p.setJointMotorControlArray(self._head, cam_joints, pybullet.POSITION_CONTROL,
+                                            targetPositions=self._alpha_cmd.tolist(),
+                                            forces=[CAMERA_FORCE_LIMIT] * 3, positionGains=[0.5] * 3)
+            p.stepSimulation()
+        self.time += self.FRAME_DT
+
+    # ----- ground truth ----------------------------------------------------------------------
+    def joint_angles(self) -> np.ndarray:
+        """Arm joints (j0, j1, j2) [rad], shape (3,)."""
+        return np.array([s[0] for s in self._p.getJointStates(self._arm, _ARM_JOINTS)])
+
+    def joint_velocities(self) -> np.ndarray:
+        """Measured arm joint velocities [rad/s], shape (3,)."""
+        return np.array([s[1] for s in self._p.getJointStates(self._arm, _ARM_JOINTS)])
+
+    def joint_torques(self) -> np.ndarray:
+        """Motor torques applied in the last physics step [N m], shape (3,) (limit ARM_FORCE_LIMIT)."""
+        return np.array([s[3] for s in self._p.getJointStates(self._arm, _ARM_JOINTS)])
+
+    def at_joint_limit(self) -> np.ndarray:
+        """Which arm joints are at (or past) a limit, shape (3,) bool."""
+        q = self.joint_angles()
+        return (q <= np.array(self.geometry.joint_lower)) | (q >= np.array(self.geometry.joint_upper))
+
+    def camera_angles(self) -> np.ndarray:
+        """(alpha_L, alpha_R, alpha_D) [rad], shape (3,)."""
+        return np.array([s[0] for s in self._p.getJointStates(self._head, [_LEFT, _RIGHT, _TILT])])
+
+    def _link_pose(self, body: int, link: int) -> np.ndarray:
+        s = self._p.getLinkState(body, link, computeForwardKinematics=True)
+        M = np.eye(4)
+        M[:3, :3] = SIGMA_TO_WORLD.T @ np.array(self._p.getMatrixFromQuaternion(s[5])).reshape(3, 3)
+        M[:3, 3] = world_to_sigma(s[4])
+        return M
+
+    def hand_position(self) -> np.ndarray:
+        """Centre of the hand marker = hand point of eq (1), Sigma_0 [m], shape (3,)."""
+        return self._link_pose(self._arm, _HAND_LINK)[:3, 3]
+
+    def target_position(self) -> np.ndarray | None:
+        """Centre of the target ring, Sigma_0 [m], shape (3,); None when no target is drawn."""
+        if self._target_body is None:
+            return None
+        pos, _ = self._p.getBasePositionAndOrientation(self._target_body)
+        return world_to_sigma(pos)
+
+    def camera_pose(self, side: str) -> np.ndarray:
+        """``o_M_c`` (4, 4): pose of the left/right camera frame in Sigma_0, from the link state."""
+        return self._link_pose(self._head, self._camera_link(side))
+
+    def project(self, side: str, P) -> np.ndarray:
+        """Pixel (u, v) where Sigma_0 points ``P`` (..., 3) appear in the ``side`` image, (..., 2)."""
+        M = self.camera_pose(side)
+        Pc = (np.asarray(P, dtype=float) - M[:3, 3]) @ M[:3, :3]
+        c = self.camera
+        return np.stack([c.px * Pc[..., 0] / Pc[..., 2] + c.u0,
+                         c.py * Pc[..., 1] / Pc[..., 2] + c.v0], axis=-1)
+
+    # ----- rendering -------------------------------------------------------------------------
+    @staticmethod
+    def _camera_link(side: str) -> int:
+        if side not in _CAMERA_LINK:
+            raise PlantError(f"camera side {side!r}: choose 'left' or 'right'")
+        return _CAMERA_LINK[side]
+
+    def _view_matrix(self, side: str) -> list[float]:
+        """OpenGL view matrix (column-major 16 floats) of a camera: eye axes (x, -y, -z) of the camera."""
+        M = self.camera_pose(side)
+        R = SIGMA_TO_WORLD @ M[:3, :3] @ np.diag([1.0, -1.0, -1.0])
+        t = sigma_to_world(M[:3, 3])
+        V = np.eye(4)
+        V[:3, :3] = R.T
+        V[:3, 3] = -R.T @ t
+        return V.T.reshape(-1).tolist()
+
+    def _draw(self, side: str, u_first: float, v_first: float, w: int, h: int, k: int) -> np.ndarray:
+        """Render pixels u_first.., v_first.. (w x h of the full image) at k x k samples each:
+        uint8 (k h, k w, 3)."""
+        c = self.camera
+        ox, oy = RENDERER_OFFSET_PX[self.renderer]
+        # frustum edges in normalised image coordinates (x right, y down), shifted against the
+        # renderer's own offset (ox, oy) measured in rendered pixels (1/k of a camera pixel)
+        x0 = (u_first - 0.5 + ox / k - c.u0) / c.px
+        x1 = (u_first + w - 0.5 + ox / k - c.u0) / c.px
+        y0 = (v_first - 0.5 + oy / k - c.v0) / c.py
+        y1 = (v_first + h - 0.5 + oy / k - c.v0) / c.py
+        proj = pybullet.computeProjectionMatrix(x0 * NEAR, x1 * NEAR, -y1 * NEAR, -y0 * NEAR, NEAR, FAR)
+        if self.lighting == "flat":
+            light = dict(lightAmbientCoeff=1.0, lightDiffuseCoeff=0.0, lightSpecularCoeff=0.0, shadow=0)
+        else:
+            light = dict(lightAmbientCoeff=0.45, lightDiffuseCoeff=0.55, lightSpecularCoeff=0.1,
+                         shadow=0, lightDirection=sigma_to_world([-0.4, -1.0, -0.5]).tolist())
+        args = (k * w, k * h, self._view_matrix(side), proj)
+        kwargs = dict(renderer=self._render_flag, flags=pybullet.ER_NO_SEGMENTATION_MASK, **light)
+        if self.renderer == "egl":
+            with _quiet_fds((1, 2)):  # the EGL plugin prints "ven = Mesa/X.org" on stdout
+                img = self._p.getCameraImage(*args, **kwargs)[2]
+        else:
+            img = self._p.getCameraImage(*args, **kwargs)[2]
+        return np.asarray(img, dtype=np.uint8).reshape(k * h, k * w, 4)[..., :3]
+
+    def render(self, side: str) -> np.ndarray:
+        """Full frame of the ``side`` camera, uint8 (height, width, 3) RGB."""
+        self._camera_link(side)
+        c = self.camera
+        return np.ascontiguousarray(self._draw(side, 0, 0, c.width, c.height, 1))
+
+    def render_window(self, side: str, u0: int, v0: int, w: int, h: int, k: int = 8) -> np.ndarray:
+        """Pixels ``u0..u0+w-1``, ``v0..v0+h-1`` of the ``side`` image, each the mean of k x k samples.
+
+        Rendered through the off-axis sub-frustum of the same camera covering exactly those pixels,
+        at ``k w x k h`` samples, box-filtered. ``k = 1`` equals the crop of :meth:`render`. The
+        window may reach past the image border (it then shows what a larger sensor would see).
+
+        Returns
+        -------
+        ndarray, float32, shape (h, w, 3), values 0..255.
+        """
+        self._camera_link(side)
+        if not all(isinstance(n, (int, np.integer)) for n in (u0, v0, w, h, k)):
+            raise PlantError("render_window: u0, v0, w, h, k must be integers (pixel indices)")
+        if w < 1 or h < 1 or k < 1 or k * w > 4096 or k * h > 4096:
+            raise PlantError(f"render_window: window {w}x{h} at k={k} is empty or larger than 4096 "
+                             "samples per side; use a smaller window or k")
+        img = self._draw(side, int(u0), int(v0), int(w), int(h), int(k)).astype(np.float32)
+        if k == 1:
+            return img
+        return img.reshape(h, k, w, k, 3).mean(axis=(1, 3), dtype=np.float32)
+
+    # ----- lifetime --------------------------------------------------------------------------
+    def close(self) -> None:
+        """Disconnect from the physics server (idempotent)."""
+        if getattr(self, "_p", None) is not None:
+            try:
+                with _quiet_fds((1, 2)):  # the EGL plugin says goodbye on stdout
+                    self._p.disconnect()
+            finally:
+                self._p = None
+
+    def __enter__(self) -> HandEyeSim:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _rgba(rgb) -> list[float]:
+    return [c / 255.0 for c in rgb] + [1.0]
