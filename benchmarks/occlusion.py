@@ -26,16 +26,15 @@ import plant.sim
 from plant.geometry import Geometry
 from plant.kinematics import forward, inverse
 from plant.sim import HandEyeSim, coverage
+from vision.binocular import angles_from_binocular, binocular_from_point
 
 SCENARIO_POINTS_MM = [(-300.0, 0.0, 200.0), (100.0, 0.0, 300.0)]
 FAR_AWAY_JOINTS = np.radians([0.0, 20.0, 5.0])  # hand out of the way (x ~ 0.6 m lateral)
 
 
 def fixation_angles(g: Geometry, P: np.ndarray) -> np.ndarray:
-    """Camera angles (alpha_L, alpha_R, alpha_D) whose optical axes meet at P."""
-    X, Y, Z = P - g.head
-    zbar = math.hypot(Y, Z)
-    return np.array([math.atan2(X + g.E, zbar), math.atan2(X - g.E, zbar), math.atan2(Y, Z)])
+    """(alpha_L, alpha_R, alpha_D) whose optical axes meet at P (vision's eq (2) and its inverse)."""
+    return angles_from_binocular(binocular_from_point(P, g.head, g.E))
 
 
 def areas(sim: HandEyeSim, P: np.ndarray, half: int, k: int) -> dict[str, float]:

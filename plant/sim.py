@@ -617,10 +617,13 @@ class HandEyeSim:
         if w < 1 or h < 1 or k < 1 or k * w > 4096 or k * h > 4096:
             raise PlantError(f"render_window: window {w}x{h} at k={k} is empty or larger than 4096 "
                              "samples per side; use a smaller window or k")
-        img = self._draw(side, int(u0), int(v0), int(w), int(h), int(k)).astype(np.float32)
+        img = self._draw(side, int(u0), int(v0), int(w), int(h), int(k))
         if k == 1:
-            return img
-        return img.reshape(h, k, w, k, 3).mean(axis=(1, 3), dtype=np.float32)
+            return img.astype(np.float32)
+        acc = np.uint16 if k <= 16 else np.uint32          # exact integer sums of k*k samples
+        s = img.reshape(h, k, k * w * 3).sum(axis=1, dtype=acc)        # the k rows of each pixel row
+        s = s.reshape(h, w, k, 3).sum(axis=2, dtype=acc)                # the k columns of each pixel
+        return s.astype(np.float32) / np.float32(k * k)
 
     # ----- lifetime --------------------------------------------------------------------------
     def close(self) -> None:

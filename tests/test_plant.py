@@ -25,6 +25,7 @@ from plant.sim import (
     sigma_to_world,
     world_to_sigma,
 )
+from vision.binocular import angles_from_binocular, binocular_from_point
 from vision.camera import CameraParameters, stereo_poses
 
 G320 = Geometry()
@@ -46,10 +47,8 @@ def sim640():
 
 
 def fixation_angles(g: Geometry, P: np.ndarray) -> np.ndarray:
-    """(alpha_L, alpha_R, alpha_D) whose optical axes meet at P (inverse of the head model)."""
-    X, Y, Z = P - g.head
-    zbar = math.hypot(Y, Z)
-    return np.array([math.atan2(X + g.E, zbar), math.atan2(X - g.E, zbar), math.atan2(Y, Z)])
+    """(alpha_L, alpha_R, alpha_D) whose optical axes meet at P (vision's eq (2) and its inverse)."""
+    return angles_from_binocular(binocular_from_point(P, g.head, g.E))
 
 
 def random_fit_joints(rng, j0_deg: float = 20.0) -> np.ndarray:
@@ -315,6 +314,25 @@ def test_cluttered_lit_scene_is_seeded():
     assert len(np.unique(imgs[0].reshape(-1, 3), axis=0)) > 50       # shaded, cluttered
     assert np.mean(np.all(img == BACKGROUND_RGB, axis=-1)) < 0.7     # floor and table in view
     assert (img[..., 0] - img[..., 2] > 100).sum() > 5                # the hand still shows
+
+
+def test_egl_renderer_draws_the_same_projection():
+    """The EGL plugin (software Mesa here) needs no half-pixel shift; its colours are lit."""
+    rng = np.random.default_rng(6)
+    with HandEyeSim(G320, renderer="egl") as s:
+        s.reset(np.radians([0, 40, 80]), (0.0, 0.0, -0.7))
+        assert np.all(s.render("left") == np.array(s.background_rgb, dtype=np.uint8))
+        errors = []
+        for _ in range(4):
+            j = random_fit_joints(rng)
+            s.reset(j)
+            P = s.hand_position()
+            s.reset(j, fixation_angles(G320, P) + rng.uniform(-0.3, 0.3, 3))
+            for side in ("left", "right"):
+                img = s.render(side).astype(int)
+                v, u = np.nonzero(img[..., 0] - img[..., 2] > 128)
+                errors.append(np.linalg.norm([u.mean(), v.mean()] - s.project(side, P)))
+    assert max(errors) < 0.3, f"EGL centre error {max(errors):.3f} px"
 
 
 def test_bad_arguments_raise_plant_errors(sim):
