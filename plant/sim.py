@@ -22,10 +22,11 @@ about the lateral x axis (positive j0 moves the hand down, +y), j1 is the should
 (from :class:`plant.geometry.Geometry`). A fixed "hand" link sits at the forearm tip: its origin is
 the hand point of eq (1) and the centre of the hand marker. Joints are velocity controlled: a
 command set by :meth:`HandEyeSim.set_joint_velocities` is held until changed, PyBullet's velocity
-motor tracks it with a force limit of :data:`ARM_FORCE_LIMIT` (50 Nm; the gravity load is below
-10 Nm, so the motors never saturate). Joint limits ``Geometry.joint_lower/upper`` are enforced by
-the plant: a command pushing a joint past its limit is replaced by zero for that joint (the joint
-stops within one physics step, 1/240 s, of the limit). No collisions are simulated.
+motor tracks it with a force limit of :data:`ARM_FORCE_LIMIT` (50 Nm; the gravity load of the
+1.5 kg upper arm and 1 kg forearm is at most 6.5 Nm, so the motors never saturate). Joint limits
+``Geometry.joint_lower/upper`` are enforced by the plant: a command pushing a joint past its limit
+is replaced by zero for that joint (the joint stops within one physics step, 1/240 s, of it).
+No collisions are simulated.
 
 Head
 ----
@@ -41,8 +42,8 @@ Pinhole intrinsics from focal length, sensor size and resolution (:class:`Intrin
 ``vision.camera.CameraParameters.from_sensor``: ``px = focal W / sensor_w``, ``u0 = (W - 1)/2``;
 pixel centres at integer coordinates). The projection matrix is a frustum computed from them with
 ``pybullet.computeProjectionMatrix(left, right, bottom, top, near, far)``, never a free field of
-view. TinyRenderer draws its image +0.5 px right and -0.5 px up of the frustum it is given (it
-samples pixel corners and flips rows); the frustum is shifted by the opposite amount
+view. TinyRenderer draws its image +0.5 px right and -0.5 px up of the frustum it is given
+(measured; EGL draws it where OpenGL says); the frustum is shifted by the opposite amount
 (:data:`RENDERER_OFFSET_PX`) so the rendered image is the ideal pinhole image, and
 :meth:`HandEyeSim.project` is what is drawn (the tests prove it).
 
