@@ -1,33 +1,92 @@
-"""Least-squares fit of the linear map of eq (5), ``j = R V + C``.
+"""Fitting the linear map of eq (5), ``j = R V + C``: from the model, and from run logs.
 
-The pure function :func:`fit_R` is the one place eq (5) is fitted; the model-based
-fit of the paper's Sec 2.4 (``lvs analyze geometry``) and the calibration from logged
-images (``lvs calibrate``) both call it.
+Two array-level fits, both plain least squares or, with a robust ``loss``, iteratively
+:func:`scipy.optimize.least_squares` against tracker outliers:
+
+* :func:`fit_R` -- eq (5) itself, ``j = R V + C`` (the model-based fit of Sec 2.4, and the
+  ``absolute`` calibration from images plus camera angles);
+* :func:`fit_mean_forward` -- ``dV = M dj`` without intercept over pairs of frames, whose
+  inverse is R (the ``differential`` calibration, which needs no camera angle).
+
+Why the differential mode regresses dV on dj and not dj on dV: the noise sits in the image
+measurements (dV), not in the encoders (dj). Least squares is unbiased for noise in the
+regressand only; noise in the regressor (dV) attenuates the fitted slope. And the local
+Jacobian ``dV/dj`` varies several-fold across the paper's region, so even without noise the
+mean of the local inverses (what dj-on-dV estimates) is not the inverse of the mean map:
+on the paper's region it is ~25 % off the eq (5) fit, while the inverse of the mean forward
+Jacobian is within ~3 % (see ``tests/test_calibration.py``).
+
+:func:`calibrate` turns a :class:`calibration.log.RunLog` into a
+:class:`calibration.maps.CalibrationMap`; :func:`model_map` builds the model-based map of
+Sec 2.4 in the same object.
+
+Planar or 3-D (``dims``): the paper's level plane has j0 = 0 and R 2x2 from (gamma, theta)
+to (j1, j2); with j0 in use R is 3x3 and delta enters. ``dims="auto"`` picks 3-D when the
+logged j0 spans more than :data:`J0_SPREAD_3D_DEG` degrees. Either way the stored R is 3x3
+(planar: zero j0 row and zero delta column, as eq 6 writes it).
 """
 
 from __future__ import annotations
 
+import hashlib
+import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
+from scipy.optimize import least_squares
 
-__all__ = ["LinearFit", "fit_R"]
+from calibration.log import RunLog, package_version
+from calibration.maps import (PAPER_REGION, REGION_3D, CalibrationMap, model_dataset, now_utc,
+                              region_from_deg)
+from vision.binocular import Form, T_matrix, binocular_error, binocular_from_image
+from vision.camera import CameraParameters
+
+__all__ = ["LinearFit", "CalibrationError", "fit_R", "fit_mean_forward", "normalized_features",
+           "absolute_samples", "differential_samples", "choose_dims", "coverage", "R_pixels",
+           "calibrate", "model_map", "MIN_SAMPLES", "J0_SPREAD_3D_DEG", "Loss"]
+
+Loss = Literal["linear", "soft_l1", "huber", "cauchy", "arctan"]
+Mode = Literal["absolute", "differential"]
+Dims = Literal["auto", "planar", "3d"]
+
+MIN_SAMPLES = 20
+"""Fewest usable samples (frames, or frame pairs) a calibration accepts."""
+J0_SPREAD_3D_DEG = 1.0
+"""``dims="auto"``: a logged j0 spread above this many degrees means a 3-D fit."""
+MIN_SPREAD_DEG = 1.0
+"""Each joint the fit determines must span at least this many degrees."""
+MAX_CONDITION = 1e4
+"""Largest accepted condition number of the (centred) design matrix."""
+COVERAGE_CELL_DEG = 5.0
+DEFAULT_LAG = 5
+"""Frames between the two frames of a differential pair (1/6 s at 30 Hz)."""
+
+# Which joints / binocular coordinates each kind of fit uses.
+_JOINTS = {"planar": [1, 2], "3d": [0, 1, 2]}
+_VISUAL = {"planar": [0, 1], "3d": [0, 1, 2]}
+_NAMES_J = ("j0", "j1", "j2")
+
+
+class CalibrationError(ValueError):
+    """Data from which R cannot be determined (too few samples, no spread, all invalid)."""
 
 
 @dataclass(frozen=True)
 class LinearFit:
-    """Result of :func:`fit_R`.
+    """Result of :func:`fit_R` or :func:`fit_mean_forward`.
 
     Attributes
     ----------
-    R : ndarray, shape (n_j, n_V)
-        Map from binocular coordinates to joint angles [rad/rad].
-    C : ndarray, shape (n_j,)
-        Intercept [rad].
-    rms : ndarray, shape (n_j,)
-        Root-mean-square residual per joint [rad].
+    R : ndarray, shape (n_out, n_in)
+        Fitted matrix (eq 5: binocular coordinates -> joint angles; forward fit: M).
+    C : ndarray, shape (n_out,)
+        Intercept (zeros for a fit without intercept).
+    rms : ndarray, shape (n_out,)
+        Root-mean-square residual per output over all samples (outliers included).
     condition_number : float
-        Condition number of the centred design matrix (large: R poorly determined).
+        Condition number of the design matrix (centred when there is an intercept);
+        large: R poorly determined.
     samples : int
     """
 
@@ -38,8 +97,37 @@ class LinearFit:
     samples: int
 
 
-def fit_R(V: np.ndarray, j: np.ndarray) -> LinearFit:
-    """Fit eq (5), ``j = R V + C``, by ordinary least squares.
+def _fit_linear(X: np.ndarray, Y: np.ndarray, intercept: bool, loss: str,
+                f_scale: float | None) -> LinearFit:
+    """``Y = X B^T + c`` by least squares; robust losses per output by least_squares."""
+    X = np.asarray(X, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    if X.ndim != 2 or Y.ndim != 2 or len(X) != len(Y):
+        raise ValueError(f"need X (N, n) and Y (N, m) with the same N; got {X.shape}, {Y.shape}")
+    A = np.column_stack([X, np.ones(len(X))]) if intercept else X
+    sol, *_ = np.linalg.lstsq(A, Y, rcond=None)  # (n[+1], m)
+    if loss != "linear":
+        for i in range(Y.shape[1]):
+            p = sol[:, i]
+            for _ in range(2):  # re-estimate the inlier scale from the robust residual once
+                r = A @ p - Y[:, i]
+                scale = f_scale or max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 1e-12)
+                p = least_squares(lambda q, i=i: A @ q - Y[:, i], p, jac=lambda q: A, loss=loss,
+                                  f_scale=scale, method="trf", x_scale="jac").x
+            sol[:, i] = p
+    resid = A @ sol - Y
+    design = X - X.mean(axis=0) if intercept else X
+    cond = float(np.linalg.cond(design)) if len(X) >= X.shape[1] else math.inf
+    C = sol[-1] if intercept else np.zeros(Y.shape[1])
+    n_in = X.shape[1]
+    return LinearFit(R=sol[:n_in].T.copy(), C=np.array(C, dtype=float),
+                     rms=np.sqrt(np.mean(resid**2, axis=0)), condition_number=cond,
+                     samples=len(X))
+
+
+def fit_R(V: np.ndarray, j: np.ndarray, *, loss: Loss = "linear",
+          f_scale: float | None = None) -> LinearFit:
+    """Fit eq (5), ``j = R V + C``.
 
     Parameters
     ----------
@@ -47,18 +135,295 @@ def fit_R(V: np.ndarray, j: np.ndarray) -> LinearFit:
         Binocular coordinates (for the paper's level-plane fit, (gamma, theta)) [rad].
     j : array_like, shape (N, n_j)
         Joint angles [rad] (level plane: (j1, j2)).
+    loss : {"linear", "soft_l1", "huber", "cauchy", "arctan"}
+        ``"linear"``: ordinary least squares. Otherwise the robust loss of
+        :func:`scipy.optimize.least_squares`, started from least squares, with ``f_scale``.
+    f_scale : float, optional
+        Inlier residual scale [rad]; default: 1.4826 * MAD of the residual, re-estimated once.
 
     Returns
     -------
     LinearFit
+        ``R`` (n_j, n_V), ``C`` (n_j,), ``rms`` (n_j,) [rad].
     """
-    V = np.asarray(V, dtype=float)
-    j = np.asarray(j, dtype=float)
-    if V.ndim != 2 or j.ndim != 2 or len(V) != len(j):
-        raise ValueError(f"fit_R needs V (N, n) and j (N, m) with the same N; got {V.shape}, {j.shape}")
-    A = np.column_stack([V, np.ones(len(V))])
-    sol, *_ = np.linalg.lstsq(A, j, rcond=None)
-    resid = A @ sol - j
-    Vc = V - V.mean(axis=0)
-    return LinearFit(R=sol[:-1].T, C=sol[-1], rms=np.sqrt(np.mean(resid**2, axis=0)),
-                     condition_number=float(np.linalg.cond(Vc)), samples=len(V))
+    return _fit_linear(V, j, True, loss, f_scale)
+
+
+def fit_mean_forward(dj: np.ndarray, dV: np.ndarray, *, loss: Loss = "linear",
+                     f_scale: float | None = None) -> LinearFit:
+    """Fit the mean forward map ``dV = M dj`` (no intercept) over pairs of frames.
+
+    ``R = M^-1`` (pseudo-inverse when not square) is then the differential estimate of
+    eq (5)'s R. See the module docstring for why dV is the regressand.
+
+    Parameters
+    ----------
+    dj : array_like, shape (N, n_j)
+        Joint differences between the two frames of each pair [rad].
+    dV : array_like, shape (N, n_V)
+        Binocular differences of the hand between the same frames [rad].
+    loss, f_scale
+        As for :func:`fit_R` (``f_scale`` in rad of visual angle).
+
+    Returns
+    -------
+    LinearFit
+        ``R`` is M, shape (n_V, n_j); ``C`` zeros; ``rms`` (n_V,) [rad].
+    """
+    return _fit_linear(dj, dV, False, loss, f_scale)
+
+
+# ----- from a run log to samples ------------------------------------------------------------------
+def normalized_features(px_features: np.ndarray, camera: CameraParameters) -> np.ndarray:
+    """Pixel features (u^L, u^R, v^L, v^R), shape (..., 4) -> normalised (x^L, x^R, y^L, y^R)."""
+    F = np.asarray(px_features, dtype=float)
+    left = camera.pixel_to_meter(F[..., [0, 2]])
+    right = camera.pixel_to_meter(F[..., [1, 3]])
+    return np.stack([left[..., 0], right[..., 0], left[..., 1], right[..., 1]], axis=-1)
+
+
+def R_pixels(R: np.ndarray, camera: CameraParameters) -> np.ndarray:
+    """``R_px = R T`` of eq (8) for pixel features, shape (3, 4) [rad/px].
+
+    ``T`` is :func:`vision.binocular.T_matrix` on normalised coordinates, divided per
+    column by the focal length in pixels (px for u, py for v; ``T_matrix(px)`` when square).
+    """
+    scale = np.diag([1 / camera.px, 1 / camera.px, 1 / camera.py, 1 / camera.py])
+    return np.asarray(R, dtype=float) @ T_matrix(1.0) @ scale
+
+
+def _hand(log: RunLog, features: str) -> tuple[np.ndarray, np.ndarray]:
+    if features not in ("raw", "smooth"):
+        raise ValueError(f"features must be 'raw' or 'smooth', got {features!r}")
+    if len(log) == 0:
+        raise CalibrationError(f"log {log.path}: has no frames; nothing to calibrate from")
+    valid = log.hand_valid.copy()
+    if not valid.any():
+        raise CalibrationError(f"log {log.path}: the hand is invalid in every one of its {len(log)} "
+                               f"frames; check the tracker (lvs track) and re-record")
+    I = normalized_features(log.data[f"hand_{features}"], log.camera)
+    valid &= np.isfinite(I).all(axis=1)
+    return I, valid
+
+
+def absolute_samples(log: RunLog, form: Form = "atan",
+                     features: str = "raw") -> tuple[np.ndarray, np.ndarray, bool]:
+    """Eq (4) binocular coordinates of the hand and the joints of each valid frame.
+
+    Uses the logged camera angles when every valid frame has them; without them the
+    cameras must never have moved (then V lacks the constant camera angles, which the
+    intercept C absorbs).
+
+    Returns
+    -------
+    V : ndarray, shape (N, 3) [rad]
+    j : ndarray, shape (N, 3) [rad]
+    angles_measured : bool
+    """
+    I, valid = _hand(log, features)
+    alpha = log.camera_angles
+    measured = bool(np.isfinite(alpha[valid]).all())
+    if not measured and log.cameras_moving.any():
+        raise CalibrationError(
+            f"log {log.path}: the cameras moved but their angles are not logged in every frame; "
+            f"absolute mode needs them: use --mode differential")
+    V = binocular_from_image(I[valid], alpha[valid] if measured else None, form)
+    return V, log.joints[valid], measured
+
+
+def differential_samples(log: RunLog, form: Form = "atan", features: str = "raw",
+                         lag: int = DEFAULT_LAG) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Differences of the hand's binocular coordinates and of the joints, frame k to k+lag.
+
+    A pair is used when the hand is valid in both frames and the cameras were not
+    commanded to move in any interval from k-1 (one interval of settling) to k+lag; the
+    camera angles then cancel in ``binocular_error`` of the two frames (eq 4). A lag of a
+    few frames multiplies the signal dV while the image noise stays the same; the local
+    Jacobian barely changes over it.
+
+    Returns
+    -------
+    dV : ndarray, shape (N, 3) [rad]
+    dj : ndarray, shape (N, 3) [rad]
+    j_mid : ndarray, shape (N, 3), joints at the middle of each pair [rad] (for coverage)
+    """
+    if not (isinstance(lag, (int, np.integer)) and lag >= 1):
+        raise ValueError(f"lag must be a positive number of frames, got {lag!r}")
+    I, valid = _hand(log, features)
+    n = len(log)
+    k = np.arange(max(n - lag, 0))
+    moved = np.concatenate([[0], np.cumsum(log.cameras_moving)])
+    still = moved[k + lag] - moved[np.maximum(k - 1, 0)] == 0
+    k = k[still & valid[k] & valid[k + lag]]
+    if len(k) == 0:
+        raise CalibrationError(
+            f"log {log.path}: no pair of frames {lag} apart has the hand valid in both and the "
+            f"cameras still in between; record with the cameras held still between re-pointings")
+    dV = binocular_error(I[k + lag], I[k], form)
+    dj = log.joints[k + lag] - log.joints[k]
+    return dV, dj, 0.5 * (log.joints[k + lag] + log.joints[k])
+
+
+def choose_dims(j: np.ndarray, dims: Dims = "auto") -> str:
+    """``"planar"`` or ``"3d"``: from the flag, or (auto) from the spread of j0."""
+    spread = math.degrees(float(np.ptp(j[:, 0]))) if len(j) else 0.0
+    if dims == "auto":
+        return "3d" if spread > J0_SPREAD_3D_DEG else "planar"
+    if dims not in ("planar", "3d"):
+        raise ValueError(f"dims must be 'auto', 'planar' or '3d', got {dims!r}")
+    return dims
+
+
+def coverage(j: np.ndarray, region: np.ndarray, cell_deg: float = COVERAGE_CELL_DEG) -> float:
+    """Share (0..1) of the region's cells of ``cell_deg`` degrees that hold a sample.
+
+    Only joints whose range in ``region`` is non-zero are binned.
+    """
+    region = np.asarray(region, dtype=float)
+    axes = [i for i in range(3) if region[i, 1] > region[i, 0]]
+    if not axes:
+        return 1.0
+    counts = [max(1, int(math.ceil(math.degrees(region[i, 1] - region[i, 0]) / cell_deg - 1e-9)))
+              for i in axes]
+    lo, hi = region[axes, 0], region[axes, 1]
+    inside = np.all((j[:, axes] >= lo - 1e-9) & (j[:, axes] <= hi + 1e-9), axis=1)
+    cell = np.floor((j[inside][:, axes] - lo) / (hi - lo) * counts).astype(int)
+    cell = np.minimum(cell, np.array(counts) - 1)
+    return len({tuple(c) for c in cell}) / float(np.prod(counts))
+
+
+def _check_spread(j: np.ndarray, joints: list[int], where: str) -> None:
+    for i in joints:
+        spread = math.degrees(float(np.ptp(j[:, i])))
+        if spread < MIN_SPREAD_DEG:
+            raise CalibrationError(
+                f"{where}: joint {_NAMES_J[i]} spans only {spread:.2g} deg (need {MIN_SPREAD_DEG:g}); "
+                f"R is undetermined: record a motion that covers the region")
+
+
+def _embed(block: np.ndarray, rows: list[int], cols: list[int]) -> np.ndarray:
+    out = np.zeros((3, 3))
+    out[np.ix_(rows, cols)] = block
+    return out
+
+
+def _sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robust: bool = False,
+              loss: Loss = "soft_l1", dims: Dims = "auto", features: str = "raw",
+              lag: int = DEFAULT_LAG) -> CalibrationMap:
+    """Learn R (and C) of eq (5) from a run log.
+
+    Parameters
+    ----------
+    log : RunLog
+    mode : {"absolute", "differential"}
+        ``absolute``: :func:`fit_R` on eq (4) coordinates of every valid frame (camera angles
+        measured, or cameras fixed). ``differential``: ``R = M^+`` from
+        :func:`fit_mean_forward` over still pairs of frames; no camera angle, no intercept.
+    form : {"atan", "linear"}
+        Image part of eq (4): exact arctangent, or the paper's linear approximation.
+    robust : bool
+        Use ``loss`` (default soft_l1) instead of plain least squares.
+    dims : {"auto", "planar", "3d"}
+    features : {"raw", "smooth"}
+        Which hand features of the log to use (raw: the smoother lags while the arm moves).
+    lag : int
+        Differential mode: frames between the two frames of a pair.
+
+    Raises
+    ------
+    CalibrationError
+        No frames, hand never valid, fewer than :data:`MIN_SAMPLES` samples, a joint the fit
+        needs spanning less than :data:`MIN_SPREAD_DEG`, or an ill-conditioned design.
+    """
+    if mode not in ("absolute", "differential"):
+        raise ValueError(f"mode must be 'absolute' or 'differential', got {mode!r}")
+    where = f"log {log.path}"
+    if mode == "absolute":
+        V, j, measured = absolute_samples(log, form, features)
+        X, J = V, j
+    else:
+        dV, dj, j = differential_samples(log, form, features, lag)
+        measured = False
+    d = choose_dims(j, dims)
+    if len(j) < MIN_SAMPLES:
+        raise CalibrationError(f"{where}: only {len(j)} usable {'frames' if mode == 'absolute' else 'frame pairs'}"
+                               f", need at least {MIN_SAMPLES}")
+    rows, cols = _JOINTS[d], _VISUAL[d]
+    _check_spread(j, rows, where)
+    used_loss = loss if robust else "linear"
+    rms = np.zeros(3)
+    if mode == "absolute":
+        fit = fit_R(X[:, cols], J[:, rows], loss=used_loss)
+        R = _embed(fit.R, rows, cols)
+        C = np.zeros(3)
+        C[rows] = fit.C
+        C[[i for i in range(3) if i not in rows]] = np.mean(J[:, [i for i in range(3) if i not in rows]], axis=0)
+        rms[rows] = fit.rms
+        space = "joint"
+    else:
+        fit = fit_mean_forward(dj[:, rows], dV[:, cols], loss=used_loss)
+        R = _embed(np.linalg.pinv(fit.R), rows, cols)
+        C = None
+        rms[cols] = fit.rms
+        space = "visual"
+    if not (fit.condition_number < MAX_CONDITION) or not np.isfinite(R).all():
+        raise CalibrationError(
+            f"{where}: the data's spread leaves R undetermined (condition number {fit.condition_number:.3g}"
+            f" > {MAX_CONDITION:g}); record a motion that moves every joint independently")
+    extra = log.meta.get("extra", {})
+    try:
+        region = region_from_deg(extra["region_deg"]) if "region_deg" in extra else None
+    except ValueError:
+        region = None
+    if region is None:
+        region = REGION_3D if d == "3d" else PAPER_REGION
+    provenance = {"source": "log", "log_path": log.path, "created_utc": now_utc(),
+                  "package_version": package_version(), "log_kind": log.meta.get("kind"),
+                  "log_seed": log.meta.get("seed"), "features": features,
+                  "loss": used_loss, "camera_angles_measured": measured}
+    if log.path:
+        provenance["log_sha256"] = _sha256(log.path)
+    camera = log.camera
+    return CalibrationMap(
+        R=R, C=C, R_px=R_pixels(R, camera), mode=mode, form=form, dims=d, robust=robust,
+        residual_rms_deg=np.degrees(rms), residual_space=space,
+        condition_number=fit.condition_number, samples=fit.samples, coverage=coverage(j, region),
+        region=region, camera=dict(log.meta["camera"]), provenance=provenance)
+
+
+def model_map(geometry, form: Form = "atan", step_deg: float = 1.0,
+              region: np.ndarray = PAPER_REGION, dims: Dims = "auto") -> CalibrationMap:
+    """The model-based map of the paper's Sec 2.4, as a :class:`CalibrationMap`.
+
+    :func:`calibration.maps.model_dataset` over ``region`` (default j0 = 0, j1 20..60,
+    j2 60..100 deg), then :func:`fit_R` of the exact binocular coordinates (what eq (4)
+    gives in the atan form, for points in the epipolar plane). ``form`` only records which
+    image-to-V conversion a servo using this map should apply; R does not depend on it.
+    """
+    j, _, V = model_dataset(geometry, region, step_deg)
+    d = choose_dims(j, dims)
+    rows, cols = _JOINTS[d], _VISUAL[d]
+    fit = fit_R(V[:, cols], j[:, rows])
+    R = _embed(fit.R, rows, cols)
+    C = np.zeros(3)
+    C[rows] = fit.C
+    rms = np.zeros(3)
+    rms[rows] = fit.rms
+    camera = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
+    cam = {"px": camera.px, "py": camera.py, "u0": camera.u0, "v0": camera.v0,
+           "width": camera.width, "height": camera.height}
+    return CalibrationMap(
+        R=R, C=C, R_px=R_pixels(R, camera), mode="model", form=form, dims=d, robust=False,
+        residual_rms_deg=np.degrees(rms), residual_space="joint",
+        condition_number=fit.condition_number, samples=fit.samples, coverage=coverage(j, region),
+        region=np.asarray(region, dtype=float), camera=cam,
+        provenance={"source": "model", "geometry": geometry.to_cli_dict(), "step_deg": step_deg,
+                    "created_utc": now_utc(), "package_version": package_version()})

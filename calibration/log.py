@@ -1,0 +1,361 @@
+"""The run log: one format for recordings (``lvs record``) and servo runs (``lvs servo``).
+
+Format
+------
+One ``.npz`` file (a zip of ``.npy`` arrays) that numpy alone reads without pickle::
+
+    d = np.load("run.npz", allow_pickle=False)
+    meta = json.loads(str(d["meta"]))      # metadata, JSON text in a 0-d unicode array
+    t, joints = d["t"], d["joints"]        # per-frame fields, first axis = frame
+
+Per-frame fields (N = number of frames; SI units, pixels for features):
+
+============================  ========  ==========================================================
+field                         shape     meaning
+============================  ========  ==========================================================
+``t``                         (N,)      time [s], non-decreasing
+``joints``                    (N, 3)    arm joints (j0, j1, j2) as the encoders report [rad]
+``joint_velocity_cmd``        (N, 3)    joint velocity commanded for the interval t[k]..t[k+1]
+                                        [rad/s]
+``camera_angles``             (N, 3)    (alpha_L, alpha_R, alpha_D) as the encoders report [rad];
+                                        NaN when not measured (and possibly wrong)
+``hand_raw``, ``hand_smooth`` (N, 4)    hand features (u^L, u^R, v^L, v^R) [px] in the order of
+                                        eq (8), raw tracker output and smoother output; NaN when
+                                        invalid
+``target_raw``,               (N, 4)    the same for the target
+``target_smooth``
+``hand_valid``,               (N,)      bool: the (smoothed) feature of this frame is usable
+``target_valid``
+``cameras_moving``            (N,)      bool: the camera joints were commanded to move during
+                                        the interval t[k]..t[k+1] (the differential fit uses
+                                        only pairs of frames between which they were still)
+``truth_joints``              (N, 3)    simulator ground truth, for evaluation only [rad]
+``truth_camera_angles``       (N, 3)    [rad]
+``truth_hand``,               (N, 3)    hand / target position in Sigma_0 [m]
+``truth_target``
+``truth_hand_px``,            (N, 4)    exact projections (u^L, u^R, v^L, v^R) [px]
+``truth_target_px``
+============================  ========  ==========================================================
+
+``truth_*`` fields are NaN when no ground truth exists (a real robot); nothing but evaluation
+code may read them. ``meta`` holds ``schema_version``, ``kind`` (``record`` or ``servo``),
+``geometry`` (:meth:`plant.geometry.Geometry.to_cli_dict`), ``camera`` (px, py, u0, v0, width,
+height), ``seed``, ``package_version``, ``created_utc`` and a free-form ``extra`` dict.
+
+Durability: :class:`RunLogWriter` keeps the frames in memory and rewrites the whole file
+atomically (temporary file + ``os.replace``) at most about once a second and at close, so a
+Ctrl-C or a kill leaves the last complete file, missing at most about the last second. The
+interval grows when a rewrite gets expensive so that writing never takes more than about a
+tenth of the run's time (see ``benchmarks/log.py``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import math
+import os
+import time
+import zipfile
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SCHEMA_VERSION", "FIELDS", "LogError", "RunLog", "RunLogWriter", "load_log",
+           "package_version"]
+
+SCHEMA_VERSION = 1
+KINDS = ("record", "servo")
+
+
+class LogError(ValueError):
+    """A run log that cannot be written or read (missing, corrupt, wrong version, bad field)."""
+
+
+@dataclass(frozen=True)
+class _Field:
+    shape: tuple[int, ...]  # trailing shape of one frame
+    dtype: type             # float or bool
+    nan: str                # 'never', 'invalid' (NaN allowed only where *_valid is False), 'allowed'
+    required: bool          # must be given to RunLogWriter.append
+
+
+FIELDS: dict[str, _Field] = {
+    "t": _Field((), float, "never", True),
+    "joints": _Field((3,), float, "never", True),
+    "joint_velocity_cmd": _Field((3,), float, "never", True),
+    "camera_angles": _Field((3,), float, "allowed", False),
+    "hand_raw": _Field((4,), float, "invalid", True),
+    "hand_smooth": _Field((4,), float, "invalid", True),
+    "target_raw": _Field((4,), float, "invalid", True),
+    "target_smooth": _Field((4,), float, "invalid", True),
+    "hand_valid": _Field((), bool, "never", True),
+    "target_valid": _Field((), bool, "never", True),
+    "cameras_moving": _Field((), bool, "never", True),
+    "truth_joints": _Field((3,), float, "allowed", False),
+    "truth_camera_angles": _Field((3,), float, "allowed", False),
+    "truth_hand": _Field((3,), float, "allowed", False),
+    "truth_target": _Field((3,), float, "allowed", False),
+    "truth_hand_px": _Field((4,), float, "allowed", False),
+    "truth_target_px": _Field((4,), float, "allowed", False),
+}
+_VALIDITY = {"hand_raw": "hand_valid", "hand_smooth": "hand_valid",
+             "target_raw": "target_valid", "target_smooth": "target_valid"}
+_CAMERA_KEYS = ("px", "py", "u0", "v0", "width", "height")
+
+
+def package_version() -> str:
+    """Installed version of binocular-lvs, or ``"source"`` when run from a source tree."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("binocular-lvs")
+    except PackageNotFoundError:
+        return "source"
+
+
+@dataclass(frozen=True)
+class RunLog:
+    """A loaded run log: ``meta`` (dict) and ``data`` (field name -> array, see module doc).
+
+    Fields are also attributes: ``log.joints`` is ``log.data["joints"]``.
+    """
+
+    meta: dict[str, Any]
+    data: dict[str, np.ndarray]
+    path: str = ""
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        data = object.__getattribute__(self, "data")
+        if name in data:
+            return data[name]
+        raise AttributeError(name)
+
+    def __len__(self) -> int:
+        return len(self.data["t"])
+
+    @property
+    def camera(self):
+        """The intrinsics of the metadata as :class:`vision.camera.CameraParameters`."""
+        from vision.camera import CameraParameters
+        return CameraParameters(**self.meta["camera"])
+
+
+# ----- validation shared by writer and reader --------------------------------------------------
+def _check_meta(meta: dict[str, Any], where: str) -> None:
+    if not isinstance(meta, dict):
+        raise LogError(f"{where}: metadata is not a JSON object")
+    version = meta.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise LogError(f"{where}: schema version {version!r}, this lvs reads version {SCHEMA_VERSION};"
+                       f" re-record the run or use the lvs version that wrote it")
+    if meta.get("kind") not in KINDS:
+        raise LogError(f"{where}: metadata 'kind' is {meta.get('kind')!r}, expected one of {KINDS}")
+    if not isinstance(meta.get("geometry"), dict):
+        raise LogError(f"{where}: metadata has no 'geometry' object")
+    cam = meta.get("camera")
+    if not isinstance(cam, dict) or set(cam) != set(_CAMERA_KEYS):
+        raise LogError(f"{where}: metadata 'camera' must hold exactly {', '.join(_CAMERA_KEYS)}")
+    for k in _CAMERA_KEYS:
+        v = cam[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise LogError(f"{where}: camera {k} is {v!r}, not a finite number")
+    if cam["px"] <= 0 or cam["py"] <= 0 or cam["width"] < 1 or cam["height"] < 1:
+        raise LogError(f"{where}: camera px, py, width, height must be positive")
+
+
+def _check_field(name: str, a: np.ndarray, n: int, where: str) -> None:
+    spec = FIELDS[name]
+    if a.shape != (n, *spec.shape):
+        raise LogError(f"{where}: field {name!r} has shape {a.shape}, expected {(n, *spec.shape)}")
+    if spec.dtype is bool:
+        if a.dtype != np.bool_:
+            raise LogError(f"{where}: field {name!r} has dtype {a.dtype}, expected bool")
+        return
+    if a.dtype.kind != "f":
+        raise LogError(f"{where}: field {name!r} has dtype {a.dtype}, expected float")
+    if np.isinf(a).any():
+        raise LogError(f"{where}: field {name!r} contains inf")
+    if spec.nan == "never" and np.isnan(a).any():
+        k = int(np.argwhere(np.isnan(a))[0][0])
+        raise LogError(f"{where}: field {name!r} contains NaN (frame {k}); it must always be finite")
+
+
+def _check_frames(data: dict[str, np.ndarray], where: str) -> None:
+    n = len(data["t"]) if data["t"].ndim == 1 else -1
+    if n < 0:
+        raise LogError(f"{where}: field 't' must be one-dimensional, got shape {data['t'].shape}")
+    for name in FIELDS:
+        _check_field(name, data[name], n, where)
+    if n > 1 and np.any(np.diff(data["t"]) < 0):
+        k = int(np.argmax(np.diff(data["t"]) < 0)) + 1
+        raise LogError(f"{where}: time goes backwards at frame {k}")
+    for name, valid in _VALIDITY.items():
+        bad = data[valid] & ~np.isfinite(data[name]).all(axis=1)
+        if bad.any():
+            raise LogError(f"{where}: field {name!r} is NaN in frame {int(np.argmax(bad))} "
+                           f"although {valid} is True")
+
+
+# ----- writing ----------------------------------------------------------------------------------
+class RunLogWriter:
+    """Append frames to a run log that survives Ctrl-C and kills.
+
+    Parameters
+    ----------
+    path : str
+        Output ``.npz`` file; written at once (with zero frames), then rewritten atomically.
+    kind : {"record", "servo"}
+    geometry : plant.geometry.Geometry
+        Stored as ``geometry.to_cli_dict()``.
+    camera : vision.camera.CameraParameters
+        Intrinsics of both cameras.
+    seed : int or None
+    extra : dict, optional
+        Free-form JSON-serialisable metadata (the motion, the region, the law, ...).
+    flush_interval_s : float
+        Longest wall time between rewrites (default 1 s), stretched so that rewriting
+        stays below ~10 % of the wall time.
+
+    Use as a context manager, or call :meth:`close`; :meth:`append` takes one frame.
+    """
+
+    def __init__(self, path: str, *, kind: str, geometry, camera, seed: int | None = None,
+                 extra: dict[str, Any] | None = None, flush_interval_s: float = 1.0) -> None:
+        self.path = os.fspath(path)
+        self.meta: dict[str, Any] = {
+            "schema_version": SCHEMA_VERSION, "kind": kind,
+            "geometry": geometry.to_cli_dict(),
+            "camera": {k: (int(v) if k in ("width", "height") else float(v))
+                       for k, v in dataclasses.asdict(camera).items()},
+            "seed": seed, "package_version": package_version(),
+            "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "extra": extra or {},
+        }
+        _check_meta(self.meta, f"log {self.path}")
+        try:
+            self._meta_text = json.dumps(self.meta, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise LogError(f"log {self.path}: metadata is not JSON-serialisable ({exc})") from None
+        self.flush_interval_s = float(flush_interval_s)
+        self._n = 0
+        self._buf = {name: np.empty((64, *spec.shape), dtype=spec.dtype) for name, spec in FIELDS.items()}
+        self._last_flush = time.monotonic()
+        self._interval = self.flush_interval_s
+        self._closed = False
+        self.flush()
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, **frame: Any) -> None:
+        """Append one frame; keyword names and shapes are those of :data:`FIELDS`.
+
+        ``camera_angles`` and the ``truth_*`` fields may be omitted (stored as NaN); the
+        features of an invalid marker may be NaN. Raises :class:`LogError` on a missing or
+        unknown field, a wrong shape, or a NaN/inf where it is not allowed.
+        """
+        if self._closed:
+            raise LogError(f"log {self.path}: append after close")
+        unknown = set(frame) - set(FIELDS)
+        if unknown:
+            raise LogError(f"log {self.path}: unknown field(s) {sorted(unknown)}; known: {list(FIELDS)}")
+        if self._n == len(self._buf["t"]):
+            for name, a in self._buf.items():
+                grown = np.empty((2 * len(a), *a.shape[1:]), dtype=a.dtype)
+                grown[: self._n] = a[: self._n]
+                self._buf[name] = grown
+        row = {}
+        for name, spec in FIELDS.items():
+            if name not in frame or frame[name] is None:
+                if spec.required:
+                    raise LogError(f"log {self.path}: frame {self._n} lacks required field {name!r}")
+                row[name] = np.full(spec.shape, np.nan)
+            else:
+                row[name] = np.asarray(frame[name], dtype=spec.dtype)
+        one = {name: a[None] for name, a in row.items()}
+        _check_frames(one, f"log {self.path}, frame {self._n}")
+        if self._n and row["t"] < self._buf["t"][self._n - 1]:
+            raise LogError(f"log {self.path}: frame {self._n} has t={float(row['t'])}, "
+                           f"before the previous frame")
+        for name, a in row.items():
+            self._buf[name][self._n] = a
+        self._n += 1
+        if time.monotonic() - self._last_flush >= self._interval:
+            self.flush()
+
+    def flush(self) -> None:
+        """Rewrite the file atomically with every frame so far."""
+        tmp = f"{self.path}.tmp{os.getpid()}"
+        t0 = time.monotonic()
+        try:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, meta=np.array(self._meta_text),
+                         **{name: a[: self._n] for name, a in self._buf.items()})
+            os.replace(tmp, self.path)
+        except OSError as exc:
+            raise LogError(f"log {self.path}: cannot write ({exc.strerror or exc})") from None
+        now = time.monotonic()
+        self._interval = max(self.flush_interval_s, 10.0 * (now - t0))
+        self._last_flush = now
+
+    def close(self) -> None:
+        """Write every frame and close; further appends are an error."""
+        if not self._closed:
+            self.flush()
+            self._closed = True
+
+    def __enter__(self) -> RunLogWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# ----- reading ----------------------------------------------------------------------------------
+def load_log(path: str) -> RunLog:
+    """Read and validate a run log written by :class:`RunLogWriter`.
+
+    Raises
+    ------
+    LogError
+        One line naming the problem: missing or empty file, not an npz (truncated or
+        corrupt), no or unreadable metadata, wrong schema version, a missing field, a
+        wrong shape or dtype, NaN or inf where not allowed, time going backwards.
+    """
+    path = os.fspath(path)
+    where = f"log {path}"
+    if not os.path.exists(path):
+        raise LogError(f"{where}: no such file")
+    if os.path.isdir(path):
+        raise LogError(f"{where}: is a directory, expected an .npz run log")
+    if os.path.getsize(path) == 0:
+        raise LogError(f"{where}: file is empty")
+    try:
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise LogError(f"{where}: is a single .npy array, not an .npz run log")
+        with z:
+            names = set(z.files)
+            if "meta" not in names:
+                raise LogError(f"{where}: has no 'meta' entry; not an lvs run log")
+            missing = [n for n in FIELDS if n not in names]
+            if missing:
+                raise LogError(f"{where}: lacks field(s) {', '.join(missing)}")
+            meta_arr = z["meta"]
+            data = {n: z[n] for n in FIELDS}
+    except LogError:
+        raise
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise LogError(f"{where}: not a readable .npz file (truncated or corrupt: {text})") from None
+    if meta_arr.shape != () or meta_arr.dtype.kind != "U":
+        raise LogError(f"{where}: 'meta' is not a JSON text entry")
+    try:
+        meta = json.loads(str(meta_arr))
+    except json.JSONDecodeError as exc:
+        raise LogError(f"{where}: metadata is not valid JSON ({exc.msg})") from None
+    _check_meta(meta, where)
+    _check_frames(data, where)
+    return RunLog(meta=meta, data=data, path=path)
