@@ -37,8 +37,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from calibration.log import RunLog, package_version
-from calibration.maps import (PAPER_REGION, REGION_3D, CalibrationMap, model_dataset, now_utc,
-                              region_from_deg)
+from calibration.maps import PAPER_REGION, REGION_3D, CalibrationMap, model_dataset, now_utc, region_from_deg
 from vision.binocular import Form, T_matrix, binocular_error, binocular_from_image
 from vision.camera import CameraParameters
 
@@ -354,8 +353,8 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
         measured = False
     d = choose_dims(j, dims)
     if len(j) < MIN_SAMPLES:
-        raise CalibrationError(f"{where}: only {len(j)} usable {'frames' if mode == 'absolute' else 'frame pairs'}"
-                               f", need at least {MIN_SAMPLES}")
+        what = "frames" if mode == "absolute" else "frame pairs"
+        raise CalibrationError(f"{where}: only {len(j)} usable {what}, need at least {MIN_SAMPLES}")
     rows, cols = _JOINTS[d], _VISUAL[d]
     _check_spread(j, rows, where)
     used_loss = loss if robust else "linear"
@@ -365,7 +364,8 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
         R = _embed(fit.R, rows, cols)
         C = np.zeros(3)
         C[rows] = fit.C
-        C[[i for i in range(3) if i not in rows]] = np.mean(J[:, [i for i in range(3) if i not in rows]], axis=0)
+        held = [i for i in range(3) if i not in rows]
+        C[held] = np.mean(J[:, held], axis=0)  # the planar fit's j0: held where it was
         rms[rows] = fit.rms
         space = "joint"
     else:

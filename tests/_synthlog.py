@@ -37,7 +37,7 @@ def waypoints(region, motion, rng, segments=60, step_deg=4.0):
     for a in moving:
         others = [i for i in moving if i != a]
         mesh = np.meshgrid(*[grids[i] for i in others], indexing="ij")
-        for r, combo in enumerate(zip(*[m.ravel() for m in mesh])):
+        for r, combo in enumerate(zip(*[m.ravel() for m in mesh], strict=True)):
             for end in ((0, 1) if r % 2 == 0 else (1, 0)):
                 p = region[:, 0].copy()
                 p[others] = combo
@@ -50,7 +50,7 @@ def synthetic_log(path, *, region, seed=0, motion="raster", segments=60, step_de
                   speed_deg_s=20.0, rate_hz=30.0,
                   noise_px=0.1, cameras="fixed", log_angles=True, outlier_share=0.0,
                   outlier_px=20.0, g: Geometry | None = None, hold_frames=0, saccade_deg=(6.0, 4.0),
-                  saccade_every=8,                   extra=None):
+                  saccade_every=8, extra=None):
     """Write a synthetic run log to ``path``; returns the number of frames."""
     g = g or Geometry()
     cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
