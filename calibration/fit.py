@@ -315,7 +315,7 @@ def _sha256(path: str) -> str:
 
 
 def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robust: bool = False,
-              loss: Loss = "soft_l1", dims: Dims = "auto", features: str = "raw",
+              loss: Loss = "cauchy", dims: Dims = "auto", features: str = "raw",
               lag: int = DEFAULT_LAG) -> CalibrationMap:
     """Learn R (and C) of eq (5) from a run log.
 
@@ -329,7 +329,12 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
     form : {"atan", "linear"}
         Image part of eq (4): exact arctangent, or the paper's linear approximation.
     robust : bool
-        Use ``loss`` (default soft_l1) instead of plain least squares.
+        Use ``loss`` instead of plain least squares.
+    loss : {"cauchy", "soft_l1", "huber", "arctan"}
+        Robust loss. Default cauchy: it redescends, which the absolute mode needs because a
+        tracker outlier sits in its regressor V (a 20 px jump is ~0.1 rad of V, ~100 deg of
+        joint residual) and the linearly growing soft_l1 / huber losses still let such
+        high-leverage samples pull R (25 % off with 5 % outliers, against 3 % for cauchy).
     dims : {"auto", "planar", "3d"}
     features : {"raw", "smooth"}
         Which hand features of the log to use (raw: the smoother lags while the arm moves).

@@ -332,10 +332,15 @@ def load_log(path: str) -> RunLog:
         raise LogError(f"{where}: is a directory, expected an .npz run log")
     if os.path.getsize(path) == 0:
         raise LogError(f"{where}: file is empty")
+    with open(path, "rb") as fh:
+        magic = fh.read(6)
+    if magic == b"\x93NUMPY":
+        raise LogError(f"{where}: is a single .npy array, not an .npz run log")
+    if not magic.startswith(b"PK"):
+        raise LogError(f"{where}: not an .npz (zip) file (truncated or corrupt); "
+                       f"expected a run log written by lvs record or lvs servo")
     try:
         z = np.load(path, allow_pickle=False)
-        if not isinstance(z, np.lib.npyio.NpzFile):
-            raise LogError(f"{where}: is a single .npy array, not an .npz run log")
         with z:
             names = set(z.files)
             if "meta" not in names:
@@ -349,6 +354,9 @@ def load_log(path: str) -> RunLog:
         raise
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
         text = " ".join(str(exc).split()) or type(exc).__name__
+        if "pickle" in text.lower() or "object arrays" in text.lower():
+            raise LogError(f"{where}: holds pickled (object) data; lvs reads plain arrays only, "
+                           f"never pickle") from None
         raise LogError(f"{where}: not a readable .npz file (truncated or corrupt: {text})") from None
     if meta_arr.shape != () or meta_arr.dtype.kind != "U":
         raise LogError(f"{where}: 'meta' is not a JSON text entry")
