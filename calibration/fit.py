@@ -17,8 +17,8 @@ on the paper's region it is ~25 % off the eq (5) fit, while the inverse of the m
 Jacobian is within ~3 % (see ``tests/test_calibration.py``).
 
 :func:`calibrate` turns a :class:`calibration.log.RunLog` into a
-:class:`calibration.maps.CalibrationMap`; :func:`model_map` builds the model-based map of
-Sec 2.4 in the same object.
+:class:`calibration.maps.CalibrationMap`; :func:`calibration.maps.model_map` builds the
+model-based map of Sec 2.4 in the same object.
 
 Planar or 3-D (``dims``): the paper's level plane has j0 = 0 and R 2x2 from (gamma, theta)
 to (j1, j2); with j0 in use R is 3x3 and delta enters. ``dims="auto"`` picks 3-D when the
@@ -37,13 +37,13 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from calibration.log import RunLog, package_version
-from calibration.maps import PAPER_REGION, REGION_3D, CalibrationMap, model_dataset, now_utc, region_from_deg
+from calibration.maps import PAPER_REGION, REGION_3D, CalibrationMap, now_utc, region_from_deg
 from vision.binocular import Form, T_matrix, binocular_error, binocular_from_image
 from vision.camera import CameraParameters
 
 __all__ = ["LinearFit", "CalibrationError", "fit_R", "fit_mean_forward", "normalized_features",
            "absolute_samples", "differential_samples", "choose_dims", "coverage", "R_pixels",
-           "calibrate", "model_map", "MIN_SAMPLES", "J0_SPREAD_3D_DEG", "Loss"]
+           "calibrate", "MIN_SAMPLES", "J0_SPREAD_3D_DEG", "Loss"]
 
 Loss = Literal["linear", "soft_l1", "huber", "cauchy", "arctan"]
 Mode = Literal["absolute", "differential"]
@@ -61,9 +61,9 @@ COVERAGE_CELL_DEG = 5.0
 DEFAULT_LAG = 5
 """Frames between the two frames of a differential pair (1/6 s at 30 Hz)."""
 
-# Which joints / binocular coordinates each kind of fit uses.
-_JOINTS = {"planar": [1, 2], "3d": [0, 1, 2]}
-_VISUAL = {"planar": [0, 1], "3d": [0, 1, 2]}
+# Which joints (rows of R) and binocular coordinates (columns) each kind of fit uses.
+FIT_JOINTS = {"planar": [1, 2], "3d": [0, 1, 2]}
+FIT_VISUAL = {"planar": [0, 1], "3d": [0, 1, 2]}
 _NAMES_J = ("j0", "j1", "j2")
 
 
@@ -97,7 +97,7 @@ class LinearFit:
 
 
 def _fit_linear(X: np.ndarray, Y: np.ndarray, intercept: bool, loss: str,
-                f_scale: float | None) -> LinearFit:
+                f_scale: float | None, scale_factor: float) -> LinearFit:
     """``Y = X B^T + c`` by least squares; robust losses per output by least_squares."""
     X = np.asarray(X, dtype=float)
     Y = np.asarray(Y, dtype=float)
@@ -108,9 +108,13 @@ def _fit_linear(X: np.ndarray, Y: np.ndarray, intercept: bool, loss: str,
     if loss != "linear":
         for i in range(Y.shape[1]):
             p = sol[:, i]
-            for _ in range(2):  # re-estimate the inlier scale from the robust residual once
+            # Two passes at the residual's own robust scale move the start away from what
+            # outliers did to least squares; the last pass sets the scale to scale_factor
+            # robust deviations (wider: only gross outliers keep a reduced weight).
+            for factor in (1.0, 1.0, scale_factor):
                 r = A @ p - Y[:, i]
-                scale = f_scale or max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 1e-12)
+                mad = 1.4826 * float(np.median(np.abs(r - np.median(r))))
+                scale = f_scale or max(factor * mad, 1e-12)
                 p = least_squares(lambda q, i=i: A @ q - Y[:, i], p, jac=lambda q: A, loss=loss,
                                   f_scale=scale, method="trf", x_scale="jac").x
             sol[:, i] = p
@@ -124,8 +128,8 @@ def _fit_linear(X: np.ndarray, Y: np.ndarray, intercept: bool, loss: str,
                      samples=len(X))
 
 
-def fit_R(V: np.ndarray, j: np.ndarray, *, loss: Loss = "linear",
-          f_scale: float | None = None) -> LinearFit:
+def fit_R(V: np.ndarray, j: np.ndarray, *, loss: Loss = "linear", f_scale: float | None = None,
+          scale_factor: float = 1.0) -> LinearFit:
     """Fit eq (5), ``j = R V + C``.
 
     Parameters
@@ -138,18 +142,22 @@ def fit_R(V: np.ndarray, j: np.ndarray, *, loss: Loss = "linear",
         ``"linear"``: ordinary least squares. Otherwise the robust loss of
         :func:`scipy.optimize.least_squares`, started from least squares, with ``f_scale``.
     f_scale : float, optional
-        Inlier residual scale [rad]; default: 1.4826 * MAD of the residual, re-estimated once.
+        Inlier residual scale [rad]; default: from the residual's robust deviation
+        (1.4826 MAD), re-estimated over three passes, the last at ``scale_factor`` deviations.
+    scale_factor : float
+        Default 1: tracker outliers sit in the regressor V here, with high leverage, and
+        only a tight redescending loss (cauchy) keeps them from tilting R.
 
     Returns
     -------
     LinearFit
         ``R`` (n_j, n_V), ``C`` (n_j,), ``rms`` (n_j,) [rad].
     """
-    return _fit_linear(V, j, True, loss, f_scale)
+    return _fit_linear(V, j, True, loss, f_scale, scale_factor)
 
 
 def fit_mean_forward(dj: np.ndarray, dV: np.ndarray, *, loss: Loss = "linear",
-                     f_scale: float | None = None) -> LinearFit:
+                     f_scale: float | None = None, scale_factor: float = 5.0) -> LinearFit:
     """Fit the mean forward map ``dV = M dj`` (no intercept) over pairs of frames.
 
     ``R = M^-1`` (pseudo-inverse when not square) is then the differential estimate of
@@ -163,13 +171,17 @@ def fit_mean_forward(dj: np.ndarray, dV: np.ndarray, *, loss: Loss = "linear",
         Binocular differences of the hand between the same frames [rad].
     loss, f_scale
         As for :func:`fit_R` (``f_scale`` in rad of visual angle).
+    scale_factor : float
+        Default 5: outliers sit in the regressand dV, far out; a wide scale down-weights
+        them and leaves the weighting of the ordinary pairs (whose residual is partly the
+        map's variation over the region) near that of least squares.
 
     Returns
     -------
     LinearFit
         ``R`` is M, shape (n_V, n_j); ``C`` zeros; ``rms`` (n_V,) [rad].
     """
-    return _fit_linear(dj, dV, False, loss, f_scale)
+    return _fit_linear(dj, dV, False, loss, f_scale, scale_factor)
 
 
 # ----- from a run log to samples ------------------------------------------------------------------
@@ -315,7 +327,7 @@ def _sha256(path: str) -> str:
 
 
 def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robust: bool = False,
-              loss: Loss = "cauchy", dims: Dims = "auto", features: str = "raw",
+              loss: Loss | None = None, dims: Dims = "auto", features: str = "raw",
               lag: int = DEFAULT_LAG) -> CalibrationMap:
     """Learn R (and C) of eq (5) from a run log.
 
@@ -330,11 +342,14 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
         Image part of eq (4): exact arctangent, or the paper's linear approximation.
     robust : bool
         Use ``loss`` instead of plain least squares.
-    loss : {"cauchy", "soft_l1", "huber", "arctan"}
-        Robust loss. Default cauchy: it redescends, which the absolute mode needs because a
-        tracker outlier sits in its regressor V (a 20 px jump is ~0.1 rad of V, ~100 deg of
-        joint residual) and the linearly growing soft_l1 / huber losses still let such
-        high-leverage samples pull R (25 % off with 5 % outliers, against 3 % for cauchy).
+    loss : {"cauchy", "soft_l1", "huber", "arctan"}, optional
+        Robust loss; default cauchy for ``absolute`` and soft_l1 for ``differential``. The
+        absolute mode needs a redescending loss because a tracker outlier sits in its
+        regressor V (a 20 px jump is ~0.1 rad of V, ~100 deg of joint residual) and the
+        linearly growing soft_l1 / huber losses still let such high-leverage samples pull R
+        (synthetic test, 5 % outliers of 20 px: ~30 % off for soft_l1, ~3 % for cauchy). In
+        the differential mode the outliers sit in dV, and soft_l1 at a wide scale disturbs
+        the ordinary pairs least (~4 % against ~7 % for cauchy).
     dims : {"auto", "planar", "3d"}
     features : {"raw", "smooth"}
         Which hand features of the log to use (raw: the smoother lags while the arm moves).
@@ -360,9 +375,9 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
     if len(j) < MIN_SAMPLES:
         what = "frames" if mode == "absolute" else "frame pairs"
         raise CalibrationError(f"{where}: only {len(j)} usable {what}, need at least {MIN_SAMPLES}")
-    rows, cols = _JOINTS[d], _VISUAL[d]
+    rows, cols = FIT_JOINTS[d], FIT_VISUAL[d]
     _check_spread(j, rows, where)
-    used_loss = loss if robust else "linear"
+    used_loss = (loss or ("cauchy" if mode == "absolute" else "soft_l1")) if robust else "linear"
     rms = np.zeros(3)
     if mode == "absolute":
         fit = fit_R(X[:, cols], J[:, rows], loss=used_loss)
@@ -402,33 +417,3 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
         residual_rms_deg=np.degrees(rms), residual_space=space,
         condition_number=fit.condition_number, samples=fit.samples, coverage=coverage(j, region),
         region=region, camera=dict(log.meta["camera"]), provenance=provenance)
-
-
-def model_map(geometry, form: Form = "atan", step_deg: float = 1.0,
-              region: np.ndarray = PAPER_REGION, dims: Dims = "auto") -> CalibrationMap:
-    """The model-based map of the paper's Sec 2.4, as a :class:`CalibrationMap`.
-
-    :func:`calibration.maps.model_dataset` over ``region`` (default j0 = 0, j1 20..60,
-    j2 60..100 deg), then :func:`fit_R` of the exact binocular coordinates (what eq (4)
-    gives in the atan form, for points in the epipolar plane). ``form`` only records which
-    image-to-V conversion a servo using this map should apply; R does not depend on it.
-    """
-    j, _, V = model_dataset(geometry, region, step_deg)
-    d = choose_dims(j, dims)
-    rows, cols = _JOINTS[d], _VISUAL[d]
-    fit = fit_R(V[:, cols], j[:, rows])
-    R = _embed(fit.R, rows, cols)
-    C = np.zeros(3)
-    C[rows] = fit.C
-    rms = np.zeros(3)
-    rms[rows] = fit.rms
-    camera = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
-    cam = {"px": camera.px, "py": camera.py, "u0": camera.u0, "v0": camera.v0,
-           "width": camera.width, "height": camera.height}
-    return CalibrationMap(
-        R=R, C=C, R_px=R_pixels(R, camera), mode="model", form=form, dims=d, robust=False,
-        residual_rms_deg=np.degrees(rms), residual_space="joint",
-        condition_number=fit.condition_number, samples=fit.samples, coverage=coverage(j, region),
-        region=np.asarray(region, dtype=float), camera=cam,
-        provenance={"source": "model", "geometry": geometry.to_cli_dict(), "step_deg": step_deg,
-                    "created_utc": now_utc(), "package_version": package_version()})

@@ -29,11 +29,13 @@ from typing import Any
 
 import numpy as np
 
+from calibration.log import package_version
 from plant.kinematics import forward
 from vision.binocular import binocular_from_point
+from vision.camera import CameraParameters
 
 __all__ = ["MAP_SCHEMA_VERSION", "MapError", "CalibrationMap", "load_map", "PAPER_REGION",
-           "REGION_3D", "region_to_deg", "region_from_deg", "model_dataset", "now_utc"]
+           "REGION_3D", "region_to_deg", "region_from_deg", "model_dataset", "model_map", "now_utc"]
 
 MAP_SCHEMA_VERSION = 1
 
@@ -272,3 +274,51 @@ def model_dataset(geometry, region: np.ndarray = PAPER_REGION,
     j = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=-1)
     P = forward(j, geometry.Lu, geometry.Lf)
     return j, P, binocular_from_point(P, geometry.head, geometry.E)
+
+
+def model_map(geometry, form: str = "atan", step_deg: float = 1.0, region: np.ndarray | None = None,
+              dims: str = "auto") -> CalibrationMap:
+    """The model-based map of the paper's Sec 2.4, as a :class:`CalibrationMap`.
+
+    :func:`model_dataset` over ``region``, then :func:`calibration.fit.fit_R` of the exact
+    binocular coordinates (what eq (4) gives in the atan form for points in the epipolar
+    plane). ``form`` only records which image-to-V conversion a servo using this map should
+    apply; R does not depend on it.
+
+    Parameters
+    ----------
+    geometry : plant.geometry.Geometry
+    form : {"atan", "linear"}
+    step_deg : float
+        Grid step [deg] (1 deg: 41 x 41 points on the paper's region).
+    region : array_like, shape (3, 2), optional
+        (low, high) of j0, j1, j2 [rad]; default :data:`PAPER_REGION` (j0 = 0, j1 20..60,
+        j2 60..100 deg), or :data:`REGION_3D` when ``dims="3d"``.
+    dims : {"auto", "planar", "3d"}
+        ``auto``: 3-D when j0 spans more than a degree in the region.
+    """
+    from calibration import fit  # fit imports this module; import it at call time
+
+    if form not in FORMS:
+        raise ValueError(f"form must be one of {FORMS}, got {form!r}")
+    if region is None:
+        region = REGION_3D if dims == "3d" else PAPER_REGION
+    region = np.asarray(region, dtype=float)
+    j, _, V = model_dataset(geometry, region, step_deg)
+    d = fit.choose_dims(j, dims)
+    rows, cols = fit.FIT_JOINTS[d], fit.FIT_VISUAL[d]
+    f = fit.fit_R(V[:, cols], j[:, rows])
+    R = np.zeros((3, 3))
+    R[np.ix_(rows, cols)] = f.R
+    C = j.mean(axis=0)  # a joint the planar fit does not move is held where it is
+    C[rows] = f.C
+    rms = np.zeros(3)
+    rms[rows] = f.rms
+    camera = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
+    return CalibrationMap(
+        R=R, C=C, R_px=fit.R_pixels(R, camera), mode="model", form=form, dims=d, robust=False,
+        residual_rms_deg=np.degrees(rms), residual_space="joint",
+        condition_number=f.condition_number, samples=f.samples, coverage=fit.coverage(j, region),
+        region=region, camera=dataclasses.asdict(camera),
+        provenance={"source": "model", "geometry": geometry.to_cli_dict(), "step_deg": step_deg,
+                    "created_utc": now_utc(), "package_version": package_version()})

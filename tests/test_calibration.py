@@ -18,11 +18,10 @@ from calibration.fit import (
     differential_samples,
     fit_mean_forward,
     fit_R,
-    model_map,
     normalized_features,
 )
 from calibration.log import load_log
-from calibration.maps import PAPER_REGION, REGION_3D, MapError, load_map, model_dataset
+from calibration.maps import PAPER_REGION, REGION_3D, MapError, load_map, model_dataset, model_map
 from plant.geometry import Geometry
 from plant.kinematics import forward
 from vision.binocular import (

@@ -43,8 +43,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="image part of eq (4): arctangent (default) or the paper's linear form")
     p.add_argument("--robust", action="store_true",
                    help="robust loss (scipy least_squares) against tracker outliers")
-    p.add_argument("--loss", choices=("cauchy", "soft_l1", "huber", "arctan"), default="cauchy",
-                   help="the robust loss with --robust (default: cauchy)")
+    p.add_argument("--loss", choices=("cauchy", "soft_l1", "huber", "arctan"), default=None,
+                   help="the robust loss with --robust (default: cauchy for absolute, soft_l1 "
+                        "for differential)")
     p.add_argument("--dims", choices=("auto", "planar", "3d"), default="auto",
                    help="planar (j1, j2 from gamma, theta) or 3d; auto: 3d when j0 moves")
     p.add_argument("--features", choices=("raw", "smooth"), default="raw",
@@ -78,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     total = float(np.sqrt(np.mean(used**2))) if len(used) else 0.0
     region = ", ".join(f"{k[:2]} {lo:g}..{hi:g}" for k, (lo, hi) in region_to_deg(m.region).items())
     what = "frames" if m.mode == "absolute" else "frame pairs"
-    print(f"{m.mode} fit, {m.form} form, {m.dims}{', robust ' + args.loss if m.robust else ''}: "
+    print(f"{m.mode} fit, {m.form} form, {m.dims}{', robust ' + m.provenance['loss'] if m.robust else ''}: "
           f"{m.samples} {what} used of {len(log)} logged")
     print(f"residual RMS: {total:.3f} deg in {m.residual_space} space ("
           + ", ".join(f"{n} {v:.3f}" for n, v in zip(names, m.residual_rms_deg, strict=True)) + " deg)")
