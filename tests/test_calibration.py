@@ -247,6 +247,7 @@ def test_cli_calibrate(logs, tmp_path, lvs, capsys, model):
         (["calibrate", logs["fixed"].path, "--out", str(out), "--lag", "0"], "at least 1"),
         (["calibrate", logs["fixed"].path, "--out", str(out), "--lag", "3"], "differential only"),
         (["calibrate", logs["fixed"].path, "--out", str(out), "--mode", "sideways"], "invalid choice"),
+        (["calibrate", logs["fixed"].path, "--out", logs["fixed"].path], "is the input log"),
     ]
     for argv, message in bad:
         try:
@@ -256,3 +257,48 @@ def test_cli_calibrate(logs, tmp_path, lvs, capsys, model):
         err = capsys.readouterr().err
         assert status != 0 and message in err, (argv, err)
         assert err.count("\n") == 1, err
+
+
+KILLED_RECORDING = """
+import sys, time
+sys.path.insert(0, {root!r}); sys.path.insert(0, {tests!r})
+import calibration.log as L
+from calibration.maps import PAPER_REGION
+from _synthlog import synthetic_log
+append = L.RunLogWriter.append
+def slow(self, **frame):  # a recording runs at camera rate, not as fast as numpy
+    append(self, **frame)
+    time.sleep(0.002)
+L.RunLogWriter.append = slow
+synthetic_log(sys.argv[1], region=PAPER_REGION, speed_deg_s=10.0, seed=4)
+"""
+
+
+def test_a_killed_recording_calibrates(tmp_path, lvs, capsys):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    tests = os.path.dirname(os.path.abspath(__file__))
+    path = tmp_path / "killed.npz"
+    code = KILLED_RECORDING.format(root=os.path.dirname(tests), tests=tests)
+    proc = subprocess.Popen([sys.executable, "-c", code, str(path)])
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if path.exists() and len(load_log(path)) >= 700:
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None, "the recording ended before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    n = len(load_log(path))
+    assert 700 <= n < 3000
+    assert lvs(["calibrate", str(path), "--out", str(tmp_path / "m.json")]) == 0
+    m = load_map(tmp_path / "m.json")
+    assert m.samples == n and 0 < m.coverage < 1 and np.isfinite(m.R).all()

@@ -65,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
         raise MapError(f"--out {args.out}: directory {out_dir} does not exist")
     if os.path.isdir(args.out):
         raise MapError(f"--out {args.out}: is a directory; give a file name such as MAP.json")
+    if os.path.exists(args.out) and os.path.exists(args.log) and os.path.samefile(args.out, args.log):
+        raise MapError(f"--out {args.out}: is the input log; choose another file name")
     if args.lag is not None and args.mode != "differential":
         raise ValueError("--lag applies to --mode differential only")
     log = load_log(args.log)
