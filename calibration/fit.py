@@ -310,6 +310,12 @@ def _check_spread(j: np.ndarray, joints: list[int], where: str) -> None:
             raise CalibrationError(
                 f"{where}: joint {_NAMES_J[i]} spans only {spread:.2g} deg (need {MIN_SPREAD_DEG:g}); "
                 f"R is undetermined: record a motion that covers the region")
+    jc = j[:, joints] - j[:, joints].mean(axis=0)
+    cond = float(np.linalg.cond(jc))
+    if not cond < MAX_CONDITION:
+        raise CalibrationError(
+            f"{where}: the joints moved along one line only (condition number {cond:.3g}); "
+            f"R is undetermined: record a motion that moves every joint independently")
 
 
 def _embed(block: np.ndarray, rows: list[int], cols: list[int]) -> np.ndarray:
@@ -398,9 +404,10 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
         raise CalibrationError(
             f"{where}: the data's spread leaves R undetermined (condition number {fit.condition_number:.3g}"
             f" > {MAX_CONDITION:g}); record a motion that moves every joint independently")
-    extra = log.meta.get("extra", {})
+    extra = log.meta.get("extra")
     try:
-        region = region_from_deg(extra["region_deg"]) if "region_deg" in extra else None
+        region = region_from_deg(extra["region_deg"]) if isinstance(extra, dict) and "region_deg" in extra \
+            else None
     except ValueError:
         region = None
     if region is None:

@@ -187,8 +187,9 @@ def test_degenerate_inputs(logs, tmp_path):
     # both joints move, but always together: dj spans one direction only
     line = log.joints.copy()
     line[:, 2] = 1.0 + 0.5 * line[:, 1]
-    with pytest.raises(CalibrationError, match="undetermined"):
-        calibrate(_variant(log, tmp_path, "line.npz", joints=line), "differential")
+    for mode in ("absolute", "differential"):
+        with pytest.raises(CalibrationError, match="undetermined"):
+            calibrate(_variant(log, tmp_path, "line.npz", joints=line), mode)
 
 
 # ----- MAP.json ----------------------------------------------------------------------------------
