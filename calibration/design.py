@@ -1,8 +1,8 @@
 """The model-based linearisation of Sec 2.4 and the design study of Sec 2.5.
 
-:func:`model_dataset` samples the paper's fitting region (j0 = 0, 20 <= j1 <= 60 deg,
-60 <= j2 <= 100 deg, arm in the level plane y = 0) through eq (1) and the binocular
-coordinates of eq (2); :func:`model_fit` fits eq (5) on it with
+:func:`model_fit` fits eq (5) over the paper's fitting region (j0 = 0, 20 <= j1 <= 60
+deg, 60 <= j2 <= 100 deg, arm in the level plane y = 0), sampled through eq (1) and the
+binocular coordinates of eq (2) by :func:`calibration.maps.model_dataset`, with
 :func:`calibration.fit.fit_R`. :func:`ssd` is the design criterion of Figs 7 and 8: the
 sum of squared joint residuals of that fit [rad^2], as a function of where the head is.
 :class:`GeometryStudy` gathers everything ``lvs analyze geometry`` reports, with
@@ -18,48 +18,15 @@ from pathlib import Path
 import numpy as np
 
 from calibration.fit import LinearFit, fit_R
+from calibration.maps import PAPER_REGION, model_dataset, region_to_deg
 from plant.geometry import Geometry
-from plant.kinematics import forward
-from vision.binocular import binocular_from_point, point_from_binocular
+from vision.binocular import point_from_binocular
 
-__all__ = ["PAPER_REGION_DEG", "model_dataset", "model_fit", "ssd", "GeometryStudy",
+__all__ = ["PAPER_REGION_DEG", "model_fit", "ssd", "GeometryStudy",
            "geometry_study"]
 
-#: The paper's fitting region (Sec 2.4), degrees: j0, j1 and j2 ranges.
-PAPER_REGION_DEG = {"j0": (0.0, 0.0), "j1": (20.0, 60.0), "j2": (60.0, 100.0)}
-
-
-def _grid(lo: float, hi: float, step: float) -> np.ndarray:
-    n = int(round((hi - lo) / step)) + 1 if hi > lo else 1
-    return np.linspace(lo, hi, n)
-
-
-def model_dataset(geometry: Geometry, step_deg: float = 1.0,
-                  region_deg: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Joint grid over the region and the binocular coordinates of the hand there.
-
-    Parameters
-    ----------
-    geometry : Geometry
-    step_deg : float
-        Grid step [deg] along each joint in use.
-    region_deg : dict, optional
-        ``{"j0": (lo, hi), "j1": ..., "j2": ...}`` [deg]; default the paper's.
-
-    Returns
-    -------
-    j : ndarray, shape (N, 3)
-        Joint angles [rad].
-    V : ndarray, shape (N, 3)
-        (gamma, theta, delta) of the hand [rad].
-    """
-    if not step_deg > 0:
-        raise ValueError(f"grid step must be positive, got {step_deg} deg")
-    r = region_deg or PAPER_REGION_DEG
-    axes = [_grid(*r[k], step_deg) for k in ("j0", "j1", "j2")]
-    j = np.radians(np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=-1))
-    V = binocular_from_point(forward(j, geometry.Lu, geometry.Lf), geometry.head, geometry.E)
-    return j, V
+#: The paper's fitting region (Sec 2.4) in degrees: {"j0": [lo, hi], "j1": ..., "j2": ...}.
+PAPER_REGION_DEG = region_to_deg(PAPER_REGION)
 
 
 def model_fit(geometry: Geometry, step_deg: float = 1.0) -> LinearFit:
@@ -67,7 +34,7 @@ def model_fit(geometry: Geometry, step_deg: float = 1.0) -> LinearFit:
 
     This is the planar map of eq (6): R of shape (2, 2), C of shape (2,).
     """
-    j, V = model_dataset(geometry, step_deg)
+    j, _, V = model_dataset(geometry, PAPER_REGION, step_deg)
     return fit_R(V[:, :2], j[:, 1:])
 
 

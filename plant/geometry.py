@@ -170,7 +170,7 @@ def _finite(value: str) -> float:
 
 
 def _mm(value: str) -> float:
-    return _finite(value) * 1e-3
+    return _finite(value) / 1e3
 
 
 def _pair(value: str, cast):
