@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from calibration.fit import LinearFit, fit_R
-from calibration.maps import PAPER_REGION, model_dataset, region_to_deg
+from calibration.maps import PAPER_REGION, model_dataset
 from plant.geometry import Geometry
 from vision.binocular import point_from_binocular
 
@@ -26,7 +26,7 @@ __all__ = ["PAPER_REGION_DEG", "model_fit", "ssd", "GeometryStudy",
            "geometry_study"]
 
 #: The paper's fitting region (Sec 2.4) in degrees: {"j0": [lo, hi], "j1": ..., "j2": ...}.
-PAPER_REGION_DEG = region_to_deg(PAPER_REGION)
+PAPER_REGION_DEG = {f"j{i}": (float(lo), float(hi)) for i, (lo, hi) in enumerate(np.degrees(PAPER_REGION))}
 
 
 def model_fit(geometry: Geometry, step_deg: float = 1.0) -> LinearFit:
