@@ -1,0 +1,615 @@
+"""A colour blob tracker in the spirit of ViSP's vpDot2, on OpenCV and numpy.
+
+Per pixel ``p`` the marker colour ``m`` and the local background ``b`` give a *coverage*
+estimate ``s = (p - b).(m - b) / |m - b|^2`` (1 on the marker, 0 on the background, linear
+in between: exact for anti-aliased flat colours, ``p = c m + (1 - c) b``) and a colour
+residual ``r = |p - b - s (m - b)| / |m - b|`` (how far ``p`` is off the background-marker
+line: large on other colours). Pixels with ``s > 0.5 level`` and ``r < 0.6`` form the mask,
+its connected components the candidates; the chosen blob's centre is the first moment of
+the weights ``w = clip(s / level, 0, 1)`` over the component grown by 2 px, so edge pixels
+count by their coverage rather than by a threshold. ``level`` is the median ``s`` of the
+blob's interior (1 on flat colours; follows brightness changes and the lit interior).
+
+Tracking (vpDot2): search a window ``search_factor`` times the blob size around the
+predicted position; candidates must match the previous blob in bounding-box width and
+height within ``(p_s w, w / p_s)`` and in area within ``(p_s^2 A, A / p_s^2)`` (``p_s`` =
+0.65); the nearest valid one wins. Otherwise the window is doubled and searched again up to
+the whole image; then :class:`FeatureLostError`. Given a window (float32 supersampled render
+plus its origin ``(u0, v0)`` in the full image) the tracker cannot grow it itself: it raises
+and :meth:`BlobTracker.window` asks for a larger one next frame.
+
+Coordinates are full-image pixels (u, v), u right, v down, pixel centres at integers;
+``bbox = (u_min, v_min, width, height)``. ViSP's vpImagePoint is (i, j) = (v, u).
+
+Shape models (the tracked centre is the image of the marker's 3-D centre):
+``shape="sphere"``: :func:`sphere_center`; ``shape="ring"``: :func:`ring_center`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from vision.camera import CameraParameters
+
+__all__ = [
+    "FeatureLostError", "Blob", "BlobTracker", "MARKER_COLORS", "parse_color",
+    "coverage_map", "moments_of", "sphere_center", "ring_center", "fit_conic", "pole_center",
+    "ring_normal_in_camera", "read_image", "ImageReadError", "track_image",
+]
+
+MARKER_COLORS = {"hand": (255.0, 0.0, 0.0), "target": (0.0, 255.0, 0.0)}
+"""The plant's flat marker colours (RGB): hand sphere pure red, target ring pure green."""
+
+_BOX_VARIANCE = 1.0 / 12.0  # variance a pixel's box filter adds to a coverage image [px^2]
+
+
+class FeatureLostError(RuntimeError):
+    """No valid blob was found (nothing of the colour, or nothing matching the previous blob)."""
+
+
+class ImageReadError(OSError):
+    """An image file is missing or is not a readable PNG/JPEG."""
+
+
+def parse_color(spec: str | Sequence[float]) -> tuple[float, float, float]:
+    """``"hand"``, ``"target"``, ``"R,G,B"`` (0..255) or a sequence of three numbers -> RGB."""
+    if isinstance(spec, str):
+        if spec.lower() in MARKER_COLORS:
+            return MARKER_COLORS[spec.lower()]
+        parts = spec.split(",")
+        try:
+            rgb = tuple(float(x) for x in parts)
+        except ValueError:
+            rgb = ()
+        if len(rgb) != 3:
+            raise ValueError(f"colour {spec!r}: give 'hand', 'target' or R,G,B (three numbers 0..255)")
+    else:
+        rgb = tuple(float(x) for x in spec)
+        if len(rgb) != 3:
+            raise ValueError(f"colour {spec!r}: need three numbers R,G,B")
+    if not all(0 <= c <= 255 for c in rgb):
+        raise ValueError(f"colour {spec!r}: components must be within 0..255")
+    return rgb  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class Blob:
+    """One tracked blob, full-image pixel coordinates.
+
+    Attributes
+    ----------
+    u, v : float
+        Centre [px]: the image of the marker's centre (shape-corrected if a shape model
+        was applied, else the coverage-weighted centroid).
+    area : float
+        Coverage area [px^2] (sum of weights).
+    bbox : (u_min, v_min, width, height)
+        Integer bounding box of the thresholded blob [px].
+    partial : bool
+        Occluded by another colour, or cut by the image or window edge: the centre may be biased.
+    border : bool
+        Touches the image edge.
+    centroid : (float, float)
+        Raw coverage-weighted centroid [px].
+    mu : ndarray, shape (2, 2)
+        Central second moments of the weights [px^2] (u, v order).
+    method : str
+        ``"centroid"``, ``"sphere"`` or ``"ring-pole"``.
+    """
+
+    u: float
+    v: float
+    area: float
+    bbox: tuple[int, int, int, int]
+    partial: bool
+    border: bool
+    centroid: tuple[float, float]
+    mu: np.ndarray = field(repr=False)
+    method: str = "centroid"
+
+    @property
+    def center(self) -> np.ndarray:
+        """(u, v) [px], shape (2,)."""
+        return np.array([self.u, self.v])
+
+    @property
+    def flags(self) -> list[str]:
+        """Names of the raised flags: a subset of ``["partial", "border"]``."""
+        return [n for n in ("partial", "border") if getattr(self, n)]
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (u, v, area, bbox, flags, method)."""
+        return {"u": self.u, "v": self.v, "area": self.area, "bbox": list(self.bbox),
+                "flags": self.flags, "method": self.method}
+
+
+def coverage_map(region: np.ndarray, color: Sequence[float],
+                 background: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel coverage estimate ``s`` and colour residual ``r`` of a marker colour.
+
+    Parameters
+    ----------
+    region : ndarray, shape (h, w, 3)
+        RGB image or window, uint8 or float 0..255.
+    color : RGB of the marker.
+    background : RGB, optional
+        Default: the per-channel median of the region's outermost pixels.
+
+    Returns
+    -------
+    s, r : ndarray, shape (h, w), float32
+    """
+    p = np.asarray(region, dtype=np.float32)
+    if p.ndim != 3 or p.shape[2] < 3:
+        raise ValueError(f"expected an RGB image of shape (h, w, 3), got shape {p.shape}")
+    p = p[..., :3]
+    if background is None:
+        edge = np.concatenate([p[0], p[-1], p[:, 0], p[:, -1]])
+        b = np.median(edge, axis=0).astype(np.float32)
+    else:
+        b = np.asarray(background, dtype=np.float32)
+    d = np.asarray(color, dtype=np.float32) - b
+    dd = float(d @ d)
+    if dd < 100.0:  # colours closer than 10 grey levels: nothing to measure
+        raise FeatureLostError("marker colour equals the background colour; give the background or "
+                               "another colour")
+    q = p - b
+    s = (q @ d) / dd
+    qq = np.einsum("ijk,ijk->ij", q, q)
+    r = np.sqrt(np.maximum(qq / dd - s * s, 0.0))
+    return s, r
+
+
+def moments_of(w: np.ndarray, origin: Sequence[float] = (0.0, 0.0)) -> tuple[float, np.ndarray, np.ndarray]:
+    """Zeroth, first and central second moments of a weight image.
+
+    Returns
+    -------
+    m00 : float; c : ndarray (2,) centroid (u, v) [px]; mu : ndarray (2, 2) [px^2]
+    """
+    h, wd = w.shape
+    m00 = float(w.sum())
+    if m00 <= 0:
+        raise FeatureLostError("blob has no weight")
+    uu = np.arange(wd, dtype=np.float64)
+    vv = np.arange(h, dtype=np.float64)
+    wu = w.sum(axis=0, dtype=np.float64)
+    wv = w.sum(axis=1, dtype=np.float64)
+    cu = wu @ uu / m00
+    cv = wv @ vv / m00
+    du, dv = uu - cu, vv - cv
+    muu = wu @ (du * du) / m00
+    mvv = wv @ (dv * dv) / m00
+    muv = float(dv @ (w @ du)) / m00
+    return m00, np.array([cu + origin[0], cv + origin[1]]), np.array([[muu, muv], [muv, mvv]])
+
+
+def sphere_center(centroid: Sequence[float], mu: np.ndarray, camera: CameraParameters) -> np.ndarray:
+    """Image of a sphere's centre from its outline's coverage moments (exact under perspective).
+
+    The outline is the ellipse ``(p - c)^T (4 Sigma)^-1 (p - c) = 1`` with ``Sigma = mu - I/12``
+    (the pixel box filter adds 1/12 px^2); in normalised coordinates its conic
+    ``C_n = K^T C K`` is the cone of rays tangent to the sphere, a right circular cone
+    ``a a^T - cos^2(phi) I`` whose axis ``a`` (the eigenvector of the eigenvalue of unique
+    sign) points at the sphere's centre; the centre's image is ``K a / a_z``.
+
+    Returns
+    -------
+    ndarray, shape (2,): (u, v) [px]
+    """
+    c = np.asarray(centroid, dtype=float)
+    S = np.asarray(mu, dtype=float) - _BOX_VARIANCE * np.eye(2)
+    A = np.linalg.inv(4.0 * S)
+    C = np.zeros((3, 3))
+    C[:2, :2] = A
+    C[:2, 2] = C[2, :2] = -A @ c
+    C[2, 2] = c @ A @ c - 1.0
+    K = camera.K
+    lam, vec = np.linalg.eigh(K.T @ C @ K)
+    pos = lam > 0
+    i = int(np.argmax(lam)) if pos.sum() == 1 else int(np.argmin(lam))  # the eigenvalue of unique sign
+    a = vec[:, i]
+    p = K @ a
+    return p[:2] / p[2]
+
+
+def fit_conic(points: np.ndarray) -> np.ndarray:
+    """Least-squares algebraic conic through points (N, 2) [px], Hartley-normalised.
+
+    Returns the 3x3 symmetric conic ``C`` with ``p^T C p = 0`` on the curve (p = (u, v, 1)).
+    """
+    P = np.asarray(points, dtype=float)
+    if len(P) < 6:
+        raise FeatureLostError(f"ring: only {len(P)} edge points, need at least 6 to fit an ellipse")
+    m = P.mean(axis=0)
+    sc = np.sqrt(2.0) / np.mean(np.linalg.norm(P - m, axis=1))
+    x, y = ((P - m) * sc).T
+    D = np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)])
+    a, b, c, d, e, f = np.linalg.svd(D, full_matrices=False)[2][-1]
+    Cn = np.array([[a, b / 2, d / 2], [b / 2, c, e / 2], [d / 2, e / 2, f]])
+    T = np.array([[sc, 0, -sc * m[0]], [0, sc, -sc * m[1]], [0, 0, 1.0]])
+    return T.T @ Cn @ T
+
+
+def _conic_distance(C: np.ndarray, P: np.ndarray) -> np.ndarray:
+    ph = np.column_stack([P, np.ones(len(P))])
+    g = ph @ C
+    return np.einsum("ij,ij->i", g, ph) / np.maximum(2 * np.hypot(g[:, 0], g[:, 1]), 1e-12)
+
+
+def _robust_conic(P: np.ndarray) -> np.ndarray:
+    """Conic fit with two rounds of rejecting points beyond 3 robust sigmas (min 0.05 px)."""
+    keep = np.ones(len(P), bool)
+    C = fit_conic(P)
+    for _ in range(2):
+        r = np.abs(_conic_distance(C, P))
+        tol = max(3 * 1.4826 * np.median(r[keep]), 0.05)
+        new = r < tol
+        if new.sum() < 6 or np.array_equal(new, keep):
+            break
+        keep = new
+        C = fit_conic(P[keep])
+    return C
+
+
+def pole_center(C: np.ndarray, normal: Sequence[float], camera: CameraParameters) -> np.ndarray:
+    """Image of a circle's centre: the pole ``C^-1 l`` of its plane's vanishing line ``l = K^-T n``.
+
+    ``normal``: the circle plane's normal in the camera frame (x right, y down, z forward);
+    its sign does not matter. Returns (u, v) [px].
+    """
+    l = np.linalg.solve(camera.K.T, np.asarray(normal, dtype=float))
+    p = np.linalg.solve(C, l)
+    return p[:2] / p[2]
+
+
+def ring_center(w: np.ndarray, origin: Sequence[float], c0: Sequence[float], camera: CameraParameters,
+                normal: Sequence[float], foreign: np.ndarray | None = None,
+                n_rays: int = 120) -> tuple[np.ndarray, int]:
+    """Image of a ring's centre from its coverage weights, robust to a hidden sector.
+
+    Along each ray from ``c0`` (a point inside the ring's hole) the coverage integrals
+    ``A0 = int w drho`` and ``A1 = int w rho drho`` give the inner and outer edge crossings
+    ``rho = A1/A0 -+ A0/2`` (exact for a ray crossing a band of coverage once; a symmetric
+    blur leaves both integrals unchanged). Rays that meet ``foreign`` pixels (an occluder)
+    or carry too little coverage are dropped; an ellipse is fitted robustly to each edge's
+    points and the centre is the mean of their :func:`pole_center`.
+
+    Parameters
+    ----------
+    w : ndarray (h, wd), coverage weights of the ring alone (0 elsewhere).
+    origin : (u0, v0) of ``w``'s top-left pixel in the full image.
+    c0 : (u, v) full-image point inside the hole (the centroid, or the last centre).
+    normal : ring plane's normal in the camera frame (see :func:`ring_normal_in_camera`).
+    foreign : bool (h, wd), optional; pixels of another colour.
+
+    Returns
+    -------
+    center : ndarray (2,) [px]; n_used : number of rays used
+    """
+    h, wd = w.shape
+    c = np.asarray(c0, dtype=float) - np.asarray(origin, dtype=float)
+    corners = np.array([[0, 0], [wd - 1, 0], [0, h - 1], [wd - 1, h - 1]], float)
+    rho_max = float(np.max(np.linalg.norm(corners - c, axis=1)))
+    step = 0.25
+    rho = np.arange(0.0, rho_max + step, step, dtype=np.float32)
+    phi = np.arange(n_rays) * (2 * np.pi / n_rays)
+    cu, sv = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    map_u = (c[0] + rho[None, :] * cu).astype(np.float32)
+    map_v = (c[1] + rho[None, :] * sv).astype(np.float32)
+    ws = cv2.remap(w.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    A0 = ws.sum(axis=1) * step
+    A1 = (ws * rho[None, :]).sum(axis=1) * step
+    ok = A0 > 0.4 * np.median(A0[A0 > 0]) if np.any(A0 > 0) else np.zeros(n_rays, bool)
+    if foreign is not None and foreign.any():
+        fdil = cv2.dilate(foreign.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(np.float32)
+        fs = cv2.remap(fdil, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        ok &= fs.max(axis=1) <= 0.0
+    if ok.sum() < 12:
+        raise FeatureLostError(f"ring: only {int(ok.sum())} of {n_rays} rays see an unoccluded ring")
+    mid = A1[ok] / A0[ok]
+    half = 0.5 * A0[ok]
+    dirs = np.column_stack([cu[ok, 0], sv[ok, 0]])
+    o = np.asarray(origin, dtype=float)
+    centres = []
+    for r_edge in (mid - half, mid + half):
+        pts = o + c + r_edge[:, None] * dirs
+        centres.append(pole_center(_robust_conic(pts), normal, camera))
+    return np.mean(centres, axis=0), int(ok.sum())
+
+
+def ring_normal_in_camera(ring_position: Sequence[float], head: Sequence[float],
+                          o_M_c: np.ndarray) -> np.ndarray:
+    """Unit normal, in a camera's frame, of a ring that faces the head centre.
+
+    The ring's plane faces ``head`` (the baseline centre), so in Sigma_0 its normal is
+    ``(head - P) / |head - P|``; in the camera frame it is ``0_R_c^T`` times that. ``P`` needs
+    only be approximate (a triangulation of the uncorrected centres, or the commanded target):
+    an error of a few millimetres tilts ``n`` by well under a degree, whose effect on the
+    pole is second order (measured in tests/test_vision_ring.py).
+
+    Parameters
+    ----------
+    ring_position, head : array_like (3,), Sigma_0 [m]
+    o_M_c : (4, 4) camera pose from :func:`vision.camera.stereo_poses`.
+    """
+    n = np.asarray(head, dtype=float) - np.asarray(ring_position, dtype=float)
+    n = o_M_c[:3, :3].T @ (n / np.linalg.norm(n))
+    return n
+
+
+class BlobTracker:
+    """Track one colour blob across frames (vpDot2-like), full frames or rendered windows.
+
+    Parameters
+    ----------
+    color : "hand", "target", "R,G,B" or RGB triple.
+    image_size : (width, height), optional
+        Full image size [px]; needed for windows (to tell the image edge from the window's).
+        Learned from the first full frame otherwise.
+    background : RGB, optional
+        Known background colour; default: estimated from the searched region's edge.
+    p_s : float
+        vpDot2's size tolerance: width/height in ``(p_s x, x / p_s)``, area in ``(p_s^2 A, A / p_s^2)``.
+    search_factor : float
+        Search window side in units of the blob's larger bbox side.
+    min_pixels : int
+        Smallest candidate (pixels of the mask).
+    shape : {"disc", "sphere", "ring"}
+        Centre model: coverage centroid; :func:`sphere_center`; :func:`ring_center` (pass the
+        ring normal to :meth:`track`).
+    camera : CameraParameters, required for "sphere" and "ring".
+    foreign_tol : float
+        Colour residual above which a pixel next to the blob counts as an occluder.
+
+    State: ``last`` (the previous :class:`Blob` or None), ``level``, the window growth factor.
+    """
+
+    def __init__(self, color: str | Sequence[float], *, image_size: tuple[int, int] | None = None,
+                 background: Sequence[float] | None = None, p_s: float = 0.65,
+                 search_factor: float = 5.0, min_pixels: int = 4, shape: str = "disc",
+                 camera: CameraParameters | None = None, foreign_tol: float = 0.3) -> None:
+        if shape not in ("disc", "sphere", "ring"):
+            raise ValueError(f"shape must be 'disc', 'sphere' or 'ring', got {shape!r}")
+        if shape != "disc" and camera is None:
+            raise ValueError(f"shape={shape!r} needs camera=CameraParameters(...)")
+        self.color = parse_color(color)
+        self.image_size = image_size if image_size is not None else (
+            (camera.width, camera.height) if camera is not None else None)
+        self.background = None if background is None else np.asarray(background, dtype=float)
+        self.p_s = p_s
+        self.search_factor = search_factor
+        self.min_pixels = min_pixels
+        self.shape = shape
+        self.camera = camera
+        self.foreign_tol = foreign_tol
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the track: the next call searches the whole image."""
+        self.last: Blob | None = None
+        self._prev_center: np.ndarray | None = None
+        self._ref: tuple[float, int, int] | None = None  # mask pixels, bbox w, h of the last blob
+        self.level = 1.0
+        self._grow = 1.0
+
+    # ----- geometry of the search -----------------------------------------------------
+    def predict(self) -> np.ndarray | None:
+        """Predicted centre (u, v) [px]: constant velocity from the last two blobs."""
+        if self.last is None:
+            return None
+        c = self.last.center
+        if self._prev_center is None:
+            return c
+        return 2 * c - self._prev_center
+
+    def window(self, predicted: Sequence[float] | None = None,
+               min_side: int = 24) -> tuple[int, int, int, int]:
+        """Window ``(u0, v0, width, height)`` [px] to render or crop next frame.
+
+        Centred on ``predicted`` (default :meth:`predict`), ``search_factor`` times the blob's
+        size, doubled after each loss; the full image when there is no track.
+        """
+        if self.image_size is None:
+            raise ValueError("window() needs image_size (give it to BlobTracker or track a full frame first)")
+        W, H = self.image_size
+        c = self.predict() if predicted is None else np.asarray(predicted, dtype=float)
+        if c is None or self.last is None:
+            return (0, 0, W, H)
+        side = max(self.last.bbox[2], self.last.bbox[3]) * self.search_factor * self._grow
+        side = int(np.ceil(max(side, min_side)))
+        if side >= min(W, H):
+            side_w, side_h = min(side, W), min(side, H)
+        else:
+            side_w = side_h = side
+        u0 = int(np.clip(round(c[0] - side_w / 2), 0, W - side_w))
+        v0 = int(np.clip(round(c[1] - side_h / 2), 0, H - side_h))
+        return (u0, v0, side_w, side_h)
+
+    # ----- one frame ----------------------------------------------------------------
+    def track(self, image: np.ndarray, origin: Sequence[int] = (0, 0),
+              predicted: Sequence[float] | None = None, normal: Sequence[float] | None = None) -> Blob:
+        """Find the blob in a full frame or a window; update the track.
+
+        Parameters
+        ----------
+        image : ndarray (h, w, 3)
+            Full frame (uint8 or float) when ``origin == (0, 0)`` and its size is the image size;
+            otherwise a window (e.g. the plant's float32 supersampled render) whose top-left
+            pixel is at ``origin = (u0, v0)`` of the full image.
+        predicted : (u, v), optional
+            Where to look first (default :meth:`predict`; the whole image if no track).
+        normal : (3,), optional
+            The ring plane's normal in this camera's frame (shape "ring").
+
+        Returns
+        -------
+        Blob, full-image coordinates.
+
+        Raises
+        ------
+        FeatureLostError
+            Nothing valid found; the track is kept, and the next window is larger.
+        """
+        img = np.asarray(image)
+        h, w = img.shape[:2]
+        o = (int(origin[0]), int(origin[1]))
+        if self.image_size is None:
+            if o != (0, 0):
+                raise ValueError("a window needs image_size: give BlobTracker(image_size=(W, H)) or camera")
+            self.image_size = (w, h)
+        is_full = o == (0, 0) and (w, h) == tuple(self.image_size)
+        pred = self.predict() if predicted is None else np.asarray(predicted, dtype=float)
+        try:
+            if not is_full or self.last is None:
+                blob = self._search(img, o, pred, validate=self.last is not None, window_edge=not is_full,
+                                    normal=normal)
+            else:
+                blob = None
+                win = self.window(pred)
+                while True:
+                    u0, v0, ww, wh = win
+                    crop = img[v0:v0 + wh, u0:u0 + ww]
+                    try:
+                        blob = self._search(crop, (u0, v0), pred, validate=True,
+                                            window_edge=False, normal=normal)
+                        break
+                    except FeatureLostError:
+                        if ww >= w and wh >= h:
+                            raise
+                        self._grow *= 2
+                        win = self.window(pred)
+        except FeatureLostError:
+            self._grow = min(self._grow * 2, 64.0)
+            raise
+        self._grow = 1.0
+        self._prev_center = None if self.last is None else self.last.center
+        self.last = blob
+        return blob
+
+    def _search(self, region: np.ndarray, origin: tuple[int, int], pred: np.ndarray | None,
+                validate: bool, window_edge: bool, normal: Sequence[float] | None) -> Blob:
+        s, r = coverage_map(region, self.color, self.background)
+        level = self.level
+        mask = ((s > 0.5 * level) & (r < 0.6)).astype(np.uint8)
+        n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        cand = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= self.min_pixels]
+        if validate and self._ref is not None:
+            a0, w0, h0 = self._ref
+            ps = self.p_s
+            ok = []
+            for i in cand:
+                group = self._group(i, stats, cand)
+                a, bw, bh = self._group_stats(group, stats)
+                if (ps * ps * a0 < a < a0 / (ps * ps) and ps * w0 <= bw + 1 <= (w0 + 1) / ps
+                        and ps * h0 <= bh + 1 <= (h0 + 1) / ps):
+                    ok.append(i)
+            cand = ok
+        if not cand:
+            what = "matching the previous blob" if validate else "of colour"
+            raise FeatureLostError(f"no blob {what} {tuple(int(c) for c in self.color)} in the "
+                                   f"{region.shape[1]}x{region.shape[0]} region at {origin}")
+        if pred is not None:
+            p = np.asarray(pred, dtype=float) - origin
+            best = min(cand, key=lambda i: float(np.hypot(*(cents[i] - p))))
+        else:
+            best = max(cand, key=lambda i: stats[i, cv2.CC_STAT_AREA])
+        group = self._group(best, stats, cand)
+        return self._measure(region, origin, s, r, lab, stats, group, window_edge, normal)
+
+    def _group(self, i: int, stats: np.ndarray, cand: list[int]) -> list[int]:
+        """A ring hidden across a sector falls apart: gather the arcs inside its box."""
+        if self.shape != "ring":
+            return [i]
+        if self._ref is not None and self.last is not None:
+            side = max(self._ref[1], self._ref[2])
+        else:
+            side = max(stats[i, 2], stats[i, 3])
+        x, y, bw, bh = stats[i, :4]
+        cx, cy = x + bw / 2, y + bh / 2
+        out = []
+        for j in cand:
+            jx, jy, jw, jh = stats[j, :4]
+            if (abs(jx + jw / 2 - cx) <= side * 0.6 + jw / 2
+                    and abs(jy + jh / 2 - cy) <= side * 0.6 + jh / 2):
+                out.append(j)
+        return out
+
+    @staticmethod
+    def _group_stats(group: list[int], stats: np.ndarray) -> tuple[int, int, int]:
+        x0 = min(stats[j, 0] for j in group)
+        y0 = min(stats[j, 1] for j in group)
+        x1 = max(stats[j, 0] + stats[j, 2] for j in group)
+        y1 = max(stats[j, 1] + stats[j, 3] for j in group)
+        return int(sum(stats[j, 4] for j in group)), int(x1 - x0), int(y1 - y0)
+
+    def _measure(self, region, origin, s, r, lab, stats, group, window_edge, normal) -> Blob:
+        h, w = s.shape
+        area_px, bw, bh = self._group_stats(group, stats)
+        x0 = min(stats[j, 0] for j in group)
+        y0 = min(stats[j, 1] for j in group)
+        xa, ya = max(x0 - 2, 0), max(y0 - 2, 0)
+        xb, yb = min(x0 + bw + 2, w), min(y0 + bh + 2, h)
+        lab_s = lab[ya:yb, xa:xb]
+        comp = np.isin(lab_s, group) if len(group) > 1 else lab_s == group[0]
+        comp8 = comp.astype(np.uint8)
+        support = cv2.dilate(comp8, np.ones((5, 5), np.uint8)).astype(bool)
+        support &= (lab_s == 0) | comp
+        s_s = s[ya:yb, xa:xb]
+        interior = cv2.erode(comp8, np.ones((3, 3), np.uint8)).astype(bool)
+        if interior.sum() >= 5:
+            level = float(np.median(s_s[interior]))
+            if level > 0.2:
+                self.level = level
+        wts = np.clip(s_s / self.level, 0.0, 1.0) * support
+        foreign = support & ~comp & (r[ya:yb, xa:xb] > self.foreign_tol)
+        o = (origin[0] + xa, origin[1] + ya)
+        m00, c, mu = moments_of(wts, o)
+        W, H = self.image_size
+        gu0, gv0 = origin[0] + x0, origin[1] + y0
+        # the weights reach 2 px beyond the mask: test the support against the edges
+        su0, sv0 = origin[0] + xa, origin[1] + ya
+        su1, sv1 = origin[0] + xb - 1, origin[1] + yb - 1
+        nz_v, nz_u = np.nonzero(wts > 0.02)
+        tu0, tu1 = (su0 + nz_u.min(), su0 + nz_u.max()) if nz_u.size else (su0, su1)
+        tv0, tv1 = (sv0 + nz_v.min(), sv0 + nz_v.max()) if nz_v.size else (sv0, sv1)
+        border = tu0 <= 0 or tv0 <= 0 or tu1 >= W - 1 or tv1 >= H - 1
+        cut = window_edge and (tu0 <= origin[0] or tv0 <= origin[1] or tu1 >= origin[0] + w - 1
+                               or tv1 >= origin[1] + h - 1) and not border
+        partial = bool(border or cut or foreign.sum() >= 2)
+        centre, method = c, "centroid"
+        if not partial and self.shape == "sphere":
+            centre, method = sphere_center(c, mu, self.camera), "sphere"
+        elif self.shape == "ring" and normal is not None and not border and not cut:
+            c0 = c if self.last is None else self.last.center
+            centre, _ = ring_center(wts, o, c0, self.camera, normal, foreign)
+            method = "ring-pole"
+        self._ref = (area_px, bw, bh)
+        return Blob(float(centre[0]), float(centre[1]), m00, (int(gu0), int(gv0), bw, bh), partial,
+                    bool(border), (float(c[0]), float(c[1])), mu, method)
+
+
+def read_image(path: str) -> np.ndarray:
+    """Read a PNG/JPEG file as an RGB uint8 array (h, w, 3).
+
+    Raises
+    ------
+    ImageReadError
+        The file is missing or not a readable image.
+    """
+    import os
+    if not os.path.isfile(path):
+        raise ImageReadError(f"{path}: no such file")
+    img = cv2.imread(path, cv2.IMREAD_COLOR)
+    if img is None:
+        raise ImageReadError(f"{path}: not a readable image (PNG or JPEG expected)")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def track_image(path: str, color: str | Sequence[float] = "hand") -> Blob:
+    """Detect one blob of ``color`` in an image file (the largest): used by ``lvs track``."""
+    return BlobTracker(color).track(read_image(path))
