@@ -10,7 +10,7 @@ the weights ``w = clip(s / level, 0, 1)`` over the component grown by 2 px, so e
 count by their coverage rather than by a threshold. ``level`` is the median ``s`` of the
 blob's interior (1 on flat colours; follows brightness changes and the lit interior).
 
-Tracking (vpDot2): search a window ``search_factor`` times the blob size around the
+Tracking (vpDot2): search a window ``window_factor`` times the blob size around the
 predicted position; candidates must match the previous blob in bounding-box width and
 height within ``(p_s w, w / p_s)`` and in area within ``(p_s^2 A, A / p_s^2)`` (``p_s`` =
 0.65); the nearest valid one wins. Otherwise the window is doubled and searched again up to
@@ -27,6 +27,7 @@ Shape models (the tracked centre is the image of the marker's 3-D centre):
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -37,7 +38,8 @@ from vision.camera import CameraParameters
 
 __all__ = [
     "FeatureLostError", "Blob", "BlobTracker", "MARKER_COLORS", "parse_color",
-    "coverage_map", "moments_of", "sphere_center", "ring_center", "fit_conic", "pole_center",
+    "coverage_map", "moments_of", "sphere_center", "sphere_center_from_conic", "sphere_center_arcs",
+    "ring_center", "fit_conic", "pole_center",
     "ring_normal_in_camera", "read_image", "ImageReadError", "track_image",
 ]
 
@@ -98,7 +100,7 @@ class Blob:
     mu : ndarray, shape (2, 2)
         Central second moments of the weights [px^2] (u, v order).
     method : str
-        ``"centroid"``, ``"sphere"`` or ``"ring-pole"``.
+        ``"centroid"``, ``"sphere"``, ``"sphere-arcs"`` (fitted to the visible outline) or ``"ring-pole"``.
     """
 
     u: float
@@ -192,10 +194,7 @@ def sphere_center(centroid: Sequence[float], mu: np.ndarray, camera: CameraParam
     """Image of a sphere's centre from its outline's coverage moments (exact under perspective).
 
     The outline is the ellipse ``(p - c)^T (4 Sigma)^-1 (p - c) = 1`` with ``Sigma = mu - I/12``
-    (the pixel box filter adds 1/12 px^2); in normalised coordinates its conic
-    ``C_n = K^T C K`` is the cone of rays tangent to the sphere, a right circular cone
-    ``a a^T - cos^2(phi) I`` whose axis ``a`` (the eigenvector of the eigenvalue of unique
-    sign) points at the sphere's centre; the centre's image is ``K a / a_z``.
+    (the pixel box filter adds 1/12 px^2 to the variance); :func:`sphere_center_from_conic`.
 
     Returns
     -------
@@ -208,12 +207,21 @@ def sphere_center(centroid: Sequence[float], mu: np.ndarray, camera: CameraParam
     C[:2, :2] = A
     C[:2, 2] = C[2, :2] = -A @ c
     C[2, 2] = c @ A @ c - 1.0
+    return sphere_center_from_conic(C, camera)
+
+
+def sphere_center_from_conic(C: np.ndarray, camera: CameraParameters) -> np.ndarray:
+    """Image of a sphere's centre from its outline conic ``C`` (3x3, pixels).
+
+    In normalised coordinates the conic ``C_n = K^T C K`` is the cone of rays tangent to the
+    sphere, a right circular cone ``a a^T - cos^2(phi) I`` (up to scale) whose axis ``a`` -- the
+    eigenvector of the eigenvalue of unique sign -- points at the sphere's centre, whose
+    image is ``K a / a_z`` (the outline's centroid is not: it is off by up to ~0.15 px here).
+    """
     K = camera.K
     lam, vec = np.linalg.eigh(K.T @ C @ K)
-    pos = lam > 0
-    i = int(np.argmax(lam)) if pos.sum() == 1 else int(np.argmin(lam))  # the eigenvalue of unique sign
-    a = vec[:, i]
-    p = K @ a
+    i = int(np.argmax(lam)) if (lam > 0).sum() == 1 else int(np.argmin(lam))
+    p = K @ vec[:, i]
     return p[:2] / p[2]
 
 
@@ -267,6 +275,36 @@ def pole_center(C: np.ndarray, normal: Sequence[float], camera: CameraParameters
     return p[:2] / p[2]
 
 
+def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
+                   foreign: np.ndarray | None, n_rays: int, return_profiles: bool = False):
+    """Coverage integrals ``A0 = int w drho``, ``A1 = int w rho drho`` along rays from ``c0``.
+
+    Returns ok (rays clear of ``foreign`` pixels and with enough coverage), A0, A1, the unit
+    directions (n_rays, 2) and ``c0`` in the coordinates of ``w``.
+    """
+    h, wd = w.shape
+    c = np.asarray(c0, dtype=float) - np.asarray(origin, dtype=float)
+    corners = np.array([[0, 0], [wd - 1, 0], [0, h - 1], [wd - 1, h - 1]], float)
+    rho_max = float(np.max(np.linalg.norm(corners - c, axis=1)))
+    step = 0.25
+    rho = np.arange(0.0, rho_max + step, step, dtype=np.float32)
+    phi = np.arange(n_rays) * (2 * np.pi / n_rays)
+    dirs = np.column_stack([np.cos(phi), np.sin(phi)])
+    map_u = (c[0] + rho[None, :] * dirs[:, :1]).astype(np.float32)
+    map_v = (c[1] + rho[None, :] * dirs[:, 1:]).astype(np.float32)
+    ws = cv2.remap(w.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    A0 = ws.sum(axis=1) * step
+    A1 = (ws * rho[None, :]).sum(axis=1) * step
+    ok = A0 > 0.4 * np.median(A0[A0 > 0]) if np.any(A0 > 0) else np.zeros(n_rays, bool)
+    if foreign is not None and foreign.any():
+        fdil = cv2.dilate(foreign.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(np.float32)
+        fs = cv2.remap(fdil, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        ok &= fs.max(axis=1) <= 0.0
+    if return_profiles:
+        return ok, A0, A1, dirs, c, ws
+    return ok, A0, A1, dirs, c
+
+
 def ring_center(w: np.ndarray, origin: Sequence[float], c0: Sequence[float], camera: CameraParameters,
                 normal: Sequence[float], foreign: np.ndarray | None = None,
                 n_rays: int = 120) -> tuple[np.ndarray, int]:
@@ -291,35 +329,62 @@ def ring_center(w: np.ndarray, origin: Sequence[float], c0: Sequence[float], cam
     -------
     center : ndarray (2,) [px]; n_used : number of rays used
     """
-    h, wd = w.shape
-    c = np.asarray(c0, dtype=float) - np.asarray(origin, dtype=float)
-    corners = np.array([[0, 0], [wd - 1, 0], [0, h - 1], [wd - 1, h - 1]], float)
-    rho_max = float(np.max(np.linalg.norm(corners - c, axis=1)))
-    step = 0.25
-    rho = np.arange(0.0, rho_max + step, step, dtype=np.float32)
-    phi = np.arange(n_rays) * (2 * np.pi / n_rays)
-    cu, sv = np.cos(phi)[:, None], np.sin(phi)[:, None]
-    map_u = (c[0] + rho[None, :] * cu).astype(np.float32)
-    map_v = (c[1] + rho[None, :] * sv).astype(np.float32)
-    ws = cv2.remap(w.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-    A0 = ws.sum(axis=1) * step
-    A1 = (ws * rho[None, :]).sum(axis=1) * step
-    ok = A0 > 0.4 * np.median(A0[A0 > 0]) if np.any(A0 > 0) else np.zeros(n_rays, bool)
-    if foreign is not None and foreign.any():
-        fdil = cv2.dilate(foreign.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(np.float32)
-        fs = cv2.remap(fdil, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-        ok &= fs.max(axis=1) <= 0.0
+    ok, A0, A1, dirs, c = _ray_integrals(w, origin, c0, foreign, n_rays)
     if ok.sum() < 12:
         raise FeatureLostError(f"ring: only {int(ok.sum())} of {n_rays} rays see an unoccluded ring")
     mid = A1[ok] / A0[ok]
     half = 0.5 * A0[ok]
-    dirs = np.column_stack([cu[ok, 0], sv[ok, 0]])
     o = np.asarray(origin, dtype=float)
     centres = []
     for r_edge in (mid - half, mid + half):
-        pts = o + c + r_edge[:, None] * dirs
+        pts = o + c + r_edge[:, None] * dirs[ok]
         centres.append(pole_center(_robust_conic(pts), normal, camera))
     return np.mean(centres, axis=0), int(ok.sum())
+
+
+def sphere_center_arcs(w: np.ndarray, origin: Sequence[float], pieces: Sequence[np.ndarray],
+                       camera: CameraParameters, foreign: np.ndarray | None = None,
+                       n_rays: int = 90) -> tuple[np.ndarray, int]:
+    """Image of a sphere's centre from the visible arcs of its outline (occluded or occluding).
+
+    From the deepest point of each visible piece (a bool mask in ``w``'s coordinates), rays
+    whose coverage starts at 1 and falls once give the outline at ``rho = A0 = int w drho``;
+    rays meeting ``foreign`` pixels are dropped. The outline's rays ``X_i`` (unit vectors
+    through ``K^-1 (u, v, 1)``) lie on the cone of axis ``a`` and half-angle ``phi``:
+    ``a . X_i = cos(phi)``, a plane fit (3 parameters, well-posed on a short arc), robust to
+    outliers; the centre is ``K a / a_z``.
+
+    Returns
+    -------
+    center : ndarray (2,) [px]; n_used : number of edge points used
+    """
+    o = np.asarray(origin, dtype=float)
+    pts = []
+    for piece in pieces:
+        dist = cv2.distanceTransform(np.pad(piece.astype(np.uint8), 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
+        vi, ui = np.unravel_index(int(np.argmax(dist)), dist.shape)
+        c0 = o + (ui, vi)
+        ok, A0, _, dirs, c, ws = _ray_integrals(w, o, c0, foreign, n_rays, return_profiles=True)
+        drop = np.maximum.accumulate(ws[:, ::-1], axis=1)[:, ::-1]  # max of w from rho on
+        ok &= (ws[:, 0] > 0.95) & np.all(drop - ws <= 0.05, axis=1)  # starts inside, leaves once
+        pts.append(o + c + A0[ok, None] * dirs[ok])
+    P = np.concatenate(pts) if pts else np.zeros((0, 2))
+    if len(P) < 8:
+        raise FeatureLostError(f"sphere: only {len(P)} outline points visible, need 8")
+    X = np.column_stack([P, np.ones(len(P))]) @ np.linalg.inv(camera.K).T
+    X /= np.linalg.norm(X, axis=1, keepdims=True)
+    keep = np.ones(len(X), bool)
+    for _ in range(3):
+        m = X[keep].mean(axis=0)
+        a = np.linalg.eigh(np.cov((X[keep] - m).T))[1][:, 0]
+        r = np.abs((X - m) @ a)
+        tol = max(3 * 1.4826 * np.median(r[keep]), 1e-5)
+        new = r < tol
+        if new.sum() < 8 or np.array_equal(new, keep):
+            break
+        keep = new
+    p = camera.K @ (a if a[2] > 0 else -a)
+    return p[:2] / p[2], int(keep.sum())
 
 
 def ring_normal_in_camera(ring_position: Sequence[float], head: Sequence[float],
@@ -355,8 +420,9 @@ class BlobTracker:
         Known background colour; default: estimated from the searched region's edge.
     p_s : float
         vpDot2's size tolerance: width/height in ``(p_s x, x / p_s)``, area in ``(p_s^2 A, A / p_s^2)``.
-    search_factor : float
-        Search window side in units of the blob's larger bbox side.
+    window_factor : float
+        Side of the tracking window in units of the blob's larger bbox side (doubled per loss;
+        vpDot2 searches 5x when lost).
     min_pixels : int
         Smallest candidate (pixels of the mask).
     shape : {"disc", "sphere", "ring"}
@@ -371,7 +437,7 @@ class BlobTracker:
 
     def __init__(self, color: str | Sequence[float], *, image_size: tuple[int, int] | None = None,
                  background: Sequence[float] | None = None, p_s: float = 0.65,
-                 search_factor: float = 5.0, min_pixels: int = 4, shape: str = "disc",
+                 window_factor: float = 3.0, min_pixels: int = 4, shape: str = "disc",
                  camera: CameraParameters | None = None, foreign_tol: float = 0.3) -> None:
         if shape not in ("disc", "sphere", "ring"):
             raise ValueError(f"shape must be 'disc', 'sphere' or 'ring', got {shape!r}")
@@ -382,7 +448,7 @@ class BlobTracker:
             (camera.width, camera.height) if camera is not None else None)
         self.background = None if background is None else np.asarray(background, dtype=float)
         self.p_s = p_s
-        self.search_factor = search_factor
+        self.window_factor = window_factor
         self.min_pixels = min_pixels
         self.shape = shape
         self.camera = camera
@@ -411,7 +477,7 @@ class BlobTracker:
                min_side: int = 24) -> tuple[int, int, int, int]:
         """Window ``(u0, v0, width, height)`` [px] to render or crop next frame.
 
-        Centred on ``predicted`` (default :meth:`predict`), ``search_factor`` times the blob's
+        Centred on ``predicted`` (default :meth:`predict`), ``window_factor`` times the blob's
         size, doubled after each loss; the full image when there is no track.
         """
         if self.image_size is None:
@@ -420,7 +486,7 @@ class BlobTracker:
         c = self.predict() if predicted is None else np.asarray(predicted, dtype=float)
         if c is None or self.last is None:
             return (0, 0, W, H)
-        side = max(self.last.bbox[2], self.last.bbox[3]) * self.search_factor * self._grow
+        side = max(self.last.bbox[2], self.last.bbox[3]) * self.window_factor * self._grow
         side = int(np.ceil(max(side, min_side)))
         if side >= min(W, H):
             side_w, side_h = min(side, W), min(side, H)
@@ -474,15 +540,17 @@ class BlobTracker:
                 while True:
                     u0, v0, ww, wh = win
                     crop = img[v0:v0 + wh, u0:u0 + ww]
+                    whole = ww >= w and wh >= h
                     try:
                         blob = self._search(crop, (u0, v0), pred, validate=True,
-                                            window_edge=False, normal=normal)
-                        break
+                                            window_edge=not whole, normal=normal)
+                        if not self._cut or whole:
+                            break
                     except FeatureLostError:
-                        if ww >= w and wh >= h:
+                        if whole:
                             raise
-                        self._grow *= 2
-                        win = self.window(pred)
+                    self._grow *= 2  # lost, or cut by the crop: search a larger window
+                    win = self.window(pred)
         except FeatureLostError:
             self._grow = min(self._grow * 2, 64.0)
             raise
@@ -490,6 +558,22 @@ class BlobTracker:
         self._prev_center = None if self.last is None else self.last.center
         self.last = blob
         return blob
+
+    def recenter_ring(self, normal: Sequence[float]) -> Blob:
+        """Recompute the last ring blob's centre by :func:`ring_center` with this ``normal``.
+
+        For a caller that learns the ring's normal only after tracking (e.g. from the stereo
+        triangulation of the centroids); the weights of the last frame are reused.
+        """
+        if self.last is None or self.shape != "ring":
+            raise FeatureLostError("recenter_ring: no ring tracked yet")
+        b = self.last
+        wts, o, foreign, c, whole = self._last_weights
+        if not whole:
+            return b
+        centre, _ = ring_center(wts, o, c, self.camera, normal, foreign)
+        self.last = dataclasses.replace(b, u=float(centre[0]), v=float(centre[1]), method="ring-pole")
+        return self.last
 
     def _search(self, region: np.ndarray, origin: tuple[int, int], pred: np.ndarray | None,
                 validate: bool, window_edge: bool, normal: Sequence[float] | None) -> Blob:
@@ -522,8 +606,8 @@ class BlobTracker:
         return self._measure(region, origin, s, r, lab, stats, group, window_edge, normal)
 
     def _group(self, i: int, stats: np.ndarray, cand: list[int]) -> list[int]:
-        """A ring hidden across a sector falls apart: gather the arcs inside its box."""
-        if self.shape != "ring":
+        """A ring hidden across a sector, or a sphere behind it, falls apart: gather the pieces."""
+        if self.shape == "disc":
             return [i]
         if self._ref is not None and self.last is not None:
             side = max(self._ref[1], self._ref[2])
@@ -580,10 +664,20 @@ class BlobTracker:
         border = tu0 <= 0 or tv0 <= 0 or tu1 >= W - 1 or tv1 >= H - 1
         cut = window_edge and (tu0 <= origin[0] or tv0 <= origin[1] or tu1 >= origin[0] + w - 1
                                or tv1 >= origin[1] + h - 1) and not border
+        self._cut = bool(cut)
         partial = bool(border or cut or foreign.sum() >= 2)
+        self._last_weights = (wts, o, foreign, c, not border and not cut)
         centre, method = c, "centroid"
-        if not partial and self.shape == "sphere":
-            centre, method = sphere_center(c, mu, self.camera), "sphere"
+        if self.shape == "sphere" and not border and not cut:
+            if foreign.sum() < 2:
+                centre, method = sphere_center(c, mu, self.camera), "sphere"
+            else:
+                try:
+                    pieces = [lab_s == j for j in group]
+                    centre, _ = sphere_center_arcs(wts, o, pieces, self.camera, foreign)
+                    method = "sphere-arcs"
+                except FeatureLostError:
+                    pass  # too little outline visible: the centroid, flagged partial
         elif self.shape == "ring" and normal is not None and not border and not cut:
             c0 = c if self.last is None else self.last.center
             centre, _ = ring_center(wts, o, c0, self.camera, normal, foreign)

@@ -32,7 +32,7 @@ import numpy as np
 from vision.camera import CameraParameters, project
 
 __all__ = [
-    "coverage_from_sdf", "disc", "annulus", "ellipse", "conic", "compose", "add_noise",
+    "coverage_from_sdf", "disc", "annulus", "capsule", "ellipse", "conic", "compose", "add_noise",
     "blur", "brightness", "to_uint8", "random_disc_frame", "DiscFrame", "sphere_conic",
     "circle_conic", "stereo_scene", "StereoScene", "Sphere", "Ring",
 ]
@@ -97,6 +97,20 @@ def disc(size: Size, center: Sequence[float], radius: float, k: int = 8) -> np.n
 def annulus(size: Size, center: Sequence[float], r_in: float, r_out: float, k: int = 8) -> np.ndarray:
     """Coverage of a flat ring between radii ``r_in < r_out`` [px] (outer disc minus inner)."""
     return disc(size, center, r_out, k) - disc(size, center, r_in, k)
+
+
+def capsule(size: Size, p0: Sequence[float], p1: Sequence[float], half_width: float,
+            k: int = 8) -> np.ndarray:
+    """Coverage of a bar (a thin forearm): points within ``half_width`` [px] of segment p0-p1."""
+    a, b = np.asarray(p0, dtype=float), np.asarray(p1, dtype=float)
+    ab = b - a
+    L2 = float(ab @ ab)
+
+    def sdf(u, v):
+        t = np.clip(((u - a[0]) * ab[0] + (v - a[1]) * ab[1]) / L2, 0.0, 1.0)
+        return np.hypot(u - a[0] - t * ab[0], v - a[1] - t * ab[1]) - half_width
+    lo, hi = np.minimum(a, b) - half_width, np.maximum(a, b) + half_width
+    return coverage_from_sdf(size, sdf, (lo[0], lo[1], hi[0], hi[1]), k)
 
 
 def _conic_sdf(C: np.ndarray) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:

@@ -1,0 +1,193 @@
+"""Stereo tracker: hand and target in both eyes -> image features ``I = (X^L, X^R, Y^L, Y^R)`` (eq 8).
+
+Four :class:`vision.blob.BlobTracker` s, one per (marker, eye). One call per control period:
+
+* full frames: ``features = tracker.update(left=img_l, right=img_r)``;
+* windows: ``rects = tracker.windows()`` gives, per (marker, eye), the rectangle
+  ``(u0, v0, width, height)`` [px] to render next (around the predicted position, larger after a
+  loss, the full image while there is no track); the plant renders them and the loop passes
+  ``tracker.update(windows={("hand", "left"): (win, (u0, v0)), ...})``.
+
+The target ring's centre is the pole of its plane's vanishing line (:func:`vision.blob.ring_center`);
+its normal in each camera frame comes from ``head_state = (alpha, head, E)`` (measured camera angles,
+baseline centre and half baseline): the ring's position is triangulated from the centroids by
+eq (4) and eq (3), and the ring faces the head centre (:func:`vision.blob.ring_normal_in_camera`).
+Without ``head_state`` the ring is assumed to face each camera along its line of sight (an
+approximation whose error the tests measure).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vision.binocular import binocular_from_image, point_from_binocular
+from vision.blob import Blob, BlobTracker, FeatureLostError, ring_normal_in_camera
+from vision.camera import CameraParameters, stereo_poses
+
+__all__ = ["StereoTracker", "StereoFeatures", "MARKERS", "EYES"]
+
+MARKERS = ("hand", "target")
+EYES = ("left", "right")
+
+Key = tuple[str, str]  # (marker, eye)
+
+
+@dataclass(frozen=True)
+class StereoFeatures:
+    """One period's measurements.
+
+    Attributes
+    ----------
+    I_px : ndarray, shape (2, 4)
+        Rows hand, target; columns (X^L, X^R, Y^L, Y^R) = (u_L, u_R, v_L, v_R) [px]; NaN where lost.
+    I : ndarray, shape (2, 4)
+        The same in normalised coordinates ``(u - u0)/px, (v - v0)/py`` (eq 8 with f = 1).
+    valid : ndarray, shape (2, 4), bool
+        False where the blob was lost (both u and v of that eye).
+    partial : ndarray, shape (2, 2), bool
+        [marker, eye]: occluded, cut or on the border (the centre may be biased).
+    blobs : dict (marker, eye) -> Blob or None
+    errors : dict (marker, eye) -> message of the FeatureLostError
+    """
+
+    I_px: np.ndarray
+    I: np.ndarray
+    valid: np.ndarray
+    partial: np.ndarray
+    blobs: dict = field(repr=False)
+    errors: dict = field(default_factory=dict)
+
+    @property
+    def I_hand(self) -> np.ndarray:
+        """Normalised hand features (x^L, x^R, y^L, y^R), shape (4,)."""
+        return self.I[0]
+
+    @property
+    def I_target(self) -> np.ndarray:
+        """Normalised target features (x^L, x^R, y^L, y^R), shape (4,)."""
+        return self.I[1]
+
+    @property
+    def all_valid(self) -> bool:
+        """Every feature measured."""
+        return bool(self.valid.all())
+
+
+class StereoTracker:
+    """Hand and target in both images (see module docstring for the per-period call).
+
+    Parameters
+    ----------
+    camera : CameraParameters (both eyes alike).
+    hand, target : colour specs (default the plant's red hand, green target).
+    hand_shape, target_shape : centre models, "sphere"/"ring" (default) or "disc" (plain centroid).
+    background : RGB of the background, optional (default: estimated locally).
+    """
+
+    def __init__(self, camera: CameraParameters, *, hand: str | Sequence[float] = "hand",
+                 target: str | Sequence[float] = "target", hand_shape: str = "sphere",
+                 target_shape: str = "ring", background: Sequence[float] | None = None) -> None:
+        self.camera = camera
+        size = (camera.width, camera.height)
+        self.trackers: dict[Key, BlobTracker] = {}
+        for marker, color, shape in (("hand", hand, hand_shape), ("target", target, target_shape)):
+            for eye in EYES:
+                self.trackers[(marker, eye)] = BlobTracker(color, image_size=size, background=background,
+                                                           shape=shape, camera=camera)
+
+    def reset(self) -> None:
+        """Forget all four tracks."""
+        for t in self.trackers.values():
+            t.reset()
+
+    def windows(self, predicted_px: Mapping[Key, Sequence[float]] | None = None
+                ) -> dict[Key, tuple[int, int, int, int]]:
+        """Rectangles ``(u0, v0, width, height)`` [px] to render next, per (marker, eye).
+
+        ``predicted_px`` overrides the trackers' own constant-velocity prediction (e.g. with the
+        smoother's); the full image is asked for where there is no track yet.
+        """
+        predicted_px = predicted_px or {}
+        return {k: t.window(predicted_px.get(k)) for k, t in self.trackers.items()}
+
+    def update(self, left: np.ndarray | None = None, right: np.ndarray | None = None, *,
+               windows: Mapping[Key, tuple[np.ndarray, Sequence[int]]] | None = None,
+               head_state: tuple[Sequence[float], Sequence[float], float] | None = None) -> StereoFeatures:
+        """Track all four blobs in this period's images.
+
+        Parameters
+        ----------
+        left, right : ndarray (h, w, 3), optional
+            Full frames (uint8 or float 0..255).
+        windows : dict (marker, eye) -> (window (h, w, 3), (u0, v0)), optional
+            Rendered windows; a key present here overrides the full frame for that blob.
+        head_state : (alpha (3,) [rad], head (3,) [m], E [m]), optional
+            Camera angles, baseline centre and half baseline, for the ring's normal.
+
+        Returns
+        -------
+        StereoFeatures
+        """
+        windows = windows or {}
+        frames = {"left": left, "right": right}
+        blobs: dict[Key, Blob | None] = {}
+        errors: dict[Key, str] = {}
+        for (marker, eye), tr in self.trackers.items():
+            if (marker, eye) in windows:
+                img, origin = windows[(marker, eye)]
+            elif frames[eye] is not None:
+                img, origin = frames[eye], (0, 0)
+            else:
+                blobs[(marker, eye)] = None
+                errors[(marker, eye)] = f"no image of the {eye} eye for the {marker}"
+                continue
+            try:
+                blobs[(marker, eye)] = tr.track(img, origin)
+            except FeatureLostError as exc:
+                blobs[(marker, eye)] = None
+                errors[(marker, eye)] = str(exc)
+        self._ring_centres(blobs, errors, head_state)
+        I_px = np.full((2, 4), np.nan)
+        partial = np.zeros((2, 2), bool)
+        for m, marker in enumerate(MARKERS):
+            for e, eye in enumerate(EYES):
+                b = blobs[(marker, eye)]
+                if b is not None:
+                    I_px[m, e], I_px[m, 2 + e] = b.u, b.v
+                    partial[m, e] = b.partial
+        valid = ~np.isnan(I_px)
+        I = np.concatenate([(I_px[:, :2] - self.camera.u0) / self.camera.px,
+                            (I_px[:, 2:] - self.camera.v0) / self.camera.py], axis=1)
+        return StereoFeatures(I_px, I, valid, partial, blobs, errors)
+
+    def _ring_centres(self, blobs: dict, errors: dict, head_state) -> None:
+        trs = [self.trackers[("target", eye)] for eye in EYES]
+        if trs[0].shape != "ring":
+            return
+        bl = [blobs[("target", eye)] for eye in EYES]
+        normals: list[np.ndarray | None] = [None, None]
+        if head_state is not None and all(b is not None for b in bl):
+            alpha, head, E = head_state
+            c = [np.array(b.centroid) for b in bl]
+            x = (np.array([c[0][0], c[1][0]]) - self.camera.u0) / self.camera.px
+            y = (np.array([c[0][1], c[1][1]]) - self.camera.v0) / self.camera.py
+            V = binocular_from_image(np.array([x[0], x[1], y[0], y[1]]), alpha, form="atan")
+            P = point_from_binocular(V, head, E)
+            poses = stereo_poses(alpha, head, E)
+            normals = [ring_normal_in_camera(P, head, M) for M in poses]
+        for i, (tr, b) in enumerate(zip(trs, bl, strict=True)):
+            if b is None:
+                continue
+            n = normals[i]
+            if n is None:  # facing the camera along the line of sight
+                n = np.array([(b.centroid[0] - self.camera.u0) / self.camera.px,
+                              (b.centroid[1] - self.camera.v0) / self.camera.py, 1.0])
+            try:
+                blobs[("target", EYES[i])] = tr.recenter_ring(n)
+            except FeatureLostError as exc:  # too little ring visible: keep the centroid, flagged
+                errors[("target", EYES[i])] = str(exc)
+                blobs[("target", EYES[i])] = dataclasses.replace(b, partial=True)
