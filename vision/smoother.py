@@ -1,0 +1,186 @@
+"""Feature smoother on filterpy: constant-velocity Kalman filter, gating, coasting, RTS.
+
+Model per feature coordinate ``z_i`` (pixels or normalised units, the caller's choice):
+state ``x = (p_1..p_n, v_1..v_n)``, ``x_k+1 = F x_k + w`` with ``F = [[I, dt I], [0, I]]`` and
+``w`` the discrete white-noise-acceleration noise of variance ``sigma_a^2`` (filterpy's
+``Q_discrete_white_noise``); measurement ``z = H x + r``, ``H = [I 0]``, ``R = sigma_z^2 I``.
+
+A measurement whose squared Mahalanobis distance ``y^T S^-1 y`` (``y = z - H x^-``,
+``S = H P^- H^T + R + gate_floor^2 I``) exceeds ``gate`` (chi-square, n degrees of freedom, 1 - 1e-4) is an
+outlier and treated like a missed frame (``z=None``): the filter coasts on its prediction.
+More than ``max_coast`` consecutive coasted frames declare the track lost
+(:class:`SmootherLostError`, a :class:`vision.blob.FeatureLostError`); :meth:`reset` starts over.
+
+Tuning: only the ratio ``sigma_a dt^2 / sigma_z`` matters. Defaults (``dt`` = 1 frame,
+``sigma_z`` = 0.5 px, ``sigma_a`` = 0.02 px/frame^2): on a 1 px/frame ramp with 0.5 px noise the
+RMS error falls ~2.2x with no mean lag (the constant-velocity model follows a ramp without
+bias); the price is lag under acceleration -- a start from rest to 1 px/frame lags by up to
+2 px and settles in ~20 frames, a 30 px, 3 s sine (0.15 px/frame^2) is followed within ~2 px
+RMS. Raise ``sigma_a`` (0.1: 1.6x less noise, 0.5 px RMS on that sine) when the servo
+accelerates harder than it is noisy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from filterpy.common import Q_discrete_white_noise
+from filterpy.kalman import KalmanFilter, rts_smoother
+from scipy.stats import chi2
+
+from vision.blob import FeatureLostError
+
+__all__ = ["FeatureSmoother", "SmootherLostError", "rts_smooth", "cv_filter"]
+
+
+class SmootherLostError(FeatureLostError):
+    """More consecutive frames missed or rejected than the smoother may coast through."""
+
+
+def cv_filter(n: int, dt: float, sigma_z: float, sigma_a: float) -> KalmanFilter:
+    """filterpy KalmanFilter of the constant-velocity model for ``n`` coordinates (see module)."""
+    kf = KalmanFilter(dim_x=2 * n, dim_z=n)
+    I = np.eye(n)
+    kf.F = np.block([[I, dt * I], [np.zeros((n, n)), I]])
+    kf.H = np.hstack([I, np.zeros((n, n))])
+    kf.R = sigma_z ** 2 * I
+    kf.Q = Q_discrete_white_noise(dim=2, dt=dt, var=sigma_a ** 2, block_size=n, order_by_dim=False)
+    return kf
+
+
+class FeatureSmoother:
+    """Constant-velocity Kalman smoother of an n-vector of features, one call per frame.
+
+    Parameters
+    ----------
+    n : int
+        Number of coordinates (4 for ``(X^L, X^R, Y^L, Y^R)`` of one point).
+    dt : float
+        Frame period in the units of ``sigma_a`` (default 1 frame).
+    sigma_z : float
+        Measurement noise standard deviation [feature units].
+    sigma_a : float
+        Acceleration noise standard deviation [units / dt^2]: larger follows manoeuvres
+        faster, smaller smooths more.
+    gate_probability : float
+        Outliers: squared Mahalanobis distance above the chi-square quantile of this probability.
+    gate_floor : float
+        Added to the innovation's standard deviation in the gate only (``S + gate_floor^2 I``):
+        a manoeuvre the constant-velocity model lags by a pixel or two is not an outlier,
+        a 20 px jump is.
+    max_coast : int
+        Consecutive missed or rejected frames coasted through before the loss is declared.
+    v0_sigma : float
+        Initial velocity standard deviation [units / dt].
+    """
+
+    def __init__(self, n: int = 4, dt: float = 1.0, sigma_z: float = 0.5, sigma_a: float = 0.02,
+                 gate_probability: float = 1 - 1e-4, gate_floor: float = 2.0, max_coast: int = 5,
+                 v0_sigma: float = 5.0) -> None:
+        self.n, self.dt, self.sigma_z, self.sigma_a = n, dt, sigma_z, sigma_a
+        self.gate = float(chi2.ppf(gate_probability, n))
+        self.gate_floor = gate_floor
+        self.max_coast = max_coast
+        self.v0_sigma = v0_sigma
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the track; the next measurement initialises it."""
+        self.kf = cv_filter(self.n, self.dt, self.sigma_z, self.sigma_a)
+        self.initialised = False
+        self.missed = 0
+        self.lost = False
+        self.rejected = 0
+        self.last_d2: float | None = None
+
+    @property
+    def x(self) -> np.ndarray:
+        """Filtered position, shape (n,)."""
+        return self.kf.x[: self.n, 0].copy()
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Filtered velocity [units / dt], shape (n,)."""
+        return self.kf.x[self.n:, 0].copy()
+
+    @property
+    def coasting(self) -> bool:
+        """The last output is a prediction (missed or rejected measurement)."""
+        return self.missed > 0
+
+    def predict_next(self) -> np.ndarray:
+        """Predicted position at the next frame, shape (n,) (for tracking windows)."""
+        return (self.kf.F @ self.kf.x)[: self.n, 0]
+
+    def update(self, z: np.ndarray | None) -> np.ndarray:
+        """One frame: predict, then gate and fuse ``z`` (shape (n,), or None / any NaN = missed).
+
+        Returns
+        -------
+        ndarray, shape (n,): the filtered (or coasted) position.
+
+        Raises
+        ------
+        SmootherLostError
+            More than ``max_coast`` consecutive frames without an accepted measurement.
+        FeatureLostError
+            ``z`` is missing on the first frame (nothing to start from).
+        """
+        zz = None if z is None else np.asarray(z, dtype=float).reshape(self.n)
+        if zz is not None and np.isnan(zz).any():
+            zz = None
+        if not self.initialised:
+            if zz is None:
+                raise FeatureLostError("smoother: no measurement to start the track from")
+            self.kf.x = np.concatenate([zz, np.zeros(self.n)])[:, None]
+            self.kf.P = np.diag(np.r_[np.full(self.n, self.sigma_z ** 2),
+                                      np.full(self.n, self.v0_sigma ** 2)])
+            self.initialised = True
+            return self.x
+        if self.lost:
+            raise SmootherLostError("smoother: track already lost; call reset()")
+        self.kf.predict()
+        if zz is not None:
+            y = zz - (self.kf.H @ self.kf.x)[:, 0]
+            S = self.kf.H @ self.kf.P @ self.kf.H.T + self.kf.R + self.gate_floor ** 2 * np.eye(self.n)
+            self.last_d2 = float(y @ np.linalg.solve(S, y))
+            if self.last_d2 > self.gate:
+                self.rejected += 1
+                zz = None
+        if zz is None:
+            self.missed += 1
+            if self.missed > self.max_coast:
+                self.lost = True
+                raise SmootherLostError(f"smoother: {self.missed} consecutive frames missed or rejected "
+                                        f"(max_coast={self.max_coast}); reset the track")
+        else:
+            self.kf.update(zz)
+            self.missed = 0
+        return self.x
+
+
+def rts_smooth(zs: np.ndarray, dt: float = 1.0, sigma_z: float = 0.5, sigma_a: float = 0.02,
+               v0_sigma: float = 5.0) -> np.ndarray:
+    """Offline Rauch-Tung-Striebel smoothing of a recorded feature log (filterpy's rts_smoother).
+
+    Parameters
+    ----------
+    zs : ndarray, shape (T, n)
+        Measurements; rows with any NaN are missing frames.
+
+    Returns
+    -------
+    ndarray, shape (T, n): smoothed positions (no lag: uses past and future).
+    """
+    zs = np.asarray(zs, dtype=float)
+    T, n = zs.shape
+    good = ~np.isnan(zs).any(axis=1)
+    if not good.any():
+        raise FeatureLostError("rts_smooth: no valid measurement in the log")
+    kf = cv_filter(n, dt, sigma_z, sigma_a)
+    first = int(np.argmax(good))
+    kf.x = np.concatenate([zs[first], np.zeros(n)])[:, None]
+    kf.P = np.diag(np.r_[np.full(n, sigma_z ** 2), np.full(n, v0_sigma ** 2)])
+    meas = [zs[i][:, None] if good[i] else None for i in range(T)]
+    mu, cov, _, _ = kf.batch_filter(meas)
+    xs, _, _, _ = rts_smoother(mu, cov, [kf.F] * T, [kf.Q] * T)
+    return xs[:, :n, 0]
