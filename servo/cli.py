@@ -16,6 +16,7 @@ import sys
 # Subcommands in the order ``lvs --help`` lists them: name -> module in servo.commands.
 COMMANDS = {
     "analyze": "analyze",
+    "track": "track",
 }
 
 

@@ -178,7 +178,7 @@ def compose(size: Size, background: Color, layers: Sequence[tuple[np.ndarray, Co
 def add_noise(img: np.ndarray, sigma: float, rng: np.random.Generator, grey: bool = False) -> np.ndarray:
     """Add Gaussian noise of ``sigma`` grey levels, independent per channel (``grey``: same on all)."""
     shape = img.shape[:2] + (1,) if grey else img.shape
-    return img + rng.normal(0.0, sigma, shape)
+    return img + sigma * rng.standard_normal(shape, dtype=np.float32)
 
 
 def blur(img: np.ndarray, sigma: float) -> np.ndarray:
