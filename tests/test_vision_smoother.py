@@ -1,0 +1,78 @@
+"""Smoother: noise reduction, lag, outlier gating, coasting and declared loss, RTS."""
+
+import numpy as np
+import pytest
+
+from vision.blob import FeatureLostError
+from vision.smoother import FeatureSmoother, SmootherLostError, rts_smooth
+
+T = 600
+
+
+def _ramp(rng, sigma=0.5):
+    t = np.arange(T, dtype=float)
+    truth = np.column_stack([20 + t, 200 - t, 60 + 0.6 * t, 100 - 0.8 * t])  # 1 px/frame
+    return truth, truth + rng.normal(0, sigma, truth.shape)
+
+
+def test_noise_halved_with_at_most_one_frame_of_lag():
+    truth, z = _ramp(np.random.default_rng(20))
+    sm = FeatureSmoother(n=4, sigma_z=0.5)
+    est = np.array([sm.update(zi) for zi in z])
+    settle = 60
+    raw = np.sqrt(((z - truth)[settle:] ** 2).mean())
+    err = (est - truth)[settle:]
+    assert np.sqrt((err ** 2).mean()) <= 0.5 * raw
+    speed = np.array([1.0, -1.0, 0.6, -0.8])
+    lag_frames = -(err.mean(axis=0) / speed)  # a lag of L frames leaves the estimate L * speed behind
+    assert np.abs(lag_frames).max() <= 1.0
+
+
+def test_twenty_px_outlier_is_rejected():
+    truth, z = _ramp(np.random.default_rng(21))
+    sm = FeatureSmoother(n=4)
+    for zi in z[:100]:
+        sm.update(zi)
+    bad = z[100].copy()
+    bad[1] += 20.0
+    x = sm.update(bad)
+    assert sm.rejected == 1 and sm.coasting
+    assert np.abs(x - truth[100]).max() < 1.0
+    sm.update(z[101])
+    assert not sm.coasting
+
+
+def test_five_missed_frames_coasted_then_loss_declared():
+    truth, z = _ramp(np.random.default_rng(22))
+    sm = FeatureSmoother(n=4, max_coast=5)
+    for zi in z[:100]:
+        sm.update(zi)
+    for k in range(5):
+        x = sm.update(None)
+        assert sm.coasting and np.abs(x - truth[100 + k]).max() < 1.0
+    with pytest.raises(SmootherLostError):
+        sm.update(None)
+    assert sm.lost and isinstance(SmootherLostError("x"), FeatureLostError)
+    sm.reset()
+    assert np.allclose(sm.update(z[0]), z[0])
+
+
+def test_missing_coordinate_is_a_missed_frame_and_first_frame_needs_a_measurement():
+    sm = FeatureSmoother(n=4)
+    with pytest.raises(FeatureLostError):
+        sm.update(None)
+    sm.update([1.0, 2.0, 3.0, 4.0])
+    sm.update([1.0, np.nan, 3.0, 4.0])
+    assert sm.missed == 1
+
+
+def test_rts_smoother_beats_the_filter_and_bridges_gaps():
+    truth, z = _ramp(np.random.default_rng(23))
+    z[200:205] = np.nan
+    sm = FeatureSmoother(n=4)
+    est = np.array([sm.update(zi) for zi in z])
+    smooth = rts_smooth(z)
+    e_f = np.sqrt(((est - truth)[60:] ** 2).mean())
+    e_s = np.sqrt(((smooth - truth)[60:] ** 2).mean())
+    assert e_s < 0.7 * e_f
+    assert np.abs(smooth[200:205] - truth[200:205]).max() < 0.5
