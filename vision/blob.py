@@ -129,6 +129,39 @@ class Blob:
                 "flags": self.flags, "method": self.method}
 
 
+def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[float] | None):
+    """float32 RGB pixels, background b, direction d = m - b and |d|^2 (see module docstring)."""
+    p = np.asarray(region, dtype=np.float32)
+    if p.ndim != 3 or p.shape[2] < 3:
+        raise ValueError(f"expected an RGB image of shape (h, w, 3), got shape {p.shape}")
+    if p.shape[2] > 3:
+        p = np.ascontiguousarray(p[..., :3])
+    if background is None:
+        edge = np.concatenate([p[0, ::2], p[-1, ::2], p[::2, 0], p[::2, -1]])
+        k = len(edge) // 2
+        b = np.partition(edge, k, axis=0)[k]  # per-channel median
+    else:
+        b = np.asarray(background, dtype=np.float32)
+    d = np.asarray(color, dtype=np.float32) - b
+    dd = float(d @ d)
+    if dd < 100.0:  # colours closer than 10 grey levels: nothing to measure
+        raise FeatureLostError("marker colour equals the background colour; give the background or "
+                               "another colour")
+    return p, b, d, dd
+
+
+def _score(p: np.ndarray, b: np.ndarray, d: np.ndarray, dd: float) -> np.ndarray:
+    """Coverage estimate ``s = (p - b).d / |d|^2`` (one affine colour transform)."""
+    M = np.append(d / dd, -float(b @ d) / dd).astype(np.float32)[None, :]
+    return cv2.transform(p, M)
+
+
+def _residual(p: np.ndarray, s: np.ndarray, b: np.ndarray, dd: float) -> np.ndarray:
+    """Colour residual ``r = |p - b - s d| / |d|`` = sqrt(|p - b|^2 / |d|^2 - s^2), same shape as s."""
+    q = p - b
+    return np.sqrt(np.maximum(np.einsum("...k,...k->...", q, q) / dd - s * s, 0.0))
+
+
 def coverage_map(region: np.ndarray, color: Sequence[float],
                  background: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per-pixel coverage estimate ``s`` and colour residual ``r`` of a marker colour.
@@ -145,25 +178,9 @@ def coverage_map(region: np.ndarray, color: Sequence[float],
     -------
     s, r : ndarray, shape (h, w), float32
     """
-    p = np.asarray(region, dtype=np.float32)
-    if p.ndim != 3 or p.shape[2] < 3:
-        raise ValueError(f"expected an RGB image of shape (h, w, 3), got shape {p.shape}")
-    p = p[..., :3]
-    if background is None:
-        edge = np.concatenate([p[0], p[-1], p[:, 0], p[:, -1]])
-        b = np.median(edge, axis=0).astype(np.float32)
-    else:
-        b = np.asarray(background, dtype=np.float32)
-    d = np.asarray(color, dtype=np.float32) - b
-    dd = float(d @ d)
-    if dd < 100.0:  # colours closer than 10 grey levels: nothing to measure
-        raise FeatureLostError("marker colour equals the background colour; give the background or "
-                               "another colour")
-    q = p - b
-    s = (q @ d) / dd
-    qq = np.einsum("ijk,ijk->ij", q, q)
-    r = np.sqrt(np.maximum(qq / dd - s * s, 0.0))
-    return s, r
+    p, b, d, dd = _prepare(region, color, background)
+    s = _score(p, b, d, dd)
+    return s, _residual(p, s, b, dd)
 
 
 def moments_of(w: np.ndarray, origin: Sequence[float] = (0.0, 0.0)) -> tuple[float, np.ndarray, np.ndarray]:
@@ -577,9 +594,13 @@ class BlobTracker:
 
     def _search(self, region: np.ndarray, origin: tuple[int, int], pred: np.ndarray | None,
                 validate: bool, window_edge: bool, normal: Sequence[float] | None) -> Blob:
-        s, r = coverage_map(region, self.color, self.background)
+        p, b, d, dd = _prepare(region, self.color, self.background)
+        s = _score(p, b, d, dd)
         level = self.level
-        mask = ((s > 0.5 * level) & (r < 0.6)).astype(np.uint8)
+        mask = s > 0.5 * level
+        iv, iu = np.nonzero(mask)  # the colour residual only where it matters
+        mask[iv, iu] = _residual(p[iv, iu], s[iv, iu], b, dd) < 0.6
+        mask = mask.view(np.uint8)
         n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
         cand = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= self.min_pixels]
         if validate and self._ref is not None:
@@ -598,12 +619,12 @@ class BlobTracker:
             raise FeatureLostError(f"no blob {what} {tuple(int(c) for c in self.color)} in the "
                                    f"{region.shape[1]}x{region.shape[0]} region at {origin}")
         if pred is not None:
-            p = np.asarray(pred, dtype=float) - origin
-            best = min(cand, key=lambda i: float(np.hypot(*(cents[i] - p))))
+            pp = np.asarray(pred, dtype=float) - origin
+            best = min(cand, key=lambda i: float(np.hypot(*(cents[i] - pp))))
         else:
             best = max(cand, key=lambda i: stats[i, cv2.CC_STAT_AREA])
         group = self._group(best, stats, cand)
-        return self._measure(region, origin, s, r, lab, stats, group, window_edge, normal)
+        return self._measure(p, b, dd, origin, s, lab, stats, group, window_edge, normal)
 
     def _group(self, i: int, stats: np.ndarray, cand: list[int]) -> list[int]:
         """A ring hidden across a sector, or a sphere behind it, falls apart: gather the pieces."""
@@ -631,7 +652,7 @@ class BlobTracker:
         y1 = max(stats[j, 1] + stats[j, 3] for j in group)
         return int(sum(stats[j, 4] for j in group)), int(x1 - x0), int(y1 - y0)
 
-    def _measure(self, region, origin, s, r, lab, stats, group, window_edge, normal) -> Blob:
+    def _measure(self, p, b, dd, origin, s, lab, stats, group, window_edge, normal) -> Blob:
         h, w = s.shape
         area_px, bw, bh = self._group_stats(group, stats)
         x0 = min(stats[j, 0] for j in group)
@@ -646,11 +667,13 @@ class BlobTracker:
         s_s = s[ya:yb, xa:xb]
         interior = cv2.erode(comp8, np.ones((3, 3), np.uint8)).astype(bool)
         if interior.sum() >= 5:
-            level = float(np.median(s_s[interior]))
+            si = s_s[interior]
+            level = float(np.partition(si, len(si) // 2)[len(si) // 2])  # median
             if level > 0.2:
                 self.level = level
         wts = np.clip(s_s / self.level, 0.0, 1.0) * support
-        foreign = support & ~comp & (r[ya:yb, xa:xb] > self.foreign_tol)
+        r_s = _residual(p[ya:yb, xa:xb], s_s, b, dd)
+        foreign = support & ~comp & (r_s > self.foreign_tol)
         o = (origin[0] + xa, origin[1] + ya)
         m00, c, mu = moments_of(wts, o)
         W, H = self.image_size
