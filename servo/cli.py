@@ -15,8 +15,11 @@ import sys
 
 # Subcommands in the order ``lvs --help`` lists them: name -> module in servo.commands.
 COMMANDS = {
-    "analyze": "analyze",
+    "servo": "servo",
+    "record": "record",
     "calibrate": "calibrate",
+    "track": "track",
+    "analyze": "analyze",
 }
 
 
