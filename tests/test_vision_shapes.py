@@ -171,3 +171,14 @@ def test_overlapping_hand_and_ring_at_convergence():
     assert max(err_hand_front) < 0.02
     assert max(err_hand_behind) < 0.1
     assert max(err_ring) < 0.04
+
+
+def test_torus_ring_centre_by_pole():
+    """The plant's target is a torus (ring 20 mm, tube 3.5 mm): ray-cast, the pole still holds."""
+    rng = np.random.default_rng(17)
+    for _ in range(3):
+        P, _, (Ml, Mr) = _scene(rng, None)
+        sc = syn.stereo_scene(CAM, Ml, Mr, [syn.Torus(P, 0.02, 0.0035)], head=HEAD)
+        for eye, img in enumerate((sc.left, sc.right)):
+            b = BlobTracker("target", shape="ring", camera=CAM).track(img, normal=sc.normals_camera[0][eye])
+            assert np.abs(b.center - sc.truth[0][eye]).max() < 0.01

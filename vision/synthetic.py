@@ -34,7 +34,7 @@ from vision.camera import CameraParameters, project
 __all__ = [
     "coverage_from_sdf", "disc", "annulus", "capsule", "ellipse", "conic", "compose", "add_noise",
     "blur", "brightness", "to_uint8", "random_disc_frame", "DiscFrame", "sphere_conic",
-    "circle_conic", "stereo_scene", "StereoScene", "Sphere", "Ring",
+    "circle_conic", "stereo_scene", "StereoScene", "Sphere", "Ring", "Torus", "torus_coverage",
 ]
 
 Size = tuple[int, int]  # (width, height) [px]
@@ -295,6 +295,66 @@ class Ring:
 
 
 @dataclass(frozen=True)
+class Torus:
+    """A torus marker (the plant's target): ring ``radius`` and ``tube`` radius [m], facing ``normal``.
+
+    Drawn by ray casting: a pixel sub-sample is inside when its ray passes within ``tube`` of
+    the ring's centre circle. ``normal=None`` makes it face the head centre.
+    """
+
+    center: Sequence[float]
+    radius: float
+    tube: float
+    color: Color = (0, 255, 0)
+    normal: Sequence[float] | None = None
+
+
+def torus_coverage(camera: CameraParameters, o_M_c: np.ndarray, center: Sequence[float],
+                   normal: Sequence[float], radius: float, tube: float, k: int = 8) -> np.ndarray:
+    """Pixel coverage of a torus (centre, unit normal in Sigma_0, ring and tube radii [m])."""
+    R = o_M_c[:3, :3]
+    n = R.T @ np.asarray(normal, dtype=float)
+    n /= np.linalg.norm(n)
+    c = _to_camera(o_M_c, center)
+    e1 = np.cross(n, [0.0, 1.0, 0.0] if abs(n[1]) < 0.9 else [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    phi = np.linspace(0, 2 * np.pi, 256, endpoint=False)
+    Ki = np.linalg.inv(camera.K)
+
+    def circle(ph):
+        return c + radius * (np.cos(ph)[..., None] * e1 + np.sin(ph)[..., None] * e2)
+
+    def ray_dist2(X, r):  # squared distance of points X (..., 3) from rays r (..., 3) through 0
+        return np.einsum("...k,...k->...", X, X) - np.einsum("...k,...k->...", X, r) ** 2
+
+    def sdf(u, v):
+        shp = np.shape(u)
+        r = np.stack([np.ravel(u), np.ravel(v), np.ones(np.size(u))], axis=-1) @ Ki.T
+        r /= np.linalg.norm(r, axis=1, keepdims=True)
+        out = np.empty(len(r))
+        for s0 in range(0, len(r), 4096):
+            rr = r[s0:s0 + 4096]
+            d2 = ray_dist2(circle(phi)[None, :, :], rr[:, None, :])
+            ph = phi[np.argmin(d2, axis=1)]
+            h = 1e-4
+            for _ in range(4):  # Newton on the circle angle
+                f0 = ray_dist2(circle(ph), rr)
+                fp, fm = ray_dist2(circle(ph + h), rr), ray_dist2(circle(ph - h), rr)
+                g, H = (fp - fm) / (2 * h), (fp - 2 * f0 + fm) / (h * h)
+                ph = ph - np.where(H > 0, g / np.where(H > 0, H, 1), 0)
+            X = circle(ph)
+            depth = np.einsum("ik,ik->i", X, rr)
+            out[s0:s0 + 4096] = (np.sqrt(np.maximum(ray_dist2(X, rr), 0)) - tube) * camera.px / depth
+        return out.reshape(shp)
+    C = circle_conic(camera, o_M_c, center, normal, radius + tube)
+    centre = np.linalg.solve(C[:2, :2], -C[:2, 2])
+    half = np.sqrt(np.abs(np.diag(np.linalg.inv(C[:2, :2]) * (centre @ C[:2, :2] @ centre - C[2, 2]))))
+    bbox = (centre[0] - half[0], centre[1] - half[1], centre[0] + half[0], centre[1] + half[1])
+    return coverage_from_sdf((camera.width, camera.height), sdf, bbox, k)
+
+
+@dataclass(frozen=True)
 class StereoScene:
     """Both eyes' images (float64 (h, w, 3)), camera poses and true centre projections [px].
 
@@ -311,7 +371,7 @@ class StereoScene:
 
 
 def stereo_scene(camera: CameraParameters, o_M_l: np.ndarray, o_M_r: np.ndarray,
-                 markers: Sequence[Sphere | Ring], head: Sequence[float] | None = None,
+                 markers: Sequence[Sphere | Ring | Torus], head: Sequence[float] | None = None,
                  background: Color = (128, 128, 128), k: int = 8) -> StereoScene:
     """Render spheres and rings in both cameras, painted in the order given (later on top).
 
@@ -324,13 +384,16 @@ def stereo_scene(camera: CameraParameters, o_M_l: np.ndarray, o_M_r: np.ndarray,
         for i, mk in enumerate(markers):
             if isinstance(mk, Sphere):
                 layers.append((conic(size, sphere_conic(camera, M, mk.center, mk.radius), k), mk.color))
-            else:
+            else:  # Ring or Torus
                 n = mk.normal
                 if n is None:
                     n = np.asarray(head, dtype=float) - np.asarray(mk.center, dtype=float)
                 n = np.asarray(n, dtype=float) / np.linalg.norm(n)
-                cov = (conic(size, circle_conic(camera, M, mk.center, n, mk.radius + mk.tube), k)
-                       - conic(size, circle_conic(camera, M, mk.center, n, mk.radius - mk.tube), k))
+                if isinstance(mk, Torus):
+                    cov = torus_coverage(camera, M, mk.center, n, mk.radius, mk.tube, k)
+                else:
+                    cov = (conic(size, circle_conic(camera, M, mk.center, n, mk.radius + mk.tube), k)
+                           - conic(size, circle_conic(camera, M, mk.center, n, mk.radius - mk.tube), k))
                 layers.append((np.clip(cov, 0, 1), mk.color))
                 nc = M[:3, :3].T @ n
                 normals[i] = (nc,) if eye == 0 else (normals[i][0], nc)
