@@ -182,3 +182,35 @@ def test_torus_ring_centre_by_pole():
         for eye, img in enumerate((sc.left, sc.right)):
             b = BlobTracker("target", shape="ring", camera=CAM).track(img, normal=sc.normals_camera[0][eye])
             assert np.abs(b.center - sc.truth[0][eye]).max() < 0.01
+
+
+def test_servo_loop_flow_windows_from_smoother_predictions():
+    """The per-period calls of a servo loop: windows -> render -> update -> smooth -> e_V."""
+    from vision.binocular import binocular_error, binocular_from_point
+    from vision.smoother import FeatureSmoother
+    from vision.stereo import normalise_features
+
+    Pt = HEAD + np.array([0.02, 0.12, 0.42])
+    alpha = angles_from_binocular(binocular_from_point(Pt, HEAD, E))
+    Ml, Mr = stereo_poses(alpha, HEAD, E)
+    st = StereoTracker(CAM)
+    sm = {"hand": FeatureSmoother(n=4, sigma_z=0.05, sigma_a=0.05),
+          "target": FeatureSmoother(n=4, sigma_z=0.05, sigma_a=0.05)}
+    pred = None
+    for k in range(8):
+        Ph = Pt + np.array([0.08 - 0.006 * k, 0.004 * k, -0.02])
+        sc = syn.stereo_scene(CAM, Ml, Mr, [syn.Torus(Pt, 0.02, 0.0035), syn.Sphere(Ph, 0.012)], head=HEAD)
+        rects = st.windows(pred)
+        if k == 0:
+            assert all(r == (0, 0, CAM.width, CAM.height) for r in rects.values())
+        wins = {key: ((sc.left if key[1] == "left" else sc.right)[v0:v0 + h, u0:u0 + w].astype(np.float32),
+                      (u0, v0)) for key, (u0, v0, w, h) in rects.items()}
+        f = st.update(windows=wins, head_state=(alpha, HEAD, E))
+        assert f.reliable.all()
+        est = {m: sm[m].update(f.I_px[i]) for i, m in enumerate(("hand", "target"))}
+        pred = {m: sm[m].predict_next() for m in sm}
+        assert np.abs(f.I_px[0] - _truth_I(sc, 1)).max() < 0.01
+        assert np.abs(f.I_px[1] - _truth_I(sc, 0)).max() < 0.01
+    e_V = binocular_error(normalise_features(est["hand"], CAM), normalise_features(est["target"], CAM))
+    e_true = binocular_from_point(Ph, HEAD, E) - binocular_from_point(Pt, HEAD, E)
+    assert np.degrees(np.abs(e_V - e_true)).max() < 0.2  # eq (4) off the epipolar plane, a few px off-centre

@@ -119,6 +119,11 @@ class Blob:
         return np.array([self.u, self.v])
 
     @property
+    def reliable(self) -> bool:
+        """Whole, or occluded but measured from its visible outline (sphere-arcs, ring-pole)."""
+        return not self.partial or (not self.border and self.method in ("sphere-arcs", "ring-pole"))
+
+    @property
     def flags(self) -> list[str]:
         """Names of the raised flags: a subset of ``["partial", "border"]``."""
         return [n for n in ("partial", "border") if getattr(self, n)]

@@ -28,7 +28,7 @@ from vision.binocular import binocular_from_image, point_from_binocular
 from vision.blob import Blob, BlobTracker, FeatureLostError, ring_normal_in_camera
 from vision.camera import CameraParameters, stereo_poses
 
-__all__ = ["StereoTracker", "StereoFeatures", "MARKERS", "EYES"]
+__all__ = ["StereoTracker", "StereoFeatures", "normalise_features", "MARKERS", "EYES"]
 
 MARKERS = ("hand", "target")
 EYES = ("left", "right")
@@ -49,7 +49,9 @@ class StereoFeatures:
     valid : ndarray, shape (2, 4), bool
         False where the blob was lost (both u and v of that eye).
     partial : ndarray, shape (2, 2), bool
-        [marker, eye]: occluded, cut or on the border (the centre may be biased).
+        [marker, eye]: occluded, cut or on the border.
+    reliable : ndarray, shape (2, 2), bool
+        [marker, eye]: found, and either whole or measured from its visible arcs (Blob.reliable).
     blobs : dict (marker, eye) -> Blob or None
     errors : dict (marker, eye) -> message of the FeatureLostError
     """
@@ -58,6 +60,7 @@ class StereoFeatures:
     I: np.ndarray
     valid: np.ndarray
     partial: np.ndarray
+    reliable: np.ndarray
     blobs: dict = field(repr=False)
     errors: dict = field(default_factory=dict)
 
@@ -77,6 +80,13 @@ class StereoFeatures:
         return bool(self.valid.all())
 
 
+def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray:
+    """(X^L, X^R, Y^L, Y^R) [px], shape (..., 4) -> normalised ``((u - u0)/px, ..., (v - v0)/py)``."""
+    I_px = np.asarray(I_px, dtype=float)
+    return np.concatenate([(I_px[..., :2] - camera.u0) / camera.px,
+                           (I_px[..., 2:] - camera.v0) / camera.py], axis=-1)
+
+
 class StereoTracker:
     """Hand and target in both images (see module docstring for the per-period call).
 
@@ -86,33 +96,42 @@ class StereoTracker:
     hand, target : colour specs (default the plant's red hand, green target).
     hand_shape, target_shape : centre models, "sphere"/"ring" (default) or "disc" (plain centroid).
     background : RGB of the background, optional (default: estimated locally).
+    window_factor : side of the requested windows in units of the blob's size (doubled per loss).
     """
 
     def __init__(self, camera: CameraParameters, *, hand: str | Sequence[float] = "hand",
                  target: str | Sequence[float] = "target", hand_shape: str = "sphere",
-                 target_shape: str = "ring", background: Sequence[float] | None = None) -> None:
+                 target_shape: str = "ring", background: Sequence[float] | None = None,
+                 window_factor: float = 3.0) -> None:
         self.camera = camera
         size = (camera.width, camera.height)
         self.trackers: dict[Key, BlobTracker] = {}
         for marker, color, shape in (("hand", hand, hand_shape), ("target", target, target_shape)):
             for eye in EYES:
                 self.trackers[(marker, eye)] = BlobTracker(color, image_size=size, background=background,
-                                                           shape=shape, camera=camera)
+                                                           shape=shape, camera=camera,
+                                                           window_factor=window_factor)
 
     def reset(self) -> None:
         """Forget all four tracks."""
         for t in self.trackers.values():
             t.reset()
 
-    def windows(self, predicted_px: Mapping[Key, Sequence[float]] | None = None
+    def windows(self, predicted_I_px: Mapping[str, Sequence[float]] | None = None
                 ) -> dict[Key, tuple[int, int, int, int]]:
         """Rectangles ``(u0, v0, width, height)`` [px] to render next, per (marker, eye).
 
-        ``predicted_px`` overrides the trackers' own constant-velocity prediction (e.g. with the
-        smoother's); the full image is asked for where there is no track yet.
+        ``predicted_I_px``: {"hand": (X^L, X^R, Y^L, Y^R) [px], "target": ...}, e.g. from
+        :meth:`vision.smoother.FeatureSmoother.predict_next`, overrides the trackers' own
+        constant-velocity prediction. Where there is no track yet the whole image is asked for.
         """
-        predicted_px = predicted_px or {}
-        return {k: t.window(predicted_px.get(k)) for k, t in self.trackers.items()}
+        predicted_I_px = predicted_I_px or {}
+        out = {}
+        for (marker, eye), t in self.trackers.items():
+            I4 = predicted_I_px.get(marker)
+            e = EYES.index(eye)
+            out[(marker, eye)] = t.window(None if I4 is None or np.isnan(I4).any() else (I4[e], I4[2 + e]))
+        return out
 
     def update(self, left: np.ndarray | None = None, right: np.ndarray | None = None, *,
                windows: Mapping[Key, tuple[np.ndarray, Sequence[int]]] | None = None,
@@ -153,16 +172,17 @@ class StereoTracker:
         self._ring_centres(blobs, errors, head_state)
         I_px = np.full((2, 4), np.nan)
         partial = np.zeros((2, 2), bool)
+        reliable = np.zeros((2, 2), bool)
         for m, marker in enumerate(MARKERS):
             for e, eye in enumerate(EYES):
                 b = blobs[(marker, eye)]
                 if b is not None:
                     I_px[m, e], I_px[m, 2 + e] = b.u, b.v
                     partial[m, e] = b.partial
+                    reliable[m, e] = b.reliable
         valid = ~np.isnan(I_px)
-        I = np.concatenate([(I_px[:, :2] - self.camera.u0) / self.camera.px,
-                            (I_px[:, 2:] - self.camera.v0) / self.camera.py], axis=1)
-        return StereoFeatures(I_px, I, valid, partial, blobs, errors)
+        I = normalise_features(I_px, self.camera)
+        return StereoFeatures(I_px, I, valid, partial, reliable, blobs, errors)
 
     def _ring_centres(self, blobs: dict, errors: dict, head_state) -> None:
         trs = [self.trackers[("target", eye)] for eye in EYES]
