@@ -125,8 +125,10 @@ def test_window_that_cuts_the_blob_is_flagged_and_next_window_grows():
     full = syn.compose(SIZE, GREY, [(syn.disc(SIZE, c, 8.0), RED)])
     tr = BlobTracker("hand", image_size=SIZE)
     tr.track(full)
+    w0 = tr.window()[2]
     b = tr.track(full[110:140, 145:175].astype(np.float32), origin=(145, 110))  # cut on the left
     assert b.partial and not b.border
+    assert tr.window()[2] > w0
 
 
 def test_lost_blob_raises_typed_error_and_window_grows():

@@ -576,7 +576,7 @@ class BlobTracker:
         except FeatureLostError:
             self._grow = min(self._grow * 2, 64.0)
             raise
-        self._grow = 1.0
+        self._grow = 2.0 if self._cut else 1.0  # a window that cut the blob: a larger one next
         self._prev_center = None if self.last is None else self.last.center
         self.last = blob
         return blob
