@@ -710,7 +710,8 @@ class BlobTracker:
             c0 = c if self.last is None else self.last.center
             centre, _ = ring_center(wts, o, c0, self.camera, normal, foreign)
             method = "ring-pole"
-        self._ref = (area_px, bw, bh)
+        if not cut or self._ref is None:  # a cut by the window is no size change of the blob
+            self._ref = (area_px, bw, bh)
         return Blob(float(centre[0]), float(centre[1]), m00, (int(gu0), int(gv0), bw, bh), partial,
                     bool(border), (float(c[0]), float(c[1])), mu, method)
 
