@@ -593,7 +593,7 @@ class BlobTracker:
         wts, o, foreign, c, whole = self._last_weights
         if not whole:
             return b
-        centre, _ = ring_center(wts, o, c, self.camera, normal, foreign)
+        centre, _ = ring_center(wts, o, c, self.camera, normal, foreign)  # may raise FeatureLostError
         self.last = dataclasses.replace(b, u=float(centre[0]), v=float(centre[1]), method="ring-pole")
         return self.last
 
@@ -707,9 +707,11 @@ class BlobTracker:
                 except FeatureLostError:
                     pass  # too little outline visible: the centroid, flagged partial
         elif self.shape == "ring" and normal is not None and not border and not cut:
-            c0 = c if self.last is None else self.last.center
-            centre, _ = ring_center(wts, o, c0, self.camera, normal, foreign)
-            method = "ring-pole"
+            try:
+                centre, _ = ring_center(wts, o, c, self.camera, normal, foreign)
+                method = "ring-pole"
+            except FeatureLostError:
+                partial = True  # too little ring visible: the centroid, flagged partial
         if not cut or self._ref is None:  # a cut by the window is no size change of the blob
             self._ref = (area_px, bw, bh)
         return Blob(float(centre[0]), float(centre[1]), m00, (int(gu0), int(gv0), bw, bh), partial,
