@@ -417,7 +417,7 @@ def ring_normal_in_camera(ring_position: Sequence[float], head: Sequence[float],
     ``(head - P) / |head - P|``; in the camera frame it is ``0_R_c^T`` times that. ``P`` needs
     only be approximate (a triangulation of the uncorrected centres, or the commanded target):
     an error of a few millimetres tilts ``n`` by well under a degree, whose effect on the
-    pole is second order (measured in tests/test_vision_ring.py).
+    pole is second order (measured in tests/test_vision_shapes.py).
 
     Parameters
     ----------
