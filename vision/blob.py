@@ -119,6 +119,11 @@ class Blob:
         return np.array([self.u, self.v])
 
     @property
+    def reliable(self) -> bool:
+        """Whole, or occluded but measured from its visible outline (sphere-arcs, ring-pole)."""
+        return not self.partial or (not self.border and self.method in ("sphere-arcs", "ring-pole"))
+
+    @property
     def flags(self) -> list[str]:
         """Names of the raised flags: a subset of ``["partial", "border"]``."""
         return [n for n in ("partial", "border") if getattr(self, n)]
@@ -412,7 +417,7 @@ def ring_normal_in_camera(ring_position: Sequence[float], head: Sequence[float],
     ``(head - P) / |head - P|``; in the camera frame it is ``0_R_c^T`` times that. ``P`` needs
     only be approximate (a triangulation of the uncorrected centres, or the commanded target):
     an error of a few millimetres tilts ``n`` by well under a degree, whose effect on the
-    pole is second order (measured in tests/test_vision_ring.py).
+    pole is second order (measured in tests/test_vision_shapes.py).
 
     Parameters
     ----------
@@ -571,7 +576,7 @@ class BlobTracker:
         except FeatureLostError:
             self._grow = min(self._grow * 2, 64.0)
             raise
-        self._grow = 1.0
+        self._grow = 2.0 if self._cut else 1.0  # a window that cut the blob: a larger one next
         self._prev_center = None if self.last is None else self.last.center
         self.last = blob
         return blob
@@ -588,7 +593,7 @@ class BlobTracker:
         wts, o, foreign, c, whole = self._last_weights
         if not whole:
             return b
-        centre, _ = ring_center(wts, o, c, self.camera, normal, foreign)
+        centre, _ = ring_center(wts, o, c, self.camera, normal, foreign)  # may raise FeatureLostError
         self.last = dataclasses.replace(b, u=float(centre[0]), v=float(centre[1]), method="ring-pole")
         return self.last
 
@@ -702,10 +707,13 @@ class BlobTracker:
                 except FeatureLostError:
                     pass  # too little outline visible: the centroid, flagged partial
         elif self.shape == "ring" and normal is not None and not border and not cut:
-            c0 = c if self.last is None else self.last.center
-            centre, _ = ring_center(wts, o, c0, self.camera, normal, foreign)
-            method = "ring-pole"
-        self._ref = (area_px, bw, bh)
+            try:
+                centre, _ = ring_center(wts, o, c, self.camera, normal, foreign)
+                method = "ring-pole"
+            except FeatureLostError:
+                partial = True  # too little ring visible: the centroid, flagged partial
+        if not cut or self._ref is None:  # a cut by the window is no size change of the blob
+            self._ref = (area_px, bw, bh)
         return Blob(float(centre[0]), float(centre[1]), m00, (int(gu0), int(gv0), bw, bh), partial,
                     bool(border), (float(c[0]), float(c[1])), mu, method)
 
