@@ -23,7 +23,7 @@ from servo.task import Measurement, ServoTask
 from vision.binocular import angles_from_binocular, binocular_from_point
 from vision.camera import CameraParameters, project, stereo_poses
 
-__all__ = ["model_features_px", "fixation_angles", "KinematicRun", "simulate"]
+__all__ = ["model_features_px", "fixation_angles", "gaze_angles", "KinematicRun", "simulate"]
 
 
 def model_features_px(geometry: Geometry, camera: CameraParameters, alpha: np.ndarray,
@@ -42,6 +42,13 @@ def model_features_px(geometry: Geometry, camera: CameraParameters, alpha: np.nd
 def fixation_angles(geometry: Geometry, P: np.ndarray) -> np.ndarray:
     """Camera angles (alpha_L, alpha_R, alpha_D) [rad] with both cameras fixating P."""
     return angles_from_binocular(binocular_from_point(P, geometry.head, geometry.E))
+
+
+def gaze_angles(geometry: Geometry, P1: np.ndarray, P2: np.ndarray) -> np.ndarray:
+    """Camera angles that centre two points in each image: every camera angle the mean of
+    the angles fixating either point, so that in each image the two lie symmetrically about
+    the centre (the state :class:`servo.gaze.GazeControl` drives towards) [rad], (3,)."""
+    return 0.5 * (fixation_angles(geometry, P1) + fixation_angles(geometry, P2))
 
 
 @dataclass
@@ -114,7 +121,7 @@ def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: n
     target = np.asarray(target, dtype=float)
     j = np.asarray(j_start, dtype=float).copy()
     base = (np.asarray(alpha_start, dtype=float).copy() if alpha_start is not None else
-            fixation_angles(geometry, 0.5 * (forward(j, geometry.Lu, geometry.Lf) + target)))
+            gaze_angles(geometry, forward(j, geometry.Lu, geometry.Lf), target))
     task.reset()
     gaze.reset()
     dt = task.dt

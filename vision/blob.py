@@ -134,8 +134,15 @@ class Blob:
                 "flags": self.flags, "method": self.method}
 
 
-def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[float] | None):
-    """float32 RGB pixels, background b, direction d = m - b and |d|^2 (see module docstring)."""
+def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[float] | None,
+             unmix: Sequence[Sequence[float]] = (), achromatic: bool = False):
+    """float32 RGB pixels, background b, direction d = m - b, |d|^2 and the score vector w.
+
+    ``s = (p - b) . w`` with ``w = d' / (d . d')``, where ``d'`` is ``d`` with the directions
+    of the ``unmix`` colours (``c - b``) and, if ``achromatic``, the grey axis (1, 1, 1)
+    projected out: a pixel mixing background, greys and those colours scores 0, one mixing
+    in the marker scores its coverage exactly (see module docstring).
+    """
     p = np.asarray(region, dtype=np.float32)
     if p.ndim != 3 or p.shape[2] < 3:
         raise ValueError(f"expected an RGB image of shape (h, w, 3), got shape {p.shape}")
@@ -152,12 +159,19 @@ def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[fl
     if dd < 100.0:  # colours closer than 10 grey levels: nothing to measure
         raise FeatureLostError("marker colour equals the background colour; give the background or "
                                "another colour")
-    return p, b, d, dd
+    E = [np.asarray(c, dtype=np.float64) - b for c in unmix] + ([np.ones(3)] if achromatic else [])
+    dp = d.astype(np.float64)
+    if E:
+        Q, _ = np.linalg.qr(np.column_stack(E))
+        dp = dp - Q @ (Q.T @ dp)
+    if float(dp @ d) < 0.05 * dd:
+        raise FeatureLostError("marker colour cannot be told from the colours it is unmixed from")
+    return p, b, d, dd, (dp / float(dp @ d)).astype(np.float32)
 
 
-def _score(p: np.ndarray, b: np.ndarray, d: np.ndarray, dd: float) -> np.ndarray:
-    """Coverage estimate ``s = (p - b).d / |d|^2`` (one affine colour transform)."""
-    M = np.append(d / dd, -float(b @ d) / dd).astype(np.float32)[None, :]
+def _score(p: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Coverage estimate ``s = (p - b) . w`` (one affine colour transform)."""
+    M = np.append(w, -float(b @ w)).astype(np.float32)[None, :]
     return cv2.transform(p, M)
 
 
@@ -183,8 +197,8 @@ def coverage_map(region: np.ndarray, color: Sequence[float],
     -------
     s, r : ndarray, shape (h, w), float32
     """
-    p, b, d, dd = _prepare(region, color, background)
-    s = _score(p, b, d, dd)
+    p, b, d, dd, w = _prepare(region, color, background)
+    s = _score(p, b, w)
     return s, _residual(p, s, b, dd)
 
 
@@ -319,9 +333,12 @@ def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
     A1 = (ws * rho[None, :]).sum(axis=1) * step
     ok = A0 > 0.4 * np.median(A0[A0 > 0]) if np.any(A0 > 0) else np.zeros(n_rays, bool)
     if foreign is not None and foreign.any():
-        fdil = cv2.dilate(foreign.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(np.float32)
-        fs = cv2.remap(fdil, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-        ok &= fs.max(axis=1) <= 0.0
+        fs = cv2.remap(foreign.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR,
+                       borderMode=cv2.BORDER_CONSTANT)
+        # Only an occluder sharing pixels with the marker's own band spoils a ray; foreign
+        # pixels elsewhere on it (the hand inside the ring's hole) do not, since the colour
+        # unmixing already scores them zero.
+        ok &= (fs * (ws > 0.01)).max(axis=1) <= 0.0
     if return_profiles:
         return ok, A0, A1, dirs, c, ws
     return ok, A0, A1, dirs, c
@@ -453,6 +470,11 @@ class BlobTracker:
     camera : CameraParameters, required for "sphere" and "ring".
     foreign_tol : float
         Colour residual above which a pixel next to the blob counts as an occluder.
+    unmix : sequence of colours
+        Other marker colours whose mixtures with the background must score no coverage
+        (the hand's red anti-aliased edge inside the ring's hole is no ring).
+    achromatic : bool
+        Also project out the grey axis: greys (the arm, shading of a white background) score 0.
 
     State: ``last`` (the previous :class:`Blob` or None), ``level``, the window growth factor.
     """
@@ -460,7 +482,8 @@ class BlobTracker:
     def __init__(self, color: str | Sequence[float], *, image_size: tuple[int, int] | None = None,
                  background: Sequence[float] | None = None, p_s: float = 0.65,
                  window_factor: float = 3.0, min_pixels: int = 4, shape: str = "disc",
-                 camera: CameraParameters | None = None, foreign_tol: float = 0.3) -> None:
+                 camera: CameraParameters | None = None, foreign_tol: float = 0.3,
+                 unmix: Sequence[Sequence[float]] = (), achromatic: bool = False) -> None:
         if shape not in ("disc", "sphere", "ring"):
             raise ValueError(f"shape must be 'disc', 'sphere' or 'ring', got {shape!r}")
         if shape != "disc" and camera is None:
@@ -475,6 +498,8 @@ class BlobTracker:
         self.shape = shape
         self.camera = camera
         self.foreign_tol = foreign_tol
+        self.unmix = tuple(parse_color(c) for c in unmix)
+        self.achromatic = bool(achromatic)
         self.reset()
 
     def reset(self) -> None:
@@ -599,8 +624,8 @@ class BlobTracker:
 
     def _search(self, region: np.ndarray, origin: tuple[int, int], pred: np.ndarray | None,
                 validate: bool, window_edge: bool, normal: Sequence[float] | None) -> Blob:
-        p, b, d, dd = _prepare(region, self.color, self.background)
-        s = _score(p, b, d, dd)
+        p, b, d, dd, w = _prepare(region, self.color, self.background, self.unmix, self.achromatic)
+        s = _score(p, b, w)
         level = self.level
         mask = s > 0.5 * level
         iv, iu = np.nonzero(mask)  # the colour residual only where it matters
@@ -615,8 +640,10 @@ class BlobTracker:
             for i in cand:
                 group = self._group(i, stats, cand)
                 a, bw, bh = self._group_stats(group, stats)
-                if (ps * ps * a0 < a < a0 / (ps * ps) and ps * w0 <= bw + 1 <= (w0 + 1) / ps
-                        and ps * h0 <= bh + 1 <= (h0 + 1) / ps):
+                # vpDot2's size test against growth (a distractor merging in); shrinking is
+                # allowed, since a marker sliding behind the other one or the arm shrinks, and
+                # _measure flags such a blob partial.
+                if a < a0 / (ps * ps) and bw + 1 <= (w0 + 1) / ps and bh + 1 <= (h0 + 1) / ps:
                     ok.append(i)
             cand = ok
         if not cand:
@@ -712,7 +739,7 @@ class BlobTracker:
                 method = "ring-pole"
             except FeatureLostError:
                 partial = True  # too little ring visible: the centroid, flagged partial
-        if not cut or self._ref is None:  # a cut by the window is no size change of the blob
+        if (not cut and not partial) or self._ref is None:  # size of the last whole, unhidden blob
             self._ref = (area_px, bw, bh)
         return Blob(float(centre[0]), float(centre[1]), m00, (int(gu0), int(gv0), bw, bh), partial,
                     bool(border), (float(c[0]), float(c[1])), mu, method)

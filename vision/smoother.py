@@ -71,16 +71,26 @@ class FeatureSmoother:
         Consecutive missed or rejected frames coasted through before the loss is declared.
     v0_sigma : float
         Initial velocity standard deviation [units / dt].
+    reacquire : int
+        0: off. Otherwise, after this many consecutive *rejected* measurements that agree
+        with each other (successive differences below ``reacquire_step``), the track restarts
+        from them (position from the last, velocity from the last two): a lasting jump (the
+        camera jerked, the estimator switched method) is adopted instead of coasted into a
+        loss, while a one-frame outlier is still rejected.
+    reacquire_step : float
+        Largest frame-to-frame difference [units / dt] of rejected measurements that still
+        counts as one consistent track.
     """
 
     def __init__(self, n: int = 4, dt: float = 1.0, sigma_z: float = 0.5, sigma_a: float = 0.02,
                  gate_probability: float = 1 - 1e-4, gate_floor: float = 2.0, max_coast: int = 5,
-                 v0_sigma: float = 5.0) -> None:
+                 v0_sigma: float = 5.0, reacquire: int = 0, reacquire_step: float = 30.0) -> None:
         self.n, self.dt, self.sigma_z, self.sigma_a = n, dt, sigma_z, sigma_a
         self.gate = float(chi2.ppf(gate_probability, n))
         self.gate_floor = gate_floor
         self.max_coast = max_coast
         self.v0_sigma = v0_sigma
+        self.reacquire, self.reacquire_step = int(reacquire), float(reacquire_step)
         self.reset()
 
     def reset(self) -> None:
@@ -90,6 +100,8 @@ class FeatureSmoother:
         self.missed = 0
         self.lost = False
         self.rejected = 0
+        self.reacquired = 0
+        self._rejected_run: list[np.ndarray] = []
         self.last_d2: float | None = None
 
     @property
@@ -139,13 +151,21 @@ class FeatureSmoother:
         if self.lost:
             raise SmootherLostError("smoother: track already lost; call reset()")
         self.kf.predict()
-        if zz is not None:
+        measured = zz is not None
+        if measured:
             y = zz - (self.kf.H @ self.kf.x)[:, 0]
             S = self.kf.H @ self.kf.P @ self.kf.H.T + self.kf.R + self.gate_floor ** 2 * np.eye(self.n)
             self.last_d2 = float(y @ np.linalg.solve(S, y))
             if self.last_d2 > self.gate:
                 self.rejected += 1
+                self._rejected_run.append(zz)
+                if self._consistent_run():
+                    return self._restart(self._rejected_run[-1], self._rejected_run[-2])
                 zz = None
+            else:
+                self._rejected_run = []
+        if not measured:
+            self._rejected_run = []  # a missed frame breaks a run of rejected measurements
         if zz is None:
             self.missed += 1
             if self.missed > self.max_coast:
@@ -155,6 +175,22 @@ class FeatureSmoother:
         else:
             self.kf.update(zz)
             self.missed = 0
+        return self.x
+
+
+    def _consistent_run(self) -> bool:
+        run = self._rejected_run[-self.reacquire:] if self.reacquire else []
+        if self.reacquire < 2 or len(run) < self.reacquire:
+            return False
+        steps = (float(np.max(np.abs(b - a))) for a, b in zip(run, run[1:], strict=False))
+        return all(d < self.reacquire_step for d in steps)
+
+    def _restart(self, z: np.ndarray, z_prev: np.ndarray) -> np.ndarray:
+        """Restart the track on a consistent run of rejected measurements."""
+        self.kf.x = np.concatenate([z, (z - z_prev) / self.dt])[:, None]
+        self.kf.P = np.diag(np.r_[np.full(self.n, self.sigma_z ** 2), np.full(self.n, self.v0_sigma ** 2)])
+        self.missed, self._rejected_run = 0, []
+        self.reacquired += 1
         return self.x
 
 

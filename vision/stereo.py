@@ -97,20 +97,24 @@ class StereoTracker:
     hand_shape, target_shape : centre models, "sphere"/"ring" (default) or "disc" (plain centroid).
     background : RGB of the background, optional (default: estimated locally).
     window_factor : side of the requested windows in units of the blob's size (doubled per loss).
+    achromatic : each marker's coverage ignores greys and the other marker's colour
+        (:class:`vision.blob.BlobTracker`'s ``unmix`` and ``achromatic``): exact for the
+        plant's flat-coloured markers on a white background with a grey arm.
     """
 
     def __init__(self, camera: CameraParameters, *, hand: str | Sequence[float] = "hand",
                  target: str | Sequence[float] = "target", hand_shape: str = "sphere",
                  target_shape: str = "ring", background: Sequence[float] | None = None,
-                 window_factor: float = 3.0) -> None:
+                 window_factor: float = 3.0, achromatic: bool = True) -> None:
         self.camera = camera
         size = (camera.width, camera.height)
         self.trackers: dict[Key, BlobTracker] = {}
-        for marker, color, shape in (("hand", hand, hand_shape), ("target", target, target_shape)):
+        pairs = (("hand", hand, hand_shape, target), ("target", target, target_shape, hand))
+        for marker, color, shape, other in pairs:
             for eye in EYES:
-                self.trackers[(marker, eye)] = BlobTracker(color, image_size=size, background=background,
-                                                           shape=shape, camera=camera,
-                                                           window_factor=window_factor)
+                self.trackers[(marker, eye)] = BlobTracker(
+                    color, image_size=size, background=background, shape=shape, camera=camera,
+                    window_factor=window_factor, unmix=(other,), achromatic=achromatic)
 
     def reset(self) -> None:
         """Forget all four tracks."""

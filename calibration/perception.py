@@ -1,0 +1,174 @@
+"""The perception block shared by recording and servoing: readout, tracker, smoother.
+
+``StereoPerception.step(sim)`` is one period's vision: render what the tracker needs
+(full frames or windows), track hand and target in both images, pass the raw features
+through an optional corruption hook (noise and faults of a servo experiment), and smooth
+them. It lives here, below ``servo``, because ``lvs record`` needs exactly the same eyes
+as ``lvs servo``: what is logged for calibration is what the servo will see.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from vision.blob import FeatureLostError
+from vision.smoother import FeatureSmoother
+from vision.stereo import StereoTracker
+
+__all__ = ["FullFrames", "Windows", "Percept", "StereoPerception", "READOUTS", "servo_smoother"]
+
+
+class Readout(Protocol):
+    """How the cameras are read each period (full frames or windows)."""
+
+    name: str
+
+    def capture(self, sim, tracker: StereoTracker) -> dict:
+        """Render what the tracker needs; return keyword arguments of ``tracker.update``."""
+
+
+@dataclass(frozen=True)
+class FullFrames:
+    """Read both whole images every period (TinyRenderer's all-or-nothing pixels)."""
+
+    name: str = "full"
+
+    def capture(self, sim, tracker: StereoTracker) -> dict:
+        return {"left": sim.render("left"), "right": sim.render("right")}
+
+
+@dataclass(frozen=True)
+class Windows:
+    """Read only windows around the predicted markers, supersampled ``k x k``.
+
+    Each window is rendered through an off-axis sub-frustum of the same camera and
+    box-filtered down to pixel size, so that its pixels integrate light like a real
+    camera's (``k = 1``: the plain crop of the full frame). Windows of one eye that overlap
+    (hand and target near convergence) are rendered once, as their bounding box. Where
+    the tracker has no track it asks for the whole image, rendered once per eye.
+    """
+
+    k: int = 4
+    name: str = "windows"
+
+    def capture(self, sim, tracker: StereoTracker) -> dict:
+        W, H = sim.camera.width, sim.camera.height
+        full: dict[str, np.ndarray] = {}
+        by_eye: dict[str, list] = {}
+        for (marker, eye), rect in tracker.windows().items():
+            if rect[2] >= W and rect[3] >= H:  # no track: whole image, once per eye
+                if eye not in full:
+                    full[eye] = sim.render(eye)
+            else:
+                by_eye.setdefault(eye, []).append((marker, rect))
+        windows = {}
+        for eye, items in by_eye.items():
+            for group in _overlapping(items):
+                u0 = min(r[0] for _, r in group)
+                v0 = min(r[1] for _, r in group)
+                u1 = max(r[0] + r[2] for _, r in group)
+                v1 = max(r[1] + r[3] for _, r in group)
+                img = sim.render_window(eye, u0, v0, u1 - u0, v1 - v0, self.k)
+                for marker, _ in group:
+                    windows[(marker, eye)] = (img, (u0, v0))
+        return {"left": full.get("left"), "right": full.get("right"), "windows": windows}
+
+
+def _overlapping(items: list) -> list[list]:
+    """Group (marker, rect) pairs of one eye whose rectangles overlap (at most two here):
+    overlapping windows are rendered once, as their bounding box."""
+    if len(items) == 2:
+        (_, a), (_, b) = items
+        if a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3]:
+            return [items]
+    return [[it] for it in items]
+
+
+#: Command-line names of the readouts.
+READOUTS = {"full": lambda k: FullFrames(), "windows": lambda k: Windows(k)}
+
+
+@dataclass
+class Percept:
+    """One period's output of :class:`StereoPerception`.
+
+    Attributes
+    ----------
+    raw : ndarray, shape (2, 4)
+        Rows hand, target; columns (u^L, u^R, v^L, v^R) [px] as tracked (after the
+        corruption hook); NaN where lost or where the tracker flags the centre unreliable
+        in either eye (a partly hidden blob measured by its plain centroid).
+    smooth : ndarray, shape (2, 4)
+        Smoothed features [px]; NaN for a marker that was never acquired or is lost.
+    lost : str
+        "" while both are tracked (or coasted); else the loss message.
+    """
+
+    raw: np.ndarray
+    smooth: np.ndarray
+    lost: str
+
+
+def servo_smoother() -> FeatureSmoother:
+    """The smoother tuned for the loop's own features (pixels, one frame = 1/30 s).
+
+    Supersampled windows measure a marker to ~0.01-0.05 px (``sigma_z = 0.05``); the servo
+    and the gaze accelerate the image features by up to a few px/frame^2 (``sigma_a = 3``)
+    after starting from rest at up to ~20 px/frame (``v0_sigma = 30``), so the filter lags
+    by well under a frame. A one-frame jump well beyond the gate floor (2 px) is rejected
+    and coasted over; two consecutive rejected measurements that agree restart the track
+    on them (``reacquire = 2``), so a lasting jump never drags the estimate into a loss.
+    """
+    return FeatureSmoother(sigma_z=0.05, sigma_a=3.0, v0_sigma=30.0, gate_floor=2.0, reacquire=2)
+
+
+class StereoPerception:
+    """Readout, stereo tracker and one smoother per marker, one :meth:`step` per period.
+
+    Parameters
+    ----------
+    readout : FullFrames or Windows
+    tracker : vision.stereo.StereoTracker
+    smoothers : pair of vision.smoother.FeatureSmoother, optional
+        Hand and target; default :func:`servo_smoother` each.
+    markers : sequence of str
+        Markers whose loss counts (``("hand",)`` when recording without a target).
+    corrupt : callable, optional
+        ``corrupt(k, raw) -> raw``: noise and faults applied to the raw (2, 4) features.
+    """
+
+    def __init__(self, readout: Readout, tracker: StereoTracker,
+                 smoothers: Sequence[FeatureSmoother] | None = None,
+                 markers: Sequence[str] = ("hand", "target"),
+                 corrupt: Callable[[int, np.ndarray], np.ndarray] | None = None) -> None:
+        self.readout, self.tracker = readout, tracker
+        self.smoothers = list(smoothers) if smoothers is not None else [servo_smoother(), servo_smoother()]
+        self.markers = tuple(markers)
+        self.corrupt = corrupt
+        self.k = 0
+
+    def step(self, sim, head_state=None) -> Percept:
+        """Perceive one period. ``head_state = (alpha, head, E)`` refines the ring centre."""
+        feats = self.tracker.update(**self.readout.capture(sim, self.tracker), head_state=head_state)
+        raw = feats.I_px.copy()
+        for i in range(2):  # a centre the tracker flags unreliable (a partly hidden blob's
+            if not feats.reliable[i].all():  # plain centroid) is no measurement
+                raw[i] = np.nan
+        if self.corrupt is not None:
+            raw = self.corrupt(self.k, raw)
+        self.k += 1
+        smooth = np.full((2, 4), np.nan)
+        lost = ""
+        for i, (name, sm) in enumerate(zip(("hand", "target"), self.smoothers, strict=True)):
+            if name not in self.markers:
+                continue
+            z = raw[i] if np.all(np.isfinite(raw[i])) else None
+            try:
+                smooth[i] = sm.update(z)
+            except FeatureLostError as exc:
+                lost = lost or f"{name}: {exc}"
+        return Percept(raw, smooth, lost)

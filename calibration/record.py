@@ -1,0 +1,207 @@
+"""Exploration motions with the images in the loop: the data ``lvs calibrate`` learns from.
+
+The arm visits waypoints that cover a joint region (default the paper's fitting region,
+j0 = 0, 20 <= j1 <= 60 deg, 60 <= j2 <= 100 deg) under joint-velocity control; every
+1/30 s period the same eyes as the servo's (:class:`calibration.perception.StereoPerception`)
+track the hand, and the frame is logged: joints, commands, camera angles, raw and
+smoothed hand features, and apart from them the simulator's ground truth.
+
+Cameras ``fixed`` look at the region's centre throughout. ``saccade`` re-points them to a
+new fixation near the region's centre every ``segment`` waypoints while the arm holds
+still (``cameras_moving`` is True in those frames), which the differential calibration
+needs no camera angle for.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from calibration.log import RunLogWriter
+from calibration.maps import PAPER_REGION
+from calibration.perception import StereoPerception
+from plant.geometry import Geometry
+from plant.kinematics import forward
+from plant.sim import HandEyeSim
+from vision.binocular import angles_from_binocular, binocular_from_point
+from vision.camera import CameraParameters
+from vision.stereo import StereoTracker
+
+__all__ = ["waypoints", "RecordSpec", "record", "MOTIONS", "parse_region"]
+
+MOTIONS = ("grid", "random", "sweep")
+
+
+def parse_region(text: str) -> np.ndarray:
+    """``"j0=-20:20,j1=20:60,j2=60:100"`` [deg] -> (3, 2) array [rad]; unnamed joints keep
+    the paper's range (j0 held at 0)."""
+    region = PAPER_REGION.copy()
+    for part in text.split(","):
+        name, sep, rng = part.partition("=")
+        lo, sep2, hi = rng.partition(":")
+        try:
+            i = ("j0", "j1", "j2").index(name.strip())
+            a, b = float(lo), float(hi)
+        except ValueError:
+            raise ValueError(f"--region {text!r}: expected JOINT=LO:HI in degrees, for example "
+                             "j0=-20:20,j1=20:60,j2=60:100") from None
+        if not (sep and sep2 and math.isfinite(a) and math.isfinite(b) and a <= b):
+            raise ValueError(f"--region {part!r}: need LO <= HI, finite, e.g. j1=20:60")
+        region[i] = np.radians([a, b])
+    return region
+
+
+def waypoints(motion: str, n: int, region: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Joint waypoints (n, 3) [rad] covering ``region`` (3, 2) [rad].
+
+    ``grid``: a regular grid visited row by row in alternating direction (about n points);
+    ``random``: n uniform samples; ``sweep``: n points of a Lissajous curve through the region.
+    """
+    lo, hi = region[:, 0], region[:, 1]
+    used = np.flatnonzero(hi > lo)
+    if motion == "grid":
+        per = max(2, int(round(n ** (1.0 / max(len(used), 1)))))
+        axes = [np.linspace(lo[i], hi[i], per) if i in used else np.array([lo[i]]) for i in range(3)]
+        rows = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes[2]), 3)
+        rows[1::2] = rows[1::2, ::-1].copy()  # boustrophedon: every other row backwards
+        return rows.reshape(-1, 3)
+    if motion == "random":
+        return lo + (hi - lo) * rng.random((n, 3))
+    if motion == "sweep":
+        s = np.linspace(0.0, 1.0, n)
+        phase = np.array([0.0, 0.0, 0.5])
+        freq = np.array([2.0, 3.0, 5.0])
+        return lo + (hi - lo) * 0.5 * (1 - np.cos(2 * np.pi * (freq * s[:, None] + phase)))
+    raise ValueError(f"--motion {motion}: choose from {', '.join(MOTIONS)}")
+
+
+@dataclass
+class RecordSpec:
+    """Everything ``lvs record`` chooses.
+
+    Attributes
+    ----------
+    geometry : Geometry
+    motion : {"grid", "random", "sweep"}
+    samples : int
+        Number of waypoints.
+    region : ndarray, shape (3, 2)
+        Joint ranges [rad].
+    cameras : {"fixed", "saccade"}
+    log_camera_angles : bool
+        Whether the camera encoders' readings are logged (else NaN).
+    segment : int
+        Waypoints between two saccades.
+    speed : float
+        Largest joint speed of the exploration [rad/s].
+    readout : FullFrames or Windows
+    seed : int
+    """
+
+    geometry: Geometry
+    motion: str = "random"
+    samples: int = 120
+    region: np.ndarray = None
+    cameras: str = "fixed"
+    log_camera_angles: bool = True
+    segment: int = 15
+    speed: float = 0.8
+    readout: object = None
+    seed: int = 0
+
+
+def _fixation(g: Geometry, P: np.ndarray) -> np.ndarray:
+    return angles_from_binocular(binocular_from_point(P, g.head, g.E))
+
+
+def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None = None) -> int:
+    """Drive the exploration and write the run log ``out``; return the frames written.
+
+    The log is rewritten atomically about once a second, so an interrupted recording
+    keeps what it had recorded up to then.
+    """
+    from calibration.perception import Windows
+
+    g = spec.geometry
+    rng = np.random.default_rng(spec.seed)
+    wps = waypoints(spec.motion, spec.samples, spec.region, rng)
+    camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+    centre_j = spec.region.mean(axis=1)
+    centre = forward(centre_j, g.Lu, g.Lf)
+    dt = HandEyeSim.FRAME_DT
+    extra = {"motion": spec.motion, "samples": spec.samples, "cameras": spec.cameras,
+             "region_deg": np.degrees(spec.region).round(6).tolist(), "segment": spec.segment,
+             "speed_rad_s": spec.speed, "camera_angles_logged": spec.log_camera_angles}
+    eyes = StereoPerception(spec.readout or Windows(), StereoTracker(camera, window_factor=2.0),
+                            markers=("hand",))
+    with HandEyeSim(g, seed=spec.seed) as sim, \
+            RunLogWriter(out, kind="record", geometry=g, camera=camera, seed=spec.seed, extra=extra) as log:
+        sim.reset(wps[0], camera_angles=_fixation(g, centre), target=None)
+        plan = _plan(spec, wps, g, centre, rng)
+        k = 0
+        for i, (kind, goal) in enumerate(plan):
+            while True:
+                j = sim.joint_angles()
+                if kind == "arm":
+                    u = np.clip(4.0 * (goal - j), -spec.speed, spec.speed)
+                    w = np.zeros(3)
+                    done = np.max(np.abs(goal - j)) < math.radians(0.3)
+                else:
+                    a = sim.camera_angles()
+                    u = np.zeros(3)
+                    w = np.clip(6.0 * (goal - a), -2.0, 2.0)
+                    done = np.max(np.abs(goal - a)) < math.radians(0.05)
+                if done:
+                    u, w = np.zeros(3), np.zeros(3)
+                p = eyes.step(sim)
+                sim.set_joint_velocities(u)
+                sim.set_camera_velocities(w)
+                hand = sim.hand_position()
+                log.append(
+                    t=k * dt, joints=j, joint_velocity_cmd=u,
+                    camera_angles=sim.camera_angles() if spec.log_camera_angles else None,
+                    hand_raw=p.raw[0], hand_smooth=p.smooth[0],
+                    hand_valid=bool(np.all(np.isfinite(p.raw[0]))), target_valid=False,
+                    cameras_moving=bool(np.any(w != 0)),
+                    truth_joints=j, truth_camera_angles=sim.camera_angles(), truth_hand=hand,
+                    truth_hand_px=_stereo_px(sim, hand))
+                sim.step_frame()
+                k += 1
+                if done:
+                    break
+            if progress is not None:
+                progress((i + 1) / len(plan))
+    return k
+
+
+def _stereo_px(sim: HandEyeSim, P: np.ndarray) -> np.ndarray:
+    """Ground-truth pixel features (u^L, u^R, v^L, v^R) of a Sigma_0 point."""
+    (uL, vL), (uR, vR) = sim.project("left", P), sim.project("right", P)
+    return np.array([uL, uR, vL, vR])
+
+
+def _plan(spec: RecordSpec, wps: np.ndarray, g: Geometry, centre: np.ndarray,
+          rng: np.random.Generator) -> list[tuple[str, np.ndarray]]:
+    """The sequence of ("arm", joints) and ("cameras", angles) goals."""
+    plan: list[tuple[str, np.ndarray]] = []
+    for i, wp in enumerate(wps):
+        if spec.cameras == "saccade" and i > 0 and i % spec.segment == 0:
+            offset = rng.uniform(-0.04, 0.04, 3)  # fixation within ~40 mm of the centre
+            plan.append(("cameras", _fixation(g, centre + offset)))
+        plan.append(("arm", wp))
+    return plan
+
+
+def progress_bar(label: str, stream=sys.stderr) -> Callable[[float], None]:
+    """A one-line text progress bar on stderr: ``label [#####.....]  50%``."""
+    def show(fraction: float) -> None:
+        n = int(round(30 * fraction))
+        stream.write(f"\r{label} [{'#' * n}{'.' * (30 - n)}] {100 * fraction:3.0f}%")
+        if fraction >= 1:
+            stream.write("\n")
+        stream.flush()
+    return show

@@ -1,0 +1,147 @@
+"""Image-in-the-loop servoing on the PyBullet hand-eye system.
+
+Default: the paper's first situation (hand from (x, z) = (-300, 200) mm to (100, 300) mm),
+L-VS with the model-based map of eq (6) in the arctangent form, gaze on, 320x240,
+supersampled marker windows. Everything the law sees comes from the rendered images.
+
+Examples:
+  lvs servo
+  lvs servo --scenario paper-2 --law cvs --miscalibrate baseline_pct=10 --out out/cvs
+  lvs servo --start -250,0,350 --target 0,40,420 --camera-turn 5,1 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from plant.geometry import Geometry
+
+HELP = "servo the arm to a target from stereo images (L-VS eq 7/8 or C-VS eq 14)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    s = p.add_argument_group("scenario (mm, deg, in Sigma_0: x lateral, y down, z forward)")
+    s.add_argument("--scenario", choices=["paper-1", "paper-2", "region", "region-back"],
+                   help="a named start/target pair (default paper-1)")
+    s.add_argument("--start", metavar="X,Y,Z", help="hand start [mm]")
+    s.add_argument("--target", metavar="X,Y,Z", help="target point [mm]")
+    s.add_argument("--start-joints", metavar="J0,J1,J2", help="start joints [deg]")
+    s.add_argument("--target-joints", metavar="J0,J1,J2", help="target = hand at these joints [deg]")
+    c = p.add_argument_group("control")
+    c.add_argument("--law", choices=["lvs", "cvs"], default="lvs",
+                   help="lvs: eq (7)/(8) with a constant map; cvs: eq (14), calibrated (default lvs)")
+    c.add_argument("--map", metavar="MAP.json", help="L-VS map from 'lvs calibrate' (default: model-based)")
+    c.add_argument("--form", choices=["atan", "linear"], default="atan",
+                   help="eq (4) with atan(x) (default) or the paper's linear x")
+    c.add_argument("--gain", type=float, default=1.5, help="lambda [1/s] (default 1.5)")
+    c.add_argument("--miscalibrate", action="append", default=[], metavar="KEY=VALUE",
+                   help="what C-VS believes wrongly: camera_position_mm, baseline_pct, focal_pct, "
+                        "camera_angle_deg, link_pct, camera_angles=frozen (repeatable)")
+    c.add_argument("--gaze", choices=["on", "off"], default="on",
+                   help="cameras fixate the hand-target midpoint from the images (default on)")
+    c.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
+                   help="sinusoidal pan disturbance no law is told about, e.g. 5,1")
+    v = p.add_argument_group("cameras and loop")
+    v.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
+    v.add_argument("--render", choices=["windows", "full"], default="windows",
+                   help="windows around the markers (default) or full frames")
+    v.add_argument("--supersample", type=int, default=4, metavar="K",
+                   help="k x k supersampling of the windows (default 4; 1 = plain pixels)")
+    v.add_argument("--noise-px", type=float, default=0.0, metavar="S",
+                   help="Gaussian noise on every feature [px] (default 0)")
+    v.add_argument("--latency-frames", type=int, default=0, metavar="N",
+                   help="the law sees the features of N frames ago (default 0)")
+    v.add_argument("--tol-px", type=float, default=0.02,
+                   help="convergence: image error below this for 10 frames (default 0.02)")
+    v.add_argument("--max-time", type=float, default=20.0, metavar="S",
+                   help="timeout [s] of simulated time (default 20)")
+    v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a geometry parameter of the true system, e.g. baseline_mm=65")
+    v.add_argument("--renderer", choices=["tiny", "egl"], default="tiny",
+                   help="PyBullet renderer (default TinyRenderer)")
+    v.add_argument("--seed", type=int, default=0, help="seed of every random source (default 0)")
+    o = p.add_argument_group("output")
+    o.add_argument("--out", metavar="DIR", help="write metrics.json, run.npz and plots here")
+    o.add_argument("--json", action="store_true", help="print metrics.json on stdout, nothing else")
+
+
+def spec_from_args(args):
+    """Parse and check every option into an EpisodeSpec before anything runs."""
+    from calibration.maps import load_map
+    from servo.episode import EpisodeSpec
+    from servo.gaze import CameraTurn
+    from servo.laws import parse_miscalibration
+    from servo.loop import LoopConfig
+    from servo.scenarios import scenario_from_args
+
+    overrides = list(args.set) + ([f"resolution={args.resolution}"] if args.resolution else [])
+    g = Geometry().with_overrides(overrides)
+    sc = scenario_from_args(g, args.scenario, args.start, args.target, args.start_joints,
+                            args.target_joints)
+    bounds = (("--gain", args.gain, 1e-3, 100), ("--noise-px", args.noise_px, 0, 50),
+              ("--tol-px", args.tol_px, 1e-4, 100), ("--max-time", args.max_time, 0.1, 3600),
+              ("--supersample", args.supersample, 1, 16), ("--latency-frames", args.latency_frames, 0, 30))
+    for name, value, lo, hi in bounds:
+        if not (np.isfinite(value) and lo <= value <= hi):
+            raise ValueError(f"{name} {value}: must be between {lo:g} and {hi:g}")
+    m = load_map(args.map) if args.map else None
+    if m is not None and sc.planar is False and m.dims == "planar":
+        raise ValueError(f"--map {args.map}: a planar map cannot servo a 3-D target; "
+                         "record and calibrate with j0 in use")
+    _check_in_view(g, sc)
+    return EpisodeSpec(
+        geometry=g, scenario=sc, law=args.law, form=args.form, map=m,
+        miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
+        camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
+        render=args.render, supersample=args.supersample, gain=args.gain, renderer=args.renderer,
+        loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
+                        noise_px=args.noise_px, seed=args.seed))
+
+
+def _check_in_view(g: Geometry, sc) -> None:
+    """Hand and target must both be well inside both images (15 px from the edges) when the
+    cameras centre them (:func:`servo.kinematic.gaze_angles`)."""
+    from plant.kinematics import forward
+    from servo.kinematic import gaze_angles
+    from vision.camera import CameraParameters, project, stereo_poses
+
+    cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+    hand = forward(sc.start_joints, g.Lu, g.Lf)
+    poses = stereo_poses(gaze_angles(g, hand, sc.target), g.head, g.E)
+    for label, P in (("target", sc.target), ("hand at the start", hand)):
+        for o_M_c in poses:
+            if (P - o_M_c[:3, 3]) @ o_M_c[:3, 2] <= 0.05:
+                raise ValueError(f"the {label} {np.round(P * 1e3).tolist()} mm is behind or too "
+                                 "close to the cameras; choose a point in front of the head")
+            u, v = cam.meter_to_pixel(project(o_M_c, P))
+            if not (15 <= u <= cam.width - 16 and 15 <= v <= cam.height - 16):
+                raise ValueError(f"the {label} {np.round(P * 1e3).tolist()} mm is out of view when the "
+                                 "cameras centre hand and target; bring them closer together")
+
+
+def run(args) -> int:
+    from servo.episode import run_episode
+
+    spec = spec_from_args(args)
+    ep = run_episode(spec, args.out)
+    if args.out:
+        ep.save(args.out)
+        ep.plot(args.out)
+    m = ep.metrics
+    if args.json:
+        json.dump(m, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(f"{m['law']} {m['scenario']}: {m['stop_reason']} after {m['sim_time_s']:.2f} s "
+              f"({m['steps']} frames, {m['realtime_factor']}x real time)")
+        print(f"  final error {m['final_error_mm']} mm in 3-D; image error {m['final_image_error_px']} px "
+              f"measured, {m['final_image_error_true_px']} px true")
+        print(f"  joint path deviation {m['joint_path_deviation_deg']:.2f} deg, hand path "
+              f"{m['hand_path_length_mm']:.1f} mm")
+        if args.out:
+            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots")
+    return 0 if m["stop_reason"] in ("converged",) else 1

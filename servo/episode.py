@@ -1,0 +1,248 @@
+"""One servo episode end to end: build the blocks from a spec, run the loop, measure.
+
+:class:`EpisodeSpec` is every choice of ``lvs servo`` as typed fields (SI inside); the
+strategy names of the command line become objects here, once, never inside the loop.
+:func:`run_episode` builds the simulator, readout, tracker, smoother, task and gaze,
+runs :class:`servo.loop.ServoLoop` with a run log, and returns an :class:`Episode`:
+``metrics`` (the keys of DESIGN.md's ``metrics.json``), the logged signals, ``.plot()``
+and ``.save()``; :meth:`Episode.load` reads a saved one back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from calibration.log import RunLogWriter, load_log
+from calibration.maps import CalibrationMap, model_map
+from calibration.perception import READOUTS, StereoPerception
+from plant.geometry import Geometry
+from plant.kinematics import forward
+from plant.sim import HandEyeSim
+from servo.gaze import CameraTurn, GazeControl, GazeOff
+from servo.kinematic import gaze_angles
+from servo.laws import ConventionalVS, LinearVS, Miscalibration
+from servo.loop import LoopConfig, ServoLoop, image_error_px
+from servo.metrics import hand_path_length_mm, joint_path_deviation_deg
+from servo.scenarios import Scenario
+from servo.task import ServoTask
+from vision.camera import CameraParameters
+from vision.stereo import StereoTracker
+
+__all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS"]
+
+#: Keys every metrics.json has (DESIGN.md).
+METRIC_KEYS = ("converged", "stop_reason", "final_error_mm", "final_image_error_px",
+               "final_image_error_true_px", "time_to_converge_s", "sim_time_s", "wall_time_s",
+               "realtime_factor", "steps", "law", "scenario", "joint_path_deviation_deg",
+               "hand_path_length_mm")
+
+
+@dataclass
+class EpisodeSpec:
+    """Every choice of one episode (what ``lvs servo`` parses its options into).
+
+    Attributes
+    ----------
+    geometry : Geometry
+        The true hand-eye system.
+    scenario : Scenario
+        Start joints and target point.
+    law : {"lvs", "cvs"}
+    form : {"atan", "linear"}
+        Eq (4)'s form for L-VS.
+    map : CalibrationMap, optional
+        L-VS's map; default the model-based map of the paper's region.
+    miscalibration : Miscalibration
+        What C-VS believes wrongly (L-VS ignores it).
+    gaze : bool
+        Cameras fixate the hand-target midpoint from image features.
+    camera_turn : CameraTurn, optional
+    render : {"windows", "full"}
+    supersample : int
+        k of the window readout.
+    window_factor : float
+        Side of a marker window in units of the marker's size.
+    gain : float
+        lambda [1/s].
+    vmax : float
+        Joint speed limit [rad/s] (saturation keeps the direction).
+    loop : LoopConfig
+    faults : list
+        Fault objects of :mod:`servo.faults`.
+    renderer : {"tiny", "egl"}
+    """
+
+    geometry: Geometry
+    scenario: Scenario
+    law: str = "lvs"
+    form: str = "atan"
+    map: CalibrationMap | None = None
+    miscalibration: Miscalibration = field(default_factory=Miscalibration)
+    gaze: bool = True
+    camera_turn: CameraTurn | None = None
+    render: str = "windows"
+    supersample: int = 4
+    window_factor: float = 2.0
+    gain: float = 1.5
+    vmax: float = 1.0
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    faults: list = field(default_factory=list)
+    renderer: str = "tiny"
+
+    def describe(self) -> dict:
+        """JSON-ready description (mm, deg) for the log and metrics."""
+        return {
+            "scenario": self.scenario.name,
+            "start_joints_deg": np.round(np.degrees(self.scenario.start_joints), 6).tolist(),
+            "target_mm": np.round(self.scenario.target * 1e3, 6).tolist(),
+            "law": self.law, "form": self.form, "gaze": self.gaze,
+            "camera_turn": None if self.camera_turn is None else self.camera_turn.describe(),
+            "render": self.render, "supersample": self.supersample, "gain": self.gain,
+            "vmax_rad_s": self.vmax, "miscalibration": self.miscalibration.to_cli_dict(),
+            "map": None if self.map is None else self.map.mode,
+            "max_time_s": self.loop.max_time_s, "tol_px": self.loop.tol_px,
+            "latency_frames": self.loop.latency_frames, "noise_px": self.loop.noise_px,
+            "seed": self.loop.seed, "faults": [f.describe() for f in self.faults],
+            "renderer": self.renderer,
+        }
+
+
+def build_law(spec: EpisodeSpec, camera: CameraParameters):
+    """The control law object the spec names (L-VS from its map, or C-VS)."""
+    planar = spec.scenario.planar
+    if spec.law == "cvs":
+        return ConventionalVS(spec.geometry, camera, planar=planar,
+                              miscalibration=spec.miscalibration)
+    m = spec.map or model_map(spec.geometry, form=spec.form, dims="planar" if planar else "3d")
+    R = np.asarray(m.R)
+    if planar:
+        R = R[1:, :2]
+    return LinearVS(R=R, form=spec.form, camera=camera)
+
+
+@dataclass
+class Episode:
+    """A finished episode: metrics and the logged signals (python-control style result).
+
+    Attributes
+    ----------
+    metrics : dict
+        The keys of :data:`METRIC_KEYS` and a few more (units in the names).
+    log : calibration.log.RunLog
+        Every period's signals (see :mod:`calibration.log`).
+    """
+
+    metrics: dict
+    log: object
+
+    def plot(self, out_dir: str | Path) -> list[Path]:
+        """Write analogues of the paper's Figs 12-15; return the paths."""
+        from servo.episode_plots import plot_episode
+        return plot_episode(self, Path(out_dir))
+
+    def save(self, out_dir: str | Path) -> Path:
+        """Write ``metrics.json`` atomically into ``out_dir`` (the log is already there)."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = out / "metrics.json.tmp"
+        tmp.write_text(json.dumps(self.metrics, indent=2, allow_nan=False))
+        os.replace(tmp, out / "metrics.json")
+        return out / "metrics.json"
+
+    @classmethod
+    def load(cls, out_dir: str | Path) -> Episode:
+        """Read ``metrics.json`` and ``run.npz`` written by :func:`run_episode`."""
+        out = Path(out_dir)
+        return cls(json.loads((out / "metrics.json").read_text()), load_log(str(out / "run.npz")))
+
+
+def _finite_or_none(x: float, ndigits: int = 6):
+    return round(float(x), ndigits) if x is not None and math.isfinite(x) else None
+
+
+def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
+    """The metrics of DESIGN.md from the logged signals and the loop's outcome."""
+    planar = spec.scenario.planar
+    err = image_error_px(np.stack([log.hand_smooth, log.target_smooth], axis=1), planar)
+    err_true = image_error_px(np.stack([log.truth_hand_px, log.truth_target_px], axis=1), planar)
+    above = np.flatnonzero(~(err < spec.loop.tol_px))
+    converged = outcome.stop_reason == "converged"
+    if converged:
+        k = above[-1] + 1 if len(above) else 0
+        t_conv = float(log.t[k])
+    else:
+        t_conv = None
+    final = float(np.linalg.norm(log.truth_hand[-1] - log.truth_target[-1]) * 1e3)
+    return {
+        "converged": converged,
+        "stop_reason": outcome.stop_reason,
+        "stop_detail": outcome.reason_text,
+        "final_error_mm": _finite_or_none(final),
+        "final_image_error_px": _finite_or_none(err[-1]),
+        "final_image_error_true_px": _finite_or_none(err_true[-1]),
+        "time_to_converge_s": _finite_or_none(t_conv),
+        "sim_time_s": round(outcome.sim_time_s, 6),
+        "wall_time_s": round(outcome.wall_time_s, 3),
+        "realtime_factor": round(outcome.sim_time_s / outcome.wall_time_s, 3)
+        if outcome.wall_time_s > 0 else None,
+        "steps": outcome.frames,
+        "law": spec.law,
+        "scenario": spec.scenario.name,
+        "joint_path_deviation_deg": round(joint_path_deviation_deg(log.truth_joints), 6),
+        "hand_path_length_mm": round(hand_path_length_mm(log.truth_hand), 6),
+        "max_abs_joint_velocity_rad_s": round(float(np.max(np.abs(log.joint_velocity_cmd))), 6),
+        "command_finite": bool(np.all(np.isfinite(log.joint_velocity_cmd))),
+        "spec": spec.describe(),
+    }
+
+
+def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None) -> Episode:
+    """Run one image-in-the-loop episode on the PyBullet plant.
+
+    Parameters
+    ----------
+    spec : EpisodeSpec
+    out_dir : path, optional
+        Where ``run.npz`` (the run log, kept through a kill) goes; default a temporary
+        folder that is removed afterwards. :meth:`Episode.save` and :meth:`Episode.plot`
+        write the rest.
+    """
+    g = spec.geometry
+    camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+    law = build_law(spec, camera)
+    task = ServoTask(law, gain=spec.gain, vmax=spec.vmax, joint_lower=g.joint_lower,
+                     joint_upper=g.joint_upper, dt=HandEyeSim.FRAME_DT)
+    gaze = GazeControl(camera) if spec.gaze else GazeOff()
+    tmp = None
+    if out_dir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="lvs-")
+        out_dir = tmp.name
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    try:
+        with HandEyeSim(g, renderer=spec.renderer, seed=spec.loop.seed) as sim:
+            start_hand = forward(spec.scenario.start_joints, g.Lu, g.Lf)
+            alpha0 = gaze_angles(g, start_hand, spec.scenario.target)
+            sim.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target)
+            with RunLogWriter(str(Path(out_dir) / "run.npz"), kind="servo", geometry=g, camera=camera,
+                              seed=spec.loop.seed, extra=spec.describe()) as log:
+                eyes = StereoPerception(READOUTS[spec.render](spec.supersample),
+                                        StereoTracker(camera, window_factor=spec.window_factor))
+                config = dataclasses.replace(spec.loop, planar=spec.scenario.planar)
+                loop = ServoLoop(sim, eyes, task, gaze, config, log, turn=spec.camera_turn,
+                                 faults=spec.faults,
+                                 head_state=lambda: (sim.camera_angles(), g.head, g.E))
+                outcome = loop.run()
+            run_log = load_log(str(Path(out_dir) / "run.npz"))
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    return Episode(episode_metrics(run_log, outcome, spec), run_log)
+

@@ -1,0 +1,206 @@
+"""The image-in-the-loop servo: the one loop that owns the clock.
+
+One control period (30 Hz, the paper's frame rate), each stage a small block::
+
+    perception.step(sim)            -> readout (full frames or windows), tracker, noise and
+                                       faults (seeded), smoother: raw and smoothed features
+                                       (2, 4) = hand, target x (u^L, u^R, v^L, v^R) [px]
+    latency line                    -> the features of ``latency_frames`` periods ago
+    task.compute_control_law(m)     -> joint velocities u (3,)   (eq 7/8 or eq 14)
+    gaze.control(m) + turn.rates(t) -> camera velocities (3,)
+    sim.set_*_velocities; log.append; sim.step_frame()  (8 physics steps at 240 Hz)
+
+The loop reads the simulator's ground truth only to log it for evaluation. It stops on
+the first of: ``converged`` (measured image error, :func:`image_error_px`, below
+``tol_px`` for ``hold_frames`` frames), ``feature_lost`` (a marker lost beyond what the
+smoother coasts), ``diverged``, ``joint_limit``, ``timeout``; on every stop the joint
+velocities are set to zero in the same period, before the simulator steps again.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from calibration.log import RunLogWriter
+from calibration.perception import StereoPerception
+
+__all__ = ["LoopConfig", "ServoLoop", "image_error_px", "STOP_REASONS"]
+
+STOP_REASONS = ("converged", "timeout", "feature_lost", "diverged", "joint_limit")
+
+
+def image_error_px(I_px: np.ndarray, planar: bool = False) -> float:
+    """Hand-target image error in the coordinates the servo drives to zero [px].
+
+    ``max(|du^L|, |du^R|)`` and, unless planar, ``|(dv^L + dv^R)/2|``, with ``d = I_hand -
+    I_target``: the pixel counterparts of gamma, theta and delta of eq (8). The vertical
+    disparity ``dv^L - dv^R`` is not servoed by any 3-DOF law, and in the planar case (arm
+    in its level plane, the paper's experiments) neither is the tilt row.
+
+    Parameters
+    ----------
+    I_px : ndarray, shape (..., 2, 4)
+        Rows hand and target, columns (u^L, u^R, v^L, v^R). NaN in, NaN out.
+    planar : bool
+    """
+    d = np.asarray(I_px[..., 0, :] - I_px[..., 1, :], dtype=float)
+    e = np.abs(d[..., :2])
+    if not planar:
+        e = np.concatenate([e, np.abs(0.5 * (d[..., 2:3] + d[..., 3:4]))], axis=-1)
+    return np.max(e, axis=-1) if e.ndim > 1 else float(np.max(e))
+
+
+@dataclass
+class LoopConfig:
+    """Clock and stop rules of :class:`ServoLoop`.
+
+    Attributes
+    ----------
+    max_time_s : float
+        Timeout [s] of simulated time.
+    tol_px : float
+        Convergence threshold on :func:`image_error_px` of the smoothed features [px].
+    hold_frames : int
+        Periods the error must stay below ``tol_px``.
+    latency_frames : int
+        The law sees the features of this many periods ago.
+    noise_px : float
+        Standard deviation of Gaussian noise added to every raw feature [px].
+    diverge_px : float
+        ``diverged`` when the measured error exceeds both this and 3x its first value.
+    seed : int
+        Seed of the loop's random source (noise, faults).
+    planar : bool
+        The arm stays in its level plane (see :func:`image_error_px`); set from the
+        scenario by :func:`servo.episode.run_episode`.
+    """
+
+    max_time_s: float = 20.0
+    tol_px: float = 0.02
+    hold_frames: int = 10
+    latency_frames: int = 0
+    noise_px: float = 0.0
+    diverge_px: float = 60.0
+    seed: int = 0
+    planar: bool = True
+
+
+@dataclass
+class LoopOutcome:
+    """What :meth:`ServoLoop.run` returns besides the log: how and when it stopped."""
+
+    stop_reason: str
+    frames: int
+    sim_time_s: float
+    wall_time_s: float
+    reason_text: str = ""
+    events: list[tuple[float, str]] = field(default_factory=list)
+
+
+class ServoLoop:
+    """Close the loop on the simulator with images; one instance per episode.
+
+    Parameters
+    ----------
+    sim : plant.sim.HandEyeSim
+        Already reset to the start (joints, camera angles, target).
+    perception : calibration.perception.StereoPerception
+        Readout, tracker and smoothers; the loop installs its noise and faults as the
+        perception's corruption hook.
+    task : servo.task.ServoTask
+    gaze : servo.gaze.GazeControl or GazeOff
+    config : LoopConfig
+    log : calibration.log.RunLogWriter
+    turn : servo.gaze.CameraTurn, optional
+        Pan disturbance no law is told about.
+    faults : sequence of fault objects, optional
+        Each has ``before_frame(k, sim)`` and ``corrupt(k, raw, rng) -> raw`` (see
+        :mod:`servo.faults`).
+    head_state : callable, optional
+        ``() -> (alpha, head, E)`` for the tracker's ring normal; default none (line of sight).
+    """
+
+    def __init__(self, sim, perception: StereoPerception, task, gaze, config: LoopConfig,
+                 log: RunLogWriter, turn=None, faults=(), head_state=None) -> None:
+        self.sim, self.perception, self.task, self.gaze = sim, perception, task, gaze
+        self.config, self.log = config, log
+        self.turn, self.faults, self.head_state = turn, list(faults), head_state
+        self.rng = np.random.default_rng(config.seed)
+        perception.corrupt = self._corrupt
+
+    def _corrupt(self, k: int, raw: np.ndarray) -> np.ndarray:
+        """Feature noise and feature faults, seeded by the loop's random source."""
+        if self.config.noise_px > 0:
+            raw = raw + self.rng.normal(0.0, self.config.noise_px, raw.shape)
+        for fault in self.faults:
+            raw = fault.corrupt(k, raw, self.rng)
+        return raw
+
+    def _truth_px(self, P: np.ndarray) -> np.ndarray:
+        (uL, vL), (uR, vR) = self.sim.project("left", P), self.sim.project("right", P)
+        return np.array([uL, uR, vL, vR])
+
+    def run(self) -> LoopOutcome:
+        """Run until a stop condition; return the outcome (the log holds every period)."""
+        from servo.task import Measurement
+
+        sim, cfg = self.sim, self.config
+        dt = sim.FRAME_DT
+        n_max = int(round(cfg.max_time_s / dt))
+        delay: deque = deque(maxlen=cfg.latency_frames + 1)
+        below, first_err = 0, None
+        stop, text = "timeout", ""
+        wall0 = time.perf_counter()
+        self.task.reset()
+        self.gaze.reset()
+        for k in range(n_max + 1):
+            t = k * dt
+            for fault in self.faults:
+                fault.before_frame(k, sim)
+            p = self.perception.step(sim, self.head_state() if self.head_state else None)
+            raw, smooth, lost = p.raw, p.smooth, p.lost
+            delay.append(smooth)
+            seen = delay[0]
+            m = Measurement(seen[0], seen[1], sim.camera_angles(), sim.joint_angles())
+            u = self.task.compute_control_law(m)
+            w = self.gaze.control(m) + (self.turn.rates(t) if self.turn is not None else 0.0)
+            err = image_error_px(smooth, cfg.planar)
+            if first_err is None and np.isfinite(err):
+                first_err = err
+            if lost:
+                stop, text = "feature_lost", lost
+            elif not self.task.valid and k >= cfg.latency_frames:
+                stop, text = "feature_lost", self.task.reason
+            elif "joint_limit" in self.task.flags:
+                stop, text = "joint_limit", "a joint reached its limit"
+            elif first_err is not None and err > max(cfg.diverge_px, 3 * first_err):
+                stop, text = "diverged", f"image error grew to {err:.1f} px"
+            else:
+                below = below + 1 if err < cfg.tol_px else 0
+                stop = "converged" if below >= cfg.hold_frames else "timeout"
+            halt = stop != "timeout" or k == n_max
+            if halt:
+                u = np.zeros(3)
+                w = np.zeros(3)
+            sim.set_joint_velocities(u)
+            sim.set_camera_velocities(w)
+            self.log.append(
+                t=t, joints=m.joints, joint_velocity_cmd=u, camera_angles=m.camera_angles,
+                hand_raw=raw[0], hand_smooth=smooth[0], target_raw=raw[1], target_smooth=smooth[1],
+                hand_valid=bool(np.all(np.isfinite(raw[0])) and np.all(np.isfinite(smooth[0]))),
+                target_valid=bool(np.all(np.isfinite(raw[1])) and np.all(np.isfinite(smooth[1]))),
+                cameras_moving=bool(np.any(w != 0)),
+                truth_joints=sim.joint_angles(), truth_camera_angles=sim.camera_angles(),
+                truth_hand=sim.hand_position(), truth_target=sim.target_position(),
+                truth_hand_px=self._truth_px(sim.hand_position()),
+                truth_target_px=self._truth_px(sim.target_position()))
+            if halt:
+                break
+            sim.step_frame()
+        self.log.flush()
+        return LoopOutcome(stop_reason=stop, frames=k + 1, sim_time_s=k * dt,
+                           wall_time_s=time.perf_counter() - wall0, reason_text=text)

@@ -1,0 +1,121 @@
+"""Start and target of a servo episode: the paper's scenarios and user-given ones.
+
+The paper's Sec 5.2 situations, as the issue states them: ``paper-1`` moves the hand from
+(x, z) = (-300, 200) mm to (100, 300) mm in the level plane y = 0; ``paper-2`` is the
+reverse. ``region`` is the pair inside the fitting region used for the joint-path
+comparison: (j1, j2) = (55, 95) deg to (25, 65) deg; ``region-back`` the reverse.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from plant.geometry import Geometry
+from plant.kinematics import UnreachableError, forward, inverse
+
+__all__ = ["Scenario", "SCENARIOS", "scenario_from_args", "parse_triple"]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Start joints and target point of an episode.
+
+    Attributes
+    ----------
+    name : str
+    start_joints : ndarray, shape (3,)
+        Arm joints at the start [rad].
+    target : ndarray, shape (3,)
+        Target point in Sigma_0 [m].
+    """
+
+    name: str
+    start_joints: np.ndarray
+    target: np.ndarray
+
+    @property
+    def planar(self) -> bool:
+        """True when start and target lie in the arm's level plane (j0 = 0, y = 0)."""
+        return abs(float(self.start_joints[0])) < 1e-12 and abs(float(self.target[1])) < 1e-9
+
+    def target_joints(self, geometry: Geometry) -> np.ndarray:
+        """Joints that put the hand on the target (elbow branch of eq 1) [rad]."""
+        return inverse(self.target, geometry.Lu, geometry.Lf)
+
+
+def _mm(x, y, z) -> np.ndarray:
+    return np.array([x, y, z], dtype=float) * 1e-3
+
+
+def _joints_deg(*j) -> np.ndarray:
+    return np.radians(np.array(j, dtype=float))
+
+
+def _paper(geometry: Geometry, start: np.ndarray, target: np.ndarray, name: str) -> Scenario:
+    return Scenario(name, inverse(start, geometry.Lu, geometry.Lf), target)
+
+
+SCENARIOS = {
+    "paper-1": lambda g: _paper(g, _mm(-300, 0, 200), _mm(100, 0, 300), "paper-1"),
+    "paper-2": lambda g: _paper(g, _mm(100, 0, 300), _mm(-300, 0, 200), "paper-2"),
+    "region": lambda g: Scenario("region", _joints_deg(0, 55, 95),
+                                 forward(_joints_deg(0, 25, 65), g.Lu, g.Lf)),
+    "region-back": lambda g: Scenario("region-back", _joints_deg(0, 25, 65),
+                                      forward(_joints_deg(0, 55, 95), g.Lu, g.Lf)),
+}
+
+
+def parse_triple(text: str, what: str) -> np.ndarray:
+    """``"X,Y,Z"`` -> array of three finite floats; one-line ValueError otherwise."""
+    parts = text.split(",")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{what} {text!r}: expected three numbers X,Y,Z, for example {what} -300,0,200")
+    return np.array(values)
+
+
+def scenario_from_args(geometry: Geometry, scenario: str | None = None, start: str | None = None,
+                       target: str | None = None, start_joints: str | None = None,
+                       target_joints: str | None = None) -> Scenario:
+    """The episode's scenario from command-line strings (mm and deg), checked.
+
+    Raises
+    ------
+    ValueError
+        Malformed numbers, a start or target out of reach or outside the joint limits.
+    """
+    given = [x is not None for x in (start, target, start_joints, target_joints)]
+    if scenario is not None and any(given):
+        raise ValueError("give either --scenario or --start/--target (or --start-joints/--target-joints)")
+    if not any(given):
+        name = scenario or "paper-1"
+        if name not in SCENARIOS:
+            raise ValueError(f"--scenario {name}: unknown; choose from {', '.join(SCENARIOS)}")
+        sc = SCENARIOS[name](geometry)
+    else:
+        if (start is None) == (start_joints is None) or (target is None) == (target_joints is None):
+            raise ValueError("give one start (--start X,Y,Z or --start-joints J0,J1,J2) and one target "
+                             "(--target X,Y,Z or --target-joints J0,J1,J2)")
+        try:
+            j_start = (np.radians(parse_triple(start_joints, "--start-joints")) if start_joints
+                       else inverse(parse_triple(start, "--start") * 1e-3, geometry.Lu, geometry.Lf))
+            P_target = (forward(np.radians(parse_triple(target_joints, "--target-joints")),
+                                geometry.Lu, geometry.Lf) if target_joints
+                        else parse_triple(target, "--target") * 1e-3)
+            inverse(P_target, geometry.Lu, geometry.Lf)
+        except UnreachableError as exc:
+            raise ValueError(str(exc)) from None
+        sc = Scenario("custom", j_start, P_target)
+    lo, hi = np.array(geometry.joint_lower), np.array(geometry.joint_upper)
+    for label, j in (("start", sc.start_joints), ("target", sc.target_joints(geometry))):
+        if np.any(j < lo) or np.any(j > hi):
+            raise ValueError(
+                f"the {label} needs joints {np.round(np.degrees(j), 1).tolist()} deg, outside the "
+                f"joint limits {np.degrees(lo).round().tolist()}..{np.degrees(hi).round().tolist()}")
+    return sc
