@@ -136,12 +136,17 @@ def run(args) -> int:
         json.dump(m, sys.stdout)
         sys.stdout.write("\n")
     else:
+        def num(x, fmt):
+            return "n/a" if x is None else format(x, fmt)
         print(f"{m['law']} {m['scenario']}: {m['stop_reason']} after {m['sim_time_s']:.2f} s "
-              f"({m['steps']} frames, {m['realtime_factor']}x real time)")
-        print(f"  final error {m['final_error_mm']} mm in 3-D; image error {m['final_image_error_px']} px "
-              f"measured, {m['final_image_error_true_px']} px true")
+              f"({m['steps']} frames, {num(m['realtime_factor'], '.1f')}x real time)")
+        print(f"  final error {num(m['final_error_mm'], '.3f')} mm in 3-D; image error "
+              f"{num(m['final_image_error_px'], '.4f')} px measured, "
+              f"{num(m['final_image_error_true_px'], '.4f')} px true")
         print(f"  joint path deviation {m['joint_path_deviation_deg']:.2f} deg, hand path "
               f"{m['hand_path_length_mm']:.1f} mm")
+        if m["stop_reason"] != "converged" and m.get("stop_detail"):
+            print(f"  stopped: {m['stop_detail']}")
         if args.out:
             print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots")
     return 0 if m["stop_reason"] in ("converged",) else 1
