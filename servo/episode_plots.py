@@ -17,7 +17,8 @@ def plot_episode(ep, out_dir: Path) -> list[Path]:
     log, m = ep.log, ep.metrics
     out_dir.mkdir(parents=True, exist_ok=True)
     t = log.t
-    title = f"{m['law'].upper()} {m['scenario']}: {m['stop_reason']}, {m['final_error_mm']} mm"
+    err = "n/a" if m["final_error_mm"] is None else f"{m['final_error_mm']:.3f}"
+    title = f"{m['law'].upper()} {m['scenario']}: {m['stop_reason']}, final 3-D error {err} mm"
     paths = []
 
     def save(fig, name):
