@@ -249,6 +249,16 @@ class RunLogWriter:
     def __len__(self) -> int:
         return self._n
 
+    def update_extra(self, **items: Any) -> None:
+        """Add JSON-ready entries to ``meta["extra"]`` (e.g. fault events); written at the
+        next flush."""
+        extra = {**self.meta["extra"], **items}
+        try:
+            text = json.dumps({**self.meta, "extra": extra}, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise LogError(f"log {self.path}: extra metadata is not JSON-serialisable ({exc})") from None
+        self.meta["extra"], self._meta_text = extra, text
+
     def append(self, **frame: Any) -> None:
         """Append one frame; keyword names and shapes are those of :data:`FIELDS`.
 

@@ -106,11 +106,17 @@ class Percept:
         Smoothed features [px]; NaN for a marker that was never acquired or is lost.
     lost : str
         "" while both are tracked (or coasted); else the loss message.
+    hold : str
+        "" when hand and target estimates are consistent; else why not: one marker's track
+        restarted on a lasting jump (a camera jerk moves every feature at once) while the
+        other is still coasting on its old prediction, so their difference -- the servo
+        error -- is meaningless until the coasting one is measured again.
     """
 
     raw: np.ndarray
     smooth: np.ndarray
     lost: str
+    hold: str = ""
 
 
 def servo_smoother() -> FeatureSmoother:
@@ -122,8 +128,13 @@ def servo_smoother() -> FeatureSmoother:
     by well under a frame. A one-frame jump well beyond the gate floor (2 px) is rejected
     and coasted over; two consecutive rejected measurements that agree restart the track
     on them (``reacquire = 2``), so a lasting jump never drags the estimate into a loss.
+    It coasts through up to ``max_coast = 10`` frames (1/3 s) without a measurement: the hand
+    passing over the target ring is hidden by the ring's tube for up to 6 frames in clean
+    runs (measured, ``region-back`` and ``paper-1`` at 320x240), and a short fault of up to 5
+    frames must still be bridged if it falls next to that; a longer loss is declared lost.
     """
-    return FeatureSmoother(sigma_z=0.05, sigma_a=3.0, v0_sigma=30.0, gate_floor=2.0, reacquire=2)
+    return FeatureSmoother(sigma_z=0.05, sigma_a=3.0, v0_sigma=30.0, gate_floor=2.0, reacquire=2,
+                           max_coast=10)
 
 
 class StereoPerception:
@@ -150,6 +161,15 @@ class StereoPerception:
         self.markers = tuple(markers)
         self.corrupt = corrupt
         self.k = 0
+        self._restarts = [sm.reacquired for sm in self.smoothers]
+        self._restart_k: list[int | None] = [None, None]
+
+    def restart_lost(self) -> None:
+        """Reset the smoother of every marker whose track is lost, so that its next
+        measurement starts a new track (the loop's ``resume_on_reappear``)."""
+        for sm in self.smoothers:
+            if sm.lost:
+                sm.reset()
 
     def step(self, sim, head_state=None) -> Percept:
         """Perceive one period. ``head_state = (alpha, head, E)`` refines the ring centre."""
@@ -171,4 +191,19 @@ class StereoPerception:
                 smooth[i] = sm.update(z)
             except FeatureLostError as exc:
                 lost = lost or f"{name}: {exc}"
-        return Percept(raw, smooth, lost)
+            if sm.reacquired != self._restarts[i]:
+                self._restarts[i], self._restart_k[i] = sm.reacquired, self.k
+        return Percept(raw, smooth, lost, self._hold_reason())
+
+    def _hold_reason(self) -> str:
+        """Non-empty while one track restarted on a jump after the other began coasting."""
+        names = ("hand", "target")
+        for i, j in ((0, 1), (1, 0)):
+            other = self.smoothers[j]
+            if names[j] not in self.markers or self._restart_k[i] is None or not other.coasting:
+                continue
+            coasting_since = self.k - other.missed + 1
+            if self._restart_k[i] >= coasting_since:
+                return (f"{names[i]} track restarted on a jump while {names[j]} is coasting: "
+                        "holding still until it is measured again")
+        return ""

@@ -74,6 +74,9 @@ Scenes
 ``scene="lean"`` (default): arm, head, markers and nothing else: rendering cost grows with the pixels
 covered, so no big surfaces. ``scene="cluttered"``: a floor, a table and seeded distractor objects
 of other colours behind the workspace.
+Objects can be added at run time (fault injection): :meth:`HandEyeSim.add_sphere` (an achromatic
+occluder, or a red distractor like the hand marker), :meth:`~HandEyeSim.move_body`,
+:meth:`~HandEyeSim.remove_body`; ``set_camera_angles(alpha, instant=True)`` jerks the head.
 
 Ground truth (:meth:`HandEyeSim.joint_angles`, :meth:`~HandEyeSim.camera_angles`,
 :meth:`~HandEyeSim.hand_position`, :meth:`~HandEyeSim.target_position`,
@@ -314,6 +317,7 @@ class HandEyeSim:
             if scene == "cluttered":
                 self._build_clutter()
         self._target_body: int | None = None
+        self._extra_bodies: set[int] = set()
         self._u = np.zeros(3)
         self._w = np.zeros(3)
         self._camera_mode = "velocity"
@@ -470,11 +474,52 @@ class HandEyeSim:
         self._w = _vec3(w, "camera velocities")
         self._camera_mode = "velocity"
 
-    def set_camera_angles(self, alpha) -> None:
+    def set_camera_angles(self, alpha, instant: bool = False) -> None:
         """Servo the cameras to (alpha_L, alpha_R, alpha_D) [rad] (position mode; reached within a
-        frame for steps of a few degrees)."""
-        self._alpha_cmd = _vec3(alpha, "camera angles")
+        frame for steps of a few degrees).
+
+        ``instant=True`` instead jumps the camera joints there at once, keeping their velocities
+        and the current command mode: a sudden jerk of the head (fault injection) that the next
+        rendered frame shows.
+        """
+        a = _vec3(alpha, "camera angles")
+        if instant:
+            for i, q in zip((_LEFT, _RIGHT, _TILT), a, strict=True):
+                self._p.resetJointState(self._head, i, float(q), self._p.getJointState(self._head, i)[1])
+            return
+        self._alpha_cmd = a
         self._camera_mode = "position"
+
+    # ----- extra scene objects (faults: occluders, distractors) ------------------------------
+    def add_sphere(self, P, radius: float, rgb) -> int:
+        """Add a flat-coloured sphere (no mass, no collision) centred at ``P`` (3,) Sigma_0 [m]
+        of ``radius`` [m] and colour ``rgb`` (0..255); return its body id for
+        :meth:`move_body` and :meth:`remove_body`. An achromatic colour hides markers without
+        being seen as one; :data:`HAND_RGB` makes a distractor."""
+        P = _vec3(P, "sphere centre")
+        if not (math.isfinite(radius) and 0 < radius <= 1.0):
+            raise PlantError(f"add_sphere: radius {radius} m must be in (0, 1]")
+        with _quiet_fds((1, 2)):  # the same icosphere as the hand marker
+            vis = self._p.createVisualShape(pybullet.GEOM_MESH, fileName=str(ASSETS / "icosphere3.obj"),
+                                            meshScale=[float(radius)] * 3, rgbaColor=_rgba(rgb))
+        body = self._p.createMultiBody(baseMass=0, baseVisualShapeIndex=vis,
+                                       basePosition=sigma_to_world(P).tolist())
+        self._extra_bodies.add(body)
+        return body
+
+    def move_body(self, body: int, P) -> None:
+        """Move an object made by :meth:`add_sphere` to ``P`` (3,) Sigma_0 [m] (kinematically)."""
+        if body not in self._extra_bodies:
+            raise PlantError(f"move_body: {body} is not an object added by add_sphere")
+        self._p.resetBasePositionAndOrientation(body, sigma_to_world(_vec3(P, "position")).tolist(),
+                                                [0, 0, 0, 1])
+
+    def remove_body(self, body: int) -> None:
+        """Remove an object made by :meth:`add_sphere`."""
+        if body not in self._extra_bodies:
+            raise PlantError(f"remove_body: {body} is not an object added by add_sphere")
+        self._p.removeBody(body)
+        self._extra_bodies.discard(body)
 
     def step_frame(self) -> None:
         """Advance one frame, 1/30 s = 8 physics steps, holding the commands."""

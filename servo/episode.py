@@ -111,6 +111,7 @@ class EpisodeSpec:
             "max_time_s": self.loop.max_time_s, "tol_px": self.loop.tol_px,
             "latency_frames": self.loop.latency_frames, "noise_px": self.loop.noise_px,
             "seed": self.loop.seed, "faults": [f.describe() for f in self.faults],
+            "resume_on_reappear": self.loop.resume_on_reappear,
             "renderer": self.renderer,
         }
 
@@ -168,6 +169,13 @@ def _finite_or_none(x: float, ndigits: int = 6):
     return round(float(x), ndigits) if x is not None and math.isfinite(x) else None
 
 
+def _within_limits(joints: np.ndarray, g: Geometry, tol_rad: float = 1e-3) -> bool:
+    """Every logged true joint angle within the joint limits (``tol_rad`` for the plant's
+    one-physics-step stop)."""
+    lo, hi = np.array(g.joint_lower) - tol_rad, np.array(g.joint_upper) + tol_rad
+    return bool(np.all((joints >= lo) & (joints <= hi)))
+
+
 def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
     """The metrics of DESIGN.md from the logged signals and the loop's outcome."""
     planar = spec.scenario.planar
@@ -200,6 +208,10 @@ def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
         "hand_path_length_mm": round(hand_path_length_mm(log.truth_hand), 6),
         "max_abs_joint_velocity_rad_s": round(float(np.max(np.abs(log.joint_velocity_cmd))), 6),
         "command_finite": bool(np.all(np.isfinite(log.joint_velocity_cmd))),
+        "command_within_limit": bool(np.max(np.abs(log.joint_velocity_cmd)) <= spec.vmax * (1 + 1e-9)),
+        "joints_within_limits": _within_limits(log.truth_joints, spec.geometry),
+        "joint_speed_after_stop_rad_s": round(outcome.joint_speed_after_stop_rad_s, 6),
+        "fault_events": [[t_s, what] for t_s, what in outcome.events],
         "spec": spec.describe(),
     }
 

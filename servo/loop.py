@@ -14,7 +14,16 @@ The loop reads the simulator's ground truth only to log it for evaluation. It st
 the first of: ``converged`` (measured image error, :func:`image_error_px`, below
 ``tol_px`` for ``hold_frames`` frames), ``feature_lost`` (a marker lost beyond what the
 smoother coasts), ``diverged``, ``joint_limit``, ``timeout``; on every stop the joint
-velocities are set to zero in the same period, before the simulator steps again.
+velocities are set to zero in the same period, before the simulator steps again, and the
+plant is stepped one more frame at zero command to measure the arm's speed after the stop.
+
+While one marker's track has restarted on a jump and the other is still coasting
+(:attr:`calibration.perception.Percept.hold`, e.g. after a camera jerk), the arm and
+cameras hold still: the hand-target difference is not a servo error then.
+
+With ``resume_on_reappear`` a lost marker does not stop the run: the arm and cameras hold
+still (zero commands) until the marker is measured again, then the servo resumes; if it
+never reappears the run ends at the timeout with ``feature_lost``.
 """
 
 from __future__ import annotations
@@ -77,6 +86,9 @@ class LoopConfig:
     planar : bool
         The arm stays in its level plane (see :func:`image_error_px`); set from the
         scenario by :func:`servo.episode.run_episode`.
+    resume_on_reappear : bool
+        A marker lost beyond coasting holds the arm still instead of stopping the run, and
+        the servo resumes when it is measured again (default False: stop).
     """
 
     max_time_s: float = 20.0
@@ -87,6 +99,7 @@ class LoopConfig:
     diverge_px: float = 60.0
     seed: int = 0
     planar: bool = True
+    resume_on_reappear: bool = False
 
 
 @dataclass
@@ -99,6 +112,7 @@ class LoopOutcome:
     wall_time_s: float
     reason_text: str = ""
     events: list[tuple[float, str]] = field(default_factory=list)
+    joint_speed_after_stop_rad_s: float = 0.0
 
 
 class ServoLoop:
@@ -154,6 +168,10 @@ class ServoLoop:
         delay: deque = deque(maxlen=cfg.latency_frames + 1)
         below, first_err = 0, None
         stop, text = "timeout", ""
+        fill_until = cfg.latency_frames  # the delay line holds real features from this frame on
+        waiting = ""                     # loss message while holding for the marker to reappear
+        holding = False                  # holding on inconsistent estimates (Percept.hold)
+        events: list[tuple[float, str]] = []
         wall0 = time.perf_counter()
         self.task.reset()
         self.gaze.reset()
@@ -163,6 +181,15 @@ class ServoLoop:
                 fault.before_frame(k, sim)
             p = self.perception.step(sim, self.head_state() if self.head_state else None)
             raw, smooth, lost = p.raw, p.smooth, p.lost
+            if lost and cfg.resume_on_reappear:
+                if not waiting:
+                    events.append((round(t, 6), f"loop: {lost}; holding still until it reappears"))
+                waiting = lost
+                self.perception.restart_lost()
+                delay.clear()
+            elif waiting:
+                events.append((round(t, 6), "loop: marker measured again; resuming"))
+                waiting, below, fill_until = "", 0, k + cfg.latency_frames
             delay.append(smooth)
             seen = delay[0]
             m = Measurement(seen[0], seen[1], sim.camera_angles(), sim.joint_angles())
@@ -171,10 +198,21 @@ class ServoLoop:
             err = image_error_px(smooth, cfg.planar)
             if first_err is None and np.isfinite(err):
                 first_err = err
-            if lost:
+            hold = False
+            if lost and not cfg.resume_on_reappear:
                 stop, text = "feature_lost", lost
-            elif not self.task.valid and k >= cfg.latency_frames:
+            elif waiting:
+                hold = True
+                stop, text = ("feature_lost", f"{waiting} (never measured again)") if k == n_max \
+                    else ("timeout", "")
+            elif p.hold:
+                hold = True
+                if not holding:
+                    events.append((round(t, 6), f"loop: {p.hold}"))
+            elif not self.task.valid and k >= fill_until:
                 stop, text = "feature_lost", self.task.reason
+            elif not self.task.valid:
+                hold = True  # the latency line is still filling after a (re)start
             elif "joint_limit" in self.task.flags:
                 stop, text = "joint_limit", "a joint reached its limit"
             elif first_err is not None and err > max(cfg.diverge_px, 3 * first_err):
@@ -182,10 +220,11 @@ class ServoLoop:
             else:
                 below = below + 1 if err < cfg.tol_px else 0
                 stop = "converged" if below >= cfg.hold_frames else "timeout"
+            holding = hold and bool(p.hold)
             halt = stop != "timeout" or k == n_max
-            if halt:
+            if halt or hold or not (np.all(np.isfinite(u)) and np.all(np.isfinite(w))):
                 u = np.zeros(3)
-                w = np.zeros(3)
+                w = np.zeros(3) if halt or hold else np.where(np.isfinite(w), w, 0.0)
             sim.set_joint_velocities(u)
             sim.set_camera_velocities(w)
             self.log.append(
@@ -201,6 +240,13 @@ class ServoLoop:
             if halt:
                 break
             sim.step_frame()
+        wall = time.perf_counter() - wall0
+        sim.step_frame()  # one frame at zero command: how fast is the arm still moving?
+        after = float(np.max(np.abs(sim.joint_velocities())))
+        for fault in self.faults:
+            events.extend(fault.events)
+        events.sort(key=lambda e: e[0])
+        self.log.update_extra(events=[[t_s, what] for t_s, what in events], stop_reason=stop)
         self.log.flush()
-        return LoopOutcome(stop_reason=stop, frames=k + 1, sim_time_s=k * dt,
-                           wall_time_s=time.perf_counter() - wall0, reason_text=text)
+        return LoopOutcome(stop_reason=stop, frames=k + 1, sim_time_s=k * dt, wall_time_s=wall,
+                           reason_text=text, events=events, joint_speed_after_stop_rad_s=after)

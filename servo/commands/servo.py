@@ -55,6 +55,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="Gaussian noise on every feature [px] (default 0)")
     v.add_argument("--latency-frames", type=int, default=0, metavar="N",
                    help="the law sees the features of N frames ago (default 0)")
+    v.add_argument("--faults", action="append", default=[], metavar="SPEC",
+                   help="inject a fault (repeatable): occlusion:marker=hand,start=2,frames=10 | "
+                        "drop:start=2,frames=3 | outlier:start=1.5,px=30 | jerk:start=2,deg=5 | "
+                        "occluder:start=3 | distractor:start=1 (see servo/faults.py)")
+    v.add_argument("--resume-on-reappear", action="store_true",
+                   help="a marker lost and measured again resumes the run (default: stop at the loss)")
     v.add_argument("--tol-px", type=float, default=0.02,
                    help="convergence: image error below this for 10 frames (default 0.02)")
     v.add_argument("--max-time", type=float, default=20.0, metavar="S",
@@ -73,6 +79,7 @@ def spec_from_args(args):
     """Parse and check every option into an EpisodeSpec before anything runs."""
     from calibration.maps import load_map
     from servo.episode import EpisodeSpec
+    from servo.faults import parse_faults
     from servo.gaze import CameraTurn
     from servo.laws import parse_miscalibration
     from servo.loop import LoopConfig
@@ -98,8 +105,10 @@ def spec_from_args(args):
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
         render=args.render, supersample=args.supersample, gain=args.gain, renderer=args.renderer,
+        faults=parse_faults(args.faults),
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
-                        noise_px=args.noise_px, seed=args.seed))
+                        noise_px=args.noise_px, seed=args.seed,
+                        resume_on_reappear=args.resume_on_reappear))
 
 
 def _check_in_view(g: Geometry, sc) -> None:
