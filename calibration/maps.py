@@ -220,13 +220,18 @@ def load_map(path: str) -> CalibrationMap:
     """Read and validate MAP.json; raises :class:`MapError` with one line naming the problem."""
     path = os.fspath(path)
     where = f"map {path}"
+    if os.path.isdir(path):
+        raise MapError(f"{where}: is a directory; give the MAP.json file written by lvs calibrate")
     if not os.path.isfile(path):
         raise MapError(f"{where}: no such file")
     try:
         with open(path, encoding="utf-8") as fh:
             text = fh.read()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MapError(f"{where}: cannot read ({exc})") from None
+    except UnicodeDecodeError:
+        raise MapError(f"{where}: not a text (JSON) file; give the MAP.json written by "
+                       "lvs calibrate") from None
+    except OSError as exc:
+        raise MapError(f"{where}: cannot read ({exc.strerror or exc})") from None
     if not text.strip():
         raise MapError(f"{where}: file is empty")
 

@@ -3,7 +3,9 @@
 Each subcommand lives in its own module of :mod:`servo.commands` with a one-line
 ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``. Errors that a user can
 cause (bad arguments, bad files, unreachable targets, lost features) end as one line on
-standard error and exit status 2; set ``LVS_DEBUG=1`` to see the traceback instead.
+standard error and exit status 2; any other exception is a bug and also ends as one line,
+``lvs CMD: internal error (...)``, with exit status 3; set ``LVS_DEBUG=1`` to see the
+traceback instead.
 """
 
 from __future__ import annotations
@@ -76,12 +78,35 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lvs {args.command}: interrupted; what was recorded so far is on disk",
               file=sys.stderr)
         return 130
-    except Exception as exc:  # the one error boundary: one line, never a traceback
-        if os.environ.get("LVS_DEBUG"):
+    except BaseException as exc:  # the one error boundary: one line, never a traceback
+        if isinstance(exc, SystemExit) or os.environ.get("LVS_DEBUG"):
             raise
-        text = " ".join(str(exc).split()) or type(exc).__name__
-        print(f"lvs {args.command}: error: {text}", file=sys.stderr)
-        return 2
+        print(error_line(args.command, exc), file=sys.stderr)
+        return 2 if is_user_error(exc) else 3
+
+
+def is_user_error(exc: BaseException) -> bool:
+    """Errors a user can cause and fix: bad values (``ValueError`` and the package's typed
+    errors deriving from it), files (``OSError``), lost features and refused servo inputs.
+    Anything else (``TypeError``, ``KeyError``, ...) is a bug of the program."""
+    from servo.task import ServoError
+    from vision.blob import FeatureLostError
+
+    return isinstance(exc, (ValueError, OSError, FeatureLostError, ServoError))
+
+
+def error_line(command: str, exc: BaseException) -> str:
+    """The one stderr line for an exception: ``lvs CMD: error: ...`` for a user error,
+    ``lvs CMD: internal error (Type: ...)`` with the way to the traceback for a bug."""
+    text = " ".join(str(exc).split())
+    if isinstance(exc, OSError) and exc.strerror and exc.filename and str(exc.filename) not in text:
+        text = f"{exc.filename}: {exc.strerror}"
+    if is_user_error(exc):
+        return f"lvs {command}: error: {text or type(exc).__name__}"
+    if isinstance(exc, MemoryError):
+        return f"lvs {command}: error: out of memory; use smaller images, grids or runs"
+    return (f"lvs {command}: internal error ({type(exc).__name__}: {text[:200] or 'no message'}); "
+            "this is a bug, please report it; set LVS_DEBUG=1 for the traceback")
 
 
 if __name__ == "__main__":

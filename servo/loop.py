@@ -31,11 +31,14 @@ from __future__ import annotations
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from calibration.log import RunLogWriter
-from calibration.perception import StereoPerception
+
+if TYPE_CHECKING:  # the perception block (filterpy) is imported by whoever builds the loop
+    from calibration.perception import StereoPerception
 
 __all__ = ["LoopConfig", "ServoLoop", "image_error_px", "STOP_REASONS"]
 

@@ -23,7 +23,6 @@ import sys
 
 import numpy as np
 
-from calibration.design import geometry_study
 from plant.geometry import Geometry
 
 HELP = "model-based analyses: geometry (eq 5-6, Figs 2-8), attraction (Sec 4, Figs 9-10)"
@@ -50,6 +49,8 @@ def _geometry(args) -> dict:
     if not (np.isfinite(args.grid_deg) and 0.05 <= args.grid_deg <= 20):
         raise ValueError(f"--grid-deg {args.grid_deg}: use a step between 0.05 and 20 deg")
     g = Geometry().with_overrides(args.set)
+    from calibration.design import geometry_study  # scipy: imported only when used
+
     study = geometry_study(g, step_deg=args.grid_deg)
     if args.out:
         study.plot(args.out)

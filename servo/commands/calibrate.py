@@ -56,7 +56,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from calibration.fit import DEFAULT_LAG, calibrate
     from calibration.log import load_log
     from calibration.maps import MapError, region_to_deg
 
@@ -70,6 +69,8 @@ def run(args: argparse.Namespace) -> int:
     if args.lag is not None and args.mode != "differential":
         raise ValueError("--lag applies to --mode differential only")
     log = load_log(args.log)
+    from calibration.fit import DEFAULT_LAG, calibrate  # scipy: only once the log is read
+
     m = calibrate(log, args.mode, args.form, robust=args.robust, loss=args.loss, dims=args.dims,
                   features=args.features, lag=args.lag or DEFAULT_LAG)
     m.save(args.out)

@@ -44,8 +44,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from calibration.perception import READOUTS
-    from calibration.record import RecordSpec, parse_region, progress_bar, record
     from plant.geometry import Geometry
 
     if not 2 <= args.samples <= 100000:
@@ -58,6 +56,9 @@ def run(args) -> int:
     if not os.path.isdir(out_dir):
         raise ValueError(f"--out {args.out}: directory {out_dir} does not exist")
     g = Geometry().with_overrides(args.set)
+    from calibration.perception import READOUTS  # the vision and simulator stack
+    from calibration.record import RecordSpec, parse_region, progress_bar, record
+
     region = parse_region(args.region) if args.region else parse_region("j1=20:60")
     lo, hi = np.array(g.joint_lower), np.array(g.joint_upper)
     if np.any(region[:, 0] < lo) or np.any(region[:, 1] > hi):

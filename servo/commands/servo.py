@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 import numpy as np
@@ -78,7 +79,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def spec_from_args(args):
     """Parse and check every option into an EpisodeSpec before anything runs."""
     from calibration.maps import load_map
-    from servo.episode import EpisodeSpec
     from servo.faults import parse_faults
     from servo.gaze import CameraTurn
     from servo.laws import parse_miscalibration
@@ -100,12 +100,15 @@ def spec_from_args(args):
         raise ValueError(f"--map {args.map}: a planar map cannot servo a 3-D target; "
                          "record and calibrate with j0 in use")
     _check_in_view(g, sc)
+    faults = parse_faults(args.faults)
+    from servo.episode import EpisodeSpec  # the simulator and vision stack: only once all is checked
+
     return EpisodeSpec(
         geometry=g, scenario=sc, law=args.law, form=args.form, map=m,
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
         render=args.render, supersample=args.supersample, gain=args.gain, renderer=args.renderer,
-        faults=parse_faults(args.faults),
+        faults=faults,
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
@@ -133,9 +136,11 @@ def _check_in_view(g: Geometry, sc) -> None:
 
 
 def run(args) -> int:
-    from servo.episode import run_episode
-
     spec = spec_from_args(args)
+    from servo.episode import run_episode
+    if args.out and os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise ValueError(f"--out {args.out}: is a file; give a directory for metrics.json, "
+                         "run.npz and the plots")
     ep = run_episode(spec, args.out)
     if args.out:
         ep.save(args.out)

@@ -32,6 +32,8 @@ def run(args: argparse.Namespace) -> int:
             blob = track_image(path, color)
         except (FeatureLostError, ImageReadError) as exc:
             failed += 1
+            if path not in str(exc):
+                exc = f"{path}: {exc}"
             if args.json:
                 print(json.dumps({"image": path, "error": str(exc)}))
             else:
