@@ -165,6 +165,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                     t=k * dt, joints=j, joint_velocity_cmd=u,
                     camera_angles=sim.camera_angles() if spec.log_camera_angles else None,
                     hand_raw=p.raw[0], hand_smooth=p.smooth[0],
+                    target_raw=np.full(4, np.nan), target_smooth=np.full(4, np.nan),
                     hand_valid=bool(np.all(np.isfinite(p.raw[0]))), target_valid=False,
                     cameras_moving=bool(np.any(w != 0)),
                     truth_joints=j, truth_camera_angles=sim.camera_angles(), truth_hand=hand,
