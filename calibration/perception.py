@@ -106,6 +106,9 @@ class Percept:
         Smoothed features [px]; NaN for a marker that was never acquired or is lost.
     lost : str
         "" while both are tracked (or coasted); else the loss message.
+    coasting : str
+        Names of the markers whose output this period is a prediction (missed or rejected
+        measurement), e.g. "hand"; "" when every tracked marker was measured.
     hold : str
         "" when hand and target estimates are consistent; else why not: one marker's track
         restarted on a lasting jump (a camera jerk moves every feature at once) while the
@@ -116,6 +119,7 @@ class Percept:
     raw: np.ndarray
     smooth: np.ndarray
     lost: str
+    coasting: str = ""
     hold: str = ""
 
 
@@ -193,7 +197,17 @@ class StereoPerception:
                 lost = lost or f"{name}: {exc}"
             if sm.reacquired != self._restarts[i]:
                 self._restarts[i], self._restart_k[i] = sm.reacquired, self.k
-        return Percept(raw, smooth, lost, self._hold_reason())
+        coasting = " and ".join(name for name, sm in zip(("hand", "target"), self.smoothers, strict=True)
+                                if name in self.markers and sm.initialised and not sm.lost
+                                and sm.coasting)
+        return Percept(raw, smooth, lost, coasting, self._hold_reason())
+
+    def freeze(self) -> None:
+        """The loop holds arm and cameras still: every feature stands still in the images from
+        now on, so the smoothers coast without velocity (:meth:`FeatureSmoother.hold`)."""
+        for sm in self.smoothers:
+            if sm.initialised and not sm.lost:
+                sm.hold()
 
     def _hold_reason(self) -> str:
         """Non-empty while one track restarted on a jump after the other began coasting."""

@@ -144,7 +144,11 @@ class Geometry:
                 raise GeometryError(f"--set {key}={value}: not a valid value "
                                     f"({'WxH' if 'x' in _EXAMPLES[key] else 'a number'},"
                                     f" for example {key}={_EXAMPLES[key]})") from None
-        return dataclasses.replace(self, **changes)
+        try:
+            return dataclasses.replace(self, **changes)
+        except GeometryError as exc:  # name the overrides, in the units they were given in
+            given = ", ".join(f"{k}={v}" for k, v in pairs)
+            raise GeometryError(f"--set {given}: {exc}") from None
 
     def to_cli_dict(self) -> dict[str, object]:
         """The parameters under their command-line names and units (mm, px)."""

@@ -17,9 +17,15 @@ smoother coasts), ``diverged``, ``joint_limit``, ``timeout``; on every stop the 
 velocities are set to zero in the same period, before the simulator steps again, and the
 plant is stepped one more frame at zero command to measure the arm's speed after the stop.
 
-While one marker's track has restarted on a jump and the other is still coasting
-(:attr:`calibration.perception.Percept.hold`, e.g. after a camera jerk), the arm and
-cameras hold still: the hand-target difference is not a servo error then.
+While a marker is unmeasured and its smoother coasts (a short occlusion, a dropped frame,
+a rejected outlier), the arm and cameras keep the last command that measured features gave
+(through the joint-limit guard) instead of servoing on extrapolated features: the law on a
+prediction that ignores the arm's response is an open loop whose command drifts (measured:
+20 mm off the path in 10 frames), while the held command keeps the path's direction and
+matches the smoother's constant-velocity prediction. While one marker's track has
+restarted on a jump and the other is still coasting (:attr:`calibration.perception.Percept.hold`,
+e.g. after a camera jerk), the arm and cameras hold still and the smoothers predict no
+motion (:meth:`StereoPerception.freeze`): the hand-target difference is not a servo error then.
 
 With ``resume_on_reappear`` a lost marker does not stop the run: the arm and cameras hold
 still (zero commands) until the marker is measured again, then the servo resumes; if it
@@ -157,6 +163,15 @@ class ServoLoop:
             raw = fault.corrupt(k, raw, self.rng)
         return raw
 
+    def _guard(self, u: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        """The task's joint-limit guard on a held command (measured joints)."""
+        from servo.task import joint_limit_guard
+
+        lo, hi = getattr(self.task, "joint_lower", None), getattr(self.task, "joint_upper", None)
+        if lo is None or not np.all(np.isfinite(joints)):
+            return u if lo is None else np.zeros(3)
+        return joint_limit_guard(u, joints, lo, hi, self.task.dt)[0]
+
     def _truth_px(self, P: np.ndarray) -> np.ndarray:
         (uL, vL), (uR, vR) = self.sim.project("left", P), self.sim.project("right", P)
         return np.array([uL, uR, vL, vR])
@@ -175,6 +190,7 @@ class ServoLoop:
         waiting = ""                     # loss message while holding for the marker to reappear
         holding = False                  # holding on inconsistent estimates (Percept.hold)
         events: list[tuple[float, str]] = []
+        u_last = w_last = np.zeros(3)    # the last command computed from measured features
         wall0 = time.perf_counter()
         self.task.reset()
         self.gaze.reset()
@@ -201,7 +217,7 @@ class ServoLoop:
             err = image_error_px(smooth, cfg.planar)
             if first_err is None and np.isfinite(err):
                 first_err = err
-            hold = False
+            hold = coast = False
             if lost and not cfg.resume_on_reappear:
                 stop, text = "feature_lost", lost
             elif waiting:
@@ -212,6 +228,8 @@ class ServoLoop:
                 hold = True
                 if not holding:
                     events.append((round(t, 6), f"loop: {p.hold}"))
+            elif p.coasting:
+                coast = True
             elif not self.task.valid and k >= fill_until:
                 stop, text = "feature_lost", self.task.reason
             elif not self.task.valid:
@@ -224,10 +242,16 @@ class ServoLoop:
                 below = below + 1 if err < cfg.tol_px else 0
                 stop = "converged" if below >= cfg.hold_frames else "timeout"
             holding = hold and bool(p.hold)
+            if holding:
+                self.perception.freeze()  # nothing moves until the next command
             halt = stop != "timeout" or k == n_max
+            if coast and not halt:  # hold the last command measured features gave
+                u, w = self._guard(u_last, m.joints), w_last
             if halt or hold or not (np.all(np.isfinite(u)) and np.all(np.isfinite(w))):
                 u = np.zeros(3)
                 w = np.zeros(3) if halt or hold else np.where(np.isfinite(w), w, 0.0)
+            if not coast:
+                u_last, w_last = u, w
             sim.set_joint_velocities(u)
             sim.set_camera_velocities(w)
             self.log.append(

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["joint_path_deviation_deg", "hand_path_length_mm"]
+__all__ = ["joint_path_deviation_deg", "hand_path_length_mm", "path_deviation_mm"]
 
 
 def joint_path_deviation_deg(joints: np.ndarray) -> float:
@@ -38,3 +38,29 @@ def hand_path_length_mm(hand: np.ndarray) -> float:
     """Length of a polyline of hand positions, shape (N, 3) [m] -> [mm]."""
     p = np.asarray(hand, dtype=float)
     return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)) * 1e3) if len(p) > 1 else 0.0
+
+
+def path_deviation_mm(path: np.ndarray, reference: np.ndarray) -> float:
+    """Largest distance of the points of ``path`` from the polyline ``reference`` [mm]:
+    how far a faulted run's hand path bends away from the clean run's, whatever the timing
+    (a run that pauses on the way has the same path).
+
+    Parameters
+    ----------
+    path, reference : array_like, shapes (N, 3) and (M, 3), M >= 2
+        Hand positions [m].
+
+    Returns
+    -------
+    float
+        ``max_k min_{segments s} dist(p_k, s)`` [mm].
+    """
+    p = np.asarray(path, dtype=float)
+    r = np.asarray(reference, dtype=float)
+    if r.ndim != 2 or len(r) < 2 or p.ndim != 2 or p.shape[1] != r.shape[1]:
+        raise ValueError(f"path_deviation_mm needs (N, 3) and (M>=2, 3) arrays, got {p.shape}, {r.shape}")
+    a, d = r[:-1], np.diff(r, axis=0)                         # segments a + s d, s in [0, 1]
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-30)
+    s = np.clip(np.einsum("kij,ij->ki", p[:, None, :] - a[None], d) / dd, 0.0, 1.0)
+    dist = np.linalg.norm(p[:, None, :] - (a[None] + s[..., None] * d[None]), axis=2)
+    return float(np.max(np.min(dist, axis=1)) * 1e3)

@@ -119,6 +119,11 @@ class FeatureSmoother:
         """The last output is a prediction (missed or rejected measurement)."""
         return self.missed > 0
 
+    def hold(self) -> None:
+        """The feature is known to stand still from now on (the caller stopped what moves it):
+        zero the velocity estimate, keep the covariance, so that coasting predicts no motion."""
+        self.kf.x[self.n:] = 0.0
+
     def predict_next(self) -> np.ndarray:
         """Predicted position at the next frame, shape (n,) (for tracking windows)."""
         return (self.kf.F @ self.kf.x)[: self.n, 0]

@@ -1,0 +1,103 @@
+"""Bad input everywhere: every case of benchmarks/bad_inputs.py run through the ``lvs``
+command line in a subprocess must answer with exactly one line on stderr naming the
+problem, no traceback, and a non-zero exit status; and nothing is lost when a recording is
+killed part-way."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from benchmarks.bad_inputs import CASES, ROOT, make_fixtures, run_all
+
+
+@pytest.fixture(scope="module")
+def answers(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad")
+    make_fixtures(d)
+    return run_all(d, workers=2)
+
+
+def test_at_least_forty_cases_across_every_subcommand():
+    assert len(CASES) >= 40
+    assert {c[0] for c in CASES} >= {"lvs", "servo", "record", "calibrate", "track", "analyze"}
+
+
+def test_every_bad_input_gets_one_clear_line(answers):
+    for command, args, word, rc, err in answers:
+        lines = err.strip().splitlines()
+        assert rc != 0, (args, err)
+        assert len(lines) == 1 and "Traceback" not in err, (args, err)
+        assert word.lower() in lines[0].lower(), (args, lines[0], word)
+        assert "internal error" not in lines[0], (args, lines[0])
+        prefix = "lvs" if command == "lvs" else f"lvs {command}"
+        assert lines[0].startswith(prefix), (args, lines[0])
+
+
+def test_internal_errors_are_one_line_and_distinguishable(monkeypatch, capsys):
+    from servo import cli
+    from servo.commands import analyze
+
+    def broken(args):
+        raise KeyError("a bug")
+
+    monkeypatch.setattr(analyze, "run", broken)
+    monkeypatch.delenv("LVS_DEBUG", raising=False)
+    assert cli.main(["analyze", "geometry"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "internal error (KeyError" in err[0] and "LVS_DEBUG=1" in err[0]
+    monkeypatch.setenv("LVS_DEBUG", "1")
+    with pytest.raises(KeyError):
+        cli.main(["analyze", "geometry"])
+
+
+def _lvs(*args, **kw):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("LVS_DEBUG", None)
+    return subprocess.Popen([sys.executable, "-m", "servo.cli", *map(str, args)], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def test_a_killed_recording_leaves_a_log_that_calibrate_reads(tmp_path: Path):
+    log = tmp_path / "explore.npz"
+    rec = _lvs("record", "--out", log, "--samples", "400", "--quiet")
+    deadline = time.monotonic() + 60
+    # kill once at least two periodic rewrites happened (the log is rewritten about once a second)
+    while time.monotonic() < deadline and rec.poll() is None:
+        time.sleep(0.5)
+        if log.exists() and log.stat().st_size > 30_000:
+            time.sleep(1.0)
+            break
+    assert rec.poll() is None, "the recording finished before it could be killed; use more samples"
+    rec.send_signal(signal.SIGKILL)
+    rec.wait()
+    assert rec.returncode == -signal.SIGKILL
+    assert not list(tmp_path.glob("*.tmp*")) or log.exists()
+    cal = _lvs("calibrate", log, "--out", tmp_path / "MAP.json")
+    out, err = cal.communicate(timeout=60)
+    assert cal.returncode == 0, err
+    assert "frames used" in out and (tmp_path / "MAP.json").exists()
+    from calibration.log import load_log
+    from calibration.maps import load_map
+
+    assert len(load_log(str(log))) >= 20
+    assert load_map(str(tmp_path / "MAP.json")).samples >= 20
+
+
+def test_a_recording_killed_at_once_leaves_nothing_or_a_readable_log(tmp_path: Path):
+    log = tmp_path / "early.npz"
+    rec = _lvs("record", "--out", log, "--samples", "50", "--quiet")
+    time.sleep(0.8)
+    rec.send_signal(signal.SIGKILL)
+    rec.wait()
+    cal = _lvs("calibrate", log, "--out", tmp_path / "MAP.json")
+    _, err = cal.communicate(timeout=60)
+    lines = err.strip().splitlines()
+    assert cal.returncode != 0 and len(lines) == 1 and "Traceback" not in err
+    assert ("no such file" in lines[0] or "frames" in lines[0]), lines[0]
