@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["FaultError", "Fault", "Occlusion", "Drop", "Outlier", "Jerk", "Occluder", "Distractor",
-           "parse_fault", "parse_faults", "FAULT_KINDS", "FRAME_DT"]
+           "parse_fault", "parse_faults", "FAULT_KINDS", "FRAME_DT", "CAMPAIGN"]
 
 FRAME_DT = 1.0 / 30.0  # the loop's period [s] (plant.sim.HandEyeSim.FRAME_DT)
 _MARKERS = {"hand": 0, "target": 1}
@@ -264,6 +264,36 @@ _ALLOWED = {
 }
 _HINT = ("e.g. occlusion:marker=hand,start=2,frames=10 | drop:start=2,frames=3 | "
          "outlier:start=1.5,px=30 | jerk:start=2,deg=5 | occluder:start=3 | distractor:start=1")
+
+
+#: The fault campaign of issue 8 item 5 (for ``lvs sweep``): name -> (extra ``lvs servo``
+#: arguments, expected outcome). "converged": the smoother bridges it; "feature_lost": the
+#: arm must stop safely. Vary ``--seed`` and the scenario (and shift ``start``) per episode.
+CAMPAIGN: dict[str, tuple[list[str], str]] = {
+    **{f"occlusion-hand-{n}f": (["--faults", f"occlusion:marker=hand,start=1.0,frames={n}"], "converged")
+       for n in (1, 3, 5)},
+    "occlusion-target-5f": (["--faults", "occlusion:marker=target,start=1.0,frames=5"], "converged"),
+    "occlusion-hand-left-5f": (["--faults", "occlusion:marker=hand,start=1.0,frames=5,eye=left"],
+                               "converged"),
+    **{f"drop-{n}f": (["--faults", f"drop:start=1.0,frames={n}"], "converged") for n in (1, 3, 5)},
+    **{f"outlier-hand-{px}px": (["--faults", f"outlier:start=1.0,px={px}"], "converged")
+       for px in (10, 30, 50)},
+    "outlier-target-50px": (["--faults", "outlier:start=1.0,px=50,marker=target"], "converged"),
+    **{f"jerk-{d}deg": (["--faults", f"jerk:start=1.0,deg={d}"], "converged") for d in (2, -5, 10)},
+    "jerk-left-5deg": (["--faults", "jerk:start=1.0,deg=5,eye=left"], "converged"),
+    **{f"latency-{n}f": (["--latency-frames", str(n)], "converged") for n in (1, 2, 3)},
+    "distractor-40mm": (["--faults", "distractor:start=0.5,offset_mm=40"], "converged"),
+    "occlusion-20f-resume": (["--faults", "occlusion:marker=hand,start=1.0,frames=20",
+                              "--resume-on-reappear"], "converged"),
+    "occluder-20f-resume": (["--faults", "occluder:start=1.0,frames=20", "--resume-on-reappear"],
+                            "converged"),
+    **{f"occlusion-{m}-{n}f": (["--faults", f"occlusion:marker={m},start=1.0,frames={n}"], "feature_lost")
+       for m in ("hand", "target") for n in (15, 30)},
+    "drop-15f": (["--faults", "drop:start=1.0,frames=15"], "feature_lost"),
+    "occluder-hand": (["--faults", "occluder:start=1.0"], "feature_lost"),
+    "occluder-target": (["--faults", "occluder:start=1.0,marker=target"], "feature_lost"),
+    "distractor-on-target": (["--faults", "distractor:start=0.5,offset_mm=0"], "feature_lost"),
+}
 
 
 def parse_fault(text: str) -> Fault:

@@ -126,7 +126,7 @@ def test_plant_faults_act_on_the_rendered_scene():
 
     with HandEyeSim(G) as sim:
         sc = SCENARIOS["region-back"](G)
-        sim.reset(sc.start_joints, camera_angles=np.radians([5.0, 0.0, 25.0]), target=sc.target)
+        sim.reset(sc.start_joints, camera_angles=np.radians([20.0, 15.0, 25.0]), target=sc.target)
         hand = sim.hand_position()
         u, v = np.round(sim.project("left", hand)).astype(int)
         assert coverage(sim.render("left"), "hand")[v, u] > 0.9
@@ -135,6 +135,23 @@ def test_plant_faults_act_on_the_rendered_scene():
         a0 = sim.camera_angles()
         Jerk(start_s=0.0, deg=4.0, eye="left").before_frame(0, sim)
         assert np.degrees(sim.camera_angles() - a0) == pytest.approx([4.0, 0.0, 0.0], abs=1e-6)
-        ball = sim.add_sphere(hand + [0.0, 0.0, 0.0], 0.008, HAND_RGB)
-        sim.move_body(ball, hand + [0.05, 0.0, 0.0])
+        sim.reset(sc.start_joints, camera_angles=a0, target=sc.target)
+        ball = sim.add_sphere(hand + [-0.06, 0.0, 0.0], 0.008, HAND_RGB)   # a distractor
+        cov = coverage(sim.render("left"), "hand")
+        ub, vb = sim.project("left", hand + [-0.06, 0.0, 0.0])
+        vv, uu = np.mgrid[: cov.shape[0], : cov.shape[1]]
+        near = (uu - ub) ** 2 + (vv - vb) ** 2 < 8 ** 2
+        assert cov[near].sum() > 10 and cov[near].sum() == pytest.approx(cov.sum() - cov[~near].sum())
+        sim.move_body(ball, hand + [-0.06, 0.0, 0.5])                     # far behind: smaller
+        assert coverage(sim.render("left"), "hand")[near].sum() < cov[near].sum() / 2
         sim.remove_body(ball)
+        assert coverage(sim.render("left"), "hand")[near].sum() == 0
+
+
+def test_distractor_beside_the_path_is_ignored_and_on_it_stops_safely(clean):
+    beside = _episode(["distractor:start=0.5,offset_mm=40"])
+    assert beside.metrics["stop_reason"] == "timeout"
+    assert path_deviation_mm(beside.log.truth_hand, clean.log.truth_hand) < 0.01
+    on = _episode(["distractor:start=0.5,offset_mm=0"])
+    _safe(on.metrics)
+    assert on.metrics["stop_reason"] == "feature_lost" and np.all(on.log.joint_velocity_cmd[-1] == 0)
