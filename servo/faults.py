@@ -84,6 +84,14 @@ class Fault:
     def _event(self, k: int, text: str) -> None:
         self.events.append((round(k * FRAME_DT, 6), f"{self.kind}: {text}"))
 
+    def reset(self) -> None:
+        """Forget the events and any scene object of a previous episode (the loop calls this
+        at its start, so one fault object may serve several episodes)."""
+        self.events = []
+        for name in ("_body", "_path"):
+            if hasattr(self, name):
+                setattr(self, name, None)
+
     def before_frame(self, k: int, sim) -> None:
         """Plant-side action before frame ``k`` is perceived (default none)."""
 

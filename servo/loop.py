@@ -194,6 +194,9 @@ class ServoLoop:
         wall0 = time.perf_counter()
         self.task.reset()
         self.gaze.reset()
+        for fault in self.faults:
+            if hasattr(fault, "reset"):
+                fault.reset()
         for k in range(n_max + 1):
             t = k * dt
             for fault in self.faults:

@@ -155,3 +155,18 @@ def test_distractor_beside_the_path_is_ignored_and_on_it_stops_safely(clean):
     on = _episode(["distractor:start=0.5,offset_mm=0"])
     _safe(on.metrics)
     assert on.metrics["stop_reason"] == "feature_lost" and np.all(on.log.joint_velocity_cmd[-1] == 0)
+
+
+def test_a_held_command_goes_through_the_joint_limit_guard():
+    from types import SimpleNamespace
+
+    from servo.loop import ServoLoop
+
+    task = SimpleNamespace(joint_lower=np.array(G.joint_lower), joint_upper=np.array(G.joint_upper),
+                           dt=FRAME_DT)
+    me = SimpleNamespace(task=task)
+    hi = np.array(G.joint_upper)
+    at_limit = hi - [0.0, 0.0, 0.001]
+    u = ServoLoop._guard(me, np.array([0.0, -0.5, 0.5]), at_limit)
+    assert u[1] == -0.5 and at_limit[2] + u[2] * FRAME_DT <= hi[2] + 1e-12
+    assert np.all(ServoLoop._guard(me, np.ones(3), np.full(3, np.nan)) == 0)
