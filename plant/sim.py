@@ -65,8 +65,9 @@ Markers
 -------
 Hand: a sphere of radius :data:`HAND_RADIUS` (8 mm), a level-3 icosphere. Target: a torus, ring radius
 20 mm, tube 3.5 mm, whose axis points from its centre to the head centre ``(W, K, G)`` (it faces the
-head; at convergence the hand sphere sits in its hole and neither hides the other). The forearm is
-drawn as a truncated cone, 14 mm radius at the elbow, 4 mm near the wrist, ending
+head; at convergence the hand sphere sits in its hole and neither hides the other). The upper arm
+is drawn as a cylinder of radius :data:`UPPER_ARM_RADIUS` (18 mm), the forearm as a truncated cone,
+14 mm radius at the elbow, 4 mm near the wrist, ending
 :data:`FOREARM_GAP` (45 mm) short of the hand centre, so that it does not hide the hand marker.
 
 Scenes
@@ -314,6 +315,12 @@ class HandEyeSim:
             if scene == "cluttered":
                 self._build_clutter()
         self._target_body: int | None = None
+        # TinyRenderer processes every triangle of every drawn object on each call (~0.14 us a
+        # triangle, the torus alone ~0.4 ms): objects that cannot reach a window are hidden for
+        # that call (alpha 0, which TinyRenderer skips), by a conservative sphere-frustum test.
+        self.cull = renderer == "tiny" and scene == "lean"
+        self._spheres = self._bounding_spheres(draw_arm)
+        self._hidden: set[tuple[int, int]] = set()
         self._u = np.zeros(3)
         self._w = np.zeros(3)
         self._camera_mode = "velocity"
@@ -334,10 +341,10 @@ class HandEyeSim:
         p = self._p
         forearm_len = g.Lf - FOREARM_GAP
         if draw_arm:
+            # a cut mesh, not GEOM_CYLINDER: TinyRenderer's cost follows triangle bounding boxes
             upper = p.createVisualShape(
-                pybullet.GEOM_CYLINDER, radius=UPPER_ARM_RADIUS, length=g.Lu, rgbaColor=_rgba(ARM_RGB),
-                visualFramePosition=[g.Lu / 2, 0, 0],
-                visualFrameOrientation=p.getQuaternionFromEuler([0, math.pi / 2, 0]))
+                pybullet.GEOM_MESH, fileName=str(ASSETS / "rod.obj"), meshScale=[g.Lu, 1, 1],
+                rgbaColor=_rgba(ARM_RGB))
             fore = p.createVisualShape(
                 pybullet.GEOM_MESH, fileName=str(ASSETS / "taper.obj"), meshScale=[forearm_len, 1, 1],
                 rgbaColor=_rgba(ARM_RGB))
@@ -368,17 +375,73 @@ class HandEyeSim:
             self._link_inertia(body, link, m, length, 0.02)
         return body
 
+    def _bounding_spheres(self, draw_arm: bool) -> list[tuple[int, int, np.ndarray, float, list[float]]]:
+        """(body, link, centre in the link frame (3,) [m], radius [m], rgba) of each drawn link."""
+        g = self.geometry
+        fore = g.Lf - FOREARM_GAP
+        arm = [(3, np.zeros(3), HAND_RADIUS, HAND_RGB)]
+        if draw_arm:
+            arm += [(1, np.array([g.Lu / 2, 0, 0]), math.hypot(g.Lu / 2, UPPER_ARM_RADIUS), ARM_RGB),
+                    (2, np.array([fore / 2, 0, 0]), math.hypot(fore / 2, 0.014), ARM_RGB)]
+        out = [(self._arm, link, c, r, _rgba(rgb)) for link, c, r, rgb in arm]
+        for link, (c, half) in enumerate(self._head_boxes):
+            out.append((self._head, link, np.array(c), float(np.linalg.norm(half)), _rgba(HEAD_RGB)))
+        return out
+
+    def _cull(self, side: str, x0: float, x1: float, y0: float, y1: float) -> None:
+        """Hide (alpha 0) every link and the target whose bounding sphere misses the frustum
+        ``x0 <= X/Z <= x1``, ``y0 <= Y/Z <= y1``, ``NEAR <= Z <= FAR`` of the ``side`` camera;
+        show the others. Exact: a hidden object could not have drawn a pixel. With
+        ``self.cull`` False, everything is shown."""
+        if not self.cull:
+            for key in list(self._hidden):
+                rgba = next(c for b, lk, _, _, c in self._spheres if (b, lk) == key) if key[1] >= 0 \
+                    else _rgba(TARGET_RGB)
+                self._p.changeVisualShape(key[0], key[1], rgbaColor=rgba)
+            self._hidden.clear()
+            return
+        M = self.camera_pose(side)
+        centres, radii, keys, colours = [], [], [], []
+        for body in (self._arm, self._head):
+            links = sorted({lk for b, lk, *_ in self._spheres if b == body})
+            states = dict(zip(links, self._p.getLinkStates(body, links), strict=True))
+            for b, lk, c, r, rgba in self._spheres:
+                if b != body:
+                    continue
+                pos, quat = states[lk][4], states[lk][5]
+                Rw = np.array(self._p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+                centres.append(world_to_sigma(np.asarray(pos) + Rw @ c))
+                radii.append(r)
+                keys.append((b, lk))
+                colours.append(rgba)
+        if self._target_body is not None:
+            centres.append(self.target_position())
+            radii.append(RING_RADIUS + RING_TUBE_RADIUS)
+            keys.append((self._target_body, -1))
+            colours.append(_rgba(TARGET_RGB))
+        Pc = (np.array(centres) - M[:3, 3]) @ M[:3, :3]
+        r = np.array(radii) * 1.05 + 0.002  # margin for the meshes' facets and round-off
+        X, Y, Z = Pc.T
+        inside = ((Z > NEAR - r) & (Z < FAR + r)
+                  & ((X - x0 * Z) / math.hypot(1, x0) > -r) & ((x1 * Z - X) / math.hypot(1, x1) > -r)
+                  & ((Y - y0 * Z) / math.hypot(1, y0) > -r) & ((y1 * Z - Y) / math.hypot(1, y1) > -r))
+        for key, rgba, show in zip(keys, colours, inside, strict=True):
+            if show == (key in self._hidden):  # state changes only
+                self._p.changeVisualShape(key[0], key[1], rgbaColor=rgba if show else rgba[:3] + [0.0])
+                (self._hidden.discard if show else self._hidden.add)(key)
+
     def _build_head(self) -> int:
         g = self.geometry
         p = self._p
         E = g.E
         box = pybullet.GEOM_BOX
-        neck = p.createVisualShape(box, halfExtents=[0.02, 0.03, 0.02], rgbaColor=_rgba(HEAD_RGB),
-                                   visualFramePosition=[0, -0.05, -0.03])
-        bar = p.createVisualShape(box, halfExtents=[E + 0.012, 0.006, 0.006], rgbaColor=_rgba(HEAD_RGB),
-                                  visualFramePosition=[0, 0, -0.035])
-        cam = p.createVisualShape(box, halfExtents=[0.012, 0.012, 0.01], rgbaColor=_rgba(HEAD_RGB),
-                                  visualFramePosition=[0, 0, -0.016])
+        # (visual frame position, half extents) of the neck, the bar and each camera's box
+        self._head_boxes = [([0, -0.05, -0.03], [0.02, 0.03, 0.02]),
+                            ([0, 0, -0.035], [E + 0.012, 0.006, 0.006]),
+                            ([0, 0, -0.016], [0.012, 0.012, 0.01]), ([0, 0, -0.016], [0.012, 0.012, 0.01])]
+        neck, bar, cam = (p.createVisualShape(box, halfExtents=half, rgbaColor=_rgba(HEAD_RGB),
+                                              visualFramePosition=pos)
+                          for pos, half in self._head_boxes[:3])
         revolute = pybullet.JOINT_REVOLUTE
         masses = [0.5, 0.2, 0.05, 0.05]
         body = p.createMultiBody(
@@ -440,6 +503,7 @@ class HandEyeSim:
         if target is None:
             if self._target_body is not None:
                 self._p.removeBody(self._target_body)
+                self._hidden.discard((self._target_body, -1))
                 self._target_body = None
         else:
             self.set_target(target)
@@ -581,6 +645,7 @@ class HandEyeSim:
         y0 = (v_first - 0.5 + oy / k - c.v0) / c.py
         y1 = (v_first + h - 0.5 + oy / k - c.v0) / c.py
         proj = pybullet.computeProjectionMatrix(x0 * NEAR, x1 * NEAR, -y1 * NEAR, -y0 * NEAR, NEAR, FAR)
+        self._cull(side, x0, x1, y0, y1)
         if self.lighting == "flat":
             light = dict(lightAmbientCoeff=1.0, lightDiffuseCoeff=0.0, lightSpecularCoeff=0.0, shadow=0)
         else:

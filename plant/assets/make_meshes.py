@@ -12,6 +12,17 @@ Deterministic: running it again rewrites byte-identical files.
   96 x 16 quads of roughly equal size (1.3 x 1.4 mm).
 - ``taper.obj``: a truncated cone along +x from x = 0 (radius 14 mm) to x = 1 (radius 4 mm), 24
   sides, closed; the forearm, scaled along x to its drawn length at load time.
+- ``rod.obj``: a cylinder along +x from x = 0 to x = 1, radius 18 mm, 32 sides, closed; the
+  upper arm, scaled along x to its length.
+
+The sides of ``taper.obj`` and ``rod.obj`` are cut into :data:`SEGMENTS` rings along x (the
+surface is the same: the cut rings lie on the straight sides). TinyRenderer tests every pixel of
+a triangle's bounding box, and a side triangle spanning the whole arm has the bounding box of the
+arm on the image: the long triangles of an uncut rod (or of PyBullet's GEOM_CYLINDER) cost ~5 ms
+a 320x240 frame, the cut ones a tenth of that (measured by ``benchmarks/render.py``). Faces are
+wound counter-clockwise seen from outside: TinyRenderer culls back faces, and a side wound
+inwards shows the far wall, so that the open-looking end of a rod seen from behind its cap
+vanished.
 
 Each vertex carries its outward normal (``vn``) so the lit option shades smoothly.
 """
@@ -27,6 +38,8 @@ HERE = Path(__file__).resolve().parent
 TORUS_RING_RADIUS = 0.020
 TORUS_TUBE_RADIUS = 0.0035
 TAPER_RADII = (0.014, 0.004)
+ROD_RADIUS = 0.018          # must match plant.sim.UPPER_ARM_RADIUS
+SEGMENTS = 12               # rings along the taper and the rod
 
 
 def icosphere(level: int) -> tuple[np.ndarray, np.ndarray]:
@@ -78,19 +91,25 @@ def torus(R: float, r: float, n_major: int, n_minor: int) -> tuple[np.ndarray, n
     return np.array(verts), np.array(norms), np.array(faces)
 
 
-def taper(r0: float, r1: float, sides: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Closed truncated cone along +x, unit length: vertices, normals, faces (caps flat-shaded)."""
+def taper(r0: float, r1: float, sides: int, segments: int = 1
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Closed truncated cone along +x, unit length, its side cut into ``segments`` rings:
+    vertices, normals, faces (caps flat-shaded)."""
     verts, norms, faces = [], [], []
     slope = (r0 - r1)  # dr over unit length, for the side normal
-    for x, r in ((0.0, r0), (1.0, r1)):
+    for s in range(segments + 1):
+        x = s / segments
+        r = r0 + (r1 - r0) * x
         for k in range(sides):
             a = 2 * math.pi * k / sides
             verts.append((x, r * math.cos(a), r * math.sin(a)))
             n = np.array([slope, math.cos(a), math.sin(a)])
             norms.append(n / np.linalg.norm(n))
-    for k in range(sides):
-        a, b = k, (k + 1) % sides
-        faces += [(a, sides + b, b), (a, sides + a, sides + b)]
+    for s in range(segments):
+        lo, hi = s * sides, (s + 1) * sides
+        for k in range(sides):
+            a, b = k, (k + 1) % sides
+            faces += [(lo + a, lo + b, hi + b), (lo + a, hi + b, hi + a)]  # outward
     for x, sign in ((0.0, -1.0), (1.0, 1.0)):     # caps: a centre vertex each
         r = r0 if x == 0 else r1
         centre = len(verts)
@@ -122,9 +141,13 @@ def main() -> None:
     v, n, f = torus(TORUS_RING_RADIUS, TORUS_TUBE_RADIUS, 96, 16)
     write_obj(HERE / "torus.obj", v, n, f,
               f"torus about +z, ring radius {TORUS_RING_RADIUS} m, tube radius {TORUS_TUBE_RADIUS} m")
-    v, n, f = taper(*TAPER_RADII, 24)
+    v, n, f = taper(*TAPER_RADII, 24, SEGMENTS)
     write_obj(HERE / "taper.obj", v, n, f,
-              f"truncated cone along +x, length 1, radii {TAPER_RADII[0]} m -> {TAPER_RADII[1]} m")
+              f"truncated cone along +x, length 1, radii {TAPER_RADII[0]} m -> {TAPER_RADII[1]} m, "
+              f"{SEGMENTS} segments")
+    v, n, f = taper(ROD_RADIUS, ROD_RADIUS, 32, SEGMENTS)
+    write_obj(HERE / "rod.obj", v, n, f,
+              f"cylinder along +x, length 1, radius {ROD_RADIUS} m, {SEGMENTS} segments")
 
 
 if __name__ == "__main__":
