@@ -1,0 +1,67 @@
+"""Monte Carlo campaigns of servo episodes on a process pool (see servo/sweep.py).
+
+Episode i's parameters come from the sweep seed and i alone; one CSV row per episode is
+appended as it finishes, and a rerun of the same command skips the finished episodes.
+
+Examples:
+  lvs sweep --out out/sweep --episodes 200 --vary pair
+  lvs sweep --out out/cvs --episodes 500 --vary pair,law,miscalibration,noise --workers 2
+  lvs sweep --out out/faults --episodes 100 --faults dropout:p=0.1 --max-time 10
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+HELP = "Monte Carlo sweep of servo episodes over targets, laws, miscalibration, noise, faults"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="folder of episodes.csv, sweep.json, summary.json and plots (resumable)")
+    p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes (default 100)")
+    p.add_argument("--workers", type=int, metavar="K", help="processes (default: every core)")
+    p.add_argument("--seed", type=int, default=0, help="sweep seed (default 0)")
+    p.add_argument("--vary", default="pair", metavar="A,B",
+                   help="what is drawn at random: pair, law, miscalibration, camera_turn, noise "
+                        "(comma-separated; default pair)")
+    p.add_argument("--faults", action="append", default=[], metavar="SPEC",
+                   help="fault spec for servo.faults.parse_faults (repeatable)")
+    p.add_argument("--max-time", type=float, default=20.0, metavar="S",
+                   help="timeout of each episode [s] of simulated time (default 20)")
+    p.add_argument("--render", choices=["windows", "full"], default="windows",
+                   help="camera readout (default windows)")
+    p.add_argument("--supersample", type=int, default=4, metavar="K", help="k of the windows (default 4)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a geometry parameter of the true system")
+    p.add_argument("--start-method", choices=["spawn", "fork"], default="spawn",
+                   help="how worker processes start (default spawn)")
+    p.add_argument("--json", action="store_true", help="print summary.json on stdout, nothing else")
+
+
+def run(args) -> int:
+    from servo.sweep import run_sweep
+
+    vary = [v.strip() for v in args.vary.split(",") if v.strip()]
+    if not (0.1 <= args.max_time <= 3600):
+        raise ValueError(f"--max-time {args.max_time}: must be between 0.1 and 3600")
+
+    def progress(done: int, total: int, row: dict) -> None:
+        if not args.json:
+            print(f"  {done}/{total} episode {row['episode']}: {row['stop_reason']} "
+                  f"final error {row['final_error_mm'] or '-'} mm", file=sys.stderr, flush=True)
+
+    s = run_sweep(args.out, episodes=args.episodes, workers=args.workers, seed=args.seed, vary=vary,
+                  faults=args.faults, max_time_s=args.max_time, render=args.render,
+                  supersample=args.supersample, overrides=args.set, start_method=args.start_method,
+                  progress=progress)
+    if args.json:
+        json.dump(s, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        a = s["all"]
+        print(f"{a['episodes']} episodes in {args.out}/episodes.csv ({s['episodes_run']} run now, "
+              f"{s['wall_time_s']} s on {s['workers']} workers): success rate {a['success_rate']}, "
+              f"median final error {a['final_error_mm_median']} mm")
+    return 0

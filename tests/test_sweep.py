@@ -1,0 +1,83 @@
+"""lvs sweep: per-episode seeds, reproducible tables, a killed sweep resumed."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from plant.geometry import Geometry
+from plant.kinematics import forward
+from servo.commands.servo import _check_in_view
+from servo.sweep import COLUMNS, TIMING_COLUMNS, SweepError, episode_params, load_table, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _table(path: Path) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in load_table(path)]
+
+
+def test_episode_params_depend_on_seed_and_id_only_and_are_in_view():
+    g = Geometry()
+    a = [episode_params(i, 7, ["pair", "law", "noise"], g) for i in range(6)]
+    b = [episode_params(i, 7, ["pair", "law", "noise"], g) for i in reversed(range(6))][::-1]
+    for pa, pb in zip(a, b, strict=True):
+        assert pa["seed"] == pb["seed"] and pa["law"] == pb["law"]
+        np.testing.assert_array_equal(pa["scenario"].target, pb["scenario"].target)
+        sc = pa["scenario"]
+        _check_in_view(g, sc)  # raises if out of view
+        j = np.degrees(sc.start_joints)
+        assert j[0] == 0 and 20 <= j[1] <= 60 and 60 <= j[2] <= 100
+        assert np.linalg.norm(forward(sc.start_joints, g.Lu, g.Lf) - sc.target) >= 0.03
+    assert len({p["seed"] for p in a}) == 6
+    assert episode_params(0, 8, ["pair"], g)["seed"] != a[0]["seed"]
+
+
+def test_same_seed_same_table_whatever_the_workers(tmp_path):
+    kw = dict(episodes=3, seed=3, vary=["pair", "noise"], max_time_s=0.3)
+    run_sweep(tmp_path / "one", workers=1, **kw)
+    s = run_sweep(tmp_path / "two", workers=2, **kw)
+    t1, t2 = _table(tmp_path / "one" / "episodes.csv"), _table(tmp_path / "two" / "episodes.csv")
+    assert [r["episode"] for r in t1] == ["0", "1", "2"]
+    assert t1 == t2
+    assert s["all"]["episodes"] == 3
+    for name in ("success_rate.png", "final_error.png", "time_to_converge.png", "summary.json"):
+        assert (tmp_path / "two" / name).exists()
+    with pytest.raises(SweepError, match="other settings"):
+        run_sweep(tmp_path / "one", workers=1, **{**kw, "seed": 4})
+
+
+def test_killed_sweep_resumes_without_losing_or_repeating_episodes(tmp_path):
+    out = tmp_path / "sw"
+    cmd = [sys.executable, "-m", "servo.cli", "sweep", "--out", str(out), "--episodes", "5",
+           "--workers", "1", "--max-time", "0.3", "--seed", "5", "--json"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    table = out / "episodes.csv"
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 60 and len(load_table(table) if table.exists() else []) < 2:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = load_table(table)
+    assert 2 <= len(before) < 5, "the sweep should have been killed part-way"
+    with open(table, "a") as fh:  # a row cut by the kill
+        fh.write("9,123,lv")
+    r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    after = load_table(table)
+    assert [int(x["episode"]) for x in after] == [0, 1, 2, 3, 4]
+    old = {x["episode"]: x for x in before}
+    for x in after:  # the rows finished before the kill are kept as they were
+        if x["episode"] in old:
+            assert x == old[x["episode"]]
+    with open(table, newline="") as fh:
+        assert tuple(next(csv.reader(fh))) == COLUMNS
