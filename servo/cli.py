@@ -22,6 +22,7 @@ COMMANDS = {
     "track": "track",
     "analyze": "analyze",
     "sweep": "sweep",
+    "bench": "bench",
 }
 
 

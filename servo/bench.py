@@ -1,0 +1,203 @@
+"""Where the time of a servo period goes, side by side at several resolutions (``lvs bench``).
+
+Per resolution, in one run on this machine (compare the numbers as ratios):
+
+``render_pair_ms``
+    Median time of ``render("left") + render("right")`` at the start of paper-1: the
+    floor of a full-frame loop.
+``loop_step_ms``, ``loop_over_render``
+    Mean period of the full-frame servo loop (render, track, smooth, law, gaze, log,
+    physics) over a standard episode, and its ratio to ``render_pair_ms``.
+``realtime_factor``, ``realtime_factor_windows``, ``realtime_factor_default``
+    Simulated seconds per wall second of the standard episode -- paper-1's first
+    ``episode_time_s`` seconds (default 3 s, the transit; the loop's own clock) -- with full
+    frames, plain windows (k = 1) and the servo's default camera (supersampled windows).
+``tracker_full_ms``, ``tracker_window_ms``, ``simpleblob_ms``
+    Per stereo frame (hand and ring in both eyes) on the same rendered frames of a scripted
+    motion: :class:`vision.stereo.StereoTracker` given full frames, given only the windows
+    it asks for (crops of the same frames), and :class:`vision.simpleblob.SimpleBlobCentres`
+    (cv2.SimpleBlobDetector) on the full frames, four detections.
+``tracker_rms_px`` (window mode), ``tracker_full_rms_px``, ``simpleblob_rms_px``
+    RMS over both coordinates of all four blobs against the projection of the true marker
+    centres (:meth:`plant.sim.HandEyeSim.project`); SimpleBlobDetector's keypoint nearest
+    to the truth counts, ``simpleblob_found`` is the fraction of blobs it found at all.
+``smoother_update_ms``, ``law_ms``, ``step_frame_ms``
+    One :class:`vision.smoother.FeatureSmoother` update (4 features), one
+    ``compute_control_law`` of L-VS, one ``step_frame`` (8 physics steps).
+
+``fit_ms`` (not per resolution): :func:`calibration.fit.fit_R` (least squares, eq 5) on N
+model samples of the paper's region with 0.1 px noise, N = 10^3 .. 10^6, best of 3.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["bench", "bench_resolution", "bench_fit", "RESOLUTIONS"]
+
+RESOLUTIONS = ((160, 120), (320, 240), (640, 480))
+
+
+def _median_ms(fn, repeats: int) -> float:
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(ts))
+
+
+def _episode(g, sc, render: str, k: int, t_s: float) -> dict:
+    from servo.episode import EpisodeSpec, run_episode
+    from servo.loop import LoopConfig
+
+    spec = EpisodeSpec(geometry=g, scenario=sc, render=render, supersample=k,
+                       loop=LoopConfig(max_time_s=t_s))
+    return run_episode(spec).metrics
+
+
+def _tracker_frames(sim, n: int) -> list[tuple]:
+    """n frames of a scripted motion: (left, right, truth (2, 4) px, head_state)."""
+    g = sim.geometry
+    frames = []
+    sim.set_joint_velocities([0.0, 0.08, -0.12])
+    for _ in range(n):
+        sim.step_frame()
+        truth = np.array([[*sim.project("left", P), *sim.project("right", P)]
+                          for P in (sim.hand_position(), sim.target_position())])[:, [0, 2, 1, 3]]
+        frames.append((sim.render("left"), sim.render("right"), truth,
+                       (sim.camera_angles(), g.head, g.E)))
+    sim.set_joint_velocities([0.0, 0.0, 0.0])
+    return frames
+
+
+def _bench_trackers(camera, frames: list[tuple], window_factor: float) -> dict:
+    from vision.simpleblob import SimpleBlobCentres
+    from vision.stereo import StereoTracker
+
+    out = {}
+    for mode in ("full", "window"):
+        tr = StereoTracker(camera, window_factor=window_factor)
+        left, right, _, hs = frames[0]
+        tr.update(left, right, head_state=hs)  # acquisition, not timed
+        t, err = 0.0, []
+        for left, right, truth, hs in frames[1:]:
+            if mode == "full":
+                t0 = time.perf_counter()
+                f = tr.update(left, right, head_state=hs)
+            else:
+                imgs = {"left": left, "right": right}
+                wins = {}
+                for key, (u0, v0, w, h) in tr.windows().items():
+                    wins[key] = (imgs[key[1]][v0:v0 + h, u0:u0 + w].astype(np.float32), (u0, v0))
+                t0 = time.perf_counter()
+                f = tr.update(windows=wins, head_state=hs)
+            t += time.perf_counter() - t0
+            err.append(f.I_px - truth)
+        e = np.array(err)
+        out[mode] = (1e3 * t / len(e), float(np.sqrt(np.nanmean(e ** 2))), float(np.isfinite(e).mean()))
+    det = [SimpleBlobCentres("hand"), SimpleBlobCentres("target")]
+    t, err = 0.0, []
+    for left, right, truth, _ in frames[1:]:
+        for e_i, img in enumerate((left, right)):
+            t0 = time.perf_counter()
+            found = [d(img) for d in det]
+            t += time.perf_counter() - t0
+            for m, c in enumerate(found):
+                true_uv = truth[m, [e_i, 2 + e_i]]
+                if len(c):
+                    err.append(c[np.argmin(np.linalg.norm(c - true_uv, axis=1))] - true_uv)
+                else:
+                    err.append(np.array([np.nan, np.nan]))
+    e = np.array(err)
+    out["simpleblob"] = (1e3 * t / (len(frames) - 1), float(np.sqrt(np.nanmean(e ** 2))),
+                         float(np.isfinite(e).mean()))
+    return out
+
+
+def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats: int = 20,
+                     track_frames: int = 30) -> dict:
+    """The per-resolution numbers of the module docstring, as a dict (ms, px)."""
+    from calibration.perception import servo_smoother
+    from plant.geometry import Geometry
+    from plant.kinematics import forward
+    from plant.sim import HandEyeSim
+    from servo.episode import EpisodeSpec, build_law
+    from servo.kinematic import gaze_angles
+    from servo.scenarios import SCENARIOS
+    from servo.task import Measurement, ServoTask
+    from vision.camera import CameraParameters
+
+    g = Geometry(resolution=res)
+    sc = SCENARIOS["paper-1"](g)
+    camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+    spec = EpisodeSpec(geometry=g, scenario=sc)
+    row: dict = {}
+    with HandEyeSim(g) as sim:
+        alpha = gaze_angles(g, forward(sc.start_joints, g.Lu, g.Lf), sc.target)
+        sim.reset(sc.start_joints, camera_angles=alpha, target=sc.target)
+        row["render_pair_ms"] = _median_ms(lambda: (sim.render("left"), sim.render("right")), repeats)
+        row["step_frame_ms"] = _median_ms(sim.step_frame, repeats)
+        sim.reset(sc.start_joints, camera_angles=alpha, target=sc.target)
+        frames = _tracker_frames(sim, track_frames)
+    m_full = _episode(g, sc, "full", 1, episode_time_s)
+    m_win = _episode(g, sc, "windows", 1, episode_time_s)
+    m_def = _episode(g, sc, "windows", spec.supersample, episode_time_s)
+    row["loop_step_ms"] = 1e3 * m_full["wall_time_s"] / m_full["steps"]
+    row["loop_over_render"] = row["loop_step_ms"] / row["render_pair_ms"]
+    row["realtime_factor"] = m_full["realtime_factor"]
+    row["realtime_factor_windows"] = m_win["realtime_factor"]
+    row["realtime_factor_default"] = m_def["realtime_factor"]
+    row["default_supersample"] = spec.supersample
+    tr = _bench_trackers(camera, frames, spec.window_factor)
+    row["tracker_full_ms"], row["tracker_full_rms_px"], _ = tr["full"]
+    row["tracker_window_ms"], row["tracker_rms_px"], row["tracker_found"] = tr["window"]
+    row["simpleblob_ms"], row["simpleblob_rms_px"], row["simpleblob_found"] = tr["simpleblob"]
+    sm = servo_smoother()
+    rng = np.random.default_rng(0)
+    z = [np.array([100.0, 90.0, 120.0, 121.0]) + 0.5 * k + rng.normal(0, 0.05, 4) for k in range(repeats + 2)]
+    it = iter(z)
+    row["smoother_update_ms"] = _median_ms(lambda: sm.update(next(it)), repeats)
+    task = ServoTask(build_law(spec, camera), gain=spec.gain, vmax=spec.vmax, joint_lower=g.joint_lower,
+                     joint_upper=g.joint_upper, dt=HandEyeSim.FRAME_DT)
+    truth = frames[-1][2]
+    m = Measurement(truth[0], truth[1], frames[-1][3][0], sc.start_joints)
+    task.reset()
+    row["law_ms"] = _median_ms(lambda: task.compute_control_law(m), repeats)
+    return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}
+
+
+def bench_fit(sizes: Sequence[int] = (10**3, 10**4, 10**5, 10**6), seed: int = 0) -> dict[str, float]:
+    """Milliseconds of :func:`calibration.fit.fit_R` per sample count (best of 3; 1 at 10^6)."""
+    from calibration.fit import fit_R
+    from calibration.maps import PAPER_REGION
+    from plant.geometry import Geometry
+    from plant.kinematics import forward
+    from vision.binocular import binocular_from_point
+
+    g = Geometry()
+    rng = np.random.default_rng(seed)
+    out = {}
+    for n in sizes:
+        j = rng.uniform(PAPER_REGION[:, 0], PAPER_REGION[:, 1], (n, 3))
+        V = binocular_from_point(forward(j, g.Lu, g.Lf), g.head, g.E)[:, :2]
+        V = V + rng.normal(0, 0.1 / g.px, V.shape)
+        best = np.inf
+        for _ in range(3 if n < 10**6 else 1):
+            t0 = time.perf_counter()
+            fit_R(V, j[:, 1:])
+            best = min(best, time.perf_counter() - t0)
+        out[str(n)] = round(1e3 * best, 3)
+    return out
+
+
+def bench(resolutions: Sequence[tuple[int, int]] = RESOLUTIONS, episode_time_s: float = 3.0,
+          repeats: int = 20, fit_sizes: Sequence[int] = (10**3, 10**4, 10**5, 10**6)) -> dict:
+    """Everything: ``{"WxH": bench_resolution(...), ..., "fit_ms": bench_fit(...)}``."""
+    out: dict = {f"{w}x{h}": bench_resolution((w, h), episode_time_s, repeats) for w, h in resolutions}
+    out["fit_ms"] = bench_fit(fit_sizes)
+    return out
