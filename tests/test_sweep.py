@@ -81,3 +81,11 @@ def test_killed_sweep_resumes_without_losing_or_repeating_episodes(tmp_path):
             assert x == old[x["episode"]]
     with open(table, newline="") as fh:
         assert tuple(next(csv.reader(fh))) == COLUMNS
+
+
+def test_a_camera_turn_episode_runs(tmp_path):
+    # EpisodeSpec.describe() needs CameraTurn.describe(); --vary camera_turn exercises it
+    s = run_sweep(tmp_path / "t", episodes=1, workers=1, seed=1, vary=["camera_turn"], max_time_s=0.2)
+    row = load_table(tmp_path / "t" / "episodes.csv")[0]
+    assert row["error"] == "" and float(row["camera_turn_amp_deg"]) > 0
+    assert s["all"]["episodes"] == 1

@@ -28,6 +28,7 @@ Shape models (the tracked centre is the image of the marker's 3-D centre):
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -154,6 +155,16 @@ def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[fl
         b = np.partition(edge, k, axis=0)[k]  # per-channel median
     else:
         b = np.asarray(background, dtype=np.float32)
+    d, dd, w = _score_vector(tuple(float(c) for c in color), tuple(float(c) for c in b),
+                             tuple(tuple(float(x) for x in c) for c in unmix), bool(achromatic))
+    return p, b, d, dd, w
+
+
+@functools.lru_cache(maxsize=256)
+def _score_vector(color: tuple, b: tuple, unmix: tuple, achromatic: bool):
+    """d = m - b, |d|^2 and the score vector w of :func:`_prepare`, cached: the background
+    of a tracked window repeats from frame to frame, and the QR costs more than the rest."""
+    b = np.asarray(b, dtype=np.float32)
     d = np.asarray(color, dtype=np.float32) - b
     dd = float(d @ d)
     if dd < 100.0:  # colours closer than 10 grey levels: nothing to measure
@@ -166,7 +177,10 @@ def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[fl
         dp = dp - Q @ (Q.T @ dp)
     if float(dp @ d) < 0.05 * dd:
         raise FeatureLostError("marker colour cannot be told from the colours it is unmixed from")
-    return p, b, d, dd, (dp / float(dp @ d)).astype(np.float32)
+    d.flags.writeable = False
+    w = (dp / float(dp @ d)).astype(np.float32)
+    w.flags.writeable = False
+    return d, dd, w
 
 
 def _score(p: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -261,6 +275,13 @@ def sphere_center_from_conic(C: np.ndarray, camera: CameraParameters) -> np.ndar
     return p[:2] / p[2]
 
 
+def _median(a: np.ndarray) -> float:
+    """``np.median`` of a 1-D array (the same value), without its overhead (~4x faster here)."""
+    n = len(a)
+    part = np.partition(a, ((n - 1) // 2, n // 2))
+    return float((part[(n - 1) // 2] + part[n // 2]) / 2)  # in a's dtype, as np.median
+
+
 def fit_conic(points: np.ndarray) -> np.ndarray:
     """Least-squares algebraic conic through points (N, 2) [px], Hartley-normalised.
 
@@ -291,7 +312,7 @@ def _robust_conic(P: np.ndarray) -> np.ndarray:
     C = fit_conic(P)
     for _ in range(2):
         r = np.abs(_conic_distance(C, P))
-        tol = max(3 * 1.4826 * np.median(r[keep]), 0.05)
+        tol = max(3 * 1.4826 * _median(r[keep]), 0.05)
         new = r < tol
         if new.sum() < 6 or np.array_equal(new, keep):
             break
@@ -331,7 +352,7 @@ def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
     ws = cv2.remap(w.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     A0 = ws.sum(axis=1) * step
     A1 = (ws * rho[None, :]).sum(axis=1) * step
-    ok = A0 > 0.4 * np.median(A0[A0 > 0]) if np.any(A0 > 0) else np.zeros(n_rays, bool)
+    ok = A0 > 0.4 * _median(A0[A0 > 0]) if np.any(A0 > 0) else np.zeros(n_rays, bool)
     if foreign is not None and foreign.any():
         fs = cv2.remap(foreign.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR,
                        borderMode=cv2.BORDER_CONSTANT)
@@ -417,7 +438,7 @@ def sphere_center_arcs(w: np.ndarray, origin: Sequence[float], pieces: Sequence[
         m = X[keep].mean(axis=0)
         a = np.linalg.eigh(np.cov((X[keep] - m).T))[1][:, 0]
         r = np.abs((X - m) @ a)
-        tol = max(3 * 1.4826 * np.median(r[keep]), 1e-5)
+        tol = max(3 * 1.4826 * _median(r[keep]), 1e-5)
         new = r < tol
         if new.sum() < 8 or np.array_equal(new, keep):
             break
