@@ -88,6 +88,7 @@ import importlib.util
 import math
 import os
 import sys
+import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -125,9 +126,14 @@ __all__ = [
     "coverage", "BACKGROUND_RGB", "BACKGROUND_RGB_BY_RENDERER", "HAND_RGB", "TARGET_RGB", "ARM_RGB",
     "HEAD_RGB", "HAND_RADIUS",
     "RING_RADIUS", "RING_TUBE_RADIUS", "FOREARM_GAP", "ARM_FORCE_LIMIT", "RENDERER_OFFSET_PX",
+    "RENDER_CLOCK",
 ]
 
 ASSETS = Path(__file__).resolve().parent / "assets"
+
+#: Rendering done in this process so far: calls of the renderer, wall and CPU seconds in them
+#: (read by ``lvs bench`` around an episode to split the loop period into render and the rest).
+RENDER_CLOCK = {"calls": 0, "wall_s": 0.0, "cpu_s": 0.0}
 
 #: world = SIGMA_TO_WORLD @ sigma: world X = x0, world Y = z0, world Z = -y0.
 SIGMA_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
@@ -636,6 +642,7 @@ class HandEyeSim:
     def _draw(self, side: str, u_first: float, v_first: float, w: int, h: int, k: int) -> np.ndarray:
         """Render pixels u_first.., v_first.. (w x h of the full image) at k x k samples each:
         uint8 (k h, k w, 3)."""
+        t0, c0 = time.perf_counter(), time.process_time()
         c = self.camera
         ox, oy = RENDERER_OFFSET_PX[self.renderer]
         # frustum edges in normalised image coordinates (x right, y down), shifted against the
@@ -658,7 +665,11 @@ class HandEyeSim:
                 img = self._p.getCameraImage(*args, **kwargs)[2]
         else:
             img = self._p.getCameraImage(*args, **kwargs)[2]
-        return np.asarray(img, dtype=np.uint8).reshape(k * h, k * w, 4)[..., :3]
+        out = np.asarray(img, dtype=np.uint8).reshape(k * h, k * w, 4)[..., :3]
+        RENDER_CLOCK["calls"] += 1
+        RENDER_CLOCK["wall_s"] += time.perf_counter() - t0
+        RENDER_CLOCK["cpu_s"] += time.process_time() - c0
+        return out
 
     def render(self, side: str) -> np.ndarray:
         """Full frame of the ``side`` camera, uint8 (height, width, 3) RGB."""

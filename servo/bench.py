@@ -3,11 +3,13 @@
 Per resolution, in one run on this machine (compare the numbers as ratios):
 
 ``render_pair_ms``
-    Median time of ``render("left") + render("right")`` at the start of paper-1: the
-    floor of a full-frame loop.
+    Rendering time per frame (both full frames) inside the full-frame standard episode
+    (:data:`plant.sim.RENDER_CLOCK`): the floor of a full-frame loop, measured in the same
+    run as the loop so that a loaded machine slows both alike. ``render_pair_alone_ms``:
+    median of ``render("left") + render("right")`` alone at the start of paper-1.
 ``loop_step_ms``, ``loop_over_render``
     Mean period of the full-frame servo loop (render, track, smooth, law, gaze, log,
-    physics) over a standard episode, and its ratio to ``render_pair_ms``.
+    physics) over the standard episode, and its ratio to ``render_pair_ms``.
 ``realtime_factor``, ``realtime_factor_windows``, ``realtime_factor_default``
     Simulated seconds per wall second of the standard episode -- paper-1's first
     ``episode_time_s`` seconds (default 3 s, the transit; the loop's own clock) -- with full
@@ -25,6 +27,11 @@ Per resolution, in one run on this machine (compare the numbers as ratios):
     One :class:`vision.smoother.FeatureSmoother` update (4 features), one
     ``compute_control_law`` of L-VS, one ``step_frame`` (8 physics steps).
 
+Each wall-clock time above has a ``*_cpu_ms`` / ``*_cpu`` twin measured with this process's
+CPU time (PyBullet's DIRECT mode renders in-process): on a shared, loaded machine the wall
+times include waiting for a core, the CPU times do not. The episode's CPU per frame is that
+of the standard episode less a 4-frame one (the setting up), over the extra frames.
+
 ``fit_ms`` (not per resolution): :func:`calibration.fit.fit_R` (least squares, eq 5) on N
 model samples of the paper's region with 0.1 px noise, N = 10^3 .. 10^6, best of 3.
 """
@@ -41,23 +48,38 @@ __all__ = ["bench", "bench_resolution", "bench_fit", "RESOLUTIONS"]
 RESOLUTIONS = ((160, 120), (320, 240), (640, 480))
 
 
-def _median_ms(fn, repeats: int) -> float:
+def _median_ms(fn, repeats: int) -> tuple[float, float]:
+    """Median wall and CPU (this process) milliseconds of ``fn()``."""
     fn()
-    ts = []
+    ts, cs = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(ts))
+        cs.append(time.process_time() - c0)
+    return 1e3 * float(np.median(ts)), 1e3 * float(np.median(cs))
 
 
-def _episode(g, sc, render: str, k: int, t_s: float) -> dict:
+def _episode(g, sc, render: str, k: int, t_s: float) -> tuple[dict, float, float, float]:
+    """Metrics of the standard episode; its CPU ms per frame (the CPU time of the episode
+    less that of a 4-frame one, the setting up, over the extra frames); and the wall and CPU
+    ms per frame spent rendering in it (:data:`plant.sim.RENDER_CLOCK`)."""
+    from plant.sim import RENDER_CLOCK
     from servo.episode import EpisodeSpec, run_episode
     from servo.loop import LoopConfig
 
-    spec = EpisodeSpec(geometry=g, scenario=sc, render=render, supersample=k,
-                       loop=LoopConfig(max_time_s=t_s))
-    return run_episode(spec).metrics
+    out = []
+    for t in (0.1, t_s):
+        spec = EpisodeSpec(geometry=g, scenario=sc, render=render, supersample=k,
+                           loop=LoopConfig(max_time_s=t))
+        r0 = dict(RENDER_CLOCK)
+        c0 = time.process_time()
+        m = run_episode(spec).metrics
+        out.append((m, time.process_time() - c0, RENDER_CLOCK["wall_s"] - r0["wall_s"],
+                    RENDER_CLOCK["cpu_s"] - r0["cpu_s"]))
+    (m0, c0, _, _), (m, c, rw, rc) = out
+    n = m["steps"]
+    return m, 1e3 * (c - c0) / max(n - m0["steps"], 1), 1e3 * rw / n, 1e3 * rc / n
 
 
 def _tracker_frames(sim, n: int) -> list[tuple]:
@@ -84,29 +106,32 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float) -> dict:
         tr = StereoTracker(camera, window_factor=window_factor)
         left, right, _, hs = frames[0]
         tr.update(left, right, head_state=hs)  # acquisition, not timed
-        t, err = 0.0, []
+        t, cpu, err = 0.0, 0.0, []
         for left, right, truth, hs in frames[1:]:
             if mode == "full":
-                t0 = time.perf_counter()
+                c0, t0 = time.process_time(), time.perf_counter()
                 f = tr.update(left, right, head_state=hs)
             else:
                 imgs = {"left": left, "right": right}
                 wins = {}
                 for key, (u0, v0, w, h) in tr.windows().items():
                     wins[key] = (imgs[key[1]][v0:v0 + h, u0:u0 + w].astype(np.float32), (u0, v0))
-                t0 = time.perf_counter()
+                c0, t0 = time.process_time(), time.perf_counter()
                 f = tr.update(windows=wins, head_state=hs)
             t += time.perf_counter() - t0
+            cpu += time.process_time() - c0
             err.append(f.I_px - truth)
         e = np.array(err)
-        out[mode] = (1e3 * t / len(e), float(np.sqrt(np.nanmean(e ** 2))), float(np.isfinite(e).mean()))
+        out[mode] = (1e3 * t / len(e), float(np.sqrt(np.nanmean(e ** 2))), float(np.isfinite(e).mean()),
+                     1e3 * cpu / len(e))
     det = [SimpleBlobCentres("hand"), SimpleBlobCentres("target")]
-    t, err = 0.0, []
+    t, cpu, err = 0.0, 0.0, []
     for left, right, truth, _ in frames[1:]:
         for e_i, img in enumerate((left, right)):
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             found = [d(img) for d in det]
             t += time.perf_counter() - t0
+            cpu += time.process_time() - c0
             for m, c in enumerate(found):
                 true_uv = truth[m, [e_i, 2 + e_i]]
                 if len(c):
@@ -115,7 +140,7 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float) -> dict:
                     err.append(np.array([np.nan, np.nan]))
     e = np.array(err)
     out["simpleblob"] = (1e3 * t / (len(frames) - 1), float(np.sqrt(np.nanmean(e ** 2))),
-                         float(np.isfinite(e).mean()))
+                         float(np.isfinite(e).mean()), 1e3 * cpu / (len(frames) - 1))
     return out
 
 
@@ -140,34 +165,44 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
     with HandEyeSim(g) as sim:
         alpha = gaze_angles(g, forward(sc.start_joints, g.Lu, g.Lf), sc.target)
         sim.reset(sc.start_joints, camera_angles=alpha, target=sc.target)
-        row["render_pair_ms"] = _median_ms(lambda: (sim.render("left"), sim.render("right")), repeats)
-        row["step_frame_ms"] = _median_ms(sim.step_frame, repeats)
+        row["render_pair_alone_ms"], _ = _median_ms(
+            lambda: (sim.render("left"), sim.render("right")), repeats)
+        row["step_frame_ms"], _ = _median_ms(sim.step_frame, repeats)
         sim.reset(sc.start_joints, camera_angles=alpha, target=sc.target)
         frames = _tracker_frames(sim, track_frames)
-    m_full = _episode(g, sc, "full", 1, episode_time_s)
-    m_win = _episode(g, sc, "windows", 1, episode_time_s)
-    m_def = _episode(g, sc, "windows", spec.supersample, episode_time_s)
+    dt_ms = 1e3 * HandEyeSim.FRAME_DT
+    (m_full, c_full, rw_full, rc_full), (m_win, c_win, _, _), (m_def, c_def, _, _) = (
+        _episode(g, sc, "full", 1, episode_time_s), _episode(g, sc, "windows", 1, episode_time_s),
+        _episode(g, sc, "windows", spec.supersample, episode_time_s))
+    row["render_pair_ms"], row["render_pair_cpu_ms"] = rw_full, rc_full
     row["loop_step_ms"] = 1e3 * m_full["wall_time_s"] / m_full["steps"]
-    row["loop_over_render"] = row["loop_step_ms"] / row["render_pair_ms"]
+    row["loop_over_render"] = row["loop_step_ms"] / rw_full
     row["realtime_factor"] = m_full["realtime_factor"]
     row["realtime_factor_windows"] = m_win["realtime_factor"]
     row["realtime_factor_default"] = m_def["realtime_factor"]
+    row["loop_step_cpu_ms"] = c_full
+    row["loop_over_render_cpu"] = c_full / rc_full
+    row["realtime_factor_cpu"] = dt_ms / c_full
+    row["realtime_factor_windows_cpu"] = dt_ms / c_win
+    row["realtime_factor_default_cpu"] = dt_ms / c_def
     row["default_supersample"] = spec.supersample
     tr = _bench_trackers(camera, frames, spec.window_factor)
-    row["tracker_full_ms"], row["tracker_full_rms_px"], _ = tr["full"]
-    row["tracker_window_ms"], row["tracker_rms_px"], row["tracker_found"] = tr["window"]
-    row["simpleblob_ms"], row["simpleblob_rms_px"], row["simpleblob_found"] = tr["simpleblob"]
+    row["tracker_full_ms"], row["tracker_full_rms_px"], _, row["tracker_full_cpu_ms"] = tr["full"]
+    (row["tracker_window_ms"], row["tracker_rms_px"], row["tracker_found"],
+     row["tracker_window_cpu_ms"]) = tr["window"]
+    (row["simpleblob_ms"], row["simpleblob_rms_px"], row["simpleblob_found"],
+     row["simpleblob_cpu_ms"]) = tr["simpleblob"]
     sm = servo_smoother()
     rng = np.random.default_rng(0)
     z = [np.array([100.0, 90.0, 120.0, 121.0]) + 0.5 * k + rng.normal(0, 0.05, 4) for k in range(repeats + 2)]
     it = iter(z)
-    row["smoother_update_ms"] = _median_ms(lambda: sm.update(next(it)), repeats)
+    row["smoother_update_ms"], _ = _median_ms(lambda: sm.update(next(it)), repeats)
     task = ServoTask(build_law(spec, camera), gain=spec.gain, vmax=spec.vmax, joint_lower=g.joint_lower,
                      joint_upper=g.joint_upper, dt=HandEyeSim.FRAME_DT)
     truth = frames[-1][2]
     m = Measurement(truth[0], truth[1], frames[-1][3][0], sc.start_joints)
     task.reset()
-    row["law_ms"] = _median_ms(lambda: task.compute_control_law(m), repeats)
+    row["law_ms"], _ = _median_ms(lambda: task.compute_control_law(m), repeats)
     return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}
 
 

@@ -1,7 +1,8 @@
 """Time the loop's stages side by side at several resolutions (see servo/bench.py).
 
 Render floor, full-frame loop period and their ratio; real-time factors with full frames,
-plain windows and the default supersampled windows; the tracker against
+plain windows and the default supersampled windows (each also in CPU time, which a loaded
+machine does not inflate); the tracker against
 cv2.SimpleBlobDetector on the same frames; smoother, law, physics; and the eq (5) fit at
 10^3 .. 10^6 samples. Timings are this machine's, in one run: compare them as ratios.
 
@@ -25,7 +26,13 @@ _ROWS = (("render_pair_ms", "render stereo pair [ms]"), ("loop_step_ms", "full-f
          ("simpleblob_ms", "SimpleBlobDetector [ms]"), ("tracker_rms_px", "tracker rms, windows [px]"),
          ("tracker_full_rms_px", "tracker rms, full [px]"), ("simpleblob_rms_px", "SimpleBlob rms [px]"),
          ("simpleblob_found", "SimpleBlob found"), ("smoother_update_ms", "smoother update [ms]"),
-         ("law_ms", "control law [ms]"), ("step_frame_ms", "physics step_frame [ms]"))
+         ("law_ms", "control law [ms]"), ("step_frame_ms", "physics step_frame [ms]"),
+         ("render_pair_cpu_ms", "CPU: render pair [ms]"), ("loop_step_cpu_ms", "CPU: loop period [ms]"),
+         ("loop_over_render_cpu", "CPU: loop / render"), ("realtime_factor_cpu", "CPU: real time x, full"),
+         ("realtime_factor_windows_cpu", "CPU: real time x, windows k=1"),
+         ("realtime_factor_default_cpu", "CPU: real time x, default"),
+         ("tracker_window_cpu_ms", "CPU: tracker, windows [ms]"),
+         ("simpleblob_cpu_ms", "CPU: SimpleBlobDetector [ms]"))
 
 
 def add_arguments(p) -> None:
