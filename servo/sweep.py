@@ -62,7 +62,7 @@ VARY = ("pair", "law", "miscalibration", "camera_turn", "noise")
 COLUMNS = ("episode", "seed", "law", "start_j0_deg", "start_j1_deg", "start_j2_deg",
            "target_x_mm", "target_y_mm", "target_z_mm", "miscalibrate", "camera_turn_amp_deg",
            "camera_turn_freq_hz", "noise_px", "faults", "render", "supersample", "max_time_s",
-           "converged", "stop_reason", "final_error_mm", "final_image_error_px",
+           "converged", "stop_reason", "stop_detail", "final_error_mm", "final_image_error_px",
            "final_image_error_true_px", "time_to_converge_s", "sim_time_s", "steps",
            "joint_path_deviation_deg", "hand_path_length_mm", "wall_time_s", "realtime_factor",
            "error")
