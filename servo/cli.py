@@ -23,6 +23,8 @@ COMMANDS = {
     "calibrate": "calibrate",
     "track": "track",
     "analyze": "analyze",
+    "sweep": "sweep",
+    "bench": "bench",
 }
 
 
