@@ -91,33 +91,10 @@ def test_a_camera_turn_episode_runs(tmp_path):
     assert s["all"]["episodes"] == 1
 
 
-class _Blind:
-    """A test fault: every feature NaN from frame ``after`` on."""
-
-    def __init__(self, after: int) -> None:
-        self.after, self.calls = after, 0
-
-    def before_frame(self, k, sim) -> None:
-        pass
-
-    def corrupt(self, k, raw, rng):
-        self.calls += 1
-        return np.full_like(raw, np.nan) if k >= self.after else raw
-
-    def describe(self) -> dict:
-        return {"kind": "blind", "after": self.after}
-
-
-def test_faults_are_spec_strings_for_servo_faults_parse_faults(tmp_path, monkeypatch):
-    import types
-    seen = []
-
-    def parse_faults(specs):
-        seen.append(list(specs))
-        return [_Blind(int(s.split("=")[1])) for s in specs]
-
-    monkeypatch.setitem(sys.modules, "servo.faults", types.SimpleNamespace(parse_faults=parse_faults))
-    run_sweep(tmp_path / "f", episodes=1, workers=1, faults=["blind:after=3"], max_time_s=1.0)
+def test_faults_go_to_servo_faults_and_stop_the_episode(tmp_path):
+    # a 30-frame occlusion of the hand cannot be bridged: the episode stops safely
+    spec = "occlusion:marker=hand,start=0.1,frames=30"
+    run_sweep(tmp_path / "f", episodes=1, workers=1, faults=[spec], max_time_s=2.0)
     row = load_table(tmp_path / "f" / "episodes.csv")[0]
-    assert row["faults"] == "blind:after=3" and row["stop_reason"] == "feature_lost"
-    assert int(row["steps"]) < 30 and ["blind:after=3"] in seen
+    assert row["faults"] == spec and row["stop_reason"] == "feature_lost"
+    assert int(row["steps"]) < 30
