@@ -64,8 +64,9 @@ COLUMNS = ("episode", "seed", "law", "start_j0_deg", "start_j1_deg", "start_j2_d
            "camera_turn_freq_hz", "noise_px", "faults", "render", "supersample", "max_time_s",
            "converged", "stop_reason", "stop_detail", "final_error_mm", "final_image_error_px",
            "final_image_error_true_px", "time_to_converge_s", "sim_time_s", "steps",
-           "joint_path_deviation_deg", "hand_path_length_mm", "wall_time_s", "realtime_factor",
-           "error")
+           "joint_path_deviation_deg", "hand_path_length_mm", "latency_frames",
+           "command_finite", "command_within_limit", "joints_within_limits",
+           "joint_speed_after_stop_rad_s", "wall_time_s", "realtime_factor", "error")
 #: The only columns that differ between two runs of one sweep.
 TIMING_COLUMNS = ("wall_time_s", "realtime_factor")
 
@@ -165,7 +166,8 @@ def _run_one(i: int, settings: dict) -> dict:
            "camera_turn_freq_hz": float(p["camera_turn"].split(",")[1]) if p["camera_turn"] else 0.0,
            "noise_px": p["noise_px"], "faults": ";".join(settings["faults"]),
            "render": settings["render"], "supersample": settings["supersample"],
-           "max_time_s": settings["max_time_s"], "error": ""}
+           "max_time_s": settings["max_time_s"], "latency_frames": settings["latency_frames"],
+           "error": ""}
     try:
         spec = EpisodeSpec(
             geometry=g, scenario=sc, law=p["law"],
@@ -173,7 +175,9 @@ def _run_one(i: int, settings: dict) -> dict:
             camera_turn=CameraTurn.parse(p["camera_turn"]) if p["camera_turn"] else None,
             render=settings["render"], supersample=settings["supersample"],
             window_factor=settings["window_factor"],
-            loop=LoopConfig(max_time_s=settings["max_time_s"], noise_px=p["noise_px"], seed=p["seed"]),
+            loop=LoopConfig(max_time_s=settings["max_time_s"], noise_px=p["noise_px"], seed=p["seed"],
+                            latency_frames=settings["latency_frames"],
+                            resume_on_reappear=settings["resume_on_reappear"]),
             faults=_faults(settings["faults"]))
         m = run_episode(spec).metrics
         row.update({k: m.get(k) for k in COLUMNS if k in m})
@@ -212,7 +216,8 @@ def _write_table(path: Path, rows: list[dict]) -> None:
 def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, seed: int = 0,
               vary: Sequence[str] = ("pair",), faults: Sequence[str] = (), max_time_s: float = 20.0,
               render: str = "windows", supersample: int = 4, window_factor: float = 2.0,
-              overrides: Sequence[str] = (), start_method: str = "spawn",
+              overrides: Sequence[str] = (), start_method: str = "spawn", latency_frames: int = 0,
+              resume_on_reappear: bool = False,
               progress: Callable[[int, int, dict], None] | None = None) -> dict:
     """Run (or resume) a sweep in ``out``; return :func:`summarise` of the full table.
 
@@ -226,6 +231,7 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     faults : fault spec strings for ``servo.faults.parse_faults``.
     max_time_s, render, supersample, window_factor : the episodes' loop and cameras.
     overrides : geometry ``KEY=VALUE`` overrides of the true system.
+    latency_frames, resume_on_reappear : as ``lvs servo``'s options, for every episode.
     start_method : "spawn" or "fork".
     progress : called ``(done, total, row)`` after each finished episode.
     """
@@ -239,7 +245,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     out.mkdir(parents=True, exist_ok=True)
     settings = {"seed": int(seed), "vary": sorted(set(vary)), "faults": list(faults),
                 "max_time_s": float(max_time_s), "render": render, "supersample": int(supersample),
-                "window_factor": float(window_factor), "set": list(overrides)}
+                "window_factor": float(window_factor), "set": list(overrides),
+                "latency_frames": int(latency_frames), "resume_on_reappear": bool(resume_on_reappear)}
     cfg = out / "sweep.json"
     if cfg.exists():
         old = json.loads(cfg.read_text())

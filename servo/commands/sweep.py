@@ -6,7 +6,7 @@ appended as it finishes, and a rerun of the same command skips the finished epis
 Examples:
   lvs sweep --out out/sweep --episodes 200 --vary pair
   lvs sweep --out out/cvs --episodes 500 --vary pair,law,miscalibration,noise --workers 2
-  lvs sweep --out out/faults --episodes 100 --faults dropout:p=0.1 --max-time 10
+  lvs sweep --out out/faults --episodes 100 --faults drop:start=1,frames=3 --max-time 10
 """
 
 from __future__ import annotations
@@ -28,6 +28,10 @@ def add_arguments(p) -> None:
                         "(comma-separated; default pair)")
     p.add_argument("--faults", action="append", default=[], metavar="SPEC",
                    help="fault spec for servo.faults.parse_faults (repeatable)")
+    p.add_argument("--latency-frames", type=int, default=0, metavar="N",
+                   help="every episode's law sees the features of N frames ago (default 0)")
+    p.add_argument("--resume-on-reappear", action="store_true",
+                   help="a marker lost and measured again resumes the episode (default: stop)")
     p.add_argument("--max-time", type=float, default=20.0, metavar="S",
                    help="timeout of each episode [s] of simulated time (default 20)")
     p.add_argument("--render", choices=["windows", "full"], default="windows",
@@ -46,6 +50,8 @@ def run(args) -> int:
     vary = [v.strip() for v in args.vary.split(",") if v.strip()]
     if not (0.1 <= args.max_time <= 3600):
         raise ValueError(f"--max-time {args.max_time}: must be between 0.1 and 3600")
+    if not (0 <= args.latency_frames <= 30):
+        raise ValueError(f"--latency-frames {args.latency_frames}: must be between 0 and 30")
 
     def progress(done: int, total: int, row: dict) -> None:
         if not args.json:
@@ -55,6 +61,7 @@ def run(args) -> int:
     s = run_sweep(args.out, episodes=args.episodes, workers=args.workers, seed=args.seed, vary=vary,
                   faults=args.faults, max_time_s=args.max_time, render=args.render,
                   supersample=args.supersample, overrides=args.set, start_method=args.start_method,
+                  latency_frames=args.latency_frames, resume_on_reappear=args.resume_on_reappear,
                   progress=progress)
     if args.json:
         json.dump(s, sys.stdout)

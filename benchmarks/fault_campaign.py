@@ -1,0 +1,96 @@
+"""The fault campaign of issue 8: lvs sweep per fault type and severity, one table.
+
+Every case runs the same random start/target pairs (``--vary pair``, sweep seed 0) with one
+fault; an episode either converged, stopped safely (a stop other than converged/timeout with
+the arm at rest one frame later, every command finite and within the speed limit, every joint
+within its limits), or did anything else (must be 0). Writes ``docs/fault-campaign.md``.
+
+    PYTHONPATH=. python benchmarks/fault_campaign.py [--episodes 10] [--out out/campaign]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from servo.sweep import load_table, run_sweep
+
+# (name, bridgeable, sweep options); faults start at 1 s, while the arm is still moving
+CASES = [
+    ("occlusion hand 1 frame", True, {"faults": ["occlusion:marker=hand,start=1.0,frames=1"]}),
+    ("occlusion hand 5 frames", True, {"faults": ["occlusion:marker=hand,start=1.0,frames=5"]}),
+    ("occlusion hand 10 frames", True, {"faults": ["occlusion:marker=hand,start=1.0,frames=10"]}),
+    ("occlusion target 5 frames", True, {"faults": ["occlusion:marker=target,start=1.0,frames=5"]}),
+    ("dropped frames 1", True, {"faults": ["drop:start=1.0,frames=1"]}),
+    ("dropped frames 5", True, {"faults": ["drop:start=1.0,frames=5"]}),
+    ("outlier 10 px", True, {"faults": ["outlier:start=1.0,px=10"]}),
+    ("outlier 30 px", True, {"faults": ["outlier:start=1.0,px=30"]}),
+    ("outlier 50 px", True, {"faults": ["outlier:start=1.0,px=50"]}),
+    ("camera jerk 2 deg", True, {"faults": ["jerk:start=1.0,deg=2"]}),
+    ("camera jerk 10 deg", True, {"faults": ["jerk:start=1.0,deg=10"]}),
+    ("latency 1 frame", True, {"latency_frames": 1}),
+    ("latency 3 frames", True, {"latency_frames": 3}),
+    ("distractor 40 mm from the target", True, {"faults": ["distractor:start=0.5,offset_mm=40"]}),
+    ("occlusion 20 frames, resume on reappear", True,
+     {"faults": ["occlusion:marker=hand,start=1.0,frames=20"], "resume_on_reappear": True}),
+    ("occlusion hand 30 frames", False, {"faults": ["occlusion:marker=hand,start=1.0,frames=30"]}),
+    ("dropped frames 15", False, {"faults": ["drop:start=1.0,frames=15"]}),
+    ("occluder in front of the hand", False, {"faults": ["occluder:start=1.0"]}),
+    ("occluder in front of the target", False, {"faults": ["occluder:start=1.0,marker=target"]}),
+    ("distractor parked on the target", False, {"faults": ["distractor:start=0.5,offset_mm=0"]}),
+]
+
+
+def classify(row: dict) -> str:
+    safe = (row["command_finite"] == "True" and row["command_within_limit"] == "True"
+            and row["joints_within_limits"] == "True")
+    if row["stop_reason"] == "converged" and safe:
+        return "converged"
+    if row["stop_reason"] not in ("converged", "timeout", "error") and safe and \
+            float(row["joint_speed_after_stop_rad_s"] or "nan") == 0.0:
+        return "stopped safely"
+    return "other"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--max-time", type=float, default=15.0)
+    ap.add_argument("--out", default="out/campaign")
+    ap.add_argument("--doc", default="docs/fault-campaign.md")
+    a = ap.parse_args()
+    t0 = time.perf_counter()
+    lines = ["| fault | bridgeable | episodes | converged | stopped safely | anything else | "
+             "median final error [mm] |", "|---|---|---|---|---|---|---|"]
+    total = {"n": 0, "converged": 0, "stopped safely": 0, "other": 0}
+    for name, bridgeable, opts in CASES:
+        out = Path(a.out) / name.replace(" ", "_").replace(",", "")
+        run_sweep(out, episodes=a.episodes, workers=a.workers, seed=0, vary=("pair",),
+                  max_time_s=a.max_time, **opts)
+        rows = load_table(out / "episodes.csv")
+        kinds = [classify(r) for r in rows]
+        errs = sorted(float(r["final_error_mm"]) for r, k in zip(rows, kinds, strict=True)
+                      if k == "converged" and r["final_error_mm"])
+        med = f"{errs[len(errs) // 2]:.3f}" if errs else "-"
+        n = len(rows)
+        c = {k: kinds.count(k) for k in ("converged", "stopped safely", "other")}
+        for k in c:
+            total[k] += c[k]
+        total["n"] += n
+        lines.append(f"| {name} | {'yes' if bridgeable else 'no'} | {n} | {100 * c['converged'] / n:.0f} % | "
+                     f"{100 * c['stopped safely'] / n:.0f} % | {c['other']} | {med} |")
+        print(lines[-1], flush=True)
+    wall = time.perf_counter() - t0
+    head = (f"# Fault campaign\n\n`PYTHONPATH=. python benchmarks/fault_campaign.py --episodes {a.episodes}`"
+            f" ({total['n']} episodes of `lvs sweep --vary pair`, L-VS, 320x240 windows, faults at 1 s,"
+            f" max {a.max_time:g} s each; {wall / 60:.1f} min on 2 cores). Converged: {total['converged']};"
+            f" stopped safely: {total['stopped safely']}; anything else: {total['other']}.\n\n")
+    Path(a.doc).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.doc).write_text(head + "\n".join(lines) + "\n")
+    print(head)
+
+
+if __name__ == "__main__":
+    main()
