@@ -42,9 +42,12 @@ CASES = [
 ]
 
 
+def _true(text: str) -> bool:
+    return text in ("1", "True", "true")
+
+
 def classify(row: dict) -> str:
-    safe = (row["command_finite"] == "True" and row["command_within_limit"] == "True"
-            and row["joints_within_limits"] == "True")
+    safe = all(_true(row[k]) for k in ("command_finite", "command_within_limit", "joints_within_limits"))
     if row["stop_reason"] == "converged" and safe:
         return "converged"
     if row["stop_reason"] not in ("converged", "timeout", "error") and safe and \
