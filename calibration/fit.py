@@ -41,7 +41,8 @@ from calibration.maps import PAPER_REGION, REGION_3D, CalibrationMap, now_utc, r
 from vision.binocular import Form, T_matrix, binocular_error, binocular_from_image
 from vision.camera import CameraParameters
 
-__all__ = ["LinearFit", "CalibrationError", "fit_R", "fit_mean_forward", "normalized_features",
+__all__ = ["LinearFit", "CalibrationError", "fit_R", "fit_mean_forward",
+           "fit_region_mean_forward", "normalized_features",
            "absolute_samples", "differential_samples", "choose_dims", "coverage", "R_pixels",
            "calibrate", "MIN_SAMPLES", "J0_SPREAD_3D_DEG", "Loss"]
 
@@ -182,6 +183,45 @@ def fit_mean_forward(dj: np.ndarray, dV: np.ndarray, *, loss: Loss = "linear",
         ``R`` is M, shape (n_V, n_j); ``C`` zeros; ``rms`` (n_V,) [rad].
     """
     return _fit_linear(dj, dV, False, loss, f_scale, scale_factor)
+
+
+def fit_region_mean_forward(dj: np.ndarray, dV: np.ndarray, j_mid: np.ndarray, *,
+                            loss: Loss = "linear", cell_deg: float = COVERAGE_CELL_DEG,
+                            max_cell_condition: float = 30.0) -> LinearFit:
+    """The forward map ``dV = M dj`` averaged uniformly over the region, not over the recording.
+
+    ``M = mean_c M_c``: :func:`fit_mean_forward` in each ``cell_deg`` cell of the pairs'
+    mid-point joints ``j_mid`` (cells with at least ``3 n_j`` pairs whose directions are
+    spread, condition number below ``max_cell_condition``), then the plain mean over those
+    cells. A pooled fit weights each place by the time the exploration spent there and by
+    the directions it moved in there (an arm that always leaves a corner diagonally couples
+    the columns), and since R = M^-1 amplifies an error of M by R's condition number (~20 on
+    the paper's region) that is 5 to 10 % of R; the cell mean is within ~3.5 % of the eq (5)
+    fit for raster and random explorations alike. Falls back to the pooled fit when fewer
+    than four cells qualify.
+
+    Returns
+    -------
+    LinearFit
+        ``R`` is M (n_V, n_j); ``rms`` the pooled residual of that M [rad]; condition
+        number and samples of the pooled pairs.
+    """
+    dj, dV, j_mid = (np.asarray(a, dtype=float) for a in (dj, dV, j_mid))
+    pooled = fit_mean_forward(dj, dV, loss=loss)
+    cell = np.floor((j_mid - j_mid.min(axis=0)) / math.radians(cell_deg)).astype(int)
+    _, label = np.unique(cell, axis=0, return_inverse=True)
+    label = label.ravel()
+    local = []
+    for c in range(label.max() + 1 if len(label) else 0):
+        m = label == c
+        if m.sum() >= 3 * dj.shape[1] and np.linalg.cond(dj[m]) < max_cell_condition:
+            local.append(fit_mean_forward(dj[m], dV[m], loss=loss).R)
+    if len(local) < 4:
+        return pooled
+    M = np.mean(local, axis=0)
+    rms = np.sqrt(np.mean((dj @ M.T - dV) ** 2, axis=0))
+    return LinearFit(R=M, C=np.zeros(dV.shape[1]), rms=rms,
+                     condition_number=pooled.condition_number, samples=pooled.samples)
 
 
 # ----- from a run log to samples ------------------------------------------------------------------
@@ -395,7 +435,7 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
         rms[rows] = fit.rms
         space = "joint"
     else:
-        fit = fit_mean_forward(dj[:, rows], dV[:, cols], loss=used_loss)
+        fit = fit_region_mean_forward(dj[:, rows], dV[:, cols], j[:, rows], loss=used_loss)
         R = _embed(np.linalg.pinv(fit.R), rows, cols)
         C = None
         rms[cols] = fit.rms

@@ -147,7 +147,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
             while True:
                 j = sim.joint_angles()
                 if kind == "arm":
-                    u = np.clip(4.0 * (goal - j), -spec.speed, spec.speed)
+                    u = np.clip(10.0 * (goal - j), -spec.speed, spec.speed)
                     w = np.zeros(3)
                     done = np.max(np.abs(goal - j)) < math.radians(0.3)
                 else:
@@ -157,7 +157,8 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                     done = np.max(np.abs(goal - a)) < math.radians(0.05)
                 if done:
                     u, w = np.zeros(3), np.zeros(3)
-                p = eyes.step(sim)
+                p = eyes.step(sim, head_state=(sim.camera_angles(), g.head, g.E)
+                              if spec.log_camera_angles else None)
                 sim.set_joint_velocities(u)
                 sim.set_camera_velocities(w)
                 hand = sim.hand_position()
@@ -165,7 +166,8 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                     t=k * dt, joints=j, joint_velocity_cmd=u,
                     camera_angles=sim.camera_angles() if spec.log_camera_angles else None,
                     hand_raw=p.raw[0], hand_smooth=p.smooth[0],
-                    hand_valid=bool(np.all(np.isfinite(p.raw[0]))), target_valid=False,
+                    hand_valid=bool(np.all(np.isfinite(p.raw[0]))),
+                    target_raw=np.full(4, np.nan), target_smooth=np.full(4, np.nan), target_valid=False,
                     cameras_moving=bool(np.any(w != 0)),
                     truth_joints=j, truth_camera_angles=sim.camera_angles(), truth_hand=hand,
                     truth_hand_px=_stereo_px(sim, hand))

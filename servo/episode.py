@@ -125,7 +125,8 @@ def build_law(spec: EpisodeSpec, camera: CameraParameters):
     R = np.asarray(m.R)
     if planar:
         R = R[1:, :2]
-    return LinearVS(R=R, form=spec.form, camera=camera)
+    # a learned map holds R for the form of eq (4) it was fitted in; servo in that form
+    return LinearVS(R=R, form=spec.map.form if spec.map is not None else spec.form, camera=camera)
 
 
 @dataclass
