@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
 
-from calibration.fit import fit_mean_forward, fit_R  # noqa: E402
+from calibration.fit import fit_mean_forward, fit_R, fit_region_mean_forward  # noqa: E402
 from calibration.log import RunLogWriter, load_log  # noqa: E402
 from calibration.maps import PAPER_REGION  # noqa: E402
 from plant.geometry import Geometry  # noqa: E402
@@ -40,7 +40,9 @@ def main() -> None:
     g = Geometry()
     rng = np.random.default_rng(0)
     noise = 0.1 / g.px
-    print(f"{'samples':>8} {'fit_R s':>9} {'robust s':>9} {'forward s':>9} {'robust s':>9}")
+    print(f"{'samples':>8} {'fit_R s':>9} {'robust s':>9} {'forward s':>9} {'robust s':>9} {'cells s':>9} {'robust s':>9}")
+    # forward: pooled dV = M dj; cells: the region mean over 5-degree cells (lvs calibrate's
+    # differential mode)
     for n in (10**3, 10**4, 10**5, 10**6):
         j = rng.uniform(PAPER_REGION[:, 0], PAPER_REGION[:, 1], (n, 3))
         V = binocular_from_point(forward(j, g.Lu, g.Lf), g.head, g.E)[:, :2]
@@ -53,7 +55,9 @@ def main() -> None:
         row = [best(fit_R, V, j[:, 1:], repeat=repeat),
                best(fit_R, V, j[:, 1:], loss="cauchy", repeat=repeat),
                best(fit_mean_forward, dj, dV, repeat=repeat),
-               best(fit_mean_forward, dj, dV, loss="cauchy", repeat=repeat)]
+               best(fit_mean_forward, dj, dV, loss="cauchy", repeat=repeat),
+               best(fit_region_mean_forward, dj, dV, j[:, 1:], repeat=repeat),
+               best(fit_region_mean_forward, dj, dV, j[:, 1:], loss="soft_l1", repeat=repeat)]
         print(f"{n:>8} " + " ".join(f"{t:9.4f}" for t in row), flush=True)
 
     cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)

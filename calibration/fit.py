@@ -6,7 +6,8 @@ Two array-level fits, both plain least squares or, with a robust ``loss``, itera
 * :func:`fit_R` -- eq (5) itself, ``j = R V + C`` (the model-based fit of Sec 2.4, and the
   ``absolute`` calibration from images plus camera angles);
 * :func:`fit_mean_forward` -- ``dV = M dj`` without intercept over pairs of frames, whose
-  inverse is R (the ``differential`` calibration, which needs no camera angle).
+  inverse is R; :func:`fit_region_mean_forward` averages it over the region's cells (the
+  ``differential`` calibration, which needs no camera angle).
 
 Why the differential mode regresses dV on dj and not dj on dV: the noise sits in the image
 measurements (dV), not in the encoders (dj). Least squares is unbiased for noise in the
@@ -383,7 +384,8 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
     mode : {"absolute", "differential"}
         ``absolute``: :func:`fit_R` on eq (4) coordinates of every valid frame (camera angles
         measured, or cameras fixed). ``differential``: ``R = M^+`` from
-        :func:`fit_mean_forward` over still pairs of frames; no camera angle, no intercept.
+        :func:`fit_region_mean_forward` over still pairs of frames; no camera angle, no
+        intercept.
     form : {"atan", "linear"}
         Image part of eq (4): exact arctangent, or the paper's linear approximation.
     robust : bool

@@ -1,0 +1,62 @@
+"""lvs record end to end on the PyBullet plant: what is logged is what the tracker saw."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from calibration.fit import calibrate
+from calibration.log import load_log
+from calibration.maps import PAPER_REGION
+from calibration.record import RecordSpec, record
+from plant.geometry import Geometry
+from plant.kinematics import forward
+
+G = Geometry()
+
+
+def test_short_recording_tracks_the_hand_to_its_true_projection(tmp_path):
+    path = str(tmp_path / "rec.npz")
+    n = record(RecordSpec(G, samples=5, region=PAPER_REGION, cameras="saccade", segment=2,
+                          log_camera_angles=False, seed=3), path)
+    log = load_log(path)
+    assert len(log) == n > 50
+    assert log.hand_valid.mean() > 0.95
+    ok = log.hand_valid
+    # the tracker against the simulator's exact projection of the hand
+    assert np.max(np.abs(log.hand_raw[ok] - log.truth_hand_px[ok])) < 0.3
+    assert np.allclose(log.truth_hand, forward(log.truth_joints, G.Lu, G.Lf), atol=1e-6)
+    assert np.isnan(log.camera_angles).all() and not log.target_valid.any()
+    # two saccades: frames flagged while the cameras turn, and the cameras did turn
+    assert log.cameras_moving.any()
+    assert np.ptp(log.truth_camera_angles[:, 0]) > 1e-3
+    assert log.meta["extra"]["camera_angles_logged"] is False
+
+
+def test_killed_recording_leaves_a_log_that_calibrates(tmp_path):
+    path = str(tmp_path / "killed.npz")
+    env = dict(os.environ, PYTHONPATH=os.getcwd())
+    p = subprocess.Popen([sys.executable, "-m", "servo.cli", "record", "--out", path, "--quiet",
+                          "--samples", "400"], env=env, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # wait for a log with a few hundred frames
+            time.sleep(0.5)
+            if os.path.exists(path):
+                try:
+                    if len(load_log(path)) > 300:
+                        break
+                except ValueError:
+                    pass
+        p.send_signal(signal.SIGKILL)
+    finally:
+        p.wait()
+    assert p.returncode == -signal.SIGKILL
+    log = load_log(path)
+    assert len(log) > 300
+    m = calibrate(log, "absolute")
+    assert m.samples > 280 and np.isfinite(m.R).all()
