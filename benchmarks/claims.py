@@ -41,6 +41,7 @@ def rows(maps: dict[str, str]) -> list[tuple[str, str]]:
                 tag = turn.replace(",", "_")
                 out.append(("g", f"--scenario {sc} --form {form} --camera-turn {turn} "
                                  f"--out {{tmp}}/g-{sc}-{form}-{tag}"))
+        out.append(("g", f"--scenario {sc} --camera-turn 5,1 --supersample 4"))
         out.append(("g", f"--scenario {sc} --law cvs --miscalibrate camera_angles=frozen"))
         out.append(("g", f"--scenario {sc} --law cvs --camera-turn 5,1 --miscalibrate camera_angles=frozen"))
     knobs = ("", "camera_position_mm=10", "baseline_pct=10", "focal_pct=10", "camera_angle_deg=2",
@@ -74,12 +75,11 @@ def main() -> None:
     os.makedirs(args.tmp, exist_ok=True)
     todo = [r for r in rows({"abs": args.learned_abs, "diff": args.learned_diff})
             if r[0] in args.only.split(",")]
+    print("| line | options | " + " | ".join(KEYS) + " |", flush=True)
     with ThreadPoolExecutor(args.jobs) as ex:
-        results = list(ex.map(lambda r: run(r[1], args.tmp), todo))
-    print("| line | options | " + " | ".join(KEYS) + " |")
-    for (line, opts), m in zip(todo, results, strict=True):
-        cells = [str(m.get(k, m.get("error", ""))) for k in KEYS]
-        print(f"| {line} | {opts.format(tmp=args.tmp)} | " + " | ".join(cells) + " |", flush=True)
+        for (line, opts), m in zip(todo, ex.map(lambda r: run(r[1], args.tmp), todo), strict=True):
+            cells = [str(m.get(k, m.get("error", ""))) for k in KEYS]
+            print(f"| {line} | {opts.format(tmp=args.tmp)} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

@@ -58,17 +58,31 @@ def parse_region(text: str) -> np.ndarray:
 def waypoints(motion: str, n: int, region: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Joint waypoints (n, 3) [rad] covering ``region`` (3, 2) [rad].
 
-    ``grid``: a regular grid visited row by row in alternating direction (about n points);
-    ``random``: n uniform samples; ``sweep``: n points of a Lissajous curve through the region.
+    ``grid``: raster sweeps from edge to edge along each moving joint in turn, over a
+    regular grid of the others, every other sweep backwards (about n points, two per
+    sweep: ``m`` sweep lines per joint with ``2 d m^(d-1) ~ n`` for ``d`` moving joints);
+    it covers the region uniformly and moves each joint on its own, which is what the
+    differential fit's cell-wise forward maps need. ``random``: n uniform samples;
+    ``sweep``: n points of a Lissajous curve through the region.
     """
     lo, hi = region[:, 0], region[:, 1]
-    used = np.flatnonzero(hi > lo)
+    used = [int(i) for i in np.flatnonzero(hi > lo)]
     if motion == "grid":
-        per = max(2, int(round(n ** (1.0 / max(len(used), 1)))))
-        axes = [np.linspace(lo[i], hi[i], per) if i in used else np.array([lo[i]]) for i in range(3)]
-        rows = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes[2]), 3)
-        rows[1::2] = rows[1::2, ::-1].copy()  # boustrophedon: every other row backwards
-        return rows.reshape(-1, 3)
+        d = max(len(used), 1)
+        per = max(2, int(round((n / (2 * d)) ** (1.0 / max(d - 1, 1)))))
+        grid = {i: np.linspace(lo[i], hi[i], per) for i in used}
+        out = []
+        for a in used:
+            others = [i for i in used if i != a]
+            combos = (np.stack(np.meshgrid(*[grid[i] for i in others], indexing="ij"), axis=-1)
+                      .reshape(-1, len(others)) if others else np.zeros((max(per, 1), 0)))
+            for r, combo in enumerate(combos):
+                for end in ((lo[a], hi[a]) if r % 2 == 0 else (hi[a], lo[a])):
+                    p = lo.copy()
+                    p[others] = combo
+                    p[a] = end
+                    out.append(p)
+        return np.array(out) if out else lo[None].copy()
     if motion == "random":
         return lo + (hi - lo) * rng.random((n, 3))
     if motion == "sweep":
@@ -103,12 +117,12 @@ class RecordSpec:
     """
 
     geometry: Geometry
-    motion: str = "random"
-    samples: int = 120
+    motion: str = "grid"
+    samples: int = 44
     region: np.ndarray = None
     cameras: str = "fixed"
     log_camera_angles: bool = True
-    segment: int = 15
+    segment: int = 8
     speed: float = 0.8
     readout: object = None
     seed: int = 0
@@ -136,7 +150,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
     extra = {"motion": spec.motion, "samples": spec.samples, "cameras": spec.cameras,
              "region_deg": np.degrees(spec.region).round(6).tolist(), "segment": spec.segment,
              "speed_rad_s": spec.speed, "camera_angles_logged": spec.log_camera_angles}
-    eyes = StereoPerception(spec.readout or Windows(), StereoTracker(camera, window_factor=2.0),
+    eyes = StereoPerception(spec.readout or Windows(5), StereoTracker(camera, window_factor=2.0),
                             markers=("hand",))
     with HandEyeSim(g, seed=spec.seed) as sim, \
             RunLogWriter(out, kind="record", geometry=g, camera=camera, seed=spec.seed, extra=extra) as log:
@@ -166,7 +180,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                     t=k * dt, joints=j, joint_velocity_cmd=u,
                     camera_angles=sim.camera_angles() if spec.log_camera_angles else None,
                     hand_raw=p.raw[0], hand_smooth=p.smooth[0],
-                    hand_valid=bool(np.all(np.isfinite(p.raw[0]))),
+                    hand_valid=bool(np.all(np.isfinite(p.raw[0])) and np.all(np.isfinite(p.smooth[0]))),
                     target_raw=np.full(4, np.nan), target_smooth=np.full(4, np.nan), target_valid=False,
                     cameras_moving=bool(np.any(w != 0)),
                     truth_joints=j, truth_camera_angles=sim.camera_angles(), truth_hand=hand,

@@ -40,7 +40,7 @@ def test_killed_recording_leaves_a_log_that_calibrates(tmp_path):
     path = str(tmp_path / "killed.npz")
     env = dict(os.environ, PYTHONPATH=os.getcwd())
     p = subprocess.Popen([sys.executable, "-m", "servo.cli", "record", "--out", path, "--quiet",
-                          "--samples", "400"], env=env, stdout=subprocess.DEVNULL,
+                          "--motion", "random", "--samples", "400"], env=env, stdout=subprocess.DEVNULL,
                          stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 60

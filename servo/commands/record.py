@@ -7,8 +7,8 @@ an interrupted recording keeps what it had.
 
 Examples:
   lvs record --out explore.npz
-  lvs record --out saccades.npz --cameras saccade --no-camera-angles --samples 200
-  lvs record --out explore3d.npz --region j0=-20:20,j1=20:60,j2=60:100
+  lvs record --out saccades.npz --cameras saccade --no-camera-angles
+  lvs record --out explore3d.npz --region j0=-20:20,j1=20:60,j2=60:100 --samples 300
 """
 
 from __future__ import annotations
@@ -21,20 +21,22 @@ HELP = "record exploration motions (images in the loop) for calibration"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, metavar="LOG", help="run log to write (.npz)")
-    p.add_argument("--motion", choices=["random", "grid", "sweep"], default="random",
-                   help="waypoints: uniform random (default), a grid, or a Lissajous sweep")
-    p.add_argument("--samples", type=int, default=120, metavar="N", help="waypoints (default 120)")
+    p.add_argument("--motion", choices=["grid", "random", "sweep"], default="grid",
+                   help="waypoints: raster sweeps along each joint over a grid of the others "
+                        "(default), uniform random, or a Lissajous sweep")
+    p.add_argument("--samples", type=int, default=44, metavar="N",
+                   help="waypoints (default 44: grid sweeps 4 deg apart on the paper's region)")
     p.add_argument("--cameras", choices=["fixed", "saccade"], default="fixed",
                    help="fixed on the region (default) or re-pointed every --segment waypoints")
-    p.add_argument("--segment", type=int, default=15, metavar="N",
-                   help="waypoints between saccades (default 15)")
+    p.add_argument("--segment", type=int, default=8, metavar="N",
+                   help="waypoints between saccades (default 8)")
     p.add_argument("--no-camera-angles", action="store_true",
                    help="do not log the camera encoders (the differential calibration needs none)")
     p.add_argument("--region", metavar="j0=LO:HI,j1=LO:HI,j2=LO:HI",
                    help="joint region [deg] (default j0=0:0,j1=20:60,j2=60:100)")
     p.add_argument("--render", choices=["windows", "full"], default="windows",
                    help="camera readout, as in lvs servo (default windows)")
-    p.add_argument("--supersample", type=int, default=4, metavar="K", help="window supersampling (default 4)")
+    p.add_argument("--supersample", type=int, default=5, metavar="K", help="window supersampling (default 5)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter, e.g. resolution=640x480")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")

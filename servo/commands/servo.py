@@ -49,8 +49,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
     v.add_argument("--render", choices=["windows", "full"], default="windows",
                    help="windows around the markers (default) or full frames")
-    v.add_argument("--supersample", type=int, default=4, metavar="K",
-                   help="k x k supersampling of the windows (default 4; 1 = plain pixels)")
+    v.add_argument("--supersample", type=int, default=5, metavar="K",
+                   help="k x k supersampling of the windows (default 5; 1 = plain pixels)")
     v.add_argument("--noise-px", type=float, default=0.0, metavar="S",
                    help="Gaussian noise on every feature [px] (default 0)")
     v.add_argument("--latency-frames", type=int, default=0, metavar="N",
