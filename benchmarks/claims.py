@@ -24,7 +24,7 @@ def rows(maps: dict[str, str]) -> list[tuple[str, str]]:
     out = []
     learned = [(k, f"--map {v}") for k, v in maps.items() if v]
     for sc in ("paper-1", "paper-2"):
-        for name, m in [("model", "")] + learned:
+        for _name, m in [("model", "")] + learned:
             out.append(("e", f"--scenario {sc} {m}"))
             out.append(("e", f"--scenario {sc} {m} --resolution 640x480"))
         out.append(("e", f"--scenario {sc} --render full"))

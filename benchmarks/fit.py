@@ -40,7 +40,8 @@ def main() -> None:
     g = Geometry()
     rng = np.random.default_rng(0)
     noise = 0.1 / g.px
-    print(f"{'samples':>8} {'fit_R s':>9} {'robust s':>9} {'forward s':>9} {'robust s':>9} {'cells s':>9} {'robust s':>9}")
+    cols = ("fit_R s", "robust s", "forward s", "robust s", "cells s", "robust s")
+    print(f"{'samples':>8} " + " ".join(f"{c:>9}" for c in cols))
     # forward: pooled dV = M dj; cells: the region mean over 5-degree cells (lvs calibrate's
     # differential mode)
     for n in (10**3, 10**4, 10**5, 10**6):

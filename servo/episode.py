@@ -89,7 +89,7 @@ class EpisodeSpec:
     gaze: bool = True
     camera_turn: CameraTurn | None = None
     render: str = "windows"
-    supersample: int = 5
+    supersample: int = 4
     window_factor: float = 2.0
     gain: float = 1.5
     vmax: float = 1.0

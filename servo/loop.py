@@ -12,7 +12,10 @@ One control period (30 Hz, the paper's frame rate), each stage a small block::
 
 The loop reads the simulator's ground truth only to log it for evaluation. It stops on
 the first of: ``converged`` (measured image error, :func:`image_error_px`, below
-``tol_px`` for ``hold_frames`` frames), ``feature_lost`` (a marker lost beyond what the
+``tol_px`` in this frame and on average over the last ``hold_frames`` frames: with the
+cameras turning, the tracker's error swings by ~+-0.015 px as the markers cross the
+pixel grid, so that every one of 10 frames below 0.02 px is a coin flip),
+``feature_lost`` (a marker lost beyond what the
 smoother coasts), ``diverged``, ``joint_limit``, ``timeout``; on every stop the joint
 velocities are set to zero in the same period, before the simulator steps again.
 """
@@ -65,7 +68,7 @@ class LoopConfig:
     tol_px : float
         Convergence threshold on :func:`image_error_px` of the smoothed features [px].
     hold_frames : int
-        Periods the error must stay below ``tol_px``.
+        Periods over which the mean error must be below ``tol_px`` (the current one too).
     latency_frames : int
         The law sees the features of this many periods ago.
     noise_px : float
@@ -152,7 +155,8 @@ class ServoLoop:
         dt = sim.FRAME_DT
         n_max = int(round(cfg.max_time_s / dt))
         delay: deque = deque(maxlen=cfg.latency_frames + 1)
-        below, first_err = 0, None
+        recent: deque = deque(maxlen=cfg.hold_frames)  # measured errors of the last frames
+        first_err = None
         stop, text = "timeout", ""
         wall0 = time.perf_counter()
         self.task.reset()
@@ -180,8 +184,9 @@ class ServoLoop:
             elif first_err is not None and err > max(cfg.diverge_px, 3 * first_err):
                 stop, text = "diverged", f"image error grew to {err:.1f} px"
             else:
-                below = below + 1 if err < cfg.tol_px else 0
-                stop = "converged" if below >= cfg.hold_frames else "timeout"
+                recent.append(err)
+                held = len(recent) == cfg.hold_frames and float(np.mean(recent)) < cfg.tol_px
+                stop = "converged" if held and err < cfg.tol_px else "timeout"
             halt = stop != "timeout" or k == n_max
             if halt:
                 u = np.zeros(3)

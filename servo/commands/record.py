@@ -36,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="joint region [deg] (default j0=0:0,j1=20:60,j2=60:100)")
     p.add_argument("--render", choices=["windows", "full"], default="windows",
                    help="camera readout, as in lvs servo (default windows)")
-    p.add_argument("--supersample", type=int, default=5, metavar="K", help="window supersampling (default 5)")
+    p.add_argument("--supersample", type=int, default=4, metavar="K", help="window supersampling (default 4)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter, e.g. resolution=640x480")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")

@@ -49,14 +49,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
     v.add_argument("--render", choices=["windows", "full"], default="windows",
                    help="windows around the markers (default) or full frames")
-    v.add_argument("--supersample", type=int, default=5, metavar="K",
-                   help="k x k supersampling of the windows (default 5; 1 = plain pixels)")
+    v.add_argument("--supersample", type=int, default=4, metavar="K",
+                   help="k x k supersampling of the windows (default 4; 1 = plain pixels)")
     v.add_argument("--noise-px", type=float, default=0.0, metavar="S",
                    help="Gaussian noise on every feature [px] (default 0)")
     v.add_argument("--latency-frames", type=int, default=0, metavar="N",
                    help="the law sees the features of N frames ago (default 0)")
     v.add_argument("--tol-px", type=float, default=0.02,
-                   help="convergence: image error below this for 10 frames (default 0.02)")
+                   help="convergence: image error below this now and on average over 10 frames "
+                        "(default 0.02)")
     v.add_argument("--max-time", type=float, default=20.0, metavar="S",
                    help="timeout [s] of simulated time (default 20)")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
