@@ -197,9 +197,12 @@ def fit_region_mean_forward(dj: np.ndarray, dV: np.ndarray, j_mid: np.ndarray, *
     cells. A pooled fit weights each place by the time the exploration spent there and by
     the directions it moved in there (an arm that always leaves a corner diagonally couples
     the columns), and since R = M^-1 amplifies an error of M by R's condition number (~20 on
-    the paper's region) that is 5 to 10 % of R; the cell mean is within ~3.5 % of the eq (5)
-    fit for raster and random explorations alike. Falls back to the pooled fit when fewer
-    than four cells qualify.
+    the paper's region) that is several % of R. On ``lvs record``'s default raster
+    (``tests/test_record_fit.py``) the cell mean is within 0.3 % of the region-mean
+    Jacobian (pooled 0.9 %) and its inverse 3.5 % from the eq (5) fit (pooled 5.7 %); on
+    random waypoints both depend on the draw (2 to 10 % of R), because a cell crossed in
+    few directions determines its map poorly. Falls back to the pooled fit when fewer than
+    four cells qualify.
 
     Returns
     -------
