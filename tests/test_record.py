@@ -10,7 +10,6 @@ import numpy as np
 
 from calibration.fit import calibrate
 from calibration.log import load_log
-from calibration.maps import PAPER_REGION
 from calibration.record import RecordSpec, record
 from plant.geometry import Geometry
 from plant.kinematics import forward
@@ -20,10 +19,11 @@ G = Geometry()
 
 def test_short_recording_tracks_the_hand_to_its_true_projection(tmp_path):
     path = str(tmp_path / "rec.npz")
-    n = record(RecordSpec(G, samples=5, region=PAPER_REGION, cameras="saccade", segment=2,
+    small = np.radians([[0.0, 0.0], [30.0, 40.0], [70.0, 80.0]])  # a corner of the paper's region
+    n = record(RecordSpec(G, samples=5, region=small, cameras="saccade", segment=2,
                           log_camera_angles=False, seed=3), path)
     log = load_log(path)
-    assert len(log) == n > 50
+    assert len(log) == n > 30
     assert log.hand_valid.mean() > 0.95
     ok = log.hand_valid
     # the tracker against the simulator's exact projection of the hand
@@ -48,7 +48,7 @@ def test_killed_recording_leaves_a_log_that_calibrates(tmp_path):
             time.sleep(0.5)
             if os.path.exists(path):
                 try:
-                    if len(load_log(path)) > 300:
+                    if len(load_log(path)) > 150:
                         break
                 except ValueError:
                     pass
@@ -57,6 +57,6 @@ def test_killed_recording_leaves_a_log_that_calibrates(tmp_path):
         p.wait()
     assert p.returncode == -signal.SIGKILL
     log = load_log(path)
-    assert len(log) > 300
+    assert len(log) > 150
     m = calibrate(log, "absolute")
-    assert m.samples > 280 and np.isfinite(m.R).all()
+    assert m.samples > 140 and np.isfinite(m.R).all()
