@@ -64,6 +64,27 @@ def run(opts: str, tmp: str) -> dict:
     return json.loads(p.stdout)
 
 
+def turn_deviations(tmp: str) -> None:
+    """Line g: worst distance of the turning runs' hand path (mm) and joint path (deg) from
+    the fixed-camera run's, point to nearest point."""
+    import numpy as np
+
+    from calibration.log import load_log
+
+    for sc in ("paper-1", "paper-2"):
+        for form in ("atan", "linear"):
+            ref = load_log(f"{tmp}/g-{sc}-{form}-fixed/run.npz")
+            for tag in ("5_1", "5_1_opposite"):
+                run = load_log(f"{tmp}/g-{sc}-{form}-{tag}/run.npz")
+                worst = []
+                for key, scale in (("truth_hand", 1e3), ("truth_joints", 180 / np.pi)):
+                    a, b = getattr(run, key), getattr(ref, key)
+                    d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2).min(axis=1)
+                    worst.append(scale * float(d.max()))
+                print(f"g {sc} {form} camera-turn {tag}: worst deviation from the fixed-camera path "
+                      f"{worst[0]:.2f} mm (hand), {worst[1]:.2f} deg (joints)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--learned-abs")
@@ -80,6 +101,8 @@ def main() -> None:
         for (line, opts), m in zip(todo, ex.map(lambda r: run(r[1], args.tmp), todo), strict=True):
             cells = [str(m.get(k, m.get("error", ""))) for k in KEYS]
             print(f"| {line} | {opts.format(tmp=args.tmp)} | " + " | ".join(cells) + " |", flush=True)
+    if "g" in args.only.split(","):
+        turn_deviations(args.tmp)
 
 
 if __name__ == "__main__":
