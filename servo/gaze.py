@@ -111,7 +111,7 @@ class CameraTurn:
                              "for example 5,1,opposite") from None
 
     def describe(self) -> dict:
-        """JSON-ready description (what EpisodeSpec.describe logs)."""
+        """JSON-ready description (deg, Hz) for the log and metrics."""
         return {"amp_deg": self.amp_deg, "freq_hz": self.freq_hz, "phase": self.phase}
 
     @property
