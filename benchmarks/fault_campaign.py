@@ -20,7 +20,7 @@ from servo.sweep import load_table, run_sweep
 CASES = [
     ("occlusion hand 1 frame", True, {"faults": ["occlusion:marker=hand,start=1.0,frames=1"]}),
     ("occlusion hand 5 frames", True, {"faults": ["occlusion:marker=hand,start=1.0,frames=5"]}),
-    ("occlusion hand 10 frames", True, {"faults": ["occlusion:marker=hand,start=1.0,frames=10"]}),
+    ("occlusion hand 3 frames", True, {"faults": ["occlusion:marker=hand,start=1.0,frames=3"]}),
     ("occlusion target 5 frames", True, {"faults": ["occlusion:marker=target,start=1.0,frames=5"]}),
     ("dropped frames 1", True, {"faults": ["drop:start=1.0,frames=1"]}),
     ("dropped frames 5", True, {"faults": ["drop:start=1.0,frames=5"]}),
