@@ -110,6 +110,10 @@ class CameraTurn:
             raise ValueError(f"--camera-turn {text}: expected AMP_DEG,FREQ_HZ[,in-phase|opposite], "
                              "for example 5,1,opposite") from None
 
+    def describe(self) -> dict:
+        """JSON-ready description (deg, Hz) for the run log and metrics."""
+        return {"amp_deg": self.amp_deg, "freq_hz": self.freq_hz, "phase": self.phase}
+
     @property
     def _signs(self) -> np.ndarray:
         return np.array([1.0, 1.0 if self.phase == "in-phase" else -1.0, 0.0])
