@@ -21,6 +21,7 @@ COMMANDS = {
     "calibrate": "calibrate",
     "track": "track",
     "analyze": "analyze",
+    "experiment": "experiment",
 }
 
 

@@ -1,0 +1,102 @@
+"""`lvs experiment paper` on a tiny plan: one section per experiment with a verdict, and the
+numbers in report.md equal to those the experiment functions return."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from calibration.design import geometry_study
+from plant.geometry import Geometry
+from servo.episode import run_episode
+from servo.experiments import (
+    VERDICTS,
+    PaperPlan,
+    Run,
+    distance_to_path_mm,
+    fmt,
+    hand_path_distance_mm,
+    run_paper,
+)
+
+G = Geometry()
+TINY = PaperPlan(name="tiny", fit_step_deg=5.0, study_step_deg=10.0, attraction_step_deg=2.0,
+                 basin_step_deg=20.0, image_basin_step_deg=None, scenarios=("region",),
+                 laws=("lvs-atan", "cvs"), knob_scenarios=("region",), cvs_knobs=("baseline_pct=10",),
+                 lvs_knobs=("baseline_pct=10",), turn_scenarios=("region",), turn_forms=("lvs-atan",),
+                 turn_phases=("in-phase",), turn_cvs=(), max_time_s=2.0, turn_max_time_s=2.0)
+KEYS = ("geometry", "design", "attraction", "trajectory", "calibration", "camera_turn")
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    rep = run_paper(out, TINY, workers=2, progress_stream=None)
+    return rep, out, (out / "report.md").read_text()
+
+
+def _sections(text: str) -> dict[str, str]:
+    parts = re.split(r"^## (?=\d+\. )", text, flags=re.M)[1:]
+    return {p.split("\n", 1)[0]: p for p in parts}
+
+
+def test_a_section_per_experiment_each_with_verdicts(report):
+    rep, out, text = report
+    assert [r.key for r in rep.results] == list(KEYS)
+    sections = _sections(text)
+    assert len(sections) == len(KEYS)
+    for (title, body), r in zip(sections.items(), rep.results, strict=True):
+        assert title.endswith(r.title)
+        found = re.findall(r"\*\*Verdict: (HELD|PARTLY|DID NOT HOLD)\*\*", body)
+        assert found == [c.verdict for c in r.claims] and found
+    rows = [ln for ln in text.split("## 1.")[0].splitlines() if re.match(r"\| \d+\.\d+ \|", ln)]
+    assert len(rows) == sum(len(r.claims) for r in rep.results)
+    assert all(any(f"**{v}**" in row for v in VERDICTS) for row in rows)
+    assert f"Total run time {fmt(rep.wall_time_s)} s" in text
+    for r in rep.results:
+        for f in r.figures:
+            assert (out / f).stat().st_size > 10_000, f
+    assert json.loads((out / "results.json").read_text())["episodes"] == len(rep.traces) == 5
+
+
+def test_numbers_in_the_report_are_those_the_functions_return(report):
+    rep, _, text = report
+    sections = dict(zip(KEYS, _sections(text).values(), strict=True))
+    # the design study, recomputed independently on the same grids
+    study = geometry_study(G, step_deg=TINY.fit_step_deg, study_step_deg=TINY.study_step_deg)
+    d = rep.result("design").numbers
+    assert d["W_opt_mm"] == study.W_opt_mm
+    assert f"W_opt = {fmt(study.W_opt_mm)} mm" in sections["design"]
+    assert fmt(np.round(study.fit_paper_grid.R, 3).tolist()) in sections["geometry"]
+    a = rep.result("attraction").numbers
+    assert _pct_text(a["region_fraction_movable"]) in sections["attraction"]
+    # one episode rerun here: the PyBullet loop is deterministic, so the table must match it
+    m = run_episode(Run("region", "lvs-atan").spec(G, TINY)).metrics
+    ep = rep.result("trajectory").numbers["episodes"]["region lvs-atan"]
+    assert ep["final_error_mm"] == m["final_error_mm"]
+    row = next(ln for ln in sections["trajectory"].splitlines() if ln.startswith("| region | yes | lvs-atan"))
+    assert f"| {fmt(m['final_error_mm'])} |" in row and f"| {fmt(m['joint_path_deviation_deg'])} |" in row
+    # L-VS reads no calibration parameter: the knob run repeats the calibrated one exactly
+    c = rep.result("calibration").numbers
+    assert c["lvs_max_final_error_change_mm"] == 0.0 and c["lvs_max_path_change_mm"] == 0.0
+    assert rep.result("calibration").claims[0].verdict == "HELD"
+    t = rep.result("camera_turn").numbers["episodes"]["region lvs-atan turn-in-phase"]
+    assert f"| {fmt(t['deviation_from_fixed_mm'])} |" in sections["camera_turn"]
+
+
+def _pct_text(x: float) -> str:
+    return f"{fmt(100 * x)} %"
+
+
+def test_path_distances_against_geometry():
+    s = np.linspace(0, 1, 11)[:, None]
+    a = np.hstack([s * 0.1, 0 * s, 0 * s])             # 100 mm along x
+    b = a + [0.0, 0.0, 0.01]                            # 10 mm away in z
+    assert np.allclose(distance_to_path_mm(a, b), 10.0)
+    assert hand_path_distance_mm(a, b) == pytest.approx(10.0)
+    assert hand_path_distance_mm(a, a) == 0.0
+    c = np.vstack([a, [[0.1, 0.0, 0.03]]])              # a detour at the end: 30 mm off a
+    assert hand_path_distance_mm(a, c) == pytest.approx(30.0)
+    # points between a path's samples count as on the path (point-to-segment)
+    assert hand_path_distance_mm(a[::5], a) == pytest.approx(0.0, abs=1e-12)
