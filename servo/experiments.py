@@ -357,6 +357,8 @@ class Trace:
     t : (N,) [s]; hand : (N, 3) [m], truth; joints : (N, 3) [rad], truth; target : (3,) [m]
     hand_px, target_px : (N, 4) smoothed features (u^L, u^R, v^L, v^R) [px]
     planar : bool, the scenario's
+    target_true_px, hand_true_px : (N, 4) true projections [px]; valid : (N,) both features
+    usable; image_width : int [px]
     """
 
     run: Run
@@ -368,6 +370,18 @@ class Trace:
     hand_px: np.ndarray
     target_px: np.ndarray
     planar: bool = True
+    target_true_px: np.ndarray | None = None
+    hand_true_px: np.ndarray | None = None
+    valid: np.ndarray | None = None
+    image_width: int = 0
+
+    def dropouts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Frames after the first with a feature lost (the smoother coasting): their times [s]
+        and the true hand-target distance in the image there, max over both images of |du| [px]."""
+        k = np.flatnonzero(~self.valid)
+        k = k[k > 0]
+        sep = np.max(np.abs(self.hand_true_px[k, :2] - self.target_true_px[k, :2]), axis=1)
+        return self.t[k], sep
 
     @property
     def image_error_px(self) -> np.ndarray:
@@ -392,7 +406,8 @@ def _run_one(run: Run, geometry: Geometry, plan: PaperPlan) -> Trace:
     log = ep.log
     return Trace(run, ep.metrics, log.t.copy(), log.truth_hand.copy(), log.truth_joints.copy(),
                  log.truth_target[-1].copy(), log.hand_smooth.copy(), log.target_smooth.copy(),
-                 spec.scenario.planar)
+                 spec.scenario.planar, log.truth_target_px.copy(), log.truth_hand_px.copy(),
+                 log.hand_valid & log.target_valid, int(log.camera.width))
 
 
 class Progress:
@@ -735,6 +750,7 @@ def calibration_result(traces: dict[Run, Trace], plan: PaperPlan,
     """Abstract and Sec 5.2: each miscalibration knob for C-VS, and L-VS under the same knobs."""
     rows, n = [], {"episodes": {}}
     lvs_dm, lvs_dp, cvs_dp, cvs_ok, cvs_n = [], [], [], 0, 0
+    cvs_by_knob: dict[str, list[float]] = {}
     for s in plan.knob_scenarios:
         base = {law: traces[Run(s, law)] for law in ("lvs-atan", "cvs")}
         for law, knobs in (("cvs", plan.cvs_knobs), ("lvs-atan", plan.lvs_knobs)):
@@ -759,6 +775,7 @@ def calibration_result(traces: dict[Run, Trace], plan: PaperPlan,
                     lvs_dp.append(dp)
                 else:
                     cvs_dp.append(dp)
+                    cvs_by_knob.setdefault(k, []).append(dp)
                     cvs_n += 1
                     cvs_ok += tr.converged_within
     n["lvs_max_final_error_change_mm"] = max(lvs_dm) if lvs_dm else None
@@ -768,6 +785,9 @@ def calibration_result(traces: dict[Run, Trace], plan: PaperPlan,
     n["cvs_knob_runs_changed"] = int(sum(d > PATH_CHANGED_MM for d in cvs_dp))
     n["cvs_knob_runs"] = cvs_n
     n["cvs_knob_runs_converged_within"] = int(cvs_ok)
+    n["cvs_knobs_without_effect"] = [k for k, v in cvs_by_knob.items() if max(v) < 1e-6]
+    n["cvs_knob_largest_effect"] = (max(cvs_by_knob, key=lambda k: max(cvs_by_knob[k]))
+                                    if cvs_by_knob else None)
     lv_ok = bool(lvs_dm) and max(lvs_dm) <= UNCHANGED_MM and max(lvs_dp) <= UNCHANGED_MM
     claims = [
         Claim("L-VS uses neither camera nor arm parameters nor angle readings, so its positioning "
@@ -790,7 +810,13 @@ def calibration_result(traces: dict[Run, Trace], plan: PaperPlan,
                        n["cvs_knob_runs_changed"] > 0),
               "held if at least half of the knob runs move C-VS's path beyond "
               f"{fmt(PATH_CHANGED_MM)} mm. A wrong Jacobian in eq (14) changes the direction C-VS "
-              "moves in, not the image goal it moves to; small errors bend the path little."),
+              "moves in, not the image goal it moves to; small errors bend the path little"
+              + (f"; the largest effect is {n['cvs_knob_largest_effect']}" if cvs_by_knob else "")
+              + (f". {', '.join(n['cvs_knobs_without_effect'])} leave(s) C-VS exactly unchanged: "
+                 "eq (14)'s image Jacobian depends on the point relative to the cameras, and a "
+                 "wrongly believed head position shifts the triangulated point and the cameras "
+                 "alike." if any(k.startswith("camera_position") for k in n["cvs_knobs_without_effect"])
+                 else ".")),
         Claim("Conventional (image-Jacobian) servoing needs an accurate estimate of the parameters "
               "for stable convergence (Sec 1).",
               "convergence sensitive to parameter changes",
@@ -813,6 +839,20 @@ def calibration_result(traces: dict[Run, Trace], plan: PaperPlan,
                             [table], figures, notes)
 
 
+def _ended_within(tr: Trace) -> bool:
+    """The run ended with the true 3-D error <= :data:`FINAL_MM` (converged or timed out)."""
+    e = tr.metrics["final_error_mm"]
+    return e is not None and e <= FINAL_MM and tr.metrics["stop_reason"] in ("converged", "timeout")
+
+
+def _edge_px(tr: Trace) -> float:
+    """Smallest distance of the target's true projection from an image's left or right border
+    over the run [px] (pixel centres 0..W-1)."""
+    W = tr.image_width
+    u = tr.target_true_px[:, :2]
+    return float(np.nanmin(np.minimum(u, W - 1 - u)))
+
+
 def camera_turn_result(traces: dict[Run, Trace], plan: PaperPlan,
                        figures: list[str]) -> ExperimentResult:
     """Sec 5.3: cameras turning (unmeasured) against fixed cameras."""
@@ -825,13 +865,22 @@ def camera_turn_result(traces: dict[Run, Trace], plan: PaperPlan,
         d = hand_path_distance_mm(tr.hand, ref.hand)
         pct = 100 * d / ref.metrics["hand_path_length_mm"] if ref.metrics["hand_path_length_mm"] else None
         tail = tr.tail_image_error_px()
+        dev = distance_to_path_mm(tr.hand, ref.hand)
+        t_worst = float(tr.t[int(np.argmax(dev))])
+        t_drop, sep = tr.dropouts()
         n["episodes"][tr.run.name] = {"stop_reason": m["stop_reason"], "final_error_mm": m["final_error_mm"],
                                       "final_image_error_px": m["final_image_error_px"],
                                       "tail_image_error_px": tail,
-                                      "deviation_from_fixed_mm": d, "deviation_pct_of_path": pct}
+                                      "deviation_from_fixed_mm": d, "deviation_pct_of_path": pct,
+                                      "t_worst_deviation_s": t_worst,
+                                      "dropout_frames": len(t_drop),
+                                      "dropout_t_s": t_drop.round(3).tolist(),
+                                      "dropout_separation_px": sep.round(2).tolist()}
         rows.append([tr.run.scenario, tr.run.law + ("" if tr.run.knob is None else " frozen"),
                      group, tr.run.turn, m["stop_reason"], m["final_error_mm"],
-                     m["final_image_error_px"], tail, m["time_to_converge_s"], d, pct])
+                     m["final_image_error_px"], tail, m["time_to_converge_s"], d, pct, t_worst,
+                     len(t_drop), f"{fmt(float(t_drop.min()))}-{fmt(float(t_drop.max()))}"
+                     if len(t_drop) else "-"])
         return d, pct
 
     for s in plan.turn_scenarios:
@@ -870,6 +919,8 @@ def camera_turn_result(traces: dict[Run, Trace], plan: PaperPlan,
     n["lvs_turn_timeouts"] = len(timeouts)
     n["lvs_turn_timeout_tail_px_max"] = max((e["tail_image_error_px"] for e in timeouts), default=None)
     n["lvs_turn_timeout_final_mm_max"] = max((e["final_error_mm"] for e in timeouts), default=None)
+    n["cvs_measured_turn_timeouts"] = sum(tr.metrics["stop_reason"] == "timeout"
+                                          for tr, _ in cvs_rows["measured"])
     for variant, items in cvs_rows.items():
         n[f"cvs_{variant}_turn_runs"] = len(items)
         n[f"cvs_{variant}_turn_converged_within"] = int(sum(t.converged_within for t, _ in items))
@@ -881,6 +932,20 @@ def camera_turn_result(traces: dict[Run, Trace], plan: PaperPlan,
                         for s in plan.turn_scenarios for p in plan.turn_phases), default=None)
     n["lvs_worst_deviation_by_form_mm"] = {f: by(f) for f in plan.turn_forms}
     worst_pct = n["lvs_worst_deviation_pct"]
+    near, seps, n_drop = 0, [], 0
+    for s in plan.turn_scenarios:
+        for p in plan.turn_phases:
+            for f in plan.turn_forms:
+                e = n["episodes"][Run(s, f, turn=p).name]
+                n_drop += e["dropout_frames"] > 0
+                seps += e["dropout_separation_px"]
+                near += any(0 <= e["t_worst_deviation_s"] - t <= 1.0 for t in e["dropout_t_s"])
+    fixed_drop = sum(len(traces[Run(s, f)].dropouts()[0]) > 0 for s in plan.turn_scenarios
+                     for f in plan.turn_forms)
+    n["lvs_turn_runs_with_dropouts"] = n_drop
+    n["lvs_turn_worst_within_1s_of_dropout"] = near
+    n["lvs_fixed_runs_with_dropouts"] = fixed_drop
+    n["dropout_separation_px_range"] = [min(seps), max(seps)] if seps else None
     amp = f"+-{fmt(plan.turn_amp_deg)} deg at {fmt(plan.turn_freq_hz)} Hz"
     claims = [
         Claim(f"Turning the cameras (about 1 Hz, by hand, angles not measured) has a very small "
@@ -895,7 +960,14 @@ def camera_turn_result(traces: dict[Run, Trace], plan: PaperPlan,
               f"held if the worst deviation is at most {fmt(TURN_SMALL_PCT)} % of the fixed-camera "
               f"path length (partly: {fmt(TURN_PARTLY_PCT)} %); the paper gives no number. L-VS "
               "reads no camera angle; turning enters only through eq (4)'s conversion of image "
-              "offsets, exact in the atan form for the pans, approximate in the linear one."),
+              "offsets, exact in the atan form for the pans, approximate in the linear one. "
+              + (f"Besides, in {n_drop} of {len(lvs_dev_mm)} turning runs (and {fixed_drop} of "
+                 f"{len(plan.turn_scenarios) * len(plan.turn_forms)} fixed-camera ones) a feature was "
+                 f"lost for a few frames when hand and target came within "
+                 f"{fmt(n['dropout_separation_px_range'][0])}-{fmt(n['dropout_separation_px_range'][1])} "
+                 "px of each other in an image; the smoother's coast then kicks the law, more so "
+                 f"with the cameras moving; in {near} runs the worst deviation came within 1 s after "
+                 "such a dropout (Fig 13, lower panels)." if n_drop else "")),
         Claim("The image error between hand and target converges to zero smoothly while the "
               "cameras turn (Sec 5.3, Fig 15).",
               "converges smoothly (figure)",
@@ -911,45 +983,68 @@ def camera_turn_result(traces: dict[Run, Trace], plan: PaperPlan,
                  f"error of at most {fmt(n['lvs_turn_timeout_tail_px_max'])} px over their last 2 s "
                  f"(tolerance 0.02 px) and at most {fmt(n['lvs_turn_timeout_final_mm_max'])} mm in "
                  "3-D: the hand sits on the target and the tracker's noise with moving cameras "
-                 "keeps the error flickering across the tolerance (Fig 15)."
+                 "keeps the error flickering across the tolerance (Fig 15)"
+                 + (f"; C-VS with measured angles timed out the same way in "
+                    f"{n['cvs_measured_turn_timeouts']} of {len(cvs_rows['measured'])} turning runs."
+                    if cvs_rows["measured"] else ".")
                  if timeouts else ""))]
-    for variant, text in (("frozen", "with frozen angle readings (not measured)"),
-                          ("measured", "with measured angle readings")):
-        k = n.get(f"cvs_{variant}_turn_runs", 0)
-        if not k:
-            continue
-        ok = n[f"cvs_{variant}_turn_converged_within"]
-        if variant == "frozen":
-            claims.append(Claim(
-                "Conventional schemes require that the cameras are fixed or that their angles are "
-                "measured accurately (Sec 6); C-VS " + text + f", cameras turning {amp}.",
-                "C-VS needs fixed cameras or measured angles",
-                f"C-VS {text}: {ok} of {k} runs converged within {fmt(FINAL_MM)} mm; worst deviation "
-                f"from its fixed-camera path {fmt(n['cvs_frozen_worst_deviation_mm'])} mm"
-                + (f"; with measured angles: {n['cvs_measured_turn_converged_within']} of "
-                   f"{n['cvs_measured_turn_runs']}, worst {fmt(n['cvs_measured_worst_deviation_mm'])} mm"
-                   if n.get("cvs_measured_turn_runs") else ""),
-                _verdict(2 * ok < k, ok < k),
-                "held if most frozen-angle runs fail. C-VS's error is the image difference, which is "
-                "right whatever the angle readings; stale angles only bend its Jacobian, and the "
-                "gaze and a 5-degree turn keep that error small."))
+    cvs_f = [tr for tr, _ in cvs_rows["frozen"]]
+    if cvs_f:
+        fails = [tr for tr in cvs_f if not _ended_within(tr)]
+        n["cvs_frozen_turn_failed"] = [tr.run.name for tr in fails]
+        n["cvs_frozen_turn_failure_details"] = sorted({tr.metrics["stop_detail"] for tr in fails})
+        n["cvs_frozen_worst_deviation_ok_mm"] = max((d for tr, d in cvs_rows["frozen"]
+                                                     if _ended_within(tr)), default=None)
+        n["cvs_measured_turn_ended_within"] = sum(_ended_within(tr) for tr, _ in cvs_rows["measured"])
+        k, bad = len(cvs_f), len(fails)
+        claims.append(Claim(
+            "Conventional schemes require that the cameras are fixed or that their angles are "
+            f"measured accurately (Sec 6). Ours: C-VS with frozen angle readings, cameras turning {amp}.",
+            "C-VS needs fixed cameras or measured angles",
+            f"C-VS with frozen readings failed (did not end within {fmt(FINAL_MM)} mm) in {bad} of {k} "
+            f"runs ({', '.join(n['cvs_frozen_turn_failed']) or 'none'}); the others deviated from "
+            f"their fixed-camera path by at most {fmt(n['cvs_frozen_worst_deviation_ok_mm'])} mm"
+            + (f"; with measured angles {n['cvs_measured_turn_ended_within']} of "
+               f"{n['cvs_measured_turn_runs']} ended within {fmt(FINAL_MM)} mm, worst deviation "
+               f"{fmt(n['cvs_measured_worst_deviation_mm'])} mm" if cvs_rows["measured"] else ""),
+            _verdict(2 * bad > k, bad > 0),
+            "held if most frozen-angle runs fail, partly if some do. "
+            + (f"The failures stopped with: {'; '.join(n['cvs_frozen_turn_failure_details'])}. "
+               "When the pans turn in opposite directions the vergence changes, and depth "
+               "triangulated from stale angles is wrong enough to send the hand off. "
+               if fails else "")
+            + "Otherwise C-VS's error is the image difference, right whatever the readings; stale "
+              "angles only bend its Jacobian."))
     if off_ok:
+        offs = [traces[Run(s, "lvs-atan", turn=p, gaze=False)] for s in plan.gaze_off_scenarios
+                for p in plan.turn_phases]
+        lost = [tr for tr in offs if not _ended_within(tr)]
+        n["gaze_off_ended_within"] = len(offs) - len(lost)
+        n["gaze_off_failed"] = [tr.run.name for tr in lost]
+        n["gaze_off_worst_deviation_ok_mm"] = max((n["episodes"][tr.run.name]["deviation_from_fixed_mm"]
+                                                   for tr in offs if _ended_within(tr)), default=None)
+        n["gaze_off_lost_target_edge_px"] = min((_edge_px(tr) for tr in lost), default=None)
         claims.append(Claim(
             "The paper's own setting: cameras fixed against turned by hand only, no gaze control "
             f"(Sec 5.3). Ours: L-VS arctangent form, gaze off, {amp}.",
             "influence very small",
-            f"{n['gaze_off_converged_within']} of {n['gaze_off_runs']} runs converged within "
-            f"{fmt(FINAL_MM)} mm; worst deviation from the fixed-camera path "
-            f"{fmt(n['gaze_off_worst_deviation_mm'])} mm",
-            _verdict(all(off_ok), any(off_ok)),
-            "held if every run converges. Without gaze control the features stay where the start "
-            "put them; in the paper's situations one marker sits near an image edge, and a turn "
-            "of a few degrees can push it out of the view (feature_lost)."))
+            f"{n['gaze_off_ended_within']} of {n['gaze_off_runs']} runs ended within {fmt(FINAL_MM)} mm "
+            f"({n['gaze_off_converged_within']} by the loop's criterion), deviating from the fixed-camera "
+            f"path by at most {fmt(n['gaze_off_worst_deviation_ok_mm'])} mm; failed: "
+            f"{', '.join(n['gaze_off_failed']) or 'none'}",
+            _verdict(not lost, len(lost) < len(offs)),
+            "held if every run ends within 2 mm. "
+            + (f"The failed runs lost the target when the turn brought it within "
+               f"{fmt(n['gaze_off_lost_target_edge_px'])} px of the image border (true projection), "
+               "where the marker is cut and the tracker gives it up: without gaze control the "
+               "paper's situations start with the target some 40 px from the border (gaze on "
+               "keeps both markers near the centre)." if lost else "")))
     table = Table(f"Camera turning {amp}, unmeasured, against the same run with fixed cameras "
                   "(deviation = Hausdorff distance between the hand paths)",
                   ["scenario", "law", "gaze", "turn", "stop", "final error [mm]",
                    "final image error [px]", "median image error, last 2 s [px]", "time [s]",
-                   "deviation [mm]", "deviation [% of path]"],
+                   "deviation [mm]", "deviation [% of path]", "t of worst deviation [s]",
+                   "feature dropouts [frames]", "dropouts at t [s]"],
                   rows)
     notes = ("PyBullet loop, `--camera-turn 5,1` (in-phase: both pans together; opposite: the "
              "right pan mirrored, vergence changes). With gaze on, the fixed-camera reference is "
@@ -1056,6 +1151,12 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
         Where the progress bar goes (None: nowhere).
     geometry : Geometry, optional
         The hand-eye system (default: the paper's).
+
+    Notes
+    -----
+    The pool starts its workers with ``spawn`` (a fresh interpreter each: PyBullet state is
+    never forked), so a script that calls this with ``workers > 1`` needs the usual
+    ``if __name__ == "__main__":`` guard.
     """
     from servo import experiments_plots as plots
 

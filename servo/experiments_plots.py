@@ -47,20 +47,29 @@ def _grid(k: int, rows_per: int = 1):
     return fig, list(axes.flat[:k])
 
 
-def _save(fig, out: Path, name: str, title: str) -> str:
+def _save(fig, out: Path, name: str, title: str, legend_rows: int = 0) -> str:
     fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.035 * legend_rows, 1, 1))
     fig.savefig(out / name, dpi=100)
     plt.close(fig)
     return name
 
 
-def _xz(ax, g, with_region: bool = True):
+def _xz(ax, g, with_region: bool = True, with_head: bool = True):
     if with_region:
         r = forward(_region_joints(), g.Lu, g.Lf) * 1e3
         ax.fill(r[:, 0], r[:, 2], color="0.92", zorder=0, label="fitting region")
-    ax.plot([g.W * 1e3], [g.G * 1e3], "k^", ms=7, label="head")
-    ax.set(xlabel="x [mm]", ylabel="z [mm]", aspect="equal")
+    if with_head:
+        ax.plot([g.W * 1e3], [g.G * 1e3], "k^", ms=7, label="head")
+    ax.set(xlabel="x [mm]", ylabel="z [mm]")
+    ax.set_aspect("equal", adjustable="datalim")
+
+
+def _figure_legend(fig, ax, ncol: int = 4):
+    """One legend for the whole figure, below the panels, from ``ax``'s labelled lines."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
+    return len(labels)
 
 
 def _ends(ax, tr, xz=True):
@@ -144,11 +153,13 @@ def plot_calibration(traces, plan, g, out: Path) -> list[str]:
             ax.plot([], [], color="tab:blue", lw=0.8, ls="--", label="L-VS under each knob")
         _ends(ax, base["cvs"])
         ax.set_title(s, fontsize=10)
-        ax.legend(fontsize=7, loc="lower right")
-        bx.set(xlabel="t [s]", ylabel="distance from the\ncalibrated path [mm]")
+        bx.set(xlabel="t [s]", ylabel="distance from the\ncalibrated path [mm]", yscale="symlog",
+               ylim=(0, None))
         bx.grid(alpha=0.3)
+    k = _figure_legend(fig, top[0], ncol=4)
     return [_save(fig, out, "fig12_calibration_error.png",
-                  "Fig 12 analogue with calibration error: C-VS under each knob (L-VS dashed: unchanged)")]
+                  "Fig 12 analogue with calibration error: C-VS under each knob (L-VS dashed: unchanged)",
+                  legend_rows=(k + 3) // 4)]
 
 
 def plot_turning(traces, plan, g, out: Path) -> list[str]:
@@ -161,7 +172,7 @@ def plot_turning(traces, plan, g, out: Path) -> list[str]:
     fig, top, bottom = _grid(len(plan.turn_scenarios), rows_per=2)
     colors = {"in-phase": "tab:orange", "opposite": "tab:green"}
     for ax, bx, s in zip(top, bottom, plan.turn_scenarios, strict=True):
-        _xz(ax, g, with_region=False)
+        _xz(ax, g, with_region=False, with_head=False)
         for f in plan.turn_forms:
             ref = traces[Run(s, f)]
             h = ref.hand * 1e3
@@ -189,13 +200,14 @@ def plot_turning(traces, plan, g, out: Path) -> list[str]:
                         label=f"C-VS frozen {p}")
         _ends(ax, traces[Run(s, plan.turn_forms[0])])
         ax.set_title(s, fontsize=10)
-        ax.legend(fontsize=6.5, loc="lower right")
-        bx.set(xlabel="t [s]", ylabel="distance from the\nfixed-camera path [mm]", yscale="symlog")
+        bx.set(xlabel="t [s]", ylabel="distance from the\nfixed-camera path [mm]", yscale="symlog",
+               ylim=(0, None))
         bx.grid(alpha=0.3)
-    bottom[0].legend(fontsize=6.5)
+    k = _figure_legend(fig, top[0], ncol=4)
     amp = f"{plan.turn_amp_deg:g} deg at {plan.turn_freq_hz:g} Hz"
     names.append(_save(fig, out, "fig13_turning_hand_paths.png",
-                       f"Fig 13 analogue: hand paths, cameras turning {amp} (unmeasured) vs fixed, gaze on"))
+                       f"Fig 13 analogue: hand paths, cameras turning {amp} (unmeasured) vs fixed, gaze on",
+                       legend_rows=(k + 3) // 4))
 
     s = "paper-1" if "paper-1" in plan.turn_scenarios else plan.turn_scenarios[0]
     f, p = plan.turn_forms[0], plan.turn_phases[0]
