@@ -962,12 +962,13 @@ def camera_turn_result(traces: dict[Run, Trace], plan: PaperPlan,
               "reads no camera angle; turning enters only through eq (4)'s conversion of image "
               "offsets, exact in the atan form for the pans, approximate in the linear one. "
               + (f"Besides, in {n_drop} of {len(lvs_dev_mm)} turning runs (and {fixed_drop} of "
-                 f"{len(plan.turn_scenarios) * len(plan.turn_forms)} fixed-camera ones) a feature was "
-                 f"lost for a few frames when hand and target came within "
-                 f"{fmt(n['dropout_separation_px_range'][0])}-{fmt(n['dropout_separation_px_range'][1])} "
-                 "px of each other in an image; the smoother's coast then kicks the law, more so "
-                 f"with the cameras moving; in {near} runs the worst deviation came within 1 s after "
-                 "such a dropout (Fig 13, lower panels)." if n_drop else "")),
+                 f"{len(plan.turn_scenarios) * len(plan.turn_forms)} fixed-camera runs) the tracker "
+                 "lost a feature for a few frames (true hand-target separation in the image "
+                 f"{fmt(n['dropout_separation_px_range'][0])} to "
+                 f"{fmt(n['dropout_separation_px_range'][1])} px there); the smoother's coast then "
+                 "kicks the law, more so with the cameras moving. In "
+                 f"{near} of {len(lvs_dev_mm)} turning runs the worst deviation came within 1 s "
+                 "after such a dropout (table; Fig 13, lower panels)." if n_drop else "")),
         Claim("The image error between hand and target converges to zero smoothly while the "
               "cameras turn (Sec 5.3, Fig 15).",
               "converges smoothly (figure)",

@@ -156,10 +156,11 @@ def plot_calibration(traces, plan, g, out: Path) -> list[str]:
         bx.set(xlabel="t [s]", ylabel="distance from the\ncalibrated path [mm]", yscale="symlog",
                ylim=(0, None))
         bx.grid(alpha=0.3)
-    k = _figure_legend(fig, top[0], ncol=4)
+    nc = min(4, 2 * len(top))
+    k = _figure_legend(fig, top[0], ncol=nc)
     return [_save(fig, out, "fig12_calibration_error.png",
                   "Fig 12 analogue with calibration error: C-VS under each knob (L-VS dashed: unchanged)",
-                  legend_rows=(k + 3) // 4)]
+                  legend_rows=-(-k // nc))]
 
 
 def plot_turning(traces, plan, g, out: Path) -> list[str]:
@@ -203,11 +204,12 @@ def plot_turning(traces, plan, g, out: Path) -> list[str]:
         bx.set(xlabel="t [s]", ylabel="distance from the\nfixed-camera path [mm]", yscale="symlog",
                ylim=(0, None))
         bx.grid(alpha=0.3)
-    k = _figure_legend(fig, top[0], ncol=4)
+    nc = min(4, 2 * len(top))
+    k = _figure_legend(fig, top[0], ncol=nc)
     amp = f"{plan.turn_amp_deg:g} deg at {plan.turn_freq_hz:g} Hz"
     names.append(_save(fig, out, "fig13_turning_hand_paths.png",
                        f"Fig 13 analogue: hand paths, cameras turning {amp} (unmeasured) vs fixed, gaze on",
-                       legend_rows=(k + 3) // 4))
+                       legend_rows=-(-k // nc)))
 
     s = "paper-1" if "paper-1" in plan.turn_scenarios else plan.turn_scenarios[0]
     f, p = plan.turn_forms[0], plan.turn_phases[0]
