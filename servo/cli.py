@@ -25,6 +25,7 @@ COMMANDS = {
     "analyze": "analyze",
     "sweep": "sweep",
     "bench": "bench",
+    "experiment": "experiment",
 }
 
 
