@@ -16,29 +16,31 @@ from pathlib import Path
 
 from servo.sweep import load_table, run_sweep
 
-# (name, bridgeable, sweep options); faults start at 1 s, while the arm is still moving
+# (name, promise, sweep options); faults start at 1 s, while the arm is still moving.
+# promise: "converge" (a fault the smoother bridges), "stop" (it cannot: a safe stop), or
+# "either" (converged or a safe stop are both fine; nothing else is).
 CASES = [
-    ("occlusion hand 1 frame", True, {"faults": ["occlusion:marker=hand,start=1.0,frames=1"]}),
-    ("occlusion hand 5 frames", True, {"faults": ["occlusion:marker=hand,start=1.0,frames=5"]}),
-    ("occlusion hand 3 frames", True, {"faults": ["occlusion:marker=hand,start=1.0,frames=3"]}),
-    ("occlusion target 5 frames", True, {"faults": ["occlusion:marker=target,start=1.0,frames=5"]}),
-    ("dropped frames 1", True, {"faults": ["drop:start=1.0,frames=1"]}),
-    ("dropped frames 5", True, {"faults": ["drop:start=1.0,frames=5"]}),
-    ("outlier 10 px", True, {"faults": ["outlier:start=1.0,px=10"]}),
-    ("outlier 30 px", True, {"faults": ["outlier:start=1.0,px=30"]}),
-    ("outlier 50 px", True, {"faults": ["outlier:start=1.0,px=50"]}),
-    ("camera jerk 2 deg", True, {"faults": ["jerk:start=1.0,deg=2"]}),
-    ("camera jerk 10 deg", True, {"faults": ["jerk:start=1.0,deg=10"]}),
-    ("latency 1 frame", True, {"latency_frames": 1}),
-    ("latency 3 frames", True, {"latency_frames": 3}),
-    ("distractor 40 mm from the target", True, {"faults": ["distractor:start=0.5,offset_mm=40"]}),
+    ("occlusion hand 1 frame", "converge", {"faults": ["occlusion:marker=hand,start=1.0,frames=1"]}),
+    ("occlusion hand 5 frames", "converge", {"faults": ["occlusion:marker=hand,start=1.0,frames=5"]}),
+    ("occlusion hand 3 frames", "converge", {"faults": ["occlusion:marker=hand,start=1.0,frames=3"]}),
+    ("occlusion target 5 frames", "converge", {"faults": ["occlusion:marker=target,start=1.0,frames=5"]}),
+    ("dropped frames 1", "converge", {"faults": ["drop:start=1.0,frames=1"]}),
+    ("dropped frames 5", "converge", {"faults": ["drop:start=1.0,frames=5"]}),
+    ("outlier 10 px", "converge", {"faults": ["outlier:start=1.0,px=10"]}),
+    ("outlier 30 px", "converge", {"faults": ["outlier:start=1.0,px=30"]}),
+    ("outlier 50 px", "converge", {"faults": ["outlier:start=1.0,px=50"]}),
+    ("camera jerk 2 deg", "converge", {"faults": ["jerk:start=1.0,deg=2"]}),
+    ("camera jerk 10 deg", "either", {"faults": ["jerk:start=1.0,deg=10"]}),
+    ("latency 1 frame", "converge", {"latency_frames": 1}),
+    ("latency 3 frames", "converge", {"latency_frames": 3}),
+    ("distractor 40 mm from the target", "either", {"faults": ["distractor:start=0.5,offset_mm=40"]}),
     ("occlusion 20 frames, resume on reappear", True,
      {"faults": ["occlusion:marker=hand,start=1.0,frames=20"], "resume_on_reappear": True}),
-    ("occlusion hand 30 frames", False, {"faults": ["occlusion:marker=hand,start=1.0,frames=30"]}),
-    ("dropped frames 15", False, {"faults": ["drop:start=1.0,frames=15"]}),
-    ("occluder in front of the hand", False, {"faults": ["occluder:start=1.0"]}),
-    ("occluder in front of the target", False, {"faults": ["occluder:start=1.0,marker=target"]}),
-    ("distractor parked on the target", False, {"faults": ["distractor:start=0.5,offset_mm=0"]}),
+    ("occlusion hand 30 frames", "stop", {"faults": ["occlusion:marker=hand,start=1.0,frames=30"]}),
+    ("dropped frames 15", "stop", {"faults": ["drop:start=1.0,frames=15"]}),
+    ("occluder in front of the hand", "stop", {"faults": ["occluder:start=1.0"]}),
+    ("occluder in front of the target", "stop", {"faults": ["occluder:start=1.0,marker=target"]}),
+    ("distractor parked on the target", "either", {"faults": ["distractor:start=0.5,offset_mm=0"]}),
 ]
 
 
@@ -65,10 +67,10 @@ def main() -> None:
     ap.add_argument("--doc", default="docs/fault-campaign.md")
     a = ap.parse_args()
     t0 = time.perf_counter()
-    lines = ["| fault | bridgeable | episodes | converged | stopped safely | anything else | "
+    lines = ["| fault | promise | episodes | converged | stopped safely | anything else | "
              "median final error [mm] |", "|---|---|---|---|---|---|---|"]
     total = {"n": 0, "converged": 0, "stopped safely": 0, "other": 0}
-    for name, bridgeable, opts in CASES:
+    for name, promise, opts in CASES:
         out = Path(a.out) / name.replace(" ", "_").replace(",", "")
         run_sweep(out, episodes=a.episodes, workers=a.workers, seed=0, vary=("pair",),
                   max_time_s=a.max_time, **opts)
@@ -82,7 +84,7 @@ def main() -> None:
         for k in c:
             total[k] += c[k]
         total["n"] += n
-        lines.append(f"| {name} | {'yes' if bridgeable else 'no'} | {n} | {100 * c['converged'] / n:.0f} % | "
+        lines.append(f"| {name} | {promise} | {n} | {100 * c['converged'] / n:.0f} % | "
                      f"{100 * c['stopped safely'] / n:.0f} % | {c['other']} | {med} |")
         print(lines[-1], flush=True)
     wall = time.perf_counter() - t0

@@ -102,6 +102,9 @@ class Blob:
         Central second moments of the weights [px^2] (u, v order).
     method : str
         ``"centroid"``, ``"sphere"``, ``"sphere-arcs"`` (fitted to the visible outline) or ``"ring-pole"``.
+    ambiguous : bool
+        Another blob of the colour lies within two blob sizes of the predicted position: which
+        one is the marker cannot be told from this frame (a same-coloured distractor passing).
     """
 
     u: float
@@ -113,6 +116,7 @@ class Blob:
     centroid: tuple[float, float]
     mu: np.ndarray = field(repr=False)
     method: str = "centroid"
+    ambiguous: bool = False
 
     @property
     def center(self) -> np.ndarray:
@@ -121,7 +125,10 @@ class Blob:
 
     @property
     def reliable(self) -> bool:
-        """Whole, or occluded but measured from its visible outline (sphere-arcs, ring-pole)."""
+        """Whole, or occluded but measured from its visible outline (sphere-arcs, ring-pole),
+        and not :attr:`ambiguous`."""
+        if self.ambiguous:
+            return False
         return not self.partial or (not self.border and self.method in ("sphere-arcs", "ring-pole"))
 
     @property
@@ -623,6 +630,8 @@ class BlobTracker:
             self._grow = min(self._grow * 2, 64.0)
             raise
         self._grow = 2.0 if self._cut else 1.0  # a window that cut the blob: a larger one next
+        if blob.ambiguous and self.last is not None:
+            return blob  # keep predicting from the last unambiguous blob, not from a look-alike
         self._prev_center = None if self.last is None else self.last.center
         self.last = blob
         return blob
@@ -671,13 +680,18 @@ class BlobTracker:
             what = "matching the previous blob" if validate else "of colour"
             raise FeatureLostError(f"no blob {what} {tuple(int(c) for c in self.color)} in the "
                                    f"{region.shape[1]}x{region.shape[0]} region at {origin}")
+        ambiguous = False
         if pred is not None:
             pp = np.asarray(pred, dtype=float) - origin
             best = min(cand, key=lambda i: float(np.hypot(*(cents[i] - pp))))
         else:
             best = max(cand, key=lambda i: stats[i, cv2.CC_STAT_AREA])
         group = self._group(best, stats, cand)
-        return self._measure(p, b, dd, origin, s, lab, stats, group, window_edge, normal)
+        if validate and pred is not None and self._ref is not None:
+            reach = 2.0 * max(self._ref[1], self._ref[2])
+            ambiguous = any(float(np.hypot(*(cents[i] - pp))) < reach for i in cand if i not in group)
+        blob = self._measure(p, b, dd, origin, s, lab, stats, group, window_edge, normal)
+        return dataclasses.replace(blob, ambiguous=True) if ambiguous else blob
 
     def _group(self, i: int, stats: np.ndarray, cand: list[int]) -> list[int]:
         """A ring hidden across a sector, or a sphere behind it, falls apart: gather the pieces."""

@@ -204,7 +204,7 @@ class StereoTracker:
             poses = stereo_poses(alpha, head, E)
             normals = [ring_normal_in_camera(P, head, M) for M in poses]
         for i, (tr, b) in enumerate(zip(trs, bl, strict=True)):
-            if b is None:
+            if b is None or b.ambiguous:  # an ambiguous blob is no measurement anyway
                 continue
             n = normals[i]
             if n is None:  # facing the camera along the line of sight
