@@ -29,6 +29,15 @@ __all__ = ["PAPER_REGION_DEG", "model_fit", "ssd", "GeometryStudy",
 PAPER_REGION_DEG = {f"j{i}": (float(lo), float(hi)) for i, (lo, hi) in enumerate(np.degrees(PAPER_REGION))}
 
 
+def region_outline(n: int = 50) -> np.ndarray:
+    """Boundary of the paper's fitting region in joint space (j0 = 0), shape (4n, 3) [rad]."""
+    (a1, b1), (a2, b2) = PAPER_REGION_DEG["j1"], PAPER_REGION_DEG["j2"]
+    t = np.linspace(0, 1, n)
+    j1 = np.concatenate([a1 + (b1 - a1) * t, np.full(n, b1), b1 - (b1 - a1) * t, np.full(n, a1)])
+    j2 = np.concatenate([np.full(n, a2), a2 + (b2 - a2) * t, np.full(n, b2), b2 - (b2 - a2) * t])
+    return np.radians(np.c_[np.zeros_like(j1), j1, j2])
+
+
 def model_fit(geometry: Geometry, step_deg: float = 1.0) -> LinearFit:
     """Eq (5) fitted over the paper's level-plane region: (j1, j2) from (gamma, theta).
 

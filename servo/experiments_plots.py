@@ -14,21 +14,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from calibration.design import PAPER_REGION_DEG  # noqa: E402
+from calibration.design import region_outline  # noqa: E402
 from plant.kinematics import forward  # noqa: E402
 
 STYLE = {"lvs-atan": dict(color="tab:blue", lw=1.8, label="L-VS (atan)"),
          "lvs-linear": dict(color="tab:cyan", lw=1.4, ls="--", label="L-VS (linear)"),
          "cvs": dict(color="tab:red", lw=1.8, label="C-VS")}
-
-
-def _region_joints(n: int = 60) -> np.ndarray:
-    """Boundary of the fitting region in joint space, (4n, 3) [rad]."""
-    (a1, b1), (a2, b2) = PAPER_REGION_DEG["j1"], PAPER_REGION_DEG["j2"]
-    t = np.linspace(0, 1, n)
-    j1 = np.concatenate([a1 + (b1 - a1) * t, np.full(n, b1), b1 - (b1 - a1) * t, np.full(n, a1)])
-    j2 = np.concatenate([np.full(n, a2), a2 + (b2 - a2) * t, np.full(n, b2), b2 - (b2 - a2) * t])
-    return np.radians(np.c_[np.zeros_like(j1), j1, j2])
 
 
 def _grid(k: int, rows_per: int = 1):
@@ -57,7 +48,7 @@ def _save(fig, out: Path, name: str, title: str, legend_rows: int = 0) -> str:
 
 def _xz(ax, g, with_region: bool = True, with_head: bool = True):
     if with_region:
-        r = forward(_region_joints(), g.Lu, g.Lf) * 1e3
+        r = forward(region_outline(), g.Lu, g.Lf) * 1e3
         ax.fill(r[:, 0], r[:, 2], color="0.92", zorder=0, label="fitting region")
     if with_head:
         ax.plot([g.W * 1e3], [g.G * 1e3], "k^", ms=7, label="head")
@@ -101,7 +92,7 @@ def plot_trajectories(traces, plan, g, out: Path) -> list[str]:
                        "Fig 12 analogue: hand paths in x-z, PyBullet loop (gaze on)"))
 
     fig, axes = _grid(len(plan.scenarios))
-    rj = np.degrees(_region_joints())
+    rj = np.degrees(region_outline())
     for ax, s in zip(axes, plan.scenarios, strict=True):
         ax.fill(rj[:, 1], rj[:, 2], color="0.92", zorder=0, label="fitting region")
         for law in plan.laws:

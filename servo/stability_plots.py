@@ -12,17 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from calibration.design import PAPER_REGION_DEG  # noqa: E402
+from calibration.design import region_outline  # noqa: E402
 from plant.kinematics import forward  # noqa: E402
-
-
-def _region_outline(n: int = 50) -> np.ndarray:
-    """Boundary of the fitting region in joint space, (4n, 3) [rad]."""
-    (a1, b1), (a2, b2) = PAPER_REGION_DEG["j1"], PAPER_REGION_DEG["j2"]
-    t = np.linspace(0, 1, n)
-    j1 = np.concatenate([a1 + (b1 - a1) * t, np.full(n, b1), b1 - (b1 - a1) * t, np.full(n, a1)])
-    j2 = np.concatenate([np.full(n, a2), a2 + (b2 - a2) * t, np.full(n, b2), b2 - (b2 - a2) * t])
-    return np.radians(np.c_[np.zeros_like(j1), j1, j2])
 
 
 def _draw(ax, X, Y, a, to_xy):
@@ -34,7 +25,7 @@ def _draw(ax, X, Y, a, to_xy):
     if levels:
         cs = ax.contour(X, Y, a.U, levels=levels, colors="k", linewidths=0.6)
         ax.clabel(cs, fmt="%.2g", fontsize=6)
-    r = to_xy(_region_outline())
+    r = to_xy(region_outline())
     ax.plot(r[:, 0], r[:, 1], "b-", lw=1.2, label="fitting region")
     t = to_xy(a.target_joints[None])
     ax.plot(t[:, 0], t[:, 1], "ko", ms=6, label="target")
