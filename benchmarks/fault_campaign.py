@@ -34,7 +34,7 @@ CASES = [
     ("latency 1 frame", "converge", {"latency_frames": 1}),
     ("latency 3 frames", "converge", {"latency_frames": 3}),
     ("distractor 40 mm from the target", "either", {"faults": ["distractor:start=0.5,offset_mm=40"]}),
-    ("occlusion 20 frames, resume on reappear", True,
+    ("occlusion 20 frames, resume on reappear", "either",
      {"faults": ["occlusion:marker=hand,start=1.0,frames=20"], "resume_on_reappear": True}),
     ("occlusion hand 30 frames", "stop", {"faults": ["occlusion:marker=hand,start=1.0,frames=30"]}),
     ("dropped frames 15", "stop", {"faults": ["drop:start=1.0,frames=15"]}),
@@ -70,11 +70,13 @@ def main() -> None:
     lines = ["| fault | promise | episodes | converged | stopped safely | anything else | "
              "median final error [mm] |", "|---|---|---|---|---|---|---|"]
     total = {"n": 0, "converged": 0, "stopped safely": 0, "other": 0}
+    episode_wall = 0.0
     for name, promise, opts in CASES:
         out = Path(a.out) / name.replace(" ", "_").replace(",", "")
         run_sweep(out, episodes=a.episodes, workers=a.workers, seed=0, vary=("pair",),
                   max_time_s=a.max_time, **opts)
         rows = load_table(out / "episodes.csv")
+        episode_wall += sum(float(r["wall_time_s"] or 0) for r in rows)
         kinds = [classify(r) for r in rows]
         errs = sorted(float(r["final_error_mm"]) for r, k in zip(rows, kinds, strict=True)
                       if k == "converged" and r["final_error_mm"])
@@ -90,7 +92,8 @@ def main() -> None:
     wall = time.perf_counter() - t0
     head = (f"# Fault campaign\n\n`PYTHONPATH=. python benchmarks/fault_campaign.py --episodes {a.episodes}`"
             f" ({total['n']} episodes of `lvs sweep --vary pair`, L-VS, 320x240 windows, faults at 1 s,"
-            f" max {a.max_time:g} s each; {wall / 60:.1f} min on 2 cores). Converged: {total['converged']};"
+            f" max {a.max_time:g} s each; {episode_wall / 60:.1f} min of episode wall time in all,"
+            f" this invocation {wall / 60:.1f} min on {a.workers} workers). Converged: {total['converged']};"
             f" stopped safely: {total['stopped safely']}; anything else: {total['other']}.\n\n")
     Path(a.doc).parent.mkdir(parents=True, exist_ok=True)
     Path(a.doc).write_text(head + "\n".join(lines) + "\n")
