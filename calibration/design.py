@@ -26,7 +26,8 @@ __all__ = ["PAPER_REGION_DEG", "model_fit", "ssd", "GeometryStudy",
            "geometry_study"]
 
 #: The paper's fitting region (Sec 2.4) in degrees: {"j0": [lo, hi], "j1": ..., "j2": ...}.
-PAPER_REGION_DEG = {f"j{i}": (float(lo), float(hi)) for i, (lo, hi) in enumerate(np.degrees(PAPER_REGION))}
+PAPER_REGION_DEG = {f"j{i}": (round(float(lo), 9), round(float(hi), 9))
+                    for i, (lo, hi) in enumerate(np.degrees(PAPER_REGION))}
 
 
 def region_outline(n: int = 50) -> np.ndarray:
