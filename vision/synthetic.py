@@ -236,6 +236,17 @@ def _to_camera(o_M_c: np.ndarray, P: np.ndarray) -> np.ndarray:
     return (np.asarray(P, dtype=float) - o_M_c[:3, 3]) @ o_M_c[:3, :3]
 
 
+def _plane_frame(o_M_c: np.ndarray, center: Sequence[float], normal: Sequence[float]):
+    """A planar circle's frame in camera coordinates: unit normal n, centre c and two unit
+    in-plane axes e1, e2 (n, e1, e2 right-handed)."""
+    n = o_M_c[:3, :3].T @ np.asarray(normal, dtype=float)
+    n /= np.linalg.norm(n)
+    c = _to_camera(o_M_c, center)
+    e1 = np.cross(n, [0.0, 1.0, 0.0] if abs(n[1]) < 0.9 else [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    return n, c, e1, np.cross(n, e1)
+
+
 def sphere_conic(camera: CameraParameters, o_M_c: np.ndarray, center: Sequence[float],
                  radius: float) -> np.ndarray:
     """Image conic (3x3, pixel homogeneous coordinates) of a sphere's outline.
@@ -257,13 +268,7 @@ def circle_conic(camera: CameraParameters, o_M_c: np.ndarray, center: Sequence[f
     The plane homography ``H = K [e1 e2 c]`` (camera frame) maps the unit circle
     ``diag(1, 1, -rho^2)`` to ``C = H^-T diag(1, 1, -rho^2) H^-1``.
     """
-    R = o_M_c[:3, :3]
-    n = R.T @ np.asarray(normal, dtype=float)
-    n /= np.linalg.norm(n)
-    c = _to_camera(o_M_c, center)
-    e1 = np.cross(n, [0.0, 1.0, 0.0] if abs(n[1]) < 0.9 else [1.0, 0.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(n, e1)
+    n, c, e1, e2 = _plane_frame(o_M_c, center, normal)
     H = camera.K @ np.column_stack([e1, e2, c])
     Hi = np.linalg.inv(H)
     return Hi.T @ np.diag([1.0, 1.0, -radius ** 2]) @ Hi
@@ -312,13 +317,7 @@ class Torus:
 def torus_coverage(camera: CameraParameters, o_M_c: np.ndarray, center: Sequence[float],
                    normal: Sequence[float], radius: float, tube: float, k: int = 8) -> np.ndarray:
     """Pixel coverage of a torus (centre, unit normal in Sigma_0, ring and tube radii [m])."""
-    R = o_M_c[:3, :3]
-    n = R.T @ np.asarray(normal, dtype=float)
-    n /= np.linalg.norm(n)
-    c = _to_camera(o_M_c, center)
-    e1 = np.cross(n, [0.0, 1.0, 0.0] if abs(n[1]) < 0.9 else [1.0, 0.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(n, e1)
+    n, c, e1, e2 = _plane_frame(o_M_c, center, normal)
     phi = np.linspace(0, 2 * np.pi, 256, endpoint=False)
     Ki = np.linalg.inv(camera.K)
 
