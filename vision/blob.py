@@ -40,7 +40,7 @@ from vision.camera import CameraParameters
 __all__ = [
     "FeatureLostError", "Blob", "BlobTracker", "MARKER_COLORS", "parse_color",
     "coverage_map", "moments_of", "sphere_center", "sphere_center_from_conic", "sphere_center_arcs",
-    "ring_center", "fit_conic", "pole_center",
+    "ring_center", "ring_conics", "conic_from_moments", "fit_conic", "pole_center",
     "ring_normal_in_camera", "read_image", "ImageReadError", "track_image",
 ]
 
@@ -48,6 +48,7 @@ MARKER_COLORS = {"hand": (255.0, 0.0, 0.0), "target": (0.0, 255.0, 0.0)}
 """The plant's flat marker colours (RGB): hand sphere pure red, target ring pure green."""
 
 _BOX_VARIANCE = 1.0 / 12.0  # variance a pixel's box filter adds to a coverage image [px^2]
+_K3, _K5 = np.ones((3, 3), np.uint8), np.ones((5, 5), np.uint8)
 
 
 class FeatureLostError(RuntimeError):
@@ -190,16 +191,14 @@ def _score_vector(color: tuple, b: tuple, unmix: tuple, achromatic: bool):
     return d, dd, w
 
 
-def _score(p: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Coverage estimate ``s = (p - b) . w`` (one affine colour transform)."""
-    M = np.append(w, -float(b @ w)).astype(np.float32)[None, :]
-    return cv2.transform(p, M)
-
-
-def _residual(p: np.ndarray, s: np.ndarray, b: np.ndarray, dd: float) -> np.ndarray:
-    """Colour residual ``r = |p - b - s d| / |d|`` = sqrt(|p - b|^2 / |d|^2 - s^2), same shape as s."""
+def _score(p: np.ndarray, b: np.ndarray, w: np.ndarray, dd: float) -> tuple[np.ndarray, np.ndarray]:
+    """Coverage estimate ``s = (p - b) . w`` and squared colour residual
+    ``r^2 = |p - b - s d|^2 / |d|^2 = |p - b|^2 / |d|^2 - s^2`` (exact when ``w`` is ``d / |d|^2``;
+    with unmixing, the residual from the background-marker line), both (h, w) float32."""
     q = p - b
-    return np.sqrt(np.maximum(np.einsum("...k,...k->...", q, q) / dd - s * s, 0.0))
+    s = cv2.transform(q, w[None, :])
+    r2 = cv2.transform(q * q, np.full((1, 3), 1.0 / dd, np.float32)) - s * s
+    return s, r2
 
 
 def coverage_map(region: np.ndarray, color: Sequence[float],
@@ -219,52 +218,52 @@ def coverage_map(region: np.ndarray, color: Sequence[float],
     s, r : ndarray, shape (h, w), float32
     """
     p, b, d, dd, w = _prepare(region, color, background)
-    s = _score(p, b, w)
-    return s, _residual(p, s, b, dd)
+    s, r2 = _score(p, b, w, dd)
+    return s, np.sqrt(np.maximum(r2, 0.0))
 
 
 def moments_of(w: np.ndarray, origin: Sequence[float] = (0.0, 0.0)) -> tuple[float, np.ndarray, np.ndarray]:
-    """Zeroth, first and central second moments of a weight image.
+    """Zeroth, first and central second moments of a weight image (``cv2.moments``).
 
     Returns
     -------
     m00 : float; c : ndarray (2,) centroid (u, v) [px]; mu : ndarray (2, 2) [px^2]
     """
-    h, wd = w.shape
-    m00 = float(w.sum())
+    m = cv2.moments(np.asarray(w, dtype=np.float32))
+    m00 = m["m00"]
     if m00 <= 0:
         raise FeatureLostError("blob has no weight")
-    uu = np.arange(wd, dtype=np.float64)
-    vv = np.arange(h, dtype=np.float64)
-    wu = w.sum(axis=0, dtype=np.float64)
-    wv = w.sum(axis=1, dtype=np.float64)
-    cu = wu @ uu / m00
-    cv = wv @ vv / m00
-    du, dv = uu - cu, vv - cv
-    muu = wu @ (du * du) / m00
-    mvv = wv @ (dv * dv) / m00
-    muv = float(dv @ (w @ du)) / m00
-    return m00, np.array([cu + origin[0], cv + origin[1]]), np.array([[muu, muv], [muv, mvv]])
+    muu, muv, mvv = m["mu20"] / m00, m["mu11"] / m00, m["mu02"] / m00
+    return m00, np.array([m["m10"] / m00 + origin[0], m["m01"] / m00 + origin[1]]), \
+        np.array([[muu, muv], [muv, mvv]])
+
+
+def conic_from_moments(centroid: Sequence[float], mu: np.ndarray) -> np.ndarray:
+    """The ellipse whose uniform coverage has these moments, as a 3x3 conic (pixels).
+
+    ``(p - c)^T (4 Sigma)^-1 (p - c) = 1`` with ``Sigma = mu - I/12``: a uniform ellipse of
+    covariance ``Sigma`` has semi-axes twice its standard deviations, and the pixel box filter
+    adds 1/12 px^2 to the variance of a coverage image.
+    """
+    c = np.asarray(centroid, dtype=float)
+    A = np.linalg.inv(4.0 * (np.asarray(mu, dtype=float) - _BOX_VARIANCE * np.eye(2)))
+    C = np.empty((3, 3))
+    C[:2, :2] = A
+    C[:2, 2] = C[2, :2] = -A @ c
+    C[2, 2] = c @ A @ c - 1.0
+    return C
 
 
 def sphere_center(centroid: Sequence[float], mu: np.ndarray, camera: CameraParameters) -> np.ndarray:
     """Image of a sphere's centre from its outline's coverage moments (exact under perspective).
 
-    The outline is the ellipse ``(p - c)^T (4 Sigma)^-1 (p - c) = 1`` with ``Sigma = mu - I/12``
-    (the pixel box filter adds 1/12 px^2 to the variance); :func:`sphere_center_from_conic`.
+    The outline is the ellipse of :func:`conic_from_moments`; :func:`sphere_center_from_conic`.
 
     Returns
     -------
     ndarray, shape (2,): (u, v) [px]
     """
-    c = np.asarray(centroid, dtype=float)
-    S = np.asarray(mu, dtype=float) - _BOX_VARIANCE * np.eye(2)
-    A = np.linalg.inv(4.0 * S)
-    C = np.zeros((3, 3))
-    C[:2, :2] = A
-    C[:2, 2] = C[2, :2] = -A @ c
-    C[2, 2] = c @ A @ c - 1.0
-    return sphere_center_from_conic(C, camera)
+    return sphere_center_from_conic(conic_from_moments(centroid, mu), camera)
 
 
 def sphere_center_from_conic(C: np.ndarray, camera: CameraParameters) -> np.ndarray:
@@ -409,6 +408,43 @@ def ring_center(w: np.ndarray, origin: Sequence[float], c0: Sequence[float], cam
     return np.mean(centres, axis=0), int(ok.sum())
 
 
+def ring_conics(w: np.ndarray, ring: np.ndarray,
+                origin: Sequence[float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray] | None:
+    """Outer and inner edge ellipses of a whole ring from coverage moments, or None.
+
+    The hole is the one region of non-ring pixels the ring encloses. Its coverage
+    ``h = 1 - w`` over the hole grown by a pixel (to take in the inner edge's mixed pixels)
+    has the moments of the inner ellipse, and ``w + h`` those of the outer one
+    (:func:`conic_from_moments`): exact for ellipses, at a fraction of :func:`ring_center`'s
+    cost. None when the ring encloses no single hole, or its band is so thin that a pixel
+    may mix hole and outside: then :func:`ring_center` is the estimator.
+
+    Parameters
+    ----------
+    w : ndarray (h, wd), coverage weights of the ring alone (0 elsewhere).
+    ring : bool (h, wd), the ring's pixels, with background all round them.
+    origin : (u0, v0) of ``w``'s top-left pixel in the full image.
+
+    Returns
+    -------
+    (outer, inner) : two 3x3 conics in full-image pixels, or None
+    """
+    n, lab = cv2.connectedComponents((~ring).view(np.uint8), connectivity=4)
+    outside = int(lab[0, 0])
+    if n != 3 or outside == 0:  # labels: 0 the ring, then the outside and one hole
+        return None
+    k3 = np.ones((3, 3), np.uint8)
+    hole = cv2.dilate((lab == 3 - outside).view(np.uint8), k3)
+    if np.any(hole & cv2.dilate((lab == outside).view(np.uint8), k3)):
+        return None  # a band under two pixels wide
+    h = (1.0 - w) * hole
+    conics = []
+    for m in (w + h, h):
+        _, c, mu = moments_of(m, origin)
+        conics.append(conic_from_moments(c, mu))
+    return conics[0], conics[1]
+
+
 def sphere_center_arcs(w: np.ndarray, origin: Sequence[float], pieces: Sequence[np.ndarray],
                        camera: CameraParameters, foreign: np.ndarray | None = None,
                        n_rays: int = 90) -> tuple[np.ndarray, int]:
@@ -503,6 +539,10 @@ class BlobTracker:
         (the hand's red anti-aliased edge inside the ring's hole is no ring).
     achromatic : bool
         Also project out the grey axis: greys (the arm, shading of a white background) score 0.
+    pole_tol_px, pole_tol_binary_px : float
+        Ring: largest disagreement [px] between the centres of its outer and inner edge for
+        the fast moment estimate, on coverage images and on all-or-nothing pixels
+        (:meth:`_ring_pole`).
 
     State: ``last`` (the previous :class:`Blob` or None), ``level``, the window growth factor.
     """
@@ -511,7 +551,8 @@ class BlobTracker:
                  background: Sequence[float] | None = None, p_s: float = 0.65,
                  window_factor: float = 3.0, min_pixels: int = 4, shape: str = "disc",
                  camera: CameraParameters | None = None, foreign_tol: float = 0.3,
-                 unmix: Sequence[Sequence[float]] = (), achromatic: bool = False) -> None:
+                 unmix: Sequence[Sequence[float]] = (), achromatic: bool = False,
+                 pole_tol_px: float = 0.05, pole_tol_binary_px: float = 0.5) -> None:
         if shape not in ("disc", "sphere", "ring"):
             raise ValueError(f"shape must be 'disc', 'sphere' or 'ring', got {shape!r}")
         if shape != "disc" and camera is None:
@@ -528,6 +569,7 @@ class BlobTracker:
         self.foreign_tol = foreign_tol
         self.unmix = tuple(parse_color(c) for c in unmix)
         self.achromatic = bool(achromatic)
+        self.pole_tol_px, self.pole_tol_binary_px = float(pole_tol_px), float(pole_tol_binary_px)
         self.reset()
 
     def reset(self) -> None:
@@ -567,8 +609,8 @@ class BlobTracker:
             side_w, side_h = min(side, W), min(side, H)
         else:
             side_w = side_h = side
-        u0 = int(np.clip(round(c[0] - side_w / 2), 0, W - side_w))
-        v0 = int(np.clip(round(c[1] - side_h / 2), 0, H - side_h))
+        u0 = min(max(round(float(c[0]) - side_w / 2), 0), W - side_w)
+        v0 = min(max(round(float(c[1]) - side_h / 2), 0), H - side_h)
         return (u0, v0, side_w, side_h)
 
     # ----- one frame ----------------------------------------------------------------
@@ -637,30 +679,42 @@ class BlobTracker:
         return blob
 
     def recenter_ring(self, normal: Sequence[float]) -> Blob:
-        """Recompute the last ring blob's centre by :func:`ring_center` with this ``normal``.
+        """Recompute the last ring blob's centre (:meth:`_ring_pole`) with this ``normal``.
 
         For a caller that learns the ring's normal only after tracking (e.g. from the stereo
         triangulation of the centroids); the weights of the last frame are reused.
         """
         if self.last is None or self.shape != "ring":
             raise FeatureLostError("recenter_ring: no ring tracked yet")
-        b = self.last
-        wts, o, foreign, c, whole = self._last_weights
-        if not whole:
-            return b
-        centre, _ = ring_center(wts, o, c, self.camera, normal, foreign)  # may raise FeatureLostError
-        self.last = dataclasses.replace(b, u=float(centre[0]), v=float(centre[1]), method="ring-pole")
+        if not self._last_weights[4]:  # cut or on the border: no centre model
+            return self.last
+        centre = self._ring_pole(normal)  # may raise FeatureLostError
+        self.last = dataclasses.replace(self.last, u=float(centre[0]), v=float(centre[1]), method="ring-pole")
         return self.last
+
+    def _ring_pole(self, normal: Sequence[float]) -> np.ndarray:
+        """The ring centre from the last frame's weights.
+
+        The mean of the poles of :func:`ring_conics`' two edges when they agree within
+        ``pole_tol_px`` (``pole_tol_binary_px`` on all-or-nothing pixels, whose quantisation
+        alone scatters them by up to 0.4 px at 320x240): a hidden sector biases the two edges
+        apart. Otherwise :func:`ring_center`, which drops the rays through the hidden sector.
+        """
+        wts, o, foreign, c, _, comp = self._last_weights
+        conics = ring_conics(wts, comp, o)
+        if conics is not None:
+            p_out, p_in = (pole_center(C, normal, self.camera) for C in conics)
+            coverage = np.count_nonzero((wts > 0.02) & (wts < 0.98)) > 0
+            tol = self.pole_tol_px if coverage else self.pole_tol_binary_px
+            if np.hypot(*(p_out - p_in)) < tol:
+                return 0.5 * (p_out + p_in)
+        return ring_center(wts, o, c, self.camera, normal, foreign)[0]
 
     def _search(self, region: np.ndarray, origin: tuple[int, int], pred: np.ndarray | None,
                 validate: bool, window_edge: bool, normal: Sequence[float] | None) -> Blob:
         p, b, d, dd, w = _prepare(region, self.color, self.background, self.unmix, self.achromatic)
-        s = _score(p, b, w)
-        level = self.level
-        mask = s > 0.5 * level
-        iv, iu = np.nonzero(mask)  # the colour residual only where it matters
-        mask[iv, iu] = _residual(p[iv, iu], s[iv, iu], b, dd) < 0.6
-        mask = mask.view(np.uint8)
+        s, r2 = _score(p, b, w, dd)
+        mask = ((s > 0.5 * self.level) & (r2 < 0.36)).view(np.uint8)  # residual r < 0.6
         n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
         cand = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= self.min_pixels]
         if validate and self._ref is not None:
@@ -690,7 +744,7 @@ class BlobTracker:
         if validate and pred is not None and self._ref is not None:
             reach = 2.0 * max(self._ref[1], self._ref[2])
             ambiguous = any(float(np.hypot(*(cents[i] - pp))) < reach for i in cand if i not in group)
-        blob = self._measure(p, b, dd, origin, s, lab, stats, group, window_edge, normal)
+        blob = self._measure(r2, origin, s, lab, stats, group, window_edge, normal)
         return dataclasses.replace(blob, ambiguous=True) if ambiguous else blob
 
     def _group(self, i: int, stats: np.ndarray, cand: list[int]) -> list[int]:
@@ -719,7 +773,7 @@ class BlobTracker:
         y1 = max(stats[j, 1] + stats[j, 3] for j in group)
         return int(sum(stats[j, 4] for j in group)), int(x1 - x0), int(y1 - y0)
 
-    def _measure(self, p, b, dd, origin, s, lab, stats, group, window_edge, normal) -> Blob:
+    def _measure(self, r2, origin, s, lab, stats, group, window_edge, normal) -> Blob:
         h, w = s.shape
         area_px, bw, bh = self._group_stats(group, stats)
         x0 = min(stats[j, 0] for j in group)
@@ -728,38 +782,36 @@ class BlobTracker:
         xb, yb = min(x0 + bw + 2, w), min(y0 + bh + 2, h)
         lab_s = lab[ya:yb, xa:xb]
         comp = np.isin(lab_s, group) if len(group) > 1 else lab_s == group[0]
-        comp8 = comp.astype(np.uint8)
-        support = cv2.dilate(comp8, np.ones((5, 5), np.uint8)).astype(bool)
-        support &= (lab_s == 0) | comp
+        comp8 = comp.view(np.uint8)
+        support = cv2.dilate(comp8, _K5).view(bool) & ((lab_s == 0) | comp)
         s_s = s[ya:yb, xa:xb]
-        interior = cv2.erode(comp8, np.ones((3, 3), np.uint8)).astype(bool)
-        if interior.sum() >= 5:
-            si = s_s[interior]
-            level = float(np.partition(si, len(si) // 2)[len(si) // 2])  # median
+        si = s_s[cv2.erode(comp8, _K3).view(bool)]
+        if len(si) >= 5:
+            level = float(np.partition(si, len(si) // 2)[len(si) // 2])  # median of the interior
             if level > 0.2:
                 self.level = level
-        wts = np.clip(s_s / self.level, 0.0, 1.0) * support
-        r_s = _residual(p[ya:yb, xa:xb], s_s, b, dd)
-        foreign = support & ~comp & (r_s > self.foreign_tol)
+        wts = np.clip(s_s * (1.0 / self.level), 0.0, 1.0) * support
+        foreign = support & ~comp & (r2[ya:yb, xa:xb] > self.foreign_tol ** 2)
         o = (origin[0] + xa, origin[1] + ya)
         m00, c, mu = moments_of(wts, o)
         W, H = self.image_size
-        gu0, gv0 = origin[0] + x0, origin[1] + y0
-        # the weights reach 2 px beyond the mask: test the support against the edges
-        su0, sv0 = origin[0] + xa, origin[1] + ya
-        su1, sv1 = origin[0] + xb - 1, origin[1] + yb - 1
-        nz_v, nz_u = np.nonzero(wts > 0.02)
-        tu0, tu1 = (su0 + nz_u.min(), su0 + nz_u.max()) if nz_u.size else (su0, su1)
-        tv0, tv1 = (sv0 + nz_v.min(), sv0 + nz_v.max()) if nz_v.size else (sv0, sv1)
+        # the weights reach 2 px beyond the mask: test their extent against the edges
+        bu, bv, bw_t, bh_t = cv2.boundingRect((wts > 0.02).view(np.uint8))
+        if bw_t == 0:
+            bu, bv, bw_t, bh_t = 0, 0, xb - xa, yb - ya
+        tu0, tv0 = o[0] + bu, o[1] + bv
+        tu1, tv1 = tu0 + bw_t - 1, tv0 + bh_t - 1
         border = tu0 <= 0 or tv0 <= 0 or tu1 >= W - 1 or tv1 >= H - 1
         cut = window_edge and (tu0 <= origin[0] or tv0 <= origin[1] or tu1 >= origin[0] + w - 1
                                or tv1 >= origin[1] + h - 1) and not border
         self._cut = bool(cut)
-        partial = bool(border or cut or foreign.sum() >= 2)
-        self._last_weights = (wts, o, foreign, c, not border and not cut)
+        n_foreign = int(np.count_nonzero(foreign))
+        partial = bool(border or cut or n_foreign >= 2)
+        whole = not border and not cut
+        self._last_weights = (wts, o, foreign, c, whole, comp)
         centre, method = c, "centroid"
-        if self.shape == "sphere" and not border and not cut:
-            if foreign.sum() < 2:
+        if self.shape == "sphere" and whole:
+            if n_foreign < 2:
                 centre, method = sphere_center(c, mu, self.camera), "sphere"
             else:
                 try:
@@ -768,16 +820,16 @@ class BlobTracker:
                     method = "sphere-arcs"
                 except FeatureLostError:
                     pass  # too little outline visible: the centroid, flagged partial
-        elif self.shape == "ring" and normal is not None and not border and not cut:
+        elif self.shape == "ring" and normal is not None and whole:
             try:
-                centre, _ = ring_center(wts, o, c, self.camera, normal, foreign)
-                method = "ring-pole"
+                centre, method = self._ring_pole(normal), "ring-pole"
             except FeatureLostError:
                 partial = True  # too little ring visible: the centroid, flagged partial
         if (not cut and not partial) or self._ref is None:  # size of the last whole, unhidden blob
             self._ref = (area_px, bw, bh)
-        return Blob(float(centre[0]), float(centre[1]), m00, (int(gu0), int(gv0), bw, bh), partial,
-                    bool(border), (float(c[0]), float(c[1])), mu, method)
+        bbox = (int(x0 + origin[0]), int(y0 + origin[1]), bw, bh)
+        return Blob(float(centre[0]), float(centre[1]), m00, bbox, partial, bool(border),
+                    (float(c[0]), float(c[1])), mu, method)
 
 
 def read_image(path: str) -> np.ndarray:
