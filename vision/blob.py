@@ -163,8 +163,8 @@ def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[fl
         b = np.partition(edge, k, axis=0)[k]  # per-channel median
     else:
         b = np.asarray(background, dtype=np.float32)
-    d, dd, w = _score_vector(tuple(float(c) for c in color), tuple(float(c) for c in b),
-                             tuple(tuple(float(x) for x in c) for c in unmix), bool(achromatic))
+    d, dd, w = _score_vector(tuple(color), tuple(b.tolist()), tuple(tuple(c) for c in unmix),
+                             bool(achromatic))
     return p, b, d, dd, w
 
 
@@ -245,13 +245,12 @@ def conic_from_moments(centroid: Sequence[float], mu: np.ndarray) -> np.ndarray:
     covariance ``Sigma`` has semi-axes twice its standard deviations, and the pixel box filter
     adds 1/12 px^2 to the variance of a coverage image.
     """
-    c = np.asarray(centroid, dtype=float)
-    A = np.linalg.inv(4.0 * (np.asarray(mu, dtype=float) - _BOX_VARIANCE * np.eye(2)))
-    C = np.empty((3, 3))
-    C[:2, :2] = A
-    C[:2, 2] = C[2, :2] = -A @ c
-    C[2, 2] = c @ A @ c - 1.0
-    return C
+    cu, cv = float(centroid[0]), float(centroid[1])
+    suu, suv, svv = mu[0][0] - _BOX_VARIANCE, mu[0][1], mu[1][1] - _BOX_VARIANCE
+    k = 0.25 / (suu * svv - suv * suv)
+    a, b, c = k * svv, -k * suv, k * suu  # A = (4 Sigma)^-1 = [[a, b], [b, c]]
+    gu, gv = -(a * cu + b * cv), -(b * cu + c * cv)  # -A c
+    return np.array([[a, b, gu], [b, c, gv], [gu, gv, -(gu * cu + gv * cv) - 1.0]])
 
 
 def sphere_center(centroid: Sequence[float], mu: np.ndarray, camera: CameraParameters) -> np.ndarray:
@@ -300,7 +299,7 @@ def fit_conic(points: np.ndarray) -> np.ndarray:
     sc = np.sqrt(2.0) / np.mean(np.linalg.norm(P - m, axis=1))
     x, y = ((P - m) * sc).T
     D = np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)])
-    a, b, c, d, e, f = np.linalg.svd(D, full_matrices=False)[2][-1]
+    a, b, c, d, e, f = np.linalg.eigh(D.T @ D)[1][:, 0]  # least |D c| with |c| = 1
     Cn = np.array([[a, b / 2, d / 2], [b / 2, c, e / 2], [d / 2, e / 2, f]])
     T = np.array([[sc, 0, -sc * m[0]], [0, sc, -sc * m[1]], [0, 0, 1.0]])
     return T.T @ Cn @ T
@@ -333,9 +332,27 @@ def pole_center(C: np.ndarray, normal: Sequence[float], camera: CameraParameters
     ``normal``: the circle plane's normal in the camera frame (x right, y down, z forward);
     its sign does not matter. Returns (u, v) [px].
     """
-    l = np.linalg.solve(camera.K.T, np.asarray(normal, dtype=float))
+    nx, ny, nz = (float(x) for x in normal)
+    l = [nx / camera.px, ny / camera.py, nz - camera.u0 * nx / camera.px - camera.v0 * ny / camera.py]
     p = np.linalg.solve(C, l)
     return p[:2] / p[2]
+
+
+_RAY_STEP = 0.25  # sample spacing along a ray [px]
+
+
+@functools.lru_cache(maxsize=64)
+def _rays(n_rays: int, n_samples: int):
+    """Sample radii (n_samples,), unit directions (n_rays, 2) and the (n_rays, n_samples) offsets
+    u, v of ``n_rays`` rays from the origin, cached (read-only)."""
+    rho = np.arange(n_samples, dtype=np.float32) * np.float32(_RAY_STEP)
+    phi = np.arange(n_rays) * (2 * np.pi / n_rays)
+    dirs = np.column_stack([np.cos(phi), np.sin(phi)])
+    out = (rho, dirs, (rho[None, :] * dirs[:, :1]).astype(np.float32),
+           (rho[None, :] * dirs[:, 1:]).astype(np.float32))
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
@@ -349,23 +366,20 @@ def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
     c = np.asarray(c0, dtype=float) - np.asarray(origin, dtype=float)
     corners = np.array([[0, 0], [wd - 1, 0], [0, h - 1], [wd - 1, h - 1]], float)
     rho_max = float(np.max(np.linalg.norm(corners - c, axis=1)))
-    step = 0.25
-    rho = np.arange(0.0, rho_max + step, step, dtype=np.float32)
-    phi = np.arange(n_rays) * (2 * np.pi / n_rays)
-    dirs = np.column_stack([np.cos(phi), np.sin(phi)])
-    map_u = (c[0] + rho[None, :] * dirs[:, :1]).astype(np.float32)
-    map_v = (c[1] + rho[None, :] * dirs[:, 1:]).astype(np.float32)
-    ws = cv2.remap(w.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-    A0 = ws.sum(axis=1) * step
-    A1 = (ws * rho[None, :]).sum(axis=1) * step
+    rho, dirs, ray_u, ray_v = _rays(n_rays, int(rho_max / _RAY_STEP) + 2)
+    map_u, map_v = ray_u + np.float32(c[0]), ray_v + np.float32(c[1])
+    spoil = foreign is not None and foreign.any()
+    img = np.dstack([w, foreign]).astype(np.float32) if spoil else w.astype(np.float32)
+    prof = cv2.remap(img, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    ws = prof[..., 0] if spoil else prof
+    A0 = ws.sum(axis=1) * _RAY_STEP
+    A1 = (ws @ rho) * _RAY_STEP
     ok = A0 > 0.4 * _median(A0[A0 > 0]) if np.any(A0 > 0) else np.zeros(n_rays, bool)
-    if foreign is not None and foreign.any():
-        fs = cv2.remap(foreign.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR,
-                       borderMode=cv2.BORDER_CONSTANT)
+    if spoil:
         # Only an occluder sharing pixels with the marker's own band spoils a ray; foreign
         # pixels elsewhere on it (the hand inside the ring's hole) do not, since the colour
         # unmixing already scores them zero.
-        ok &= (fs * (ws > 0.01)).max(axis=1) <= 0.0
+        ok &= (prof[..., 1] * (ws > 0.01)).max(axis=1) <= 0.0
     if return_profiles:
         return ok, A0, A1, dirs, c, ws
     return ok, A0, A1, dirs, c
@@ -373,7 +387,7 @@ def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
 
 def ring_center(w: np.ndarray, origin: Sequence[float], c0: Sequence[float], camera: CameraParameters,
                 normal: Sequence[float], foreign: np.ndarray | None = None,
-                n_rays: int = 120) -> tuple[np.ndarray, int]:
+                n_rays: int = 72) -> tuple[np.ndarray, int]:
     """Image of a ring's centre from its coverage weights, robust to a hidden sector.
 
     Along each ray from ``c0`` (a point inside the ring's hole) the coverage integrals
