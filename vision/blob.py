@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -730,7 +731,8 @@ class BlobTracker:
         s, r2 = _score(p, b, w, dd)
         mask = ((s > 0.5 * self.level) & (r2 < 0.36)).view(np.uint8)  # residual r < 0.6
         n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        cand = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= self.min_pixels]
+        stats, cents = stats.tolist(), cents.tolist()  # Python lists: cheap to index per blob
+        cand = [i for i in range(1, n) if stats[i][cv2.CC_STAT_AREA] >= self.min_pixels]
         if validate and self._ref is not None:
             a0, w0, h0 = self._ref
             ps = self.p_s
@@ -750,14 +752,15 @@ class BlobTracker:
                                    f"{region.shape[1]}x{region.shape[0]} region at {origin}")
         ambiguous = False
         if pred is not None:
-            pp = np.asarray(pred, dtype=float) - origin
-            best = min(cand, key=lambda i: float(np.hypot(*(cents[i] - pp))))
+            pu, pv = float(pred[0]) - origin[0], float(pred[1]) - origin[1]
+            dist = {i: math.hypot(cents[i][0] - pu, cents[i][1] - pv) for i in cand}
+            best = min(cand, key=dist.__getitem__)
         else:
-            best = max(cand, key=lambda i: stats[i, cv2.CC_STAT_AREA])
+            best = max(cand, key=lambda i: stats[i][cv2.CC_STAT_AREA])
         group = self._group(best, stats, cand)
         if validate and pred is not None and self._ref is not None:
             reach = 2.0 * max(self._ref[1], self._ref[2])
-            ambiguous = any(float(np.hypot(*(cents[i] - pp))) < reach for i in cand if i not in group)
+            ambiguous = any(dist[i] < reach for i in cand if i not in group)
         blob = self._measure(r2, origin, s, lab, stats, group, window_edge, normal)
         return dataclasses.replace(blob, ambiguous=True) if ambiguous else blob
 
@@ -768,12 +771,12 @@ class BlobTracker:
         if self._ref is not None and self.last is not None:
             side = max(self._ref[1], self._ref[2])
         else:
-            side = max(stats[i, 2], stats[i, 3])
-        x, y, bw, bh = stats[i, :4]
+            side = max(stats[i][2], stats[i][3])
+        x, y, bw, bh = stats[i][:4]
         cx, cy = x + bw / 2, y + bh / 2
         out = []
         for j in cand:
-            jx, jy, jw, jh = stats[j, :4]
+            jx, jy, jw, jh = stats[j][:4]
             if (abs(jx + jw / 2 - cx) <= side * 0.6 + jw / 2
                     and abs(jy + jh / 2 - cy) <= side * 0.6 + jh / 2):
                 out.append(j)
@@ -781,17 +784,17 @@ class BlobTracker:
 
     @staticmethod
     def _group_stats(group: list[int], stats: np.ndarray) -> tuple[int, int, int]:
-        x0 = min(stats[j, 0] for j in group)
-        y0 = min(stats[j, 1] for j in group)
-        x1 = max(stats[j, 0] + stats[j, 2] for j in group)
-        y1 = max(stats[j, 1] + stats[j, 3] for j in group)
-        return int(sum(stats[j, 4] for j in group)), int(x1 - x0), int(y1 - y0)
+        x0 = min(stats[j][0] for j in group)
+        y0 = min(stats[j][1] for j in group)
+        x1 = max(stats[j][0] + stats[j][2] for j in group)
+        y1 = max(stats[j][1] + stats[j][3] for j in group)
+        return int(sum(stats[j][4] for j in group)), int(x1 - x0), int(y1 - y0)
 
     def _measure(self, r2, origin, s, lab, stats, group, window_edge, normal) -> Blob:
         h, w = s.shape
         area_px, bw, bh = self._group_stats(group, stats)
-        x0 = min(stats[j, 0] for j in group)
-        y0 = min(stats[j, 1] for j in group)
+        x0 = min(stats[j][0] for j in group)
+        y0 = min(stats[j][1] for j in group)
         xa, ya = max(x0 - 2, 0), max(y0 - 2, 0)
         xb, yb = min(x0 + bw + 2, w), min(y0 + bh + 2, h)
         lab_s = lab[ya:yb, xa:xb]
