@@ -18,7 +18,8 @@ Per resolution, in one run on this machine (compare the numbers as ratios):
     Per stereo frame (hand and ring in both eyes) on the same rendered frames of a scripted
     motion: :class:`vision.stereo.StereoTracker` given full frames, given only the windows
     it asks for (crops of the same frames), and :class:`vision.simpleblob.SimpleBlobCentres`
-    (cv2.SimpleBlobDetector) on the full frames, four detections.
+    (cv2.SimpleBlobDetector) on the full frames, four detections. Five interleaved passes;
+    each frame counts with its least time (all three are deterministic).
 ``tracker_rms_px`` (window mode), ``tracker_full_rms_px``, ``simpleblob_rms_px``
     RMS over both coordinates of all four blobs against the projection of the true marker
     centres (:meth:`plant.sim.HandEyeSim.project`); SimpleBlobDetector's keypoint nearest
@@ -97,16 +98,21 @@ def _tracker_frames(sim, n: int) -> list[tuple]:
     return frames
 
 
-def _bench_trackers(camera, frames: list[tuple], window_factor: float) -> dict:
+def _bench_trackers(camera, frames: list[tuple], window_factor: float, repeats: int = 5) -> dict:
+    """Per mode: (ms per stereo frame, RMS px, fraction found, CPU ms per stereo frame).
+
+    Each mode runs over the frames ``repeats`` times, the modes interleaved; a frame's time is
+    its least over the repeats (the same deterministic work each time: the least is the one
+    a shared machine disturbed least), summed over the frames.
+    """
     from vision.simpleblob import SimpleBlobCentres
     from vision.stereo import StereoTracker
 
-    out = {}
-    for mode in ("full", "window"):
+    def tracker_run(mode):
         tr = StereoTracker(camera, window_factor=window_factor)
         left, right, _, hs = frames[0]
         tr.update(left, right, head_state=hs)  # acquisition, not timed
-        t, cpu, err = 0.0, 0.0, []
+        ts, cs, err = [], [], []
         for left, right, truth, hs in frames[1:]:
             if mode == "full":
                 c0, t0 = time.process_time(), time.perf_counter()
@@ -118,29 +124,42 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float) -> dict:
                     wins[key] = (imgs[key[1]][v0:v0 + h, u0:u0 + w].astype(np.float32), (u0, v0))
                 c0, t0 = time.process_time(), time.perf_counter()
                 f = tr.update(windows=wins, head_state=hs)
-            t += time.perf_counter() - t0
-            cpu += time.process_time() - c0
+            ts.append(time.perf_counter() - t0)
+            cs.append(time.process_time() - c0)
             err.append(f.I_px - truth)
-        e = np.array(err)
-        out[mode] = (1e3 * t / len(e), float(np.sqrt(np.nanmean(e ** 2))), float(np.isfinite(e).mean()),
-                     1e3 * cpu / len(e))
+        return ts, cs, np.array(err)
+
     det = [SimpleBlobCentres("hand"), SimpleBlobCentres("target")]
-    t, cpu, err = 0.0, 0.0, []
-    for left, right, truth, _ in frames[1:]:
-        for e_i, img in enumerate((left, right)):
-            c0, t0 = time.process_time(), time.perf_counter()
-            found = [d(img) for d in det]
-            t += time.perf_counter() - t0
-            cpu += time.process_time() - c0
-            for m, c in enumerate(found):
-                true_uv = truth[m, [e_i, 2 + e_i]]
-                if len(c):
-                    err.append(c[np.argmin(np.linalg.norm(c - true_uv, axis=1))] - true_uv)
-                else:
-                    err.append(np.array([np.nan, np.nan]))
-    e = np.array(err)
-    out["simpleblob"] = (1e3 * t / (len(frames) - 1), float(np.sqrt(np.nanmean(e ** 2))),
-                         float(np.isfinite(e).mean()), 1e3 * cpu / (len(frames) - 1))
+
+    def simpleblob_run(_):
+        ts, cs, err = [], [], []
+        for left, right, truth, _ in frames[1:]:
+            t = c = 0.0
+            for e_i, img in enumerate((left, right)):
+                c0, t0 = time.process_time(), time.perf_counter()
+                found = [d(img) for d in det]
+                t += time.perf_counter() - t0
+                c += time.process_time() - c0
+                for m, cen in enumerate(found):
+                    true_uv = truth[m, [e_i, 2 + e_i]]
+                    err.append(cen[np.argmin(np.linalg.norm(cen - true_uv, axis=1))] - true_uv if len(cen)
+                               else np.array([np.nan, np.nan]))
+            ts.append(t)
+            cs.append(c)
+        return ts, cs, np.array(err)
+
+    modes = {"full": tracker_run, "window": tracker_run, "simpleblob": simpleblob_run}
+    runs: dict = {m: [] for m in modes}
+    for _ in range(repeats):
+        for m, fn in modes.items():
+            runs[m].append(fn(m))
+    out = {}
+    for m, rs in runs.items():
+        e = rs[0][2]
+        t = np.min([r[0] for r in rs], axis=0).sum()
+        c = np.min([r[1] for r in rs], axis=0).sum()
+        n = len(frames) - 1
+        out[m] = (1e3 * t / n, float(np.sqrt(np.nanmean(e ** 2))), float(np.isfinite(e).mean()), 1e3 * c / n)
     return out
 
 
