@@ -427,11 +427,11 @@ def ring_conics(w: np.ndarray, ring: np.ndarray,
                 origin: Sequence[float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray] | None:
     """Outer and inner edge ellipses of a whole ring from coverage moments, or None.
 
-    The hole is the one region of non-ring pixels the ring encloses. Its coverage
+    The hole is the non-ring pixels the ring encloses (not reached from the outside). Its coverage
     ``h = 1 - w`` over the hole grown by a pixel (to take in the inner edge's mixed pixels)
     has the moments of the inner ellipse, and ``w + h`` those of the outer one
     (:func:`conic_from_moments`): exact for ellipses, at a fraction of :func:`ring_center`'s
-    cost. None when the ring encloses no single hole, or its band is so thin that a pixel
+    cost. None when the ring encloses no hole, or its band is so thin that a pixel
     may mix hole and outside: then :func:`ring_center` is the estimator.
 
     Parameters
@@ -444,13 +444,15 @@ def ring_conics(w: np.ndarray, ring: np.ndarray,
     -------
     (outer, inner) : two 3x3 conics in full-image pixels, or None
     """
-    n, lab = cv2.connectedComponents((~ring).view(np.uint8), connectivity=4)
-    outside = int(lab[0, 0])
-    if n != 3 or outside == 0:  # labels: 0 the ring, then the outside and one hole
+    if ring[0, 0]:
         return None
-    k3 = np.ones((3, 3), np.uint8)
-    hole = cv2.dilate((lab == 3 - outside).view(np.uint8), k3)
-    if np.any(hole & cv2.dilate((lab == outside).view(np.uint8), k3)):
+    region = (~ring).view(np.uint8) * np.uint8(2)  # 2: not ring
+    cv2.floodFill(region, None, (0, 0), 1, flags=4)  # 1: outside, reached from the corner
+    hole = (region == 2).view(np.uint8)
+    if not hole.any():
+        return None  # the ring is open: no hole
+    hole = cv2.dilate(hole, _K3)
+    if np.any(hole & cv2.dilate((region == 1).view(np.uint8), _K3)):
         return None  # a band under two pixels wide
     h = (1.0 - w) * hole
     conics = []
