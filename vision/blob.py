@@ -289,21 +289,23 @@ def _median(a: np.ndarray) -> float:
 
 
 def fit_conic(points: np.ndarray) -> np.ndarray:
-    """Least-squares algebraic conic through points (N, 2) [px], Hartley-normalised.
-
-    Returns the 3x3 symmetric conic ``C`` with ``p^T C p = 0`` on the curve (p = (u, v, 1)).
+    """Ellipse through points (N, 2) [px] by direct least squares (Fitzgibbon; OpenCV's
+    ``fitEllipseDirect``), as the 3x3 symmetric conic ``C`` with ``p^T C p = 0`` on the curve
+    (p = (u, v, 1)) and ``C < 0`` inside.
     """
     P = np.asarray(points, dtype=float)
     if len(P) < 6:
         raise FeatureLostError(f"ring: only {len(P)} edge points, need at least 6 to fit an ellipse")
     m = P.mean(axis=0)
-    sc = np.sqrt(2.0) / np.mean(np.linalg.norm(P - m, axis=1))
-    x, y = ((P - m) * sc).T
-    D = np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)])
-    a, b, c, d, e, f = np.linalg.eigh(D.T @ D)[1][:, 0]  # least |D c| with |c| = 1
-    Cn = np.array([[a, b / 2, d / 2], [b / 2, c, e / 2], [d / 2, e / 2, f]])
-    T = np.array([[sc, 0, -sc * m[0]], [0, sc, -sc * m[1]], [0, 0, 1.0]])
-    return T.T @ Cn @ T
+    (cu, cv), (w, h), deg = cv2.fitEllipseDirect((P - m).astype(np.float32))
+    if not (w > 0 and h > 0 and math.isfinite(w * h)):
+        raise FeatureLostError("ring: the edge points fit no ellipse")
+    t = math.radians(deg)
+    ct, st, ka, kb = math.cos(t), math.sin(t), 4.0 / (w * w), 4.0 / (h * h)
+    a, b, c = ka * ct * ct + kb * st * st, (ka - kb) * ct * st, ka * st * st + kb * ct * ct
+    cu, cv = cu + float(m[0]), cv + float(m[1])  # (p - c)^T [[a, b], [b, c]] (p - c) = 1
+    gu, gv = -(a * cu + b * cv), -(b * cu + c * cv)
+    return np.array([[a, b, gu], [b, c, gv], [gu, gv, -(gu * cu + gv * cv) - 1.0]])
 
 
 def _conic_distance(C: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -369,18 +371,17 @@ def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
     rho_max = float(np.max(np.linalg.norm(corners - c, axis=1)))
     rho, dirs, ray_u, ray_v = _rays(n_rays, int(rho_max / _RAY_STEP) + 2)
     map_u, map_v = ray_u + np.float32(c[0]), ray_v + np.float32(c[1])
-    spoil = foreign is not None and foreign.any()
-    img = np.dstack([w, foreign]).astype(np.float32) if spoil else w.astype(np.float32)
-    prof = cv2.remap(img, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-    ws = prof[..., 0] if spoil else prof
+    ws = cv2.remap(w.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     A0 = ws.sum(axis=1) * _RAY_STEP
     A1 = (ws @ rho) * _RAY_STEP
     ok = A0 > 0.4 * _median(A0[A0 > 0]) if np.any(A0 > 0) else np.zeros(n_rays, bool)
-    if spoil:
+    if foreign is not None and foreign.any():
         # Only an occluder sharing pixels with the marker's own band spoils a ray; foreign
         # pixels elsewhere on it (the hand inside the ring's hole) do not, since the colour
-        # unmixing already scores them zero.
-        ok &= (prof[..., 1] * (ws > 0.01)).max(axis=1) <= 0.0
+        # unmixing already scores them zero. (Two one-channel remaps: 4x faster than one of two.)
+        fs = cv2.remap(foreign.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR,
+                       borderMode=cv2.BORDER_CONSTANT)
+        ok &= (fs * (ws > 0.01)).max(axis=1) <= 0.0
     if return_profiles:
         return ok, A0, A1, dirs, c, ws
     return ok, A0, A1, dirs, c
