@@ -8,3 +8,13 @@
 - :mod:`vision.smoother`   FeatureSmoother (filterpy constant-velocity Kalman), rts_smooth
 - :mod:`vision.synthetic`  anti-aliased test frames with exactly known centres
 """
+
+import cv2 as _cv2
+
+# OpenCV on one thread, for the whole process: the tracker's calls work on windows of ~10^3
+# pixels, where OpenCV's thread pool costs more than it saves. Measured on the rendered
+# 320x240 frames of ``lvs bench`` (2 cores): the stereo tracker ~10 % less wall time and half
+# the CPU time, cv2.SimpleBlobDetector ~25 % less wall time; a sweep's second worker gets the
+# second core instead. Switching it per call instead cost more than it saved (the pool is torn
+# down and rebuilt). Call ``cv2.setNumThreads(n)`` after importing ``vision`` to undo it.
+_cv2.setNumThreads(1)
