@@ -214,3 +214,47 @@ def test_servo_loop_flow_windows_from_smoother_predictions():
     e_V = binocular_error(normalise_features(est["hand"], CAM), normalise_features(est["target"], CAM))
     e_true = binocular_from_point(Ph, HEAD, E) - binocular_from_point(Pt, HEAD, E)
     assert np.degrees(np.abs(e_V - e_true)).max() < 0.2  # eq (4) off the epipolar plane, a few px off-centre
+
+
+def test_ring_conics_whole_and_open():
+    """A whole ring's hole and filled disc carry the moments of its two edge outlines; the mean
+    of their poles is the centre (a torus's outlines are no exact circle images: seen obliquely
+    their poles part by up to ~0.1 px, oppositely). A ring open across a sector encloses no
+    hole (None: the rays take over)."""
+    import cv2
+
+    from vision.blob import MARKER_COLORS, coverage_map, pole_center, ring_conics
+
+    rng = np.random.default_rng(21)
+    errors = []
+    for _ in range(4):
+        P, _, (Ml, Mr) = _scene(rng, None)
+        sc = syn.stereo_scene(CAM, Ml, Mr, [syn.Torus(P, 0.02, 0.0035)], head=HEAD)
+        for eye, img in enumerate((sc.left, sc.right)):
+            s, _ = coverage_map(img, MARKER_COLORS["target"])
+            ring = s > 0.5
+            w = np.clip(s, 0, 1) * cv2.dilate(ring.view(np.uint8), np.ones((5, 5), np.uint8))
+            conics = ring_conics(w, ring)
+            assert conics is not None
+            centre = np.mean([pole_center(C, sc.normals_camera[0][eye], CAM) for C in conics], axis=0)
+            errors.append(np.linalg.norm(centre - sc.truth[0][eye]))
+            v, u = np.mgrid[:CAM.height, :CAM.width]
+            tu, tv = sc.truth[0][eye]
+            wedge = np.abs(np.arctan2(v - tv, u - tu)) < 0.3  # a 34-degree sector to the right
+            assert ring_conics(np.where(wedge, 0, w), ring & ~wedge) is None
+    assert max(errors) < 0.005
+
+
+def test_fit_conic_recovers_an_ellipse():
+    from vision.blob import fit_conic
+
+    t = np.linspace(0, 2 * np.pi, 50, endpoint=False)
+    a, b, th, c = 9.0, 5.0, 0.6, np.array([120.3, 80.7])
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    P = c + (R @ np.vstack([a * np.cos(t), b * np.sin(t)])).T
+    C = fit_conic(P)
+    ph = np.column_stack([P, np.ones(len(P))])
+    assert np.abs(np.einsum("ij,jk,ik->i", ph, C, ph)).max() < 1e-6  # on the curve (C = -1 at the centre)
+    centre = np.linalg.solve(C[:2, :2], -C[:2, 2])
+    assert np.allclose(centre, c, atol=1e-6)
+    assert np.dot([*c, 1.0], C @ [*c, 1.0]) < 0  # negative inside
