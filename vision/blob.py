@@ -22,7 +22,12 @@ Coordinates are full-image pixels (u, v), u right, v down, pixel centres at inte
 ``bbox = (u_min, v_min, width, height)``. ViSP's vpImagePoint is (i, j) = (v, u).
 
 Shape models (the tracked centre is the image of the marker's 3-D centre):
-``shape="sphere"``: :func:`sphere_center`; ``shape="ring"``: :func:`ring_center`.
+``shape="sphere"``: :func:`sphere_center` (from the blob's moments), or
+:func:`sphere_center_arcs` where an occluder touches it; ``shape="ring"``: the pole of the
+vanishing line with respect to its edges, from :func:`ring_conics` (moments of the hole and
+the filled disc) when the ring is whole, else from :func:`ring_center` (edge points along
+rays that miss the occluder). The fast estimators cost ~20-60 us, the occlusion-proof ones
+~200-300 us a window (``lvs bench``).
 """
 
 from __future__ import annotations
