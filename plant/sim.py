@@ -168,6 +168,7 @@ _ARM_JOINTS = (0, 1, 2)
 _HAND_LINK = 3
 _NECK, _TILT, _LEFT, _RIGHT = 0, 1, 2, 3
 _CAMERA_LINK = {"left": _LEFT, "right": _RIGHT}
+_LINKS = [0, 1, 2, 3]  # every link of either multibody
 
 
 class PlantError(ValueError):
@@ -337,6 +338,7 @@ class HandEyeSim:
         self._alpha_cmd = np.zeros(3)
         self._sent_arm: list[float] | None = None  # motor commands PyBullet holds (step_frame)
         self._sent_head: tuple | None = None
+        self._cache: dict = {}  # ground truth read from the current simulation state (_cached)
         self.time = 0.0
         self.reset(np.array([0.0, math.radians(40), math.radians(80)]))
 
@@ -412,28 +414,9 @@ class HandEyeSim:
                 self._p.changeVisualShape(key[0], key[1], rgbaColor=rgba)
             self._hidden.clear()
             return
-        M = self.camera_pose(side)
-        centres, radii, keys, colours = [], [], [], []
-        for body in (self._arm, self._head):
-            links = sorted({lk for b, lk, *_ in self._spheres if b == body})
-            states = dict(zip(links, self._p.getLinkStates(body, links), strict=True))
-            for b, lk, c, r, rgba in self._spheres:
-                if b != body:
-                    continue
-                pos, quat = states[lk][4], states[lk][5]
-                Rw = np.array(self._p.getMatrixFromQuaternion(quat)).reshape(3, 3)
-                centres.append(world_to_sigma(np.asarray(pos) + Rw @ c))
-                radii.append(r)
-                keys.append((b, lk))
-                colours.append(rgba)
-        if self._target_body is not None:
-            centres.append(self.target_position())
-            radii.append(RING_RADIUS + RING_TUBE_RADIUS)
-            keys.append((self._target_body, -1))
-            colours.append(_rgba(TARGET_RGB))
-        Pc = (np.array(centres) - M[:3, 3]) @ M[:3, :3]
-        r = np.array(radii) * 1.05 + 0.002  # margin for the meshes' facets and round-off
-        X, Y, Z = Pc.T
+        M = self._link_pose(self._head, self._camera_link(side))
+        centres, r, keys, colours = self._cached("spheres", self._sphere_centres)
+        X, Y, Z = ((centres - M[:3, 3]) @ M[:3, :3]).T
         inside = ((Z > NEAR - r) & (Z < FAR + r)
                   & ((X - x0 * Z) / math.hypot(1, x0) > -r) & ((x1 * Z - X) / math.hypot(1, x1) > -r)
                   & ((Y - y0 * Z) / math.hypot(1, y0) > -r) & ((y1 * Z - Y) / math.hypot(1, y1) > -r))
@@ -441,6 +424,24 @@ class HandEyeSim:
             if show == (key in self._hidden):  # state changes only
                 self._p.changeVisualShape(key[0], key[1], rgbaColor=rgba if show else rgba[:3] + [0.0])
                 (self._hidden.discard if show else self._hidden.add)(key)
+
+    def _sphere_centres(self) -> tuple[np.ndarray, np.ndarray, list, list]:
+        """The bounding spheres of :meth:`_cull` in the current state, the target's last:
+        centres (n, 3) Sigma_0 [m], radii (n,) [m] with a margin, (body, link) keys, colours."""
+        centres, radii, keys, colours = [], [], [], []
+        for b, lk, c, r, rgba in self._spheres:
+            M = self._link_pose(b, lk)
+            centres.append(M[:3, :3] @ c + M[:3, 3])
+            radii.append(r)
+            keys.append((b, lk))
+            colours.append(rgba)
+        if self._target_body is not None:
+            centres.append(self.target_position())
+            radii.append(RING_RADIUS + RING_TUBE_RADIUS)
+            keys.append((self._target_body, -1))
+            colours.append(_rgba(TARGET_RGB))
+        r = np.array(radii) * 1.05 + 0.002  # margin for the meshes' facets and round-off
+        return np.array(centres), r, keys, colours
 
     def _build_head(self) -> int:
         g = self.geometry
@@ -520,6 +521,7 @@ class HandEyeSim:
                 self._target_body = None
         else:
             self.set_target(target)
+        self._changed()
 
     def set_target(self, P) -> None:
         """Move the target ring centre to ``P`` (3,) Sigma_0 [m], its axis pointing at the head centre."""
@@ -537,6 +539,7 @@ class HandEyeSim:
                 baseOrientation=quat)
         else:
             self._p.resetBasePositionAndOrientation(self._target_body, pos, quat)
+        self._changed()
 
     def set_joint_velocities(self, u) -> None:
         """Command arm joint velocities ``u`` (3,) [rad/s], held until changed."""
@@ -559,6 +562,7 @@ class HandEyeSim:
         if instant:
             for i, q in zip((_LEFT, _RIGHT, _TILT), a, strict=True):
                 self._p.resetJointState(self._head, i, float(q), self._p.getJointState(self._head, i)[1])
+            self._changed()
             return
         self._alpha_cmd = a
         self._camera_mode = "position"
@@ -578,6 +582,7 @@ class HandEyeSim:
         body = self._p.createMultiBody(baseMass=0, baseVisualShapeIndex=vis,
                                        basePosition=sigma_to_world(P).tolist())
         self._extra_bodies.add(body)
+        self._changed()
         return body
 
     def move_body(self, body: int, P) -> None:
@@ -586,6 +591,7 @@ class HandEyeSim:
             raise PlantError(f"move_body: {body} is not an object added by add_sphere")
         self._p.resetBasePositionAndOrientation(body, sigma_to_world(_vec3(P, "position")).tolist(),
                                                 [0, 0, 0, 1])
+        self._changed()
 
     def remove_body(self, body: int) -> None:
         """Remove an object made by :meth:`add_sphere`."""
@@ -593,6 +599,7 @@ class HandEyeSim:
             raise PlantError(f"remove_body: {body} is not an object added by add_sphere")
         self._p.removeBody(body)
         self._extra_bodies.discard(body)
+        self._changed()
 
     def step_frame(self) -> None:
         """Advance one frame, 1/30 s = 8 physics steps, holding the commands.
@@ -620,29 +627,49 @@ class HandEyeSim:
                                             targetPositions=list(head[1]),
                                             forces=[CAMERA_FORCE_LIMIT] * 3, positionGains=[0.5] * 3)
             self._sent_head = head
+        joint_states, step = p.getJointStates, p.stepSimulation  # one client lookup each, not 8
+        u_cmd = self._u.tolist()
         for _ in range(self.STEPS_PER_FRAME):
-            q = [s[0] for s in p.getJointStates(self._arm, _ARM_JOINTS)]
-            u = [0.0 if (qi >= h and ui > 0) or (qi <= lw and ui < 0) else float(ui)
-                 for qi, ui, lw, h in zip(q, self._u, lo, hi, strict=True)]
+            q = [s[0] for s in joint_states(self._arm, _ARM_JOINTS)]
+            u = [0.0 if (qi >= h and ui > 0) or (qi <= lw and ui < 0) else ui
+                 for qi, ui, lw, h in zip(q, u_cmd, lo, hi, strict=True)]
             if u != self._sent_arm:
                 p.setJointMotorControlArray(self._arm, _ARM_JOINTS, pybullet.VELOCITY_CONTROL,
                                             targetVelocities=u, forces=[ARM_FORCE_LIMIT] * 3)
                 self._sent_arm = u
-            p.stepSimulation()
+            step()
         self.time += self.FRAME_DT
+        self._changed()
 
     # ----- ground truth ----------------------------------------------------------------------
+    # Read from PyBullet once per simulation state: a loop period asks for the same poses about
+    # ten times (log, projections, culling and view of both eyes). Whatever changes the state
+    # (step_frame, reset, set_target, an instant set_camera_angles, the add/move/remove_body of
+    # extra objects) calls _changed(), which forgets what was read.
+    def _changed(self) -> None:
+        """The simulation state changed: forget the ground truth read from the old one."""
+        self._cache.clear()
+
+    def _cached(self, key, read):
+        """``read()`` on the current simulation state, called once per state (not a copy)."""
+        if key not in self._cache:
+            self._cache[key] = read()
+        return self._cache[key]
+
+    def _arm_states(self) -> list:
+        return self._cached("arm", lambda: self._p.getJointStates(self._arm, _ARM_JOINTS))
+
     def joint_angles(self) -> np.ndarray:
         """Arm joints (j0, j1, j2) [rad], shape (3,)."""
-        return np.array([s[0] for s in self._p.getJointStates(self._arm, _ARM_JOINTS)])
+        return np.array([s[0] for s in self._arm_states()])
 
     def joint_velocities(self) -> np.ndarray:
         """Measured arm joint velocities [rad/s], shape (3,)."""
-        return np.array([s[1] for s in self._p.getJointStates(self._arm, _ARM_JOINTS)])
+        return np.array([s[1] for s in self._arm_states()])
 
     def joint_torques(self) -> np.ndarray:
         """Motor torques applied in the last physics step [N m], shape (3,) (limit ARM_FORCE_LIMIT)."""
-        return np.array([s[3] for s in self._p.getJointStates(self._arm, _ARM_JOINTS)])
+        return np.array([s[3] for s in self._arm_states()])
 
     def at_joint_limit(self) -> np.ndarray:
         """Which arm joints are at (or past) a limit, shape (3,) bool."""
@@ -651,33 +678,41 @@ class HandEyeSim:
 
     def camera_angles(self) -> np.ndarray:
         """(alpha_L, alpha_R, alpha_D) [rad], shape (3,)."""
-        return np.array([s[0] for s in self._p.getJointStates(self._head, [_LEFT, _RIGHT, _TILT])])
+        states = self._cached("head", lambda: self._p.getJointStates(self._head, [_LEFT, _RIGHT, _TILT]))
+        return np.array([s[0] for s in states])
 
     def _link_pose(self, body: int, link: int) -> np.ndarray:
-        s = self._p.getLinkState(body, link, computeForwardKinematics=True)
-        M = np.eye(4)
-        M[:3, :3] = SIGMA_TO_WORLD.T @ np.array(self._p.getMatrixFromQuaternion(s[5])).reshape(3, 3)
-        M[:3, 3] = world_to_sigma(s[4])
-        return M
+        """``o_M_link`` (4, 4) in Sigma_0 (not a copy); all links of ``body`` are read at once."""
+        return self._cached(body, lambda: self._link_poses(body))[link]
+
+    def _link_poses(self, body: int) -> np.ndarray:
+        p = self._p
+        matrix = p.getMatrixFromQuaternion  # one client lookup, not one per link
+        states = p.getLinkStates(body, _LINKS, computeForwardKinematics=1)
+        poses = np.zeros((len(states), 4, 4))
+        poses[:, 3, 3] = 1.0
+        poses[:, :3, :3] = SIGMA_TO_WORLD.T @ np.array([matrix(s[5]) for s in states]).reshape(-1, 3, 3)
+        poses[:, :3, 3] = world_to_sigma([s[4] for s in states])
+        return poses
 
     def hand_position(self) -> np.ndarray:
         """Centre of the hand marker = hand point of eq (1), Sigma_0 [m], shape (3,)."""
-        return self._link_pose(self._arm, _HAND_LINK)[:3, 3]
+        return self._link_pose(self._arm, _HAND_LINK)[:3, 3].copy()
 
     def target_position(self) -> np.ndarray | None:
         """Centre of the target ring, Sigma_0 [m], shape (3,); None when no target is drawn."""
         if self._target_body is None:
             return None
-        pos, _ = self._p.getBasePositionAndOrientation(self._target_body)
-        return world_to_sigma(pos)
+        return world_to_sigma(self._cached(
+            "target", lambda: self._p.getBasePositionAndOrientation(self._target_body)[0]))
 
     def camera_pose(self, side: str) -> np.ndarray:
         """``o_M_c`` (4, 4): pose of the left/right camera frame in Sigma_0, from the link state."""
-        return self._link_pose(self._head, self._camera_link(side))
+        return self._link_pose(self._head, self._camera_link(side)).copy()
 
     def project(self, side: str, P) -> np.ndarray:
         """Pixel (u, v) where Sigma_0 points ``P`` (..., 3) appear in the ``side`` image, (..., 2)."""
-        M = self.camera_pose(side)
+        M = self._link_pose(self._head, self._camera_link(side))
         Pc = (np.asarray(P, dtype=float) - M[:3, 3]) @ M[:3, :3]
         c = self.camera
         return np.stack([c.px * Pc[..., 0] / Pc[..., 2] + c.u0,
@@ -692,7 +727,7 @@ class HandEyeSim:
 
     def _view_matrix(self, side: str) -> list[float]:
         """OpenGL view matrix (column-major 16 floats) of a camera: eye axes (x, -y, -z) of the camera."""
-        M = self.camera_pose(side)
+        M = self._link_pose(self._head, self._camera_link(side))
         R = SIGMA_TO_WORLD @ M[:3, :3] @ np.diag([1.0, -1.0, -1.0])
         t = sigma_to_world(M[:3, 3])
         V = np.eye(4)

@@ -139,6 +139,41 @@ def test_camera_pose_matches_stereo_poses(sim):
             np.testing.assert_allclose(sim.camera_pose(side), M, rtol=0, atol=1e-6)
 
 
+def test_ground_truth_follows_every_state_change(sim):
+    """Poses and readings are read once per simulation state: each way of changing it must show."""
+    def fresh():  # straight from PyBullet, no cache
+        p = sim._p
+        hand = world_to_sigma(p.getLinkState(sim._arm, 3, computeForwardKinematics=True)[4])
+        left = world_to_sigma(p.getLinkState(sim._head, 2, computeForwardKinematics=True)[4])
+        target = world_to_sigma(p.getBasePositionAndOrientation(sim._target_body)[0])
+        joints = [s[0] for s in p.getJointStates(sim._arm, [0, 1, 2])]
+        alpha = [s[0] for s in p.getJointStates(sim._head, [2, 3, 1])]
+        return hand, left, target, joints, alpha
+
+    def check():
+        hand, left, target, joints, alpha = fresh()
+        np.testing.assert_array_equal(sim.hand_position(), hand)
+        np.testing.assert_array_equal(sim.camera_pose("left")[:3, 3], left)
+        np.testing.assert_array_equal(sim.target_position(), target)
+        np.testing.assert_array_equal(sim.joint_angles(), joints)
+        np.testing.assert_array_equal(sim.camera_angles(), alpha)
+
+    sim.reset(np.radians([0, 40, 80]), (0.1, -0.1, 0.05), target=SCENARIO_POINTS[0])
+    check()
+    sim.hand_position()[:] = 0.0  # a caller's change of a returned array stays its own
+    check()
+    sim.set_joint_velocities([0.1, 0.3, -0.2])
+    sim.set_camera_velocities([0.2, 0.1, -0.1])
+    sim.step_frame()
+    check()
+    sim.set_camera_angles((0.0, 0.05, 0.1), instant=True)
+    check()
+    sim.set_target(SCENARIO_POINTS[1])
+    check()
+    sim.reset(np.radians([0, 30, 90]), (0.0, 0.0, 0.0), target=SCENARIO_POINTS[0])
+    check()
+
+
 def test_camera_velocity_and_position_modes(sim):
     a = np.array([0.1, -0.1, 0.2])
     w = np.array([0.5, -0.3, 0.2])
