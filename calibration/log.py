@@ -101,6 +101,7 @@ FIELDS: dict[str, _Field] = {
     "truth_hand_px": _Field((4,), float, "allowed", False),
     "truth_target_px": _Field((4,), float, "allowed", False),
 }
+_FLOATS = [name for name, spec in FIELDS.items() if spec.dtype is float]
 _VALIDITY = {"hand_raw": "hand_valid", "hand_smooth": "hand_valid",
              "target_raw": "target_valid", "target_smooth": "target_valid"}
 _CAMERA_KEYS = ("px", "py", "u0", "v0", "width", "height")
@@ -268,7 +269,7 @@ class RunLogWriter:
         """
         if self._closed:
             raise LogError(f"log {self.path}: append after close")
-        unknown = set(frame) - set(FIELDS)
+        unknown = frame.keys() - FIELDS.keys()
         if unknown:
             raise LogError(f"log {self.path}: unknown field(s) {sorted(unknown)}; known: {list(FIELDS)}")
         if self._n == len(self._buf["t"]):
@@ -278,14 +279,18 @@ class RunLogWriter:
                 self._buf[name] = grown
         row = {}
         for name, spec in FIELDS.items():
-            if name not in frame or frame[name] is None:
+            value = frame.get(name)
+            if value is None:
                 if spec.required:
                     raise LogError(f"log {self.path}: frame {self._n} lacks required field {name!r}")
                 row[name] = np.full(spec.shape, np.nan)
             else:
-                row[name] = np.asarray(frame[name], dtype=spec.dtype)
-        one = {name: a[None] for name, a in row.items()}
-        _check_frames(one, f"log {self.path}, frame {self._n}")
+                row[name] = np.asarray(value, dtype=spec.dtype)
+        # a frame of right shapes and finite numbers only is valid at a glance (the usual one);
+        # any other is checked field by field, and may still be valid (NaN where allowed)
+        if not (all(a.shape == FIELDS[name].shape for name, a in row.items())
+                and np.isfinite(np.concatenate([row[name].reshape(-1) for name in _FLOATS])).all()):
+            _check_frames({name: a[None] for name, a in row.items()}, f"log {self.path}, frame {self._n}")
         if self._n and row["t"] < self._buf["t"][self._n - 1]:
             raise LogError(f"log {self.path}: frame {self._n} has t={float(row['t'])}, "
                            f"before the previous frame")
