@@ -146,10 +146,11 @@ class LinearVS:
                               normalise_features(m.I_target_px, self.camera), self.form)
         return e_V[:2] if self.planar else e_V
 
-    def control(self, m: Measurement, lambda_: float) -> np.ndarray:
-        """Eq (7)/(8): ``u = -lambda R e_V`` (or ``-lambda R_px (I - I_d)``), shape (3,)."""
+    def control(self, m: Measurement, lambda_: float, e: np.ndarray | None = None) -> np.ndarray:
+        """Eq (7)/(8): ``u = -lambda R e_V`` (or ``-lambda R_px (I - I_d)``), shape (3,);
+        ``e``: :meth:`error` of ``m`` if the caller has it already."""
         R = self.R_px if self.R_px is not None else self.R
-        return _embed(lvs_law(R, self.error(m), lambda_))
+        return _embed(lvs_law(R, self.error(m) if e is None else e, lambda_))
 
 
 # ----- C-VS ------------------------------------------------------------------------------
@@ -425,9 +426,10 @@ class ConventionalVS:
              else forward(m.joints, g.Lu, g.Lf))
         return jacobian(m.joints, g.Lu, g.Lf), stereo_image_jacobian(o_M_l, o_M_r, I, P)
 
-    def control(self, m: Measurement, lambda_: float) -> np.ndarray:
-        """Eq (14), shape (3,); planar: ``u[0] = 0``."""
-        e = self.error(m)
+    def control(self, m: Measurement, lambda_: float, e: np.ndarray | None = None) -> np.ndarray:
+        """Eq (14), shape (3,); planar: ``u[0] = 0``. ``e``: :meth:`error` of ``m`` if the caller
+        has it already."""
+        e = self.error(m) if e is None else e
         J_R, J_I = self.jacobians(m)
         if self.planar:
             return _embed(cvs_law(J_R[np.ix_([0, 2], [1, 2])], J_I[:, [0, 2]], e, lambda_))

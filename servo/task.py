@@ -72,7 +72,7 @@ class Measurement:
     @property
     def features_finite(self) -> bool:
         """True if both hand and target features are finite numbers."""
-        return bool(np.all(np.isfinite(self.I_hand_px)) and np.all(np.isfinite(self.I_target_px)))
+        return bool(np.isfinite(self.I_hand_px).all() and np.isfinite(self.I_target_px).all())
 
 
 def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray:
@@ -94,8 +94,9 @@ class Law(Protocol):
     def error(self, m: Measurement) -> np.ndarray:
         """The task error e of this period."""
 
-    def control(self, m: Measurement, lambda_: float) -> np.ndarray:
-        """Joint velocities (3,) [rad/s] for gain ``lambda_``, linear in ``lambda_``."""
+    def control(self, m: Measurement, lambda_: float, e: np.ndarray | None = None) -> np.ndarray:
+        """Joint velocities (3,) [rad/s] for gain ``lambda_``, linear in ``lambda_``;
+        ``e``: this period's :meth:`error` if already computed."""
 
     def reset(self) -> None:
         """Forget any state kept between periods."""
@@ -155,8 +156,7 @@ def saturate(v: np.ndarray, vmax: np.ndarray | float | None) -> tuple[np.ndarray
         return v, False
     vmax = np.broadcast_to(np.asarray(vmax, dtype=float), v.shape)
     a = np.abs(v)
-    with np.errstate(divide="ignore"):
-        ratios = np.where(a > 0, vmax / np.where(a > 0, a, 1.0), np.inf)
+    ratios = np.where(a > 0, vmax / np.where(a > 0, a, 1.0), np.inf)  # never divides by zero
     k = float(np.min(ratios)) if ratios.size else math.inf
     if k >= 1.0:
         return v, False
@@ -267,10 +267,10 @@ class ServoTask:
         flags = set()
         try:
             e = np.asarray(self.law.error(m), dtype=float)
-            u1 = np.asarray(self.law.control(m, 1.0), dtype=float)
-            if not (np.all(np.isfinite(e)) and np.all(np.isfinite(u1))):
+            u1 = np.asarray(self.law.control(m, 1.0, e), dtype=float)
+            if not (np.isfinite(e).all() and np.isfinite(u1).all()):
                 raise ServoInputError("the law gave a non-finite error or command")
-            if self.joint_lower is not None and not np.all(np.isfinite(m.joints)):
+            if self.joint_lower is not None and not np.isfinite(m.joints).all():
                 raise ServoInputError("joint readings are not finite: the joint-limit guard "
                                       "cannot act")
         except ServoInputError as exc:
