@@ -190,7 +190,7 @@ class StereoPerception:
         for i, (name, sm) in enumerate(zip(("hand", "target"), self.smoothers, strict=True)):
             if name not in self.markers:
                 continue
-            z = raw[i] if np.all(np.isfinite(raw[i])) else None
+            z = raw[i] if np.isfinite(raw[i]).all() else None
             try:
                 smooth[i] = sm.update(z)
             except FeatureLostError as exc:

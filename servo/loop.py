@@ -256,23 +256,23 @@ class ServoLoop:
             halt = stop != "timeout" or k == n_max
             if coast and not halt:  # hold the last command measured features gave
                 u, w = self._guard(u_last, m.joints), w_last
-            if halt or hold or not (np.all(np.isfinite(u)) and np.all(np.isfinite(w))):
+            if halt or hold or not (np.isfinite(u).all() and np.isfinite(w).all()):
                 u = np.zeros(3)
                 w = np.zeros(3) if halt or hold else np.where(np.isfinite(w), w, 0.0)
             if not coast:
                 u_last, w_last = u, w
             sim.set_joint_velocities(u)
             sim.set_camera_velocities(w)
+            valid = np.isfinite(raw).all(axis=1) & np.isfinite(smooth).all(axis=1)  # hand, target
+            hand, target = sim.hand_position(), sim.target_position()
             self.log.append(
                 t=t, joints=m.joints, joint_velocity_cmd=u, camera_angles=m.camera_angles,
                 hand_raw=raw[0], hand_smooth=smooth[0], target_raw=raw[1], target_smooth=smooth[1],
-                hand_valid=bool(np.all(np.isfinite(raw[0])) and np.all(np.isfinite(smooth[0]))),
-                target_valid=bool(np.all(np.isfinite(raw[1])) and np.all(np.isfinite(smooth[1]))),
+                hand_valid=bool(valid[0]), target_valid=bool(valid[1]),
                 cameras_moving=bool(np.any(w != 0)),
                 truth_joints=sim.joint_angles(), truth_camera_angles=sim.camera_angles(),
-                truth_hand=sim.hand_position(), truth_target=sim.target_position(),
-                truth_hand_px=self._truth_px(sim.hand_position()),
-                truth_target_px=self._truth_px(sim.target_position()))
+                truth_hand=hand, truth_target=target,
+                truth_hand_px=self._truth_px(hand), truth_target_px=self._truth_px(target))
             if halt:
                 break
             sim.step_frame()
