@@ -81,10 +81,9 @@ def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray
     ``x = (u - u0)/px``, ``y = (v - v0)/py`` (ViSP's pixel-to-metre), both cameras sharing one
     set of intrinsics. Shape (..., 4) -> (..., 4).
     """
-    I_px = np.asarray(I_px, dtype=float)
-    x = (I_px[..., :2] - camera.u0) / camera.px
-    y = (I_px[..., 2:] - camera.v0) / camera.py
-    return np.concatenate([x, y], axis=-1)
+    centre = np.array([camera.u0, camera.u0, camera.v0, camera.v0])
+    focal = np.array([camera.px, camera.px, camera.py, camera.py])
+    return (np.asarray(I_px, dtype=float) - centre) / focal
 
 
 class Law(Protocol):
