@@ -616,8 +616,9 @@ class HandEyeSim:
             head = ("position", tuple(self._alpha_cmd.tolist()))
         if head != self._sent_head:
             cam_joints = [_LEFT, _RIGHT, _TILT]
-            p.setJointMotorControl2(self._head, _NECK, pybullet.POSITION_CONTROL, targetPosition=0.0,
-                                    force=CAMERA_FORCE_LIMIT)
+            if self._sent_head is None:  # first step after a reset: the neck is held at 0
+                p.setJointMotorControl2(self._head, _NECK, pybullet.POSITION_CONTROL, targetPosition=0.0,
+                                        force=CAMERA_FORCE_LIMIT)
             if head[0] == "velocity":
                 p.setJointMotorControlArray(self._head, cam_joints, pybullet.VELOCITY_CONTROL,
                                             targetVelocities=list(head[1]),
