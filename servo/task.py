@@ -153,10 +153,9 @@ def saturate(v: np.ndarray, vmax: np.ndarray | float | None) -> tuple[np.ndarray
     v = np.asarray(v, dtype=float)
     if vmax is None:
         return v, False
-    vmax = np.broadcast_to(np.asarray(vmax, dtype=float), v.shape)
     a = np.abs(v)
-    ratios = np.where(a > 0, vmax / np.where(a > 0, a, 1.0), np.inf)  # never divides by zero
-    k = float(np.min(ratios)) if ratios.size else math.inf
+    ratios = np.where(a > 0, np.asarray(vmax, dtype=float) / np.where(a > 0, a, 1.0), np.inf)
+    k = float(ratios.min()) if ratios.size else math.inf
     if k >= 1.0:
         return v, False
     return v * k, True
@@ -187,12 +186,12 @@ def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np
     u_guarded : ndarray, shape (3,)
     acted : bool
     """
-    u = np.asarray(u, dtype=float).copy()
+    u = np.asarray(u, dtype=float)
     j = np.asarray(j, dtype=float)
     up = np.maximum((np.asarray(upper) - j) / dt, 0.0)
     lo = np.minimum((np.asarray(lower) - j) / dt, 0.0)
     clipped = np.clip(u, lo, up)
-    return clipped, bool(np.any(clipped != u))
+    return clipped, bool((clipped != u).any())
 
 
 class ServoTask:
@@ -277,7 +276,7 @@ class ServoTask:
             self.gain_value, self.valid = 0.0, False
             self.flags, self.reason = frozenset({"invalid_input"}), str(exc)
             return np.zeros(3)
-        lam = self._gain(float(np.max(np.abs(u1))) if u1.size else 0.0)
+        lam = self._gain(float(np.abs(u1).max()) if u1.size else 0.0)
         u, sat = saturate(lam * u1, self.vmax)
         if sat:
             flags.add("saturated")
