@@ -715,9 +715,8 @@ class HandEyeSim:
         """Pixel (u, v) where Sigma_0 points ``P`` (..., 3) appear in the ``side`` image, (..., 2)."""
         M = self._link_pose(self._head, self._camera_link(side))
         Pc = (np.asarray(P, dtype=float) - M[:3, 3]) @ M[:3, :3]
-        c = self.camera
-        return np.stack([c.px * Pc[..., 0] / Pc[..., 2] + c.u0,
-                         c.py * Pc[..., 1] / Pc[..., 2] + c.v0], axis=-1)
+        c = self.camera  # u = px X/Z + u0, v = py Y/Z + v0
+        return np.array([c.px, c.py]) * Pc[..., :2] / Pc[..., 2:] + np.array([c.u0, c.v0])
 
     # ----- rendering -------------------------------------------------------------------------
     @staticmethod
