@@ -737,7 +737,7 @@ class HandEyeSim:
 
     def _draw(self, side: str, u_first: float, v_first: float, w: int, h: int, k: int) -> np.ndarray:
         """Render pixels u_first.., v_first.. (w x h of the full image) at k x k samples each:
-        uint8 (k h, k w, 3)."""
+        the renderer's uint8 RGBA buffer, (k h, k w, 4)."""
         t0, c0 = time.perf_counter(), time.process_time()
         c = self.camera
         ox, oy = RENDERER_OFFSET_PX[self.renderer]
@@ -761,7 +761,7 @@ class HandEyeSim:
                 img = self._p.getCameraImage(*args, **kwargs)[2]
         else:
             img = self._p.getCameraImage(*args, **kwargs)[2]
-        out = np.asarray(img, dtype=np.uint8).reshape(k * h, k * w, 4)[..., :3]
+        out = np.asarray(img, dtype=np.uint8).reshape(k * h, k * w, 4)
         RENDER_CLOCK["calls"] += 1
         RENDER_CLOCK["wall_s"] += time.perf_counter() - t0
         RENDER_CLOCK["cpu_s"] += time.process_time() - c0
@@ -775,7 +775,7 @@ class HandEyeSim:
         """
         self._camera_link(side)
         c = self.camera
-        return self._draw(side, 0, 0, c.width, c.height, 1)
+        return self._draw(side, 0, 0, c.width, c.height, 1)[..., :3]
 
     def render_window(self, side: str, u0: int, v0: int, w: int, h: int, k: int = 8) -> np.ndarray:
         """Pixels ``u0..u0+w-1``, ``v0..v0+h-1`` of the ``side`` image, each the mean of k x k samples.
@@ -794,12 +794,17 @@ class HandEyeSim:
         if w < 1 or h < 1 or k < 1 or k * w > 4096 or k * h > 4096:
             raise PlantError(f"render_window: window {w}x{h} at k={k} is empty or larger than 4096 "
                              "samples per side; use a smaller window or k")
-        img = self._draw(side, int(u0), int(v0), int(w), int(h), int(k))
+        rgba = self._draw(side, int(u0), int(v0), int(w), int(h), int(k))
         if k == 1:
-            return img.astype(np.float32)
-        acc = np.uint16 if k <= 16 else np.uint32          # exact integer sums of k*k samples
-        s = img.reshape(h, k, k * w * 3).sum(axis=1, dtype=acc)        # the k rows of each pixel row
-        s = s.reshape(h, w, k, 3).sum(axis=2, dtype=acc)                # the k columns of each pixel
+            return rgba[..., :3].astype(np.float32)
+        # exact integer sums of the k x k samples of each pixel, on the contiguous RGBA buffer: the
+        # k sample rows in one reduction, then the k sample columns added one by one (a numpy
+        # reduction over that short, strided axis is several times slower)
+        acc = np.uint16 if k <= 16 else np.uint32
+        rows = rgba.reshape(h, k, k * w * 4).sum(axis=1, dtype=acc).reshape(h, w, k, 4)
+        s = rows[:, :, 0, :3].copy()
+        for i in range(1, k):
+            s += rows[:, :, i, :3]
         return s.astype(np.float32) / np.float32(k * k)
 
     # ----- lifetime --------------------------------------------------------------------------
