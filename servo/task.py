@@ -72,7 +72,7 @@ class Measurement:
     @property
     def features_finite(self) -> bool:
         """True if both hand and target features are finite numbers."""
-        return bool(np.all(np.isfinite(self.I_hand_px)) and np.all(np.isfinite(self.I_target_px)))
+        return bool(np.isfinite(self.I_hand_px).all() and np.isfinite(self.I_target_px).all())
 
 
 def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray:
@@ -81,10 +81,9 @@ def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray
     ``x = (u - u0)/px``, ``y = (v - v0)/py`` (ViSP's pixel-to-metre), both cameras sharing one
     set of intrinsics. Shape (..., 4) -> (..., 4).
     """
-    I_px = np.asarray(I_px, dtype=float)
-    x = (I_px[..., :2] - camera.u0) / camera.px
-    y = (I_px[..., 2:] - camera.v0) / camera.py
-    return np.concatenate([x, y], axis=-1)
+    centre = np.array([camera.u0, camera.u0, camera.v0, camera.v0])
+    focal = np.array([camera.px, camera.px, camera.py, camera.py])
+    return (np.asarray(I_px, dtype=float) - centre) / focal
 
 
 class Law(Protocol):
@@ -94,8 +93,9 @@ class Law(Protocol):
     def error(self, m: Measurement) -> np.ndarray:
         """The task error e of this period."""
 
-    def control(self, m: Measurement, lambda_: float) -> np.ndarray:
-        """Joint velocities (3,) [rad/s] for gain ``lambda_``, linear in ``lambda_``."""
+    def control(self, m: Measurement, lambda_: float, e: np.ndarray | None = None) -> np.ndarray:
+        """Joint velocities (3,) [rad/s] for gain ``lambda_``, linear in ``lambda_``;
+        ``e``: this period's :meth:`error` if already computed."""
 
     def reset(self) -> None:
         """Forget any state kept between periods."""
@@ -153,11 +153,9 @@ def saturate(v: np.ndarray, vmax: np.ndarray | float | None) -> tuple[np.ndarray
     v = np.asarray(v, dtype=float)
     if vmax is None:
         return v, False
-    vmax = np.broadcast_to(np.asarray(vmax, dtype=float), v.shape)
     a = np.abs(v)
-    with np.errstate(divide="ignore"):
-        ratios = np.where(a > 0, vmax / np.where(a > 0, a, 1.0), np.inf)
-    k = float(np.min(ratios)) if ratios.size else math.inf
+    ratios = np.where(a > 0, np.asarray(vmax, dtype=float) / np.where(a > 0, a, 1.0), np.inf)
+    k = float(ratios.min()) if ratios.size else math.inf
     if k >= 1.0:
         return v, False
     return v * k, True
@@ -188,12 +186,12 @@ def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np
     u_guarded : ndarray, shape (3,)
     acted : bool
     """
-    u = np.asarray(u, dtype=float).copy()
+    u = np.asarray(u, dtype=float)
     j = np.asarray(j, dtype=float)
     up = np.maximum((np.asarray(upper) - j) / dt, 0.0)
     lo = np.minimum((np.asarray(lower) - j) / dt, 0.0)
     clipped = np.clip(u, lo, up)
-    return clipped, bool(np.any(clipped != u))
+    return clipped, bool((clipped != u).any())
 
 
 class ServoTask:
@@ -267,10 +265,10 @@ class ServoTask:
         flags = set()
         try:
             e = np.asarray(self.law.error(m), dtype=float)
-            u1 = np.asarray(self.law.control(m, 1.0), dtype=float)
-            if not (np.all(np.isfinite(e)) and np.all(np.isfinite(u1))):
+            u1 = np.asarray(self.law.control(m, 1.0, e), dtype=float)
+            if not (np.isfinite(e).all() and np.isfinite(u1).all()):
                 raise ServoInputError("the law gave a non-finite error or command")
-            if self.joint_lower is not None and not np.all(np.isfinite(m.joints)):
+            if self.joint_lower is not None and not np.isfinite(m.joints).all():
                 raise ServoInputError("joint readings are not finite: the joint-limit guard "
                                       "cannot act")
         except ServoInputError as exc:
@@ -278,7 +276,7 @@ class ServoTask:
             self.gain_value, self.valid = 0.0, False
             self.flags, self.reason = frozenset({"invalid_input"}), str(exc)
             return np.zeros(3)
-        lam = self._gain(float(np.max(np.abs(u1))) if u1.size else 0.0)
+        lam = self._gain(float(np.abs(u1).max()) if u1.size else 0.0)
         u, sat = saturate(lam * u1, self.vmax)
         if sat:
             flags.add("saturated")
