@@ -9,6 +9,7 @@ as ``lvs servo``: what is logged for calibration is what the servo will see.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -19,7 +20,16 @@ from vision.blob import FeatureLostError
 from vision.smoother import FeatureSmoother
 from vision.stereo import StereoTracker
 
-__all__ = ["FullFrames", "Windows", "Percept", "StereoPerception", "READOUTS", "servo_smoother"]
+__all__ = ["FullFrames", "Windows", "Percept", "StereoPerception", "READOUTS", "servo_smoother",
+           "WINDOW_FACTOR"]
+
+#: Side of the tracker's windows in units of the blob's size, for recording and servoing: a
+#: window's pixels do not depend on its size, so any window that holds the blob gives the
+#: same features, and a smaller one renders in less time. Measured on 60 episodes (random
+#: start-target pairs, turning cameras; ``lvs sweep --vary pair,camera_turn``): 1.5 gave the
+#: same stop reasons and final errors as 2.0 in 12 % less wall time; 1.25 no faster (the ring
+#: is cut by its window more often, which asks for a larger one).
+WINDOW_FACTOR = 1.5
 
 
 class Readout(Protocol):
@@ -166,6 +176,7 @@ class StereoPerception:
         self.corrupt = corrupt
         self.k = 0
         self._restarts = [sm.reacquired for sm in self.smoothers]
+        self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0}
         self._restart_k: list[int | None] = [None, None]
 
     def restart_lost(self) -> None:
@@ -176,8 +187,18 @@ class StereoPerception:
                 sm.reset()
 
     def step(self, sim, head_state=None) -> Percept:
-        """Perceive one period. ``head_state = (alpha, head, E)`` refines the ring centre."""
-        feats = self.tracker.update(**self.readout.capture(sim, self.tracker), head_state=head_state)
+        """Perceive one period. ``head_state = (alpha, head, E)`` refines the ring centre.
+
+        Adds the wall time of its three stages to :attr:`time_s` (``readout``, the rendering
+        included; ``track``; ``smooth``, the corruption hook included) [s].
+        """
+        t0 = time.perf_counter()
+        frames = self.readout.capture(sim, self.tracker)
+        t1 = time.perf_counter()
+        feats = self.tracker.update(**frames, head_state=head_state)
+        t2 = time.perf_counter()
+        self.time_s["readout"] += t1 - t0
+        self.time_s["track"] += t2 - t1
         raw = feats.I_px.copy()
         for i in range(2):  # a centre the tracker flags unreliable (a partly hidden blob's
             if not feats.reliable[i].all():  # plain centroid) is no measurement
@@ -200,6 +221,7 @@ class StereoPerception:
         coasting = " and ".join(name for name, sm in zip(("hand", "target"), self.smoothers, strict=True)
                                 if name in self.markers and sm.initialised and not sm.lost
                                 and sm.coasting)
+        self.time_s["smooth"] += time.perf_counter() - t2
         return Percept(raw, smooth, lost, coasting, self._hold_reason())
 
     def freeze(self) -> None:

@@ -23,7 +23,7 @@ import numpy as np
 
 from calibration.log import RunLogWriter
 from calibration.maps import PAPER_REGION
-from calibration.perception import StereoPerception
+from calibration.perception import WINDOW_FACTOR, StereoPerception
 from plant.geometry import Geometry
 from plant.kinematics import forward
 from plant.sim import HandEyeSim
@@ -150,7 +150,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
     extra = {"motion": spec.motion, "samples": spec.samples, "cameras": spec.cameras,
              "region_deg": np.degrees(spec.region).round(6).tolist(), "segment": spec.segment,
              "speed_rad_s": spec.speed, "camera_angles_logged": spec.log_camera_angles}
-    eyes = StereoPerception(spec.readout or Windows(), StereoTracker(camera, window_factor=2.0),
+    eyes = StereoPerception(spec.readout or Windows(), StereoTracker(camera, window_factor=WINDOW_FACTOR),
                             markers=("hand",))
     with HandEyeSim(g, seed=spec.seed) as sim, \
             RunLogWriter(out, kind="record", geometry=g, camera=camera, seed=spec.seed, extra=extra) as log:

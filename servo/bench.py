@@ -10,6 +10,9 @@ Per resolution, in one run on this machine (compare the numbers as ratios):
 ``loop_step_ms``, ``loop_over_render``
     Mean period of the full-frame servo loop (render, track, smooth, law, gaze, log,
     physics) over the standard episode, and its ratio to ``render_pair_ms``.
+``loop_breakdown_ms``
+    Where that period went, per stage (the episode's ``time_ms_per_frame``: render, readout,
+    track, smooth, control, log, physics; the rest is the loop's bookkeeping).
 ``realtime_factor``, ``realtime_factor_windows``, ``realtime_factor_default``
     Simulated seconds per wall second of the standard episode -- paper-1's first
     ``episode_time_s`` seconds (default 3 s, the transit; the loop's own clock) -- with full
@@ -196,6 +199,7 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
     row["render_pair_ms"], row["render_pair_cpu_ms"] = rw_full, rc_full
     row["loop_step_ms"] = 1e3 * m_full["wall_time_s"] / m_full["steps"]
     row["loop_over_render"] = row["loop_step_ms"] / rw_full
+    row["loop_breakdown_ms"] = m_full["time_ms_per_frame"]
     row["realtime_factor"] = m_full["realtime_factor"]
     row["realtime_factor_windows"] = m_win["realtime_factor"]
     row["realtime_factor_default"] = m_def["realtime_factor"]

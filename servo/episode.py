@@ -22,7 +22,7 @@ import numpy as np
 
 from calibration.log import RunLogWriter, load_log
 from calibration.maps import CalibrationMap, model_map
-from calibration.perception import READOUTS, StereoPerception
+from calibration.perception import READOUTS, WINDOW_FACTOR, StereoPerception
 from plant.geometry import Geometry
 from plant.kinematics import forward
 from plant.sim import HandEyeSim
@@ -90,7 +90,7 @@ class EpisodeSpec:
     camera_turn: CameraTurn | None = None
     render: str = "windows"
     supersample: int = 4
-    window_factor: float = 2.0
+    window_factor: float = WINDOW_FACTOR
     gain: float = 1.5
     vmax: float = 1.0
     loop: LoopConfig = field(default_factory=LoopConfig)
@@ -203,6 +203,7 @@ def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
         "realtime_factor": round(outcome.sim_time_s / outcome.wall_time_s, 3)
         if outcome.wall_time_s > 0 else None,
         "steps": outcome.frames,
+        "time_ms_per_frame": {k: round(1e3 * v / outcome.frames, 4) for k, v in outcome.time_s.items()},
         "law": spec.law,
         "scenario": spec.scenario.name,
         "joint_path_deviation_deg": round(joint_path_deviation_deg(log.truth_joints), 6),

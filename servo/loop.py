@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from calibration.log import RunLogWriter
+from plant.sim import RENDER_CLOCK
 
 if TYPE_CHECKING:  # the perception block (filterpy) is imported by whoever builds the loop
     from calibration.perception import StereoPerception
@@ -125,6 +126,11 @@ class LoopOutcome:
     reason_text: str = ""
     events: list[tuple[float, str]] = field(default_factory=list)
     joint_speed_after_stop_rad_s: float = 0.0
+    time_s: dict[str, float] = field(default_factory=dict)
+    """Wall time of the loop's stages over the run [s]: ``render`` (the plant's drawing),
+    ``readout`` (the rest of reading the cameras), ``track``, ``smooth``, ``control`` (law,
+    gaze and the stop rules), ``log``, ``physics``; ``wall_time_s`` less their sum is the
+    loop's own bookkeeping."""
 
 
 class ServoLoop:
@@ -195,7 +201,10 @@ class ServoLoop:
         holding = False                  # holding on inconsistent estimates (Percept.hold)
         events: list[tuple[float, str]] = []
         u_last = w_last = np.zeros(3)    # the last command computed from measured features
-        wall0 = time.perf_counter()
+        clock = time.perf_counter
+        spent = dict.fromkeys(("control", "log", "physics"), 0.0)
+        seen0, render0 = dict(self.perception.time_s), RENDER_CLOCK["wall_s"]
+        wall0 = clock()
         self.task.reset()
         self.gaze.reset()
         for fault in self.faults:
@@ -206,6 +215,7 @@ class ServoLoop:
             for fault in self.faults:
                 fault.before_frame(k, sim)
             p = self.perception.step(sim, self.head_state() if self.head_state else None)
+            t_control = clock()
             raw, smooth, lost = p.raw, p.smooth, p.lost
             if lost and cfg.resume_on_reappear:
                 if not waiting:
@@ -263,6 +273,8 @@ class ServoLoop:
                 u_last, w_last = u, w
             sim.set_joint_velocities(u)
             sim.set_camera_velocities(w)
+            t_log = clock()
+            spent["control"] += t_log - t_control
             valid = np.isfinite(raw).all(axis=1) & np.isfinite(smooth).all(axis=1)  # hand, target
             hand, target = sim.hand_position(), sim.target_position()
             self.log.append(
@@ -273,10 +285,17 @@ class ServoLoop:
                 truth_joints=sim.joint_angles(), truth_camera_angles=sim.camera_angles(),
                 truth_hand=hand, truth_target=target,
                 truth_hand_px=self._truth_px(hand), truth_target_px=self._truth_px(target))
+            t_physics = clock()
+            spent["log"] += t_physics - t_log
             if halt:
                 break
             sim.step_frame()
-        wall = time.perf_counter() - wall0
+            spent["physics"] += clock() - t_physics
+        wall = clock() - wall0
+        render = RENDER_CLOCK["wall_s"] - render0
+        seen = {key: v - seen0[key] for key, v in self.perception.time_s.items()}
+        spent = {"render": render, "readout": seen["readout"] - render, "track": seen["track"],
+                 "smooth": seen["smooth"], **spent}
         sim.step_frame()  # one frame at zero command: how fast is the arm still moving?
         after = float(np.max(np.abs(sim.joint_velocities())))
         for fault in self.faults:
@@ -285,4 +304,5 @@ class ServoLoop:
         self.log.update_extra(events=[[t_s, what] for t_s, what in events], stop_reason=stop)
         self.log.flush()
         return LoopOutcome(stop_reason=stop, frames=k + 1, sim_time_s=k * dt, wall_time_s=wall,
-                           reason_text=text, events=events, joint_speed_after_stop_rad_s=after)
+                           reason_text=text, events=events, joint_speed_after_stop_rad_s=after,
+                           time_s=spent)

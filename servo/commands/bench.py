@@ -69,5 +69,8 @@ def run(args) -> int:
     print(f"{'':32s}" + "".join(f"{k:>12s}" for k in keys))
     for key, label in _ROWS:
         print(f"{label:32s}" + "".join(f"{out[k][key]:12.4g}" for k in keys))
+    for stage in out[keys[0]]["loop_breakdown_ms"]:
+        print(f"{'full-frame loop: ' + stage + ' [ms]':32s}"
+              + "".join(f"{out[k]['loop_breakdown_ms'][stage]:12.4g}" for k in keys))
     print("fit_R (eq 5) [ms]: " + ", ".join(f"{n} samples {ms:g}" for n, ms in out["fit_ms"].items()))
     return 0
