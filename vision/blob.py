@@ -437,8 +437,10 @@ def ring_conics(w: np.ndarray, ring: np.ndarray,
     ``h = 1 - w`` over the hole grown by a pixel (to take in the inner edge's mixed pixels)
     has the moments of the inner ellipse, and ``w + h`` those of the outer one
     (:func:`conic_from_moments`): exact for ellipses, at a fraction of :func:`ring_center`'s
-    cost. None when the ring encloses no hole, or its band is so thin that a pixel
-    may mix hole and outside: then :func:`ring_center` is the estimator.
+    cost. None when the ring encloses no hole, or its band is a pixel wide (the grown hole
+    would take in the outside): then :func:`ring_center` is the estimator. A band so thin
+    that its pixels mix hole and outside biases the two ellipses apart, which the caller's
+    agreement test (:meth:`BlobTracker._ring_pole`) catches.
 
     Parameters
     ----------
@@ -458,8 +460,8 @@ def ring_conics(w: np.ndarray, ring: np.ndarray,
     if not hole.any():
         return None  # the ring is open: no hole
     hole = cv2.dilate(hole, _K3)
-    if np.any(hole & cv2.dilate((region == 1).view(np.uint8), _K3)):
-        return None  # a band under two pixels wide
+    if np.any(hole & (region == 1).view(np.uint8)):
+        return None  # a band a pixel wide: the grown hole reaches the outside
     h = (1.0 - w) * hole
     conics = []
     for m in (w + h, h):
