@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from benchmarks.bad_inputs import CASES, ROOT, make_fixtures, run_all
@@ -67,12 +68,18 @@ def _lvs(*args, **kw):
 def test_a_killed_recording_leaves_a_log_that_calibrate_reads(tmp_path: Path):
     log = tmp_path / "explore.npz"
     rec = _lvs("record", "--out", log, "--samples", "400", "--quiet")
-    deadline = time.monotonic() + 60
-    # kill once at least two periodic rewrites happened (the log is rewritten about once a second)
+    from calibration.log import load_log
+
+    deadline = time.monotonic() + 90
+    # kill once a periodic rewrite (about once a second) holds a motion calibrate can fit: 20
+    # frames and 2 deg of j1 and j2 (what the log holds, not how long it took on a busy machine)
     while time.monotonic() < deadline and rec.poll() is None:
-        time.sleep(0.5)
-        if log.exists() and log.stat().st_size > 30_000:
-            time.sleep(1.0)
+        time.sleep(0.3)
+        try:
+            j = load_log(str(log)).joints
+        except (OSError, ValueError):  # not written yet (LogError is a ValueError)
+            continue
+        if len(j) >= 20 and np.all(np.degrees(np.ptp(j[:, 1:], axis=0)) >= 2.0):
             break
     assert rec.poll() is None, "the recording finished before it could be killed; use more samples"
     rec.send_signal(signal.SIGKILL)
@@ -83,7 +90,6 @@ def test_a_killed_recording_leaves_a_log_that_calibrate_reads(tmp_path: Path):
     out, err = cal.communicate(timeout=60)
     assert cal.returncode == 0, err
     assert "frames used" in out and (tmp_path / "MAP.json").exists()
-    from calibration.log import load_log
     from calibration.maps import load_map
 
     assert len(load_log(str(log))) >= 20
