@@ -102,8 +102,8 @@ def error_line(command: str, exc: BaseException) -> str:
     """The one stderr line for an exception: ``lvs CMD: error: ...`` for a user error,
     ``lvs CMD: internal error (Type: ...)`` with the way to the traceback for a bug."""
     text = " ".join(str(exc).split())
-    if isinstance(exc, OSError) and exc.strerror and exc.filename and str(exc.filename) not in text:
-        text = f"{exc.filename}: {exc.strerror}"
+    if isinstance(exc, OSError) and exc.strerror and exc.filename:  # an OS call failed on a path
+        text = f"{exc.filename}: {exc.strerror}; check the path and that you may write there"
     if is_user_error(exc):
         return f"lvs {command}: error: {text or type(exc).__name__}"
     if isinstance(exc, MemoryError):

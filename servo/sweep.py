@@ -240,8 +240,9 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     bad = [v for v in vary if v not in VARY]
     if bad:
         raise SweepError(f"--vary {','.join(bad)}: unknown; choose from {', '.join(VARY)}")
-    if episodes < 1 or (workers is not None and workers < 1):
-        raise SweepError("--episodes and --workers must be at least 1")
+    for name, value in (("--episodes", episodes), ("--workers", workers)):
+        if value is not None and value < 1:
+            raise SweepError(f"{name} {value}: must be at least 1")
     _faults(faults)  # fail before any work if the faults do not parse
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

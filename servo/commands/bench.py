@@ -58,8 +58,10 @@ def run(args) -> int:
     from servo.bench import RESOLUTIONS, bench
 
     res = [_resolution(r) for r in args.resolution] if args.resolution else list(RESOLUTIONS)
-    if not (0.2 <= args.episode_time <= 60) or not (1 <= args.repeats <= 1000):
-        raise ValueError("--episode-time must be 0.2..60 s and --repeats 1..1000")
+    if not 0.2 <= args.episode_time <= 60:
+        raise ValueError(f"--episode-time {args.episode_time}: must be between 0.2 and 60 s")
+    if not 1 <= args.repeats <= 1000:
+        raise ValueError(f"--repeats {args.repeats}: must be between 1 and 1000")
     out = bench(res, episode_time_s=args.episode_time, repeats=args.repeats)
     if args.json:
         json.dump(out, sys.stdout)

@@ -86,6 +86,12 @@ def spec_from_args(args):
     from servo.loop import LoopConfig
     from servo.scenarios import scenario_from_args
 
+    if args.resolution:
+        try:
+            Geometry().with_overrides([f"resolution={args.resolution}"])
+        except ValueError:
+            raise ValueError(f"--resolution {args.resolution}: expected WxH, 16 to 4096 pixels a side, "
+                             "for example 640x480") from None
     overrides = list(args.set) + ([f"resolution={args.resolution}"] if args.resolution else [])
     g = Geometry().with_overrides(overrides)
     sc = scenario_from_args(g, args.scenario, args.start, args.target, args.start_joints,
