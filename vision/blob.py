@@ -341,9 +341,13 @@ def pole_center(C: np.ndarray, normal: Sequence[float], camera: CameraParameters
     its sign does not matter. Returns (u, v) [px].
     """
     nx, ny, nz = (float(x) for x in normal)
-    l = [nx / camera.px, ny / camera.py, nz - camera.u0 * nx / camera.px - camera.v0 * ny / camera.py]
-    p = np.linalg.solve(C, l)
-    return p[:2] / p[2]
+    l0, l1 = nx / camera.px, ny / camera.py
+    l2 = nz - camera.u0 * l0 - camera.v0 * l1
+    (a, b, d), (_, c, e), (_, _, f) = C.tolist()  # symmetric: p ~ adj(C) l (scale cancels)
+    p0 = (c * f - e * e) * l0 + (d * e - b * f) * l1 + (b * e - c * d) * l2
+    p1 = (d * e - b * f) * l0 + (a * f - d * d) * l1 + (b * d - a * e) * l2
+    p2 = (b * e - c * d) * l0 + (b * d - a * e) * l1 + (a * c - b * b) * l2
+    return np.array([p0 / p2, p1 / p2])
 
 
 _RAY_STEP = 0.25  # sample spacing along a ray [px]
@@ -714,7 +718,9 @@ class BlobTracker:
         if not self._last_weights[4]:  # cut or on the border: no centre model
             return self.last
         centre = self._ring_pole(normal)  # may raise FeatureLostError
-        self.last = dataclasses.replace(self.last, u=float(centre[0]), v=float(centre[1]), method="ring-pole")
+        b = self.last
+        self.last = Blob(float(centre[0]), float(centre[1]), b.area, b.bbox, b.partial, b.border, b.centroid,
+                         b.mu, "ring-pole", b.ambiguous)
         return self.last
 
     def _ring_pole(self, normal: Sequence[float]) -> np.ndarray:
@@ -801,6 +807,7 @@ class BlobTracker:
         return int(sum(stats[j][4] for j in group)), int(x1 - x0), int(y1 - y0)
 
     def _measure(self, r2, origin, s, lab, stats, group, window_edge, normal) -> Blob:
+        n_labels = len(stats)
         h, w = s.shape
         area_px, bw, bh = self._group_stats(group, stats)
         x0 = min(stats[j][0] for j in group)
@@ -810,14 +817,18 @@ class BlobTracker:
         lab_s = lab[ya:yb, xa:xb]
         comp = np.isin(lab_s, group) if len(group) > 1 else lab_s == group[0]
         comp8 = comp.view(np.uint8)
-        support = cv2.dilate(comp8, _K5).view(bool) & ((lab_s == 0) | comp)
+        support = cv2.dilate(comp8, _K5).view(bool)
+        if n_labels > 2:  # other components nearby: the weights stay off them
+            support &= (lab_s == 0) | comp
         s_s = s[ya:yb, xa:xb]
         si = s_s[cv2.erode(comp8, _K3).view(bool)]
         if len(si) >= 5:
             level = float(np.partition(si, len(si) // 2)[len(si) // 2])  # median of the interior
             if level > 0.2:
                 self.level = level
-        wts = np.clip(s_s * (1.0 / self.level), 0.0, 1.0) * support
+        wts = s_s * np.float32(1.0 / self.level)
+        np.clip(wts, 0.0, 1.0, out=wts)
+        wts *= support
         foreign = support & ~comp & (r2[ya:yb, xa:xb] > self.foreign_tol ** 2)
         o = (origin[0] + xa, origin[1] + ya)
         m00, c, mu = moments_of(wts, o)
