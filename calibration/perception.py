@@ -21,7 +21,7 @@ from vision.smoother import FeatureSmoother
 from vision.stereo import StereoTracker
 
 __all__ = ["FullFrames", "Windows", "Percept", "StereoPerception", "READOUTS", "servo_smoother",
-           "WINDOW_FACTOR"]
+           "WINDOW_FACTOR", "SUPERSAMPLE"]
 
 #: Side of the tracker's windows in units of the blob's size, for recording and servoing: a
 #: window's pixels do not depend on its size, so any window that holds the blob gives the
@@ -30,6 +30,11 @@ __all__ = ["FullFrames", "Windows", "Percept", "StereoPerception", "READOUTS", "
 #: same stop reasons and final errors as 2.0 in 12 % less wall time; 1.25 no faster (the ring
 #: is cut by its window more often, which asks for a larger one).
 WINDOW_FACTOR = 1.5
+
+#: Default ``k`` of the supersampled windows, for recording and servoing. Measured on the same
+#: 60 episodes: k = 2 halves the rendering and keeps final errors within 0.6 mm, but with the
+#: cameras turning only 25 % of them met the 0.02 px convergence test (98 % at k = 4).
+SUPERSAMPLE = 4
 
 
 class Readout(Protocol):
@@ -62,7 +67,7 @@ class Windows:
     the tracker has no track it asks for the whole image, rendered once per eye.
     """
 
-    k: int = 4
+    k: int = SUPERSAMPLE
     name: str = "windows"
 
     def capture(self, sim, tracker: StereoTracker) -> dict:

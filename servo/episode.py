@@ -22,7 +22,7 @@ import numpy as np
 
 from calibration.log import RunLogWriter, load_log
 from calibration.maps import CalibrationMap, model_map
-from calibration.perception import READOUTS, WINDOW_FACTOR, StereoPerception
+from calibration.perception import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, StereoPerception
 from plant.geometry import Geometry
 from plant.kinematics import forward
 from plant.sim import HandEyeSim
@@ -89,7 +89,7 @@ class EpisodeSpec:
     gaze: bool = True
     camera_turn: CameraTurn | None = None
     render: str = "windows"
-    supersample: int = 4
+    supersample: int = SUPERSAMPLE
     window_factor: float = WINDOW_FACTOR
     gain: float = 1.5
     vmax: float = 1.0

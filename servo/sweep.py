@@ -53,7 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calibration.perception import WINDOW_FACTOR
+from calibration.perception import SUPERSAMPLE, WINDOW_FACTOR
 
 __all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "SweepError", "episode_params", "run_sweep",
            "load_table", "summarise", "plot_summary"]
@@ -217,7 +217,7 @@ def _write_table(path: Path, rows: list[dict]) -> None:
 
 def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, seed: int = 0,
               vary: Sequence[str] = ("pair",), faults: Sequence[str] = (), max_time_s: float = 20.0,
-              render: str = "windows", supersample: int = 4, window_factor: float = WINDOW_FACTOR,
+              render: str = "windows", supersample: int = SUPERSAMPLE, window_factor: float = WINDOW_FACTOR,
               overrides: Sequence[str] = (), start_method: str = "spawn", latency_frames: int = 0,
               resume_on_reappear: bool = False,
               progress: Callable[[int, int, dict], None] | None = None) -> dict:

@@ -16,6 +16,8 @@ from __future__ import annotations
 import argparse
 import os
 
+from servo.commands import add_camera_options
+
 HELP = "record exploration motions (images in the loop) for calibration"
 
 
@@ -34,9 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="do not log the camera encoders (the differential calibration needs none)")
     p.add_argument("--region", metavar="j0=LO:HI,j1=LO:HI,j2=LO:HI",
                    help="joint region [deg] (default j0=0:0,j1=20:60,j2=60:100)")
-    p.add_argument("--render", choices=["windows", "full"], default="windows",
-                   help="camera readout, as in lvs servo (default windows)")
-    p.add_argument("--supersample", type=int, default=4, metavar="K", help="window supersampling (default 4)")
+    add_camera_options(p)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter, e.g. resolution=640x480")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
@@ -52,8 +52,6 @@ def run(args) -> int:
         raise ValueError(f"--samples {args.samples}: use 2 to 100000 waypoints")
     if not 1 <= args.segment <= 100000:
         raise ValueError(f"--segment {args.segment}: must be at least 1")
-    if not 1 <= args.supersample <= 16:
-        raise ValueError(f"--supersample {args.supersample}: use 1 to 16")
     out_dir = os.path.dirname(os.path.abspath(args.out))
     if not os.path.isdir(out_dir):
         raise ValueError(f"--out {args.out}: directory {out_dir} does not exist")

@@ -20,6 +20,7 @@ import sys
 import numpy as np
 
 from plant.geometry import Geometry
+from servo.commands import add_camera_options
 
 HELP = "servo the arm to a target from stereo images (L-VS eq 7/8 or C-VS eq 14)"
 
@@ -48,10 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="sinusoidal pan disturbance no law is told about, e.g. 5,1")
     v = p.add_argument_group("cameras and loop")
     v.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
-    v.add_argument("--render", choices=["windows", "full"], default="windows",
-                   help="windows around the markers (default) or full frames")
-    v.add_argument("--supersample", type=int, default=4, metavar="K",
-                   help="k x k supersampling of the windows (default 4; 1 = plain pixels)")
+    add_camera_options(v)
     v.add_argument("--noise-px", type=float, default=0.0, metavar="S",
                    help="Gaussian noise on every feature [px] (default 0)")
     v.add_argument("--latency-frames", type=int, default=0, metavar="N",
@@ -98,7 +96,7 @@ def spec_from_args(args):
                             args.target_joints)
     bounds = (("--gain", args.gain, 1e-3, 100), ("--noise-px", args.noise_px, 0, 50),
               ("--tol-px", args.tol_px, 1e-4, 100), ("--max-time", args.max_time, 0.1, 3600),
-              ("--supersample", args.supersample, 1, 16), ("--latency-frames", args.latency_frames, 0, 30))
+              ("--latency-frames", args.latency_frames, 0, 30))
     for name, value, lo, hi in bounds:
         if not (np.isfinite(value) and lo <= value <= hi):
             raise ValueError(f"{name} {value}: must be between {lo:g} and {hi:g}")

@@ -14,6 +14,8 @@ from __future__ import annotations
 import json
 import sys
 
+from servo.commands import add_camera_options
+
 HELP = "Monte Carlo sweep of servo episodes over targets, laws, miscalibration, noise, faults"
 
 
@@ -34,9 +36,7 @@ def add_arguments(p) -> None:
                    help="a marker lost and measured again resumes the episode (default: stop)")
     p.add_argument("--max-time", type=float, default=20.0, metavar="S",
                    help="timeout of each episode [s] of simulated time (default 20)")
-    p.add_argument("--render", choices=["windows", "full"], default="windows",
-                   help="camera readout (default windows)")
-    p.add_argument("--supersample", type=int, default=4, metavar="K", help="k of the windows (default 4)")
+    add_camera_options(p)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter of the true system")
     p.add_argument("--start-method", choices=["spawn", "fork"], default="spawn",
