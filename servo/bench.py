@@ -4,9 +4,10 @@ Per resolution, in one run on this machine (compare the numbers as ratios):
 
 ``render_pair_ms``
     Rendering time per frame (both full frames) inside the full-frame standard episode
-    (:data:`plant.sim.RENDER_CLOCK`): the floor of a full-frame loop, measured in the same
-    run as the loop so that a loaded machine slows both alike. ``render_pair_alone_ms``:
-    median of ``render("left") + render("right")`` alone at the start of paper-1.
+    (its ``time_ms_per_frame["render"]``): the floor of a full-frame loop, measured in the
+    same run and over the same periods as the loop so that a loaded machine slows both alike.
+    ``render_pair_alone_ms``: median of ``render("left") + render("right")`` alone at the
+    start of paper-1.
 ``loop_step_ms``, ``loop_over_render``
     Mean period of the full-frame servo loop (render, track, smooth, law, gaze, log,
     physics) over the standard episode, and its ratio to ``render_pair_ms``.
@@ -64,10 +65,11 @@ def _median_ms(fn, repeats: int) -> tuple[float, float]:
     return 1e3 * float(np.median(ts)), 1e3 * float(np.median(cs))
 
 
-def _episode(g, sc, render: str, k: int, t_s: float) -> tuple[dict, float, float, float]:
-    """Metrics of the standard episode; its CPU ms per frame (the CPU time of the episode
-    less that of a 4-frame one, the setting up, over the extra frames); and the wall and CPU
-    ms per frame spent rendering in it (:data:`plant.sim.RENDER_CLOCK`)."""
+def _episode(g, sc, render: str, k: int, t_s: float) -> tuple[dict, float, float]:
+    """Metrics of the standard episode (its wall time per stage in ``time_ms_per_frame``);
+    its CPU ms per frame (the CPU time of the episode less that of a 4-frame one, the setting
+    up, over the extra frames); and the CPU ms per frame spent rendering in it
+    (:data:`plant.sim.RENDER_CLOCK`)."""
     from plant.sim import RENDER_CLOCK
     from servo.episode import EpisodeSpec, run_episode
     from servo.loop import LoopConfig
@@ -79,11 +81,10 @@ def _episode(g, sc, render: str, k: int, t_s: float) -> tuple[dict, float, float
         r0 = dict(RENDER_CLOCK)
         c0 = time.process_time()
         m = run_episode(spec).metrics
-        out.append((m, time.process_time() - c0, RENDER_CLOCK["wall_s"] - r0["wall_s"],
-                    RENDER_CLOCK["cpu_s"] - r0["cpu_s"]))
-    (m0, c0, _, _), (m, c, rw, rc) = out
+        out.append((m, time.process_time() - c0, RENDER_CLOCK["cpu_s"] - r0["cpu_s"]))
+    (m0, c0, _), (m, c, rc) = out
     n = m["steps"]
-    return m, 1e3 * (c - c0) / max(n - m0["steps"], 1), 1e3 * rw / n, 1e3 * rc / n
+    return m, 1e3 * (c - c0) / max(n - m0["steps"], 1), 1e3 * rc / n
 
 
 def _tracker_frames(sim, n: int) -> list[tuple]:
@@ -193,9 +194,10 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
         sim.reset(sc.start_joints, camera_angles=alpha, target=sc.target)
         frames = _tracker_frames(sim, track_frames)
     dt_ms = 1e3 * HandEyeSim.FRAME_DT
-    (m_full, c_full, rw_full, rc_full), (m_win, c_win, _, _), (m_def, c_def, _, _) = (
+    (m_full, c_full, rc_full), (m_win, c_win, _), (m_def, c_def, _) = (
         _episode(g, sc, "full", 1, episode_time_s), _episode(g, sc, "windows", 1, episode_time_s),
         _episode(g, sc, "windows", spec.supersample, episode_time_s))
+    rw_full = m_full["time_ms_per_frame"]["render"]
     row["render_pair_ms"], row["render_pair_cpu_ms"] = rw_full, rc_full
     row["loop_step_ms"] = 1e3 * m_full["wall_time_s"] / m_full["steps"]
     row["loop_over_render"] = row["loop_step_ms"] / rw_full

@@ -151,7 +151,7 @@ class Blob:
 
 def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[float] | None,
              unmix: Sequence[Sequence[float]] = (), achromatic: bool = False):
-    """float32 RGB pixels, background b, direction d = m - b, |d|^2 and the score vector w.
+    """float32 RGB pixels, background b, |d|^2 (d = m - b) and the score vector w.
 
     ``s = (p - b) . w`` with ``w = d' / (d . d')``, where ``d'`` is ``d`` with the directions
     of the ``unmix`` colours (``c - b``) and, if ``achromatic``, the grey axis (1, 1, 1)
@@ -169,14 +169,14 @@ def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[fl
         b = np.partition(edge, k, axis=0)[k]  # per-channel median
     else:
         b = np.asarray(background, dtype=np.float32)
-    d, dd, w = _score_vector(tuple(color), tuple(b.tolist()), tuple(tuple(c) for c in unmix),
+    dd, w = _score_vector(tuple(color), tuple(b.tolist()), tuple(tuple(c) for c in unmix),
                              bool(achromatic))
-    return p, b, d, dd, w
+    return p, b, dd, w
 
 
 @functools.lru_cache(maxsize=256)
 def _score_vector(color: tuple, b: tuple, unmix: tuple, achromatic: bool):
-    """d = m - b, |d|^2 and the score vector w of :func:`_prepare`, cached: the background
+    """|d|^2 (d = m - b) and the score vector w of :func:`_prepare`, cached: the background
     of a tracked window repeats from frame to frame, and the QR costs more than the rest."""
     b = np.asarray(b, dtype=np.float32)
     d = np.asarray(color, dtype=np.float32) - b
@@ -191,10 +191,9 @@ def _score_vector(color: tuple, b: tuple, unmix: tuple, achromatic: bool):
         dp = dp - Q @ (Q.T @ dp)
     if float(dp @ d) < 0.05 * dd:
         raise FeatureLostError("marker colour cannot be told from the colours it is unmixed from")
-    d.flags.writeable = False
     w = (dp / float(dp @ d)).astype(np.float32)
     w.flags.writeable = False
-    return d, dd, w
+    return dd, w
 
 
 def _score(p: np.ndarray, b: np.ndarray, w: np.ndarray, dd: float) -> tuple[np.ndarray, np.ndarray]:
@@ -223,7 +222,7 @@ def coverage_map(region: np.ndarray, color: Sequence[float],
     -------
     s, r : ndarray, shape (h, w), float32
     """
-    p, b, d, dd, w = _prepare(region, color, background)
+    p, b, dd, w = _prepare(region, color, background)
     s, r2 = _score(p, b, w, dd)
     return s, np.sqrt(np.maximum(r2, 0.0))
 
@@ -743,7 +742,7 @@ class BlobTracker:
 
     def _search(self, region: np.ndarray, origin: tuple[int, int], pred: np.ndarray | None,
                 validate: bool, window_edge: bool, normal: Sequence[float] | None) -> Blob:
-        p, b, d, dd, w = _prepare(region, self.color, self.background, self.unmix, self.achromatic)
+        p, b, dd, w = _prepare(region, self.color, self.background, self.unmix, self.achromatic)
         s, r2 = _score(p, b, w, dd)
         mask = ((s > 0.5 * self.level) & (r2 < 0.36)).view(np.uint8)  # residual r < 0.6
         n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
