@@ -41,6 +41,13 @@ def plot_all(a, out_dir: Path) -> list[Path]:
     title = (f"light: U < U0 = {a.U0:.3g}, dark: movable area, U < {a.U0_movable:.3g}; "
              "red: dU/dt > 0")
 
+    def save(fig, name: str) -> Path:
+        fig.suptitle(title, fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out_dir / name, dpi=120)
+        plt.close(fig)
+        return out_dir / name
+
     def xz(j):
         p = forward(j, g.Lu, g.Lf) * 1e3
         return np.stack([p[..., 0], p[..., 2]], axis=-1)
@@ -51,22 +58,12 @@ def plot_all(a, out_dir: Path) -> list[Path]:
     ax.plot([g.W * 1e3], [g.G * 1e3], "g^", label="head")
     ax.set(xlabel="x [mm]", ylabel="z [mm]", title="Fig 9 analogue: domain of attraction (x-z)",
            aspect="equal")
-    fig.suptitle(title, fontsize=8)
-    p = out_dir / "fig9_attraction_xz.png"
-    fig.tight_layout()
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(save(fig, "fig9_attraction_xz.png"))
 
     fig, ax = plt.subplots(figsize=(6.5, 6))
     D = np.degrees(J)
     _draw(ax, D[..., 1], D[..., 2], a, lambda j: np.degrees(j[..., 1:]))
     ax.set(xlabel="j1 [deg]", ylabel="j2 [deg]",
            title="Fig 10 analogue: domain of attraction (joint space)")
-    fig.suptitle(title, fontsize=8)
-    p = out_dir / "fig10_attraction_joints.png"
-    fig.tight_layout()
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(save(fig, "fig10_attraction_joints.png"))
     return paths
