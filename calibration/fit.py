@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Literal
 
@@ -42,7 +43,7 @@ from calibration.maps import PAPER_REGION, REGION_3D, CalibrationMap, now_utc, r
 from vision.binocular import Form, T_matrix, binocular_error, binocular_from_image
 from vision.camera import CameraParameters
 
-__all__ = ["LinearFit", "CalibrationError", "fit_R", "fit_mean_forward",
+__all__ = ["LinearFit", "CalibrationError", "CalibrationWarning", "fit_R", "fit_mean_forward",
            "fit_region_mean_forward", "normalized_features",
            "absolute_samples", "differential_samples", "choose_dims", "coverage", "R_pixels",
            "calibrate", "MIN_SAMPLES", "J0_SPREAD_3D_DEG", "Loss"]
@@ -60,6 +61,10 @@ MIN_SPREAD_DEG = 1.0
 MAX_CONDITION = 1e4
 """Largest accepted condition number of the (centred) design matrix."""
 COVERAGE_CELL_DEG = 5.0
+MIN_COVERAGE = 0.25
+"""Smallest share of the region's cells the data must reach (a single servo path reaches a
+few cells along one curve and gives an R tens of % off); below it ``calibrate`` refuses
+unless forced."""
 DEFAULT_LAG = 5
 """Frames between the two frames of a differential pair (1/6 s at 30 Hz)."""
 
@@ -71,6 +76,10 @@ _NAMES_J = ("j0", "j1", "j2")
 
 class CalibrationError(ValueError):
     """Data from which R cannot be determined (too few samples, no spread, all invalid)."""
+
+
+class CalibrationWarning(UserWarning):
+    """Data that ``calibrate(..., force=True)`` fits although it would otherwise refuse it."""
 
 
 @dataclass(frozen=True)
@@ -343,7 +352,7 @@ def coverage(j: np.ndarray, region: np.ndarray, cell_deg: float = COVERAGE_CELL_
     lo, hi = region[axes, 0], region[axes, 1]
     inside = np.all((j[:, axes] >= lo - 1e-9) & (j[:, axes] <= hi + 1e-9), axis=1)
     cell = np.floor((j[inside][:, axes] - lo) / (hi - lo) * counts).astype(int)
-    cell = np.minimum(cell, np.array(counts) - 1)
+    cell = np.clip(cell, 0, np.array(counts) - 1)  # a hair outside an edge: the edge's cell
     return len({tuple(c) for c in cell}) / float(np.prod(counts))
 
 
@@ -362,6 +371,24 @@ def _check_spread(j: np.ndarray, joints: list[int], where: str) -> None:
             f"R is undetermined: record a motion that moves every joint independently")
 
 
+def _log_region(log: RunLog, dims: str) -> np.ndarray:
+    """The region the log says it explored (``lvs record``), else the paper's for ``dims``."""
+    extra = log.meta.get("extra")
+    if isinstance(extra, dict) and "region_deg" in extra:
+        try:
+            return region_from_deg(extra["region_deg"])
+        except ValueError:
+            pass
+    return REGION_3D if dims == "3d" else PAPER_REGION
+
+
+def _refuse(message: str, force: bool) -> None:
+    """Raise :class:`CalibrationError`, or with ``force`` warn (:class:`CalibrationWarning`)."""
+    if not force:
+        raise CalibrationError(f"{message}, or --force to fit it anyway")
+    warnings.warn(message, CalibrationWarning, stacklevel=3)
+
+
 def _embed(block: np.ndarray, rows: list[int], cols: list[int]) -> np.ndarray:
     out = np.zeros((3, 3))
     out[np.ix_(rows, cols)] = block
@@ -378,7 +405,7 @@ def _sha256(path: str) -> str:
 
 def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robust: bool = False,
               loss: Loss | None = None, dims: Dims = "auto", features: str = "raw",
-              lag: int = DEFAULT_LAG) -> CalibrationMap:
+              lag: int = DEFAULT_LAG, force: bool = False) -> CalibrationMap:
     """Learn R (and C) of eq (5) from a run log.
 
     Parameters
@@ -406,12 +433,17 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
         Which hand features of the log to use (raw: the smoother lags while the arm moves).
     lag : int
         Differential mode: frames between the two frames of a pair.
+    force : bool
+        Fit data that is refused otherwise (coverage below :data:`MIN_COVERAGE`, a planar
+        fit of data whose j0 moves), with a :class:`CalibrationWarning` for each.
 
     Raises
     ------
     CalibrationError
         No frames, hand never valid, fewer than :data:`MIN_SAMPLES` samples, a joint the fit
-        needs spanning less than :data:`MIN_SPREAD_DEG`, or an ill-conditioned design.
+        needs spanning less than :data:`MIN_SPREAD_DEG`, or an ill-conditioned design; unless
+        ``force``: coverage below :data:`MIN_COVERAGE` (a single servo path), or
+        ``dims="planar"`` on data whose j0 spans more than :data:`J0_SPREAD_3D_DEG`.
     """
     if mode not in ("absolute", "differential"):
         raise ValueError(f"mode must be 'absolute' or 'differential', got {mode!r}")
@@ -428,6 +460,16 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
         raise CalibrationError(f"{where}: only {len(j)} usable {what}, need at least {MIN_SAMPLES}")
     rows, cols = FIT_JOINTS[d], FIT_VISUAL[d]
     _check_spread(j, rows, where)
+    region = _log_region(log, d)
+    share = coverage(j, region)
+    j0_spread = math.degrees(float(np.ptp(j[:, 0])))
+    if d == "planar" and j0_spread > J0_SPREAD_3D_DEG:
+        _refuse(f"{where}: j0 spans {j0_spread:.1f} deg, but a planar fit holds j0 at its mean and "
+                f"leaves delta out (joint residuals of degrees); use --dims 3d or auto", force)
+    if share < MIN_COVERAGE:
+        _refuse(f"{where}: the data reach only {100 * share:.0f} % of the region's "
+                f"{COVERAGE_CELL_DEG:g}-deg cells (need {100 * MIN_COVERAGE:.0f} %; a single servo "
+                f"path gives an R tens of % off); record an exploration with lvs record", force)
     used_loss = (loss or ("cauchy" if mode == "absolute" else "soft_l1")) if robust else "linear"
     rms = np.zeros(3)
     if mode == "absolute":
@@ -449,14 +491,6 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
         raise CalibrationError(
             f"{where}: the data's spread leaves R undetermined (condition number {fit.condition_number:.3g}"
             f" > {MAX_CONDITION:g}); record a motion that moves every joint independently")
-    extra = log.meta.get("extra")
-    try:
-        region = region_from_deg(extra["region_deg"]) if isinstance(extra, dict) and "region_deg" in extra \
-            else None
-    except ValueError:
-        region = None
-    if region is None:
-        region = REGION_3D if d == "3d" else PAPER_REGION
     provenance = {"source": "log", "log_path": log.path, "created_utc": now_utc(),
                   "package_version": package_version(), "log_kind": log.meta.get("kind"),
                   "log_seed": log.meta.get("seed"), "features": features,
@@ -467,5 +501,5 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
     return CalibrationMap(
         R=R, C=C, R_px=R_pixels(R, camera), mode=mode, form=form, dims=d, robust=robust,
         residual_rms_deg=np.degrees(rms), residual_space=space,
-        condition_number=fit.condition_number, samples=fit.samples, coverage=coverage(j, region),
+        condition_number=fit.condition_number, samples=fit.samples, coverage=share,
         region=region, camera=dict(log.meta["camera"]), provenance=provenance)

@@ -7,8 +7,9 @@ rad/px, eq 8), and how it was obtained. It is always stored 3x3: the planar fit 
 paper's level plane fills the (j1, j2) x (gamma, theta) block and leaves the j0 row and
 the delta column zero, exactly as eq (6) writes it.
 
-MAP.json keys (schema version :data:`MAP_SCHEMA_VERSION`): ``schema_version``, ``R``, ``C``,
-``R_px``, ``mode`` (absolute|differential|model), ``form`` (atan|linear), ``dims``
+MAP.json keys (schema version :data:`MAP_SCHEMA_VERSION`): ``schema_version``, ``R``, ``C_rad``
+(maps written before it was named ``C``: still read), ``R_px``, ``mode``
+(absolute|differential|model), ``form`` (atan|linear), ``dims``
 (planar|3d), ``robust`` (bool), ``residual_rms_deg`` (per joint j0..j2 for absolute and
 model; per visual coordinate gamma, theta, delta for differential, see ``residual_space``),
 ``residual_space`` (joint|visual), ``condition_number``, ``samples``, ``coverage`` (share of
@@ -119,12 +120,20 @@ class CalibrationMap:
     camera: dict[str, float]
     provenance: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def R_condition_number(self) -> float:
+        """Condition number of R's fitted block (planar: the (j1, j2) x (gamma, theta) block),
+        the factor by which R amplifies a relative error of the image error into the step;
+        not :attr:`condition_number`, which is the data's."""
+        rows, cols = ([1, 2], [0, 1]) if self.dims == "planar" else ([0, 1, 2], [0, 1, 2])
+        return float(np.linalg.cond(np.asarray(self.R)[np.ix_(rows, cols)]))
+
     def to_json_dict(self) -> dict[str, Any]:
         """The MAP.json object (plain lists and numbers)."""
         return {
             "schema_version": MAP_SCHEMA_VERSION,
             "R": np.asarray(self.R).tolist(),
-            "C": None if self.C is None else np.asarray(self.C).tolist(),
+            "C_rad": None if self.C is None else np.asarray(self.C).tolist(),
             "R_px": np.asarray(self.R_px).tolist(),
             "mode": self.mode, "form": self.form, "dims": self.dims, "robust": bool(self.robust),
             "residual_rms_deg": np.asarray(self.residual_rms_deg).tolist(),
@@ -159,7 +168,9 @@ class CalibrationMap:
         if d.get("schema_version") != MAP_SCHEMA_VERSION:
             raise MapError(f"{where}: schema version {d.get('schema_version')!r}, this lvs reads "
                            f"version {MAP_SCHEMA_VERSION}; re-run lvs calibrate")
-        required = ("R", "C", "R_px", "mode", "form", "dims", "robust", "residual_rms_deg",
+        if "C" in d and "C_rad" not in d:  # maps written before C carried its unit
+            d = {**d, "C_rad": d["C"]}
+        required = ("R", "C_rad", "R_px", "mode", "form", "dims", "robust", "residual_rms_deg",
                     "residual_space", "condition_number", "samples", "coverage", "region_deg",
                     "camera", "provenance")
         missing = [k for k in required if k not in d]
@@ -181,7 +192,7 @@ class CalibrationMap:
                              ("residual_space", ("joint", "visual"))):
             if d[key] not in allowed:
                 raise MapError(f"{where}: {key} is {d[key]!r}, expected one of {allowed}")
-        C = None if d["C"] is None and d["mode"] == "differential" else matrix("C", (3,))
+        C = None if d["C_rad"] is None and d["mode"] == "differential" else matrix("C_rad", (3,))
         for key in ("condition_number", "coverage", "samples"):
             v = d[key]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:

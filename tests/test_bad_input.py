@@ -86,7 +86,8 @@ def test_a_killed_recording_leaves_a_log_that_calibrate_reads(tmp_path: Path):
     rec.wait()
     assert rec.returncode == -signal.SIGKILL
     assert not list(tmp_path.glob("*.tmp*")) or log.exists()
-    cal = _lvs("calibrate", log, "--out", tmp_path / "MAP.json")
+    # killed this early the log covers little of the region: calibrate refuses that unless forced
+    cal = _lvs("calibrate", log, "--out", tmp_path / "MAP.json", "--force")
     out, err = cal.communicate(timeout=60)
     assert cal.returncode == 0, err
     assert "frames used" in out and (tmp_path / "MAP.json").exists()
@@ -102,7 +103,8 @@ def test_a_recording_killed_at_once_leaves_nothing_or_a_readable_log(tmp_path: P
     time.sleep(0.8)
     rec.send_signal(signal.SIGKILL)
     rec.wait()
-    cal = _lvs("calibrate", log, "--out", tmp_path / "MAP.json")
+    # killed this early the log covers little of the region: calibrate refuses that unless forced
+    cal = _lvs("calibrate", log, "--out", tmp_path / "MAP.json", "--force")
     _, err = cal.communicate(timeout=60)
     lines = err.strip().splitlines()
     assert cal.returncode != 0 and len(lines) == 1 and "Traceback" not in err

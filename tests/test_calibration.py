@@ -303,3 +303,67 @@ def test_a_killed_recording_calibrates(tmp_path, lvs, capsys):
     assert lvs(["calibrate", str(path), "--out", str(tmp_path / "m.json")]) == 0
     m = load_map(tmp_path / "m.json")
     assert m.samples == n and 0 < m.coverage < 1 and np.isfinite(m.R).all()
+
+
+# ----- the defects a new user met (issue 15, part 4) -------------------------------------------------
+def test_coverage_never_exceeds_one():
+    """Every cell of the region once, plus samples a hair below the lower edges: still 100 %."""
+    from calibration.fit import coverage
+    lo, hi = PAPER_REGION[1:, 0], PAPER_REGION[1:, 1]
+    centres = np.radians(np.arange(2.5, 40, 5.0))
+    grid = np.stack(np.meshgrid(*(lo[i] + centres for i in range(2)), indexing="ij"), -1).reshape(-1, 2)
+    hair = np.array([[lo[0] - 1e-10, lo[1] + 0.1], [lo[0] + 0.1, lo[1] - 1e-10], [hi[0] + 1e-10, hi[1]]])
+    j = np.column_stack([np.zeros(len(grid) + 3), np.vstack([grid, hair])])
+    assert coverage(j, PAPER_REGION) == 1.0
+    assert coverage(j[:32], PAPER_REGION) == 0.5  # j1's lower half of the 8 x 8 cells
+
+
+def test_planar_fit_of_3d_data_is_refused_or_warned(tmp_path):
+    from calibration.fit import CalibrationWarning
+    synthetic_log(tmp_path / "3d.npz", region=REGION_3D, speed_deg_s=40.0, step_deg=8.0, seed=2)
+    log = load_log(tmp_path / "3d.npz")
+    with pytest.raises(CalibrationError, match="j0 spans 40.0 deg.*--dims 3d"):
+        calibrate(log, "absolute", dims="planar")
+    with pytest.warns(CalibrationWarning, match="j0 spans"):
+        m = calibrate(log, "absolute", dims="planar", force=True)
+    assert m.dims == "planar"
+    assert calibrate(log, "absolute").dims == "3d"  # auto stays quiet
+
+
+def _thin(logs, tmp_path):
+    """The raster's frames with j2 below 64 deg: sweeps of j1 along the region's lower edge,
+    as thin as a servo path (the 8 cells of the first j2 row, of the region's 64)."""
+    log = logs["fixed"]
+    keep = np.flatnonzero(log.joints[:, 2] < np.radians(64.0))
+    return _variant(log, tmp_path, "thin.npz", n=len(keep), **{k: v[keep] for k, v in log.data.items()})
+
+
+def test_a_single_path_is_refused_or_warned(logs, tmp_path):
+    from calibration.fit import CalibrationWarning
+    thin = _thin(logs, tmp_path)
+    with pytest.raises(CalibrationError, match="only 12 % of the region.*--force"):
+        calibrate(thin, "absolute")
+    with pytest.warns(CalibrationWarning, match="only 12 %"):
+        m = calibrate(thin, "absolute", force=True)
+    assert m.coverage == 8 / 64
+
+
+def test_cli_thin_data_condition_numbers_and_C_unit(logs, tmp_path, lvs, capsys, model):
+    thin, out = _thin(logs, tmp_path), tmp_path / "m.json"
+    assert lvs(["calibrate", thin.path, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "only 12 % of the region" in err and "--force" in err
+    assert lvs(["calibrate", thin.path, "--out", str(out), "--force"]) == 0
+    assert "WARNING (--force)" in capsys.readouterr().err
+    assert lvs(["calibrate", logs["fixed"].path, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    m = load_map(out)
+    data = m.condition_number
+    R_cond = np.linalg.cond(m.R[PLANAR])
+    assert f"condition number: data (centred V) {data:.3g}, R {R_cond:.3g}" in text
+    assert abs(R_cond - np.linalg.cond(model.R[PLANAR])) < 0.1 * R_cond  # R's own, not the data's
+    d = json.loads(out.read_text())
+    assert "C_rad" in d and "C" not in d
+    old = {("C" if k == "C_rad" else k): v for k, v in d.items()}  # a map of the older key
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    np.testing.assert_array_equal(load_map(tmp_path / "old.json").C, m.C)

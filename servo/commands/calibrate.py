@@ -8,8 +8,10 @@ Modes:
 
 The fit is planar (the paper's level plane: R 2x2 from (gamma, theta) to (j1, j2)) or 3-D
 (j0 in use, R 3x3, delta enters): chosen from the logged spread of j0 unless --dims says.
-Prints the residual RMS (deg), the condition number, the share of the region the data
-cover and the samples used. Degenerate data is refused with one line naming the cause.
+Prints the residual RMS (deg), the condition numbers of the data and of R, the share of the region the data
+cover and the samples used. Degenerate data is refused with one line naming the cause;
+data too thin to trust (under 25 % of the region, a planar fit of 3-D data) is refused too,
+or fitted with a warning under --force.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
+import warnings
 
 import numpy as np
 
@@ -52,6 +56,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="hand features to use (default: raw tracker output)")
     p.add_argument("--lag", type=_positive_int, default=None,
                    help="differential mode: frames between the two frames of a pair (default 5)")
+    p.add_argument("--force", action="store_true",
+                   help="fit data that is refused otherwise (coverage under 25 %%, e.g. a single "
+                        "servo path; a planar fit of data whose j0 moves), with a warning")
     p.add_argument("--json", action="store_true", help="print the map as JSON on standard output")
 
 
@@ -69,10 +76,14 @@ def run(args: argparse.Namespace) -> int:
     if args.lag is not None and args.mode != "differential":
         raise ValueError("--lag applies to --mode differential only")
     log = load_log(args.log)
-    from calibration.fit import DEFAULT_LAG, calibrate  # scipy: only once the log is read
+    from calibration.fit import DEFAULT_LAG, CalibrationWarning, calibrate  # scipy: once read
 
-    m = calibrate(log, args.mode, args.form, robust=args.robust, loss=args.loss, dims=args.dims,
-                  features=args.features, lag=args.lag or DEFAULT_LAG)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CalibrationWarning)
+        m = calibrate(log, args.mode, args.form, robust=args.robust, loss=args.loss, dims=args.dims,
+                      features=args.features, lag=args.lag or DEFAULT_LAG, force=args.force)
+    for w in caught:
+        print(f"lvs calibrate: WARNING (--force): {w.message}", file=sys.stderr)
     m.save(args.out)
     if args.json:
         print(json.dumps(m.to_json_dict(), indent=2))
@@ -86,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
           f"{m.samples} {what} used of {len(log)} logged")
     print(f"residual RMS: {total:.3f} deg in {m.residual_space} space ("
           + ", ".join(f"{n} {v:.3f}" for n, v in zip(names, m.residual_rms_deg, strict=True)) + " deg)")
-    print(f"condition number: {m.condition_number:.3g}")
+    data = "centred V" if m.mode == "absolute" else "dj"
+    print(f"condition number: data ({data}) {m.condition_number:.3g}, R {m.R_condition_number:.3g}")
     print(f"coverage: {100 * m.coverage:.0f} % of the region ({region} deg)")
     with np.printoptions(precision=3, suppress=True):
         print("R (rad/rad, rows j0 j1 j2, columns gamma theta delta):")
