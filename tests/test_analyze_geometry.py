@@ -38,7 +38,7 @@ def test_cli_json_and_plots(tmp_path):
         assert key in result
     assert sorted(p.name for p in tmp_path.glob("*.png")) == [
         "fig2_joint_space_xz.png", "fig4_binocular_space_xz.png", "fig6_joint_space_in_V.png",
-        "fig7_ssd_W.png", "fig8_ssd_KG.png"]
+        "fig7_ssd_W.png", "fig8_ssd_KG.png", "neck_R_and_vergence.png"]
     assert json.loads((tmp_path / "result.json").read_text())["W_opt_mm"] == result["W_opt_mm"]
 
 
@@ -46,3 +46,23 @@ def test_cli_bad_override_is_one_line():
     out = subprocess.run([sys.executable, "-m", "servo.cli", "analyze", "geometry", "--set", "W_mm=x"],
                          capture_output=True, text=True)
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "W_mm" in out.stderr
+
+
+def test_cli_map_out_and_the_neck_claim(tmp_path):
+    """--map-out writes the believed geometry's model map (default: eq 6's R in the planar
+    block); the neck claim is in the JSON."""
+    from calibration.maps import load_map
+    m = tmp_path / "believed.json"
+    out = subprocess.run([sys.executable, "-m", "servo.cli", "analyze", "geometry", "--grid-deg", "10",
+                          "--set", "Lu_mm=250", "--json", "--map-out", str(m)],
+                         capture_output=True, text=True, check=True)
+    cal = load_map(str(m))
+    assert cal.mode == "model" and cal.dims == "planar" and cal.provenance["geometry"]["Lu_mm"] == 250
+    assert np.allclose(cal.R[1:, :2], [[-12.1, -2.26], [22.9, 1.94]], atol=0.05)
+    assert np.allclose(cal.C[1:], [2.93, -1.98], atol=0.01)
+    neck = json.loads(out.stdout)["neck"]
+    assert [r["zeta_deg"] for r in neck["per_angle"]] == [-20, 0, 20]
+    assert neck["worst_gamma_change_deg"] > 0.5
+    bad = subprocess.run([sys.executable, "-m", "servo.cli", "analyze", "geometry", "--map-out",
+                          str(tmp_path / "no" / "m.json")], capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "does not exist" in bad.stderr

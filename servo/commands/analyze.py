@@ -2,7 +2,9 @@
 
   geometry    Sec 2.4-2.5: least squares of j = R V + C (eq 5) over the fitting region
               (j0 = 0, 20 <= j1 <= 60 deg, 60 <= j2 <= 100 deg), the 10-degree grid that
-              reproduces eq (6), and the design study of Figs 7 and 8.
+              reproduces eq (6), the design study of Figs 7 and 8, and Sec 2.4's neck claim
+              (zeta folded into theta: R and the vergence under neck turns). --map-out writes
+              the model-based map of the (believed) geometry as MAP.json.
 
   attraction  Sec 4: dU/dt of eq (12) for planar L-VS (the model-based R of eq 6) on a
               joint grid around the target; the largest level set U < U0 (eq 13) on which
@@ -12,6 +14,7 @@
 Examples:
   lvs analyze geometry --json
   lvs analyze geometry --grid-deg 10 --set W_mm=-160 --out out/geometry
+  lvs analyze geometry --set Lu_mm=325 --set Lf_mm=494 --map-out out/believed.json
   lvs analyze attraction --target-joints 0,40,80 --movable j2>=30 --out out/attraction
 """
 
@@ -41,6 +44,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--movable", default="j2>=30", metavar="CONSTRAINTS",
                    help="attraction: the movable area besides the joint limits, e.g. j2>=30 or "
                    "'j2>=30,j1<=120' (deg); '' for the joint limits alone (default j2>=30)")
+    p.add_argument("--neck-deg", default="-20,0,20", metavar="Z1,Z2,...",
+                   help="geometry: neck angles at which Sec 2.4's folding of zeta into theta is "
+                   "measured [deg] (default -20,0,20)")
+    p.add_argument("--map-out", metavar="MAP.json",
+                   help="geometry: write the model-based map of this (believed) geometry, eq (5) "
+                   "over the paper's region, in the MAP.json format that lvs servo --map reads")
     p.add_argument("--out", metavar="DIR", help="write plots (PNG) and result.json here")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
@@ -48,13 +57,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _geometry(args) -> dict:
     if not (np.isfinite(args.grid_deg) and 0.05 <= args.grid_deg <= 20):
         raise ValueError(f"--grid-deg {args.grid_deg}: use a step between 0.05 and 20 deg")
+    try:
+        zetas = [float(v) for v in args.neck_deg.split(",")]
+    except ValueError:
+        zetas = []
+    if not zetas or not all(np.isfinite(zetas)) or max(abs(z) for z in zetas) > 60:
+        raise ValueError(f"--neck-deg {args.neck_deg}: expected neck angles in degrees within "
+                         "+-60, for example -20,0,20")
+    if args.map_out:
+        _check_out_file(args.map_out, "--map-out")
     g = Geometry().with_overrides(args.set)
     from calibration.design import geometry_study  # scipy: imported only when used
+    from calibration.neck import neck_study
 
     study = geometry_study(g, step_deg=args.grid_deg)
+    neck = neck_study(g, zetas, step_deg=max(args.grid_deg, 1.0))
     if args.out:
         study.plot(args.out)
+        neck.plot(args.out)
     result = study.to_dict()
+    result["neck"] = neck.to_dict()
+    if args.map_out:
+        from calibration.maps import model_map
+        model_map(g, step_deg=args.grid_deg).save(args.map_out)
     if not args.json:
         R, C = np.array(result["R"]), np.array(result["C"])
         p10 = result["paper_grid_10deg"]
@@ -68,7 +93,29 @@ def _geometry(args) -> dict:
         print(f"Fig 8: at W = -160, SSD minimum over the (K, G) grid at {result['KG_opt_mm']} mm; "
               f"along K (G = 0) at {result['K_opt_at_G0_mm']:.0f}, along G (K = -200) at "
               f"{result['G_opt_at_K_minus200_mm']:.0f} (paper: near (-200, 0))")
+        n = result["neck"]
+        print("Sec 2.4, neck zeta folded into theta (R's change: each entry relative to its row's "
+              "largest, against R at zeta = 0):")
+        for row in n["per_angle"]:
+            print(f"  zeta {row['zeta_deg']:+g} deg: R = {row['R']}, change up to "
+                  f"{np.max(row['R_change_pct']):.1f} %; vergence change up to "
+                  f"{row['gamma_change_max_deg']:.3f} deg ({row['gamma_change_max_pct']:.1f} %)")
+        print(f"  one R fitted over all {len(n['per_angle'])} angles: change up to "
+              f"{n['pooled_R_change_pct']:.1f} %, rms {n['pooled']['rms_deg']} deg (at zeta = 0: "
+              f"{n['rms_zeta0_deg']} deg)")
+        if args.map_out:
+            print(f"wrote the model-based map of this geometry to {args.map_out}")
     return result
+
+
+def _check_out_file(path: str, option: str) -> None:
+    """An output file name whose directory exists and that is not a directory itself."""
+    import os
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ValueError(f"{option} {path}: directory {folder} does not exist")
+    if os.path.isdir(path):
+        raise ValueError(f"{option} {path}: is a directory; give a file name such as MAP.json")
 
 
 def _attraction(args) -> dict:
