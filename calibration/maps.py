@@ -9,7 +9,7 @@ the delta column zero, exactly as eq (6) writes it.
 
 MAP.json keys (schema version :data:`MAP_SCHEMA_VERSION`): ``schema_version``, ``R``, ``C_rad``
 (maps written before it was named ``C``: still read), ``R_px``, ``mode``
-(absolute|differential|model), ``form`` (atan|linear), ``dims``
+(absolute|differential|model|online), ``form`` (atan|linear), ``dims``
 (planar|3d), ``robust`` (bool), ``residual_rms_deg`` (per joint j0..j2 for absolute and
 model; per visual coordinate gamma, theta, delta for differential, see ``residual_space``),
 ``residual_space`` (joint|visual), ``condition_number``, ``samples``, ``coverage`` (share of
@@ -46,7 +46,7 @@ PAPER_REGION = np.radians([[0.0, 0.0], [20.0, 60.0], [60.0, 100.0]])
 REGION_3D = np.radians([[-20.0, 20.0], [20.0, 60.0], [60.0, 100.0]])
 """The paper's region with j0 in use (+-20 deg), for the 3-D map [rad]."""
 
-MODES = ("absolute", "differential", "model")
+MODES = ("absolute", "differential", "model", "online")
 FORMS = ("atan", "linear")
 DIMS = ("planar", "3d")
 
@@ -86,7 +86,7 @@ class CalibrationMap:
     R : ndarray, shape (3, 3)
         ``j = R V + C``, V = (gamma, theta, delta) [rad], j = (j0, j1, j2) [rad].
     C : ndarray, shape (3,), or None
-        Intercept [rad]; None when unknown (differential mode). With cameras fixed and
+        Intercept [rad]; None when unknown (differential and online modes). With cameras fixed and
         their angles not logged, C includes the (constant) camera angles.
     R_px : ndarray, shape (3, 4)
         ``R T`` of eq (8) in pixels: joint step [rad] per pixel feature difference
@@ -192,7 +192,7 @@ class CalibrationMap:
                              ("residual_space", ("joint", "visual"))):
             if d[key] not in allowed:
                 raise MapError(f"{where}: {key} is {d[key]!r}, expected one of {allowed}")
-        C = None if d["C_rad"] is None and d["mode"] == "differential" else matrix("C_rad", (3,))
+        C = None if d["C_rad"] is None and d["mode"] in ("differential", "online") else matrix("C_rad", (3,))
         for key in ("condition_number", "coverage", "samples"):
             v = d[key]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:

@@ -15,8 +15,14 @@ M varies several-fold over the region and servo paths crowd their samples near t
 so one estimate over all steps weights the region by where the paths dwell (9-10 % off after
 20 episodes in the issue's kinematic check). Here the region is cut into ``cells`` x ``cells``
 cells (per joint that moves); each cell c keeps its own estimate M_c, started at the start
-map's ``M_0 = R_0^-1``, and the map used is their plain mean, ``M = mean_c M_c``, which weights
-the region evenly once every cell has seen data.
+map's ``M_0 = R_0^-1``, and its information ``S_c = sum dj dj^T``. A cell counts once it has
+been crossed in directions spread enough to determine its map,
+``cond(S_c) < max_cell_condition^2`` (the condition number of its stacked dj below
+``max_cell_condition``, as in :func:`calibration.fit.fit_region_mean_forward`); the map used
+is the plain mean over the cells that count, ``M = mean_c M_c`` (``M_0`` while none does),
+which weights the region evenly, not by where the paths dwell. A servo path crosses a cell
+nearly straight: without the test, the start map's error would stay in the directions no
+path has crossed yet.
 
 Two estimators of a cell, both pure functions with a small state object:
 
@@ -25,12 +31,13 @@ Two estimators of a cell, both pure functions with a small state object:
 * Broyden's secant update (:func:`broyden_update`, :class:`BroydenCell`), the estimator of
   uncalibrated visual servoing (Jagersand), which corrects M only along the last step.
 
-Guards (eq 12): an update is refused, and counted, when the R it gives would be
-ill-conditioned (``cond R > max_condition``) or would flip the law's descent for the forward
-map as known before the update, in the cell updated or any cell seen so far: when
-``M_c R' + (M_c R')^T`` is not positive definite for such a c (then
-``dU/dt = -lambda e_V^T M_c R' e_V`` is positive for some e_V there). The new estimate itself
-cannot be the judge: ``M R' = I`` by construction.
+Guards (eq 12): an update is refused, and counted, when the R' it gives would be
+ill-conditioned (``cond R' > max_condition``) or would flip the law's descent, for the map
+as it was before the update, for the local map of any cell that counts, or for the updated
+cell's own (which may not count yet): when
+``M_c R' + (M_c R')^T`` is not positive definite for such an M_c (then
+``dU/dt = -lambda e_V^T M_c R' e_V`` is positive for some e_V there). The new mean itself
+cannot be the judge: ``M' R' = I`` by construction.
 """
 
 from __future__ import annotations
@@ -40,8 +47,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calibration.fit import R_pixels, coverage
+from calibration.maps import CalibrationMap, now_utc
+from vision.camera import CameraParameters
+
 __all__ = ["rls_update", "broyden_update", "descends", "RLSCell", "BroydenCell", "ESTIMATORS",
-           "OnlineForwardMap", "FIT_ROWS_COLS"]
+           "OnlineForwardMap", "FIT_ROWS_COLS", "learned_map"]
 
 #: (joints = rows of R, visual coordinates = columns of R) that a planar or a 3-D map uses.
 FIT_ROWS_COLS = {"planar": ([1, 2], [0, 1]), "3d": ([0, 1, 2], [0, 1, 2])}
@@ -160,11 +171,14 @@ class OnlineForwardMap:
         of ``prior_weight / s^2`` steps of size s).
     max_condition : float
         Largest accepted condition number of R's block.
+    max_cell_condition : float
+        A cell counts in the mean once the condition number of its stacked dj is below this.
     """
 
     def __init__(self, R0: np.ndarray, region: np.ndarray, dims: str = "planar",
                  estimator=RLSCell, cells: int = 3, lag: int = 3, min_step_deg: float = 0.05,
-                 prior_weight: float = 1e-3, max_condition: float = 200.0) -> None:
+                 prior_weight: float = 1e-5, max_condition: float = 200.0,
+                 max_cell_condition: float = 10.0) -> None:
         if dims not in FIT_ROWS_COLS:
             raise ValueError(f"dims must be 'planar' or '3d', got {dims!r}")
         if not (isinstance(cells, int) and cells >= 1 and isinstance(lag, int) and lag >= 1):
@@ -183,10 +197,15 @@ class OnlineForwardMap:
         self.n_cells = cells
         self.lag, self.min_step = lag, math.radians(min_step_deg)
         self.max_condition = max_condition
-        M0 = np.linalg.inv(block)
+        self.max_cell_condition = max_cell_condition
+        self.M0 = np.linalg.inv(block)
         shape = (cells,) * len(self.axes)
-        self.cells = {idx: estimator.start(M0, prior_weight) for idx in np.ndindex(*shape)}
-        self.visited: set[tuple[int, ...]] = set()
+        self.cells = {idx: estimator.start(self.M0, prior_weight) for idx in np.ndindex(*shape)}
+        n = len(self.rows)
+        self.information = {idx: np.zeros((n, n)) for idx in self.cells}
+        self.counted: set[tuple[int, ...]] = set()
+        self.midpoints: list[np.ndarray] = []  # of accepted increments, for coverage
+        self._residual_sq = np.zeros(len(self.cols))  # a-priori prediction residuals
         self.updates = self.refused = 0
         self._R = R0.copy()
         self._history: list[tuple[np.ndarray, np.ndarray]] = []
@@ -194,8 +213,15 @@ class OnlineForwardMap:
     # ----- state -----------------------------------------------------------------------------
     @property
     def M(self) -> np.ndarray:
-        """``mean_c M_c``, shape (n_V, n_j) of the fitted block."""
-        return np.mean([c.M for c in self.cells.values()], axis=0)
+        """``mean_c M_c`` over the cells that count (``M_0`` if none), shape (n_V, n_j)."""
+        return self._mean(self.cells, self.counted)
+
+    def _mean(self, cells: dict, counted: set) -> np.ndarray:
+        return np.mean([cells[c].M for c in counted], axis=0) if counted else self.M0
+
+    def _counts(self, S: np.ndarray) -> bool:
+        w = np.linalg.eigvalsh(S)
+        return bool(w[0] > 0 and w[-1] / w[0] < self.max_cell_condition ** 2)
 
     @property
     def R(self) -> np.ndarray:
@@ -244,17 +270,50 @@ class OnlineForwardMap:
         c = self.cell_of(j_mid)
         candidate = self.cells[c].update(d, np.asarray(dV, dtype=float))
         cells = {**self.cells, c: candidate}
-        M = np.mean([x.M for x in cells.values()], axis=0)
+        S = self.information[c] + np.outer(d, d)
+        counted = self.counted | {c} if self._counts(S) else self.counted
+        M = self._mean(cells, counted)
         ok = np.isfinite(M).all() and np.linalg.cond(M) < self.max_condition
         if ok:
             R_block = np.linalg.inv(M)
-            ok = all(descends(self.cells[v].M, R_block) for v in self.visited | {c})
+            ok = descends(self.M, R_block) and all(descends(cells[v].M, R_block)
+                                                   for v in counted | {c})
         if not ok:
             self.refused += 1
             return False
-        self.cells = cells
-        self.visited.add(c)
+        self._residual_sq += (np.asarray(dV, dtype=float) - self.cells[c].M @ d) ** 2
+        self.cells, self.counted = cells, counted
+        self.information[c] = S
+        self.midpoints.append(np.asarray(j_mid, dtype=float))
         self.updates += 1
         self._R = np.zeros((3, 3))
         self._R[np.ix_(self.rows, self.cols)] = R_block
         return True
+
+
+def learned_map(learner: OnlineForwardMap, start: CalibrationMap, **provenance) -> CalibrationMap:
+    """The learner's R as a MAP.json map (mode ``online``, no intercept, like ``differential``).
+
+    ``residual_rms_deg``: RMS of the a-priori prediction residual ``dV - M_c dj`` of the
+    accepted increments (per visual coordinate); ``condition_number``: of the stacked dj of
+    all accepted increments; ``coverage``: share of the region's 5-degree cells holding an
+    increment's mid-point; ``samples``: accepted updates. ``provenance`` adds to
+    ``{"source": "online", "start": start.provenance, ...}``.
+    """
+    n = max(learner.updates, 1)
+    rms = np.zeros(3)
+    rms[learner.cols] = np.degrees(np.sqrt(learner._residual_sq / n))
+    S = sum(learner.information.values())
+    w = np.linalg.eigvalsh(S)
+    cond = float(np.sqrt(w[-1] / w[0])) if w[0] > 0 else math.inf
+    j = np.array(learner.midpoints) if learner.midpoints else np.zeros((0, 3))
+    camera = CameraParameters(**start.camera)
+    return CalibrationMap(
+        R=learner.R, C=None, R_px=R_pixels(learner.R, camera), mode="online", form=start.form,
+        dims=learner.dims, robust=False, residual_rms_deg=rms, residual_space="visual",
+        condition_number=cond if math.isfinite(cond) else 0.0, samples=learner.updates,
+        coverage=coverage(j, learner.region) if len(j) else 0.0, region=learner.region,
+        camera=dict(start.camera),
+        provenance={"source": "online", "created_utc": now_utc(), "start": dict(start.provenance),
+                    "updates": learner.updates, "refused": learner.refused,
+                    "cells_counted": len(learner.counted), **provenance})

@@ -23,6 +23,7 @@ COMMANDS = {
     "calibrate": "calibrate",
     "track": "track",
     "analyze": "analyze",
+    "learn": "learn",
     "sweep": "sweep",
     "bench": "bench",
     "experiment": "experiment",

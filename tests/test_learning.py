@@ -1,0 +1,65 @@
+"""R learned while servoing (servo.learning) on the kinematic model, from a wrong start."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_online import region_mean_R_3x3, wrong_start
+
+from calibration.maps import load_map, model_map
+from plant.geometry import Geometry
+from servo.learning import LearningRun, fixed_map_episodes, learn_episodes, row_relative_error
+
+G = Geometry()
+
+
+@pytest.fixture(scope="module")
+def learned(tmp_path_factory):
+    out = tmp_path_factory.mktemp("learn")
+    start = model_map(G, step_deg=2.0).replace(R=wrong_start())
+    return start, learn_episodes(start, 12, method="rls", seed=0, out_dir=out), out
+
+
+def test_learning_from_a_wrong_start_moves_R_to_the_region_mean(learned):
+    start, run, _ = learned
+    truth = region_mean_R_3x3()  # the analytic region-mean Jacobian's inverse
+    assert row_relative_error(start.R, truth) > 0.2
+    assert row_relative_error(run.R[-1], truth) < 0.08
+    assert all(r["converged"] and r["within_joint_limits"] for r in run.rows)
+    assert all(r["final_error_mm"] < 0.5 for r in run.rows)
+    assert sum(r["updates"] for r in run.rows) > 100
+
+
+def test_files_round_trip(learned):
+    _, run, out = learned
+    back = LearningRun.read_csv(out / "learning.csv")
+    assert len(back.rows) == 12 and back.rows[-1]["stop_reason"] == run.rows[-1]["stop_reason"]
+    np.testing.assert_allclose(back.R, run.R)
+    m = load_map(str(out / "map.json"))
+    assert m.mode == "online" and m.C is None and m.provenance["episodes"] == 12
+    np.testing.assert_allclose(m.R, run.R[-1])
+    assert run.plot(out).exists()
+
+
+def test_fixed_map_episodes_are_the_same_pairs():
+    from plant.kinematics import forward
+    from servo.learning import random_pairs
+    fixed = fixed_map_episodes(model_map(G, step_deg=2.0), 2, seed=5)
+    for f, (a, b) in zip(fixed, random_pairs(2, 5), strict=True):
+        assert f.converged and np.array_equal(f.joints[0], a)
+        assert np.linalg.norm(f.hand[-1] - forward(b, G.Lu, G.Lf)) < 1e-3
+
+
+def test_cli_learn_bad_input(tmp_path, capsys):
+    import servo.cli as cli
+    for argv, message in [
+        (["learn", "--map", str(tmp_path / "nope.json"), "--out", str(tmp_path / "o")], "no such file"),
+        (["learn", "--map", "x.json", "--out", str(tmp_path), "--episodes", "0"], "from 1 to 10000"),
+        (["learn", "--map", "x.json", "--out", str(tmp_path), "--method", "newton"], "invalid choice"),
+    ]:
+        try:
+            status = cli.main(argv)
+        except SystemExit as exc:
+            status = exc.code
+        err = capsys.readouterr().err
+        assert status == 2 and message in err and err.count("\n") == 1, err
