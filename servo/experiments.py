@@ -28,11 +28,9 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
 import re
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,6 +44,7 @@ from servo.kinematic import simulate
 from servo.laws import parse_miscalibration
 from servo.loop import LoopConfig, image_error_px
 from servo.metrics import joint_path_deviation_deg
+from servo.runner import local_pool, run_each
 from servo.scenarios import SCENARIOS
 from servo.stability import AttractionAnalysis, attraction_analysis, parse_movable
 from servo.task import ServoTask
@@ -436,16 +435,10 @@ def run_episodes(runs: list[Run], geometry: Geometry, plan: PaperPlan, workers: 
     """Run episodes, on ``workers`` processes (1: in this process); return run -> trace."""
     progress = progress or Progress(len(runs))
     out: dict[Run, Trace] = {}
-    if workers <= 1:
-        for r in runs:
-            out[r] = _run_one(r, geometry, plan)
+    with local_pool(workers) as pool:
+        for r, tr in run_each(_run_one, _longest_first(runs), geometry, plan, executor=pool):
+            out[r] = tr
             progress.tick(r.name)
-        return out
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
-        futures = {ex.submit(_run_one, r, geometry, plan): r for r in _longest_first(runs)}
-        for f in as_completed(futures):
-            out[futures[f]] = f.result()
-            progress.tick(futures[f].name)
     return out
 
 
@@ -1195,16 +1188,12 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
         return study, figs, a, afigs, kin
 
     te = time.perf_counter()
-    if workers <= 1:
-        study, figs, a, afigs, kin = analyses()
-        traces = run_episodes(runs, g, plan, 1, bar)
-    else:
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
-            futures = {ex.submit(_run_one, r, g, plan): r for r in _longest_first(runs)}
-            study, figs, a, afigs, kin = analyses()  # meanwhile the pool runs the episodes
-            for f in as_completed(futures):
-                traces[futures[f]] = f.result()
-                bar.tick(futures[f].name)
+    with local_pool(workers) as pool:
+        episodes = run_each(_run_one, _longest_first(runs), g, plan, executor=pool)
+        study, figs, a, afigs, kin = analyses()  # meanwhile a pool runs the episodes
+        for r, tr in episodes:
+            traces[r] = tr
+            bar.tick(r.name)
     t_episodes = time.perf_counter() - te
     t = time.perf_counter()
     fig12 = plots.plot_trajectories(traces, plan, g, out)

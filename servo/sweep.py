@@ -47,13 +47,13 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from concurrent.futures import Executor
 from pathlib import Path
 
 import numpy as np
 
 from calibration.perception import SUPERSAMPLE, WINDOW_FACTOR
+from servo.runner import local_pool, run_each
 
 __all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "SweepError", "episode_params", "run_sweep",
            "load_table", "summarise", "plot_summary"]
@@ -220,7 +220,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
               render: str = "windows", supersample: int = SUPERSAMPLE, window_factor: float = WINDOW_FACTOR,
               overrides: Sequence[str] = (), start_method: str = "spawn", latency_frames: int = 0,
               resume_on_reappear: bool = False,
-              progress: Callable[[int, int, dict], None] | None = None) -> dict:
+              progress: Callable[[int, int, dict], None] | None = None,
+              executor: Executor | None = None) -> dict:
     """Run (or resume) a sweep in ``out``; return :func:`summarise` of the full table.
 
     Parameters
@@ -236,6 +237,9 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     latency_frames, resume_on_reappear : as ``lvs servo``'s options, for every episode.
     start_method : "spawn" or "fork".
     progress : called ``(done, total, row)`` after each finished episode.
+    executor : where the episodes run instead of a local pool of ``workers`` processes: any
+        :class:`concurrent.futures.Executor` (e.g. a Dask ``Client.get_executor()``); see
+        :func:`servo.runner.run_each`.
     """
     bad = [v for v in vary if v not in VARY]
     if bad:
@@ -274,14 +278,13 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
             if progress:
                 progress(len(rows), episodes, row)
 
-        if workers == 1:
-            for i in todo:
-                keep(_run_one(i, settings))
-        elif todo:
-            with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
-                                     mp_context=get_context(start_method)) as pool:
-                for fut in as_completed([pool.submit(_run_one, i, settings) for i in todo]):
-                    keep(fut.result())
+        if executor is not None:
+            for _, row in run_each(_run_one, todo, settings, executor=executor):
+                keep(row)
+        else:
+            with local_pool(min(workers, len(todo)), start_method) as pool:
+                for _, row in run_each(_run_one, todo, settings, executor=pool):
+                    keep(row)
     wall = time.perf_counter() - t0
     rows = [r for r in rows if int(r["episode"]) < episodes]
     if len({r["episode"] for r in rows}) == episodes:
