@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["joint_path_deviation_deg", "hand_path_length_mm", "path_deviation_mm"]
+__all__ = ["joint_path_deviation_deg", "hand_path_length_mm", "distance_to_path_mm", "path_deviation_mm",
+           "hand_path_distance_mm"]
 
 
 def joint_path_deviation_deg(joints: np.ndarray) -> float:
@@ -40,6 +41,19 @@ def hand_path_length_mm(hand: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)) * 1e3) if len(p) > 1 else 0.0
 
 
+def distance_to_path_mm(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Distance of each point of P, shape (N, 3) [m], to the polyline Q, shape (M, 3) [m]
+    (nearest point on any of its segments; Q's one point if M = 1) -> shape (N,) [mm]."""
+    P, Q = np.asarray(P, dtype=float), np.asarray(Q, dtype=float)
+    if len(Q) == 1:
+        return np.linalg.norm(P - Q[0], axis=1) * 1e3
+    A, D = Q[:-1], np.diff(Q, axis=0)                         # segments A + s D, s in [0, 1]
+    dd = np.einsum("ij,ij->i", D, D)
+    s = np.einsum("nmj,mj->nm", P[:, None, :] - A[None], D) / np.where(dd > 0, dd, 1.0)
+    C = A[None] + np.clip(s, 0.0, 1.0)[..., None] * D[None]
+    return np.min(np.linalg.norm(P[:, None, :] - C, axis=-1), axis=1) * 1e3
+
+
 def path_deviation_mm(path: np.ndarray, reference: np.ndarray) -> float:
     """Largest distance of the points of ``path`` from the polyline ``reference`` [mm]:
     how far a faulted run's hand path bends away from the clean run's, whatever the timing
@@ -53,14 +67,17 @@ def path_deviation_mm(path: np.ndarray, reference: np.ndarray) -> float:
     Returns
     -------
     float
-        ``max_k min_{segments s} dist(p_k, s)`` [mm].
+        ``max_k min_{segments s} dist(p_k, s)`` [mm] (the largest of :func:`distance_to_path_mm`).
     """
     p = np.asarray(path, dtype=float)
     r = np.asarray(reference, dtype=float)
     if r.ndim != 2 or len(r) < 2 or p.ndim != 2 or p.shape[1] != r.shape[1]:
         raise ValueError(f"path_deviation_mm needs (N, 3) and (M>=2, 3) arrays, got {p.shape}, {r.shape}")
-    a, d = r[:-1], np.diff(r, axis=0)                         # segments a + s d, s in [0, 1]
-    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-30)
-    s = np.clip(np.einsum("kij,ij->ki", p[:, None, :] - a[None], d) / dd, 0.0, 1.0)
-    dist = np.linalg.norm(p[:, None, :] - (a[None] + s[..., None] * d[None]), axis=2)
-    return float(np.max(np.min(dist, axis=1)) * 1e3)
+    return float(np.max(distance_to_path_mm(p, r)))
+
+
+def hand_path_distance_mm(a: np.ndarray, b: np.ndarray) -> float:
+    """Symmetric Hausdorff distance between two hand paths (polylines), shape (N, 3) and
+    (M, 3) [m] -> [mm]: the largest distance from a point of either path to the other path,
+    i.e. the worst deviation of one path from the other."""
+    return float(max(np.max(distance_to_path_mm(a, b)), np.max(distance_to_path_mm(b, a))))

@@ -1,6 +1,7 @@
 """`lvs experiment paper` on a tiny plan: one section per experiment with a verdict, and the
 numbers in report.md equal to those the experiment functions return."""
 
+import importlib
 import json
 import re
 
@@ -11,14 +12,14 @@ from calibration.design import geometry_study
 from plant.geometry import Geometry
 from servo.episode import run_episode
 from servo.experiments import (
+    PAPER,
     VERDICTS,
     PaperPlan,
     Run,
-    distance_to_path_mm,
     fmt,
-    hand_path_distance_mm,
     run_paper,
 )
+from servo.metrics import distance_to_path_mm, hand_path_distance_mm
 
 G = Geometry()
 TINY = PaperPlan(name="tiny", fit_step_deg=5.0, study_step_deg=10.0, attraction_step_deg=2.0,
@@ -83,6 +84,33 @@ def test_numbers_in_the_report_are_those_the_functions_return(report):
     assert rep.result("calibration").claims[0].verdict == "HELD"
     t = rep.result("camera_turn").numbers["episodes"]["region lvs-atan turn-in-phase"]
     assert f"| {fmt(t['deviation_from_fixed_mm'])} |" in sections["camera_turn"]
+
+
+def _leaves(x):
+    if isinstance(x, dict):
+        for v in x.values():
+            yield from _leaves(v)
+    elif isinstance(x, list | tuple):
+        for v in x:
+            yield from _leaves(v)
+    elif isinstance(x, int | float) and not isinstance(x, bool):
+        yield x
+
+
+def test_every_number_a_claim_states_is_one_the_experiment_measured(report):
+    # the prose is formatted from `numbers` (or states a threshold or the paper's own value):
+    # a number typed into the text by hand, which could drift from the run, fails here
+    rep, _, _ = report
+    number = re.compile(r"(?<![\w.=<>^-])-?\d+(?:\.\d+)?(?:e[+-]?\d+)?(?![\w.]|-[A-Za-z])")
+    for r in rep.results:
+        module = importlib.import_module(f"servo.experiments.{r.key}")
+        thresholds = [v for k, v in vars(module).items() if k.isupper() and isinstance(v, int | float)]
+        known = {f(v) for v in [*_leaves(r.numbers), *_leaves(PAPER), *thresholds]
+                 for f in (fmt, lambda v: fmt(100 * v))}
+        for c in r.claims:
+            stated = number.findall(re.sub(r"eq \(\d+\)", "", c.ours))
+            assert stated, c.ours
+            assert set(stated) <= known, (r.key, sorted(set(stated) - known), c.ours)
 
 
 def _pct_text(x: float) -> str:

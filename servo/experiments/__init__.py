@@ -1,0 +1,45 @@
+"""The paper's experiments end to end, and the report of ``lvs experiment paper``.
+
+One run, one report: every number in ``report.md`` is computed by the run that writes it,
+apart from the paper's own printed values, which are quoted as "paper". One module per
+experiment, each holding its thresholds, the function that turns its measurements into an
+:class:`ExperimentResult` (numbers, claims formatted from those numbers, tables) and its
+figures:
+
+==============  ==========================================================================
+geometry        Sec 2.4: eq (5) fitted over the fitting region against eq (6); Figs 2, 4, 6
+design          Sec 2.5: SSD against W (Fig 7) and against K, G (Fig 8)
+attraction      Sec 4: the domain of attraction of eq (13) (Figs 9, 10)
+trajectory      Sec 5.2: L-VS against C-VS in the PyBullet loop, inside the fitting region
+                (``region``, ``region-back``) and in the paper's situations (``paper-1``,
+                ``paper-2``); the kinematic model beside it (Fig 12)
+calibration     Sec 5.2 / abstract: each miscalibration knob of C-VS, and L-VS under the same
+                knobs (it uses none of them)
+camera_turn     Sec 5.3: cameras turning (unmeasured) against fixed cameras, L-VS in both
+                forms of eq (4), and C-VS with frozen or measured angle readings (Figs 13-15)
+==============  ==========================================================================
+
+Beside them: :mod:`~servo.experiments.report` (the report model: :class:`Claim`,
+:class:`Table`, :class:`ExperimentResult`, :func:`fmt`, :data:`VERDICTS`),
+:mod:`~servo.experiments.plan` (:class:`PaperPlan`, the episodes :class:`Run` and what is
+kept of each, :class:`Trace`), :mod:`~servo.experiments.plotting` (shared drawing helpers) and
+:mod:`~servo.experiments.paper`: :func:`run_paper` runs them all, the PyBullet episodes on
+:mod:`servo.runner`'s pool (each worker its own simulator), and returns a
+:class:`PaperReport` whose :meth:`PaperReport.write` writes ``report.md``, ``results.json``,
+the figures and one ``episodes/*.json`` (metrics) per episode.
+"""
+
+from servo.experiments.attraction import attraction_result
+from servo.experiments.calibration import calibration_result
+from servo.experiments.camera_turn import camera_turn_result
+from servo.experiments.design import design_result
+from servo.experiments.geometry import geometry_result
+from servo.experiments.paper import PaperReport, run_paper
+from servo.experiments.plan import LAWS, PaperPlan, Run, Trace, plan_runs, run_episodes
+from servo.experiments.report import PAPER, VERDICTS, Claim, ExperimentResult, Table, fmt
+from servo.experiments.trajectory import trajectory_result
+
+__all__ = ["VERDICTS", "LAWS", "PAPER", "fmt", "Claim", "Table", "ExperimentResult", "PaperPlan",
+           "Run", "Trace", "PaperReport", "plan_runs", "run_episodes",
+           "geometry_result", "design_result", "attraction_result", "trajectory_result",
+           "calibration_result", "camera_turn_result", "run_paper"]
