@@ -1,10 +1,17 @@
 """The perception block shared by recording and servoing: readout, tracker, smoother.
 
-``StereoPerception.step(sim)`` is one period's vision: render what the tracker needs
-(full frames or windows), track hand and target in both images, pass the raw features
-through an optional corruption hook (noise and faults of a servo experiment), and smooth
-them. It lives here, below ``servo``, because ``lvs record`` needs exactly the same eyes
-as ``lvs servo``: what is logged for calibration is what the servo will see.
+``StereoPerception.step(plant)`` is one period's vision: capture what the tracker needs
+(full frames or windows, :meth:`plant.interface.HandEyePlant.capture`), track hand and
+target in both images, pass the raw features through the corruption given at
+construction (noise and faults of a servo experiment), and smooth them. It lives here,
+below ``servo``, because ``lvs record`` needs exactly the same eyes as ``lvs servo``: what
+is logged for calibration is what the servo will see. :class:`PointPerception` is the
+same block for a plant whose cameras report marker centres (no images, no tracker).
+
+Ports of a perception block (:class:`Perception`): input the plant and the head state
+``(alpha, head, E)``; output a :class:`Percept`; two commands from the loop: :meth:`hold`
+(arm and cameras hold still from now on) and :meth:`restart_lost` (the next measurement
+of a lost marker starts a new track).
 """
 
 from __future__ import annotations
@@ -16,12 +23,13 @@ from typing import Protocol
 
 import numpy as np
 
+from plant.interface import HandEyePlant
 from vision.blob import FeatureLostError
 from vision.smoother import FeatureSmoother
 from vision.stereo import StereoTracker
 
-__all__ = ["FullFrames", "Windows", "Percept", "StereoPerception", "READOUTS", "servo_smoother",
-           "WINDOW_FACTOR", "SUPERSAMPLE"]
+__all__ = ["FullFrames", "Windows", "Percept", "Perception", "StereoPerception", "PointPerception",
+           "READOUTS", "servo_smoother", "WINDOW_FACTOR", "SUPERSAMPLE"]
 
 #: Side of the tracker's windows in units of the blob's size, for recording and servoing: a
 #: window's pixels do not depend on its size, so any window that holds the blob gives the
@@ -42,8 +50,8 @@ class Readout(Protocol):
 
     name: str
 
-    def capture(self, sim, tracker: StereoTracker) -> dict:
-        """Render what the tracker needs; return keyword arguments of ``tracker.update``."""
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker) -> dict:
+        """Capture what the tracker needs; return keyword arguments of ``tracker.update``."""
 
 
 @dataclass(frozen=True)
@@ -52,32 +60,32 @@ class FullFrames:
 
     name: str = "full"
 
-    def capture(self, sim, tracker: StereoTracker) -> dict:
-        return {"left": sim.render("left"), "right": sim.render("right")}
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker) -> dict:
+        return {"left": plant.capture("left").image, "right": plant.capture("right").image}
 
 
 @dataclass(frozen=True)
 class Windows:
     """Read only windows around the predicted markers, supersampled ``k x k``.
 
-    Each window is rendered through an off-axis sub-frustum of the same camera and
-    box-filtered down to pixel size, so that its pixels integrate light like a real
+    The simulator renders each window through an off-axis sub-frustum of the same camera and
+    box-filters it down to pixel size, so that its pixels integrate light like a real
     camera's (``k = 1``: the plain crop of the full frame). Windows of one eye that overlap
-    (hand and target near convergence) are rendered once, as their bounding box. Where
-    the tracker has no track it asks for the whole image, rendered once per eye.
+    (hand and target near convergence) are captured once, as their bounding box. Where
+    the tracker has no track it asks for the whole image, captured once per eye.
     """
 
     k: int = SUPERSAMPLE
     name: str = "windows"
 
-    def capture(self, sim, tracker: StereoTracker) -> dict:
-        W, H = sim.camera.width, sim.camera.height
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker) -> dict:
+        W, H = plant.image_size
         full: dict[str, np.ndarray] = {}
         by_eye: dict[str, list] = {}
         for (marker, eye), rect in tracker.windows().items():
             if rect[2] >= W and rect[3] >= H:  # no track: whole image, once per eye
                 if eye not in full:
-                    full[eye] = sim.render(eye)
+                    full[eye] = plant.capture(eye).image
             else:
                 by_eye.setdefault(eye, []).append((marker, rect))
         windows = {}
@@ -87,7 +95,7 @@ class Windows:
                 v0 = min(r[1] for _, r in group)
                 u1 = max(r[0] + r[2] for _, r in group)
                 v1 = max(r[1] + r[3] for _, r in group)
-                img = sim.render_window(eye, u0, v0, u1 - u0, v1 - v0, self.k)
+                img = plant.capture(eye, (u0, v0, u1 - u0, v1 - v0), self.k).image
                 for marker, _ in group:
                     windows[(marker, eye)] = (img, (u0, v0))
         return {"left": full.get("left"), "right": full.get("right"), "windows": windows}
@@ -156,6 +164,31 @@ def servo_smoother() -> FeatureSmoother:
                            max_coast=10)
 
 
+class Perception(Protocol):
+    """The ports of a perception block, as :class:`servo.loop.ServoLoop` uses them.
+
+    Attributes
+    ----------
+    time_s : dict of str to float
+        Wall time spent so far per stage (``readout``, ``track``, ``smooth``) [s].
+    """
+
+    time_s: dict[str, float]
+
+    def step(self, plant: HandEyePlant, head_state=None) -> Percept:
+        """Perceive one period."""
+
+    def hold(self) -> None:
+        """Command: arm and cameras hold still from now on (every feature stands still)."""
+
+    def restart_lost(self) -> None:
+        """Command: the next measurement of a lost marker starts a new track."""
+
+
+#: ``corrupt(k, raw) -> raw`` on the raw (2, 4) features of period ``k``: noise and faults.
+Corruption = Callable[[int, np.ndarray], np.ndarray]
+
+
 class StereoPerception:
     """Readout, stereo tracker and one smoother per marker, one :meth:`step` per period.
 
@@ -168,17 +201,18 @@ class StereoPerception:
     markers : sequence of str
         Markers whose loss counts (``("hand",)`` when recording without a target).
     corrupt : callable, optional
-        ``corrupt(k, raw) -> raw``: noise and faults applied to the raw (2, 4) features.
+        ``corrupt(k, raw) -> raw``: noise and faults applied to the raw (2, 4) features
+        (e.g. :class:`servo.faults.FeatureCorruption`); default none.
     """
 
     def __init__(self, readout: Readout, tracker: StereoTracker,
                  smoothers: Sequence[FeatureSmoother] | None = None,
                  markers: Sequence[str] = ("hand", "target"),
-                 corrupt: Callable[[int, np.ndarray], np.ndarray] | None = None) -> None:
+                 corrupt: Corruption | None = None) -> None:
         self.readout, self.tracker = readout, tracker
         self.smoothers = list(smoothers) if smoothers is not None else [servo_smoother(), servo_smoother()]
         self.markers = tuple(markers)
-        self.corrupt = corrupt
+        self._corrupt = corrupt
         self.k = 0
         self._restarts = [sm.reacquired for sm in self.smoothers]
         self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0}
@@ -191,14 +225,14 @@ class StereoPerception:
             if sm.lost:
                 sm.reset()
 
-    def step(self, sim, head_state=None) -> Percept:
+    def step(self, plant: HandEyePlant, head_state=None) -> Percept:
         """Perceive one period. ``head_state = (alpha, head, E)`` refines the ring centre.
 
         Adds the wall time of its three stages to :attr:`time_s` (``readout``, the rendering
-        included; ``track``; ``smooth``, the corruption hook included) [s].
+        included; ``track``; ``smooth``, the corruption included) [s].
         """
         t0 = time.perf_counter()
-        frames = self.readout.capture(sim, self.tracker)
+        frames = self.readout.capture(plant, self.tracker)
         t1 = time.perf_counter()
         feats = self.tracker.update(**frames, head_state=head_state)
         t2 = time.perf_counter()
@@ -208,8 +242,12 @@ class StereoPerception:
         for i in range(2):  # a centre the tracker flags unreliable (a partly hidden blob's
             if not feats.reliable[i].all():  # plain centroid) is no measurement
                 raw[i] = np.nan
-        if self.corrupt is not None:
-            raw = self.corrupt(self.k, raw)
+        return self._smooth(raw, t2)
+
+    def _smooth(self, raw: np.ndarray, t_start: float) -> Percept:
+        """Corrupt and smooth the raw (2, 4) features of this period."""
+        if self._corrupt is not None:
+            raw = self._corrupt(self.k, raw)
         self.k += 1
         smooth = np.full((2, 4), np.nan)
         lost = ""
@@ -226,12 +264,13 @@ class StereoPerception:
         coasting = " and ".join(name for name, sm in zip(("hand", "target"), self.smoothers, strict=True)
                                 if name in self.markers and sm.initialised and not sm.lost
                                 and sm.coasting)
-        self.time_s["smooth"] += time.perf_counter() - t2
+        self.time_s["smooth"] += time.perf_counter() - t_start
         return Percept(raw, smooth, lost, coasting, self._hold_reason())
 
-    def freeze(self) -> None:
-        """The loop holds arm and cameras still: every feature stands still in the images from
-        now on, so the smoothers coast without velocity (:meth:`FeatureSmoother.hold`)."""
+    def hold(self) -> None:
+        """Command: the loop holds arm and cameras still, so every feature stands still in the
+        images from now on and the smoothers coast without velocity
+        (:meth:`FeatureSmoother.hold`)."""
         for sm in self.smoothers:
             if sm.initialised and not sm.lost:
                 sm.hold()
@@ -248,3 +287,47 @@ class StereoPerception:
                 return (f"{names[i]} track restarted on a jump while {names[j]} is coasting: "
                         "holding still until it is measured again")
         return ""
+
+
+class PointPerception:
+    """Perception for a plant whose cameras report the marker centres (:attr:`Frame.points`).
+
+    No images and no tracker: the raw features are the reported centres, corrupted as given;
+    with no smoother (default) they are also the output, and a marker not reported (NaN) is
+    lost at once. Same ports as :class:`StereoPerception`.
+
+    Parameters
+    ----------
+    corrupt : callable, optional
+        ``corrupt(k, raw) -> raw`` (noise, faults).
+    markers : sequence of str
+    """
+
+    def __init__(self, corrupt: Corruption | None = None,
+                 markers: Sequence[str] = ("hand", "target")) -> None:
+        self._corrupt, self.markers = corrupt, tuple(markers)
+        self.k = 0
+        self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0}
+
+    def step(self, plant: HandEyePlant, head_state=None) -> Percept:
+        """The reported centres of this period as (2, 4) raw = smoothed features."""
+        t0 = time.perf_counter()
+        frames = [plant.capture(side).points for side in ("left", "right")]
+        raw = np.full((2, 4), np.nan)
+        for m, name in enumerate(("hand", "target")):
+            for e, pts in enumerate(frames):
+                if pts is not None and name in pts:
+                    raw[m, e], raw[m, 2 + e] = pts[name]
+        if self._corrupt is not None:
+            raw = self._corrupt(self.k, raw)
+        self.k += 1
+        self.time_s["readout"] += time.perf_counter() - t0
+        lost = " and ".join(f"{name}: not seen" for m, name in enumerate(("hand", "target"))
+                            if name in self.markers and not np.isfinite(raw[m]).all())
+        return Percept(raw, raw.copy(), lost)
+
+    def hold(self) -> None:
+        """Nothing to hold: no state is carried between periods."""
+
+    def restart_lost(self) -> None:
+        """Nothing to restart."""

@@ -14,6 +14,7 @@ needs no camera angle for.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 from collections.abc import Callable
@@ -25,6 +26,7 @@ from calibration.log import RunLogWriter
 from calibration.maps import PAPER_REGION
 from calibration.perception import WINDOW_FACTOR, StereoPerception
 from plant.geometry import Geometry
+from plant.interface import GroundTruth, HandEyePlant, stereo_px
 from plant.kinematics import forward
 from plant.sim import HandEyeSim
 from vision.binocular import angles_from_binocular, binocular_from_point
@@ -132,11 +134,24 @@ def _fixation(g: Geometry, P: np.ndarray) -> np.ndarray:
     return angles_from_binocular(binocular_from_point(P, g.head, g.E))
 
 
-def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None = None) -> int:
+def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None = None,
+           plant: HandEyePlant | None = None) -> int:
     """Drive the exploration and write the run log ``out``; return the frames written.
 
     The log is rewritten atomically about once a second, so an interrupted recording
     keeps what it had recorded up to then.
+
+    Parameters
+    ----------
+    spec : RecordSpec
+    out : str
+        Run log path.
+    progress : callable, optional
+        Called with the fraction of the plan done.
+    plant : plant.interface.HandEyePlant, optional
+        The hand-eye system, with the arm at the first waypoint and the cameras on the
+        region's centre; default a :class:`plant.sim.HandEyeSim` of ``spec.geometry`` put
+        there. Ground truth is logged when it implements :class:`plant.interface.GroundTruth`.
     """
     from calibration.perception import Windows
 
@@ -146,58 +161,58 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
     camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     centre_j = spec.region.mean(axis=1)
     centre = forward(centre_j, g.Lu, g.Lf)
-    dt = HandEyeSim.FRAME_DT
+    dt = HandEyeSim.FRAME_DT if plant is None else plant.FRAME_DT
     extra = {"motion": spec.motion, "samples": spec.samples, "cameras": spec.cameras,
              "region_deg": np.degrees(spec.region).round(6).tolist(), "segment": spec.segment,
              "speed_rad_s": spec.speed, "camera_angles_logged": spec.log_camera_angles}
     eyes = StereoPerception(spec.readout or Windows(), StereoTracker(camera, window_factor=WINDOW_FACTOR),
                             markers=("hand",))
-    with HandEyeSim(g, seed=spec.seed) as sim, \
-            RunLogWriter(out, kind="record", geometry=g, camera=camera, seed=spec.seed, extra=extra) as log:
-        sim.reset(wps[0], camera_angles=_fixation(g, centre), target=None)
+    with contextlib.ExitStack() as stack:
+        if plant is None:
+            plant = stack.enter_context(HandEyeSim(g, seed=spec.seed))
+            plant.reset(wps[0], camera_angles=_fixation(g, centre), target=None)
+        log = stack.enter_context(RunLogWriter(out, kind="record", geometry=g, camera=camera,
+                                               seed=spec.seed, extra=extra))
+        truth = plant if isinstance(plant, GroundTruth) else None
         plan = _plan(spec, wps, g, centre, rng)
         k = 0
         for i, (kind, goal) in enumerate(plan):
             while True:
-                j = sim.joint_angles()
+                j = plant.joint_angles()
+                alpha = plant.camera_angles()
                 if kind == "arm":
                     u = np.clip(10.0 * (goal - j), -spec.speed, spec.speed)
                     w = np.zeros(3)
                     done = np.max(np.abs(goal - j)) < math.radians(0.3)
                 else:
-                    a = sim.camera_angles()
                     u = np.zeros(3)
-                    w = np.clip(6.0 * (goal - a), -2.0, 2.0)
-                    done = np.max(np.abs(goal - a)) < math.radians(0.05)
+                    w = np.clip(6.0 * (goal - alpha), -2.0, 2.0)
+                    done = np.max(np.abs(goal - alpha)) < math.radians(0.05)
                 if done:
                     u, w = np.zeros(3), np.zeros(3)
-                p = eyes.step(sim, head_state=(sim.camera_angles(), g.head, g.E)
-                              if spec.log_camera_angles else None)
-                sim.set_joint_velocities(u)
-                sim.set_camera_velocities(w)
-                hand = sim.hand_position()
+                p = eyes.step(plant, head_state=(alpha, g.head, g.E)
+                              if spec.log_camera_angles and alpha is not None else None)
+                plant.set_joint_velocities(u)
+                plant.set_camera_velocities(w)
+                hand = truth.hand_position() if truth is not None else None
                 log.append(
                     t=k * dt, joints=j, joint_velocity_cmd=u,
-                    camera_angles=sim.camera_angles() if spec.log_camera_angles else None,
+                    camera_angles=alpha if spec.log_camera_angles else None,
                     hand_raw=p.raw[0], hand_smooth=p.smooth[0],
                     hand_valid=bool(np.all(np.isfinite(p.raw[0])) and np.all(np.isfinite(p.smooth[0]))),
                     target_raw=np.full(4, np.nan), target_smooth=np.full(4, np.nan), target_valid=False,
                     cameras_moving=bool(np.any(w != 0)),
-                    truth_joints=j, truth_camera_angles=sim.camera_angles(), truth_hand=hand,
-                    truth_hand_px=_stereo_px(sim, hand))
-                sim.step_frame()
+                    **({} if truth is None else dict(
+                        truth_joints=truth.true_joint_angles(),
+                        truth_camera_angles=truth.true_camera_angles(), truth_hand=hand,
+                        truth_hand_px=stereo_px(truth, hand))))
+                plant.step_frame()
                 k += 1
                 if done:
                     break
             if progress is not None:
                 progress((i + 1) / len(plan))
     return k
-
-
-def _stereo_px(sim: HandEyeSim, P: np.ndarray) -> np.ndarray:
-    """Ground-truth pixel features (u^L, u^R, v^L, v^R) of a Sigma_0 point."""
-    (uL, vL), (uR, vR) = sim.project("left", P), sim.project("right", P)
-    return np.array([uL, uR, vL, vR])
 
 
 def _plan(spec: RecordSpec, wps: np.ndarray, g: Geometry, centre: np.ndarray,

@@ -99,6 +99,7 @@ from pathlib import Path
 import numpy as np
 
 from plant.geometry import Geometry
+from plant.interface import RENDER_CLOCK, Frame
 
 
 @contextmanager
@@ -133,10 +134,6 @@ __all__ = [
 ]
 
 ASSETS = Path(__file__).resolve().parent / "assets"
-
-#: Rendering done in this process so far: calls of the renderer, wall and CPU seconds in them
-#: (read by ``lvs bench`` around an episode to split the loop period into render and the rest).
-RENDER_CLOCK = {"calls": 0, "wall_s": 0.0, "cpu_s": 0.0}
 
 #: world = SIGMA_TO_WORLD @ sigma: world X = x0, world Y = z0, world Z = -y0.
 SIGMA_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
@@ -252,6 +249,10 @@ def _vec3(a, name: str) -> np.ndarray:
 
 class HandEyeSim:
     """The simulated hand-eye system (see the module docstring for frames and conventions).
+
+    It implements both :class:`plant.interface.HandEyePlant` (what a controller uses:
+    encoders, velocity commands, :meth:`capture`, :meth:`step_frame`) and
+    :class:`plant.interface.GroundTruth` (what evaluation reads).
 
     Parameters
     ----------
@@ -806,6 +807,29 @@ class HandEyeSim:
         for i in range(1, k):
             s += rows[:, :, i, :3]
         return s.astype(np.float32) / np.float32(k * k)
+
+    # ----- the plant interface (plant.interface.HandEyePlant, GroundTruth) --------------------
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """``(width, height)`` of each camera's image [px]."""
+        return (self.camera.width, self.camera.height)
+
+    def capture(self, side: str, window: tuple[int, int, int, int] | None = None,
+                k: int = 1) -> Frame:
+        """:meth:`render` (``window`` None) or :meth:`render_window` ``(u0, v0, w, h)`` at
+        ``k``, stamped with the simulated time."""
+        if window is None:
+            return Frame(self.time, self.render(side))
+        u0, v0, w, h = window
+        return Frame(self.time, self.render_window(side, u0, v0, w, h, k), (int(u0), int(v0)))
+
+    def true_joint_angles(self) -> np.ndarray:
+        """The simulated joints are measured exactly: :meth:`joint_angles`."""
+        return self.joint_angles()
+
+    def true_camera_angles(self) -> np.ndarray:
+        """The simulated camera joints are measured exactly: :meth:`camera_angles`."""
+        return self.camera_angles()
 
     # ----- lifetime --------------------------------------------------------------------------
     def close(self) -> None:

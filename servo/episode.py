@@ -2,14 +2,16 @@
 
 :class:`EpisodeSpec` is every choice of ``lvs servo`` as typed fields (SI inside); the
 strategy names of the command line become objects here, once, never inside the loop.
-:func:`run_episode` builds the simulator, readout, tracker, smoother, task and gaze,
-runs :class:`servo.loop.ServoLoop` with a run log, and returns an :class:`Episode`:
-``metrics`` (the keys of DESIGN.md's ``metrics.json``), the logged signals, ``.plot()``
-and ``.save()``; :meth:`Episode.load` reads a saved one back.
+:func:`run_episode` builds the plant (the PyBullet simulator unless one is given: any
+:class:`plant.interface.HandEyePlant`), readout, tracker, smoother, task and gaze, runs
+:class:`servo.loop.ServoLoop` with a run log, and returns an :class:`Episode`: ``metrics``
+(the keys of :data:`METRIC_KEYS`), the logged signals, ``.plot()`` and ``.save()``;
+:meth:`Episode.load` reads a saved one back.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -24,8 +26,10 @@ from calibration.log import RunLogWriter, load_log
 from calibration.maps import CalibrationMap, model_map
 from calibration.perception import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, StereoPerception
 from plant.geometry import Geometry
+from plant.interface import HandEyePlant
 from plant.kinematics import forward
 from plant.sim import HandEyeSim
+from servo.faults import FeatureCorruption
 from servo.gaze import CameraTurn, GazeControl, GazeOff
 from servo.kinematic import gaze_angles
 from servo.laws import ConventionalVS, LinearVS, Miscalibration
@@ -38,7 +42,7 @@ from vision.stereo import StereoTracker
 
 __all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS"]
 
-#: Keys every metrics.json has (DESIGN.md).
+#: Keys every metrics.json has.
 METRIC_KEYS = ("converged", "stop_reason", "final_error_mm", "final_image_error_px",
                "final_image_error_true_px", "time_to_converge_s", "sim_time_s", "wall_time_s",
                "realtime_factor", "steps", "law", "scenario", "joint_path_deviation_deg",
@@ -178,7 +182,7 @@ def _within_limits(joints: np.ndarray, g: Geometry, tol_rad: float = 1e-3) -> bo
 
 
 def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
-    """The metrics of DESIGN.md from the logged signals and the loop's outcome."""
+    """The metrics of :data:`METRIC_KEYS` from the logged signals and the loop's outcome."""
     planar = spec.scenario.planar
     err = image_error_px(np.stack([log.hand_smooth, log.target_smooth], axis=1), planar)
     err_true = image_error_px(np.stack([log.truth_hand_px, log.truth_target_px], axis=1), planar)
@@ -218,8 +222,9 @@ def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
     }
 
 
-def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None) -> Episode:
-    """Run one image-in-the-loop episode on the PyBullet plant.
+def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
+                plant: HandEyePlant | None = None) -> Episode:
+    """Run one image-in-the-loop episode.
 
     Parameters
     ----------
@@ -228,12 +233,15 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None) -> Episode
         Where ``run.npz`` (the run log, kept through a kill) goes; default a temporary
         folder that is removed afterwards. :meth:`Episode.save` and :meth:`Episode.plot`
         write the rest.
+    plant : plant.interface.HandEyePlant, optional
+        The hand-eye system, already at the scenario's start (arm, cameras centring hand
+        and target); default the PyBullet plant :class:`plant.sim.HandEyeSim` of
+        ``spec.geometry``, put there. Metrics that need ground truth (final error in mm,
+        true image error, paths) are None without :class:`plant.interface.GroundTruth`.
     """
     g = spec.geometry
     camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     law = build_law(spec, camera)
-    task = ServoTask(law, gain=spec.gain, vmax=spec.vmax, joint_lower=g.joint_lower,
-                     joint_upper=g.joint_upper, dt=HandEyeSim.FRAME_DT)
     gaze = GazeControl(camera) if spec.gaze else GazeOff()
     tmp = None
     if out_dir is None:
@@ -241,22 +249,31 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None) -> Episode
         out_dir = tmp.name
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     try:
-        with HandEyeSim(g, renderer=spec.renderer, seed=spec.loop.seed) as sim:
-            start_hand = forward(spec.scenario.start_joints, g.Lu, g.Lf)
-            alpha0 = gaze_angles(g, start_hand, spec.scenario.target)
-            sim.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target)
+        with contextlib.ExitStack() as stack:
+            if plant is None:
+                plant = stack.enter_context(HandEyeSim(g, renderer=spec.renderer, seed=spec.loop.seed))
+                start_hand = forward(spec.scenario.start_joints, g.Lu, g.Lf)
+                alpha0 = gaze_angles(g, start_hand, spec.scenario.target)
+                plant.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target)
+            task = ServoTask(law, gain=spec.gain, vmax=spec.vmax, joint_lower=g.joint_lower,
+                             joint_upper=g.joint_upper, dt=plant.FRAME_DT)
             with RunLogWriter(str(Path(out_dir) / "run.npz"), kind="servo", geometry=g, camera=camera,
                               seed=spec.loop.seed, extra=spec.describe()) as log:
                 eyes = StereoPerception(READOUTS[spec.render](spec.supersample),
-                                        StereoTracker(camera, window_factor=spec.window_factor))
+                                        StereoTracker(camera, window_factor=spec.window_factor),
+                                        corrupt=FeatureCorruption(spec.loop.noise_px, spec.faults,
+                                                                  spec.loop.seed))
                 config = dataclasses.replace(spec.loop, planar=spec.scenario.planar)
-                loop = ServoLoop(sim, eyes, task, gaze, config, log, turn=spec.camera_turn,
-                                 faults=spec.faults,
-                                 head_state=lambda: (sim.camera_angles(), g.head, g.E))
+
+                def head_state():
+                    alpha = plant.camera_angles()
+                    return None if alpha is None else (alpha, g.head, g.E)
+
+                loop = ServoLoop(plant, eyes, task, gaze, config, log, turn=spec.camera_turn,
+                                 faults=spec.faults, head_state=head_state)
                 outcome = loop.run()
             run_log = load_log(str(Path(out_dir) / "run.npz"))
     finally:
         if tmp is not None:
             tmp.cleanup()
     return Episode(episode_metrics(run_log, outcome, spec), run_log)
-

@@ -48,8 +48,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["FaultError", "Fault", "Occlusion", "Drop", "Outlier", "Jerk", "Occluder", "Distractor",
-           "parse_fault", "parse_faults", "FAULT_KINDS", "FRAME_DT", "CAMPAIGN"]
+__all__ = ["FaultError", "FeatureCorruption", "Fault", "Occlusion", "Drop", "Outlier", "Jerk",
+           "Occluder", "Distractor", "parse_fault", "parse_faults", "FAULT_KINDS", "FRAME_DT", "CAMPAIGN"]
 
 FRAME_DT = 1.0 / 30.0  # the loop's period [s] (plant.sim.HandEyeSim.FRAME_DT)
 _MARKERS = {"hand": 0, "target": 1}
@@ -302,6 +302,32 @@ CAMPAIGN: dict[str, tuple[list[str], str]] = {
     "occluder-target": (["--faults", "occluder:start=1.0,marker=target"], "feature_lost"),
     "distractor-on-target": (["--faults", "distractor:start=0.5,offset_mm=0"], "feature_lost"),
 }
+
+
+class FeatureCorruption:
+    """The perception's corruption port for an episode: Gaussian noise then the faults'
+    ``corrupt``, in that order, on one seeded random source.
+
+    Parameters
+    ----------
+    noise_px : float
+        Standard deviation of the noise on every raw feature [px] (0: none).
+    faults : sequence of Fault
+    seed : int
+        Seeds ``numpy.random.default_rng``.
+    """
+
+    def __init__(self, noise_px: float = 0.0, faults=(), seed: int = 0) -> None:
+        self.noise_px, self.faults = float(noise_px), list(faults)
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, k: int, raw: np.ndarray) -> np.ndarray:
+        """Corrupted copy of period ``k``'s raw features (2, 4) [px]."""
+        if self.noise_px > 0:
+            raw = raw + self.rng.normal(0.0, self.noise_px, raw.shape)
+        for fault in self.faults:
+            raw = fault.corrupt(k, raw, self.rng)
+        return raw
 
 
 def parse_fault(text: str) -> Fault:

@@ -1,37 +1,52 @@
-"""A kinematic closed-loop model: ideal joint-velocity tracking, model cameras, no images.
+"""The kinematic plant: ideal joint-velocity tracking, model cameras, no images.
 
-The paper's Sec 4 assumption ("the robot perfectly tracks joint velocity commands"): per
-frame, the model cameras (:func:`vision.camera.stereo_poses`, :func:`vision.camera.project`
-with the true intrinsics) give the exact pixel features of hand and target, a
-:class:`servo.task.ServoTask` turns them into joint velocities, which are integrated
-exactly over the frame (``j += u dt``); the gaze controller's rates and an optional
-:class:`servo.gaze.CameraTurn` move the cameras. It is the fast stand-in for the PyBullet
-loop, used for the joint-path comparison of Sec 5.2 and the simulated basin of Sec 4.
+The paper's Sec 4 assumption ("the robot perfectly tracks joint velocity commands"):
+:class:`KinematicPlant` implements :class:`plant.interface.HandEyePlant` and
+:class:`plant.interface.GroundTruth` without rendering. Its joints and camera angles
+integrate the held velocity commands exactly over each period (``j += u dt``, clipped at
+the joint limits); its cameras are the model head (:func:`vision.camera.stereo_poses`,
+:func:`vision.camera.project`, true intrinsics) and report the exact marker centres of
+eq (1)-(4) (:attr:`plant.interface.Frame.points`), optionally with seeded Gaussian noise
+and a latency of whole periods. :func:`simulate` closes :class:`servo.loop.ServoLoop` on it
+with :class:`calibration.perception.PointPerception`: the same loop, stop rules and image
+error as the PyBullet runs, fast enough for the joint-path comparison of Sec 5.2 and the
+simulated basin of Sec 4. It lives in ``servo`` because its cameras are the vision model's.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
+from calibration.perception import PointPerception
 from plant.geometry import Geometry
+from plant.interface import Frame
 from plant.kinematics import forward
 from servo.gaze import CameraTurn, GazeOff
+from servo.loop import LoopConfig, MemoryLog, ServoLoop
 from servo.metrics import hand_path_length_mm, joint_path_deviation_deg
-from servo.task import Measurement, ServoTask
+from servo.stop import image_error_px
+from servo.task import ServoTask
 from vision.binocular import angles_from_binocular, binocular_from_point
 from vision.camera import CameraParameters, project, stereo_poses
 
-__all__ = ["model_features_px", "fixation_angles", "gaze_angles", "KinematicRun", "simulate"]
+__all__ = ["model_features_px", "fixation_angles", "gaze_angles", "KinematicPlant", "KinematicRun",
+           "simulate"]
 
 
 def model_features_px(geometry: Geometry, camera: CameraParameters, alpha: np.ndarray,
                       P: np.ndarray) -> np.ndarray:
     """Exact pixel features ``(u^L, u^R, v^L, v^R)`` of point P [m] seen by the model head at
     camera angles ``alpha`` (3,) [rad]; NaN if P is behind a camera or outside an image."""
+    return _features_px(camera, stereo_poses(alpha, geometry.head, geometry.E), P)
+
+
+def _features_px(camera: CameraParameters, poses, P: np.ndarray) -> np.ndarray:
+    """:func:`model_features_px` for given camera poses ``(o_M_l, o_M_r)``."""
     I = np.empty(4)
-    for k, o_M_c in enumerate(stereo_poses(alpha, geometry.head, geometry.E)):
+    for k, o_M_c in enumerate(poses):
         depth = (np.asarray(P) - o_M_c[:3, 3]) @ o_M_c[:3, 2]
         u, v = camera.meter_to_pixel(project(o_M_c, P))
         inside = depth > 0 and -0.5 <= u <= camera.width - 0.5 and -0.5 <= v <= camera.height - 0.5
@@ -51,6 +66,122 @@ def gaze_angles(geometry: Geometry, P1: np.ndarray, P2: np.ndarray) -> np.ndarra
     return 0.5 * (fixation_angles(geometry, P1) + fixation_angles(geometry, P2))
 
 
+class KinematicPlant:
+    """Ideal velocity tracking and exact model cameras (module docstring).
+
+    Parameters
+    ----------
+    geometry : Geometry
+        The true system (arm, head, joint limits).
+    camera : CameraParameters, optional
+        True intrinsics; default ``CameraParameters.from_sensor`` of the geometry.
+    joints, camera_angles : array_like (3,)
+        Start state [rad].
+    target : array_like (3,), optional
+        Target point in Sigma_0 [m] (None: no target is seen).
+    noise_px : float
+        Standard deviation of Gaussian noise on every reported centre [px] (0: exact).
+    latency_frames : int
+        The cameras report the centres of this many periods ago.
+    seed : int
+        Seeds the noise.
+    dt : float
+        Control period [s].
+    """
+
+    def __init__(self, geometry: Geometry, camera: CameraParameters | None = None, *,
+                 joints=(0.0, 0.0, 0.0), camera_angles=(0.0, 0.0, 0.0), target=None,
+                 noise_px: float = 0.0, latency_frames: int = 0, seed: int = 0,
+                 dt: float = 1.0 / 30.0) -> None:
+        self.geometry = geometry
+        self.camera = camera or CameraParameters.from_sensor(geometry.focal, geometry.sensor,
+                                                             geometry.resolution)
+        self.FRAME_DT = float(dt)
+        self.noise_px, self.latency_frames = float(noise_px), int(latency_frames)
+        self._rng = np.random.default_rng(seed)
+        self._lo, self._hi = np.array(geometry.joint_lower), np.array(geometry.joint_upper)
+        self._j = np.asarray(joints, dtype=float).copy()
+        self._alpha = np.asarray(camera_angles, dtype=float).copy()
+        self._target = None if target is None else np.asarray(target, dtype=float).copy()
+        self._u, self._w, self._v = np.zeros(3), np.zeros(3), np.zeros(3)
+        self.time = 0.0
+        self._poses = None  # camera poses of the current camera angles, computed once
+        self._seen: deque = deque(maxlen=self.latency_frames + 1)  # the last periods' centres
+        self._seen.append(self._centres())
+
+    # ----- HandEyePlant ------------------------------------------------------------------
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return (self.camera.width, self.camera.height)
+
+    def step_frame(self) -> None:
+        """Integrate the held commands over one period (joints clipped at their limits)."""
+        j = np.clip(self._j + self._u * self.FRAME_DT, self._lo, self._hi)
+        self._v = (j - self._j) / self.FRAME_DT
+        self._j = j
+        self._alpha = self._alpha + self._w * self.FRAME_DT
+        self.time += self.FRAME_DT
+        self._poses = None
+        self._seen.append(self._centres())
+
+    def joint_angles(self) -> np.ndarray:
+        return self._j.copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        """Mean joint velocity over the last period [rad/s] (the command, unless clipped)."""
+        return self._v.copy()
+
+    def camera_angles(self) -> np.ndarray:
+        return self._alpha.copy()
+
+    def set_joint_velocities(self, u) -> None:
+        self._u = np.asarray(u, dtype=float).reshape(3).copy()
+
+    def set_camera_velocities(self, w) -> None:
+        self._w = np.asarray(w, dtype=float).reshape(3).copy()
+
+    def capture(self, side: str, window=None, k: int = 1) -> Frame:
+        """The marker centres the ``side`` camera reports (``latency_frames`` old, noisy as
+        configured); no image. A window changes nothing: the whole view is reported."""
+        e = ("left", "right").index(side)
+        I = self._seen[0]
+        return Frame(self.time, None, (0, 0),
+                     {name: (I[m, e], I[m, 2 + e]) for m, name in enumerate(("hand", "target"))})
+
+    def _centres(self) -> np.ndarray:
+        """Centres seen now, (2, 4) [px] (hand, target), with this period's noise."""
+        poses = self._camera_poses()
+        I = np.stack([_features_px(self.camera, poses, self.hand_position()),
+                      _features_px(self.camera, poses, self._target)
+                      if self._target is not None else np.full(4, np.nan)])
+        if self.noise_px > 0:
+            I = I + self._rng.normal(0.0, self.noise_px, I.shape)
+        return I
+
+    # ----- GroundTruth -------------------------------------------------------------------
+    def hand_position(self) -> np.ndarray:
+        """Hand point of eq (1) [m], (3,)."""
+        return forward(self._j, self.geometry.Lu, self.geometry.Lf)
+
+    def target_position(self) -> np.ndarray | None:
+        return None if self._target is None else self._target.copy()
+
+    def _camera_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._poses is None:
+            self._poses = stereo_poses(self._alpha, self.geometry.head, self.geometry.E)
+        return self._poses
+
+    def project(self, side: str, P) -> np.ndarray:
+        o_M_c = self._camera_poses()[("left", "right").index(side)]
+        return self.camera.meter_to_pixel(project(o_M_c, np.asarray(P, dtype=float)))
+
+    def true_joint_angles(self) -> np.ndarray:
+        return self._j.copy()
+
+    def true_camera_angles(self) -> np.ndarray:
+        return self._alpha.copy()
+
+
 @dataclass
 class KinematicRun:
     """Trajectory of :func:`simulate`, one row per frame (t = 0 first).
@@ -59,9 +190,9 @@ class KinematicRun:
     ----------
     t : (N,) [s]; joints : (N, 3) [rad]; hand : (N, 3) [m]; camera_angles : (N, 3) [rad]
     u : (N, 3) [rad/s], the command applied from t[k] to t[k+1] (last row: the command at
-        the stop). image_error_px : (N,), max |I_hand - I_target| [px].
-    target : (3,) [m]; converged : bool; stop_reason : "converged" | "timeout" |
-    "feature_lost"
+        the stop). image_error_px : (N,), :func:`servo.stop.image_error_px` [px].
+    target : (3,) [m]; converged : bool; stop_reason : one of
+    :data:`servo.stop.STOP_REASONS`
     """
 
     t: np.ndarray
@@ -90,13 +221,14 @@ class KinematicRun:
 def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: np.ndarray,
              camera: CameraParameters | None = None, gaze=None, turn: CameraTurn | None = None,
              alpha_start: np.ndarray | None = None, max_time: float = 20.0,
-             tol_px: float = 0.01, hold_frames: int = 10) -> KinematicRun:
-    """Close the loop on the kinematic model with one task, at the task's period ``task.dt``.
+             tol_px: float = 0.01, hold_frames: int = 10, planar: bool = False,
+             noise_px: float = 0.0, latency_frames: int = 0, seed: int = 0) -> KinematicRun:
+    """Close :class:`servo.loop.ServoLoop` on a :class:`KinematicPlant`, at ``task.dt``.
 
     Parameters
     ----------
     task : ServoTask
-        The law with its gain (reset here).
+        The law with its gain (reset by the loop).
     geometry : Geometry
         The true system (model cameras and arm).
     j_start : array_like (3,)
@@ -108,49 +240,32 @@ def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: n
     gaze : GazeControl or GazeOff, optional
         Default :class:`GazeOff`.
     turn : CameraTurn, optional
-        Pan disturbance added to the cameras' angles, unknown to the laws.
+        Pan disturbance added to the cameras' rates, unknown to the laws.
     alpha_start : array_like (3,), optional
-        Start camera angles; default fixating the midpoint of start hand and target.
+        Start camera angles; default centring start hand and target (:func:`gaze_angles`).
     max_time : float [s]
     tol_px, hold_frames :
-        Converged when ``max |I_hand - I_target| < tol_px`` for ``hold_frames`` frames.
+        The loop's convergence criterion (:class:`servo.stop.MeanBelow`).
+    planar : bool
+        Error measure of :func:`servo.stop.image_error_px`: default False, the tilt row
+        counts too (the exact features have no vertical disparity noise to ignore).
+    noise_px, latency_frames, seed :
+        The plant's camera noise [px], latency [periods] and its seed.
     """
     camera = camera or CameraParameters.from_sensor(geometry.focal, geometry.sensor,
                                                     geometry.resolution)
-    gaze = gaze or GazeOff()
     target = np.asarray(target, dtype=float)
-    j = np.asarray(j_start, dtype=float).copy()
-    base = (np.asarray(alpha_start, dtype=float).copy() if alpha_start is not None else
-            gaze_angles(geometry, forward(j, geometry.Lu, geometry.Lf), target))
-    task.reset()
-    gaze.reset()
-    dt = task.dt
-    rows: list[tuple] = []
-    below, stop = 0, "timeout"
-    n_frames = int(round(max_time / dt))
-    for k in range(n_frames + 1):
-        t = k * dt
-        alpha = base + (turn.angles(t) if turn is not None else 0.0)
-        hand = forward(j, geometry.Lu, geometry.Lf)
-        m = Measurement(model_features_px(geometry, camera, alpha, hand),
-                        model_features_px(geometry, camera, alpha, target), alpha, j)
-        u = task.compute_control_law(m)
-        err = float(np.max(np.abs(m.I_hand_px - m.I_target_px)))
-        rows.append((t, j.copy(), hand, alpha, u, err))
-        if not task.valid:
-            stop = "feature_lost"
-            rows[-1] = (t, j.copy(), hand, alpha, np.zeros(3), err)
-            break
-        below = below + 1 if err < tol_px else 0
-        if below >= hold_frames:
-            stop = "converged"
-            break
-        if k == n_frames:
-            break
-        j = j + u * dt
-        base = base + gaze.control(m) * dt
-    cols = list(zip(*rows, strict=True))
-    return KinematicRun(t=np.array(cols[0]), joints=np.array(cols[1]), hand=np.array(cols[2]),
-                        camera_angles=np.array(cols[3]), u=np.array(cols[4]),
-                        image_error_px=np.array(cols[5]), target=target,
-                        converged=stop == "converged", stop_reason=stop)
+    j = np.asarray(j_start, dtype=float)
+    alpha = (np.asarray(alpha_start, dtype=float) if alpha_start is not None else
+             gaze_angles(geometry, forward(j, geometry.Lu, geometry.Lf), target))
+    plant = KinematicPlant(geometry, camera, joints=j, camera_angles=alpha, target=target,
+                           noise_px=noise_px, latency_frames=latency_frames, seed=seed, dt=task.dt)
+    log = MemoryLog()
+    config = LoopConfig(max_time_s=max_time, tol_px=tol_px, hold_frames=hold_frames, planar=planar)
+    out = ServoLoop(plant, PointPerception(), task, gaze or GazeOff(), config, log, turn=turn).run()
+    I = np.stack([log.array("hand_smooth"), log.array("target_smooth")], axis=1)
+    return KinematicRun(t=log.array("t"), joints=log.array("truth_joints"), hand=log.array("truth_hand"),
+                        camera_angles=log.array("truth_camera_angles"),
+                        u=log.array("joint_velocity_cmd"),
+                        image_error_px=image_error_px(I, planar), target=target,
+                        converged=out.stop_reason == "converged", stop_reason=out.stop_reason)

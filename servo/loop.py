@@ -1,24 +1,25 @@
 """The image-in-the-loop servo: the one loop that owns the clock.
 
-One control period (30 Hz, the paper's frame rate), each stage a small block::
+One control period (the plant's ``FRAME_DT``, 1/30 s: the paper's frame rate), each stage
+a small block with named ports::
 
-    perception.step(sim)            -> readout (full frames or windows), tracker, noise and
-                                       faults (seeded), smoother: raw and smoothed features
+    perception.step(plant)          -> capture (full frames or windows), tracker, noise and
+                                       faults (seeded, given to perception at construction),
+                                       smoother: raw and smoothed features
                                        (2, 4) = hand, target x (u^L, u^R, v^L, v^R) [px]
     latency line                    -> the features of ``latency_frames`` periods ago
     task.compute_control_law(m)     -> joint velocities u (3,)   (eq 7/8 or eq 14)
     gaze.control(m) + turn.rates(t) -> camera velocities (3,)
-    sim.set_*_velocities; log.append; sim.step_frame()  (8 physics steps at 240 Hz)
+    rules.judge(...)                -> Verdict: go on, hold, coast, or stop (servo.stop)
+    plant.set_*_velocities; log.append; plant.step_frame()
 
-The loop reads the simulator's ground truth only to log it for evaluation. It stops on
-the first of: ``converged`` (measured image error, :func:`image_error_px`, below
-``tol_px`` in this frame and on average over the last ``hold_frames`` frames: with the
-cameras turning, the tracker's error swings by ~+-0.015 px as the markers cross the
-pixel grid, so that every one of 10 frames below 0.02 px is a coin flip),
-``feature_lost`` (a marker lost beyond what the
-smoother coasts), ``diverged``, ``joint_limit``, ``timeout``; on every stop the joint
-velocities are set to zero in the same period, before the simulator steps again, and the
-plant is stepped one more frame at zero command to measure the arm's speed after the stop.
+The plant is anything that implements :class:`plant.interface.HandEyePlant` (the PyBullet
+simulator, the kinematic plant of :mod:`servo.kinematic`, either paced at wall-clock rate by
+:class:`plant.pacing.Paced`, or a real robot). The loop reads its encoders and cameras;
+ground truth (:class:`plant.interface.GroundTruth`) only to log it for evaluation, when the
+plant has it. The stop rules are :class:`servo.stop.StopRules`; on every stop the joint
+velocities are set to zero in the same period, before the plant steps again, and the plant
+is stepped one more frame at zero command to measure the arm's speed after the stop.
 
 While a marker is unmeasured and its smoother coasts (a short occlusion, a dropped frame,
 a rejected outlier), the arm and cameras keep the last command that measured features gave
@@ -27,8 +28,9 @@ prediction that ignores the arm's response is an open loop whose command drifts 
 20 mm off the path in 10 frames), while the held command keeps the path's direction and
 matches the smoother's constant-velocity prediction. While one marker's track has
 restarted on a jump and the other is still coasting (:attr:`calibration.perception.Percept.hold`,
-e.g. after a camera jerk), the arm and cameras hold still and the smoothers predict no
-motion (:meth:`StereoPerception.freeze`): the hand-target difference is not a servo error then.
+e.g. after a camera jerk), the arm and cameras hold still and perception is told so
+(:meth:`~calibration.perception.StereoPerception.hold`): the hand-target difference is not
+a servo error then.
 
 With ``resume_on_reappear`` a lost marker does not stop the run: the arm and cameras hold
 still (zero commands) until the marker is measured again, then the servo resumes; if it
@@ -44,36 +46,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from calibration.log import RunLogWriter
-from plant.sim import RENDER_CLOCK
+from plant.interface import RENDER_CLOCK, GroundTruth, HandEyePlant, stereo_px
+from servo.stop import STOP_REASONS, Convergence, MeanBelow, StopRules, image_error_px
 
 if TYPE_CHECKING:  # the perception block (filterpy) is imported by whoever builds the loop
-    from calibration.perception import StereoPerception
+    from calibration.perception import Perception
 
-__all__ = ["LoopConfig", "ServoLoop", "image_error_px", "STOP_REASONS"]
-
-STOP_REASONS = ("converged", "timeout", "feature_lost", "diverged", "joint_limit")
-
-
-def image_error_px(I_px: np.ndarray, planar: bool = False) -> float:
-    """Hand-target image error in the coordinates the servo drives to zero [px].
-
-    ``max(|du^L|, |du^R|)`` and, unless planar, ``|(dv^L + dv^R)/2|``, with ``d = I_hand -
-    I_target``: the pixel counterparts of gamma, theta and delta of eq (8). The vertical
-    disparity ``dv^L - dv^R`` is not servoed by any 3-DOF law, and in the planar case (arm
-    in its level plane, the paper's experiments) neither is the tilt row.
-
-    Parameters
-    ----------
-    I_px : ndarray, shape (..., 2, 4)
-        Rows hand and target, columns (u^L, u^R, v^L, v^R). NaN in, NaN out.
-    planar : bool
-    """
-    d = np.asarray(I_px[..., 0, :] - I_px[..., 1, :], dtype=float)
-    e = np.abs(d[..., :2])
-    if not planar:
-        e = np.concatenate([e, np.abs(0.5 * (d[..., 2:3] + d[..., 3:4]))], axis=-1)
-    return np.max(e, axis=-1) if e.ndim > 1 else float(np.max(e))
+__all__ = ["LoopConfig", "LoopOutcome", "ServoLoop", "MemoryLog", "image_error_px", "STOP_REASONS"]
 
 
 @dataclass
@@ -83,25 +62,29 @@ class LoopConfig:
     Attributes
     ----------
     max_time_s : float
-        Timeout [s] of simulated time.
+        Timeout [s] of plant time.
     tol_px : float
-        Convergence threshold on :func:`image_error_px` of the smoothed features [px].
+        Convergence threshold on :func:`image_error_px` of the smoothed features [px]
+        (of the default criterion :class:`servo.stop.MeanBelow`).
     hold_frames : int
         Periods over which the mean error must be below ``tol_px`` (the current one too).
     latency_frames : int
         The law sees the features of this many periods ago.
     noise_px : float
-        Standard deviation of Gaussian noise added to every raw feature [px].
+        Standard deviation of Gaussian noise added to every raw feature [px] (applied by the
+        perception's corruption, :class:`servo.faults.FeatureCorruption`).
     diverge_px : float
         ``diverged`` when the measured error exceeds both this and 3x its first value.
     seed : int
-        Seed of the loop's random source (noise, faults).
+        Seed of the episode's random source (noise, faults).
     planar : bool
         The arm stays in its level plane (see :func:`image_error_px`); set from the
         scenario by :func:`servo.episode.run_episode`.
     resume_on_reappear : bool
         A marker lost beyond coasting holds the arm still instead of stopping the run, and
         the servo resumes when it is measured again (default False: stop).
+    convergence : Convergence, optional
+        The convergence criterion; default ``MeanBelow(tol_px, hold_frames)``.
     """
 
     max_time_s: float = 20.0
@@ -113,6 +96,12 @@ class LoopConfig:
     seed: int = 0
     planar: bool = True
     resume_on_reappear: bool = False
+    convergence: Convergence | None = None
+
+    def stop_rules(self) -> StopRules:
+        """The :class:`servo.stop.StopRules` of this configuration."""
+        return StopRules(self.convergence or MeanBelow(self.tol_px, self.hold_frames),
+                         self.diverge_px, self.latency_frames, self.resume_on_reappear)
 
 
 @dataclass
@@ -129,48 +118,65 @@ class LoopOutcome:
     time_s: dict[str, float] = field(default_factory=dict)
     """Wall time of the loop's stages over the run [s]: ``render`` (the plant's drawing),
     ``readout`` (the rest of reading the cameras), ``track``, ``smooth``, ``control`` (law,
-    gaze and the stop rules), ``log``, ``physics``; ``wall_time_s`` less their sum is the
-    loop's own bookkeeping."""
+    gaze and the stop rules), ``log``, ``physics`` (the plant's step, pacing included);
+    ``wall_time_s`` less their sum is the loop's own bookkeeping."""
+
+
+class MemoryLog:
+    """A run log kept in memory (the kinematic loop's many short runs): the same ``append``
+    as :class:`calibration.log.RunLogWriter`, frames as lists of arrays in :attr:`frames`."""
+
+    def __init__(self) -> None:
+        self.frames: dict[str, list] = {}
+        self.extra: dict = {}
+
+    def append(self, **frame) -> None:
+        for name, value in frame.items():
+            self.frames.setdefault(name, []).append(value)
+
+    def update_extra(self, **items) -> None:
+        self.extra.update(items)
+
+    def flush(self) -> None:
+        """Nothing to write."""
+
+    def array(self, name: str) -> np.ndarray:
+        """One field over all frames, first axis = frame."""
+        return np.array(self.frames[name], dtype=float)
 
 
 class ServoLoop:
-    """Close the loop on the simulator with images; one instance per episode.
+    """Close the loop on a plant with its cameras; one instance per episode.
 
     Parameters
     ----------
-    sim : plant.sim.HandEyeSim
-        Already reset to the start (joints, camera angles, target).
-    perception : calibration.perception.StereoPerception
-        Readout, tracker and smoothers; the loop installs its noise and faults as the
-        perception's corruption hook.
+    plant : plant.interface.HandEyePlant
+        Already at the start (joints, camera angles, target). Ground truth is logged when it
+        also implements :class:`plant.interface.GroundTruth`.
+    perception : calibration.perception.Perception
+        Capture, tracker and smoothers, with the episode's noise and faults as its
+        corruption (:class:`servo.faults.FeatureCorruption`).
     task : servo.task.ServoTask
     gaze : servo.gaze.GazeControl or GazeOff
     config : LoopConfig
-    log : calibration.log.RunLogWriter
+    log : calibration.log.RunLogWriter or MemoryLog
     turn : servo.gaze.CameraTurn, optional
         Pan disturbance no law is told about.
     faults : sequence of fault objects, optional
-        Each has ``before_frame(k, sim)`` and ``corrupt(k, raw, rng) -> raw`` (see
-        :mod:`servo.faults`).
+        Their plant-side ``before_frame(k, plant)`` is called before each period is perceived
+        (scene faults need the simulator's scene methods, :mod:`servo.faults`); their events
+        are collected at the end.
     head_state : callable, optional
         ``() -> (alpha, head, E)`` for the tracker's ring normal; default none (line of sight).
     """
 
-    def __init__(self, sim, perception: StereoPerception, task, gaze, config: LoopConfig,
-                 log: RunLogWriter, turn=None, faults=(), head_state=None) -> None:
-        self.sim, self.perception, self.task, self.gaze = sim, perception, task, gaze
+    def __init__(self, plant: HandEyePlant, perception: Perception, task, gaze, config: LoopConfig,
+                 log, turn=None, faults=(), head_state=None) -> None:
+        self.plant, self.perception, self.task, self.gaze = plant, perception, task, gaze
         self.config, self.log = config, log
         self.turn, self.faults, self.head_state = turn, list(faults), head_state
-        self.rng = np.random.default_rng(config.seed)
-        perception.corrupt = self._corrupt
-
-    def _corrupt(self, k: int, raw: np.ndarray) -> np.ndarray:
-        """Feature noise and feature faults, seeded by the loop's random source."""
-        if self.config.noise_px > 0:
-            raw = raw + self.rng.normal(0.0, self.config.noise_px, raw.shape)
-        for fault in self.faults:
-            raw = fault.corrupt(k, raw, self.rng)
-        return raw
+        self.rules = config.stop_rules()
+        self.truth = plant if isinstance(plant, GroundTruth) else None
 
     def _guard(self, u: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """The task's joint-limit guard on a held command (measured joints)."""
@@ -181,25 +187,25 @@ class ServoLoop:
             return u if lo is None else np.zeros(3)
         return joint_limit_guard(u, joints, lo, hi, self.task.dt)[0]
 
-    def _truth_px(self, P: np.ndarray) -> np.ndarray:
-        (uL, vL), (uR, vR) = self.sim.project("left", P), self.sim.project("right", P)
-        return np.array([uL, uR, vL, vR])
+    def _truth_row(self) -> dict:
+        """The ground-truth fields of the log (none without ground truth: NaN in the log)."""
+        g = self.truth
+        if g is None:
+            return {}
+        hand, target = g.hand_position(), g.target_position()
+        return dict(truth_joints=g.true_joint_angles(), truth_camera_angles=g.true_camera_angles(),
+                    truth_hand=hand, truth_target=target, truth_hand_px=stereo_px(g, hand),
+                    truth_target_px=stereo_px(g, target))
 
     def run(self) -> LoopOutcome:
         """Run until a stop condition; return the outcome (the log holds every period)."""
         from servo.task import Measurement
 
-        sim, cfg = self.sim, self.config
-        dt = sim.FRAME_DT
+        plant, cfg, rules = self.plant, self.config, self.rules
+        dt = plant.FRAME_DT
         n_max = int(round(cfg.max_time_s / dt))
         delay: deque = deque(maxlen=cfg.latency_frames + 1)
-        recent: deque = deque(maxlen=cfg.hold_frames)  # measured errors of the last frames
-        first_err = None
-        stop, text = "timeout", ""
-        fill_until = cfg.latency_frames  # the delay line holds real features from this frame on
-        waiting = ""                     # loss message while holding for the marker to reappear
-        holding = False                  # holding on inconsistent estimates (Percept.hold)
-        events: list[tuple[float, str]] = []
+        verdict = None
         u_last = w_last = np.zeros(3)    # the last command computed from measured features
         clock = time.perf_counter
         spent = dict.fromkeys(("control", "log", "physics"), 0.0)
@@ -207,97 +213,64 @@ class ServoLoop:
         wall0 = clock()
         self.task.reset()
         self.gaze.reset()
+        rules.reset()
         for fault in self.faults:
             if hasattr(fault, "reset"):
                 fault.reset()
+        nan3 = np.full(3, np.nan)
         for k in range(n_max + 1):
             t = k * dt
             for fault in self.faults:
-                fault.before_frame(k, sim)
-            p = self.perception.step(sim, self.head_state() if self.head_state else None)
+                fault.before_frame(k, plant)
+            p = self.perception.step(plant, self.head_state() if self.head_state else None)
             t_control = clock()
-            raw, smooth, lost = p.raw, p.smooth, p.lost
-            if lost and cfg.resume_on_reappear:
-                if not waiting:
-                    events.append((round(t, 6), f"loop: {lost}; holding still until it reappears"))
-                waiting = lost
+            raw, smooth = p.raw, p.smooth
+            if rules.wait_for(k, t, p.lost):
                 self.perception.restart_lost()
                 delay.clear()
-            elif waiting:
-                events.append((round(t, 6), "loop: marker measured again; resuming"))
-                waiting, fill_until = "", k + cfg.latency_frames
-                recent.clear()  # convergence is judged on frames after the resumption
             delay.append(smooth)
             seen = delay[0]
-            m = Measurement(seen[0], seen[1], sim.camera_angles(), sim.joint_angles())
+            alpha = plant.camera_angles()
+            m = Measurement(seen[0], seen[1], nan3 if alpha is None else alpha, plant.joint_angles())
             u = self.task.compute_control_law(m)
             w = self.gaze.control(m) + (self.turn.rates(t) if self.turn is not None else 0.0)
             err = image_error_px(smooth, cfg.planar)
-            if first_err is None and np.isfinite(err):
-                first_err = err
-            hold = coast = False
-            if lost and not cfg.resume_on_reappear:
-                stop, text = "feature_lost", lost
-            elif waiting:
-                hold = True
-                stop, text = ("feature_lost", f"{waiting} (never measured again)") if k == n_max \
-                    else ("timeout", "")
-            elif p.hold:
-                hold = True
-                if not holding:
-                    events.append((round(t, 6), f"loop: {p.hold}"))
-            elif p.coasting:
-                coast = True
-            elif not self.task.valid and k >= fill_until:
-                stop, text = "feature_lost", self.task.reason
-            elif not self.task.valid:
-                hold = True  # the latency line is still filling after a (re)start
-            elif "joint_limit" in self.task.flags:
-                stop, text = "joint_limit", "a joint reached its limit"
-            elif first_err is not None and err > max(cfg.diverge_px, 3 * first_err):
-                stop, text = "diverged", f"image error grew to {err:.1f} px"
-            else:
-                recent.append(err)
-                held = len(recent) == cfg.hold_frames and float(np.mean(recent)) < cfg.tol_px
-                stop = "converged" if held and err < cfg.tol_px else "timeout"
-            holding = hold and bool(p.hold)
-            if holding:
-                self.perception.freeze()  # nothing moves until the next command
-            halt = stop != "timeout" or k == n_max
-            if coast and not halt:  # hold the last command measured features gave
+            verdict = rules.judge(k, k == n_max, t, p, self.task, err)
+            if verdict.hold_perception:
+                self.perception.hold()  # nothing moves until the next command
+            halt = bool(verdict.stop) or k == n_max
+            if verdict.coast and not halt:  # hold the last command measured features gave
                 u, w = self._guard(u_last, m.joints), w_last
-            if halt or hold or not (np.isfinite(u).all() and np.isfinite(w).all()):
+            if halt or verdict.hold or not (np.isfinite(u).all() and np.isfinite(w).all()):
                 u = np.zeros(3)
-                w = np.zeros(3) if halt or hold else np.where(np.isfinite(w), w, 0.0)
-            if not coast:
+                w = np.zeros(3) if halt or verdict.hold else np.where(np.isfinite(w), w, 0.0)
+            if not verdict.coast:
                 u_last, w_last = u, w
-            sim.set_joint_velocities(u)
-            sim.set_camera_velocities(w)
+            plant.set_joint_velocities(u)
+            plant.set_camera_velocities(w)
             t_log = clock()
             spent["control"] += t_log - t_control
             valid = np.isfinite(raw).all(axis=1) & np.isfinite(smooth).all(axis=1)  # hand, target
-            hand, target = sim.hand_position(), sim.target_position()
             self.log.append(
-                t=t, joints=m.joints, joint_velocity_cmd=u, camera_angles=m.camera_angles,
+                t=t, joints=m.joints, joint_velocity_cmd=u, camera_angles=alpha,
                 hand_raw=raw[0], hand_smooth=smooth[0], target_raw=raw[1], target_smooth=smooth[1],
                 hand_valid=bool(valid[0]), target_valid=bool(valid[1]),
-                cameras_moving=bool(np.any(w != 0)),
-                truth_joints=sim.joint_angles(), truth_camera_angles=sim.camera_angles(),
-                truth_hand=hand, truth_target=target,
-                truth_hand_px=self._truth_px(hand), truth_target_px=self._truth_px(target))
+                cameras_moving=bool(np.any(w != 0)), **self._truth_row())
             t_physics = clock()
             spent["log"] += t_physics - t_log
             if halt:
                 break
-            sim.step_frame()
+            plant.step_frame()
             spent["physics"] += clock() - t_physics
+        stop, text = verdict.stop or "timeout", verdict.text
         wall = clock() - wall0
         render = RENDER_CLOCK["wall_s"] - render0
         seen = {key: v - seen0[key] for key, v in self.perception.time_s.items()}
         spent = {"render": render, "readout": seen["readout"] - render, "track": seen["track"],
                  "smooth": seen["smooth"], **spent}
-        sim.step_frame()  # one frame at zero command: how fast is the arm still moving?
-        after = float(np.max(np.abs(sim.joint_velocities())))
+        plant.step_frame()  # one frame at zero command: how fast is the arm still moving?
+        after = float(np.max(np.abs(plant.joint_velocities())))
+        events = list(rules.events)
         for fault in self.faults:
             events.extend(fault.events)
         events.sort(key=lambda e: e[0])

@@ -1,0 +1,138 @@
+"""What a controller may use of a hand-eye system, and, apart, what only evaluation may read.
+
+:class:`HandEyePlant` is the whole of what :class:`servo.loop.ServoLoop`, the perception
+block (:mod:`calibration.perception`), ``lvs record`` and the episodes use of a plant: a
+real stereo head with an arm, another simulator or a replayed run implements it and runs
+the same loop. Per control period the loop reads the encoders, captures both cameras (full
+frames or windows around the pixels it asks for), commands joint and camera velocities and
+calls :meth:`HandEyePlant.step_frame`, which returns at the start of the next period.
+
+:class:`GroundTruth` is separate and optional (a real robot has none): hand and target
+positions, their exact projections and the true angles. The loop logs them for evaluation
+when ``isinstance(plant, GroundTruth)``, and runs without them otherwise (NaN in the log).
+
+Implementations here: :class:`plant.sim.HandEyeSim` (PyBullet, rendered images) and
+:class:`plant.kinematic.KinematicPlant` (no rendering: its cameras report the marker
+centres, eq (1)-(4)); :class:`plant.pacing.Paced` wraps any plant to run at wall-clock rate.
+Both protocols are ``runtime_checkable``: ``isinstance`` checks that the methods exist.
+
+Conventions (those of the whole project): joints ``(j0, j1, j2)`` [rad] as in eq (1);
+camera angles ``(alpha_L, alpha_R, alpha_D)`` [rad]; sides ``"left"``, ``"right"``; pixels
+``(u, v)`` with u right, v down, pixel centres at integers; points in Sigma_0 [m].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Frame", "HandEyePlant", "GroundTruth", "RENDER_CLOCK", "stereo_px"]
+
+#: Rendering done in this process so far by simulated cameras: calls, wall and CPU seconds
+#: (read by the loop and ``lvs bench`` to split a period into drawing and the rest).
+RENDER_CLOCK = {"calls": 0, "wall_s": 0.0, "cpu_s": 0.0}
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One camera's capture: a full image, a window of it, or the marker centres it reports.
+
+    Attributes
+    ----------
+    t : float
+        Capture time on the plant's clock [s] (:attr:`HandEyePlant.time` when exposed).
+    image : ndarray, shape (h, w, 3), or None
+        RGB 0..255 (uint8, or float32 for a supersampled window); None for a camera that
+        reports marker centres only (``points``).
+    origin : (int, int)
+        ``(u0, v0)`` of the image's top-left pixel in the full image ((0, 0) for a full frame).
+    points : mapping marker -> (u, v) [px], or None
+        Marker centres as a smart camera (an LED tracker, the kinematic model) reports them:
+        ``{"hand": (u, v), "target": (u, v)}``, NaN where the marker is not seen.
+    """
+
+    t: float
+    image: np.ndarray | None = None
+    origin: tuple[int, int] = (0, 0)
+    points: Mapping[str, tuple[float, float]] | None = None
+
+
+@runtime_checkable
+class HandEyePlant(Protocol):
+    """A 3-DOF arm with a pan-tilt stereo head, as a controller sees it.
+
+    Attributes
+    ----------
+    FRAME_DT : float
+        Control period [s] (1/30 s for the paper's cameras).
+    time : float
+        Plant clock at the current period [s] (0 at the start of an episode).
+    image_size : (int, int)
+        ``(width, height)`` of each camera's full image [px].
+    """
+
+    FRAME_DT: float
+    time: float
+
+    @property
+    def image_size(self) -> tuple[int, int]: ...
+
+    def step_frame(self) -> None:
+        """Apply the commands held until the next period and return at its start."""
+
+    # ----- encoders ----------------------------------------------------------------------
+    def joint_angles(self) -> np.ndarray:
+        """Joint encoder readings ``(j0, j1, j2)`` [rad], shape (3,)."""
+
+    def joint_velocities(self) -> np.ndarray:
+        """Measured joint velocities [rad/s], shape (3,)."""
+
+    def camera_angles(self) -> np.ndarray | None:
+        """Camera encoder readings ``(alpha_L, alpha_R, alpha_D)`` [rad], shape (3,); None
+        when the head has no encoders (the readings may also be wrong: only C-VS uses them)."""
+
+    # ----- commands ----------------------------------------------------------------------
+    def set_joint_velocities(self, u) -> None:
+        """Joint velocity command ``u`` (3,) [rad/s], held until changed."""
+
+    def set_camera_velocities(self, w) -> None:
+        """Camera velocity command ``(alpha_L', alpha_R', alpha_D')`` (3,) [rad/s], held."""
+
+    # ----- cameras -----------------------------------------------------------------------
+    def capture(self, side: str, window: tuple[int, int, int, int] | None = None,
+                k: int = 1) -> Frame:
+        """Read the ``side`` camera now: the full image, or only ``window = (u0, v0, w, h)``
+        [px] (a region of interest, as real cameras read one). ``k``: samples per pixel side
+        a simulated camera may integrate over (a real camera's pixels integrate light
+        anyway and ignore it)."""
+
+
+@runtime_checkable
+class GroundTruth(Protocol):
+    """What only evaluation may read: the true state of a simulated (or measured) plant."""
+
+    def hand_position(self) -> np.ndarray:
+        """Centre of the hand marker in Sigma_0 [m], shape (3,)."""
+
+    def target_position(self) -> np.ndarray | None:
+        """Centre of the target in Sigma_0 [m], shape (3,); None when there is none."""
+
+    def project(self, side: str, P) -> np.ndarray:
+        """Exact pixel (u, v) of Sigma_0 points ``P`` (..., 3) in the ``side`` image, (..., 2)."""
+
+    def true_joint_angles(self) -> np.ndarray:
+        """True joint angles [rad], shape (3,)."""
+
+    def true_camera_angles(self) -> np.ndarray:
+        """True camera angles ``(alpha_L, alpha_R, alpha_D)`` [rad], shape (3,)."""
+
+
+def stereo_px(truth: GroundTruth, P) -> np.ndarray:
+    """Exact stereo features ``(u^L, u^R, v^L, v^R)`` [px] of a Sigma_0 point (4,), NaN if None."""
+    if P is None:
+        return np.full(4, np.nan)
+    (uL, vL), (uR, vR) = truth.project("left", P), truth.project("right", P)
+    return np.array([uL, uR, vL, vR])

@@ -1,0 +1,183 @@
+"""The stop rules of :class:`servo.loop.ServoLoop`: one small block, one verdict per period.
+
+Inputs per period: the percept (lost, coasting, hold), the task's validity and flags, the
+measured image error (:func:`image_error_px`). Output: a :class:`Verdict`, the stop reason
+(``""`` while the run goes on) and whether the arm and cameras hold still or coast on the
+last command. The reasons, in the order they are tested:
+
+``feature_lost``  a marker lost beyond what the smoother coasts (or never measured again
+                  while the loop waits for it, ``resume_on_reappear``);
+``joint_limit``   the task's guard clipped a joint at its limit;
+``diverged``      the error exceeds both ``diverge_px`` and 3x its first value;
+``converged``     the :class:`Convergence` criterion holds (default :class:`MeanBelow`);
+``timeout``       the last period came (decided by the loop's clock).
+
+Convergence is an object (``update(err) -> bool``, ``reset()``) so that another criterion
+(e.g. one robust to noise) replaces it without touching the rules.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+__all__ = ["STOP_REASONS", "image_error_px", "Convergence", "MeanBelow", "Verdict", "StopRules"]
+
+STOP_REASONS = ("converged", "timeout", "feature_lost", "diverged", "joint_limit")
+
+
+def image_error_px(I_px: np.ndarray, planar: bool = False) -> float:
+    """Hand-target image error in the coordinates the servo drives to zero [px].
+
+    ``max(|du^L|, |du^R|)`` and, unless planar, ``|(dv^L + dv^R)/2|``, with ``d = I_hand -
+    I_target``: the pixel counterparts of gamma, theta and delta of eq (8). The vertical
+    disparity ``dv^L - dv^R`` is not servoed by any 3-DOF law, and in the planar case (arm
+    in its level plane, the paper's experiments) neither is the tilt row.
+
+    Parameters
+    ----------
+    I_px : ndarray, shape (..., 2, 4)
+        Rows hand and target, columns (u^L, u^R, v^L, v^R). NaN in, NaN out.
+    planar : bool
+    """
+    d = np.asarray(I_px[..., 0, :] - I_px[..., 1, :], dtype=float)
+    e = np.abs(d[..., :2])
+    if not planar:
+        e = np.concatenate([e, np.abs(0.5 * (d[..., 2:3] + d[..., 3:4]))], axis=-1)
+    return np.max(e, axis=-1) if e.ndim > 1 else float(np.max(e))
+
+
+class Convergence(Protocol):
+    """A convergence criterion fed one measured image error per servoing period."""
+
+    def reset(self) -> None:
+        """Forget the errors seen so far."""
+
+    def update(self, err_px: float) -> bool:
+        """Add this period's error [px]; True when the run has converged."""
+
+
+@dataclass
+class MeanBelow:
+    """Converged when the error is below ``tol_px`` in this period and on average over the
+    last ``hold_frames`` periods (the current one too). With the cameras turning the
+    tracker's error swings by ~+-0.015 px as the markers cross the pixel grid, so that
+    requiring every one of 10 frames below 0.02 px would be a coin flip."""
+
+    tol_px: float = 0.02
+    hold_frames: int = 10
+    _recent: deque = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._recent = deque(maxlen=self.hold_frames)
+
+    def reset(self) -> None:
+        self._recent.clear()
+
+    def update(self, err_px: float) -> bool:
+        self._recent.append(err_px)
+        return (len(self._recent) == self.hold_frames and float(np.mean(self._recent)) < self.tol_px
+                and err_px < self.tol_px)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """One period's decision.
+
+    Attributes
+    ----------
+    stop : str
+        ``""`` to go on, else one of :data:`STOP_REASONS` (``timeout`` only on the last period).
+    text : str
+        Why, for a human.
+    hold : bool
+        Arm and cameras hold still (zero commands) this period.
+    coast : bool
+        A marker is coasting: keep the last command measured features gave.
+    hold_perception : bool
+        Holding while the estimates are inconsistent (:attr:`Percept.hold`): the loop
+        commands perception to hold too.
+    """
+
+    stop: str = ""
+    text: str = ""
+    hold: bool = False
+    coast: bool = False
+    hold_perception: bool = False
+
+
+class StopRules:
+    """The stop rules (module docstring), with the state they keep between periods.
+
+    Parameters
+    ----------
+    convergence : Convergence
+    diverge_px : float
+    latency_frames : int
+        Periods after a (re)start during which an invalid task means the latency line is
+        still filling (hold), not a loss.
+    resume_on_reappear : bool
+        A lost marker holds the arm still instead of stopping; the servo resumes when it is
+        measured again.
+    """
+
+    def __init__(self, convergence: Convergence, diverge_px: float = 60.0, latency_frames: int = 0,
+                 resume_on_reappear: bool = False) -> None:
+        self.convergence, self.diverge_px = convergence, float(diverge_px)
+        self.latency_frames, self.resume_on_reappear = int(latency_frames), bool(resume_on_reappear)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start of a run."""
+        self.convergence.reset()
+        self.first_err: float | None = None
+        self.fill_until = self.latency_frames  # the delay line holds real features from here on
+        self.waiting = ""     # loss message while holding for the marker to reappear
+        self._holding = False  # holding on inconsistent estimates
+        self.events: list[tuple[float, str]] = []
+
+    def wait_for(self, k: int, t: float, lost: str) -> bool:
+        """Before the law: with ``resume_on_reappear``, a loss starts (or continues) a wait and
+        a measurement ends it. True while waiting: the loop restarts the lost tracks and
+        empties its latency line."""
+        if lost and self.resume_on_reappear:
+            if not self.waiting:
+                self.events.append((round(t, 6), f"loop: {lost}; holding still until it reappears"))
+            self.waiting = lost
+            return True
+        if self.waiting:
+            self.events.append((round(t, 6), "loop: marker measured again; resuming"))
+            self.waiting, self.fill_until = "", k + self.latency_frames
+            self.convergence.reset()  # convergence is judged on frames after the resumption
+        return False
+
+    def judge(self, k: int, last: bool, t: float, percept, task, err: float) -> Verdict:
+        """The verdict of period ``k`` (``last``: the final period of the clock)."""
+        if self.first_err is None and np.isfinite(err):
+            self.first_err = err
+        v = self._judge(k, last, t, percept, task, err)
+        self._holding = v.hold and bool(percept.hold)
+        return Verdict(v.stop, v.text, v.hold, v.coast, self._holding)
+
+    def _judge(self, k, last, t, p, task, err) -> Verdict:
+        if p.lost and not self.resume_on_reappear:
+            return Verdict("feature_lost", p.lost)
+        if self.waiting:
+            return Verdict("feature_lost", f"{self.waiting} (never measured again)", hold=True) if last \
+                else Verdict(hold=True)
+        if p.hold:
+            if not self._holding:
+                self.events.append((round(t, 6), f"loop: {p.hold}"))
+            return Verdict(hold=True)
+        if p.coasting:
+            return Verdict(coast=True)
+        if not task.valid:
+            return Verdict("feature_lost", task.reason) if k >= self.fill_until else Verdict(hold=True)
+        if "joint_limit" in task.flags:
+            return Verdict("joint_limit", "a joint reached its limit")
+        if self.first_err is not None and err > max(self.diverge_px, 3 * self.first_err):
+            return Verdict("diverged", f"image error grew to {err:.1f} px")
+        return Verdict("converged") if self.convergence.update(err) else Verdict()
