@@ -28,6 +28,7 @@ from calibration.perception import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, StereoP
 from plant.geometry import Geometry
 from plant.interface import HandEyePlant
 from plant.kinematics import forward
+from plant.pacing import Paced
 from plant.sim import HandEyeSim
 from servo.faults import FeatureCorruption
 from servo.gaze import CameraTurn, GazeControl, GazeOff
@@ -82,6 +83,9 @@ class EpisodeSpec:
     faults : list
         Fault objects of :mod:`servo.faults`.
     renderer : {"tiny", "egl"}
+    realtime : bool
+        Pace the plant at wall-clock rate (:class:`plant.pacing.Paced`); metrics then report
+        ``deadline_misses`` and ``worst_overrun_ms``.
     """
 
     geometry: Geometry
@@ -100,6 +104,7 @@ class EpisodeSpec:
     loop: LoopConfig = field(default_factory=LoopConfig)
     faults: list = field(default_factory=list)
     renderer: str = "tiny"
+    realtime: bool = False
 
     def describe(self) -> dict:
         """JSON-ready description (mm, deg) for the log and metrics."""
@@ -116,7 +121,7 @@ class EpisodeSpec:
             "latency_frames": self.loop.latency_frames, "noise_px": self.loop.noise_px,
             "seed": self.loop.seed, "faults": [f.describe() for f in self.faults],
             "resume_on_reappear": self.loop.resume_on_reappear,
-            "renderer": self.renderer,
+            "renderer": self.renderer, "realtime": self.realtime,
         }
 
 
@@ -255,6 +260,8 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                 start_hand = forward(spec.scenario.start_joints, g.Lu, g.Lf)
                 alpha0 = gaze_angles(g, start_hand, spec.scenario.target)
                 plant.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target)
+            paced = Paced(plant) if spec.realtime else None
+            plant = paced or plant
             task = ServoTask(law, gain=spec.gain, vmax=spec.vmax, joint_lower=g.joint_lower,
                              joint_upper=g.joint_upper, dt=plant.FRAME_DT)
             with RunLogWriter(str(Path(out_dir) / "run.npz"), kind="servo", geometry=g, camera=camera,
@@ -271,9 +278,14 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
 
                 loop = ServoLoop(plant, eyes, task, gaze, config, log, turn=spec.camera_turn,
                                  faults=spec.faults, head_state=head_state)
+                if paced is not None:
+                    paced.start()
                 outcome = loop.run()
             run_log = load_log(str(Path(out_dir) / "run.npz"))
     finally:
         if tmp is not None:
             tmp.cleanup()
-    return Episode(episode_metrics(run_log, outcome, spec), run_log)
+    metrics = episode_metrics(run_log, outcome, spec)
+    metrics["deadline_misses"] = None if paced is None else paced.deadline_misses
+    metrics["worst_overrun_ms"] = None if paced is None else round(1e3 * paced.worst_overrun_s, 3)
+    return Episode(metrics, run_log)

@@ -69,6 +69,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="override a geometry parameter of the true system, e.g. baseline_mm=65")
     v.add_argument("--renderer", choices=["tiny", "egl"], default="tiny",
                    help="PyBullet renderer (default TinyRenderer)")
+    v.add_argument("--realtime", action="store_true",
+                   help="run at wall-clock rate (30 Hz), as a real robot must; metrics.json "
+                        "reports deadline_misses and worst_overrun_ms")
     v.add_argument("--seed", type=int, default=0, help="seed of every random source (default 0)")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write metrics.json, run.npz and plots here")
@@ -113,7 +116,7 @@ def spec_from_args(args):
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
         render=args.render, supersample=args.supersample, gain=args.gain, renderer=args.renderer,
-        faults=faults,
+        faults=faults, realtime=args.realtime,
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
@@ -164,6 +167,9 @@ def run(args) -> int:
               f"{num(m['final_image_error_true_px'], '.4f')} px true")
         print(f"  joint path deviation {m['joint_path_deviation_deg']:.2f} deg, hand path "
               f"{m['hand_path_length_mm']:.1f} mm")
+        if m["deadline_misses"] is not None:
+            print(f"  real time (30 Hz): {m['deadline_misses']} deadline misses, worst "
+                  f"overrun {m['worst_overrun_ms']:.1f} ms")
         if m["stop_reason"] != "converged" and m.get("stop_detail"):
             print(f"  stopped: {m['stop_detail']}")
         if args.out:
