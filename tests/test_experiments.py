@@ -27,7 +27,7 @@ TINY = PaperPlan(name="tiny", fit_step_deg=5.0, study_step_deg=10.0, attraction_
                  laws=("lvs-atan", "cvs"), knob_scenarios=("region",), cvs_knobs=("baseline_pct=10",),
                  lvs_knobs=("baseline_pct=10",), turn_scenarios=("region",), turn_forms=("lvs-atan",),
                  turn_phases=("in-phase",), turn_cvs=(), max_time_s=2.0, turn_max_time_s=2.0)
-KEYS = ("geometry", "design", "attraction", "trajectory", "calibration", "camera_turn")
+KEYS = ("geometry", "neck", "design", "attraction", "trajectory", "calibration", "camera_turn")
 
 
 @pytest.fixture(scope="module")

@@ -67,7 +67,7 @@ def test_study_reference_is_eq5_and_the_claim_is_measured():
 
 
 def test_neck_claim_verdict_follows_the_measurement():
-    from servo.neck_claim import NECK_HELD_PCT, neck_result
+    from servo.experiments.neck import NECK_HELD_PCT, neck_result
     wide = neck_result(neck_study(G, (-20, 0, 20), step_deg=5.0))
     tiny = neck_result(neck_study(G, (-0.2, 0, 0.2), step_deg=5.0))
     assert wide.claims[0].verdict == "DID NOT HOLD" and wide.numbers["worst_R_change_pct"] > NECK_HELD_PCT

@@ -8,6 +8,8 @@ figures:
 
 ==============  ==========================================================================
 geometry        Sec 2.4: eq (5) fitted over the fitting region against eq (6); Figs 2, 4, 6
+neck            Sec 2.4: the neck joint zeta folded into theta, R and the vergence at
+                zeta = -20, 0, +20 deg
 design          Sec 2.5: SSD against W (Fig 7) and against K, G (Fig 8)
 attraction      Sec 4: the domain of attraction of eq (13) (Figs 9, 10)
 trajectory      Sec 5.2: L-VS against C-VS in the PyBullet loop, inside the fitting region
@@ -34,6 +36,7 @@ from servo.experiments.calibration import calibration_result
 from servo.experiments.camera_turn import camera_turn_result
 from servo.experiments.design import design_result
 from servo.experiments.geometry import geometry_result
+from servo.experiments.neck import neck_result
 from servo.experiments.paper import PaperReport, run_paper
 from servo.experiments.plan import LAWS, PaperPlan, Run, Trace, plan_runs, run_episodes
 from servo.experiments.report import PAPER, VERDICTS, Claim, ExperimentResult, Table, fmt
@@ -42,4 +45,4 @@ from servo.experiments.trajectory import trajectory_result
 __all__ = ["VERDICTS", "LAWS", "PAPER", "fmt", "Claim", "Table", "ExperimentResult", "PaperPlan",
            "Run", "Trace", "PaperReport", "plan_runs", "run_episodes",
            "geometry_result", "design_result", "attraction_result", "trajectory_result",
-           "calibration_result", "camera_turn_result", "run_paper"]
+           "calibration_result", "camera_turn_result", "neck_result", "run_paper"]

@@ -15,12 +15,14 @@ from pathlib import Path
 import numpy as np
 
 from calibration.design import PAPER_REGION_DEG, geometry_study, model_fit
+from calibration.neck import neck_study
 from plant.geometry import Geometry
 from servo.experiments.attraction import attraction_result
 from servo.experiments.calibration import calibration_result, plot_calibration
 from servo.experiments.camera_turn import camera_turn_result, plot_turning
 from servo.experiments.design import design_result
 from servo.experiments.geometry import geometry_result
+from servo.experiments.neck import neck_result
 from servo.experiments.plan import (
     PaperPlan,
     Progress,
@@ -154,6 +156,8 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
         t = time.perf_counter()
         study = geometry_study(g, step_deg=plan.fit_step_deg, study_step_deg=plan.study_step_deg)
         figs = [p.name for p in study.plot(out)]
+        neck = neck_study(g, step_deg=max(plan.fit_step_deg, 1.0))
+        figs += [p.name for p in neck.plot(out)]
         timings["geometry and design study"] = time.perf_counter() - t
         bar.tick("geometry and design study (Figs 2-8)")
         t = time.perf_counter()
@@ -170,12 +174,12 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
             kin[r] = _kinematic_run(r, g, plan)
             bar.tick(f"kinematic model {r.name}")
         timings["kinematic model runs"] = time.perf_counter() - t
-        return study, figs, a, afigs, kin
+        return study, neck, figs, a, afigs, kin
 
     te = time.perf_counter()
     with local_pool(workers) as pool:
         episodes = run_each(run_one, longest_first(runs), g, plan, executor=pool)
-        study, figs, a, afigs, kin = analyses()  # meanwhile a pool runs the episodes
+        study, neck, figs, a, afigs, kin = analyses()  # meanwhile a pool runs the episodes
         for r, tr in episodes:
             traces[r] = tr
             bar.tick(r.name)
@@ -189,7 +193,9 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
     timings["PyBullet episodes (pool, overlapping the above)"] = t_episodes
     geo_figs = [f for f in figs if f.startswith(("fig2", "fig4", "fig6"))]
     des_figs = [f for f in figs if f.startswith(("fig7", "fig8"))]
-    results = [geometry_result(study, geo_figs), design_result(study, des_figs, plan.study_step_deg),
+    results = [geometry_result(study, geo_figs),
+               neck_result(neck, [f for f in figs if f.startswith("neck")]),
+               design_result(study, des_figs, plan.study_step_deg),
                attraction_result(a, afigs),
                trajectory_result(traces, plan, g, kin, fig12),
                calibration_result(traces, plan, fig_cal) if plan.cvs_knobs or plan.lvs_knobs else None,

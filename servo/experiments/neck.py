@@ -1,14 +1,10 @@
-"""Sec 2.4's neck claim as a claim of the paper report (:mod:`servo.experiments`).
-
-Self-contained: :func:`neck_result` turns a :class:`calibration.neck.NeckStudy` into an
-:class:`servo.experiments.ExperimentResult` with one :class:`servo.experiments.Claim`, so
-that ``run_paper`` can list it beside the others.
-"""
+"""Sec 2.4's neck claim: zeta folded into theta (:func:`calibration.neck.neck_study`), with
+its verdict; the figure is drawn by :meth:`calibration.neck.NeckStudy.plot`."""
 
 from __future__ import annotations
 
 from calibration.neck import NeckStudy
-from servo.experiments import Claim, ExperimentResult, fmt
+from servo.experiments.report import Claim, ExperimentResult, fmt, verdict
 
 __all__ = ["neck_result", "NECK_HELD_PCT", "NECK_PARTLY_PCT"]
 
@@ -23,8 +19,6 @@ def neck_result(study: NeckStudy, figures: list[str] | None = None) -> Experimen
     d = study.to_dict()
     turns = [r for r in d["per_angle"] if r["zeta_deg"] != 0]
     worst = max(d["worst_R_change_pct"], d["pooled_R_change_pct"])
-    verdict = ("HELD" if worst <= NECK_HELD_PCT else "PARTLY" if worst <= NECK_PARTLY_PCT
-               else "DID NOT HOLD")
     per = "; ".join(f"zeta {fmt(r['zeta_deg'])} deg: R = {fmt(r['R'])}, entries up to "
                     f"{fmt(max(max(row) for row in r['R_change_pct']))} % off, vergence up to "
                     f"{fmt(r['gamma_change_max_deg'])} deg ({fmt(r['gamma_change_max_pct'])} %) off"
@@ -36,7 +30,7 @@ def neck_result(study: NeckStudy, figures: list[str] | None = None) -> Experimen
         f"R at zeta = 0: {fmt(d['R_zeta0'])}; with zeta folded into theta, {per}; one R fitted over "
         f"all angles: entries up to {fmt(d['pooled_R_change_pct'])} % off, rms "
         f"{fmt(d['pooled']['rms_deg'])} deg (at zeta = 0: {fmt(d['rms_zeta0_deg'])} deg)",
-        verdict,
+        verdict(worst <= NECK_HELD_PCT, worst <= NECK_PARTLY_PCT),
         f"held if every entry of R stays within {fmt(NECK_HELD_PCT)} % of its row's largest, per "
         f"angle and for one R over all angles (partly: {fmt(NECK_PARTLY_PCT)} %). The neck turns "
         "about the baseline's centre, not about the fixated point: the angle the baseline subtends "
