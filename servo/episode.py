@@ -24,6 +24,7 @@ import numpy as np
 
 from calibration.log import RunLogWriter, load_log
 from calibration.maps import CalibrationMap, model_map
+from calibration.online import OnlineForwardMap
 from calibration.perception import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, StereoPerception
 from plant.geometry import Geometry
 from plant.interface import HandEyePlant
@@ -34,6 +35,7 @@ from servo.faults import FeatureCorruption
 from servo.gaze import CameraTurn, GazeControl, GazeOff
 from servo.kinematic import gaze_angles
 from servo.laws import ConventionalVS, LinearVS, Miscalibration
+from servo.learning import OnlineLVS
 from servo.loop import LoopConfig, ServoLoop, image_error_px
 from servo.metrics import hand_path_length_mm, joint_path_deviation_deg
 from servo.scenarios import Scenario
@@ -86,6 +88,9 @@ class EpisodeSpec:
     realtime : bool
         Pace the plant at wall-clock rate (:class:`plant.pacing.Paced`); metrics then report
         ``deadline_misses`` and ``worst_overrun_ms``.
+    learner : calibration.online.OnlineForwardMap, optional
+        L-VS learns its R online while it servoes (:class:`servo.learning.OnlineLVS`),
+        starting from the learner's R (``map`` is then only where that came from).
     """
 
     geometry: Geometry
@@ -105,6 +110,7 @@ class EpisodeSpec:
     faults: list = field(default_factory=list)
     renderer: str = "tiny"
     realtime: bool = False
+    learner: OnlineForwardMap | None = None
 
     def describe(self) -> dict:
         """JSON-ready description (mm, deg) for the log and metrics."""
@@ -122,6 +128,7 @@ class EpisodeSpec:
             "seed": self.loop.seed, "faults": [f.describe() for f in self.faults],
             "resume_on_reappear": self.loop.resume_on_reappear,
             "renderer": self.renderer, "realtime": self.realtime,
+            "learn": "online" if self.learner is not None else "off",
         }
 
 
@@ -131,12 +138,15 @@ def build_law(spec: EpisodeSpec, camera: CameraParameters):
     if spec.law == "cvs":
         return ConventionalVS(spec.geometry, camera, planar=planar,
                               miscalibration=spec.miscalibration)
+    form = spec.map.form if spec.map is not None else spec.form
+    if spec.learner is not None:
+        return OnlineLVS(spec.learner, camera, form)
     m = spec.map or model_map(spec.geometry, form=spec.form, dims="planar" if planar else "3d")
     R = np.asarray(m.R)
     if planar:
         R = R[1:, :2]
     # a learned map holds R for the form of eq (4) it was fitted in; servo in that form
-    return LinearVS(R=R, form=spec.map.form if spec.map is not None else spec.form, camera=camera)
+    return LinearVS(R=R, form=form, camera=camera)
 
 
 @dataclass

@@ -63,3 +63,23 @@ def test_cli_learn_bad_input(tmp_path, capsys):
             status = exc.code
         err = capsys.readouterr().err
         assert status == 2 and message in err and err.count("\n") == 1, err
+
+
+def test_lvs_servo_learn_online_builds_the_learning_law(capsys):
+    """`lvs servo --learn online` puts the spec's learner into the law; C-VS cannot learn."""
+    import servo.cli as cli
+    from calibration.maps import PAPER_REGION
+    from calibration.online import OnlineForwardMap
+    from servo.episode import EpisodeSpec, build_law
+    from servo.learning import OnlineLVS
+    from servo.scenarios import SCENARIOS
+    from vision.camera import CameraParameters
+
+    learner = OnlineForwardMap(wrong_start(), PAPER_REGION)
+    spec = EpisodeSpec(geometry=G, scenario=SCENARIOS["region"](G), learner=learner)
+    law = build_law(spec, CameraParameters.from_sensor(G.focal, G.sensor, G.resolution))
+    assert isinstance(law, OnlineLVS) and law.learner is learner
+    assert spec.describe()["learn"] == "online"
+    assert cli.main(["servo", "--learn", "online", "--law", "cvs"]) == 2
+    err = capsys.readouterr().err
+    assert "--law lvs" in err and err.count("\n") == 1

@@ -8,6 +8,7 @@ Examples:
   lvs servo
   lvs servo --scenario paper-2 --law cvs --miscalibrate baseline_pct=10 --out out/cvs
   lvs servo --start -250,0,350 --target 0,40,420 --camera-turn 5,1 --json
+  lvs servo --scenario region --learn online --map out/start.json --out out/learned
 """
 
 from __future__ import annotations
@@ -43,6 +44,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--miscalibrate", action="append", default=[], metavar="KEY=VALUE",
                    help="what C-VS believes wrongly: camera_position_mm, baseline_pct, focal_pct, "
                         "camera_angle_deg, link_pct, camera_angles=frozen (repeatable)")
+    c.add_argument("--learn", choices=["off", "online"], default="off",
+                   help="online: L-VS learns R from the loop's increments while it servoes, "
+                        "starting from --map (or the model map); --out DIR gets map.json")
     c.add_argument("--gaze", choices=["on", "off"], default="on",
                    help="cameras fixate the hand-target midpoint from the images (default on)")
     c.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
@@ -109,6 +113,14 @@ def spec_from_args(args):
                          "record and calibrate with j0 in use")
     _check_in_view(g, sc)
     faults = parse_faults(args.faults)
+    learner = None
+    if args.learn == "online":
+        if args.law != "lvs":
+            raise ValueError("--learn online learns L-VS's R: use it with --law lvs")
+        from calibration.maps import model_map
+        from calibration.online import OnlineForwardMap
+        m = m or model_map(g, form=args.form, dims="planar" if sc.planar else "3d")
+        learner = OnlineForwardMap(m.R, m.region, m.dims)
     from servo.episode import EpisodeSpec  # the simulator and vision stack: only once all is checked
 
     return EpisodeSpec(
@@ -116,7 +128,7 @@ def spec_from_args(args):
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
         render=args.render, supersample=args.supersample, gain=args.gain, renderer=args.renderer,
-        faults=faults, realtime=args.realtime,
+        faults=faults, realtime=args.realtime, learner=learner,
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
@@ -153,6 +165,15 @@ def run(args) -> int:
     if args.out:
         ep.save(args.out)
         ep.plot(args.out)
+    learned = None
+    if spec.learner is not None:
+        from calibration.maps import model_map
+        from calibration.online import learned_map
+        start = spec.map or model_map(spec.geometry, form=spec.form,
+                                      dims="planar" if spec.scenario.planar else "3d")
+        learned = learned_map(spec.learner, start, episodes=1, scenario=spec.scenario.name)
+        if args.out:
+            learned.save(os.path.join(args.out, "map.json"))
     m = ep.metrics
     if args.json:
         json.dump(m, sys.stdout)
@@ -172,6 +193,13 @@ def run(args) -> int:
                   f"overrun {m['worst_overrun_ms']:.1f} ms")
         if m["stop_reason"] != "converged" and m.get("stop_detail"):
             print(f"  stopped: {m['stop_detail']}")
+        if learned is not None:
+            with np.printoptions(precision=3, suppress=True):
+                print(f"  learned online: {spec.learner.updates} updates, {spec.learner.refused} "
+                      f"refused, {len(spec.learner.counted)} of {len(spec.learner.cells)} cells "
+                      f"determined; R (rad/rad) = {np.array2string(learned.R, separator=', ')}"
+                      .replace("\n", ""))
         if args.out:
-            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots")
+            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots"
+                  + (", map.json" if learned is not None else ""))
     return 0 if m["stop_reason"] in ("converged",) else 1
