@@ -121,6 +121,14 @@ CASES: list[tuple[str, list[str], str]] = [
     ("analyze", ["analyze", "geometry", "--set", "W_mm=inf"], "W_mm"),
     ("analyze", ["analyze", "attraction", "--target-joints", "1,2"], "--target-joints"),
     ("analyze", ["analyze", "attraction", "--target-joints", "0,nan,80"], "--target-joints"),
+    ("analyze", ["analyze", "geometry", "--neck-deg", "a,b"], "--neck-deg"),
+    ("analyze", ["analyze", "geometry", "--map-out", "{d}/no/m.json"], "--map-out"),
+    # lvs learn, and learning in lvs servo
+    ("learn", ["learn", "--map", "{d}/missing.json", "--out", "{d}/o"], "missing.json"),
+    ("learn", ["learn", "--map", "{d}/good.json", "--out", "{d}/o", "--episodes", "0"], "--episodes"),
+    ("learn", ["learn", "--map", "{d}/good.json", "--out", "{d}/o", "--method", "x"], "invalid choice"),
+    ("learn", ["learn", "--map", "{d}/good.json", "--out", "{d}/short.npz"], "is a file"),
+    ("servo", ["servo", "--learn", "online", "--law", "cvs"], "--law lvs"),
 ]
 
 
