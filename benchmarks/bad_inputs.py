@@ -138,8 +138,8 @@ def _png(path: Path, rgb: np.ndarray) -> None:
 
 def make_fixtures(d: Path) -> None:
     """Valid files and broken copies of them in folder ``d``."""
+    from calibration.design import model_map
     from calibration.log import RunLogWriter
-    from calibration.maps import model_map
     from plant.geometry import Geometry
     from vision.camera import CameraParameters
 

@@ -21,9 +21,10 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from _synthlog import synthetic_log  # noqa: E402
 
+from calibration.design import model_map  # noqa: E402
 from calibration.fit import calibrate  # noqa: E402
 from calibration.log import load_log  # noqa: E402
-from calibration.maps import PAPER_REGION, REGION_3D, model_map  # noqa: E402
+from calibration.maps import PAPER_REGION, REGION_3D  # noqa: E402
 from plant.geometry import Geometry  # noqa: E402
 
 

@@ -2,7 +2,7 @@
 
 :func:`model_fit` fits eq (5) over the paper's fitting region (j0 = 0, 20 <= j1 <= 60
 deg, 60 <= j2 <= 100 deg, arm in the level plane y = 0), sampled through eq (1) and the
-binocular coordinates of eq (2) by :func:`calibration.maps.model_dataset`, with
+binocular coordinates of eq (2) by :func:`model_dataset`, with
 :func:`calibration.fit.fit_R`. :func:`ssd` is the design criterion of Figs 7 and 8: the
 sum of squared joint residuals of that fit [rad^2], as a function of where the head is.
 :class:`GeometryStudy` gathers everything ``lvs analyze geometry`` reports, with
@@ -12,23 +12,22 @@ sum of squared joint residuals of that fit [rad^2], as a function of where the h
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from calibration.fit import LinearFit, fit_R
-from calibration.maps import PAPER_REGION, model_dataset
+from calibration.fit import FIT_JOINTS, FIT_VISUAL, LinearFit, R_pixels, choose_dims, coverage, fit_R
+from calibration.log import package_version
+from calibration.maps import FORMS, PAPER_REGION, PAPER_REGION_DEG, REGION_3D, CalibrationMap, now_utc
 from plant.geometry import Geometry
-from vision.binocular import point_from_binocular
+from plant.kinematics import forward
+from vision.binocular import binocular_from_point
+from vision.camera import CameraParameters
 
-__all__ = ["PAPER_REGION_DEG", "model_fit", "ssd", "GeometryStudy",
-           "geometry_study"]
-
-#: The paper's fitting region (Sec 2.4) in degrees: {"j0": [lo, hi], "j1": ..., "j2": ...}.
-PAPER_REGION_DEG = {f"j{i}": (round(float(lo), 9), round(float(hi), 9))
-                    for i, (lo, hi) in enumerate(np.degrees(PAPER_REGION))}
-
+__all__ = ["model_dataset", "model_map", "model_fit", "ssd", "GeometryStudy", "geometry_study",
+           "region_outline"]
 
 def region_outline(n: int = 50) -> np.ndarray:
     """Boundary of the paper's fitting region in joint space (j0 = 0), shape (4n, 3) [rad]."""
@@ -37,6 +36,87 @@ def region_outline(n: int = 50) -> np.ndarray:
     j1 = np.concatenate([a1 + (b1 - a1) * t, np.full(n, b1), b1 - (b1 - a1) * t, np.full(n, a1)])
     j2 = np.concatenate([np.full(n, a2), a2 + (b2 - a2) * t, np.full(n, b2), b2 - (b2 - a2) * t])
     return np.radians(np.c_[np.zeros_like(j1), j1, j2])
+
+
+def model_dataset(geometry, region: np.ndarray = PAPER_REGION,
+                  step_deg: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Grid of joint angles over a region, with hand points and binocular coordinates.
+
+    The model-based data of the paper's Sec 2.4: joints on a ``step_deg`` grid (both
+    bounds included), hand positions by eq (1) (:func:`plant.kinematics.forward`), and the
+    binocular coordinates of the hand (:func:`vision.binocular.binocular_from_point`).
+
+    Parameters
+    ----------
+    geometry : plant.geometry.Geometry
+    region : array_like, shape (3, 2)
+        (low, high) of j0, j1, j2 [rad]; a joint with low == high is held there.
+    step_deg : float
+        Grid step [deg].
+
+    Returns
+    -------
+    j : ndarray, shape (N, 3) [rad]
+    P : ndarray, shape (N, 3), hand in Sigma_0 [m]
+    V : ndarray, shape (N, 3), (gamma, theta, delta) [rad]
+    """
+    region = np.asarray(region, dtype=float)
+    if region.shape != (3, 2) or not np.isfinite(region).all() or np.any(region[:, 1] < region[:, 0]):
+        raise ValueError("region must be (3, 2) finite (low, high) pairs with low <= high")
+    if not (math.isfinite(step_deg) and step_deg > 0):
+        raise ValueError(f"step_deg must be positive, got {step_deg}")
+    step = math.radians(step_deg)
+    axes = [np.linspace(lo, hi, int(round((hi - lo) / step)) + 1) if hi > lo else np.array([lo])
+            for lo, hi in region]
+    j = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=-1)
+    P = forward(j, geometry.Lu, geometry.Lf)
+    return j, P, binocular_from_point(P, geometry.head, geometry.E)
+
+
+def model_map(geometry, form: str = "atan", step_deg: float = 1.0, region: np.ndarray | None = None,
+              dims: str = "auto") -> CalibrationMap:
+    """The model-based map of the paper's Sec 2.4, as a :class:`CalibrationMap`.
+
+    :func:`model_dataset` over ``region``, then :func:`calibration.fit_R` of the exact
+    binocular coordinates (what eq (4) gives in the atan form for points in the epipolar
+    plane). ``form`` only records which image-to-V conversion a servo using this map should
+    apply; R does not depend on it.
+
+    Parameters
+    ----------
+    geometry : plant.geometry.Geometry
+    form : {"atan", "linear"}
+    step_deg : float
+        Grid step [deg] (1 deg: 41 x 41 points on the paper's region).
+    region : array_like, shape (3, 2), optional
+        (low, high) of j0, j1, j2 [rad]; default :data:`PAPER_REGION` (j0 = 0, j1 20..60,
+        j2 60..100 deg), or :data:`REGION_3D` when ``dims="3d"``.
+    dims : {"auto", "planar", "3d"}
+        ``auto``: 3-D when j0 spans more than a degree in the region.
+    """
+    if form not in FORMS:
+        raise ValueError(f"form must be one of {FORMS}, got {form!r}")
+    if region is None:
+        region = REGION_3D if dims == "3d" else PAPER_REGION
+    region = np.asarray(region, dtype=float)
+    j, _, V = model_dataset(geometry, region, step_deg)
+    d = choose_dims(j, dims)
+    rows, cols = FIT_JOINTS[d], FIT_VISUAL[d]
+    f = fit_R(V[:, cols], j[:, rows])
+    R = np.zeros((3, 3))
+    R[np.ix_(rows, cols)] = f.R
+    C = j.mean(axis=0)  # a joint the planar fit does not move is held where it is
+    C[rows] = f.C
+    rms = np.zeros(3)
+    rms[rows] = f.rms
+    camera = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
+    return CalibrationMap(
+        R=R, C=C, R_px=R_pixels(R, camera), mode="model", form=form, dims=d, robust=False,
+        residual_rms_deg=np.degrees(rms), residual_space="joint",
+        condition_number=f.condition_number, samples=f.samples, coverage=coverage(j, region),
+        region=region, camera=dataclasses.asdict(camera),
+        provenance={"source": "model", "geometry": geometry.to_cli_dict(), "step_deg": step_deg,
+                    "created_utc": now_utc(), "package_version": package_version()})
 
 
 def model_fit(geometry: Geometry, step_deg: float = 1.0) -> LinearFit:
@@ -126,7 +206,10 @@ class GeometryStudy:
 
     def plot(self, out_dir: str | Path) -> list[Path]:
         """Write PNG analogues of the paper's Figs 2, 4, 6, 7 and 8; return their paths."""
-        from calibration import design_plots
+        from calibration import (
+            design_plots,  # matplotlib.pyplot: 0.6-1.5 s to import (-X importtime); only when drawing
+        )
+
         paths = design_plots.plot_all(self, Path(out_dir))
         self.figures = [p.name for p in paths]
         return paths
@@ -165,34 +248,3 @@ def geometry_study(geometry: Geometry, step_deg: float = 1.0, study_step_deg: fl
         KG_mm=KG, ssd_KG=np.array([[at(W=W_fig8_mm, K=k, G=g) for g in G_mm] for k in K_mm]),
         W_fig8_mm=W_fig8_mm,
     )
-
-
-def binocular_grid_lines(geometry: Geometry, fix_V: np.ndarray | None = None, n: int = 60):
-    """Lines of constant gamma and constant theta in the x-z plane (Fig 4).
-
-    With ``fix_V`` the lines are those of the *binocular retina space* of eq (4) in its
-    linear form around that fixation: image offsets taken as angles, ``x ~ tan^-1 x``.
-
-    Returns
-    -------
-    list of ndarray, each shape (n, 3)
-        Points in Sigma_0 [m] (level plane through the head's tilt 0).
-    """
-    gammas = np.radians(np.arange(4.0, 16.1, 2.0))
-    thetas = np.radians(np.arange(-30.0, 30.1, 10.0))
-    lines = []
-    for which, values, other in ((0, gammas, thetas), (1, thetas, gammas)):
-        for v in values:
-            t = np.linspace(other.min(), other.max(), n)
-            V = np.zeros((n, 3))
-            V[:, which] = v
-            V[:, 1 - which] = t
-            if fix_V is not None:  # retina space: V_lin = fix + x, true angle = fix + atan(x)
-                a_fix = np.array([fix_V[1] + fix_V[0] / 2, fix_V[1] - fix_V[0] / 2])
-                aL = V[:, 1] + V[:, 0] / 2
-                aR = V[:, 1] - V[:, 0] / 2
-                aL = a_fix[0] + np.arctan(aL - a_fix[0])
-                aR = a_fix[1] + np.arctan(aR - a_fix[1])
-                V[:, 0], V[:, 1] = aL - aR, (aL + aR) / 2
-            lines.append(point_from_binocular(V, geometry.head, geometry.E))
-    return lines

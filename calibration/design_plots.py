@@ -13,9 +13,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from calibration.design import PAPER_REGION_DEG, binocular_grid_lines  # noqa: E402
+from calibration.maps import PAPER_REGION_DEG  # noqa: E402
+from plant.geometry import Geometry  # noqa: E402
 from plant.kinematics import forward  # noqa: E402
-from vision.binocular import binocular_from_point  # noqa: E402
+from vision.binocular import binocular_from_point, point_from_binocular  # noqa: E402
 
 
 def _joint_lines(n: int = 40) -> list[np.ndarray]:
@@ -109,3 +110,34 @@ def plot_all(study, out_dir: Path) -> list[Path]:
     a2.legend(fontsize=8)
     save(fig, "fig8_ssd_KG.png")
     return paths
+
+
+def binocular_grid_lines(geometry: Geometry, fix_V: np.ndarray | None = None, n: int = 60):
+    """Lines of constant gamma and constant theta in the x-z plane (Fig 4).
+
+    With ``fix_V`` the lines are those of the *binocular retina space* of eq (4) in its
+    linear form around that fixation: image offsets taken as angles, ``x ~ tan^-1 x``.
+
+    Returns
+    -------
+    list of ndarray, each shape (n, 3)
+        Points in Sigma_0 [m] (level plane through the head's tilt 0).
+    """
+    gammas = np.radians(np.arange(4.0, 16.1, 2.0))
+    thetas = np.radians(np.arange(-30.0, 30.1, 10.0))
+    lines = []
+    for which, values, other in ((0, gammas, thetas), (1, thetas, gammas)):
+        for v in values:
+            t = np.linspace(other.min(), other.max(), n)
+            V = np.zeros((n, 3))
+            V[:, which] = v
+            V[:, 1 - which] = t
+            if fix_V is not None:  # retina space: V_lin = fix + x, true angle = fix + atan(x)
+                a_fix = np.array([fix_V[1] + fix_V[0] / 2, fix_V[1] - fix_V[0] / 2])
+                aL = V[:, 1] + V[:, 0] / 2
+                aR = V[:, 1] - V[:, 0] / 2
+                aL = a_fix[0] + np.arctan(aL - a_fix[0])
+                aR = a_fix[1] + np.arctan(aR - a_fix[1])
+                V[:, 0], V[:, 1] = aL - aR, (aL + aR) / 2
+            lines.append(point_from_binocular(V, geometry.head, geometry.E))
+    return lines

@@ -18,7 +18,7 @@ on the paper's region it is ~25 % off the eq (5) fit, while the inverse of the m
 Jacobian is within ~3 % (see ``tests/test_calibration.py``).
 
 :func:`calibrate` turns a :class:`calibration.log.RunLog` into a
-:class:`calibration.maps.CalibrationMap`; :func:`calibration.maps.model_map` builds the
+:class:`calibration.maps.CalibrationMap`; :func:`calibration.design.model_map` builds the
 model-based map of Sec 2.4 in the same object.
 
 Planar or 3-D (``dims``): the paper's level plane has j0 = 0 and R 2x2 from (gamma, theta)

@@ -59,9 +59,12 @@ import os
 import time
 import zipfile
 from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
 import numpy as np
+
+from vision.camera import CameraParameters
 
 __all__ = ["SCHEMA_VERSION", "FIELDS", "LogError", "RunLog", "RunLogWriter", "load_log",
            "package_version"]
@@ -109,7 +112,6 @@ _CAMERA_KEYS = ("px", "py", "u0", "v0", "width", "height")
 
 def package_version() -> str:
     """Installed version of binocular-lvs, or ``"source"`` when run from a source tree."""
-    from importlib.metadata import PackageNotFoundError, version
     try:
         return version("binocular-lvs")
     except PackageNotFoundError:
@@ -139,7 +141,6 @@ class RunLog:
     @property
     def camera(self):
         """The intrinsics of the metadata as :class:`vision.camera.CameraParameters`."""
-        from vision.camera import CameraParameters
         return CameraParameters(**self.meta["camera"])
 
 

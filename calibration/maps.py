@@ -1,4 +1,4 @@
-"""The calibrated map of eq (5)/(8) as a file (MAP.json), and the model-based dataset.
+"""The calibrated map of eq (5)/(8) as a file (MAP.json), and the paper's fitting region.
 
 A :class:`CalibrationMap` is what ``lvs calibrate`` writes and ``lvs servo --map`` reads:
 ``R`` (3x3, binocular coordinates -> joints, rad/rad), ``C`` (3, rad; ``None`` for the
@@ -29,18 +29,19 @@ from typing import Any
 
 import numpy as np
 
-from calibration.log import package_version
-from plant.kinematics import forward
-from vision.binocular import binocular_from_point
-from vision.camera import CameraParameters
-
 __all__ = ["MAP_SCHEMA_VERSION", "MapError", "CalibrationMap", "load_map", "PAPER_REGION",
-           "REGION_3D", "region_to_deg", "region_from_deg", "model_dataset", "model_map", "now_utc"]
+           "PAPER_REGION_DEG", "REGION_3D", "region_to_deg", "region_from_deg", "now_utc"]
 
 MAP_SCHEMA_VERSION = 1
 
 PAPER_REGION = np.radians([[0.0, 0.0], [20.0, 60.0], [60.0, 100.0]])
-"""The paper's fitting region (Sec 2.4): rows j0, j1, j2; columns (low, high) [rad]."""
+"""The paper's fitting region (Sec 2.4): j0 = 0, 20 <= j1 <= 60 deg, 60 <= j2 <= 100 deg (the
+arm in its level plane); rows j0, j1, j2, columns (low, high) [rad]. The one place these
+numbers are written."""
+
+PAPER_REGION_DEG = {f"j{i}": (round(float(lo), 9), round(float(hi), 9))
+                    for i, (lo, hi) in enumerate(np.degrees(PAPER_REGION))}
+""":data:`PAPER_REGION` in degrees: ``{"j0": (lo, hi), "j1": ..., "j2": ...}``."""
 
 REGION_3D = np.radians([[-20.0, 20.0], [20.0, 60.0], [60.0, 100.0]])
 """The paper's region with j0 in use (+-20 deg), for the 3-D map [rad]."""
@@ -244,86 +245,3 @@ def load_map(path: str) -> CalibrationMap:
         raise MapError(f"{where}: not valid JSON (truncated or corrupt: {exc.msg} at line {exc.lineno})") \
             from None
     return CalibrationMap.from_json_dict(d, where)
-
-
-def model_dataset(geometry, region: np.ndarray = PAPER_REGION,
-                  step_deg: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Grid of joint angles over a region, with hand points and binocular coordinates.
-
-    The model-based data of the paper's Sec 2.4: joints on a ``step_deg`` grid (both
-    bounds included), hand positions by eq (1) (:func:`plant.kinematics.forward`), and the
-    binocular coordinates of the hand (:func:`vision.binocular.binocular_from_point`).
-
-    Parameters
-    ----------
-    geometry : plant.geometry.Geometry
-    region : array_like, shape (3, 2)
-        (low, high) of j0, j1, j2 [rad]; a joint with low == high is held there.
-    step_deg : float
-        Grid step [deg].
-
-    Returns
-    -------
-    j : ndarray, shape (N, 3) [rad]
-    P : ndarray, shape (N, 3), hand in Sigma_0 [m]
-    V : ndarray, shape (N, 3), (gamma, theta, delta) [rad]
-    """
-    region = np.asarray(region, dtype=float)
-    if region.shape != (3, 2) or not np.isfinite(region).all() or np.any(region[:, 1] < region[:, 0]):
-        raise ValueError("region must be (3, 2) finite (low, high) pairs with low <= high")
-    if not (math.isfinite(step_deg) and step_deg > 0):
-        raise ValueError(f"step_deg must be positive, got {step_deg}")
-    step = math.radians(step_deg)
-    axes = [np.linspace(lo, hi, int(round((hi - lo) / step)) + 1) if hi > lo else np.array([lo])
-            for lo, hi in region]
-    j = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=-1)
-    P = forward(j, geometry.Lu, geometry.Lf)
-    return j, P, binocular_from_point(P, geometry.head, geometry.E)
-
-
-def model_map(geometry, form: str = "atan", step_deg: float = 1.0, region: np.ndarray | None = None,
-              dims: str = "auto") -> CalibrationMap:
-    """The model-based map of the paper's Sec 2.4, as a :class:`CalibrationMap`.
-
-    :func:`model_dataset` over ``region``, then :func:`calibration.fit.fit_R` of the exact
-    binocular coordinates (what eq (4) gives in the atan form for points in the epipolar
-    plane). ``form`` only records which image-to-V conversion a servo using this map should
-    apply; R does not depend on it.
-
-    Parameters
-    ----------
-    geometry : plant.geometry.Geometry
-    form : {"atan", "linear"}
-    step_deg : float
-        Grid step [deg] (1 deg: 41 x 41 points on the paper's region).
-    region : array_like, shape (3, 2), optional
-        (low, high) of j0, j1, j2 [rad]; default :data:`PAPER_REGION` (j0 = 0, j1 20..60,
-        j2 60..100 deg), or :data:`REGION_3D` when ``dims="3d"``.
-    dims : {"auto", "planar", "3d"}
-        ``auto``: 3-D when j0 spans more than a degree in the region.
-    """
-    from calibration import fit  # fit imports this module; import it at call time
-
-    if form not in FORMS:
-        raise ValueError(f"form must be one of {FORMS}, got {form!r}")
-    if region is None:
-        region = REGION_3D if dims == "3d" else PAPER_REGION
-    region = np.asarray(region, dtype=float)
-    j, _, V = model_dataset(geometry, region, step_deg)
-    d = fit.choose_dims(j, dims)
-    rows, cols = fit.FIT_JOINTS[d], fit.FIT_VISUAL[d]
-    f = fit.fit_R(V[:, cols], j[:, rows])
-    R = np.zeros((3, 3))
-    R[np.ix_(rows, cols)] = f.R
-    C = j.mean(axis=0)  # a joint the planar fit does not move is held where it is
-    C[rows] = f.C
-    rms = np.zeros(3)
-    rms[rows] = f.rms
-    camera = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
-    return CalibrationMap(
-        R=R, C=C, R_px=fit.R_pixels(R, camera), mode="model", form=form, dims=d, robust=False,
-        residual_rms_deg=np.degrees(rms), residual_space="joint",
-        condition_number=f.condition_number, samples=f.samples, coverage=fit.coverage(j, region),
-        region=region, camera=dataclasses.asdict(camera),
-        provenance={"source": "model", "geometry": geometry.to_cli_dict(), "step_deg": step_deg,
-                    "created_utc": now_utc(), "package_version": package_version()})

@@ -48,6 +48,22 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from calibration.fit import fit_R
+from calibration.maps import PAPER_REGION
+from calibration.perception import servo_smoother
+from plant.geometry import Geometry
+from plant.kinematics import forward
+from plant.sim import RENDER_CLOCK, HandEyeSim
+from servo.episode import EpisodeSpec, build_law, run_episode
+from servo.kinematic import gaze_angles
+from servo.loop import LoopConfig
+from servo.scenarios import SCENARIOS
+from servo.task import Measurement, ServoTask
+from vision.binocular import binocular_from_point
+from vision.camera import CameraParameters
+from vision.simpleblob import SimpleBlobCentres
+from vision.stereo import StereoTracker
+
 __all__ = ["bench", "bench_resolution", "bench_fit", "RESOLUTIONS"]
 
 RESOLUTIONS = ((160, 120), (320, 240), (640, 480))
@@ -70,10 +86,6 @@ def _episode(g, sc, render: str, k: int, t_s: float) -> tuple[dict, float, float
     its CPU ms per frame (the CPU time of the episode less that of a 4-frame one, the setting
     up, over the extra frames); and the CPU ms per frame spent rendering in it
     (:data:`plant.sim.RENDER_CLOCK`)."""
-    from plant.sim import RENDER_CLOCK
-    from servo.episode import EpisodeSpec, run_episode
-    from servo.loop import LoopConfig
-
     out = []
     for t in (0.1, t_s):
         spec = EpisodeSpec(geometry=g, scenario=sc, render=render, supersample=k,
@@ -109,9 +121,6 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float, repeats: 
     its least over the repeats (the same deterministic work each time: the least is the one
     a shared machine disturbed least), summed over the frames.
     """
-    from vision.simpleblob import SimpleBlobCentres
-    from vision.stereo import StereoTracker
-
     def tracker_run(mode):
         tr = StereoTracker(camera, window_factor=window_factor)
         left, right, _, hs = frames[0]
@@ -170,16 +179,6 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float, repeats: 
 def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats: int = 20,
                      track_frames: int = 30) -> dict:
     """The per-resolution numbers of the module docstring, as a dict (ms, px)."""
-    from calibration.perception import servo_smoother
-    from plant.geometry import Geometry
-    from plant.kinematics import forward
-    from plant.sim import HandEyeSim
-    from servo.episode import EpisodeSpec, build_law
-    from servo.kinematic import gaze_angles
-    from servo.scenarios import SCENARIOS
-    from servo.task import Measurement, ServoTask
-    from vision.camera import CameraParameters
-
     g = Geometry(resolution=res)
     sc = SCENARIOS["paper-1"](g)
     camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
@@ -233,12 +232,6 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
 
 def bench_fit(sizes: Sequence[int] = (10**3, 10**4, 10**5, 10**6), seed: int = 0) -> dict[str, float]:
     """Milliseconds of :func:`calibration.fit.fit_R` per sample count (best of 3; 1 at 10^6)."""
-    from calibration.fit import fit_R
-    from calibration.maps import PAPER_REGION
-    from plant.geometry import Geometry
-    from plant.kinematics import forward
-    from vision.binocular import binocular_from_point
-
     g = Geometry()
     rng = np.random.default_rng(seed)
     out = {}

@@ -15,6 +15,7 @@ import importlib
 import os
 import re
 import sys
+from importlib.metadata import PackageNotFoundError, version
 
 # Subcommands in the order ``lvs --help`` lists them: name -> module in servo.commands.
 COMMANDS = {
@@ -40,7 +41,6 @@ def build_parser() -> argparse.ArgumentParser:
     """The full ``lvs`` parser with every subcommand."""
     parser = _Parser(prog="lvs", description="Linear Visual Servoing on a binocular "
                      "PyBullet hand-eye system (Mitsuda et al.).")
-    from importlib.metadata import PackageNotFoundError, version
     try:
         v = version("binocular-lvs")
     except PackageNotFoundError:  # running from a source tree
@@ -92,8 +92,8 @@ def is_user_error(exc: BaseException) -> bool:
     """Errors a user can cause and fix: bad values (``ValueError`` and the package's typed
     errors deriving from it), files (``OSError``), lost features and refused servo inputs.
     Anything else (``TypeError``, ``KeyError``, ...) is a bug of the program."""
-    from servo.task import ServoError
-    from vision.blob import FeatureLostError
+    from servo.task import ServoError  # import cost: see servo.commands
+    from vision.blob import FeatureLostError  # import cost: see servo.commands
 
     return isinstance(exc, (ValueError, OSError, FeatureLostError, ServoError))
 

@@ -20,8 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from calibration.design import model_map
 from calibration.log import RunLogWriter, load_log
-from calibration.maps import CalibrationMap, model_map
+from calibration.maps import CalibrationMap
 from calibration.perception import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, StereoPerception
 from plant.geometry import Geometry
 from plant.kinematics import forward

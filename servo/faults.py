@@ -48,6 +48,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from plant.sim import HAND_RADIUS, HAND_RGB
+
 __all__ = ["FaultError", "Fault", "Occlusion", "Drop", "Outlier", "Jerk", "Occluder", "Distractor",
            "parse_fault", "parse_faults", "FAULT_KINDS", "FRAME_DT", "CAMPAIGN"]
 
@@ -229,8 +231,6 @@ class Distractor(Fault):
     _path: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def before_frame(self, k, sim):
-        from plant.sim import HAND_RADIUS, HAND_RGB
-
         if k < self.k0 or (self.frames > 0 and k > self.k0 + self.frames):
             return
         if self.frames > 0 and k == self.k0 + self.frames:

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from calibration.design import PAPER_REGION_DEG
+from calibration.maps import PAPER_REGION_DEG
 from plant.geometry import Geometry
 from plant.kinematics import forward
 from vision.binocular import binocular_from_point
@@ -223,7 +223,9 @@ class AttractionAnalysis:
 
     def plot(self, out_dir: str | Path) -> list[Path]:
         """Write analogues of the paper's Fig 9 (x-z) and Fig 10 (joint space)."""
-        from servo import stability_plots
+        from servo import (
+            stability_plots,  # matplotlib.pyplot: 0.6-1.5 s to import (-X importtime); only when drawing
+        )
         paths = stability_plots.plot_all(self, Path(out_dir))
         self.figures = [p.name for p in paths]
         return paths

@@ -25,7 +25,7 @@ What varies (``vary``; the rest stays at the ``lvs servo`` defaults):
     Gaussian feature noise, sigma U(0, 0.5) px.
 
 Faults: ``faults`` is a list of spec strings handed, in each worker and for each
-episode, to ``servo.faults.parse_faults(list[str]) -> list`` (when that module exists).
+episode, to ``servo.faults.parse_faults(list[str]) -> list``.
 A fault object has ``before_frame(k, sim)``, ``corrupt(k, raw, rng) -> raw`` with raw the
 (2, 4) pixel features, and ``describe() -> dict``; the loop's seeded generator is the
 episode's, so faults are reproducible too.
@@ -41,7 +41,6 @@ already there and, once all are done, rewrites the table sorted by id),
 from __future__ import annotations
 
 import csv
-import importlib
 import json
 import math
 import os
@@ -53,7 +52,15 @@ from pathlib import Path
 import numpy as np
 
 from calibration.perception import SUPERSAMPLE, WINDOW_FACTOR
+from plant.geometry import Geometry
+from plant.kinematics import forward
+from servo.episode import EpisodeSpec, run_episode
+from servo.faults import parse_faults
+from servo.gaze import CameraTurn
+from servo.laws import parse_miscalibration
+from servo.loop import LoopConfig
 from servo.runner import local_pool, run_each
+from servo.scenarios import SCENARIOS, Scenario
 
 __all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "SweepError", "episode_params", "run_sweep",
            "load_table", "summarise", "plot_summary"]
@@ -81,9 +88,7 @@ class SweepError(ValueError):
 
 def _pair(g, rng: np.random.Generator, tries: int = 200):
     """A random reachable, in-view start/target pair (see the module docstring)."""
-    from plant.kinematics import forward
     from servo.commands.servo import _check_in_view
-    from servo.scenarios import Scenario
 
     for _ in range(tries):
         js, jt = (np.radians(np.r_[0.0, rng.uniform(*_REGION_DEG[0]), rng.uniform(*_REGION_DEG[1])])
@@ -106,9 +111,6 @@ def episode_params(i: int, seed: int, vary: Sequence[str], geometry=None) -> dic
     ``scenario`` (:class:`servo.scenarios.Scenario`), ``law``, ``miscalibrate`` (list of
     ``KEY=VALUE`` strings), ``camera_turn`` (``"AMP,FREQ"`` or None), ``noise_px``.
     """
-    from plant.geometry import Geometry
-    from servo.scenarios import SCENARIOS
-
     g = geometry or Geometry()
     rng = np.random.default_rng([int(seed), int(i)])
     p = {"seed": int(rng.integers(2**31 - 1)), "law": "lvs", "miscalibrate": [],
@@ -131,12 +133,7 @@ def _faults(specs: Sequence[str]) -> list:
     """Fault objects from spec strings through ``servo.faults.parse_faults``."""
     if not specs:
         return []
-    try:
-        mod = importlib.import_module("servo.faults")
-    except ModuleNotFoundError:
-        raise SweepError("--faults needs servo.faults (parse_faults), which this installation "
-                         "lacks") from None
-    return list(mod.parse_faults(list(specs)))
+    return list(parse_faults(list(specs)))
 
 
 def _fmt(x) -> str:
@@ -151,12 +148,6 @@ def _fmt(x) -> str:
 
 def _run_one(i: int, settings: dict) -> dict:
     """Worker: episode ``i`` of the sweep; returns its CSV row (strings)."""
-    from plant.geometry import Geometry
-    from servo.episode import EpisodeSpec, run_episode
-    from servo.gaze import CameraTurn
-    from servo.laws import parse_miscalibration
-    from servo.loop import LoopConfig
-
     g = Geometry().with_overrides(settings.get("set", []))
     p = episode_params(i, settings["seed"], settings["vary"], g)
     sc = p["scenario"]
@@ -326,7 +317,7 @@ def plot_summary(rows: list[dict], out: str | Path) -> list[Path]:
     """success_rate.png, final_error.png, time_to_converge.png (per law); return the paths."""
     if not rows:
         return []
-    import matplotlib
+    import matplotlib  # matplotlib.pyplot: 0.6-1.5 s to import (-X importtime); only when drawing
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from _synthlog import pixel_features, synthetic_log
 
+from calibration.design import model_dataset, model_map
 from calibration.fit import (
     CalibrationError,
     calibrate,
@@ -21,7 +22,7 @@ from calibration.fit import (
     normalized_features,
 )
 from calibration.log import load_log
-from calibration.maps import PAPER_REGION, REGION_3D, MapError, load_map, model_dataset, model_map
+from calibration.maps import PAPER_REGION, REGION_3D, MapError, load_map
 from plant.geometry import Geometry
 from plant.kinematics import forward
 from vision.binocular import (

@@ -323,8 +323,8 @@ def test_feature_lost_stops_with_zero_command():
 def test_3d_target_converges_with_both_laws():
     """j0 != 0: a 3x3 R fitted over a 3-D region (eq 5) and the 3-D C-VS both reach the
     target; the final joints match eq (1)'s joints of the target (ground truth)."""
+    from calibration.design import model_dataset
     from calibration.fit import fit_R
-    from calibration.maps import model_dataset
 
     j, _, V = model_dataset(G, np.radians([[-20.0, 20.0], [20.0, 60.0], [60.0, 100.0]]), 5.0)
     R3 = fit_R(V, j).R

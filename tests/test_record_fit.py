@@ -10,8 +10,9 @@ import math
 
 import numpy as np
 
+from calibration.design import model_dataset, model_map
 from calibration.fit import fit_mean_forward, fit_region_mean_forward
-from calibration.maps import PAPER_REGION, model_dataset, model_map
+from calibration.maps import PAPER_REGION
 from calibration.record import waypoints
 from plant.geometry import Geometry
 from plant.kinematics import forward

@@ -1,15 +1,23 @@
-"""The ``lvs`` subcommands, one module each (``add_arguments(p)`` and ``run(args)``)."""
+"""The ``lvs`` subcommands, one module each (``add_arguments(p)`` and ``run(args)``).
+
+A command module imports what its ``run`` needs inside ``run``, not at its top: building the
+parser imports every command module, and what the commands run (the episode stack with scipy,
+PyBullet, OpenCV, matplotlib) costs about 3 s more to import than the parser alone (measured:
+``lvs --help`` 4.4 s, importing every module the commands use 7.5 s, on 2 shared cores;
+``python -X importtime`` puts the weight in scipy, filterpy and matplotlib.pyplot). Each such
+import is marked ``# at run time: import cost, see servo.commands``.
+"""
 
 from __future__ import annotations
 
 import argparse
 
+from calibration.perception import SUPERSAMPLE
+
 
 def add_camera_options(p) -> None:
     """``--render`` and ``--supersample``: how the cameras are read, alike for every command
     that renders (servo, record, sweep)."""
-    from calibration.perception import SUPERSAMPLE
-
     p.add_argument("--render", choices=["windows", "full"], default="windows",
                    help="windows around the markers (default) or full frames")
     p.add_argument("--supersample", type=_supersample, default=SUPERSAMPLE, metavar="K",

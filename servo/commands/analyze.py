@@ -20,6 +20,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
+from pathlib import Path
 
 import numpy as np
 
@@ -49,7 +51,7 @@ def _geometry(args) -> dict:
     if not (np.isfinite(args.grid_deg) and 0.05 <= args.grid_deg <= 20):
         raise ValueError(f"--grid-deg {args.grid_deg}: use a step between 0.05 and 20 deg")
     g = Geometry().with_overrides(args.set)
-    from calibration.design import geometry_study  # scipy: imported only when used
+    from calibration.design import geometry_study  # import cost: see servo.commands
 
     study = geometry_study(g, step_deg=args.grid_deg)
     if args.out:
@@ -72,10 +74,8 @@ def _geometry(args) -> dict:
 
 
 def _attraction(args) -> dict:
-    import time
-
-    from calibration.design import model_fit
-    from servo.stability import attraction_analysis, parse_movable
+    from calibration.design import model_fit  # import cost: see servo.commands
+    from servo.stability import attraction_analysis, parse_movable  # import cost: see servo.commands
 
     if not (np.isfinite(args.grid_deg) and 0.1 <= args.grid_deg <= 5):
         raise ValueError(f"--grid-deg {args.grid_deg}: use a step between 0.1 and 5 deg for "
@@ -123,7 +123,6 @@ ANALYSES = {"geometry": _geometry, "attraction": _attraction}
 def run(args) -> int:
     result = ANALYSES[args.what](args)
     if args.out:
-        from pathlib import Path
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         tmp = out / "result.json.tmp"

@@ -55,7 +55,7 @@ def _resolution(text: str) -> tuple[int, int]:
 
 
 def run(args) -> int:
-    from servo.bench import RESOLUTIONS, bench
+    from servo.bench import RESOLUTIONS, bench  # import cost: see servo.commands
 
     res = [_resolution(r) for r in args.resolution] if args.resolution else list(RESOLUTIONS)
     if not 0.2 <= args.episode_time <= 60:

@@ -56,8 +56,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from calibration.log import load_log
-    from calibration.maps import MapError, region_to_deg
+    from calibration.log import load_log  # import cost: see servo.commands
+    from calibration.maps import MapError, region_to_deg  # import cost: see servo.commands
 
     out_dir = os.path.dirname(os.path.abspath(args.out))
     if not os.path.isdir(out_dir):
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     if args.lag is not None and args.mode != "differential":
         raise ValueError("--lag applies to --mode differential only")
     log = load_log(args.log)
-    from calibration.fit import DEFAULT_LAG, calibrate  # scipy: only once the log is read
+    from calibration.fit import DEFAULT_LAG, calibrate  # import cost: see servo.commands
 
     m = calibrate(log, args.mode, args.form, robust=args.robust, loss=args.loss, dims=args.dims,
                   features=args.features, lag=args.lag or DEFAULT_LAG)

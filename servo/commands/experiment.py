@@ -35,7 +35,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    from servo.experiments import PaperPlan, run_paper
+    from servo.experiments import PaperPlan, run_paper  # import cost: see servo.commands
 
     if not 1 <= args.workers <= 64:
         raise ValueError(f"--workers {args.workers}: use 1 to 64 processes")

@@ -16,6 +16,9 @@ from __future__ import annotations
 import argparse
 import os
 
+import numpy as np
+
+from plant.geometry import Geometry
 from servo.commands import add_camera_options
 
 HELP = "record exploration motions (images in the loop) for calibration"
@@ -44,10 +47,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    import numpy as np
-
-    from plant.geometry import Geometry
-
     if not 2 <= args.samples <= 100000:
         raise ValueError(f"--samples {args.samples}: use 2 to 100000 waypoints")
     if not 1 <= args.segment <= 100000:
@@ -56,8 +55,13 @@ def run(args) -> int:
     if not os.path.isdir(out_dir):
         raise ValueError(f"--out {args.out}: directory {out_dir} does not exist")
     g = Geometry().with_overrides(args.set)
-    from calibration.perception import READOUTS  # the vision and simulator stack
-    from calibration.record import RecordSpec, parse_region, progress_bar, record
+    from calibration.perception import READOUTS  # import cost: see servo.commands
+    from calibration.record import (  # import cost: see servo.commands
+        RecordSpec,
+        parse_region,
+        progress_bar,
+        record,
+    )
 
     region = parse_region(args.region) if args.region else parse_region("j1=20:60")
     lo, hi = np.array(g.joint_lower), np.array(g.joint_upper)

@@ -77,12 +77,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def spec_from_args(args):
     """Parse and check every option into an EpisodeSpec before anything runs."""
-    from calibration.maps import load_map
-    from servo.faults import parse_faults
-    from servo.gaze import CameraTurn
-    from servo.laws import parse_miscalibration
-    from servo.loop import LoopConfig
-    from servo.scenarios import scenario_from_args
+    from calibration.maps import load_map  # import cost: see servo.commands
+    from servo.faults import parse_faults  # import cost: see servo.commands
+    from servo.gaze import CameraTurn  # import cost: see servo.commands
+    from servo.laws import parse_miscalibration  # import cost: see servo.commands
+    from servo.loop import LoopConfig  # import cost: see servo.commands
+    from servo.scenarios import scenario_from_args  # import cost: see servo.commands
 
     if args.resolution:
         try:
@@ -106,7 +106,7 @@ def spec_from_args(args):
                          "record and calibrate with j0 in use")
     _check_in_view(g, sc)
     faults = parse_faults(args.faults)
-    from servo.episode import EpisodeSpec  # the simulator and vision stack: only once all is checked
+    from servo.episode import EpisodeSpec  # import cost: see servo.commands
 
     return EpisodeSpec(
         geometry=g, scenario=sc, law=args.law, form=args.form, map=m,
@@ -122,9 +122,9 @@ def spec_from_args(args):
 def _check_in_view(g: Geometry, sc) -> None:
     """Hand and target must both be well inside both images (15 px from the edges) when the
     cameras centre them (:func:`servo.kinematic.gaze_angles`)."""
-    from plant.kinematics import forward
-    from servo.kinematic import gaze_angles
-    from vision.camera import CameraParameters, project, stereo_poses
+    from plant.kinematics import forward  # import cost: see servo.commands
+    from servo.kinematic import gaze_angles  # import cost: see servo.commands
+    from vision.camera import CameraParameters, project, stereo_poses  # import cost: see servo.commands
 
     cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     hand = forward(sc.start_joints, g.Lu, g.Lf)
@@ -142,7 +142,7 @@ def _check_in_view(g: Geometry, sc) -> None:
 
 def run(args) -> int:
     spec = spec_from_args(args)
-    from servo.episode import run_episode
+    from servo.episode import run_episode  # import cost: see servo.commands
     if args.out and os.path.exists(args.out) and not os.path.isdir(args.out):
         raise ValueError(f"--out {args.out}: is a file; give a directory for metrics.json, "
                          "run.npz and the plots")

@@ -45,7 +45,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from servo.sweep import run_sweep
+    from servo.sweep import run_sweep  # import cost: see servo.commands
 
     vary = [v.strip() for v in args.vary.split(",") if v.strip()]
     if not (0.1 <= args.max_time <= 3600):

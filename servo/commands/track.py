@@ -23,7 +23,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vision.blob import FeatureLostError, ImageReadError, parse_color, track_image
+    from vision.blob import (  # import cost: see servo.commands
+        FeatureLostError,
+        ImageReadError,
+        parse_color,
+        track_image,
+    )
 
     color = parse_color(args.color)
     failed = 0

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from calibration.design import PAPER_REGION_DEG, geometry_study, model_fit
+from calibration.design import geometry_study, model_fit
+from calibration.maps import PAPER_REGION_DEG
 from plant.geometry import Geometry
 from servo.experiments.attraction import attraction_result
 from servo.experiments.calibration import calibration_result, plot_calibration

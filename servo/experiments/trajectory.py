@@ -7,10 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from calibration.design import (
-    PAPER_REGION_DEG,
-    region_outline,
-)
+from calibration.design import region_outline
+from calibration.maps import PAPER_REGION_DEG
 from plant.geometry import Geometry
 from servo.episode import build_law
 from servo.experiments.plan import FINAL_MM, PATH_CHANGED_MM, PaperPlan, Run, Trace

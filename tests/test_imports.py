@@ -1,0 +1,160 @@
+"""The project's import graph: no cycle, dependencies one way, the heavy libraries where they belong.
+
+Every ``import`` of every module of plant/, vision/, calibration/ and servo/ counts, at module
+level or inside a function (an import at call time is still a dependency); only imports under
+``if TYPE_CHECKING:`` do not. ``from pkg import name`` is an edge to ``pkg.name`` when that is a
+module, else to ``pkg``.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("plant", "vision", "calibration", "servo")
+#: Which project packages each package may import (servo -> calibration -> (vision, plant)).
+ALLOWED = {"plant": {"plant"}, "vision": {"vision"}, "calibration": {"calibration", "vision", "plant"},
+           "servo": {"servo", "calibration", "vision", "plant"}}
+#: Third-party libraries only one package may import.
+OWNER = {"pybullet": "plant", "cv2": "vision", "filterpy": "vision"}
+
+
+def _modules(root: Path, packages) -> dict[str, Path]:
+    out = {}
+    for pkg in packages:
+        for path in sorted((root / pkg).rglob("*.py")):
+            parts = list(path.relative_to(root).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts.pop()
+            out[".".join(parts)] = path
+    return out
+
+
+def _type_checking_nodes(tree: ast.AST) -> set[int]:
+    skip = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            skip |= {id(n) for stmt in node.body for n in ast.walk(stmt)}
+    return skip
+
+
+def import_graph(root: Path, packages=PACKAGES) -> tuple[dict[str, set[str]], dict[str, set[str]]]:
+    """(module -> project modules it imports, module -> top-level names of everything it imports)."""
+    modules = _modules(root, packages)
+    edges: dict[str, set[str]] = {m: set() for m in modules}
+    external: dict[str, set[str]] = {m: set() for m in modules}
+    for name, path in modules.items():
+        tree = ast.parse(path.read_text(), str(path))
+        skip = _type_checking_nodes(tree)
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(tree):
+            if id(node) in skip:
+                continue
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join([*up, base] if base else up)
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
+                           for a in node.names]
+            else:
+                continue
+            for t in targets:
+                external[name].add(t.split(".")[0])
+                if t in modules and t != name:
+                    edges[name].add(t)
+    return edges, external
+
+
+def find_cycles(edges: dict[str, set[str]]) -> list[list[str]]:
+    """One cycle (a -> ... -> a) per strongly connected group of modules (Tarjan)."""
+    index, low, stack, on, groups = {}, {}, [], set(), []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(edges[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = set()
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                group.add(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                groups.append(group)
+
+    for v in sorted(edges):
+        if v not in index:
+            visit(v)
+    cycles = []
+    for group in groups:  # the shortest way from the group's first module back to it
+        start = min(group)
+        came: dict[str, str] = {}  # module -> the module it was reached from
+        frontier = [start]
+        while start not in came:
+            nxt = []
+            for v in frontier:
+                for w in sorted(edges[v] & group):
+                    if w not in came:
+                        came[w] = v
+                        nxt.append(w)
+            frontier = nxt
+        path = [start]
+        while path[-1] != start or len(path) == 1:
+            path.append(came[path[-1]])
+        cycles.append(path[::-1])
+    return cycles
+
+
+EDGES, EXTERNAL = import_graph(ROOT)
+
+
+def test_no_import_cycle_among_the_projects_modules():
+    cycles = find_cycles(EDGES)
+    assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
+
+
+def test_dependencies_point_one_way():
+    wrong = [f"{m} imports {t}" for m, ts in EDGES.items() for t in ts
+             if t.split(".")[0] not in ALLOWED[m.split(".")[0]]]
+    assert not wrong, wrong
+
+
+def test_only_plant_imports_pybullet_and_only_vision_cv2_and_filterpy():
+    wrong = [f"{m} imports {lib}" for m, libs in EXTERNAL.items() for lib in libs & set(OWNER)
+             if m.split(".")[0] != OWNER[lib]]
+    assert not wrong, wrong
+    assert any("pybullet" in EXTERNAL[m] for m in EDGES if m.startswith("plant"))  # the walk sees them
+
+
+def test_the_walk_finds_a_cycle_through_a_function_level_import(tmp_path):
+    pkg = tmp_path / "plant"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from plant.b import f\n")
+    (pkg / "b.py").write_text("def f():\n    from plant import c\n")
+    (pkg / "c.py").write_text("import plant.a\nfrom typing import TYPE_CHECKING\n"
+                              "if TYPE_CHECKING:\n    from plant import d\n")
+    (pkg / "d.py").write_text("from . import c\n")
+    edges, _ = import_graph(tmp_path, ("plant",))
+    assert edges["plant.b"] == {"plant.c"} and edges["plant.c"] == {"plant.a"}
+    assert edges["plant.d"] == {"plant.c"}  # relative import resolved; TYPE_CHECKING skipped in c
+    assert find_cycles(edges) == [["plant.a", "plant.b", "plant.c", "plant.a"]]
+
+
+@pytest.mark.parametrize("module", ["servo.experiments", "calibration.design", "calibration.fit"])
+def test_the_modules_of_the_old_cycles_are_walked(module):
+    assert module in EDGES and EDGES[module]
