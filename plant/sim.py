@@ -83,6 +83,12 @@ Ground truth (:meth:`HandEyeSim.joint_angles`, :meth:`~HandEyeSim.camera_angles`
 :meth:`~HandEyeSim.hand_position`, :meth:`~HandEyeSim.target_position`,
 :meth:`~HandEyeSim.camera_pose`, :meth:`~HandEyeSim.project`) is for evaluation only; a controller
 sees images.
+
+Size: over 500 lines because :class:`HandEyeSim` is one PyBullet client's state (the arm and head
+bodies, the markers, the camera and its render buffers, the window cache) and nearly all of its
+methods read or change that state together; cut into modules, each would have to reach into the
+same client and bodies. The parts that need none of it (frames, coverage, intrinsics) are small
+module-level functions here.
 """
 
 from __future__ import annotations

@@ -28,6 +28,12 @@ vanishing line with respect to its edges, from :func:`ring_conics` (moments of t
 the filled disc) when the ring is whole, else from :func:`ring_center` (edge points along
 rays that miss the occluder). The fast estimators cost ~20-60 us, the occlusion-proof ones
 ~200-300 us a window (``lvs bench``).
+
+Size: over 500 lines because the tracker and its four centre estimators share one representation
+(the coverage weights and the component mask of a window, in full-image coordinates) and one set
+of conventions stated above; each estimator is a function of that representation with its own
+test against frames of known centre, and the tracker picks among them by what the mask shows
+(whole or occluded), so they are read and changed together.
 """
 
 from __future__ import annotations
