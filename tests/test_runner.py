@@ -11,19 +11,19 @@ from servo.runner import local_pool, run_each
 from servo.sweep import TIMING_COLUMNS, load_table, run_sweep
 
 
-def _wait_for_the_last(task: int, last_done: threading.Event) -> int:
-    if task == 0:
-        assert last_done.wait(10), "task 1 never ran"
-    else:
-        last_done.set()
-    return task * 10
+def _first_waits_for_the_caller(task: int, released: threading.Event) -> tuple[int, bool]:
+    return task, released.wait(10) if task == 0 else True
 
 
 def test_results_come_back_in_the_order_they_finish():
-    # task 0 cannot finish before task 1 has: a runner that waited in submission order would hang
+    # task 0 finishes only once the caller has task 1's result: a runner that yielded in
+    # submission order would hand back task 0 first, unreleased, after its 10 s wait
+    released = threading.Event()
     with ThreadPoolExecutor(2) as ex:
-        got = list(run_each(_wait_for_the_last, [0, 1], threading.Event(), executor=ex))
-    assert got == [(1, 10), (0, 0)]
+        it = run_each(_first_waits_for_the_caller, [0, 1], released, executor=ex)
+        first = next(it)
+        released.set()
+        assert [first, next(it)] == [(1, (1, True)), (0, (0, True))]
 
 
 def _fail_on_two(task: int) -> int:
