@@ -27,7 +27,7 @@ PAIRS = {"region A->B": (A, B), "region B->A": (B, A), "paper-1": (P1, P2), "pap
 
 
 def run(law, a, b, turn=None):
-    return simulate(ServoTask(law, gain=1.5), g, inverse(a, g.Lu, g.Lf), b, camera=cam,
+    return simulate(ServoTask(law), g, inverse(a, g.Lu, g.Lf), b, camera=cam,
                     gaze=GazeControl(cam), turn=turn, max_time=30)
 
 

@@ -41,9 +41,10 @@ from calibration.log import RunLog, package_version
 from calibration.maps import PAPER_REGION, REGION_3D, CalibrationMap, now_utc, region_from_deg
 from vision.binocular import Form, T_matrix, binocular_error, binocular_from_image
 from vision.camera import CameraParameters
+from vision.stereo import normalise_features
 
 __all__ = ["LinearFit", "CalibrationError", "fit_R", "fit_mean_forward",
-           "fit_region_mean_forward", "normalized_features",
+           "fit_region_mean_forward",
            "absolute_samples", "differential_samples", "choose_dims", "coverage", "R_pixels",
            "calibrate", "MIN_SAMPLES", "J0_SPREAD_3D_DEG", "Loss"]
 
@@ -229,22 +230,16 @@ def fit_region_mean_forward(dj: np.ndarray, dV: np.ndarray, j_mid: np.ndarray, *
 
 
 # ----- from a run log to samples ------------------------------------------------------------------
-def normalized_features(px_features: np.ndarray, camera: CameraParameters) -> np.ndarray:
-    """Pixel features (u^L, u^R, v^L, v^R), shape (..., 4) -> normalised (x^L, x^R, y^L, y^R)."""
-    F = np.asarray(px_features, dtype=float)
-    left = camera.pixel_to_meter(F[..., [0, 2]])
-    right = camera.pixel_to_meter(F[..., [1, 3]])
-    return np.stack([left[..., 0], right[..., 0], left[..., 1], right[..., 1]], axis=-1)
-
-
 def R_pixels(R: np.ndarray, camera: CameraParameters) -> np.ndarray:
-    """``R_px = R T`` of eq (8) for pixel features, shape (3, 4) [rad/px].
+    """``R_px = R T`` of eq (8) for pixel features ``I - I_d`` [px], shape (n, 4) [rad/px].
 
     ``T`` is :func:`vision.binocular.T_matrix` on normalised coordinates, divided per
     column by the focal length in pixels (px for u, py for v; ``T_matrix(px)`` when square).
+    A planar R, shape (n, 2), uses T's (gamma, theta) rows; a 3-D R, shape (n, 3), all three.
     """
+    R = np.asarray(R, dtype=float)
     scale = np.diag([1 / camera.px, 1 / camera.px, 1 / camera.py, 1 / camera.py])
-    return np.asarray(R, dtype=float) @ T_matrix(1.0) @ scale
+    return R @ T_matrix(1.0)[: R.shape[1]] @ scale
 
 
 def _hand(log: RunLog, features: str) -> tuple[np.ndarray, np.ndarray]:
@@ -256,7 +251,7 @@ def _hand(log: RunLog, features: str) -> tuple[np.ndarray, np.ndarray]:
     if not valid.any():
         raise CalibrationError(f"log {log.path}: the hand is invalid in every one of its {len(log)} "
                                f"frames; check the tracker (lvs track) and re-record")
-    I = normalized_features(log.data[f"hand_{features}"], log.camera)
+    I = normalise_features(log.data[f"hand_{features}"], log.camera)
     valid &= np.isfinite(I).all(axis=1)
     return I, valid
 

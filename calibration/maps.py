@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["MAP_SCHEMA_VERSION", "MapError", "CalibrationMap", "load_map", "PAPER_REGION",
-           "PAPER_REGION_DEG", "REGION_3D", "region_to_deg", "region_from_deg", "now_utc"]
+           "PAPER_REGION_DEG", "REGION_3D", "in_region", "region_to_deg", "region_from_deg", "now_utc"]
 
 MAP_SCHEMA_VERSION = 1
 
@@ -43,7 +43,7 @@ PAPER_REGION_DEG = {f"j{i}": (round(float(lo), 9), round(float(hi), 9))
                     for i, (lo, hi) in enumerate(np.degrees(PAPER_REGION))}
 """:data:`PAPER_REGION` in degrees: ``{"j0": (lo, hi), "j1": ..., "j2": ...}``."""
 
-REGION_3D = np.radians([[-20.0, 20.0], [20.0, 60.0], [60.0, 100.0]])
+REGION_3D = PAPER_REGION + np.radians([[-20.0, 20.0], [0.0, 0.0], [0.0, 0.0]])
 """The paper's region with j0 in use (+-20 deg), for the 3-D map [rad]."""
 
 MODES = ("absolute", "differential", "model")
@@ -58,6 +58,31 @@ class MapError(ValueError):
 def now_utc() -> str:
     """The current UTC time, ISO 8601 to the second."""
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def in_region(j: np.ndarray, region: np.ndarray = PAPER_REGION, tol: float = 1e-9,
+              joints: tuple[int, ...] = (0, 1, 2)) -> np.ndarray | bool:
+    """Whether joint vectors lie in a region (bounds included, widened by ``tol``).
+
+    Parameters
+    ----------
+    j : array_like, shape (..., 3)
+        Joint angles [rad].
+    region : array_like, shape (3, 2)
+        (low, high) of j0, j1, j2 [rad]; default :data:`PAPER_REGION`.
+    tol : float
+        Slack on every bound [rad].
+    joints : tuple of int
+        The joints checked (``(1, 2)``: the arm plane's joints only).
+
+    Returns
+    -------
+    bool or ndarray of bool, shape (...)
+    """
+    j = np.asarray(j, dtype=float)[..., list(joints)]
+    r = np.asarray(region, dtype=float)[list(joints)]
+    inside = np.all((j >= r[:, 0] - tol) & (j <= r[:, 1] + tol), axis=-1)
+    return bool(inside) if inside.ndim == 0 else inside
 
 
 def region_to_deg(region: np.ndarray) -> dict[str, list[float]]:

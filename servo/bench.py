@@ -221,7 +221,7 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
     z = [np.array([100.0, 90.0, 120.0, 121.0]) + 0.5 * k + rng.normal(0, 0.05, 4) for k in range(repeats + 2)]
     it = iter(z)
     row["smoother_update_ms"], _ = _median_ms(lambda: sm.update(next(it)), repeats)
-    task = ServoTask(build_law(spec, camera), gain=spec.gain, vmax=spec.vmax, joint_lower=g.joint_lower,
+    task = ServoTask(build_law(spec, camera), lambda_=spec.lambda_, vmax=spec.vmax, joint_lower=g.joint_lower,
                      joint_upper=g.joint_upper, dt=HandEyeSim.FRAME_DT)
     truth = frames[-1][2]
     m = Measurement(truth[0], truth[1], frames[-1][3][0], sc.start_joints)

@@ -38,7 +38,7 @@ from servo.laws import ConventionalVS, LinearVS, Miscalibration
 from servo.loop import LoopConfig, ServoLoop, image_error_px
 from servo.metrics import hand_path_length_mm, joint_path_deviation_deg
 from servo.scenarios import Scenario
-from servo.task import ServoTask
+from servo.task import LAMBDA, ServoTask
 from vision.camera import CameraParameters
 from vision.stereo import StereoTracker
 
@@ -76,8 +76,8 @@ class EpisodeSpec:
         k of the window readout.
     window_factor : float
         Side of a marker window in units of the marker's size.
-    gain : float
-        lambda [1/s].
+    lambda_ : float
+        The gain lambda [1/s] (``metrics.json``'s ``spec`` calls it ``gain``).
     vmax : float
         Joint speed limit [rad/s] (saturation keeps the direction).
     loop : LoopConfig
@@ -100,7 +100,7 @@ class EpisodeSpec:
     render: str = "windows"
     supersample: int = SUPERSAMPLE
     window_factor: float = WINDOW_FACTOR
-    gain: float = 1.5
+    lambda_: float = LAMBDA
     vmax: float = 1.0
     loop: LoopConfig = field(default_factory=LoopConfig)
     faults: list = field(default_factory=list)
@@ -115,7 +115,7 @@ class EpisodeSpec:
             "target_mm": np.round(self.scenario.target * 1e3, 6).tolist(),
             "law": self.law, "form": self.form, "gaze": self.gaze,
             "camera_turn": None if self.camera_turn is None else self.camera_turn.describe(),
-            "render": self.render, "supersample": self.supersample, "gain": self.gain,
+            "render": self.render, "supersample": self.supersample, "gain": self.lambda_,
             "vmax_rad_s": self.vmax, "miscalibration": self.miscalibration.to_cli_dict(),
             "map": None if self.map is None else self.map.mode,
             "max_time_s": self.loop.max_time_s, "tol_px": self.loop.tol_px,
@@ -263,7 +263,7 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                 plant.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target)
             paced = Paced(plant) if spec.realtime else None
             plant = paced or plant
-            task = ServoTask(law, gain=spec.gain, vmax=spec.vmax, joint_lower=g.joint_lower,
+            task = ServoTask(law, lambda_=spec.lambda_, vmax=spec.vmax, joint_lower=g.joint_lower,
                              joint_upper=g.joint_upper, dt=plant.FRAME_DT)
             with RunLogWriter(str(Path(out_dir) / "run.npz"), kind="servo", geometry=g, camera=camera,
                               seed=spec.loop.seed, extra=spec.describe()) as log:

@@ -19,8 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servo.task import Measurement, normalise_features
+from servo.task import Measurement
 from vision.camera import CameraParameters
+from vision.stereo import normalise_features
 
 __all__ = ["GazeControl", "GazeOff", "CameraTurn"]
 

@@ -27,11 +27,12 @@ import numpy as np
 
 from plant.geometry import Geometry, GeometryError
 from plant.kinematics import forward, jacobian
-from servo.task import Measurement, ServoInputError, normalise_features
-from vision.binocular import Form, T_matrix, binocular_error
+from servo.task import Measurement, ServoInputError
+from vision.binocular import Form, binocular_error
 from vision.camera import CameraParameters, stereo_poses
+from vision.stereo import normalise_features
 
-__all__ = ["lvs_law", "pixel_map", "LinearVS", "cvs_law", "triangulate",
+__all__ = ["lvs_law", "LinearVS", "cvs_law", "triangulate",
            "stereo_image_jacobian", "Miscalibration", "MiscalibrationError",
            "parse_miscalibration", "ConventionalVS"]
 
@@ -62,22 +63,6 @@ def lvs_law(R: np.ndarray, e_V: np.ndarray, lambda_: float) -> np.ndarray:
         Joint velocities [rad/s].
     """
     return -lambda_ * (np.asarray(R, dtype=float) @ np.asarray(e_V, dtype=float))
-
-
-def pixel_map(R: np.ndarray, camera: CameraParameters) -> np.ndarray:
-    """``R_px = R T`` of eq (8) for pixel differences ``I - I_d`` (no focal length needed).
-
-    T acts on (u^L, u^R, v^L, v^R) [px] with ``f = px`` for the X rows and ``f = py`` for the
-    Y row. Planar R (2, 2) uses T's first two rows; 3-D R (3, 3) all three.
-
-    Returns
-    -------
-    ndarray, shape (n, 4) [rad/px]
-    """
-    R = np.asarray(R, dtype=float)
-    T = T_matrix(camera.px)
-    T[2] = T_matrix(camera.py)[2]
-    return R @ T[: R.shape[1]]
 
 
 class LinearVS:

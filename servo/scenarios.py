@@ -15,8 +15,14 @@ import numpy as np
 
 from plant.geometry import Geometry
 from plant.kinematics import UnreachableError, forward, inverse
+from servo.kinematic import gaze_angles
+from vision.camera import CameraParameters, project, stereo_poses
 
-__all__ = ["Scenario", "SCENARIOS", "scenario_from_args", "parse_triple"]
+__all__ = ["Scenario", "SCENARIOS", "scenario_from_args", "parse_triple", "OutOfViewError", "check_in_view"]
+
+
+class OutOfViewError(ValueError):
+    """A start or target the cameras cannot both see (:func:`check_in_view`)."""
 
 
 @dataclass(frozen=True)
@@ -119,3 +125,23 @@ def scenario_from_args(geometry: Geometry, scenario: str | None = None, start: s
                 f"the {label} needs joints {np.round(np.degrees(j), 1).tolist()} deg, outside the "
                 f"joint limits {np.degrees(lo).round().tolist()}..{np.degrees(hi).round().tolist()}")
     return sc
+
+
+def check_in_view(g: Geometry, sc: Scenario, margin_px: float = 15.0) -> None:
+    """Raise :class:`OutOfViewError` unless hand (at the start) and target are both in front of
+    both cameras and ``margin_px`` inside both images when the cameras centre them
+    (:func:`servo.kinematic.gaze_angles`): what an episode needs to start."""
+    cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+    hand = forward(sc.start_joints, g.Lu, g.Lf)
+    poses = stereo_poses(gaze_angles(g, hand, sc.target), g.head, g.E)
+    for label, P in (("target", sc.target), ("hand at the start", hand)):
+        for o_M_c in poses:
+            if (P - o_M_c[:3, 3]) @ o_M_c[:3, 2] <= 0.05:
+                raise OutOfViewError(f"the {label} {np.round(P * 1e3).tolist()} mm is behind or too "
+                                     "close to the cameras; choose a point in front of the head")
+            u, v = cam.meter_to_pixel(project(o_M_c, P))
+            inside = (margin_px <= u <= cam.width - 1 - margin_px
+                      and margin_px <= v <= cam.height - 1 - margin_px)
+            if not inside:
+                raise OutOfViewError(f"the {label} {np.round(P * 1e3).tolist()} mm is out of view when "
+                                     "the cameras centre hand and target; bring them closer together")

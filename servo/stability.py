@@ -30,9 +30,11 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
+from calibration import maps
 from calibration.maps import PAPER_REGION_DEG
 from plant.geometry import Geometry
 from plant.kinematics import forward
+from servo.task import LAMBDA
 from vision.binocular import binocular_from_point
 
 __all__ = ["binocular_of_joints", "binocular_jacobian", "error_dynamics", "lyapunov",
@@ -304,15 +306,14 @@ def _image_loop_basin(geometry: Geometry, R: np.ndarray, j_d: np.ndarray, step_d
     target = forward(j_d, geometry.Lu, geometry.Lf)
     step = math.radians(step_deg)
     ok, in_region = [], []
-    (r1lo, r1hi), (r2lo, r2hi) = (np.radians(PAPER_REGION_DEG[k]) for k in ("j1", "j2"))
     for a in np.arange(lower[1], upper[1] + 1e-9, step):
         for b in np.arange(lower[2], upper[2] + 1e-9, step):
-            task = ServoTask(LinearVS(R, camera=cam), gain=lambda_, joint_lower=lower,
+            task = ServoTask(LinearVS(R, camera=cam), lambda_=lambda_, joint_lower=lower,
                              joint_upper=upper)
             run = simulate(task, geometry, np.array([0.0, a, b]), target, camera=cam,
                            gaze=GazeControl(cam), max_time=max_time, tol_px=0.05)
             ok.append(run.converged and run.final_error_mm < 1.0)
-            in_region.append(r1lo <= a <= r1hi and r2lo <= b <= r2hi)
+            in_region.append(maps.in_region([0.0, a, b], tol=0.0, joints=(1, 2)))
     ok, in_region = np.array(ok), np.array(in_region)
     return {"start_step_deg": step_deg, "starts": int(len(ok)), "fraction": float(np.mean(ok)),
             "fraction_in_region": float(np.mean(ok[in_region])) if in_region.any() else None}
@@ -320,7 +321,7 @@ def _image_loop_basin(geometry: Geometry, R: np.ndarray, j_d: np.ndarray, step_d
 
 def attraction_analysis(geometry: Geometry, R: np.ndarray, target_joints: np.ndarray,
                         movable: list[Constraint] | None = None, step_deg: float = 0.5,
-                        basin_step_deg: float = 5.0, lambda_: float = 1.5, dt: float = 1 / 30,
+                        basin_step_deg: float = 5.0, lambda_: float = LAMBDA, dt: float = 1 / 30,
                         basin_time: float = 20.0, image_step_deg: float | None = 15.0
                         ) -> AttractionAnalysis:
     """Sec 4 domain of attraction of planar L-VS around ``target_joints``.
@@ -394,10 +395,7 @@ def attraction_analysis(geometry: Geometry, R: np.ndarray, target_joints: np.nda
         labels, _ = ndimage.label((U < U0_) & allowed)
         return labels == labels[seed] if labels[seed] else np.zeros(U.shape, dtype=bool)
 
-    (r1lo, r1hi), (r2lo, r2hi) = (np.radians(PAPER_REGION_DEG[k]) for k in ("j1", "j2"))
-    tol = 1e-9
-    in_region = ((J[..., 1] >= r1lo - tol) & (J[..., 1] <= r1hi + tol)
-                 & (J[..., 2] >= r2lo - tol) & (J[..., 2] <= r2hi + tol))
+    in_region = maps.in_region(J, tol=1e-9, joints=(1, 2))
 
     bstep = math.radians(basin_step_deg)
     b1 = np.arange(lower[1], upper[1] + 1e-9, bstep)

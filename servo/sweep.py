@@ -51,6 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
+from calibration.maps import PAPER_REGION_DEG
 from calibration.perception import SUPERSAMPLE, WINDOW_FACTOR
 from plant.geometry import Geometry
 from plant.kinematics import forward
@@ -60,7 +61,7 @@ from servo.gaze import CameraTurn
 from servo.laws import parse_miscalibration
 from servo.loop import LoopConfig
 from servo.runner import local_pool, run_each
-from servo.scenarios import SCENARIOS, Scenario
+from servo.scenarios import SCENARIOS, Scenario, check_in_view
 
 __all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "SweepError", "episode_params", "run_sweep",
            "load_table", "summarise", "plot_summary"]
@@ -79,7 +80,6 @@ COLUMNS = ("episode", "seed", "law", "start_j0_deg", "start_j1_deg", "start_j2_d
 #: The only columns that differ between two runs of one sweep.
 TIMING_COLUMNS = ("wall_time_s", "realtime_factor")
 
-_REGION_DEG = ((20.0, 60.0), (60.0, 100.0))  # (j1, j2) of the paper's fitting region
 
 
 class SweepError(ValueError):
@@ -88,16 +88,14 @@ class SweepError(ValueError):
 
 def _pair(g, rng: np.random.Generator, tries: int = 200):
     """A random reachable, in-view start/target pair (see the module docstring)."""
-    from servo.commands.servo import _check_in_view
-
     for _ in range(tries):
-        js, jt = (np.radians(np.r_[0.0, rng.uniform(*_REGION_DEG[0]), rng.uniform(*_REGION_DEG[1])])
-                  for _ in range(2))
+        (a1, b1), (a2, b2) = PAPER_REGION_DEG["j1"], PAPER_REGION_DEG["j2"]
+        js, jt = (np.radians(np.r_[0.0, rng.uniform(a1, b1), rng.uniform(a2, b2)]) for _ in range(2))
         sc = Scenario("random", js, forward(jt, g.Lu, g.Lf))
         if np.linalg.norm(forward(js, g.Lu, g.Lf) - sc.target) < 0.03:
             continue
         try:
-            _check_in_view(g, sc)
+            check_in_view(g, sc)
         except ValueError:
             continue
         return sc

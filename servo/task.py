@@ -24,10 +24,12 @@ from typing import Protocol
 
 import numpy as np
 
-from vision.camera import CameraParameters
-
 __all__ = ["Measurement", "ServoError", "ServoInputError", "AdaptiveGain", "adaptive_gain",
-           "saturate", "joint_limit_guard", "ServoTask", "Law", "normalise_features"]
+           "saturate", "joint_limit_guard", "ServoTask", "Law", "LAMBDA"]
+
+#: The servo gain lambda [1/s] of the laws (eq 7, 8, 14), the one default of ``ServoTask``,
+#: ``EpisodeSpec``, ``lvs servo --gain`` and the Sec 4 basin simulation.
+LAMBDA = 1.5
 
 
 class ServoError(RuntimeError):
@@ -73,17 +75,6 @@ class Measurement:
     def features_finite(self) -> bool:
         """True if both hand and target features are finite numbers."""
         return bool(np.isfinite(self.I_hand_px).all() and np.isfinite(self.I_target_px).all())
-
-
-def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray:
-    """Pixel features ``(u^L, u^R, v^L, v^R)`` -> normalised ``(x^L, x^R, y^L, y^R)``.
-
-    ``x = (u - u0)/px``, ``y = (v - v0)/py`` (ViSP's pixel-to-metre), both cameras sharing one
-    set of intrinsics. Shape (..., 4) -> (..., 4).
-    """
-    centre = np.array([camera.u0, camera.u0, camera.v0, camera.v0])
-    focal = np.array([camera.px, camera.px, camera.py, camera.py])
-    return (np.asarray(I_px, dtype=float) - centre) / focal
 
 
 class Law(Protocol):
@@ -201,9 +192,9 @@ class ServoTask:
     ----------
     law : Law
         :class:`servo.laws.LinearVS` or :class:`servo.laws.ConventionalVS`.
-    gain : float or AdaptiveGain
-        Constant lambda [1/s], or a gain evaluated on ``||u1||_inf`` of the unit-gain
-        command ``u1``.
+    lambda_ : float or AdaptiveGain
+        Constant gain lambda [1/s] (default :data:`LAMBDA`), or a gain evaluated on
+        ``||u1||_inf`` of the unit-gain command ``u1``.
     vmax : float or array_like (3,), optional
         Joint speed limits [rad/s] for :func:`saturate`.
     joint_lower, joint_upper : array_like (3,), optional
@@ -216,7 +207,7 @@ class ServoTask:
     error : ndarray
         The law's error e (L-VS: e_V, 2 or 3 entries [rad]; C-VS: I - I_d, 4 normalised
         entries). NaN-filled when the input was invalid.
-    gain_value : float
+    lambda_value : float
         lambda used (0 when the input was invalid).
     valid : bool
         False if the period's input gave no command (then ``u`` was zero).
@@ -226,18 +217,18 @@ class ServoTask:
         One-line text of the last :class:`ServoInputError`, or "".
     """
 
-    def __init__(self, law: Law, gain: float | AdaptiveGain = 1.5,
+    def __init__(self, law: Law, lambda_: float | AdaptiveGain = LAMBDA,
                  vmax: float | np.ndarray | None = None,
                  joint_lower: np.ndarray | None = None, joint_upper: np.ndarray | None = None,
                  dt: float = 1.0 / 30.0) -> None:
         if not (dt > 0):
             raise ValueError(f"ServoTask: dt must be positive, got {dt}")
-        if not callable(gain) and not (math.isfinite(gain) and gain > 0):
-            raise ValueError(f"ServoTask: a constant gain must be positive, got {gain}")
+        if not callable(lambda_) and not (math.isfinite(lambda_) and lambda_ > 0):
+            raise ValueError(f"ServoTask: a constant gain lambda_ must be positive, got {lambda_}")
         if (joint_lower is None) != (joint_upper is None):
             raise ValueError("ServoTask: give both joint_lower and joint_upper, or neither")
         self.law = law
-        self.gain = gain
+        self.lambda_ = lambda_
         self.vmax = vmax
         self.joint_lower = None if joint_lower is None else np.asarray(joint_lower, dtype=float)
         self.joint_upper = None if joint_upper is None else np.asarray(joint_upper, dtype=float)
@@ -247,14 +238,14 @@ class ServoTask:
     def reset(self) -> None:
         """Clear the outputs and the law's state (e.g. C-VS's frozen angle reading)."""
         self.error = np.full(self.law.error_size, np.nan)
-        self.gain_value = 0.0
+        self.lambda_value = 0.0
         self.valid = False
         self.flags: frozenset[str] = frozenset()
         self.reason = ""
         self.law.reset()
 
     def _gain(self, step_inf: float) -> float:
-        return float(self.gain(step_inf)) if callable(self.gain) else float(self.gain)
+        return float(self.lambda_(step_inf)) if callable(self.lambda_) else float(self.lambda_)
 
     def compute_control_law(self, m: Measurement) -> np.ndarray:
         """Joint velocities (3,) [rad/s] for this period; zero if the input is invalid.
@@ -273,7 +264,7 @@ class ServoTask:
                                       "cannot act")
         except ServoInputError as exc:
             self.error = np.full(self.law.error_size, np.nan)
-            self.gain_value, self.valid = 0.0, False
+            self.lambda_value, self.valid = 0.0, False
             self.flags, self.reason = frozenset({"invalid_input"}), str(exc)
             return np.zeros(3)
         lam = self._gain(float(np.abs(u1).max()) if u1.size else 0.0)
@@ -284,6 +275,6 @@ class ServoTask:
             u, acted = joint_limit_guard(u, m.joints, self.joint_lower, self.joint_upper, self.dt)
             if acted:
                 flags.add("joint_limit")
-        self.error, self.gain_value, self.valid = e, lam, True
+        self.error, self.lambda_value, self.valid = e, lam, True
         self.flags, self.reason = frozenset(flags), ""
         return u

@@ -19,7 +19,6 @@ from calibration.fit import (
     differential_samples,
     fit_mean_forward,
     fit_R,
-    normalized_features,
 )
 from calibration.log import load_log
 from calibration.maps import PAPER_REGION, REGION_3D, MapError, load_map
@@ -32,6 +31,7 @@ from vision.binocular import (
     binocular_from_point,
 )
 from vision.camera import CameraParameters
+from vision.stereo import normalise_features
 
 G = Geometry()
 CAM = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)
@@ -138,7 +138,7 @@ def test_3d_absolute_matches_the_model_in_its_form(tmp_path):
     j, P, _ = model_dataset(G, REGION_3D, 2.0)
     alpha = angles_from_binocular(binocular_from_point(forward(REGION_3D.mean(axis=1), G.Lu, G.Lf),
                                                        G.head, G.E))
-    I = normalized_features(np.array([pixel_features(p, alpha, G, CAM) for p in P]), CAM)
+    I = normalise_features(np.array([pixel_features(p, alpha, G, CAM) for p in P]), CAM)
     truth = fit_R(binocular_from_image(I, alpha, "atan"), j).R
     assert row_error(m.R, truth) < 0.05
 
@@ -147,7 +147,7 @@ def test_R_px_is_R_T_of_eq8(logs):
     m = calibrate(logs["fixed"], "absolute", "linear")
     rng = np.random.default_rng(0)
     a, b = rng.uniform(50, 250, (2, 4))
-    e_V = binocular_error(normalized_features(a, CAM), normalized_features(b, CAM), "linear")
+    e_V = binocular_error(normalise_features(a, CAM), normalise_features(b, CAM), "linear")
     np.testing.assert_allclose(m.R_px @ (a - b), m.R @ e_V, rtol=1e-12, atol=1e-15)
 
 
@@ -304,3 +304,15 @@ def test_a_killed_recording_calibrates(tmp_path, lvs, capsys):
     assert lvs(["calibrate", str(path), "--out", str(tmp_path / "m.json")]) == 0
     m = load_map(tmp_path / "m.json")
     assert m.samples == n and 0 < m.coverage < 1 and np.isfinite(m.R).all()
+
+
+def test_in_region_is_the_papers_region_with_its_bounds():
+    from calibration.maps import in_region
+
+    d = np.radians
+    assert in_region(d([0.0, 20.0, 60.0])) and in_region(d([0.0, 60.0, 100.0]))
+    assert not in_region(d([0.0, 19.9, 80.0])) and not in_region(d([0.0, 40.0, 100.1]))
+    assert not in_region(d([1.0, 40.0, 80.0])) and in_region(d([1.0, 40.0, 80.0]), joints=(1, 2))
+    assert in_region(d([15.0, 40.0, 80.0]), REGION_3D)
+    grid = d([[0.0, 40.0, 80.0], [0.0, 70.0, 80.0]])
+    assert in_region(grid).tolist() == [True, False]

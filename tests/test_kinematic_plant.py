@@ -57,7 +57,7 @@ def _rk4(j0, t_end, dt, R_):
 
 def _loop(R_):
     target = forward(J_TARGET, G.Lu, G.Lf)
-    task = ServoTask(LinearVS(R_, camera=CAM), gain=LAMBDA, vmax=None, dt=DT)
+    task = ServoTask(LinearVS(R_, camera=CAM), lambda_=LAMBDA, vmax=None, dt=DT)
     return simulate(task, G, J_START, target, camera=CAM, gaze=GazeOff(), alpha_start=np.zeros(3),
                     max_time=T_END, tol_px=1e-9)
 

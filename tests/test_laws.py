@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from calibration.design import model_fit
+from calibration.fit import R_pixels
 from plant.geometry import Geometry
 from plant.kinematics import forward, inverse
 from servo.gaze import CameraTurn, GazeControl, GazeOff
@@ -24,7 +25,6 @@ from servo.laws import (
     MiscalibrationError,
     lvs_law,
     parse_miscalibration,
-    pixel_map,
     stereo_image_jacobian,
     triangulate,
 )
@@ -87,7 +87,7 @@ def test_joint_limit_guard():
 
 def test_task_gives_zero_not_nan_on_invalid_input():
     law = LinearVS(R2, camera=CAM)
-    task = ServoTask(law, gain=AdaptiveGain(4, 0.4, 30), joint_lower=G.joint_lower,
+    task = ServoTask(law, lambda_=AdaptiveGain(4, 0.4, 30), joint_lower=G.joint_lower,
                      joint_upper=G.joint_upper)
     m = _measure(np.radians(A_DEG), _target(B_DEG))
     assert task.valid is False  # nothing computed yet
@@ -110,12 +110,12 @@ def test_task_gives_zero_not_nan_on_invalid_input():
 def test_task_gain_on_infinity_norm_of_step():
     law = LinearVS(R2, camera=CAM)
     gain = AdaptiveGain(4, 0.4, 30)
-    task = ServoTask(law, gain=gain)
+    task = ServoTask(law, lambda_=gain)
     m = _measure(np.radians(A_DEG), _target(B_DEG))
     u1 = law.control(m, 1.0)
     u = task.compute_control_law(m)
-    assert task.gain_value == pytest.approx(gain(np.max(np.abs(u1))))
-    assert u == pytest.approx(task.gain_value * u1)
+    assert task.lambda_value == pytest.approx(gain(np.max(np.abs(u1))))
+    assert u == pytest.approx(task.lambda_value * u1)
 
 
 # ----- L-VS ------------------------------------------------------------------------------
@@ -123,7 +123,7 @@ def test_lvs_ignores_camera_angles_and_joints():
     rng = np.random.default_rng(1)
     m = _measure(np.radians(A_DEG), _target(B_DEG))
     for law in (LinearVS(R2, camera=CAM), LinearVS(R2, form="linear", camera=CAM),
-                LinearVS(R_px=pixel_map(R2, CAM), form="linear"),
+                LinearVS(R_px=R_pixels(R2, CAM), form="linear"),
                 LinearVS(np.eye(3) + rng.normal(size=(3, 3)), camera=CAM)):
         u = law.control(m, 1.3)
         task = ServoTask(law)
@@ -160,10 +160,10 @@ def test_pixel_map_equals_linear_form():
     R3 = np.arange(9.0).reshape(3, 3) - 4
     for R in (R2, R3):
         u_lin = LinearVS(R, form="linear", camera=CAM).control(m, 1.0)
-        u_px = LinearVS(R_px=pixel_map(R, CAM), form="linear").control(m, 1.0)
+        u_px = LinearVS(R_px=R_pixels(R, CAM), form="linear").control(m, 1.0)
         assert u_px == pytest.approx(u_lin, rel=1e-12, abs=1e-15)
     with pytest.raises(ValueError, match="linear"):
-        LinearVS(R_px=pixel_map(R2, CAM), form="atan")
+        LinearVS(R_px=R_pixels(R2, CAM), form="atan")
 
 
 # ----- C-VS ------------------------------------------------------------------------------
@@ -185,7 +185,7 @@ def test_triangulation_and_image_jacobian_against_finite_differences():
 def test_cvs_exact_beliefs_straight_cartesian_path():
     law = ConventionalVS(G, CAM)
     for a, b in ((A_DEG, B_DEG), (B_DEG, A_DEG)):
-        run = simulate(ServoTask(law, gain=1.5), G, np.radians(a), _target(b), camera=CAM,
+        run = simulate(ServoTask(law), G, np.radians(a), _target(b), camera=CAM,
                        gaze=GazeControl(CAM))
         assert run.converged and run.final_error_mm < 0.1
         p = run.hand
@@ -290,7 +290,7 @@ def test_lvs_path_straighter_than_cvs_in_fitting_region(form):
     for a, b in ((A_DEG, B_DEG), (B_DEG, A_DEG)):
         runs = {}
         for name, law in (("lvs", LinearVS(R2, form=form, camera=CAM)), ("cvs", ConventionalVS(G, CAM))):
-            run = simulate(ServoTask(law, gain=1.5), G, np.radians(a), _target(b), camera=CAM,
+            run = simulate(ServoTask(law), G, np.radians(a), _target(b), camera=CAM,
                            gaze=GazeControl(CAM))
             assert run.converged and run.final_error_mm < 0.2
             runs[name] = run.joint_path_deviation_deg
@@ -304,7 +304,7 @@ def test_paper_scenarios_converge_with_camera_turn():
     for a, b in ((p1, p2), (p2, p1)):
         j0 = inverse(a, G.Lu, G.Lf)
         assert forward(j0, G.Lu, G.Lf) == pytest.approx(a)
-        run = simulate(ServoTask(LinearVS(R2, camera=CAM), gain=1.5), G, j0, b, camera=CAM,
+        run = simulate(ServoTask(LinearVS(R2, camera=CAM)), G, j0, b, camera=CAM,
                        gaze=GazeControl(CAM), turn=CameraTurn(5.0, 1.0, "opposite"), tol_px=0.05,
                        max_time=20)
         assert run.converged and run.final_error_mm < 0.5

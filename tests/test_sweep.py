@@ -15,7 +15,7 @@ import pytest
 
 from plant.geometry import Geometry
 from plant.kinematics import forward
-from servo.commands.servo import _check_in_view
+from servo.scenarios import check_in_view
 from servo.sweep import COLUMNS, TIMING_COLUMNS, SweepError, episode_params, load_table, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,7 +33,7 @@ def test_episode_params_depend_on_seed_and_id_only_and_are_in_view():
         assert pa["seed"] == pb["seed"] and pa["law"] == pb["law"]
         np.testing.assert_array_equal(pa["scenario"].target, pb["scenario"].target)
         sc = pa["scenario"]
-        _check_in_view(g, sc)  # raises if out of view
+        check_in_view(g, sc)  # raises if out of view
         j = np.degrees(sc.start_joints)
         assert j[0] == 0 and 20 <= j[1] <= 60 and 60 <= j[2] <= 100
         assert np.linalg.norm(forward(sc.start_joints, g.Lu, g.Lf) - sc.target) >= 0.03

@@ -21,6 +21,7 @@ import numpy as np
 
 from plant.geometry import Geometry
 from servo.commands import add_camera_options
+from servo.task import LAMBDA
 
 HELP = "servo the arm to a target from stereo images (L-VS eq 7/8 or C-VS eq 14)"
 
@@ -39,7 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--map", metavar="MAP.json", help="L-VS map from 'lvs calibrate' (default: model-based)")
     c.add_argument("--form", choices=["atan", "linear"], default="atan",
                    help="eq (4) with atan(x) (default) or the paper's linear x")
-    c.add_argument("--gain", type=float, default=1.5, help="lambda [1/s] (default 1.5)")
+    c.add_argument("--gain", dest="lambda_", type=float, default=LAMBDA,
+                   help=f"the gain lambda [1/s] (default {LAMBDA})")
     c.add_argument("--miscalibrate", action="append", default=[], metavar="KEY=VALUE",
                    help="what C-VS believes wrongly: camera_position_mm, baseline_pct, focal_pct, "
                         "camera_angle_deg, link_pct, camera_angles=frozen (repeatable)")
@@ -85,7 +87,7 @@ def spec_from_args(args):
     from servo.gaze import CameraTurn  # import cost: see servo.commands
     from servo.laws import parse_miscalibration  # import cost: see servo.commands
     from servo.loop import LoopConfig  # import cost: see servo.commands
-    from servo.scenarios import scenario_from_args  # import cost: see servo.commands
+    from servo.scenarios import check_in_view, scenario_from_args  # import cost: see servo.commands
 
     if args.resolution:
         try:
@@ -97,7 +99,7 @@ def spec_from_args(args):
     g = Geometry().with_overrides(overrides)
     sc = scenario_from_args(g, args.scenario, args.start, args.target, args.start_joints,
                             args.target_joints)
-    bounds = (("--gain", args.gain, 1e-3, 100), ("--noise-px", args.noise_px, 0, 50),
+    bounds = (("--gain", args.lambda_, 1e-3, 100), ("--noise-px", args.noise_px, 0, 50),
               ("--tol-px", args.tol_px, 1e-4, 100), ("--max-time", args.max_time, 0.1, 3600),
               ("--latency-frames", args.latency_frames, 0, 30))
     for name, value, lo, hi in bounds:
@@ -107,7 +109,7 @@ def spec_from_args(args):
     if m is not None and sc.planar is False and m.dims == "planar":
         raise ValueError(f"--map {args.map}: a planar map cannot servo a 3-D target; "
                          "record and calibrate with j0 in use")
-    _check_in_view(g, sc)
+    check_in_view(g, sc)
     faults = parse_faults(args.faults)
     from servo.episode import EpisodeSpec  # import cost: see servo.commands
 
@@ -115,32 +117,11 @@ def spec_from_args(args):
         geometry=g, scenario=sc, law=args.law, form=args.form, map=m,
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
-        render=args.render, supersample=args.supersample, gain=args.gain, renderer=args.renderer,
+        render=args.render, supersample=args.supersample, lambda_=args.lambda_, renderer=args.renderer,
         faults=faults, realtime=args.realtime,
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
-
-
-def _check_in_view(g: Geometry, sc) -> None:
-    """Hand and target must both be well inside both images (15 px from the edges) when the
-    cameras centre them (:func:`servo.kinematic.gaze_angles`)."""
-    from plant.kinematics import forward  # import cost: see servo.commands
-    from servo.kinematic import gaze_angles  # import cost: see servo.commands
-    from vision.camera import CameraParameters, project, stereo_poses  # import cost: see servo.commands
-
-    cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
-    hand = forward(sc.start_joints, g.Lu, g.Lf)
-    poses = stereo_poses(gaze_angles(g, hand, sc.target), g.head, g.E)
-    for label, P in (("target", sc.target), ("hand at the start", hand)):
-        for o_M_c in poses:
-            if (P - o_M_c[:3, 3]) @ o_M_c[:3, 2] <= 0.05:
-                raise ValueError(f"the {label} {np.round(P * 1e3).tolist()} mm is behind or too "
-                                 "close to the cameras; choose a point in front of the head")
-            u, v = cam.meter_to_pixel(project(o_M_c, P))
-            if not (15 <= u <= cam.width - 16 and 15 <= v <= cam.height - 16):
-                raise ValueError(f"the {label} {np.round(P * 1e3).tolist()} mm is out of view when the "
-                                 "cameras centre hand and target; bring them closer together")
 
 
 def run(args) -> int:

@@ -3,12 +3,13 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from calibration.design import region_outline
-from calibration.maps import PAPER_REGION_DEG
+from calibration.maps import in_region
 from plant.geometry import Geometry
 from servo.episode import build_law
 from servo.experiments.plan import FINAL_MM, PATH_CHANGED_MM, PaperPlan, Run, Trace
@@ -18,7 +19,7 @@ from servo.gaze import GazeControl, GazeOff
 from servo.kinematic import simulate
 from servo.metrics import hand_path_distance_mm, joint_path_deviation_deg
 from servo.scenarios import SCENARIOS
-from servo.task import ServoTask
+from servo.task import LAMBDA, ServoTask
 from vision.camera import CameraParameters
 
 #: Thresholds of the verdicts (stated in the report beside each claim).
@@ -29,16 +30,11 @@ def _kinematic_run(run: Run, geometry: Geometry, plan: PaperPlan):
     """The same episode in the kinematic model of :mod:`servo.kinematic` (no images)."""
     spec = run.spec(geometry, plan)
     cam = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
-    task = ServoTask(build_law(spec, cam), gain=spec.gain, vmax=spec.vmax,
+    task = ServoTask(build_law(spec, cam), lambda_=spec.lambda_, vmax=spec.vmax,
                      joint_lower=geometry.joint_lower, joint_upper=geometry.joint_upper)
     return simulate(task, geometry, spec.scenario.start_joints, spec.scenario.target, camera=cam,
                     gaze=GazeControl(cam) if spec.gaze else GazeOff(), turn=spec.camera_turn,
                     max_time=spec.loop.max_time_s, tol_px=spec.loop.tol_px)
-
-
-def _in_region(j_deg: np.ndarray) -> bool:
-    (a1, b1), (a2, b2) = PAPER_REGION_DEG["j1"], PAPER_REGION_DEG["j2"]
-    return bool(a1 - 1e-6 <= j_deg[1] <= b1 + 1e-6 and a2 - 1e-6 <= j_deg[2] <= b2 + 1e-6)
 
 
 def trajectory_result(traces: dict[Run, Trace], plan: PaperPlan, geometry: Geometry,
@@ -48,8 +44,8 @@ def trajectory_result(traces: dict[Run, Trace], plan: PaperPlan, geometry: Geome
     ratios: dict[str, dict[str, float]] = {}
     for s in plan.scenarios:
         sc = SCENARIOS[s](geometry)
-        inside = (_in_region(np.degrees(sc.start_joints))
-                  and _in_region(np.degrees(sc.target_joints(geometry))))
+        inside = all(in_region(j, tol=math.radians(1e-6), joints=(1, 2))
+                     for j in (sc.start_joints, sc.target_joints(geometry)))
         for law in plan.laws:
             r = Run(s, law)
             m, k = traces[r].metrics, kinematic.get(r)
@@ -141,7 +137,7 @@ def trajectory_result(traces: dict[Run, Trace], plan: PaperPlan, geometry: Geome
                                 "time [s]", "joint path dev [deg]", "kinematic model dev [deg]",
                                 "hand path [mm]", "loop vs model [mm]"], rows)
     notes = ("PyBullet, image in the loop: `lvs servo` defaults (320x240, supersampled marker "
-             "windows, gain 1.5/s, gaze on). joint_path_deviation_deg = largest distance of the "
+             f"windows, gain {fmt(LAMBDA)}/s, gaze on). joint_path_deviation_deg = largest distance of the "
              "(j0, j1, j2) path from the straight segment between its ends. `region` is (j1, j2) = "
              "(55, 95) -> (25, 65) deg, `region-back` the reverse; `paper-1` is the paper's first "
              "situation, `paper-2` the second. Distances between hand paths are symmetric "
