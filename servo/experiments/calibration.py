@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from servo.experiments.plan import FINAL_MM, PATH_CHANGED_MM, PaperPlan, Run, Trace
-from servo.experiments.plotting import STYLE, draw_xz, figure_legend, mark_ends, panels, plt, save
+from servo.experiments.plotting import STYLE, distance_axis, draw_xz, mark_ends, panels, plt, save_with_legend
 from servo.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
 from servo.metrics import distance_to_path_mm, hand_path_distance_mm
 
@@ -145,11 +145,7 @@ def plot_calibration(traces, plan, g, out: Path) -> list[str]:
             ax.plot([], [], color="tab:blue", lw=0.8, ls="--", label="L-VS under each knob")
         mark_ends(ax, base["cvs"])
         ax.set_title(s, fontsize=10)
-        bx.set(xlabel="t [s]", ylabel="distance from the\ncalibrated path [mm]", yscale="symlog",
-               ylim=(0, None))
-        bx.grid(alpha=0.3)
-    nc = min(4, 2 * len(top))
-    k = figure_legend(fig, top[0], ncol=nc)
-    return [save(fig, out, "fig12_calibration_error.png",
-                  "Fig 12 analogue with calibration error: C-VS under each knob (L-VS dashed: unchanged)",
-                  legend_rows=-(-k // nc))]
+        distance_axis(bx, "calibrated")
+    return [save_with_legend(fig, top, out, "fig12_calibration_error.png",
+                             "Fig 12 analogue with calibration error: C-VS under each knob "
+                             "(L-VS dashed: unchanged)")]

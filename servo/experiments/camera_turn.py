@@ -12,7 +12,16 @@ from pathlib import Path
 import numpy as np
 
 from servo.experiments.plan import FINAL_MM, PaperPlan, Run, Trace
-from servo.experiments.plotting import STYLE, draw_xz, figure_legend, mark_ends, panels, plt, save
+from servo.experiments.plotting import (
+    STYLE,
+    distance_axis,
+    draw_xz,
+    mark_ends,
+    panels,
+    plt,
+    save,
+    save_with_legend,
+)
 from servo.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
 from servo.metrics import distance_to_path_mm, hand_path_distance_mm
 
@@ -272,15 +281,11 @@ def plot_turning(traces, plan, g, out: Path) -> list[str]:
                         label=f"C-VS frozen {p}")
         mark_ends(ax, traces[Run(s, plan.turn_forms[0])])
         ax.set_title(s, fontsize=10)
-        bx.set(xlabel="t [s]", ylabel="distance from the\nfixed-camera path [mm]", yscale="symlog",
-               ylim=(0, None))
-        bx.grid(alpha=0.3)
-    nc = min(4, 2 * len(top))
-    k = figure_legend(fig, top[0], ncol=nc)
+        distance_axis(bx, "fixed-camera")
     amp = f"{plan.turn_amp_deg:g} deg at {plan.turn_freq_hz:g} Hz"
-    names.append(save(fig, out, "fig13_turning_hand_paths.png",
-                       f"Fig 13 analogue: hand paths, cameras turning {amp} (unmeasured) vs fixed, gaze on",
-                       legend_rows=-(-k // nc)))
+    names.append(save_with_legend(
+        fig, top, out, "fig13_turning_hand_paths.png",
+        f"Fig 13 analogue: hand paths, cameras turning {amp} (unmeasured) vs fixed, gaze on"))
 
     s = "paper-1" if "paper-1" in plan.turn_scenarios else plan.turn_scenarios[0]
     f, p = plan.turn_forms[0], plan.turn_phases[0]

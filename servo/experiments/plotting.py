@@ -68,3 +68,17 @@ def mark_ends(ax, tr, xz=True):
     else:
         j = np.degrees(tr.joints)
         ax.plot(j[0, 1], j[0, 2], "ko", ms=5)
+
+
+def distance_axis(bx, reference: str) -> None:
+    """A lower panel: the distance from the ``reference`` path over time [mm], symlog."""
+    bx.set(xlabel="t [s]", ylabel=f"distance from the\n{reference} path [mm]", yscale="symlog",
+           ylim=(0, None))
+    bx.grid(alpha=0.3)
+
+
+def save_with_legend(fig, top: list, out: Path, name: str, title: str) -> str:
+    """One legend below the panels (from the first upper panel's lines), then :func:`save`."""
+    nc = min(4, 2 * len(top))
+    k = figure_legend(fig, top[0], ncol=nc)
+    return save(fig, out, name, title, legend_rows=-(-k // nc))
