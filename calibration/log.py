@@ -45,8 +45,8 @@ height), ``seed``, ``package_version``, ``created_utc`` and a free-form ``extra`
 Durability: :class:`RunLogWriter` keeps the frames in memory and rewrites the whole file
 atomically (temporary file + ``os.replace``) at most about once a second and at close, so a
 Ctrl-C or a kill leaves the last complete file, missing at most about the last second. The
-interval grows when a rewrite gets expensive so that writing never takes more than about a
-tenth of the run's time (see ``benchmarks/log.py``).
+interval grows when a rewrite gets expensive: the next rewrite waits at least ten times as
+long as the last one took, so writing takes at most about a tenth of the run's time.
 """
 
 from __future__ import annotations

@@ -5,7 +5,8 @@ Each subcommand lives in its own module of :mod:`servo.commands` with a one-line
 cause (bad arguments, bad files, unreachable targets, lost features) end as one line on
 standard error and exit status 2; any other exception is a bug and also ends as one line,
 ``lvs CMD: internal error (...)``, with exit status 3; set ``LVS_DEBUG=1`` to see the
-traceback instead.
+traceback instead. The contract (commands, exit statuses, ``metrics.json`` keys) is written
+down in docs/architecture.md.
 """
 
 from __future__ import annotations

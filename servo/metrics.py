@@ -13,8 +13,8 @@ __all__ = ["joint_path_deviation_deg", "hand_path_length_mm", "distance_to_path_
 
 def joint_path_deviation_deg(joints: np.ndarray) -> float:
     """Largest distance of a joint trajectory from the straight segment between its first
-    and last joint vectors, in degrees of joint space (DESIGN.md's
-    ``joint_path_deviation_deg``; the paper's Sec 5.2 comparison of how paths bow).
+    and last joint vectors, in degrees of joint space (``joint_path_deviation_deg`` of
+    ``metrics.json``, docs/architecture.md; the paper's Sec 5.2 comparison of how paths bow).
 
     Parameters
     ----------

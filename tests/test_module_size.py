@@ -1,4 +1,5 @@
-"""No module of the project over about 500 lines unless its docstring says why."""
+"""No module of the project over about 500 lines unless its docstring says why; the code cites
+only files the project contains."""
 
 from __future__ import annotations
 
@@ -41,3 +42,16 @@ def test_a_long_module_without_a_reason_is_caught(tmp_path):
                                  + '.\n"""\n' + body)
     (pkg / "short.py").write_text('"""Short."""\n' + "x = 1\n" * 10)
     assert oversized(sorted(pkg.glob("*.py"))) == ["servo/long.py: 502 lines"]
+
+
+#: A file the code points a reader to: a path of the repository, or a bare *.md name.
+CITED = re.compile(r"(?<![\w/.])((?:docs|benchmarks|tests|calibration|servo|plant|vision)/[\w/.-]*\w"
+                   r"\.(?:md|py|json)|[A-Z][\w-]*\.md)\b")
+
+
+def test_the_code_cites_only_files_the_project_contains():
+    cited = {(m, str(path.relative_to(ROOT))) for path in _modules()
+             for m in CITED.findall(path.read_text())}
+    missing = sorted((c, where) for c, where in cited if not (ROOT / c).exists())
+    assert not missing, missing
+    assert ("docs/architecture.md", "servo/cli.py") in cited  # the walk sees citations
