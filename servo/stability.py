@@ -225,9 +225,7 @@ class AttractionAnalysis:
 
     def plot(self, out_dir: str | Path) -> list[Path]:
         """Write analogues of the paper's Fig 9 (x-z) and Fig 10 (joint space)."""
-        from servo import (
-            stability_plots,  # matplotlib.pyplot: 0.6-1.5 s to import (-X importtime); only when drawing
-        )
+        from servo import stability_plots  # matplotlib.pyplot: 0.6-1.5 s to import (-X importtime)
         paths = stability_plots.plot_all(self, Path(out_dir))
         self.figures = [p.name for p in paths]
         return paths

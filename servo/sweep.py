@@ -315,7 +315,7 @@ def plot_summary(rows: list[dict], out: str | Path) -> list[Path]:
     """success_rate.png, final_error.png, time_to_converge.png (per law); return the paths."""
     if not rows:
         return []
-    import matplotlib  # matplotlib.pyplot: 0.6-1.5 s to import (-X importtime); only when drawing
+    import matplotlib  # matplotlib.pyplot: 0.6-1.5 s to import (-X importtime)
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
