@@ -25,8 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from calibration.design import model_dataset
 from calibration.fit import LinearFit, fit_R
-from calibration.maps import PAPER_REGION, model_dataset
+from calibration.maps import PAPER_REGION
 from plant.geometry import Geometry
 from vision.binocular import binocular_from_point
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from test_online import region_mean_R_3x3, wrong_start
 
-from calibration.maps import load_map, model_map
+from calibration.design import model_map
+from calibration.maps import load_map
 from plant.geometry import Geometry
 from servo.learning import LearningRun, fixed_map_episodes, learn_episodes, row_relative_error
 
