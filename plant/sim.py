@@ -98,6 +98,7 @@ from pathlib import Path
 
 import numpy as np
 
+from plant import DEFAULT_RENDERER
 from plant.geometry import Geometry
 
 
@@ -129,7 +130,7 @@ __all__ = [
     "coverage", "BACKGROUND_RGB", "BACKGROUND_RGB_BY_RENDERER", "HAND_RGB", "TARGET_RGB", "ARM_RGB",
     "HEAD_RGB", "HAND_RADIUS",
     "RING_RADIUS", "RING_TUBE_RADIUS", "FOREARM_GAP", "ARM_FORCE_LIMIT", "RENDERER_OFFSET_PX",
-    "RENDER_CLOCK",
+    "RENDER_CLOCK", "DEFAULT_RENDERER",
 ]
 
 ASSETS = Path(__file__).resolve().parent / "assets"
@@ -144,7 +145,7 @@ _SIGMA_TO_WORLD_QUAT = (-math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5))  # (x, y, z, 
 
 BACKGROUND_RGB = (255, 255, 255)  # TinyRenderer's clear colour, measured (checked by a test)
 #: Background colour per renderer (EGL clears to PyBullet's blue-grey and shades with its own light).
-BACKGROUND_RGB_BY_RENDERER = {"tiny": BACKGROUND_RGB, "egl": (178, 178, 204)}
+BACKGROUND_RGB_BY_RENDERER = {"tiny": BACKGROUND_RGB, "compiled": BACKGROUND_RGB, "egl": (178, 178, 204)}
 HAND_RGB = (255, 0, 0)
 TARGET_RGB = (0, 255, 0)
 ARM_RGB = (128, 128, 128)
@@ -161,7 +162,7 @@ NEAR, FAR = 0.01, 10.0       # clipping planes [m]
 
 #: Where each renderer draws its image relative to the frustum it is given, in pixels of the
 #: rendered image (u right, v down); the frustum is shifted by the opposite amount.
-RENDERER_OFFSET_PX = {"tiny": (0.5, -0.5), "egl": (0.0, 0.0)}
+RENDERER_OFFSET_PX = {"tiny": (0.5, -0.5), "compiled": (0.5, -0.5), "egl": (0.0, 0.0)}
 
 # Link indices of the two multibodies.
 _ARM_JOINTS = (0, 1, 2)
@@ -257,9 +258,12 @@ class HandEyeSim:
     ----------
     geometry : Geometry
         Link lengths, head position, baseline, camera (focal, sensor, resolution), joint limits.
-    renderer : {"tiny", "egl"}
-        TinyRenderer (default, CPU) or the EGL plugin (software Mesa here; colours are then lit by
-        its own shader and not exactly flat).
+    renderer : {"compiled", "tiny", "egl"} or None
+        "compiled": windows drawn by the compiled rasteriser of :mod:`plant.raster` (TinyRenderer's
+        rules, pixel for pixel but along some edges, ~10x faster), full frames by TinyRenderer;
+        lean scene and flat lighting only. "tiny": TinyRenderer (CPU) for everything. "egl": the
+        EGL plugin (software Mesa here; colours are then lit by its own shader and not exactly
+        flat). None (default): :data:`DEFAULT_RENDERER` for a lean flat scene, else "tiny".
     scene : {"lean", "cluttered"}
         Markers, arm and head only; or add a floor, a table and seeded distractors.
     lighting : {"flat", "lit"}
@@ -285,15 +289,20 @@ class HandEyeSim:
     PHYSICS_DT = 1.0 / 240.0
     STEPS_PER_FRAME = 8
 
-    def __init__(self, geometry: Geometry = Geometry(), *, renderer: str = "tiny",  # noqa: B008 (frozen)
+    def __init__(self, geometry: Geometry = Geometry(), *, renderer: str | None = None,  # noqa: B008 (frozen)
                  scene: str = "lean", lighting: str = "flat", draw_arm: bool = True,
                  seed: int = 0) -> None:
-        if renderer not in RENDERER_OFFSET_PX:
-            raise PlantError(f"renderer {renderer!r}: choose 'tiny' or 'egl'")
         if scene not in ("lean", "cluttered"):
             raise PlantError(f"scene {scene!r}: choose 'lean' or 'cluttered'")
         if lighting not in ("flat", "lit"):
             raise PlantError(f"lighting {lighting!r}: choose 'flat' or 'lit'")
+        if renderer is None:
+            renderer = DEFAULT_RENDERER if (scene, lighting) == ("lean", "flat") else "tiny"
+        if renderer not in RENDERER_OFFSET_PX:
+            raise PlantError(f"renderer {renderer!r}: choose 'compiled', 'tiny' or 'egl'")
+        if renderer == "compiled" and (scene, lighting) != ("lean", "flat"):
+            raise PlantError(f"renderer 'compiled' draws the lean scene in flat light, not scene {scene!r} "
+                             f"with lighting {lighting!r}; use renderer='tiny'")
         self.geometry = geometry
         self.camera = Intrinsics.from_geometry(geometry)
         self.renderer = renderer
@@ -329,7 +338,7 @@ class HandEyeSim:
         # TinyRenderer processes every triangle of every drawn object on each call (~0.14 us a
         # triangle, the torus alone ~0.4 ms): objects that cannot reach a window are hidden for
         # that call (alpha 0, which TinyRenderer skips), by a conservative sphere-frustum test.
-        self.cull = renderer == "tiny" and scene == "lean"
+        self.cull = renderer != "egl" and scene == "lean"
         self._spheres = self._bounding_spheres(draw_arm)
         self._hidden: set[tuple[int, int]] = set()
         self._u = np.zeros(3)
@@ -339,6 +348,11 @@ class HandEyeSim:
         self._sent_arm: list[float] | None = None  # motor commands PyBullet holds (step_frame)
         self._sent_head: tuple | None = None
         self._cache: dict = {}  # ground truth read from the current simulation state (_cached)
+        if renderer == "compiled":
+            from plant.raster import CompiledWindows
+            self._window = CompiledWindows(self)
+        else:
+            self._window = self._tiny_window
         self.time = 0.0
         self.reset(np.array([0.0, math.radians(40), math.radians(80)]))
 
@@ -794,7 +808,11 @@ class HandEyeSim:
         if w < 1 or h < 1 or k < 1 or k * w > 4096 or k * h > 4096:
             raise PlantError(f"render_window: window {w}x{h} at k={k} is empty or larger than 4096 "
                              "samples per side; use a smaller window or k")
-        rgba = self._draw(side, int(u0), int(v0), int(w), int(h), int(k))
+        return self._window(side, int(u0), int(v0), int(w), int(h), int(k))
+
+    def _tiny_window(self, side: str, u0: int, v0: int, w: int, h: int, k: int) -> np.ndarray:
+        """:meth:`render_window` by the PyBullet renderer: k w x k h samples, box-filtered."""
+        rgba = self._draw(side, u0, v0, w, h, k)
         if k == 1:
             return rgba[..., :3].astype(np.float32)
         # exact integer sums of the k x k samples of each pixel, on the contiguous RGBA buffer: the

@@ -23,6 +23,7 @@ import numpy as np
 from calibration.log import RunLogWriter, load_log
 from calibration.maps import CalibrationMap, model_map
 from calibration.perception import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, StereoPerception
+from plant import DEFAULT_RENDERER
 from plant.geometry import Geometry
 from plant.kinematics import forward
 from plant.sim import HandEyeSim
@@ -77,7 +78,8 @@ class EpisodeSpec:
     loop : LoopConfig
     faults : list
         Fault objects of :mod:`servo.faults`.
-    renderer : {"tiny", "egl"}
+    renderer : {"compiled", "tiny", "egl"}
+        Of :class:`plant.sim.HandEyeSim`; default :data:`plant.DEFAULT_RENDERER`.
     """
 
     geometry: Geometry
@@ -95,7 +97,7 @@ class EpisodeSpec:
     vmax: float = 1.0
     loop: LoopConfig = field(default_factory=LoopConfig)
     faults: list = field(default_factory=list)
-    renderer: str = "tiny"
+    renderer: str = DEFAULT_RENDERER
 
     def describe(self) -> dict:
         """JSON-ready description (mm, deg) for the log and metrics."""

@@ -17,7 +17,7 @@ def test_culled_windows_equal_unculled_ones_pixel_for_pixel():
     g = Geometry(resolution=(160, 120))
     rng = np.random.default_rng(3)
     n_hidden = 0
-    with HandEyeSim(g) as sim:
+    with HandEyeSim(g, renderer="tiny") as sim:  # the culling is TinyRenderer's
         for name in ("paper-1", "region"):
             sc = SCENARIOS[name](g)
             sim.reset(sc.start_joints, gaze_angles(g, forward(sc.start_joints, g.Lu, g.Lf), sc.target),

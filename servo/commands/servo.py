@@ -19,6 +19,7 @@ import sys
 
 import numpy as np
 
+from plant import DEFAULT_RENDERER
 from plant.geometry import Geometry
 from servo.commands import add_camera_options
 
@@ -67,8 +68,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="timeout [s] of simulated time (default 20)")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter of the true system, e.g. baseline_mm=65")
-    v.add_argument("--renderer", choices=["tiny", "egl"], default="tiny",
-                   help="PyBullet renderer (default TinyRenderer)")
+    v.add_argument("--renderer", choices=["compiled", "tiny", "egl"], default=DEFAULT_RENDERER,
+                   help="compiled: windows by the numba rasteriser, full frames by TinyRenderer; "
+                        "tiny: TinyRenderer for both; egl: PyBullet's EGL plugin "
+                        f"(default {DEFAULT_RENDERER})")
     v.add_argument("--seed", type=int, default=0, help="seed of every random source (default 0)")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write metrics.json, run.npz and plots here")
