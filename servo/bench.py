@@ -17,7 +17,10 @@ Per resolution, in one run on this machine (compare the numbers as ratios):
 ``realtime_factor``, ``realtime_factor_windows``, ``realtime_factor_default``
     Simulated seconds per wall second of the standard episode -- paper-1's first
     ``episode_time_s`` seconds (default 3 s, the transit; the loop's own clock) -- with full
-    frames, plain windows (k = 1) and the servo's default camera (supersampled windows).
+    frames, plain windows (k = 1) and the servo's default camera (supersampled windows), the
+    windows drawn by ``window_renderer`` (:data:`plant.DEFAULT_RENDERER`).
+    ``realtime_factor_windows_tiny``, ``realtime_factor_default_tiny``: the same two with
+    TinyRenderer drawing the windows (``--renderer tiny``), in the same run.
 ``tracker_full_ms``, ``tracker_window_ms``, ``simpleblob_ms``
     Per stereo frame (hand and ring in both eyes) on the same rendered frames of a scripted
     motion: :class:`vision.stereo.StereoTracker` given full frames, given only the windows
@@ -37,18 +40,32 @@ CPU time (PyBullet's DIRECT mode renders in-process): on a shared, loaded machin
 times include waiting for a core, the CPU times do not. The episode's CPU per frame is that
 of the standard episode less a 4-frame one (the setting up), over the extra frames.
 
+``raster`` (not per resolution; absent without numba)
+    The compiled window renderer's costs: ``compile_s``, the first window of a process with an
+    empty numba cache (compiling :func:`plant.raster.rasterise_window`, measured in a child
+    process whose cache goes to a temporary directory), ``cached_load_s``, the first window of a
+    process that finds the cache, and ``numba_installed_mb``, the size on disk of the installed
+    ``numba`` and ``llvmlite`` packages.
+
 ``fit_ms`` (not per resolution): :func:`calibration.fit.fit_R` (least squares, eq 5) on N
 model samples of the paper's region with 0.1 px noise, N = 10^3 .. 10^6, best of 3.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["bench", "bench_resolution", "bench_fit", "RESOLUTIONS"]
+from plant import DEFAULT_RENDERER
+
+__all__ = ["bench", "bench_resolution", "bench_fit", "bench_raster", "RESOLUTIONS"]
 
 RESOLUTIONS = ((160, 120), (320, 240), (640, 480))
 
@@ -65,7 +82,8 @@ def _median_ms(fn, repeats: int) -> tuple[float, float]:
     return 1e3 * float(np.median(ts)), 1e3 * float(np.median(cs))
 
 
-def _episode(g, sc, render: str, k: int, t_s: float) -> tuple[dict, float, float]:
+def _episode(g, sc, render: str, k: int, t_s: float, renderer: str = DEFAULT_RENDERER
+             ) -> tuple[dict, float, float]:
     """Metrics of the standard episode (its wall time per stage in ``time_ms_per_frame``);
     its CPU ms per frame (the CPU time of the episode less that of a 4-frame one, the setting
     up, over the extra frames); and the CPU ms per frame spent rendering in it
@@ -76,7 +94,7 @@ def _episode(g, sc, render: str, k: int, t_s: float) -> tuple[dict, float, float
 
     out = []
     for t in (0.1, t_s):
-        spec = EpisodeSpec(geometry=g, scenario=sc, render=render, supersample=k,
+        spec = EpisodeSpec(geometry=g, scenario=sc, render=render, supersample=k, renderer=renderer,
                            loop=LoopConfig(max_time_s=t))
         r0 = dict(RENDER_CLOCK)
         c0 = time.process_time()
@@ -186,6 +204,7 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
     spec = EpisodeSpec(geometry=g, scenario=sc)
     row: dict = {}
     with HandEyeSim(g) as sim:
+        sim.render_window("left", 0, 0, 8, 8, 2)  # loads (or compiles) the compiled renderer
         alpha = gaze_angles(g, forward(sc.start_joints, g.Lu, g.Lf), sc.target)
         sim.reset(sc.start_joints, camera_angles=alpha, target=sc.target)
         row["render_pair_alone_ms"], _ = _median_ms(
@@ -197,6 +216,8 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
     (m_full, c_full, rc_full), (m_win, c_win, _), (m_def, c_def, _) = (
         _episode(g, sc, "full", 1, episode_time_s), _episode(g, sc, "windows", 1, episode_time_s),
         _episode(g, sc, "windows", spec.supersample, episode_time_s))
+    (m_wt, _, _), (m_dt, _, _) = (_episode(g, sc, "windows", 1, episode_time_s, "tiny"),
+                                  _episode(g, sc, "windows", spec.supersample, episode_time_s, "tiny"))
     rw_full = m_full["time_ms_per_frame"]["render"]
     row["render_pair_ms"], row["render_pair_cpu_ms"] = rw_full, rc_full
     row["loop_step_ms"] = 1e3 * m_full["wall_time_s"] / m_full["steps"]
@@ -205,6 +226,9 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
     row["realtime_factor"] = m_full["realtime_factor"]
     row["realtime_factor_windows"] = m_win["realtime_factor"]
     row["realtime_factor_default"] = m_def["realtime_factor"]
+    row["window_renderer"] = DEFAULT_RENDERER
+    row["realtime_factor_windows_tiny"] = m_wt["realtime_factor"]
+    row["realtime_factor_default_tiny"] = m_dt["realtime_factor"]
     row["loop_step_cpu_ms"] = c_full
     row["loop_over_render_cpu"] = c_full / rc_full
     row["realtime_factor_cpu"] = dt_ms / c_full
@@ -255,9 +279,39 @@ def bench_fit(sizes: Sequence[int] = (10**3, 10**4, 10**5, 10**6), seed: int = 0
     return out
 
 
+_FIRST_WINDOW = ("import time; t0 = time.perf_counter(); from plant.sim import HandEyeSim; "
+                 "s = HandEyeSim(renderer='compiled'); t1 = time.perf_counter(); "
+                 "s.render_window('left', 150, 110, 20, 20, 4); t2 = time.perf_counter(); "
+                 "s.render_window('left', 150, 110, 20, 20, 4); "
+                 "print((t2 - t1) - (time.perf_counter() - t2))")
+
+
+def bench_raster() -> dict[str, float]:
+    """The compiled renderer's one-off costs (the ``raster`` entry of the module docstring)."""
+    import importlib.util
+
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        for key in ("compile_s", "cached_load_s"):  # the first run fills the empty cache
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache,
+                       PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[1]),
+                                                   os.environ.get("PYTHONPATH", "")]))
+            r = subprocess.run([sys.executable, "-c", _FIRST_WINDOW], env=env, capture_output=True,
+                               text=True, check=True)
+            out[key] = round(float(r.stdout.split()[-1]), 3)
+    size = 0
+    for name in ("numba", "llvmlite"):
+        root = Path(importlib.util.find_spec(name).origin).parent
+        size += sum(f.stat().st_size for f in root.rglob("*") if f.is_file())
+    out["numba_installed_mb"] = round(size / 2**20, 1)
+    return out
+
+
 def bench(resolutions: Sequence[tuple[int, int]] = RESOLUTIONS, episode_time_s: float = 3.0,
           repeats: int = 20, fit_sizes: Sequence[int] = (10**3, 10**4, 10**5, 10**6)) -> dict:
     """Everything: ``{"WxH": bench_resolution(...), ..., "fit_ms": bench_fit(...)}``."""
     out: dict = {f"{w}x{h}": bench_resolution((w, h), episode_time_s, repeats) for w, h in resolutions}
+    if DEFAULT_RENDERER == "compiled":
+        out["raster"] = bench_raster()
     out["fit_ms"] = bench_fit(fit_sizes)
     return out

@@ -12,7 +12,8 @@ from vision import synthetic as syn
 from vision.simpleblob import SimpleBlobCentres
 
 KEYS = ("render_pair_ms", "loop_step_ms", "loop_over_render", "realtime_factor", "realtime_factor_windows",
-        "realtime_factor_default", "tracker_window_ms", "tracker_full_ms", "simpleblob_ms",
+        "realtime_factor_default", "realtime_factor_windows_tiny", "realtime_factor_default_tiny",
+        "tracker_window_ms", "tracker_full_ms", "simpleblob_ms",
         "tracker_rms_px", "simpleblob_rms_px")
 
 

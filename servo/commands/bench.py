@@ -2,7 +2,8 @@
 
 Render floor, full-frame loop period and their ratio; real-time factors with full frames,
 plain windows and the default supersampled windows (each also in CPU time, which a loaded
-machine does not inflate); the tracker against
+machine does not inflate; the windows also by TinyRenderer); the compiled renderer's compile
+time and install size; the tracker against
 cv2.SimpleBlobDetector on the same frames; smoother, law, physics; and the eq (5) fit at
 10^3 .. 10^6 samples. Timings are this machine's, in one run: compare them as ratios.
 
@@ -22,6 +23,8 @@ _ROWS = (("render_pair_ms", "render stereo pair [ms]"), ("loop_step_ms", "full-f
          ("loop_over_render", "loop / render"), ("realtime_factor", "real time x, full frames"),
          ("realtime_factor_windows", "real time x, windows k=1"),
          ("realtime_factor_default", "real time x, default windows"),
+         ("realtime_factor_windows_tiny", "real time x, windows k=1, tiny"),
+         ("realtime_factor_default_tiny", "real time x, default, tiny"),
          ("tracker_full_ms", "tracker, full frames [ms]"), ("tracker_window_ms", "tracker, windows [ms]"),
          ("simpleblob_ms", "SimpleBlobDetector [ms]"), ("tracker_rms_px", "tracker rms, windows [px]"),
          ("tracker_full_rms_px", "tracker rms, full [px]"), ("simpleblob_rms_px", "SimpleBlob rms [px]"),
@@ -67,12 +70,17 @@ def run(args) -> int:
         json.dump(out, sys.stdout)
         sys.stdout.write("\n")
         return 0
-    keys = [k for k in out if k != "fit_ms"]
+    keys = [k for k in out if k not in ("fit_ms", "raster")]
     print(f"{'':32s}" + "".join(f"{k:>12s}" for k in keys))
     for key, label in _ROWS:
         print(f"{label:32s}" + "".join(f"{out[k][key]:12.4g}" for k in keys))
     for stage in out[keys[0]]["loop_breakdown_ms"]:
         print(f"{'full-frame loop: ' + stage + ' [ms]':32s}"
               + "".join(f"{out[k]['loop_breakdown_ms'][stage]:12.4g}" for k in keys))
+    if "raster" in out:
+        r = out["raster"]
+        print(f"compiled windows ({out[keys[0]]['window_renderer']}): first window {r['compile_s']:g} s "
+              f"with an empty numba cache, {r['cached_load_s']:g} s with it; numba + llvmlite "
+              f"{r['numba_installed_mb']:g} MB on disk")
     print("fit_R (eq 5) [ms]: " + ", ".join(f"{n} samples {ms:g}" for n, ms in out["fit_ms"].items()))
     return 0
