@@ -43,6 +43,15 @@ import numpy as np
 
 from vision.camera import CameraParameters
 
+try:  # the compiled per-blob pass (vision/_compiled.py); the numpy/OpenCV path is its reference
+    from vision import _compiled
+except ImportError:  # numba not installed
+    _compiled = None
+
+#: Use :mod:`vision._compiled` for the score, mask, weights and moments of each blob (same
+#: results within float32 rounding; tests compare the two paths). False: numpy and OpenCV.
+COMPILED = _compiled is not None
+
 __all__ = [
     "FeatureLostError", "Blob", "BlobTracker", "MARKER_COLORS", "parse_color",
     "coverage_map", "moments_of", "sphere_center", "sphere_center_from_conic", "sphere_center_arcs",
@@ -743,8 +752,12 @@ class BlobTracker:
     def _search(self, region: np.ndarray, origin: tuple[int, int], pred: np.ndarray | None,
                 validate: bool, window_edge: bool, normal: Sequence[float] | None) -> Blob:
         p, b, dd, w = _prepare(region, self.color, self.background, self.unmix, self.achromatic)
-        s, r2 = _score(p, b, w, dd)
-        mask = ((s > 0.5 * self.level) & (r2 < 0.36)).view(np.uint8)  # residual r < 0.6
+        if COMPILED:
+            s, r2, mask = _compiled.score_mask(p, b, w, 1.0 / dd, np.float32(0.5 * self.level),
+                                               np.float32(0.36))
+        else:
+            s, r2 = _score(p, b, w, dd)
+            mask = ((s > 0.5 * self.level) & (r2 < 0.36)).view(np.uint8)  # residual r < 0.6
         n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
         stats, cents = stats.tolist(), cents.tolist()  # Python lists: cheap to index per blob
         cand = [i for i in range(1, n) if stats[i][cv2.CC_STAT_AREA] >= self.min_pixels]
@@ -814,26 +827,38 @@ class BlobTracker:
         xa, ya = max(x0 - 2, 0), max(y0 - 2, 0)
         xb, yb = min(x0 + bw + 2, w), min(y0 + bh + 2, h)
         lab_s = lab[ya:yb, xa:xb]
-        comp = np.isin(lab_s, group) if len(group) > 1 else lab_s == group[0]
-        comp8 = comp.view(np.uint8)
-        support = cv2.dilate(comp8, _K5).view(bool)
-        if n_labels > 2:  # other components nearby: the weights stay off them
-            support &= (lab_s == 0) | comp
-        s_s = s[ya:yb, xa:xb]
-        si = s_s[cv2.erode(comp8, _K3).view(bool)]
-        if len(si) >= 5:
-            level = float(np.partition(si, len(si) // 2)[len(si) // 2])  # median of the interior
-            if level > 0.2:
-                self.level = level
-        wts = s_s * np.float32(1.0 / self.level)
-        np.clip(wts, 0.0, 1.0, out=wts)
-        wts *= support
-        foreign = support & ~comp & (r2[ya:yb, xa:xb] > self.foreign_tol ** 2)
         o = (origin[0] + xa, origin[1] + ya)
-        m00, c, mu = moments_of(wts, o)
+        if COMPILED:  # the same as below, in one compiled pass
+            comp, wts, foreign, n_foreign, self.level, mom, box = _compiled.blob_weights(
+                s[ya:yb, xa:xb], r2[ya:yb, xa:xb], lab_s, np.array(group, dtype=np.int64), n_labels > 2,
+                float(self.level), np.float32(self.foreign_tol ** 2))
+            m00 = float(mom[0])
+            if m00 <= 0:
+                raise FeatureLostError("blob has no weight")
+            c = np.array([mom[1] / m00 + o[0], mom[2] / m00 + o[1]])
+            mu = np.array([[mom[3], mom[4]], [mom[4], mom[5]]]) / m00
+            bu, bv, bw_t, bh_t = (int(x) for x in box)
+        else:
+            comp = np.isin(lab_s, group) if len(group) > 1 else lab_s == group[0]
+            comp8 = comp.view(np.uint8)
+            support = cv2.dilate(comp8, _K5).view(bool)
+            if n_labels > 2:  # other components nearby: the weights stay off them
+                support &= (lab_s == 0) | comp
+            s_s = s[ya:yb, xa:xb]
+            si = s_s[cv2.erode(comp8, _K3).view(bool)]
+            if len(si) >= 5:
+                level = float(np.partition(si, len(si) // 2)[len(si) // 2])  # median of the interior
+                if level > 0.2:
+                    self.level = level
+            wts = s_s * np.float32(1.0 / self.level)
+            np.clip(wts, 0.0, 1.0, out=wts)
+            wts *= support
+            foreign = support & ~comp & (r2[ya:yb, xa:xb] > self.foreign_tol ** 2)
+            n_foreign = int(np.count_nonzero(foreign))
+            m00, c, mu = moments_of(wts, o)
+            # the weights reach 2 px beyond the mask: test their extent against the edges
+            bu, bv, bw_t, bh_t = cv2.boundingRect((wts > 0.02).view(np.uint8))
         W, H = self.image_size
-        # the weights reach 2 px beyond the mask: test their extent against the edges
-        bu, bv, bw_t, bh_t = cv2.boundingRect((wts > 0.02).view(np.uint8))
         if bw_t == 0:
             bu, bv, bw_t, bh_t = 0, 0, xb - xa, yb - ya
         tu0, tv0 = o[0] + bu, o[1] + bv
@@ -842,7 +867,6 @@ class BlobTracker:
         cut = window_edge and (tu0 <= origin[0] or tv0 <= origin[1] or tu1 >= origin[0] + w - 1
                                or tv1 >= origin[1] + h - 1) and not border
         self._cut = bool(cut)
-        n_foreign = int(np.count_nonzero(foreign))
         partial = bool(border or cut or n_foreign >= 2)
         whole = not border and not cut
         self._last_weights = (wts, o, foreign, c, whole, comp)

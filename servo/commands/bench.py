@@ -26,6 +26,7 @@ _ROWS = (("render_pair_ms", "render stereo pair [ms]"), ("loop_step_ms", "full-f
          ("realtime_factor_windows_tiny", "real time x, windows k=1, tiny"),
          ("realtime_factor_default_tiny", "real time x, default, tiny"),
          ("tracker_full_ms", "tracker, full frames [ms]"), ("tracker_window_ms", "tracker, windows [ms]"),
+         ("tracker_window_reference_ms", "tracker, windows, numpy path [ms]"),
          ("simpleblob_ms", "SimpleBlobDetector [ms]"), ("tracker_rms_px", "tracker rms, windows [px]"),
          ("tracker_full_rms_px", "tracker rms, full [px]"), ("simpleblob_rms_px", "SimpleBlob rms [px]"),
          ("simpleblob_found", "SimpleBlob found"), ("smoother_update_ms", "smoother update [ms]"),
@@ -73,7 +74,8 @@ def run(args) -> int:
     keys = [k for k in out if k not in ("fit_ms", "raster")]
     print(f"{'':32s}" + "".join(f"{k:>12s}" for k in keys))
     for key, label in _ROWS:
-        print(f"{label:32s}" + "".join(f"{out[k][key]:12.4g}" for k in keys))
+        if key in out[keys[0]]:
+            print(f"{label:32s}" + "".join(f"{out[k][key]:12.4g}" for k in keys))
     for stage in out[keys[0]]["loop_breakdown_ms"]:
         print(f"{'full-frame loop: ' + stage + ' [ms]':32s}"
               + "".join(f"{out[k]['loop_breakdown_ms'][stage]:12.4g}" for k in keys))
