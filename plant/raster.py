@@ -46,7 +46,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from plant.sim import NEAR, RENDER_CLOCK, SIGMA_TO_WORLD, world_to_sigma
+from plant.interface import RENDER_CLOCK
+from plant.sim import NEAR, SIGMA_TO_WORLD, world_to_sigma
 
 __all__ = ["CompiledWindows", "load_obj", "box_mesh", "rasterise_window"]
 
