@@ -237,15 +237,20 @@ class CompiledWindows:
         self._scene = None
 
     def _bodies(self) -> tuple:
+        """The drawn bodies, with the visual data of the added ones: PyBullet reuses the id of a
+        removed body, so an id alone does not tell an occluder from the distractor after it."""
         s = self.sim
         target = () if s._target_body is None else (s._target_body,)
-        return (s._arm, s._head, *target, *sorted(s._extra_bodies))
+        extra = tuple((b, s._p.getVisualShapeData(b)) for b in sorted(s._extra_bodies))
+        return (s._arm, s._head, *target, *extra)
 
     def _build(self, bodies: tuple) -> None:
         """Read every visual shape of ``bodies`` once: meshes, local frames, colours."""
         p = self.sim._p
         verts, tris, item_v, item_t, centre, radius, colour, links = [], [], [0], [0], [], [], [], []
         for body in bodies:
+            if isinstance(body, tuple):
+                body = body[0]
             for d in p.getVisualShapeData(body):
                 _, link, kind, dims, fname, lpos, lorn, rgba = d[:8]
                 v, f = _mesh(kind, dims, fname)

@@ -112,6 +112,23 @@ def test_compiled_window_of_a_known_sphere():
         assert HAND_RGB == (255, 0, 0)
 
 
+def test_compiled_window_follows_a_body_that_reuses_a_removed_ones_id():
+    g = Geometry(resolution=(160, 120))
+    with HandEyeSim(g, renderer="compiled") as sim:
+        P = sim.hand_position() + np.array([0.0, 0.0, -0.1])
+        uv = sim.project("left", P)
+        u0, v0 = int(uv[0]) - 10, int(uv[1]) - 10
+        a = sim.add_sphere(P, 0.012, OCCLUDER_RGB)
+        np.testing.assert_array_equal(sim.render_window("left", u0, v0, 20, 20, 2),
+                                      sim._tiny_window("left", u0, v0, 20, 20, 2))
+        sim.remove_body(a)
+        b = sim.add_sphere(P, 0.006, HAND_RGB)
+        assert b == a  # PyBullet gave the new body the old one's id
+        win = sim.render_window("left", u0, v0, 20, 20, 2)
+        np.testing.assert_array_equal(win, sim._tiny_window("left", u0, v0, 20, 20, 2))
+        assert win[10, 10].tolist() == [255.0, 0.0, 0.0]
+
+
 def test_compiled_renderer_refuses_scenes_it_cannot_draw():
     with pytest.raises(PlantError, match="compiled"):
         HandEyeSim(Geometry(resolution=(160, 120)), renderer="compiled", scene="cluttered")
