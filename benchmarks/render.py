@@ -1,6 +1,7 @@
 """Milliseconds per rendered stereo pair: full frames and k x k supersampled windows.
 
-    PYTHONPATH=. python benchmarks/render.py [--renderer tiny|egl] [--repeats 30] [--k 8] [--window 40]
+    PYTHONPATH=. python benchmarks/render.py [--renderer tiny|compiled|egl] [--repeats 30] [--k 8]
+        [--window 40]
 
 Pose: the servo regime of the paper's first scenario (hand at (-300, 0, 200) mm, the target ring
 30 mm beyond it, both cameras fixating the hand), lean scene. For each resolution it times
@@ -39,7 +40,7 @@ def median_ms(fn, repeats: int) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--renderer", default="tiny", choices=["tiny", "egl"])
+    ap.add_argument("--renderer", default="tiny", choices=["tiny", "compiled", "egl"])
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--k", type=int, default=8)
     ap.add_argument("--window", type=int, default=40)
