@@ -44,11 +44,12 @@ times include waiting for a core, the CPU times do not. The episode's CPU per fr
 of the standard episode less a 4-frame one (the setting up), over the extra frames.
 
 ``raster`` (not per resolution; absent without numba)
-    The compiled window renderer's costs: ``compile_s``, the first window of a process with an
-    empty numba cache (compiling :func:`plant.raster.rasterise_window`, measured in a child
-    process whose cache goes to a temporary directory), ``cached_load_s``, the first window of a
-    process that finds the cache, and ``numba_installed_mb``, the size on disk of the installed
-    ``numba`` and ``llvmlite`` packages.
+    The compiled code's one-off costs: ``compile_s``, the extra time of the first window of a
+    process with an empty numba cache (compiling :func:`plant.raster.rasterise_window`; measured
+    in a child process whose cache goes to a temporary directory), ``cached_load_s``, the same
+    in a process that finds the cache; ``tracker_compile_s``, ``tracker_cached_load_s``, the
+    same for the first blob tracked (the kernels of :mod:`vision._compiled`); and
+    ``numba_installed_mb``, the size on disk of the installed ``numba`` and ``llvmlite``.
 
 ``fit_ms`` (not per resolution): :func:`calibration.fit.fit_R` (least squares, eq 5) on N
 model samples of the paper's region with 0.1 px noise, N = 10^3 .. 10^6, best of 3.
@@ -293,11 +294,20 @@ def bench_fit(sizes: Sequence[int] = (10**3, 10**4, 10**5, 10**6), seed: int = 0
     return out
 
 
-_FIRST_WINDOW = ("import time; t0 = time.perf_counter(); from plant.sim import HandEyeSim; "
-                 "s = HandEyeSim(renderer='compiled'); t1 = time.perf_counter(); "
-                 "s.render_window('left', 150, 110, 20, 20, 4); t2 = time.perf_counter(); "
-                 "s.render_window('left', 150, 110, 20, 20, 4); "
-                 "print((t2 - t1) - (time.perf_counter() - t2))")
+_FIRST_WINDOW = """
+import time
+from plant.sim import HandEyeSim
+from vision.blob import BlobTracker
+s = HandEyeSim(renderer="compiled")
+u, v = (int(x) - 12 for x in s.project("left", s.hand_position()))
+t = [time.perf_counter()]
+for _ in range(2):
+    w = s.render_window("left", u, v, 24, 24, 4)
+    t.append(time.perf_counter())
+    BlobTracker("hand", image_size=(320, 240)).track(w, (u, v))
+    t.append(time.perf_counter())
+print((t[1] - t[0]) - (t[3] - t[2]), (t[2] - t[1]) - (t[4] - t[3]))
+"""
 
 
 def bench_raster() -> dict[str, float]:
@@ -306,13 +316,15 @@ def bench_raster() -> dict[str, float]:
 
     out = {}
     with tempfile.TemporaryDirectory() as cache:
-        for key in ("compile_s", "cached_load_s"):  # the first run fills the empty cache
+        for run in ("compile_s", "cached_load_s"):  # the first run fills the empty cache
             env = dict(os.environ, NUMBA_CACHE_DIR=cache,
                        PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[1]),
                                                    os.environ.get("PYTHONPATH", "")]))
             r = subprocess.run([sys.executable, "-c", _FIRST_WINDOW], env=env, capture_output=True,
                                text=True, check=True)
-            out[key] = round(float(r.stdout.split()[-1]), 3)
+            raster_s, tracker_s = (float(x) for x in r.stdout.split()[-2:])
+            out[run] = round(raster_s, 3)
+            out["tracker_" + run] = round(tracker_s, 3)
     size = 0
     for name in ("numba", "llvmlite"):
         root = Path(importlib.util.find_spec(name).origin).parent

@@ -81,8 +81,8 @@ def run(args) -> int:
               + "".join(f"{out[k]['loop_breakdown_ms'][stage]:12.4g}" for k in keys))
     if "raster" in out:
         r = out["raster"]
-        print(f"compiled windows ({out[keys[0]]['window_renderer']}): first window {r['compile_s']:g} s "
-              f"with an empty numba cache, {r['cached_load_s']:g} s with it; numba + llvmlite "
-              f"{r['numba_installed_mb']:g} MB on disk")
+        print(f"compiled code, first call with an empty numba cache / with it: windows {r['compile_s']:g} "
+              f"/ {r['cached_load_s']:g} s, tracker {r['tracker_compile_s']:g} / "
+              f"{r['tracker_cached_load_s']:g} s; numba + llvmlite {r['numba_installed_mb']:g} MB on disk")
     print("fit_R (eq 5) [ms]: " + ", ".join(f"{n} samples {ms:g}" for n, ms in out["fit_ms"].items()))
     return 0
