@@ -17,13 +17,19 @@ Per resolution, in one run on this machine (compare the numbers as ratios):
 ``realtime_factor``, ``realtime_factor_windows``, ``realtime_factor_default``
     Simulated seconds per wall second of the standard episode -- paper-1's first
     ``episode_time_s`` seconds (default 3 s, the transit; the loop's own clock) -- with full
-    frames, plain windows (k = 1) and the servo's default camera (supersampled windows).
+    frames, plain windows (k = 1) and the servo's default camera (supersampled windows), the
+    windows drawn by ``window_renderer`` (:data:`plant.DEFAULT_RENDERER`).
+    ``realtime_factor_windows_tiny``, ``realtime_factor_default_tiny``: the same two with
+    TinyRenderer drawing the windows (``--renderer tiny``), in the same run.
 ``tracker_full_ms``, ``tracker_window_ms``, ``simpleblob_ms``
     Per stereo frame (hand and ring in both eyes) on the same rendered frames of a scripted
     motion: :class:`vision.stereo.StereoTracker` given full frames, given only the windows
     it asks for (crops of the same frames), and :class:`vision.simpleblob.SimpleBlobCentres`
     (cv2.SimpleBlobDetector) on the full frames, four detections. Five interleaved passes;
     each frame counts with its least time (all three are deterministic).
+``tracker_window_reference_ms``
+    The window mode again with the tracker's numpy/OpenCV path instead of its compiled
+    per-blob pass (:data:`vision.blob.COMPILED`), interleaved with the others.
 ``tracker_rms_px`` (window mode), ``tracker_full_rms_px``, ``simpleblob_rms_px``
     RMS over both coordinates of all four blobs against the projection of the true marker
     centres (:meth:`plant.sim.HandEyeSim.project`); SimpleBlobDetector's keypoint nearest
@@ -37,20 +43,34 @@ CPU time (PyBullet's DIRECT mode renders in-process): on a shared, loaded machin
 times include waiting for a core, the CPU times do not. The episode's CPU per frame is that
 of the standard episode less a 4-frame one (the setting up), over the extra frames.
 
+``raster`` (not per resolution; absent without numba)
+    The compiled code's one-off costs: ``compile_s``, the extra time of the first window of a
+    process with an empty numba cache (compiling :func:`plant.raster.rasterise_window`; measured
+    in a child process whose cache goes to a temporary directory), ``cached_load_s``, the same
+    in a process that finds the cache; ``tracker_compile_s``, ``tracker_cached_load_s``, the
+    same for the first blob tracked (the kernels of :mod:`vision._compiled`); and
+    ``numba_installed_mb``, the size on disk of the installed ``numba`` and ``llvmlite``.
+
 ``fit_ms`` (not per resolution): :func:`calibration.fit.fit_R` (least squares, eq 5) on N
 model samples of the paper's region with 0.1 px noise, N = 10^3 .. 10^6, best of 3.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
 from calibration.fit import fit_R
 from calibration.maps import PAPER_REGION
 from calibration.perception import servo_smoother
+from plant import DEFAULT_RENDERER
 from plant.geometry import Geometry
 from plant.kinematics import forward
 from plant.sim import RENDER_CLOCK, HandEyeSim
@@ -59,12 +79,13 @@ from servo.kinematic import gaze_angles
 from servo.loop import LoopConfig
 from servo.scenarios import SCENARIOS
 from servo.task import Measurement, ServoTask
+from vision import blob
 from vision.binocular import binocular_from_point
 from vision.camera import CameraParameters
 from vision.simpleblob import SimpleBlobCentres
 from vision.stereo import StereoTracker
 
-__all__ = ["bench", "bench_resolution", "bench_fit", "RESOLUTIONS"]
+__all__ = ["bench", "bench_resolution", "bench_fit", "bench_raster", "RESOLUTIONS"]
 
 RESOLUTIONS = ((160, 120), (320, 240), (640, 480))
 
@@ -81,14 +102,15 @@ def _median_ms(fn, repeats: int) -> tuple[float, float]:
     return 1e3 * float(np.median(ts)), 1e3 * float(np.median(cs))
 
 
-def _episode(g, sc, render: str, k: int, t_s: float) -> tuple[dict, float, float]:
+def _episode(g, sc, render: str, k: int, t_s: float, renderer: str = DEFAULT_RENDERER
+             ) -> tuple[dict, float, float]:
     """Metrics of the standard episode (its wall time per stage in ``time_ms_per_frame``);
     its CPU ms per frame (the CPU time of the episode less that of a 4-frame one, the setting
     up, over the extra frames); and the CPU ms per frame spent rendering in it
     (:data:`plant.sim.RENDER_CLOCK`)."""
     out = []
     for t in (0.1, t_s):
-        spec = EpisodeSpec(geometry=g, scenario=sc, render=render, supersample=k,
+        spec = EpisodeSpec(geometry=g, scenario=sc, render=render, supersample=k, renderer=renderer,
                            loop=LoopConfig(max_time_s=t))
         r0 = dict(RENDER_CLOCK)
         c0 = time.process_time()
@@ -121,7 +143,10 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float, repeats: 
     its least over the repeats (the same deterministic work each time: the least is the one
     a shared machine disturbed least), summed over the frames.
     """
+    compiled = blob.COMPILED
+
     def tracker_run(mode):
+        blob.COMPILED = mode != "window_reference" and compiled
         tr = StereoTracker(camera, window_factor=window_factor)
         left, right, _, hs = frames[0]
         tr.update(left, right, head_state=hs)  # acquisition, not timed
@@ -162,10 +187,15 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float, repeats: 
         return ts, cs, np.array(err)
 
     modes = {"full": tracker_run, "window": tracker_run, "simpleblob": simpleblob_run}
+    if compiled:
+        modes["window_reference"] = tracker_run
     runs: dict = {m: [] for m in modes}
-    for _ in range(repeats):
-        for m, fn in modes.items():
-            runs[m].append(fn(m))
+    try:
+        for _ in range(repeats):
+            for m, fn in modes.items():
+                runs[m].append(fn(m))
+    finally:
+        blob.COMPILED = compiled
     out = {}
     for m, rs in runs.items():
         e = rs[0][2]
@@ -185,6 +215,7 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
     spec = EpisodeSpec(geometry=g, scenario=sc)
     row: dict = {}
     with HandEyeSim(g) as sim:
+        sim.render_window("left", 0, 0, 8, 8, 2)  # loads (or compiles) the compiled renderer
         alpha = gaze_angles(g, forward(sc.start_joints, g.Lu, g.Lf), sc.target)
         sim.reset(sc.start_joints, camera_angles=alpha, target=sc.target)
         row["render_pair_alone_ms"], _ = _median_ms(
@@ -196,6 +227,8 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
     (m_full, c_full, rc_full), (m_win, c_win, _), (m_def, c_def, _) = (
         _episode(g, sc, "full", 1, episode_time_s), _episode(g, sc, "windows", 1, episode_time_s),
         _episode(g, sc, "windows", spec.supersample, episode_time_s))
+    (m_wt, _, _), (m_dt, _, _) = (_episode(g, sc, "windows", 1, episode_time_s, "tiny"),
+                                  _episode(g, sc, "windows", spec.supersample, episode_time_s, "tiny"))
     rw_full = m_full["time_ms_per_frame"]["render"]
     row["render_pair_ms"], row["render_pair_cpu_ms"] = rw_full, rc_full
     row["loop_step_ms"] = 1e3 * m_full["wall_time_s"] / m_full["steps"]
@@ -204,6 +237,9 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
     row["realtime_factor"] = m_full["realtime_factor"]
     row["realtime_factor_windows"] = m_win["realtime_factor"]
     row["realtime_factor_default"] = m_def["realtime_factor"]
+    row["window_renderer"] = DEFAULT_RENDERER
+    row["realtime_factor_windows_tiny"] = m_wt["realtime_factor"]
+    row["realtime_factor_default_tiny"] = m_dt["realtime_factor"]
     row["loop_step_cpu_ms"] = c_full
     row["loop_over_render_cpu"] = c_full / rc_full
     row["realtime_factor_cpu"] = dt_ms / c_full
@@ -216,6 +252,8 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
      row["tracker_window_cpu_ms"]) = tr["window"]
     (row["simpleblob_ms"], row["simpleblob_rms_px"], row["simpleblob_found"],
      row["simpleblob_cpu_ms"]) = tr["simpleblob"]
+    if "window_reference" in tr:
+        row["tracker_window_reference_ms"] = tr["window_reference"][0]
     sm = servo_smoother()
     rng = np.random.default_rng(0)
     z = [np.array([100.0, 90.0, 120.0, 121.0]) + 0.5 * k + rng.normal(0, 0.05, 4) for k in range(repeats + 2)]
@@ -248,9 +286,50 @@ def bench_fit(sizes: Sequence[int] = (10**3, 10**4, 10**5, 10**6), seed: int = 0
     return out
 
 
+_FIRST_WINDOW = """
+import time
+from plant.sim import HandEyeSim
+from vision.blob import BlobTracker
+s = HandEyeSim(renderer="compiled")
+u, v = (int(x) - 12 for x in s.project("left", s.hand_position()))
+t = [time.perf_counter()]
+for _ in range(2):
+    w = s.render_window("left", u, v, 24, 24, 4)
+    t.append(time.perf_counter())
+    BlobTracker("hand", image_size=(320, 240)).track(w, (u, v))
+    t.append(time.perf_counter())
+print((t[1] - t[0]) - (t[3] - t[2]), (t[2] - t[1]) - (t[4] - t[3]))
+"""
+
+
+def bench_raster() -> dict[str, float]:
+    """The compiled renderer's one-off costs (the ``raster`` entry of the module docstring)."""
+    import importlib.util
+
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        for run in ("compile_s", "cached_load_s"):  # the first run fills the empty cache
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache,
+                       PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[1]),
+                                                   os.environ.get("PYTHONPATH", "")]))
+            r = subprocess.run([sys.executable, "-c", _FIRST_WINDOW], env=env, capture_output=True,
+                               text=True, check=True)
+            raster_s, tracker_s = (float(x) for x in r.stdout.split()[-2:])
+            out[run] = round(raster_s, 3)
+            out["tracker_" + run] = round(tracker_s, 3)
+    size = 0
+    for name in ("numba", "llvmlite"):
+        root = Path(importlib.util.find_spec(name).origin).parent
+        size += sum(f.stat().st_size for f in root.rglob("*") if f.is_file())
+    out["numba_installed_mb"] = round(size / 2**20, 1)
+    return out
+
+
 def bench(resolutions: Sequence[tuple[int, int]] = RESOLUTIONS, episode_time_s: float = 3.0,
           repeats: int = 20, fit_sizes: Sequence[int] = (10**3, 10**4, 10**5, 10**6)) -> dict:
     """Everything: ``{"WxH": bench_resolution(...), ..., "fit_ms": bench_fit(...)}``."""
     out: dict = {f"{w}x{h}": bench_resolution((w, h), episode_time_s, repeats) for w, h in resolutions}
+    if DEFAULT_RENDERER == "compiled":
+        out["raster"] = bench_raster()
     out["fit_ms"] = bench_fit(fit_sizes)
     return out

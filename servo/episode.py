@@ -27,6 +27,7 @@ from calibration.log import RunLogWriter, load_log
 from calibration.maps import CalibrationMap
 from calibration.online import OnlineForwardMap
 from calibration.perception import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, StereoPerception
+from plant import DEFAULT_RENDERER
 from plant.geometry import Geometry
 from plant.interface import HandEyePlant
 from plant.kinematics import forward
@@ -85,7 +86,8 @@ class EpisodeSpec:
     loop : LoopConfig
     faults : list
         Fault objects of :mod:`servo.faults`.
-    renderer : {"tiny", "egl"}
+    renderer : {"compiled", "tiny", "egl"}
+        Of :class:`plant.sim.HandEyeSim`; default :data:`plant.DEFAULT_RENDERER`.
     realtime : bool
         Pace the plant at wall-clock rate (:class:`plant.pacing.Paced`); metrics then report
         ``deadline_misses`` and ``worst_overrun_ms``.
@@ -109,7 +111,7 @@ class EpisodeSpec:
     vmax: float = 1.0
     loop: LoopConfig = field(default_factory=LoopConfig)
     faults: list = field(default_factory=list)
-    renderer: str = "tiny"
+    renderer: str = DEFAULT_RENDERER
     realtime: bool = False
     learner: OnlineForwardMap | None = None
 
