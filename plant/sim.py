@@ -6,7 +6,7 @@ Everything runs in PyBullet's DIRECT mode (no GUI); the meshes are shipped in ``
 Frames
 ------
 Sigma_0 (the paper's): origin at the shoulder, x lateral, y *down*, z forward. PyBullet's world is
-z-up. The one transform between them is :data:`SIGMA_TO_WORLD`::
+z-up. The one transform between them is :data:`plant.frames.SIGMA_TO_WORLD`::
 
     world = (x0, z0, -y0)      i.e.  world X = Sigma x,  world Y = Sigma z,  world Z = -Sigma y
 
