@@ -41,6 +41,7 @@ already there and, once all are done, rewrites the table sorted by id),
 from __future__ import annotations
 
 import csv
+import hashlib
 import importlib
 import json
 import math
@@ -55,15 +56,16 @@ import numpy as np
 
 from calibration.perception import SUPERSAMPLE, WINDOW_FACTOR
 
-__all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "SweepError", "episode_params", "run_sweep",
-           "load_table", "summarise", "plot_summary"]
+__all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "OPTION_OF", "SweepError", "episode_params",
+           "episode_spec", "batch_size", "run_sweep", "load_table", "summarise", "plot_summary"]
 
 VARY = ("pair", "law", "miscalibration", "camera_turn", "noise")
 
 #: Columns of episodes.csv: id and seed, the drawn parameters (mm, deg), the metrics.
 COLUMNS = ("episode", "seed", "law", "start_j0_deg", "start_j1_deg", "start_j2_deg",
-           "target_x_mm", "target_y_mm", "target_z_mm", "miscalibrate", "camera_turn_amp_deg",
-           "camera_turn_freq_hz", "noise_px", "faults", "render", "supersample", "max_time_s",
+           "target_x_mm", "target_y_mm", "target_z_mm", "miscalibrate", "camera_turn", "camera_turn_amp_deg",
+           "camera_turn_freq_hz", "noise_px", "faults", "map", "gain", "tol_px", "resolution",
+           "render", "supersample", "max_time_s",
            "converged", "stop_reason", "stop_detail", "final_error_mm", "final_image_error_px",
            "final_image_error_true_px", "time_to_converge_s", "sim_time_s", "steps",
            "joint_path_deviation_deg", "hand_path_length_mm", "latency_frames",
@@ -99,20 +101,22 @@ def _pair(g, rng: np.random.Generator, tries: int = 200):
     raise SweepError(f"no in-view start/target pair found in {tries} draws; check the geometry")
 
 
-def episode_params(i: int, seed: int, vary: Sequence[str], geometry=None) -> dict:
+def episode_params(i: int, seed: int, vary: Sequence[str], geometry=None, law: str = "lvs",
+                   camera_turn: str | None = None) -> dict:
     """The random choices of episode ``i`` of a sweep seeded ``seed`` (SI units).
 
     Returns a dict: ``seed`` (the episode's own seed, for the loop's noise and faults),
     ``scenario`` (:class:`servo.scenarios.Scenario`), ``law``, ``miscalibrate`` (list of
-    ``KEY=VALUE`` strings), ``camera_turn`` (``"AMP,FREQ"`` or None), ``noise_px``.
+    ``KEY=VALUE`` strings), ``camera_turn`` (``"AMP,FREQ[,PHASE]"`` or None), ``noise_px``.
+    ``law`` and ``camera_turn`` are the fixed values used when they are not in ``vary``.
     """
     from plant.geometry import Geometry
     from servo.scenarios import SCENARIOS
 
     g = geometry or Geometry()
     rng = np.random.default_rng([int(seed), int(i)])
-    p = {"seed": int(rng.integers(2**31 - 1)), "law": "lvs", "miscalibrate": [],
-         "camera_turn": None, "noise_px": 0.0}
+    p = {"seed": int(rng.integers(2**31 - 1)), "law": law, "miscalibrate": [],
+         "camera_turn": camera_turn, "noise_px": 0.0}
     p["scenario"] = _pair(g, rng) if "pair" in vary else SCENARIOS["paper-1"](g)
     if "law" in vary:
         p["law"] = "cvs" if rng.random() < 0.5 else "lvs"
@@ -149,44 +153,80 @@ def _fmt(x) -> str:
     return str(x)
 
 
-def _run_one(i: int, settings: dict) -> dict:
-    """Worker: episode ``i`` of the sweep; returns its CSV row (strings)."""
+def _geometry(settings: dict):
     from plant.geometry import Geometry
-    from servo.episode import EpisodeSpec, run_episode
+
+    res = settings.get("resolution")
+    return Geometry().with_overrides(list(settings.get("set", [])) + ([f"resolution={res}"] if res else []))
+
+
+_MAPS: dict[str, object] = {}  # a worker loads each map file once
+
+
+def episode_spec(i: int, settings: dict):
+    """Episode ``i`` of a sweep with ``settings`` (as in sweep.json) -> (EpisodeSpec, params).
+
+    ``params`` is :func:`episode_params`'s dict. Everything the episode runs with is in the
+    spec; the CSV row is written from it.
+    """
+    from calibration.maps import load_map
+    from servo.episode import EpisodeSpec
     from servo.gaze import CameraTurn
     from servo.laws import parse_miscalibration
     from servo.loop import LoopConfig
 
-    g = Geometry().with_overrides(settings.get("set", []))
-    p = episode_params(i, settings["seed"], settings["vary"], g)
-    sc = p["scenario"]
-    row = {"episode": i, "seed": p["seed"], "law": p["law"],
-           **{f"start_j{k}_deg": round(math.degrees(v), 6) for k, v in enumerate(sc.start_joints)},
-           **{f"target_{a}_mm": round(v * 1e3, 6) for a, v in zip("xyz", sc.target, strict=True)},
-           "miscalibrate": ";".join(p["miscalibrate"]),
-           "camera_turn_amp_deg": float(p["camera_turn"].split(",")[0]) if p["camera_turn"] else 0.0,
-           "camera_turn_freq_hz": float(p["camera_turn"].split(",")[1]) if p["camera_turn"] else 0.0,
-           "noise_px": p["noise_px"], "faults": ";".join(settings["faults"]),
-           "render": settings["render"], "supersample": settings["supersample"],
-           "max_time_s": settings["max_time_s"], "latency_frames": settings["latency_frames"],
-           "error": ""}
+    g = _geometry(settings)
+    p = episode_params(i, settings["seed"], settings["vary"], g, law=settings.get("law", "lvs"),
+                       camera_turn=settings.get("camera_turn"))
+    path = settings.get("map")
+    if path and path not in _MAPS:
+        _MAPS[path] = load_map(path)
+    spec = EpisodeSpec(
+        geometry=g, scenario=p["scenario"], law=p["law"], map=_MAPS[path] if path else None,
+        miscalibration=parse_miscalibration(p["miscalibrate"]),
+        camera_turn=CameraTurn.parse(p["camera_turn"]) if p["camera_turn"] else None,
+        render=settings["render"], supersample=settings["supersample"],
+        window_factor=settings["window_factor"], gain=settings.get("gain", 1.5),
+        loop=LoopConfig(max_time_s=settings["max_time_s"], tol_px=settings.get("tol_px", 0.02),
+                        noise_px=p["noise_px"], seed=p["seed"],
+                        latency_frames=settings["latency_frames"],
+                        resume_on_reappear=settings["resume_on_reappear"]),
+        faults=_faults(settings["faults"]))
+    return spec, p
+
+
+def _run_one(i: int, settings: dict) -> dict:
+    """Worker: episode ``i`` of the sweep; returns its CSV row (strings)."""
+    from servo.episode import run_episode
+
+    row = {"episode": i, "error": ""}
     try:
-        spec = EpisodeSpec(
-            geometry=g, scenario=sc, law=p["law"],
-            miscalibration=parse_miscalibration(p["miscalibrate"]),
-            camera_turn=CameraTurn.parse(p["camera_turn"]) if p["camera_turn"] else None,
-            render=settings["render"], supersample=settings["supersample"],
-            window_factor=settings["window_factor"],
-            loop=LoopConfig(max_time_s=settings["max_time_s"], noise_px=p["noise_px"], seed=p["seed"],
-                            latency_frames=settings["latency_frames"],
-                            resume_on_reappear=settings["resume_on_reappear"]),
-            faults=_faults(settings["faults"]))
+        spec, p = episode_spec(i, settings)
+        sc, turn = spec.scenario, spec.camera_turn
+        row.update({
+            "seed": spec.loop.seed, "law": spec.law,
+            **{f"start_j{k}_deg": round(math.degrees(v), 6) for k, v in enumerate(sc.start_joints)},
+            **{f"target_{a}_mm": round(v * 1e3, 6) for a, v in zip("xyz", sc.target, strict=True)},
+            "miscalibrate": ";".join(p["miscalibrate"]),
+            "camera_turn": p["camera_turn"] or "",
+            "camera_turn_amp_deg": turn.amp_deg if turn else 0.0,
+            "camera_turn_freq_hz": turn.freq_hz if turn else 0.0,
+            "noise_px": spec.loop.noise_px, "faults": ";".join(settings["faults"]),
+            "map": settings.get("map") or "", "gain": spec.gain, "tol_px": spec.loop.tol_px,
+            "resolution": "x".join(str(n) for n in spec.geometry.resolution),
+            "render": spec.render, "supersample": spec.supersample,
+            "max_time_s": spec.loop.max_time_s, "latency_frames": spec.loop.latency_frames})
         m = run_episode(spec).metrics
         row.update({k: m.get(k) for k in COLUMNS if k in m})
     except Exception as exc:  # one bad episode is a row, not the end of the sweep
         row.update(converged=False, stop_reason="error", error=" ".join(str(exc).split())[:300]
                    or type(exc).__name__)
     return {k: _fmt(row.get(k)) for k in COLUMNS}
+
+
+def _run_batch(ids: Sequence[int], settings: dict) -> list[dict]:
+    """Worker: the episodes ``ids`` one after the other; their CSV rows."""
+    return [_run_one(i, settings) for i in ids]
 
 
 def load_table(path: str | Path) -> list[dict]:
@@ -215,11 +255,85 @@ def _write_table(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
+#: The option of ``lvs sweep`` behind each key of the settings in sweep.json.
+OPTION_OF = {"seed": "--seed", "vary": "--vary", "faults": "--faults", "max_time_s": "--max-time",
+             "render": "--render", "supersample": "--supersample", "window_factor": "window_factor",
+             "set": "--set", "latency_frames": "--latency-frames",
+             "resume_on_reappear": "--resume-on-reappear", "map": "--map", "map_sha256": "--map",
+             "gain": "--gain", "law": "--law", "tol_px": "--tol-px", "resolution": "--resolution",
+             "camera_turn": "--camera-turn"}
+
+
+def _check_settings(settings: dict, vary: Sequence[str], episodes: int, workers: int | None,
+                    batch: int | None) -> None:
+    """Refuse bad options with one line naming the option, before any work."""
+    from servo.gaze import CameraTurn
+
+    bad = [v for v in vary if v not in VARY]
+    if bad:
+        raise SweepError(f"--vary {','.join(bad)}: unknown; choose from {', '.join(VARY)}")
+    for name, value in (("--episodes", episodes), ("--workers", workers), ("--batch", batch)):
+        if value is not None and value < 1:
+            raise SweepError(f"{name} {value}: must be at least 1")
+    for name, value, lo, hi in (("--gain", settings["gain"], 1e-3, 100),
+                                ("--tol-px", settings["tol_px"], 1e-4, 100),
+                                ("--max-time", settings["max_time_s"], 0.1, 3600)):
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise SweepError(f"{name} {value}: must be between {lo:g} and {hi:g}")
+    if settings["law"] not in ("lvs", "cvs"):
+        raise SweepError(f"--law {settings['law']}: choose lvs or cvs")
+    if settings["render"] not in ("windows", "full"):
+        raise SweepError(f"--render {settings['render']}: choose windows or full")
+    if "law" in vary and settings["law"] != "lvs":
+        raise SweepError("--law with --vary law: the law is either fixed or drawn; drop one")
+    if settings["camera_turn"] is not None:
+        if "camera_turn" in vary:
+            raise SweepError("--camera-turn with --vary camera_turn: the turn is either fixed or "
+                             "drawn; drop one")
+        CameraTurn.parse(settings["camera_turn"])
+    if settings["resolution"] is not None:
+        try:
+            _geometry(settings)
+        except ValueError:
+            raise SweepError(f"--resolution {settings['resolution']}: expected WxH, 16 to 4096 pixels "
+                             "a side, for example 640x480") from None
+    if settings["map"]:
+        from calibration.maps import load_map
+        load_map(settings["map"])  # raises MapError (a ValueError) naming the problem
+    _faults(settings["faults"])  # fail before any work if the faults do not parse
+
+
+def _refuse_other_settings(out: Path, old: dict, new: dict) -> None:
+    """One line naming the first option that differs from the sweep in ``out``."""
+    for key in new:
+        if old.get(key) != new[key]:
+            name = OPTION_OF.get(key, key)
+            what = "the map file changed" if key == "map_sha256" else \
+                f"{json.dumps(new[key])} here, {json.dumps(old.get(key))} in the sweep on disk"
+            raise SweepError(f"{name} differs from the sweep in {out} ({what}); rerun with the same "
+                             "options or use another --out")
+
+
+def batch_size(episodes: int, workers: int, task_overhead_s: float = 0.01, episode_s: float = 1.0,
+               share: float = 0.02, max_tasks: int = 10_000) -> int:
+    """Episodes per task: the fewest that keep the engine's overhead below ``share`` of the work.
+
+    ``task_overhead_s / (b * episode_s) <= share`` (measured: a Dask task costs 2-3 ms on
+    loopback, an episode 1 s or more, so one episode a task is already 0.3 %), and no more
+    than ``max_tasks`` tasks in all (a scheduler's memory and bookkeeping grow with the number
+    of tasks), but no more than ``episodes / (4 workers)`` so that every worker gets several tasks.
+    """
+    need = max(math.ceil(task_overhead_s / (share * episode_s)), math.ceil(episodes / max_tasks))
+    return max(1, min(need, episodes // (4 * max(1, workers)) or 1))
+
+
 def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, seed: int = 0,
               vary: Sequence[str] = ("pair",), faults: Sequence[str] = (), max_time_s: float = 20.0,
               render: str = "windows", supersample: int = SUPERSAMPLE, window_factor: float = WINDOW_FACTOR,
               overrides: Sequence[str] = (), start_method: str = "spawn", latency_frames: int = 0,
-              resume_on_reappear: bool = False,
+              resume_on_reappear: bool = False, map_path: str | None = None, gain: float = 1.5,
+              law: str | None = None, tol_px: float = 0.02, resolution: str | None = None,
+              camera_turn: str | None = None, batch: int | None = None,
               progress: Callable[[int, int, dict], None] | None = None) -> dict:
     """Run (or resume) a sweep in ``out``; return :func:`summarise` of the full table.
 
@@ -234,28 +348,29 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     max_time_s, render, supersample, window_factor : the episodes' loop and cameras.
     overrides : geometry ``KEY=VALUE`` overrides of the true system.
     latency_frames, resume_on_reappear : as ``lvs servo``'s options, for every episode.
+    map_path : L-VS map file (``lvs calibrate``); default the model-based map.
+    gain : lambda [1/s]; tol_px : the convergence threshold [px]; resolution : ``WxH``.
+    law : the fixed law when ``law`` is not in ``vary`` (default lvs).
+    camera_turn : a fixed pan disturbance ``AMP_DEG,FREQ_HZ[,PHASE]`` for every episode.
+    batch : episodes per task (default :func:`batch_size`).
     start_method : "spawn" or "fork".
     progress : called ``(done, total, row)`` after each finished episode.
     """
-    bad = [v for v in vary if v not in VARY]
-    if bad:
-        raise SweepError(f"--vary {','.join(bad)}: unknown; choose from {', '.join(VARY)}")
-    for name, value in (("--episodes", episodes), ("--workers", workers)):
-        if value is not None and value < 1:
-            raise SweepError(f"{name} {value}: must be at least 1")
-    _faults(faults)  # fail before any work if the faults do not parse
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     settings = {"seed": int(seed), "vary": sorted(set(vary)), "faults": list(faults),
                 "max_time_s": float(max_time_s), "render": render, "supersample": int(supersample),
                 "window_factor": float(window_factor), "set": list(overrides),
-                "latency_frames": int(latency_frames), "resume_on_reappear": bool(resume_on_reappear)}
+                "latency_frames": int(latency_frames), "resume_on_reappear": bool(resume_on_reappear),
+                "map": os.fspath(map_path) if map_path else None, "map_sha256": None,
+                "gain": float(gain), "law": law or "lvs", "tol_px": float(tol_px),
+                "resolution": resolution, "camera_turn": camera_turn}
+    _check_settings(settings, vary, episodes, workers, batch)
+    if settings["map"]:
+        settings["map_sha256"] = hashlib.sha256(Path(settings["map"]).read_bytes()).hexdigest()
+    out.mkdir(parents=True, exist_ok=True)
     cfg = out / "sweep.json"
     if cfg.exists():
-        old = json.loads(cfg.read_text())
-        if old.get("settings") != settings:
-            raise SweepError(f"{out} holds a sweep with other settings ({json.dumps(old.get('settings'))}); "
-                             "rerun with the same options or use another --out")
+        _refuse_other_settings(out, json.loads(cfg.read_text()).get("settings", {}), settings)
     cfg.write_text(json.dumps({"settings": settings, "episodes": int(episodes)}, indent=1))
     table = out / "episodes.csv"
     rows = load_table(table)
@@ -263,11 +378,16 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     done = {int(r["episode"]) for r in rows}
     todo = [i for i in range(episodes) if i not in done]
     workers = workers or os.cpu_count() or 1
+    b = batch or batch_size(len(todo), workers)
+    tasks = [tuple(todo[j:j + b]) for j in range(0, len(todo), b)]
     t0 = time.perf_counter()
     with open(table, "a", newline="") as fh:
         writer = csv.DictWriter(fh, COLUMNS)
 
         def keep(row: dict) -> None:
+            if int(row["episode"]) in done:  # a task run twice (a lost worker's, resubmitted)
+                return
+            done.add(int(row["episode"]))
             writer.writerow(row)
             fh.flush()
             rows.append(row)
@@ -275,20 +395,22 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
                 progress(len(rows), episodes, row)
 
         if workers == 1:
-            for i in todo:
-                keep(_run_one(i, settings))
-        elif todo:
-            with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
+            for ids in tasks:
+                for row in _run_batch(ids, settings):
+                    keep(row)
+        elif tasks:
+            with ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
                                      mp_context=get_context(start_method)) as pool:
-                for fut in as_completed([pool.submit(_run_one, i, settings) for i in todo]):
-                    keep(fut.result())
+                for fut in as_completed([pool.submit(_run_batch, ids, settings) for ids in tasks]):
+                    for row in fut.result():
+                        keep(row)
     wall = time.perf_counter() - t0
     rows = [r for r in rows if int(r["episode"]) < episodes]
     if len({r["episode"] for r in rows}) == episodes:
         rows.sort(key=lambda r: int(r["episode"]))
         _write_table(table, rows)
     summary = summarise(rows)
-    summary.update(wall_time_s=round(wall, 3), episodes_run=len(todo), workers=workers)
+    summary.update(wall_time_s=round(wall, 3), episodes_run=len(todo), workers=workers, batch=b)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     plot_summary(rows, out)
     return summary

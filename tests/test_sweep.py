@@ -51,7 +51,7 @@ def test_same_seed_same_table_whatever_the_workers(tmp_path):
     assert s["all"]["episodes"] == 3
     for name in ("success_rate.png", "final_error.png", "time_to_converge.png", "summary.json"):
         assert (tmp_path / "two" / name).exists()
-    with pytest.raises(SweepError, match="other settings"):
+    with pytest.raises(SweepError, match="^--seed differs"):
         run_sweep(tmp_path / "one", workers=1, **{**kw, "seed": 4})
 
 

@@ -7,6 +7,7 @@ Examples:
   lvs sweep --out out/sweep --episodes 200 --vary pair
   lvs sweep --out out/cvs --episodes 500 --vary pair,law,miscalibration,noise --workers 2
   lvs sweep --out out/faults --episodes 100 --faults drop:start=1,frames=3 --max-time 10
+  lvs sweep --out out/learned --episodes 1000 --map F.json --resolution 640x480 --gain 2
 """
 
 from __future__ import annotations
@@ -36,6 +37,15 @@ def add_arguments(p) -> None:
                    help="a marker lost and measured again resumes the episode (default: stop)")
     p.add_argument("--max-time", type=float, default=20.0, metavar="S",
                    help="timeout of each episode [s] of simulated time (default 20)")
+    p.add_argument("--map", metavar="MAP.json", help="L-VS map from 'lvs calibrate' (default: model-based)")
+    p.add_argument("--gain", type=float, default=1.5, help="lambda [1/s] (default 1.5)")
+    p.add_argument("--law", choices=["lvs", "cvs"],
+                   help="the law of every episode (default lvs; --vary law draws it instead)")
+    p.add_argument("--tol-px", type=float, default=0.02, metavar="PX",
+                   help="convergence threshold of the settled image error [px] (default 0.02)")
+    p.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
+    p.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
+                   help="the same pan disturbance in every episode (--vary camera_turn draws it)")
     add_camera_options(p)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter of the true system")
@@ -48,8 +58,6 @@ def run(args) -> int:
     from servo.sweep import run_sweep
 
     vary = [v.strip() for v in args.vary.split(",") if v.strip()]
-    if not (0.1 <= args.max_time <= 3600):
-        raise ValueError(f"--max-time {args.max_time}: must be between 0.1 and 3600")
     if not (0 <= args.latency_frames <= 30):
         raise ValueError(f"--latency-frames {args.latency_frames}: must be between 0 and 30")
 
@@ -62,7 +70,8 @@ def run(args) -> int:
                   faults=args.faults, max_time_s=args.max_time, render=args.render,
                   supersample=args.supersample, overrides=args.set, start_method=args.start_method,
                   latency_frames=args.latency_frames, resume_on_reappear=args.resume_on_reappear,
-                  progress=progress)
+                  map_path=args.map, gain=args.gain, law=args.law, tol_px=args.tol_px,
+                  resolution=args.resolution, camera_turn=args.camera_turn, progress=progress)
     if args.json:
         json.dump(s, sys.stdout)
         sys.stdout.write("\n")
