@@ -48,13 +48,14 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from concurrent.futures import Executor
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
 
 from calibration.perception import SUPERSAMPLE, WINDOW_FACTOR
+from servo.runner import open_executor, run_each
 
 __all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "OPTION_OF", "SweepError", "episode_params",
            "episode_spec", "batch_size", "run_sweep", "load_table", "summarise", "plot_summary"]
@@ -333,7 +334,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
               overrides: Sequence[str] = (), start_method: str = "spawn", latency_frames: int = 0,
               resume_on_reappear: bool = False, map_path: str | None = None, gain: float = 1.5,
               law: str | None = None, tol_px: float = 0.02, resolution: str | None = None,
-              camera_turn: str | None = None, batch: int | None = None,
+              camera_turn: str | None = None, engine: str = "pool", scheduler: str | None = None,
+              batch: int | None = None, executor: Executor | None = None,
               progress: Callable[[int, int, dict], None] | None = None) -> dict:
     """Run (or resume) a sweep in ``out``; return :func:`summarise` of the full table.
 
@@ -352,7 +354,12 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     gain : lambda [1/s]; tol_px : the convergence threshold [px]; resolution : ``WxH``.
     law : the fixed law when ``law`` is not in ``vary`` (default lvs).
     camera_turn : a fixed pan disturbance ``AMP_DEG,FREQ_HZ[,PHASE]`` for every episode.
-    batch : episodes per task (default :func:`batch_size`).
+    engine : "pool" (a local process pool of ``workers``) or "dask" (a Dask cluster: the one at
+        ``scheduler``, or a local one of ``workers`` processes on loopback); the table is the
+        same either way, but for the timing columns.
+    batch : episodes per task (default :func:`batch_size` for the engine's workers).
+    executor : an Executor to use instead of ``engine`` (e.g. a Dask ``Client.get_executor()``
+        of the caller's); see :func:`servo.runner.run_each`.
     start_method : "spawn" or "fork".
     progress : called ``(done, total, row)`` after each finished episode.
     """
@@ -394,16 +401,14 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
             if progress:
                 progress(len(rows), episodes, row)
 
-        if workers == 1:
-            for ids in tasks:
-                for row in _run_batch(ids, settings):
+        with nullcontext(executor) if executor is not None or not tasks else \
+                open_executor(engine, min(workers, len(tasks)), scheduler, start_method) as ex:
+            if ex is not None and not batch:  # size the batches for the cluster's workers
+                b = batch_size(len(todo), getattr(ex, "workers", workers))
+                tasks = [tuple(todo[j:j + b]) for j in range(0, len(todo), b)]
+            for _, batch_rows in run_each(_run_batch, tasks, settings, executor=ex):
+                for row in batch_rows:
                     keep(row)
-        elif tasks:
-            with ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
-                                     mp_context=get_context(start_method)) as pool:
-                for fut in as_completed([pool.submit(_run_batch, ids, settings) for ids in tasks]):
-                    for row in fut.result():
-                        keep(row)
     wall = time.perf_counter() - t0
     rows = [r for r in rows if int(r["episode"]) < episodes]
     if len({r["episode"] for r in rows}) == episodes:

@@ -1,4 +1,4 @@
-"""Monte Carlo campaigns of servo episodes on a process pool (see servo/sweep.py).
+"""Monte Carlo campaigns of servo episodes on a process pool or a Dask cluster (servo/sweep.py).
 
 Episode i's parameters come from the sweep seed and i alone; one CSV row per episode is
 appended as it finishes, and a rerun of the same command skips the finished episodes.
@@ -7,6 +7,7 @@ Examples:
   lvs sweep --out out/sweep --episodes 200 --vary pair
   lvs sweep --out out/cvs --episodes 500 --vary pair,law,miscalibration,noise --workers 2
   lvs sweep --out out/faults --episodes 100 --faults drop:start=1,frames=3 --max-time 10
+  lvs sweep --out out/big --episodes 10000 --engine dask --scheduler tcp://10.0.0.5:8786
   lvs sweep --out out/learned --episodes 1000 --map F.json --resolution 640x480 --gain 2
 """
 
@@ -49,6 +50,14 @@ def add_arguments(p) -> None:
     add_camera_options(p)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter of the true system")
+    p.add_argument("--engine", choices=["pool", "dask"], default="pool",
+                   help="where episodes run: a local process pool (default) or a Dask cluster "
+                        "(pip install '.[dask]')")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="with --engine dask: the scheduler's address, e.g. tcp://10.0.0.5:8786 "
+                        "(default: a local cluster of --workers processes on 127.0.0.1)")
+    p.add_argument("--batch", type=int, metavar="B",
+                   help="episodes per task (default: sized so the engine costs < 2 %% of the work)")
     p.add_argument("--start-method", choices=["spawn", "fork"], default="spawn",
                    help="how worker processes start (default spawn)")
     p.add_argument("--json", action="store_true", help="print summary.json on stdout, nothing else")
@@ -71,7 +80,8 @@ def run(args) -> int:
                   supersample=args.supersample, overrides=args.set, start_method=args.start_method,
                   latency_frames=args.latency_frames, resume_on_reappear=args.resume_on_reappear,
                   map_path=args.map, gain=args.gain, law=args.law, tol_px=args.tol_px,
-                  resolution=args.resolution, camera_turn=args.camera_turn, progress=progress)
+                  resolution=args.resolution, camera_turn=args.camera_turn, engine=args.engine,
+                  scheduler=args.scheduler, batch=args.batch, progress=progress)
     if args.json:
         json.dump(s, sys.stdout)
         sys.stdout.write("\n")

@@ -1,0 +1,121 @@
+"""One pool runner for the experiments and ``lvs sweep``: tasks out, results back as they finish.
+
+The caller hands :func:`run_each` a picklable function, the tasks and an executor: any object
+with the :class:`concurrent.futures.Executor` interface (``submit`` returning a
+:class:`concurrent.futures.Future`), such as :func:`local_pool`'s process pool or a Dask
+``Client.get_executor()``. Without an executor the tasks run one after the other in this
+process. Either way the results come back as ``(task, result)`` pairs in the order the tasks
+finish, so the caller can write each one (a CSV row, a progress tick) as it arrives; what a
+task computes depends on the task alone (its seeds are its own, e.g. ``(seed, i)``), never on
+the executor or the order.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import multiprocessing
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from contextlib import AbstractContextManager, nullcontext
+from typing import Any, TypeVar
+
+__all__ = ["ENGINES", "EngineError", "local_pool", "dask_executor", "open_executor", "run_each"]
+
+#: Where tasks can run: a local process pool, or a Dask distributed cluster.
+ENGINES = ("pool", "dask")
+
+T = TypeVar("T")
+
+
+def local_pool(workers: int, start_method: str = "spawn") -> AbstractContextManager[Executor | None]:
+    """A process pool of ``workers`` processes to use in a ``with`` block; for ``workers <= 1``
+    the block gets None (run in this process).
+
+    ``spawn`` (the default) starts each worker in a fresh interpreter, so no PyBullet state
+    is ever forked; a script using it needs the usual ``if __name__ == "__main__":`` guard.
+    """
+    if workers <= 1:
+        return nullcontext(None)
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(start_method))
+
+
+def run_each(fn: Callable[..., Any], tasks: Iterable[T], *args: Any,
+             executor: Executor | None = None) -> Iterator[tuple[T, Any]]:
+    """``fn(task, *args)`` for every task -> iterator of ``(task, result)`` as each finishes.
+
+    Parameters
+    ----------
+    fn : callable
+        Module-level (picklable) function of ``(task, *args)``.
+    tasks : iterable
+        Submitted in this order (put the longest first for a balanced pool).
+    *args
+        Passed to every call after the task.
+    executor : Executor, optional
+        Where the calls run. Every task is submitted before this function returns, so the
+        caller may do other work before it starts iterating; the iterator then yields in
+        completion order and re-raises a task's exception when it reaches it. None runs the
+        tasks here, lazily, in order, as the iterator is consumed.
+    """
+    tasks = list(tasks)
+    if executor is None:
+        return ((t, fn(t, *args)) for t in tasks)
+    futures = {executor.submit(fn, t, *args): t for t in tasks}
+    return ((futures[f], f.result()) for f in as_completed(futures))
+
+
+class EngineError(ValueError):
+    """An engine that cannot start as asked (not installed, scheduler unreachable)."""
+
+
+@contextlib.contextmanager
+def dask_executor(scheduler: str | None = None, workers: int = 1) -> Iterator[Executor]:
+    """A Dask distributed cluster as an Executor (``Client.get_executor()``), in a ``with`` block.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://host:8786``): its workers run the tasks and
+        need this package installed (and its files, e.g. a ``--map``, at the same paths).
+        None starts a local cluster of ``workers`` single-threaded processes on loopback
+        (127.0.0.1), dashboard off, closed at the end of the block.
+    workers : int
+        Processes of the local cluster.
+
+    The executor's ``workers`` attribute is the number of worker threads of the cluster.
+    Dask resubmits the tasks of a worker lost mid-run (up to its ``allowed-failures``).
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise EngineError("--engine dask needs Dask's distributed scheduler, which is not installed; "
+                          "pip install '.[dask]' (or use the default --engine pool)") from None
+    with contextlib.ExitStack() as stack:
+        if scheduler:
+            try:
+                client = stack.enter_context(Client(scheduler, timeout=10))
+            except OSError as exc:
+                raise EngineError(f"--scheduler {scheduler}: cannot connect ({exc}); start one with "
+                                  "dask scheduler, or omit --scheduler for a local cluster") from None
+        else:
+            cluster = stack.enter_context(LocalCluster(
+                n_workers=max(1, workers), threads_per_worker=1, processes=True, host="127.0.0.1",
+                dashboard_address=None, silence_logs=logging.ERROR))
+            client = stack.enter_context(Client(cluster))
+        ex = client.get_executor()
+        ex.workers = sum(w["nthreads"] for w in client.scheduler_info()["workers"].values()) or 1
+        yield ex
+
+
+def open_executor(engine: str = "pool", workers: int = 1, scheduler: str | None = None,
+                  start_method: str = "spawn") -> AbstractContextManager[Executor | None]:
+    """The executor of ``engine`` (:data:`ENGINES`) for a ``with`` block: :func:`local_pool`
+    of ``workers`` processes, or :func:`dask_executor` (``scheduler`` or a local cluster)."""
+    if engine not in ENGINES:
+        raise EngineError(f"--engine {engine}: choose from {', '.join(ENGINES)}")
+    if scheduler and engine != "dask":
+        raise EngineError(f"--scheduler {scheduler}: only with --engine dask")
+    if engine == "dask":
+        return dask_executor(scheduler, workers)
+    return local_pool(workers, start_method)
