@@ -12,6 +12,7 @@
 Examples:
   lvs experiment paper --out out/paper
   lvs experiment paper --quick --out /tmp/paper-quick
+  lvs experiment paper --quick --engine dask --out /tmp/paper-dask
 """
 
 from __future__ import annotations
@@ -31,6 +32,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="coarser grids, fewer knobs and turning runs (about a third of the time)")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="K",
                    help="processes for the PyBullet episodes (default 2; 1 = none)")
+    p.add_argument("--engine", choices=["pool", "dask"], default="pool",
+                   help="where the episodes run: local processes (default) or a Dask cluster")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="with --engine dask: the scheduler's address (default: a local cluster)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
@@ -40,8 +45,8 @@ def run(args) -> int:
     if not 1 <= args.workers <= 64:
         raise ValueError(f"--workers {args.workers}: use 1 to 64 processes")
     plan = PaperPlan.quick() if args.quick else PaperPlan.full()
-    report = run_paper(args.out, plan, workers=args.workers,
-                       progress_stream=None if args.no_progress else sys.stderr)
+    report = run_paper(args.out, plan, workers=args.workers, engine=args.engine,
+                       scheduler=args.scheduler, progress_stream=None if args.no_progress else sys.stderr)
     print(f"wrote {args.out}/report.md ({len(report.traces)} episodes, {report.wall_time_s:.0f} s)")
     for i, r in enumerate(report.results, 1):
         for j, c in enumerate(r.claims, 1):

@@ -32,7 +32,7 @@ from servo.experiments.plan import (
 )
 from servo.experiments.report import ExperimentResult, Table, fmt
 from servo.experiments.trajectory import _kinematic_run, plot_trajectories, trajectory_result
-from servo.runner import local_pool, run_each
+from servo.runner import open_executor, run_each
 from servo.stability import attraction_analysis, parse_movable
 
 
@@ -117,7 +117,8 @@ def _jsonable(x):
 
 
 def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int = 2,
-              progress_stream=sys.stderr, geometry: Geometry | None = None) -> PaperReport:
+              progress_stream=sys.stderr, geometry: Geometry | None = None, engine: str = "pool",
+              scheduler: str | None = None) -> PaperReport:
     """Run every experiment of the plan and write the report into ``out_dir``.
 
     Parameters
@@ -132,6 +133,9 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
         Where the progress bar goes (None: nowhere).
     geometry : Geometry, optional
         The hand-eye system (default: the paper's).
+    engine, scheduler : str
+        Where the episodes run (:func:`servo.runner.open_executor`): ``pool`` (``workers``
+        local processes) or ``dask`` (the cluster at ``scheduler``, or a local one).
 
     Notes
     -----
@@ -173,7 +177,7 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
         return study, figs, a, afigs, kin
 
     te = time.perf_counter()
-    with local_pool(workers) as pool:
+    with open_executor(engine, workers, scheduler) as pool:
         episodes = run_each(run_one, longest_first(runs), g, plan, executor=pool)
         study, figs, a, afigs, kin = analyses()  # meanwhile a pool runs the episodes
         for r, tr in episodes:
