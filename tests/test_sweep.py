@@ -16,7 +16,7 @@ import pytest
 from plant.geometry import Geometry
 from plant.kinematics import forward
 from servo.commands.servo import _check_in_view
-from servo.sweep import COLUMNS, TIMING_COLUMNS, SweepError, episode_params, load_table, run_sweep
+from servo.sweep import COLUMNS, TIMING_COLUMNS, SweepError, episode_params, load_table, run_sweep, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -98,3 +98,20 @@ def test_faults_go_to_servo_faults_and_stop_the_episode(tmp_path):
     row = load_table(tmp_path / "f" / "episodes.csv")[0]
     assert row["faults"] == spec and row["stop_reason"] == "feature_lost"
     assert int(row["steps"]) < 30
+
+
+def test_summary_plots_of_a_sweep_without_success_and_of_one_without_results(tmp_path):
+    from servo.sweep import plot_summary
+
+    def row(i, **kw):
+        return {**dict.fromkeys(COLUMNS, ""), "episode": str(i), "law": "lvs", "converged": "0", **kw}
+    failed = [row(0, stop_reason="timeout", final_error_mm="2.5", sim_time_s="20"),
+              row(1, stop_reason="feature_lost", final_error_mm="40", sim_time_s="1.2")]
+    errors = [row(0, stop_reason="error", error="boom")]
+    for name, rows in (("failed", failed), ("errors", errors)):
+        (tmp_path / name).mkdir()
+        paths = plot_summary(rows, tmp_path / name)
+        assert [p.name for p in paths] == ["success_rate.png", "final_error.png", "time_to_converge.png"]
+        assert all(p.stat().st_size > 5000 for p in paths)
+    s = summarise(failed)["all"]
+    assert s["success_rate"] == 0 and s["stop_reasons"] == {"timeout": 1, "feature_lost": 1}
