@@ -181,12 +181,21 @@ def _within_limits(joints: np.ndarray, g: Geometry, tol_rad: float = 1e-3) -> bo
     return bool(np.all((joints >= lo) & (joints <= hi)))
 
 
-def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
-    """The metrics of :data:`METRIC_KEYS` from the logged signals and the loop's outcome."""
+def episode_metrics(log, outcome, spec: EpisodeSpec, convergence=None) -> dict:
+    """The metrics of :data:`METRIC_KEYS` from the logged signals and the loop's outcome.
+
+    ``convergence`` is the loop's criterion after the run: a
+    :class:`servo.stop.SettledError` gives the tolerances it ended with
+    (``converge_tolerance_px`` of the window's mean, ``settled_image_error_px`` that mean),
+    and ``time_to_converge_s`` is then the first period after which the smoothed error
+    stays within its one-frame tolerance (``tol_px`` otherwise).
+    """
     planar = spec.scenario.planar
     err = image_error_px(np.stack([log.hand_smooth, log.target_smooth], axis=1), planar)
+    err_raw = image_error_px(np.stack([log.hand_raw, log.target_raw], axis=1), planar)
     err_true = image_error_px(np.stack([log.truth_hand_px, log.truth_target_px], axis=1), planar)
-    above = np.flatnonzero(~(err < spec.loop.tol_px))
+    frame_tol = getattr(convergence, "frame_tolerance_px", spec.loop.tol_px)
+    above = np.flatnonzero(~(err < (frame_tol if np.isfinite(frame_tol) else spec.loop.tol_px)))
     converged = outcome.stop_reason == "converged"
     if converged:
         k = above[-1] + 1 if len(above) else 0
@@ -201,6 +210,9 @@ def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
         "final_error_mm": _finite_or_none(final),
         "final_image_error_px": _finite_or_none(err[-1]),
         "final_image_error_true_px": _finite_or_none(err_true[-1]),
+        "final_image_error_raw_px": _finite_or_none(err_raw[-1]),
+        "settled_image_error_px": _finite_or_none(getattr(convergence, "settled_px", None)),
+        "converge_tolerance_px": _finite_or_none(getattr(convergence, "tolerance_px", None)),
         "time_to_converge_s": _finite_or_none(t_conv),
         "sim_time_s": round(outcome.sim_time_s, 6),
         "wall_time_s": round(outcome.wall_time_s, 3),
@@ -276,4 +288,4 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
     finally:
         if tmp is not None:
             tmp.cleanup()
-    return Episode(episode_metrics(run_log, outcome, spec), run_log)
+    return Episode(episode_metrics(run_log, outcome, spec, loop.rules.convergence), run_log)

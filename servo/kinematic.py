@@ -27,7 +27,7 @@ from plant.kinematics import forward
 from servo.gaze import CameraTurn, GazeOff
 from servo.loop import LoopConfig, MemoryLog, ServoLoop
 from servo.metrics import hand_path_length_mm, joint_path_deviation_deg
-from servo.stop import image_error_px
+from servo.stop import MeanBelow, image_error_px
 from servo.task import ServoTask
 from vision.binocular import angles_from_binocular, binocular_from_point
 from vision.camera import CameraParameters, project, stereo_poses
@@ -245,7 +245,8 @@ def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: n
         Start camera angles; default centring start hand and target (:func:`gaze_angles`).
     max_time : float [s]
     tol_px, hold_frames :
-        The loop's convergence criterion (:class:`servo.stop.MeanBelow`).
+        The loop's convergence criterion, :class:`servo.stop.MeanBelow` (the model's exact
+        features have no noise for :class:`servo.stop.SettledError` to allow for).
     planar : bool
         Error measure of :func:`servo.stop.image_error_px`: default False, the tilt row
         counts too (the exact features have no vertical disparity noise to ignore).
@@ -261,7 +262,8 @@ def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: n
     plant = KinematicPlant(geometry, camera, joints=j, camera_angles=alpha, target=target,
                            noise_px=noise_px, latency_frames=latency_frames, seed=seed, dt=task.dt)
     log = MemoryLog()
-    config = LoopConfig(max_time_s=max_time, tol_px=tol_px, hold_frames=hold_frames, planar=planar)
+    config = LoopConfig(max_time_s=max_time, tol_px=tol_px, hold_frames=hold_frames, planar=planar,
+                        convergence=MeanBelow(tol_px, hold_frames))
     out = ServoLoop(plant, PointPerception(), task, gaze or GazeOff(), config, log, turn=turn).run()
     I = np.stack([log.array("hand_smooth"), log.array("target_smooth")], axis=1)
     return KinematicRun(t=log.array("t"), joints=log.array("truth_joints"), hand=log.array("truth_hand"),

@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from plant.interface import RENDER_CLOCK, GroundTruth, HandEyePlant, stereo_px
-from servo.stop import STOP_REASONS, Convergence, MeanBelow, StopRules, image_error_px
+from servo.stop import STOP_REASONS, Convergence, SettledError, StopRules, image_error_px
 
 if TYPE_CHECKING:  # the perception block (filterpy) is imported by whoever builds the loop
     from calibration.perception import Perception
@@ -64,10 +64,10 @@ class LoopConfig:
     max_time_s : float
         Timeout [s] of plant time.
     tol_px : float
-        Convergence threshold on :func:`image_error_px` of the smoothed features [px]
-        (of the default criterion :class:`servo.stop.MeanBelow`).
+        Convergence threshold on the settled image error without noise [px] (of the default
+        criterion :class:`servo.stop.SettledError`, which widens it by the features' noise).
     hold_frames : int
-        Periods over which the mean error must be below ``tol_px`` (the current one too).
+        Periods of the window over which the error must have settled (60 = 2 s).
     latency_frames : int
         The law sees the features of this many periods ago.
     noise_px : float
@@ -84,12 +84,12 @@ class LoopConfig:
         A marker lost beyond coasting holds the arm still instead of stopping the run, and
         the servo resumes when it is measured again (default False: stop).
     convergence : Convergence, optional
-        The convergence criterion; default ``MeanBelow(tol_px, hold_frames)``.
+        The convergence criterion; default ``SettledError(tol_px, hold_frames, planar=planar)``.
     """
 
     max_time_s: float = 20.0
     tol_px: float = 0.02
-    hold_frames: int = 10
+    hold_frames: int = 60
     latency_frames: int = 0
     noise_px: float = 0.0
     diverge_px: float = 60.0
@@ -100,7 +100,7 @@ class LoopConfig:
 
     def stop_rules(self) -> StopRules:
         """The :class:`servo.stop.StopRules` of this configuration."""
-        return StopRules(self.convergence or MeanBelow(self.tol_px, self.hold_frames),
+        return StopRules(self.convergence or SettledError(self.tol_px, self.hold_frames, planar=self.planar),
                          self.diverge_px, self.latency_frames, self.resume_on_reappear)
 
 

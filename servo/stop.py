@@ -9,11 +9,36 @@ last command. The reasons, in the order they are tested:
                   while the loop waits for it, ``resume_on_reappear``);
 ``joint_limit``   the task's guard clipped a joint at its limit;
 ``diverged``      the error exceeds both ``diverge_px`` and 3x its first value;
-``converged``     the :class:`Convergence` criterion holds (default :class:`MeanBelow`);
+``converged``     the :class:`Convergence` criterion holds (default :class:`SettledError`);
 ``timeout``       the last period came (decided by the loop's clock).
 
-Convergence is an object (``update(err) -> bool``, ``reset()``) so that another criterion
-(e.g. one robust to noise) replaces it without touching the rules.
+Convergence is an object (``update(err, percept) -> bool``, ``reset()``) so that another
+criterion replaces it without touching the rules: :class:`MeanBelow` (a threshold on the
+smoothed error, for exact features) or :class:`SettledError` (the loop's default, robust to
+feature noise).
+
+Why a settled-error test. The servo drives the hand-target image difference
+``d = I_hand - I_target`` to zero in the coordinates of :func:`servo_error` (per eye ``du``,
+and unless planar the mean ``dv``). A fixed threshold on one frame's smoothed error (0.02 px)
+is met by clean supersampled features but never under feature noise of 0.05-0.5 px (the
+smoother, tuned for fast manoeuvres, passes most of that noise), although the hand is then
+within a millimetre of the target most of the time. :class:`SettledError` asks instead
+whether the error *has settled within what the features resolve*: over the last ``frames``
+periods, for every coordinate ``c``::
+
+    |mean_k d_smooth_c|  <  tol_px + z * sigma_c / sqrt(frames)        (the settled mean)
+    |d_smooth_c[now]|    <  tol_px + z * sigma_c                       (this frame)
+    sigma_c = std_k(d_raw_c[k] - d_raw_c[k-1]) / sqrt(2)
+
+``sigma_c`` is the scatter of the measured (raw) difference, estimated from its first
+differences so that the servo's own slow motion (a trend) does not count as noise; divided
+by ``sqrt(frames)`` it is the standard error of the window's mean. Without noise ``sigma_c``
+is the tracker's ~0.01 px jitter and the test is the old 0.02 px test held over the window;
+with noise it widens by exactly as much as the window's mean is uncertain.
+
+Measured (``benchmarks/convergence.py``, the episodes of ``lvs sweep --vary pair,law,noise``
+run to their timeout and each test replayed on the logged features): see the README,
+"Convergence under noise".
 """
 
 from __future__ import annotations
@@ -24,7 +49,8 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["STOP_REASONS", "image_error_px", "Convergence", "MeanBelow", "Verdict", "StopRules"]
+__all__ = ["STOP_REASONS", "image_error_px", "servo_error", "Convergence", "MeanBelow", "SettledError",
+           "Verdict", "StopRules"]
 
 STOP_REASONS = ("converged", "timeout", "feature_lost", "diverged", "joint_limit")
 
@@ -56,8 +82,9 @@ class Convergence(Protocol):
     def reset(self) -> None:
         """Forget the errors seen so far."""
 
-    def update(self, err_px: float) -> bool:
-        """Add this period's error [px]; True when the run has converged."""
+    def update(self, err_px: float, percept=None) -> bool:
+        """Add this period's error [px] (and its percept: raw and smoothed features); True
+        when the run has converged."""
 
 
 @dataclass
@@ -77,10 +104,90 @@ class MeanBelow:
     def reset(self) -> None:
         self._recent.clear()
 
-    def update(self, err_px: float) -> bool:
+    def update(self, err_px: float, percept=None) -> bool:
         self._recent.append(err_px)
         return (len(self._recent) == self.hold_frames and float(np.mean(self._recent)) < self.tol_px
                 and err_px < self.tol_px)
+
+
+def servo_error(I_px: np.ndarray, planar: bool = True) -> np.ndarray:
+    """Signed hand-target image differences the servo drives to zero [px].
+
+    Parameters
+    ----------
+    I_px : ndarray, shape (2, 4)
+        Rows hand and target, columns (u^L, u^R, v^L, v^R).
+    planar : bool
+        Only ``(du^L, du^R)``; else also ``(dv^L + dv^R) / 2``.
+
+    Returns
+    -------
+    ndarray, shape (2,) or (3,): NaN where a feature is NaN. ``max(abs(.))`` of it is
+    :func:`image_error_px`.
+    """
+    d = np.asarray(I_px[0] - I_px[1], dtype=float)
+    return d[:2].copy() if planar else np.r_[d[:2], 0.5 * (d[2] + d[3])]
+
+
+class SettledError:
+    """Convergence test on a window of the servo error (see the module docstring).
+
+    Parameters
+    ----------
+    tol_px : float
+        Threshold on the settled error without noise [px].
+    frames : int
+        Window length [periods] (60 = 2 s at 30 Hz, the measured choice).
+    z : float
+        Standard errors of allowance for the noise.
+    planar : bool
+        As in :func:`servo_error`.
+
+    Attributes
+    ----------
+    tolerance_px : float
+        The largest per-coordinate threshold of the mean in the last full window [px]
+        (NaN before the window is full).
+    settled_px : float
+        ``max_c |mean d_smooth_c|`` of the last full window [px].
+    frame_tolerance_px : float
+        The largest per-coordinate threshold of one frame, ``tol_px + z sigma_c`` [px].
+    """
+
+    def __init__(self, tol_px: float = 0.02, frames: int = 60, z: float = 3.0,
+                 planar: bool = True) -> None:
+        if frames < 3:
+            raise ValueError(f"SettledError: frames={frames}; needs at least 3")
+        self.tol_px, self.frames, self.z, self.planar = float(tol_px), int(frames), float(z), planar
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the window (after a restart, a resumption)."""
+        self._raw: deque = deque(maxlen=self.frames)
+        self._smooth: deque = deque(maxlen=self.frames)
+        self.tolerance_px = self.settled_px = self.frame_tolerance_px = float("nan")
+
+    def update(self, err_px: float, percept) -> bool:
+        """Add one period's percept (``raw`` and ``smooth``, each shape (2, 4) [px]; ``err_px``
+        is not used); True when converged."""
+        raw, smooth = percept.raw, percept.smooth
+        self._raw.append(servo_error(raw, self.planar))
+        self._smooth.append(servo_error(smooth, self.planar))
+        if len(self._smooth) < self.frames:
+            return False
+        s = np.array(self._smooth)
+        if not np.isfinite(s).all():
+            return False
+        steps = np.diff(np.array(self._raw), axis=0)
+        steps = steps[np.isfinite(steps).all(axis=1)]
+        if len(steps) < 2:
+            return False
+        sigma = np.std(steps, axis=0) / np.sqrt(2.0)
+        tol_mean = self.tol_px + self.z * sigma / np.sqrt(self.frames)
+        mean = np.abs(s.mean(axis=0))
+        self.tolerance_px, self.settled_px = float(tol_mean.max()), float(mean.max())
+        self.frame_tolerance_px = float(self.tol_px + self.z * sigma.max())
+        return bool(np.all(mean < tol_mean) and np.all(np.abs(s[-1]) < self.tol_px + self.z * sigma))
 
 
 @dataclass(frozen=True)
@@ -180,4 +287,4 @@ class StopRules:
             return Verdict("joint_limit", "a joint reached its limit")
         if self.first_err is not None and err > max(self.diverge_px, 3 * self.first_err):
             return Verdict("diverged", f"image error grew to {err:.1f} px")
-        return Verdict("converged") if self.convergence.update(err) else Verdict()
+        return Verdict("converged") if self.convergence.update(err, p) else Verdict()

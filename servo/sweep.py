@@ -68,7 +68,8 @@ COLUMNS = ("episode", "seed", "law", "start_j0_deg", "start_j1_deg", "start_j2_d
            "camera_turn_freq_hz", "noise_px", "faults", "map", "gain", "tol_px", "resolution",
            "render", "supersample", "max_time_s",
            "converged", "stop_reason", "stop_detail", "final_error_mm", "final_image_error_px",
-           "final_image_error_true_px", "time_to_converge_s", "sim_time_s", "steps",
+           "final_image_error_true_px", "final_image_error_raw_px", "settled_image_error_px",
+           "converge_tolerance_px", "time_to_converge_s", "sim_time_s", "steps",
            "joint_path_deviation_deg", "hand_path_length_mm", "latency_frames",
            "command_finite", "command_within_limit", "joints_within_limits",
            "joint_speed_after_stop_rad_s", "wall_time_s", "realtime_factor", "error")

@@ -61,8 +61,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v.add_argument("--resume-on-reappear", action="store_true",
                    help="a marker lost and measured again resumes the run (default: stop at the loss)")
     v.add_argument("--tol-px", type=float, default=0.02,
-                   help="convergence: image error below this now and on average over 10 frames "
-                        "(default 0.02)")
+                   help="convergence: the image error settled below this over 2 s, widened by the "
+                        "measured feature noise (servo.stop.SettledError; default 0.02)")
     v.add_argument("--max-time", type=float, default=20.0, metavar="S",
                    help="timeout [s] of simulated time (default 20)")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
