@@ -1,10 +1,21 @@
-"""Monte Carlo campaigns of servo episodes on a process pool, one CSV row per episode.
+"""Monte Carlo campaigns of servo episodes on a process pool or a Dask cluster, one CSV row each.
 
 A sweep is ``episodes`` independent episodes, each :func:`servo.episode.run_episode` on
 its own :class:`plant.sim.HandEyeSim` in a worker process. Episode ``i`` draws every
 random choice from ``numpy.random.default_rng([seed, i])`` (:func:`episode_params`), so
 its parameters and its result depend on the sweep seed and ``i`` only, never on the
-number of workers or the order in which they finish.
+engine, the number of workers or the order in which they finish. The episodes go out in
+batches (:func:`batch_size`) through :func:`servo.runner.run_each` to the executor of
+``engine`` (:func:`servo.runner.open_executor`: a local process pool, or a Dask cluster,
+local on 127.0.0.1 or at ``scheduler``); this process writes each batch's rows as it
+arrives. A batch lost with its worker is rerun by Dask; a row whose episode is already in
+the table is not written again.
+
+Fixed choices for every episode (recorded in sweep.json and in each row; a resume with
+another value is refused, naming the option): ``map`` (L-VS's map file, its SHA-256 too),
+``gain``, ``law`` (when not drawn), ``tol_px``, ``resolution``, ``camera_turn`` (when not
+drawn), ``render``, ``supersample``, ``max_time_s``, ``latency_frames``, the faults and
+geometry overrides.
 
 What varies (``vary``; the rest stays at the ``lvs servo`` defaults):
 
@@ -310,8 +321,10 @@ def _refuse_other_settings(out: Path, old: dict, new: dict) -> None:
     for key in new:
         if old.get(key) != new[key]:
             name = OPTION_OF.get(key, key)
+            def show(v):
+                return "the default" if v is None else json.dumps(v)
             what = "the map file changed" if key == "map_sha256" else \
-                f"{json.dumps(new[key])} here, {json.dumps(old.get(key))} in the sweep on disk"
+                f"{show(new[key])} here, {show(old.get(key))} in the sweep on disk"
             raise SweepError(f"{name} differs from the sweep in {out} ({what}); rerun with the same "
                              "options or use another --out")
 
