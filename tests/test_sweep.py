@@ -101,7 +101,7 @@ def test_faults_go_to_servo_faults_and_stop_the_episode(tmp_path):
 
 
 def test_summary_plots_of_a_sweep_without_success_and_of_one_without_results(tmp_path):
-    from servo.sweep import plot_summary
+    from servo.sweep_plots import plot_summary
 
     def row(i, **kw):
         return {**dict.fromkeys(COLUMNS, ""), "episode": str(i), "law": "lvs", "converged": "0", **kw}
