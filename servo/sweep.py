@@ -36,7 +36,7 @@ What varies (``vary``; the rest stays at the ``lvs servo`` defaults):
     Gaussian feature noise, sigma U(0, 0.5) px.
 
 Faults: ``faults`` is a list of spec strings handed, in each worker and for each
-episode, to ``servo.faults.parse_faults(list[str]) -> list`` (when that module exists).
+episode, to ``servo.faults.parse_faults(list[str]) -> list``.
 A fault object has ``before_frame(k, sim)``, ``corrupt(k, raw, rng) -> raw`` with raw the
 (2, 4) pixel features, and ``describe() -> dict``; the loop's seeded generator is the
 episode's, so faults are reproducible too.
@@ -53,7 +53,6 @@ from __future__ import annotations
 
 import csv
 import hashlib
-import importlib
 import json
 import math
 import os
@@ -65,8 +64,17 @@ from pathlib import Path
 
 import numpy as np
 
+from calibration.maps import load_map
 from calibration.perception import SUPERSAMPLE, WINDOW_FACTOR
+from plant.geometry import Geometry
+from plant.kinematics import forward
+from servo.episode import EpisodeSpec, run_episode
+from servo.faults import parse_faults
+from servo.gaze import CameraTurn
+from servo.laws import parse_miscalibration
+from servo.loop import LoopConfig
 from servo.runner import open_executor, run_each
+from servo.scenarios import SCENARIOS, Scenario
 
 __all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "OPTION_OF", "SweepError", "episode_params",
            "episode_spec", "batch_size", "run_sweep", "load_table", "summarise"]
@@ -96,9 +104,7 @@ class SweepError(ValueError):
 
 def _pair(g, rng: np.random.Generator, tries: int = 200):
     """A random reachable, in-view start/target pair (see the module docstring)."""
-    from plant.kinematics import forward
     from servo.commands.servo import _check_in_view
-    from servo.scenarios import Scenario
 
     for _ in range(tries):
         js, jt = (np.radians(np.r_[0.0, rng.uniform(*_REGION_DEG[0]), rng.uniform(*_REGION_DEG[1])])
@@ -123,8 +129,6 @@ def episode_params(i: int, seed: int, vary: Sequence[str], geometry=None, law: s
     ``KEY=VALUE`` strings), ``camera_turn`` (``"AMP,FREQ[,PHASE]"`` or None), ``noise_px``.
     ``law`` and ``camera_turn`` are the fixed values used when they are not in ``vary``.
     """
-    from plant.geometry import Geometry
-    from servo.scenarios import SCENARIOS
 
     g = geometry or Geometry()
     rng = np.random.default_rng([int(seed), int(i)])
@@ -148,12 +152,7 @@ def _faults(specs: Sequence[str]) -> list:
     """Fault objects from spec strings through ``servo.faults.parse_faults``."""
     if not specs:
         return []
-    try:
-        mod = importlib.import_module("servo.faults")
-    except ModuleNotFoundError:
-        raise SweepError("--faults needs servo.faults (parse_faults), which this installation "
-                         "lacks") from None
-    return list(mod.parse_faults(list(specs)))
+    return list(parse_faults(list(specs)))
 
 
 def _fmt(x) -> str:
@@ -167,7 +166,6 @@ def _fmt(x) -> str:
 
 
 def _geometry(settings: dict):
-    from plant.geometry import Geometry
 
     res = settings.get("resolution")
     return Geometry().with_overrides(list(settings.get("set", [])) + ([f"resolution={res}"] if res else []))
@@ -182,11 +180,6 @@ def episode_spec(i: int, settings: dict):
     ``params`` is :func:`episode_params`'s dict. Everything the episode runs with is in the
     spec; the CSV row is written from it.
     """
-    from calibration.maps import load_map
-    from servo.episode import EpisodeSpec
-    from servo.gaze import CameraTurn
-    from servo.laws import parse_miscalibration
-    from servo.loop import LoopConfig
 
     g = _geometry(settings)
     p = episode_params(i, settings["seed"], settings["vary"], g, law=settings.get("law", "lvs"),
@@ -210,7 +203,6 @@ def episode_spec(i: int, settings: dict):
 
 def _run_one(i: int, settings: dict) -> dict:
     """Worker: episode ``i`` of the sweep; returns its CSV row (strings)."""
-    from servo.episode import run_episode
 
     row = {"episode": i, "error": ""}
     try:
@@ -280,7 +272,6 @@ OPTION_OF = {"seed": "--seed", "vary": "--vary", "faults": "--faults", "max_time
 def _check_settings(settings: dict, vary: Sequence[str], episodes: int, workers: int | None,
                     batch: int | None) -> None:
     """Refuse bad options with one line naming the option, before any work."""
-    from servo.gaze import CameraTurn
 
     bad = [v for v in vary if v not in VARY]
     if bad:
@@ -311,8 +302,7 @@ def _check_settings(settings: dict, vary: Sequence[str], episodes: int, workers:
             raise SweepError(f"--resolution {settings['resolution']}: expected WxH, 16 to 4096 pixels "
                              "a side, for example 640x480") from None
     if settings["map"]:
-        from calibration.maps import load_map
-        load_map(settings["map"])  # raises MapError (a ValueError) naming the problem
+            load_map(settings["map"])  # raises MapError (a ValueError) naming the problem
     _faults(settings["faults"])  # fail before any work if the faults do not parse
 
 

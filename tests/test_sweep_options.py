@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calibration.maps import model_map
+from calibration.design import model_map
 from plant.geometry import Geometry
 from servo.sweep import SweepError, episode_spec, load_table, run_sweep
 
