@@ -319,14 +319,15 @@ def _refuse_other_settings(out: Path, old: dict, new: dict) -> None:
                              "options or use another --out")
 
 
-def batch_size(episodes: int, workers: int, task_overhead_s: float = 0.01, episode_s: float = 1.0,
+def batch_size(episodes: int, workers: int, task_overhead_s: float = 0.03, episode_s: float = 2.0,
                share: float = 0.02, max_tasks: int = 10_000) -> int:
     """Episodes per task: the fewest that keep the engine's overhead below ``share`` of the work.
 
-    ``task_overhead_s / (b * episode_s) <= share`` (measured: a Dask task costs 2-3 ms on
-    loopback, an episode 1 s or more, so one episode a task is already 0.3 %), and no more
-    than ``max_tasks`` tasks in all (a scheduler's memory and bookkeeping grow with the number
-    of tasks), but no more than ``episodes / (4 workers)`` so that every worker gets several tasks.
+    ``task_overhead_s / (b * episode_s) <= share`` (measured on loopback with the 2 cores
+    shared by other jobs: 29 ms a no-op task through a local Dask cluster, 0.7 ms through the
+    process pool; an episode costs 2 s or more), and no more than ``max_tasks`` tasks in all
+    (a scheduler's memory and bookkeeping grow with the number of tasks), but no more than
+    ``episodes / (4 workers)`` so that every worker gets several tasks.
     """
     need = max(math.ceil(task_overhead_s / (share * episode_s)), math.ceil(episodes / max_tasks))
     return max(1, min(need, episodes // (4 * max(1, workers)) or 1))
