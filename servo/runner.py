@@ -13,6 +13,7 @@ the executor or the order.
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import logging
 import multiprocessing
 from collections.abc import Callable, Iterable, Iterator
@@ -20,7 +21,8 @@ from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from contextlib import AbstractContextManager, nullcontext
 from typing import Any, TypeVar
 
-__all__ = ["ENGINES", "EngineError", "local_pool", "dask_executor", "open_executor", "run_each"]
+__all__ = ["ENGINES", "EngineError", "local_pool", "check_engine", "dask_executor", "open_executor",
+           "run_each"]
 
 #: Where tasks can run: a local process pool, or a Dask distributed cluster.
 ENGINES = ("pool", "dask")
@@ -108,14 +110,23 @@ def dask_executor(scheduler: str | None = None, workers: int = 1) -> Iterator[Ex
         yield ex
 
 
-def open_executor(engine: str = "pool", workers: int = 1, scheduler: str | None = None,
-                  start_method: str = "spawn") -> AbstractContextManager[Executor | None]:
-    """The executor of ``engine`` (:data:`ENGINES`) for a ``with`` block: :func:`local_pool`
-    of ``workers`` processes, or :func:`dask_executor` (``scheduler`` or a local cluster)."""
+def check_engine(engine: str, scheduler: str | None = None) -> None:
+    """Raise :class:`EngineError` (one line naming the option) unless ``engine`` can start:
+    a known name, ``scheduler`` only with dask, and Dask's distributed installed for dask."""
     if engine not in ENGINES:
         raise EngineError(f"--engine {engine}: choose from {', '.join(ENGINES)}")
     if scheduler and engine != "dask":
         raise EngineError(f"--scheduler {scheduler}: only with --engine dask")
+    if engine == "dask" and importlib.util.find_spec("distributed") is None:
+        raise EngineError("--engine dask needs Dask's distributed scheduler, which is not installed; "
+                          "pip install '.[dask]' (or use the default --engine pool)")
+
+
+def open_executor(engine: str = "pool", workers: int = 1, scheduler: str | None = None,
+                  start_method: str = "spawn") -> AbstractContextManager[Executor | None]:
+    """The executor of ``engine`` (:data:`ENGINES`) for a ``with`` block: :func:`local_pool`
+    of ``workers`` processes, or :func:`dask_executor` (``scheduler`` or a local cluster)."""
+    check_engine(engine, scheduler)
     if engine == "dask":
         return dask_executor(scheduler, workers)
     return local_pool(workers, start_method)

@@ -73,7 +73,7 @@ from servo.faults import parse_faults
 from servo.gaze import CameraTurn
 from servo.laws import parse_miscalibration
 from servo.loop import LoopConfig
-from servo.runner import open_executor, run_each
+from servo.runner import check_engine, open_executor, run_each
 from servo.scenarios import SCENARIOS, Scenario
 
 __all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "OPTION_OF", "SweepError", "episode_params",
@@ -377,6 +377,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
                 "gain": float(gain), "law": law or "lvs", "tol_px": float(tol_px),
                 "resolution": resolution, "camera_turn": camera_turn}
     _check_settings(settings, vary, episodes, workers, batch)
+    if executor is None:
+        check_engine(engine, scheduler)
     if settings["map"]:
         settings["map_sha256"] = hashlib.sha256(Path(settings["map"]).read_bytes()).hexdigest()
     out.mkdir(parents=True, exist_ok=True)

@@ -18,11 +18,16 @@ def _table(path) -> list[dict]:
     return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in load_table(path)]
 
 
-def test_dask_not_installed_is_one_clear_error(monkeypatch):
+def test_dask_not_installed_is_one_clear_error_before_any_work(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     with pytest.raises(EngineError, match=r"^--engine dask needs .*pip install '\.\[dask\]'"):
         with dask_executor():
             pass
+    with pytest.raises(EngineError, match=r"^--engine dask needs "):
+        run_sweep(tmp_path / "sw", episodes=1, engine="dask")
+    assert not (tmp_path / "sw").exists()
+    with pytest.raises(EngineError, match=r"^--scheduler tcp://x:1: only with --engine dask"):
+        run_sweep(tmp_path / "sw", episodes=1, scheduler="tcp://x:1")
 
 
 def test_local_dask_cluster_gives_the_pool_table(tmp_path):
