@@ -75,6 +75,7 @@ from servo.laws import parse_miscalibration
 from servo.loop import LoopConfig
 from servo.runner import check_engine, open_executor, run_each
 from servo.scenarios import SCENARIOS, Scenario
+from servo.sweep_plots import column_floats, plot_summary
 
 __all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "OPTION_OF", "SweepError", "episode_params",
            "episode_spec", "batch_size", "run_sweep", "load_table", "summarise"]
@@ -424,19 +425,14 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     summary = summarise(rows)
     summary.update(wall_time_s=round(wall, 3), episodes_run=len(todo), workers=workers, batch=b)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    from servo.sweep_plots import plot_summary
     plot_summary(rows, out)
     return summary
-
-
-def _floats(rows: list[dict], key: str) -> np.ndarray:
-    return np.array([float(r[key]) for r in rows if r[key] != ""], dtype=float)
 
 
 def summarise(rows: list[dict]) -> dict:
     """Success rate, final error and time-to-converge statistics of a table, per law too."""
     def stats(rs: list[dict]) -> dict:
-        e, t = _floats(rs, "final_error_mm"), _floats([r for r in rs if r["converged"] == "1"],
+        e, t = column_floats(rs, "final_error_mm"), column_floats([r for r in rs if r["converged"] == "1"],
                                                       "time_to_converge_s")
         reasons: dict[str, int] = {}
         for r in rs:

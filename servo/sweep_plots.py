@@ -6,9 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from servo.sweep import _floats
+__all__ = ["plot_summary", "column_floats"]
 
-__all__ = ["plot_summary"]
+
+def column_floats(rows: list[dict], key: str) -> np.ndarray:
+    """The non-empty values of column ``key`` of table rows, as floats."""
+    return np.array([float(r[key]) for r in rows if r[key] != ""], dtype=float)
 
 
 def plot_summary(rows: list[dict], out: str | Path) -> list[Path]:
@@ -55,7 +58,7 @@ def plot_summary(rows: list[dict], out: str | Path) -> list[Path]:
     paths.append(_save(fig, out / "success_rate.png"))
 
     fig, ax = plt.subplots(figsize=(6, 3.2))
-    e = {c: _floats([r for r in rows if (r["converged"] == "1") == c], "final_error_mm")
+    e = {c: column_floats([r for r in rows if (r["converged"] == "1") == c], "final_error_mm")
          for c in (True, False)}
     finite = np.concatenate(list(e.values()))
     if finite.size:
@@ -76,8 +79,8 @@ def plot_summary(rows: list[dict], out: str | Path) -> list[Path]:
     paths.append(_save(fig, out / "final_error.png"))
 
     fig, ax = plt.subplots(figsize=(6, 3.2))
-    t_conv = _floats([r for r in rows if r["converged"] == "1"], "time_to_converge_s")
-    t_stop = _floats([r for r in rows if r["converged"] != "1"], "sim_time_s")
+    t_conv = column_floats([r for r in rows if r["converged"] == "1"], "time_to_converge_s")
+    t_stop = column_floats([r for r in rows if r["converged"] != "1"], "sim_time_s")
     if t_conv.size or t_stop.size:
         bins = np.linspace(0, max(np.r_[t_conv, t_stop].max(), 1e-3) * 1.02, 30)
         if t_conv.size:
