@@ -64,7 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calibration.maps import load_map
+from calibration.maps import PAPER_REGION_DEG, load_map
 from calibration.perception import SUPERSAMPLE, WINDOW_FACTOR
 from plant.geometry import Geometry
 from plant.kinematics import forward
@@ -74,8 +74,9 @@ from servo.gaze import CameraTurn
 from servo.laws import parse_miscalibration
 from servo.loop import LoopConfig
 from servo.runner import check_engine, open_executor, run_each
-from servo.scenarios import SCENARIOS, Scenario
+from servo.scenarios import SCENARIOS, Scenario, check_in_view
 from servo.sweep_plots import column_floats, plot_summary
+from servo.task import LAMBDA
 
 __all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "OPTION_OF", "SweepError", "episode_params",
            "episode_spec", "batch_size", "run_sweep", "load_table", "summarise"]
@@ -96,7 +97,6 @@ COLUMNS = ("episode", "seed", "law", "start_j0_deg", "start_j1_deg", "start_j2_d
 #: The only columns that differ between two runs of one sweep.
 TIMING_COLUMNS = ("wall_time_s", "realtime_factor")
 
-_REGION_DEG = ((20.0, 60.0), (60.0, 100.0))  # (j1, j2) of the paper's fitting region
 
 
 class SweepError(ValueError):
@@ -105,16 +105,14 @@ class SweepError(ValueError):
 
 def _pair(g, rng: np.random.Generator, tries: int = 200):
     """A random reachable, in-view start/target pair (see the module docstring)."""
-    from servo.commands.servo import _check_in_view
-
     for _ in range(tries):
-        js, jt = (np.radians(np.r_[0.0, rng.uniform(*_REGION_DEG[0]), rng.uniform(*_REGION_DEG[1])])
-                  for _ in range(2))
+        (a1, b1), (a2, b2) = PAPER_REGION_DEG["j1"], PAPER_REGION_DEG["j2"]
+        js, jt = (np.radians(np.r_[0.0, rng.uniform(a1, b1), rng.uniform(a2, b2)]) for _ in range(2))
         sc = Scenario("random", js, forward(jt, g.Lu, g.Lf))
         if np.linalg.norm(forward(js, g.Lu, g.Lf) - sc.target) < 0.03:
             continue
         try:
-            _check_in_view(g, sc)
+            check_in_view(g, sc)
         except ValueError:
             continue
         return sc
@@ -193,7 +191,7 @@ def episode_spec(i: int, settings: dict):
         miscalibration=parse_miscalibration(p["miscalibrate"]),
         camera_turn=CameraTurn.parse(p["camera_turn"]) if p["camera_turn"] else None,
         render=settings["render"], supersample=settings["supersample"],
-        window_factor=settings["window_factor"], gain=settings.get("gain", 1.5),
+        window_factor=settings["window_factor"], lambda_=settings.get("gain", LAMBDA),
         loop=LoopConfig(max_time_s=settings["max_time_s"], tol_px=settings.get("tol_px", 0.02),
                         noise_px=p["noise_px"], seed=p["seed"],
                         latency_frames=settings["latency_frames"],
@@ -218,7 +216,7 @@ def _run_one(i: int, settings: dict) -> dict:
             "camera_turn_amp_deg": turn.amp_deg if turn else 0.0,
             "camera_turn_freq_hz": turn.freq_hz if turn else 0.0,
             "noise_px": spec.loop.noise_px, "faults": ";".join(settings["faults"]),
-            "map": settings.get("map") or "", "gain": spec.gain, "tol_px": spec.loop.tol_px,
+            "map": settings.get("map") or "", "gain": spec.lambda_, "tol_px": spec.loop.tol_px,
             "resolution": "x".join(str(n) for n in spec.geometry.resolution),
             "render": spec.render, "supersample": spec.supersample,
             "max_time_s": spec.loop.max_time_s, "latency_frames": spec.loop.latency_frames})
@@ -338,7 +336,7 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
               vary: Sequence[str] = ("pair",), faults: Sequence[str] = (), max_time_s: float = 20.0,
               render: str = "windows", supersample: int = SUPERSAMPLE, window_factor: float = WINDOW_FACTOR,
               overrides: Sequence[str] = (), start_method: str = "spawn", latency_frames: int = 0,
-              resume_on_reappear: bool = False, map_path: str | None = None, gain: float = 1.5,
+              resume_on_reappear: bool = False, map_path: str | None = None, gain: float = LAMBDA,
               law: str | None = None, tol_px: float = 0.02, resolution: str | None = None,
               camera_turn: str | None = None, engine: str = "pool", scheduler: str | None = None,
               batch: int | None = None, executor: Executor | None = None,

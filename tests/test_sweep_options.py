@@ -29,7 +29,7 @@ def _map_file(tmp_path: Path) -> str:
 
 # option -> (run_sweep keyword, value, CSV column and its text, the spec's value)
 CASES = {
-    "--gain": ("gain", 2.5, ("gain", "2.5"), lambda s: s.gain == 2.5),
+    "--gain": ("gain", 2.5, ("gain", "2.5"), lambda s: s.lambda_ == 2.5),
     "--law": ("law", "cvs", ("law", "cvs"), lambda s: s.law == "cvs"),
     "--tol-px": ("tol_px", 0.05, ("tol_px", "0.05"), lambda s: s.loop.tol_px == 0.05),
     "--resolution": ("resolution", "160x120", ("resolution", "160x120"),

@@ -17,6 +17,7 @@ import json
 import sys
 
 from servo.commands import add_camera_options
+from servo.task import LAMBDA
 
 HELP = "Monte Carlo sweep of servo episodes over targets, laws, miscalibration, noise, faults"
 
@@ -39,7 +40,7 @@ def add_arguments(p) -> None:
     p.add_argument("--max-time", type=float, default=20.0, metavar="S",
                    help="timeout of each episode [s] of simulated time (default 20)")
     p.add_argument("--map", metavar="MAP.json", help="L-VS map from 'lvs calibrate' (default: model-based)")
-    p.add_argument("--gain", type=float, default=1.5, help="lambda [1/s] (default 1.5)")
+    p.add_argument("--gain", type=float, default=LAMBDA, help=f"lambda [1/s] (default {LAMBDA})")
     p.add_argument("--law", choices=["lvs", "cvs"],
                    help="the law of every episode (default lvs; --vary law draws it instead)")
     p.add_argument("--tol-px", type=float, default=0.02, metavar="PX",
