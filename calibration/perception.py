@@ -9,15 +9,16 @@ is logged for calibration is what the servo will see. :class:`PointPerception` i
 same block for a plant whose cameras report marker centres (no images, no tracker).
 
 Ports of a perception block (:class:`Perception`): input the plant and the head state
-``(alpha, head, E)``; output a :class:`Percept`; two commands from the loop: :meth:`hold`
-(arm and cameras hold still from now on) and :meth:`restart_lost` (the next measurement
-of a lost marker starts a new track).
+``(alpha, head, E)``; output a :class:`Percept`; three commands from whoever drives the
+plant: :meth:`hold` (arm and cameras hold still from now on), :meth:`expect_motion` (a new
+motion starts: velocities unknown, windows sized for it) and :meth:`restart_lost` (the next
+measurement of a lost marker starts a new track).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -39,6 +40,18 @@ __all__ = ["FullFrames", "Windows", "Percept", "Perception", "StereoPerception",
 #: is cut by its window more often, which asks for a larger one).
 WINDOW_FACTOR = 1.5
 
+#: Smallest side of a tracking window [px] (that of :meth:`vision.blob.BlobTracker.window`).
+MIN_WINDOW_PX = 24
+
+#: A window holds the blob and this many standard deviations of the smoother's predicted
+#: position on either side. While the velocity is unknown (the first frame of a track, the
+#: start of a commanded motion, :meth:`StereoPerception.expect_motion`) that is a large window,
+#: 60 px on either side at ``v0_sigma`` = 30 px/frame: the hand moves up to ~15 px/frame in
+#: the first frames of a servo run at 640x480 (measured), and before this rule the window
+#: centred on the zero-velocity prediction lost it in frame 1 of nearly every windowed run.
+#: Otherwise the margin (a few px) stays inside the blob-sized window and changes nothing.
+WINDOW_SIGMAS = 2.0
+
 #: Default ``k`` of the supersampled windows, for recording and servoing. Measured on the same
 #: 60 episodes: k = 2 halves the rendering and keeps final errors within 0.6 mm, but with the
 #: cameras turning only 25 % of them met the 0.02 px convergence test (98 % at k = 4).
@@ -50,8 +63,10 @@ class Readout(Protocol):
 
     name: str
 
-    def capture(self, plant: HandEyePlant, tracker: StereoTracker) -> dict:
-        """Capture what the tracker needs; return keyword arguments of ``tracker.update``."""
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker,
+                min_sides: Mapping[tuple[str, str], int] | None = None) -> dict:
+        """Capture what the tracker needs; return keyword arguments of ``tracker.update``.
+        ``min_sides``: smallest window side per (marker, eye) [px] (windows only)."""
 
 
 @dataclass(frozen=True)
@@ -60,7 +75,7 @@ class FullFrames:
 
     name: str = "full"
 
-    def capture(self, plant: HandEyePlant, tracker: StereoTracker) -> dict:
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None) -> dict:
         return {"left": plant.capture("left").image, "right": plant.capture("right").image}
 
 
@@ -78,11 +93,14 @@ class Windows:
     k: int = SUPERSAMPLE
     name: str = "windows"
 
-    def capture(self, plant: HandEyePlant, tracker: StereoTracker) -> dict:
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None) -> dict:
         W, H = plant.image_size
         full: dict[str, np.ndarray] = {}
         by_eye: dict[str, list] = {}
-        for (marker, eye), rect in tracker.windows().items():
+        min_sides = min_sides or {}
+        for key, t in tracker.trackers.items():
+            marker, eye = key
+            rect = t.window(None, min_side=min_sides.get(key, MIN_WINDOW_PX))
             if rect[2] >= W and rect[3] >= H:  # no track: whole image, once per eye
                 if eye not in full:
                     full[eye] = plant.capture(eye).image
@@ -181,6 +199,9 @@ class Perception(Protocol):
     def hold(self) -> None:
         """Command: arm and cameras hold still from now on (every feature stands still)."""
 
+    def expect_motion(self) -> None:
+        """Command: a new motion starts now; the features' velocities are unknown again."""
+
     def restart_lost(self) -> None:
         """Command: the next measurement of a lost marker starts a new track."""
 
@@ -232,7 +253,7 @@ class StereoPerception:
         included; ``track``; ``smooth``, the corruption included) [s].
         """
         t0 = time.perf_counter()
-        frames = self.readout.capture(plant, self.tracker)
+        frames = self.readout.capture(plant, self.tracker, self._window_sides())
         t1 = time.perf_counter()
         feats = self.tracker.update(**frames, head_state=head_state)
         t2 = time.perf_counter()
@@ -243,6 +264,35 @@ class StereoPerception:
             if not feats.reliable[i].all():  # plain centroid) is no measurement
                 raw[i] = np.nan
         return self._smooth(raw, t2)
+
+    def _window_sides(self) -> dict[tuple[str, str], int]:
+        """Smallest window side per (marker, eye) [px]: the blob plus :data:`WINDOW_SIGMAS`
+        standard deviations of the smoother's predicted position on either side."""
+        sides = {}
+        for name, sm in zip(("hand", "target"), self.smoothers, strict=True):
+            if not sm.initialised or sm.lost:
+                continue
+            kf = sm.kf
+            var = np.diag(kf.F @ kf.P @ kf.F.T + kf.Q)[: sm.n]  # (uL, uR, vL, vR) [px^2]
+            for e, eye in enumerate(("left", "right")):
+                last = self.tracker.trackers[(name, eye)].last
+                if last is None:
+                    continue
+                sigma = float(np.sqrt(max(var[e], var[2 + e])))
+                blob = max(last.bbox[2], last.bbox[3])
+                sides[(name, eye)] = max(MIN_WINDOW_PX, int(np.ceil(blob + 2 * WINDOW_SIGMAS * sigma)))
+        return sides
+
+    def expect_motion(self) -> None:
+        """Command: the arm or the cameras start a new motion now (e.g. from rest), so the
+        features' velocities are unknown again: their uncertainty goes back to the
+        smoothers' initial ``v0_sigma`` and the next windows are sized for it."""
+        for sm in self.smoothers:
+            if sm.initialised and not sm.lost:
+                n = sm.n
+                sm.kf.P[n:, :] = 0.0
+                sm.kf.P[:, n:] = 0.0
+                sm.kf.P[n:, n:] = np.eye(n) * sm.v0_sigma ** 2
 
     def _smooth(self, raw: np.ndarray, t_start: float) -> Percept:
         """Corrupt and smooth the raw (2, 4) features of this period."""
@@ -328,6 +378,9 @@ class PointPerception:
 
     def hold(self) -> None:
         """Nothing to hold: no state is carried between periods."""
+
+    def expect_motion(self) -> None:
+        """Nothing to expect: the centres are reported wherever they are."""
 
     def restart_lost(self) -> None:
         """Nothing to restart."""

@@ -177,6 +177,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
         plan = _plan(spec, wps, g, centre, rng)
         k = 0
         for i, (kind, goal) in enumerate(plan):
+            starting = True  # the first period of a new motion (from rest)
             while True:
                 j = plant.joint_angles()
                 alpha = plant.camera_angles()
@@ -192,6 +193,9 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                     u, w = np.zeros(3), np.zeros(3)
                 p = eyes.step(plant, head_state=(alpha, g.head, g.E)
                               if spec.log_camera_angles and alpha is not None else None)
+                if starting:  # the command jumps from rest now: the next windows must allow for it
+                    eyes.expect_motion()
+                    starting = False
                 plant.set_joint_velocities(u)
                 plant.set_camera_velocities(w)
                 hand = truth.hand_position() if truth is not None else None

@@ -57,7 +57,13 @@ class EpisodeSpec:
     Attributes
     ----------
     geometry : Geometry
-        The true hand-eye system.
+        The true hand-eye system (what the plant is built from).
+    model : Geometry, optional
+        The system the controller was designed for: the default L-VS map is the model map
+        of this geometry, and the laws and the gaze convert pixels with its intrinsics
+        (C-VS also believes its arm and head). Default ``geometry`` (a controller designed
+        for the true plant); a nominal geometry here and a perturbed ``geometry`` is the
+        paper's claim that L-VS needs no calibration.
     scenario : Scenario
         Start joints and target point.
     law : {"lvs", "cvs"}
@@ -90,6 +96,7 @@ class EpisodeSpec:
 
     geometry: Geometry
     scenario: Scenario
+    model: Geometry | None = None
     law: str = "lvs"
     form: str = "atan"
     map: CalibrationMap | None = None
@@ -122,16 +129,18 @@ class EpisodeSpec:
             "seed": self.loop.seed, "faults": [f.describe() for f in self.faults],
             "resume_on_reappear": self.loop.resume_on_reappear,
             "renderer": self.renderer, "realtime": self.realtime,
+            "model_geometry": None if self.model is None else self.model.to_cli_dict(),
         }
 
 
 def build_law(spec: EpisodeSpec, camera: CameraParameters):
-    """The control law object the spec names (L-VS from its map, or C-VS)."""
+    """The control law object the spec names (L-VS from its map, or C-VS), designed for
+    ``spec.model`` (default the true geometry) with the intrinsics ``camera``."""
     planar = spec.scenario.planar
+    design = spec.model or spec.geometry
     if spec.law == "cvs":
-        return ConventionalVS(spec.geometry, camera, planar=planar,
-                              miscalibration=spec.miscalibration)
-    m = spec.map or model_map(spec.geometry, form=spec.form, dims="planar" if planar else "3d")
+        return ConventionalVS(design, camera, planar=planar, miscalibration=spec.miscalibration)
+    m = spec.map or model_map(design, form=spec.form, dims="planar" if planar else "3d")
     R = np.asarray(m.R)
     if planar:
         R = R[1:, :2]
@@ -244,10 +253,11 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
         ``spec.geometry``, put there. Metrics that need ground truth (final error in mm,
         true image error, paths) are None without :class:`plant.interface.GroundTruth`.
     """
-    g = spec.geometry
+    g, design = spec.geometry, spec.model or spec.geometry
     camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
-    law = build_law(spec, camera)
-    gaze = GazeControl(camera) if spec.gaze else GazeOff()
+    believed = CameraParameters.from_sensor(design.focal, design.sensor, design.resolution)
+    law = build_law(spec, believed)
+    gaze = GazeControl(believed) if spec.gaze else GazeOff()
     tmp = None
     if out_dir is None:
         tmp = tempfile.TemporaryDirectory(prefix="lvs-")

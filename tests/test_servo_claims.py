@@ -9,7 +9,6 @@ import pytest
 from plant.geometry import Geometry
 from servo.episode import EpisodeSpec, run_episode
 from servo.gaze import CameraTurn
-from servo.laws import Miscalibration
 from servo.loop import LoopConfig
 from servo.scenarios import SCENARIOS
 
@@ -36,11 +35,44 @@ def test_lvs_path_is_straighter_than_cvs_in_the_region(lvs):
     assert lvs["joint_path_deviation_deg"] <= cvs["joint_path_deviation_deg"] / 3
 
 
-def test_lvs_ignores_what_cvs_believes_wrongly(lvs):
-    wrong = Miscalibration(baseline_pct=10.0, camera_angle=(0.035, 0.035, 0.0), link_pct=5.0)
-    m = run_episode(dataclasses.replace(BASE, miscalibration=wrong)).metrics
-    _converged_within_bounds(m)
-    assert abs(m["final_error_mm"] - lvs["final_error_mm"]) <= 0.2
+#: True plants that differ from the nominal one L-VS's map was computed for (--set keys):
+#: links +-10 %, head +-20 mm, baseline +-10 %, focal length +-10 %, apart and together.
+PLANTS = {
+    "links": ["Lu_mm=275", "Lf_mm=342"],
+    "head": ["W_mm=-180", "K_mm=-220", "G_mm=20"],
+    "baseline": ["baseline_mm=63"],
+    "focal": ["focal_mm=3.3"],
+    "all+": ["Lu_mm=275", "Lf_mm=418", "W_mm=-180", "K_mm=-180", "G_mm=20", "baseline_mm=77",
+             "focal_mm=3.3"],
+    "all-": ["Lu_mm=225", "Lf_mm=342", "W_mm=-220", "K_mm=-220", "G_mm=-20", "baseline_mm=63",
+             "focal_mm=2.7"],
+}
+
+
+def _perturbed_episode(plant: str, R_sign: float = 1.0):
+    """L-VS with R fixed (the nominal model map, sign ``R_sign``), the law's pixel
+    normalisation the nominal camera's, on a true plant perturbed as ``PLANTS[plant]``."""
+    from calibration.maps import model_map
+
+    true = G.with_overrides(PLANTS[plant])
+    nominal = model_map(G, form="atan", dims="planar")
+    spec = dataclasses.replace(BASE, geometry=true, model=G, scenario=SCENARIOS["region-back"](true),
+                               map=dataclasses.replace(nominal, R=R_sign * nominal.R))
+    return run_episode(spec).metrics
+
+
+@pytest.mark.parametrize("plant", list(PLANTS))
+def test_lvs_converges_on_a_plant_its_map_was_not_computed_for(plant):
+    """The paper's claim that L-VS needs no calibration: the same R servos plants whose
+    links, head, baseline and focal length are off by up to 10 % / 20 mm (ground truth)."""
+    _converged_within_bounds(_perturbed_episode(plant))
+
+
+def test_the_perturbation_test_fails_on_a_broken_law():
+    """The same test with R's sign flipped: the run must not converge (the test can fail)."""
+    m = _perturbed_episode("all+", R_sign=-1.0)
+    assert m["stop_reason"] != "converged"
+    assert m["final_error_mm"] is None or m["final_error_mm"] > 2.0
 
 
 def test_lvs_converges_with_cameras_turning_unmeasured(lvs):
