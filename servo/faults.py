@@ -3,10 +3,12 @@
 A fault is a small object with three methods that :class:`servo.loop.ServoLoop` calls:
 
 * ``before_frame(k, sim)``: plant-side actions before period ``k`` is perceived (a camera
-  jerk, an occluder or a distractor moving in the scene: real geometry the cameras render);
+  jerk, an occluder or a distractor moving in the scene: real geometry the cameras render;
+  these need the simulator's scene methods, :class:`plant.sim.HandEyeSim`);
 * ``corrupt(k, raw, rng) -> raw``: feature-side actions on the raw tracker output, shape
   (2, 4) = hand, target x (u^L, u^R, v^L, v^R) [px], NaN = not measured; ``rng`` is the
-  loop's seeded ``numpy.random.Generator``;
+  episode's seeded ``numpy.random.Generator``, and :class:`FeatureCorruption` (noise, then
+  every fault's ``corrupt``) is the perception's corruption port built from them;
 * ``describe() -> dict``: the fault as JSON (it goes into the log meta and metrics.json);
   ``events`` lists ``(t_s, text)`` of what it did, in the order it did it.
 

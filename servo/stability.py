@@ -14,8 +14,10 @@ edge, provided the flow there points inward, the paper's "slope of the tangent t
 trajectory on its boundaries"), the share of the fitting region inside each, and a
 simulated basin: the share of a grid of starts that converge in the kinematic closed loop of
 eq (7) with exact binocular coordinates, 30 Hz Euler steps and joints clipped at their
-limits, and, beside it, the same share in the image-feature kinematic loop of
-:mod:`servo.kinematic` (model cameras, gaze on: features that leave a view end a run).
+limits (a vectorised Euler integration of eq (7), all starts at once: the model, not a
+servo loop), and, beside it, the same share in the image-feature kinematic loop
+(:func:`servo.kinematic.simulate`: :class:`servo.loop.ServoLoop` on the kinematic plant,
+model cameras, gaze on: features that leave a view end a run).
 Planar throughout (the paper's Figs 9 and 10): ``V = (gamma, theta)``,
 ``j = (j1, j2)``, j0 = 0, R the 2x2 map of eq (6).
 """
@@ -142,8 +144,9 @@ class AttractionAnalysis:
     limits : dict, for "strict" and "movable": the cell that bounds U0 (joints [deg] and
         why: "dUdt>0", "grid edge" or "flow leaves the movable area"), or None
     basin_starts : (N, 3) [rad]; basin_converged, basin_converged_movable : (N,) bool
-    image_loop : dict, the basin in :func:`servo.kinematic.simulate` (model cameras, pixel
-        features, atan-form L-VS, gaze on; features leaving a view end a run): its start
+    image_loop : dict, the basin in :func:`servo.kinematic.simulate` (the servo loop on the
+        kinematic plant: model cameras, pixel features, atan-form L-VS, gaze on, the loop's
+        stop rules; features leaving a view end a run): its start
         step [deg], number of starts and converged share, overall and within the region
     lambda_, dt : gain [1/s] and period [s] of the simulated basin
     """
