@@ -24,7 +24,7 @@ import numpy as np
 
 from calibration.log import RunLogWriter
 from calibration.maps import PAPER_REGION
-from calibration.perception import WINDOW_FACTOR, StereoPerception
+from calibration.perception import WINDOW_FACTOR, StereoPerception, Windows
 from plant.geometry import Geometry
 from plant.interface import GroundTruth, HandEyePlant, stereo_px
 from plant.kinematics import forward
@@ -153,8 +153,6 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
         region's centre; default a :class:`plant.sim.HandEyeSim` of ``spec.geometry`` put
         there. Ground truth is logged when it implements :class:`plant.interface.GroundTruth`.
     """
-    from calibration.perception import Windows
-
     g = spec.geometry
     rng = np.random.default_rng(spec.seed)
     wps = waypoints(spec.motion, spec.samples, spec.region, rng)

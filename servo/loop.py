@@ -48,6 +48,7 @@ import numpy as np
 
 from plant.interface import RENDER_CLOCK, GroundTruth, HandEyePlant, stereo_px
 from servo.stop import STOP_REASONS, Convergence, MeanBelow, StopRules, image_error_px
+from servo.task import Measurement, joint_limit_guard
 
 if TYPE_CHECKING:  # the perception block (filterpy) is imported by whoever builds the loop
     from calibration.perception import Perception
@@ -180,8 +181,6 @@ class ServoLoop:
 
     def _guard(self, u: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """The task's joint-limit guard on a held command (measured joints)."""
-        from servo.task import joint_limit_guard
-
         lo, hi = getattr(self.task, "joint_lower", None), getattr(self.task, "joint_upper", None)
         if lo is None or not np.all(np.isfinite(joints)):
             return u if lo is None else np.zeros(3)
@@ -199,8 +198,6 @@ class ServoLoop:
 
     def run(self) -> LoopOutcome:
         """Run until a stop condition; return the outcome (the log holds every period)."""
-        from servo.task import Measurement
-
         plant, cfg, rules = self.plant, self.config, self.rules
         dt = plant.FRAME_DT
         n_max = int(round(cfg.max_time_s / dt))
