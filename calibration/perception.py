@@ -46,11 +46,13 @@ MIN_WINDOW_PX = 24
 #: A window holds the blob and this many standard deviations of the smoother's predicted
 #: position on either side. While the velocity is unknown (the first frame of a track, the
 #: start of a commanded motion, :meth:`StereoPerception.expect_motion`) that is a large window,
-#: 60 px on either side at ``v0_sigma`` = 30 px/frame: the hand moves up to ~15 px/frame in
+#: 30 px on either side at ``v0_sigma`` = 30 px/frame: the hand moves up to ~15 px/frame in
 #: the first frames of a servo run at 640x480 (measured), and before this rule the window
 #: centred on the zero-velocity prediction lost it in frame 1 of nearly every windowed run.
-#: Otherwise the margin (a few px) stays inside the blob-sized window and changes nothing.
-WINDOW_SIGMAS = 2.0
+#: Otherwise the margin (1.6 px in steady state) stays inside the blob-sized window and
+#: changes nothing. (2 sigma rendered 26 % more samples over a 3 s episode at 320x240, all
+#: of it in frame 1; 1 sigma costs a few %.)
+WINDOW_SIGMAS = 1.0
 
 #: Default ``k`` of the supersampled windows, for recording and servoing. Measured on the same
 #: 60 episodes: k = 2 halves the rendering and keeps final errors within 0.6 mm, but with the
