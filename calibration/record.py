@@ -24,7 +24,7 @@ import numpy as np
 
 from calibration.log import RunLogWriter
 from calibration.maps import PAPER_REGION
-from calibration.perception import WINDOW_FACTOR, StereoPerception
+from calibration.perception import WINDOW_FACTOR, StereoPerception, Windows
 from plant.geometry import Geometry
 from plant.interface import GroundTruth, HandEyePlant, stereo_px
 from plant.kinematics import forward
@@ -153,8 +153,6 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
         region's centre; default a :class:`plant.sim.HandEyeSim` of ``spec.geometry`` put
         there. Ground truth is logged when it implements :class:`plant.interface.GroundTruth`.
     """
-    from calibration.perception import Windows
-
     g = spec.geometry
     rng = np.random.default_rng(spec.seed)
     wps = waypoints(spec.motion, spec.samples, spec.region, rng)
@@ -177,6 +175,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
         plan = _plan(spec, wps, g, centre, rng)
         k = 0
         for i, (kind, goal) in enumerate(plan):
+            starting = True  # the first period of a new motion (from rest)
             while True:
                 j = plant.joint_angles()
                 alpha = plant.camera_angles()
@@ -192,6 +191,9 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                     u, w = np.zeros(3), np.zeros(3)
                 p = eyes.step(plant, head_state=(alpha, g.head, g.E)
                               if spec.log_camera_angles and alpha is not None else None)
+                if starting:  # the command jumps from rest now: the next windows must allow for it
+                    eyes.expect_motion()
+                    starting = False
                 plant.set_joint_velocities(u)
                 plant.set_camera_velocities(w)
                 hand = truth.hand_position() if truth is not None else None
