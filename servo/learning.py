@@ -28,7 +28,7 @@ from calibration.online import ESTIMATORS, OnlineForwardMap, learned_map
 from plant.geometry import Geometry
 from plant.kinematics import forward
 from servo.laws import LinearVS
-from servo.task import Measurement
+from servo.task import LAMBDA, Measurement
 from vision.binocular import Form
 from vision.camera import CameraParameters
 
@@ -188,7 +188,7 @@ def _episode(task, g: Geometry, camera, a: np.ndarray, b: np.ndarray, max_time_s
 
 def fixed_map_episodes(m: CalibrationMap, episodes: int, *, seed: int = 0,
                        geometry: Geometry | None = None, max_time_s: float = 20.0,
-                       gain: float = 1.5, vmax: float = 1.0) -> list:
+                       lambda_: float = LAMBDA, vmax: float = 1.0) -> list:
     """The pairs of :func:`learn_episodes` (same ``seed``) servoed with the fixed map ``m``:
     a list of :class:`servo.kinematic.KinematicRun`, for comparing joint paths."""
     from servo.laws import LinearVS
@@ -197,14 +197,14 @@ def fixed_map_episodes(m: CalibrationMap, episodes: int, *, seed: int = 0,
 
     g = geometry or Geometry()
     camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
-    task = ServoTask(LinearVS(R=m.R[1:, :2], camera=camera, form=m.form), gain=gain, vmax=vmax,
+    task = ServoTask(LinearVS(R=m.R[1:, :2], camera=camera, form=m.form), lambda_=lambda_, vmax=vmax,
                      joint_lower=g.joint_lower, joint_upper=g.joint_upper)
     return [_episode(task, g, camera, a, b, max_time_s) for a, b in random_pairs(episodes, seed)]
 
 
 def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls", seed: int = 0,
                    geometry: Geometry | None = None, out_dir: str | Path | None = None,
-                   max_time_s: float = 20.0, gain: float = 1.5, vmax: float = 1.0) -> LearningRun:
+                   max_time_s: float = 20.0, lambda_: float = LAMBDA, vmax: float = 1.0) -> LearningRun:
     """Learn R over ``episodes`` successive L-VS episodes between :func:`random_pairs`.
 
     Parameters
@@ -221,7 +221,7 @@ def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls",
     out_dir : path, optional
         Receives ``learning.csv`` (a row appended and flushed per episode) and ``map.json``
         (rewritten atomically after each episode), so an interrupted run keeps what it did.
-    max_time_s, gain, vmax :
+    max_time_s, lambda_, vmax :
         Per episode: time limit [s], lambda [1/s], joint speed limit [rad/s].
     """
     from servo.task import ServoTask
@@ -235,7 +235,7 @@ def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls",
     g = geometry or Geometry()
     camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     learner = OnlineForwardMap(start.R, PAPER_REGION, "planar", ESTIMATORS[method])
-    task = ServoTask(OnlineLVS(learner, camera, start.form), gain=gain, vmax=vmax,
+    task = ServoTask(OnlineLVS(learner, camera, start.form), lambda_=lambda_, vmax=vmax,
                      joint_lower=g.joint_lower, joint_upper=g.joint_upper)
     lo, hi = np.array(g.joint_lower), np.array(g.joint_upper)
     run = LearningRun(method=method)

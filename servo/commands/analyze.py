@@ -70,7 +70,7 @@ def _geometry(args) -> dict:
         _check_out_file(args.map_out, "--map-out")
     g = Geometry().with_overrides(args.set)
     from calibration.design import geometry_study  # import cost: see servo.commands
-    from calibration.neck import neck_study
+    from calibration.neck import neck_study  # import cost: see servo.commands
 
     study = geometry_study(g, step_deg=args.grid_deg)
     neck = neck_study(g, zetas, step_deg=max(args.grid_deg, 1.0))
