@@ -52,7 +52,7 @@ PLANTS = {
 def _perturbed_episode(plant: str, R_sign: float = 1.0):
     """L-VS with R fixed (the nominal model map, sign ``R_sign``), the law's pixel
     normalisation the nominal camera's, on a true plant perturbed as ``PLANTS[plant]``."""
-    from calibration.maps import model_map
+    from calibration.design import model_map
 
     true = G.with_overrides(PLANTS[plant])
     nominal = model_map(G, form="atan", dims="planar")
