@@ -12,13 +12,20 @@ the executor or the order.
 
 from __future__ import annotations
 
+import contextlib
+import importlib.util
+import logging
 import multiprocessing
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from contextlib import AbstractContextManager, nullcontext
 from typing import Any, TypeVar
 
-__all__ = ["local_pool", "run_each"]
+__all__ = ["ENGINES", "EngineError", "local_pool", "check_engine", "dask_executor", "open_executor",
+           "run_each"]
+
+#: Where tasks can run: a local process pool, or a Dask distributed cluster.
+ENGINES = ("pool", "dask")
 
 T = TypeVar("T")
 
@@ -58,3 +65,68 @@ def run_each(fn: Callable[..., Any], tasks: Iterable[T], *args: Any,
         return ((t, fn(t, *args)) for t in tasks)
     futures = {executor.submit(fn, t, *args): t for t in tasks}
     return ((futures[f], f.result()) for f in as_completed(futures))
+
+
+class EngineError(ValueError):
+    """An engine that cannot start as asked (not installed, scheduler unreachable)."""
+
+
+@contextlib.contextmanager
+def dask_executor(scheduler: str | None = None, workers: int = 1) -> Iterator[Executor]:
+    """A Dask distributed cluster as an Executor (``Client.get_executor()``), in a ``with`` block.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://host:8786``): its workers run the tasks and
+        need this package installed (and its files, e.g. a ``--map``, at the same paths).
+        None starts a local cluster of ``workers`` single-threaded processes on loopback
+        (127.0.0.1), dashboard off, closed at the end of the block.
+    workers : int
+        Processes of the local cluster.
+
+    The executor's ``workers`` attribute is the number of worker threads of the cluster.
+    Dask resubmits the tasks of a worker lost mid-run (up to its ``allowed-failures``).
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise EngineError("--engine dask needs Dask's distributed scheduler, which is not installed; "
+                          "pip install '.[dask]' (or use the default --engine pool)") from None
+    with contextlib.ExitStack() as stack:
+        if scheduler:
+            try:
+                client = stack.enter_context(Client(scheduler, timeout=10))
+            except OSError as exc:
+                raise EngineError(f"--scheduler {scheduler}: cannot connect ({exc}); start one with "
+                                  "dask scheduler, or omit --scheduler for a local cluster") from None
+        else:
+            cluster = stack.enter_context(LocalCluster(
+                n_workers=max(1, workers), threads_per_worker=1, processes=True, host="127.0.0.1",
+                dashboard_address=None, silence_logs=logging.ERROR))
+            client = stack.enter_context(Client(cluster))
+        ex = client.get_executor()
+        ex.workers = sum(w["nthreads"] for w in client.scheduler_info()["workers"].values()) or 1
+        yield ex
+
+
+def check_engine(engine: str, scheduler: str | None = None) -> None:
+    """Raise :class:`EngineError` (one line naming the option) unless ``engine`` can start:
+    a known name, ``scheduler`` only with dask, and Dask's distributed installed for dask."""
+    if engine not in ENGINES:
+        raise EngineError(f"--engine {engine}: choose from {', '.join(ENGINES)}")
+    if scheduler and engine != "dask":
+        raise EngineError(f"--scheduler {scheduler}: only with --engine dask")
+    if engine == "dask" and importlib.util.find_spec("distributed") is None:
+        raise EngineError("--engine dask needs Dask's distributed scheduler, which is not installed; "
+                          "pip install '.[dask]' (or use the default --engine pool)")
+
+
+def open_executor(engine: str = "pool", workers: int = 1, scheduler: str | None = None,
+                  start_method: str = "spawn") -> AbstractContextManager[Executor | None]:
+    """The executor of ``engine`` (:data:`ENGINES`) for a ``with`` block: :func:`local_pool`
+    of ``workers`` processes, or :func:`dask_executor` (``scheduler`` or a local cluster)."""
+    check_engine(engine, scheduler)
+    if engine == "dask":
+        return dask_executor(scheduler, workers)
+    return local_pool(workers, start_method)
