@@ -35,12 +35,30 @@ field                         shape     meaning
 ``truth_target``
 ``truth_hand_px``,            (N, 4)    exact projections (u^L, u^R, v^L, v^R) [px]
 ``truth_target_px``
+``marker_state``              (N, 2)    int, hand and target: 0 measured, 1 coasting (the smoother
+                                        predicted: missed, rejected or ambiguous measurement),
+                                        2 lost or not yet acquired; -1 unknown (a v1 log)
+``blob_state``                (N, 2, 2) int, [marker, eye]: 0 found, 1 found but partial (hidden
+                                        in part, cut, on the border), 2 ambiguous (a look-alike
+                                        nearby), 3 not found; -1 unknown
+``window_px``                 (N, 2, 2, [marker, eye]: (u0, v0, w, h, k) of the image the tracker
+                              5)        read (a window rendered at k x k samples a pixel, or the
+                                        whole image at k = 1) [px]; NaN where it read none
+``predicted_px``              (N, 2, 4) the smoothers' prediction of hand and target for this frame,
+                                        made before its measurement [px]; NaN without a track
+``occluder_position``,        (N, 3)    centre of a fault's occluder / distractor sphere in
+``distractor_position``                 Sigma_0 [m]; NaN while there is none
 ============================  ========  ==========================================================
 
 ``truth_*`` fields are NaN when no ground truth exists (a real robot); nothing but evaluation
 code may read them. ``meta`` holds ``schema_version``, ``kind`` (``record`` or ``servo``),
 ``geometry`` (:meth:`plant.geometry.Geometry.to_cli_dict`), ``camera`` (px, py, u0, v0, width,
-height), ``seed``, ``package_version``, ``created_utc`` and a free-form ``extra`` dict.
+height), ``seed``, ``package_version``, ``created_utc`` and a free-form ``extra`` dict (a servo run puts
+its spec there, and ``events``, ``[[t_s, text], ...]``, the loop's and the faults' events,
+rewritten as they happen).
+
+Schema version 2 added ``marker_state``, ``blob_state``, ``window_px``, ``predicted_px`` and the two sphere
+positions; a version-1 log still loads, with those fields unknown (-1) or NaN.
 
 Durability: :class:`RunLogWriter` keeps the frames in memory and rewrites the whole file
 atomically (temporary file + ``os.replace``) at most about once a second and at close, so a
@@ -63,10 +81,13 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SCHEMA_VERSION", "FIELDS", "LogError", "RunLog", "RunLogWriter", "load_log",
+__all__ = ["SCHEMA_VERSION", "FIELDS", "MARKER_STATES", "BLOB_STATES", "LogError", "RunLog",
+           "RunLogWriter", "load_log",
            "package_version"]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Versions :func:`load_log` reads; fields added since an older one are filled (:data:`ADDED`).
+READABLE_VERSIONS = (1, 2)
 KINDS = ("record", "servo")
 
 
@@ -77,7 +98,7 @@ class LogError(ValueError):
 @dataclass(frozen=True)
 class _Field:
     shape: tuple[int, ...]  # trailing shape of one frame
-    dtype: type             # float or bool
+    dtype: type             # float, int or bool
     nan: str                # 'never', 'invalid' (NaN allowed only where *_valid is False), 'allowed'
     required: bool          # must be given to RunLogWriter.append
 
@@ -100,8 +121,21 @@ FIELDS: dict[str, _Field] = {
     "truth_target": _Field((3,), float, "allowed", False),
     "truth_hand_px": _Field((4,), float, "allowed", False),
     "truth_target_px": _Field((4,), float, "allowed", False),
+    "marker_state": _Field((2,), int, "never", False),
+    "blob_state": _Field((2, 2), int, "never", False),
+    "window_px": _Field((2, 2, 5), float, "allowed", False),
+    "predicted_px": _Field((2, 4), float, "allowed", False),
+    "occluder_position": _Field((3,), float, "allowed", False),
+    "distractor_position": _Field((3,), float, "allowed", False),
 }
-_FLOATS = [name for name, spec in FIELDS.items() if spec.dtype is float]
+#: Fields added in schema version 2: absent from a version-1 file, read as unknown.
+ADDED = ("marker_state", "blob_state", "window_px", "predicted_px", "occluder_position",
+         "distractor_position")
+#: Codes of ``marker_state`` and ``blob_state``.
+MARKER_STATES = ("measured", "coasting", "lost")
+BLOB_STATES = ("found", "partial", "ambiguous", "missing")
+_STRICT = [name for name, spec in FIELDS.items() if spec.dtype is float and spec.nan != "allowed"]
+_LOOSE = [name for name, spec in FIELDS.items() if spec.dtype is float and spec.nan == "allowed"]
 _VALIDITY = {"hand_raw": "hand_valid", "hand_smooth": "hand_valid",
              "target_raw": "target_valid", "target_smooth": "target_valid"}
 _CAMERA_KEYS = ("px", "py", "u0", "v0", "width", "height")
@@ -148,8 +182,9 @@ def _check_meta(meta: dict[str, Any], where: str) -> None:
     if not isinstance(meta, dict):
         raise LogError(f"{where}: metadata is not a JSON object")
     version = meta.get("schema_version")
-    if version != SCHEMA_VERSION:
-        raise LogError(f"{where}: schema version {version!r}, this lvs reads version {SCHEMA_VERSION};"
+    if version not in READABLE_VERSIONS:
+        raise LogError(f"{where}: schema version {version!r}, this lvs reads versions "
+                       f"{', '.join(map(str, READABLE_VERSIONS))};"
                        f" re-record the run or use the lvs version that wrote it")
     if meta.get("kind") not in KINDS:
         raise LogError(f"{where}: metadata 'kind' is {meta.get('kind')!r}, expected one of {KINDS}")
@@ -173,6 +208,10 @@ def _check_field(name: str, a: np.ndarray, n: int, where: str) -> None:
     if spec.dtype is bool:
         if a.dtype != np.bool_:
             raise LogError(f"{where}: field {name!r} has dtype {a.dtype}, expected bool")
+        return
+    if spec.dtype is int:
+        if a.dtype.kind not in "iu":
+            raise LogError(f"{where}: field {name!r} has dtype {a.dtype}, expected integer")
         return
     if a.dtype.kind != "f":
         raise LogError(f"{where}: field {name!r} has dtype {a.dtype}, expected float")
@@ -283,13 +322,14 @@ class RunLogWriter:
             if value is None:
                 if spec.required:
                     raise LogError(f"log {self.path}: frame {self._n} lacks required field {name!r}")
-                row[name] = np.full(spec.shape, np.nan)
+                row[name] = _unknown(spec, ())
             else:
                 row[name] = np.asarray(value, dtype=spec.dtype)
-        # a frame of right shapes and finite numbers only is valid at a glance (the usual one);
-        # any other is checked field by field, and may still be valid (NaN where allowed)
+        # a frame of right shapes, finite numbers where NaN is not allowed and no inf is valid at
+        # a glance (the usual one); any other is checked field by field, and may still be valid
         if not (all(a.shape == FIELDS[name].shape for name, a in row.items())
-                and np.isfinite(np.concatenate([row[name].reshape(-1) for name in _FLOATS])).all()):
+                and np.isfinite(np.concatenate([row[name].reshape(-1) for name in _STRICT])).all()
+                and not np.isinf(np.concatenate([row[name].reshape(-1) for name in _LOOSE])).any()):
             _check_frames({name: a[None] for name, a in row.items()}, f"log {self.path}, frame {self._n}")
         if self._n and row["t"] < self._buf["t"][self._n - 1]:
             raise LogError(f"log {self.path}: frame {self._n} has t={float(row['t'])}, "
@@ -360,11 +400,12 @@ def load_log(path: str) -> RunLog:
             names = set(z.files)
             if "meta" not in names:
                 raise LogError(f"{where}: has no 'meta' entry; not an lvs run log")
-            missing = [n for n in FIELDS if n not in names]
+            old = _version_of(z["meta"]) == 1
+            missing = [n for n in FIELDS if n not in names and not (old and n in ADDED)]
             if missing:
                 raise LogError(f"{where}: lacks field(s) {', '.join(missing)}")
             meta_arr = z["meta"]
-            data = {n: z[n] for n in FIELDS}
+            data = {n: z[n] for n in FIELDS if n in names}
     except LogError:
         raise
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
@@ -380,5 +421,22 @@ def load_log(path: str) -> RunLog:
     except json.JSONDecodeError as exc:
         raise LogError(f"{where}: metadata is not valid JSON ({exc.msg})") from None
     _check_meta(meta, where)
+    n = len(data["t"])
+    for name in ADDED:  # a version-1 log: the fields it predates are unknown
+        if name not in data:
+            data[name] = _unknown(FIELDS[name], (n,))
     _check_frames(data, where)
     return RunLog(meta=meta, data=data, path=path)
+
+
+def _unknown(spec: _Field, lead: tuple[int, ...]) -> np.ndarray:
+    """An omitted or predated field: NaN for floats, -1 for integers."""
+    return np.full((*lead, *spec.shape), -1 if spec.dtype is int else np.nan, dtype=spec.dtype)
+
+
+def _version_of(meta_arr: np.ndarray):
+    """The schema version in a file's meta entry, or None if unreadable (reported later)."""
+    try:
+        return json.loads(str(meta_arr)).get("schema_version")
+    except (ValueError, AttributeError):
+        return None

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -21,6 +21,7 @@ from vision.smoother import FeatureSmoother
 from vision.stereo import StereoTracker
 
 __all__ = ["FullFrames", "Windows", "Percept", "StereoPerception", "READOUTS", "servo_smoother",
+           "read_rects",
            "WINDOW_FACTOR", "SUPERSAMPLE"]
 
 #: Side of the tracker's windows in units of the blob's size, for recording and servoing: a
@@ -129,6 +130,19 @@ class Percept:
         restarted on a lasting jump (a camera jerk moves every feature at once) while the
         other is still coasting on its old prediction, so their difference -- the servo
         error -- is meaningless until the coasting one is measured again.
+    marker_state : ndarray, shape (2,), int
+        Hand, target: 0 measured, 1 coasting, 2 lost or not acquired
+        (:data:`calibration.log.MARKER_STATES`).
+    blob_state : ndarray, shape (2, 2), int
+        [marker, eye]: 0 found, 1 partial, 2 ambiguous, 3 not found
+        (:data:`calibration.log.BLOB_STATES`).
+    window_px : ndarray, shape (2, 2, 5)
+        [marker, eye]: ``(u0, v0, w, h, k)`` of the image the tracker read; NaN if none.
+    predicted : ndarray, shape (2, 4)
+        The smoothers' prediction for this period, made before its measurement [px]; NaN
+        without a track.
+    images : dict, optional
+        What the readout rendered (``tracker.update``'s keyword arguments): for an observer.
     """
 
     raw: np.ndarray
@@ -136,6 +150,29 @@ class Percept:
     lost: str
     coasting: str = ""
     hold: str = ""
+    marker_state: np.ndarray = field(default_factory=lambda: np.full(2, -1))
+    blob_state: np.ndarray = field(default_factory=lambda: np.full((2, 2), -1))
+    window_px: np.ndarray = field(default_factory=lambda: np.full((2, 2, 5), np.nan))
+    predicted: np.ndarray = field(default_factory=lambda: np.full((2, 4), np.nan))
+    images: dict = field(default_factory=dict, repr=False)
+
+
+def read_rects(images: dict, k: int, width: int, height: int) -> np.ndarray:
+    """``(u0, v0, w, h, k)`` per [marker, eye] of what the tracker read, shape (2, 2, 5).
+
+    ``images`` are a readout's ``capture`` result: a window entry wins over the eye's full
+    frame (read at k = 1); NaN where the tracker got no image.
+    """
+    out = np.full((2, 2, 5), np.nan)
+    windows = images.get("windows") or {}
+    for m, marker in enumerate(("hand", "target")):
+        for e, eye in enumerate(("left", "right")):
+            if (marker, eye) in windows:
+                img, (u0, v0) = windows[(marker, eye)]
+                out[m, e] = (u0, v0, img.shape[1], img.shape[0], k)
+            elif images.get(eye) is not None:
+                out[m, e] = (0, 0, width, height, 1)
+    return out
 
 
 def servo_smoother() -> FeatureSmoother:
@@ -212,10 +249,13 @@ class StereoPerception:
             raw = self.corrupt(self.k, raw)
         self.k += 1
         smooth = np.full((2, 4), np.nan)
+        predicted = np.full((2, 4), np.nan)
         lost = ""
         for i, (name, sm) in enumerate(zip(("hand", "target"), self.smoothers, strict=True)):
             if name not in self.markers:
                 continue
+            if sm.initialised and not sm.lost:
+                predicted[i] = sm.predict_next()
             z = raw[i] if np.isfinite(raw[i]).all() else None
             try:
                 smooth[i] = sm.update(z)
@@ -226,8 +266,18 @@ class StereoPerception:
         coasting = " and ".join(name for name, sm in zip(("hand", "target"), self.smoothers, strict=True)
                                 if name in self.markers and sm.initialised and not sm.lost
                                 and sm.coasting)
+        state = np.array([2 if not sm.initialised or sm.lost else int(bool(sm.coasting))
+                          for sm in self.smoothers])
+        blob_state = np.full((2, 2), 3)
+        for (marker, eye), b in feats.blobs.items():
+            if b is not None:
+                code = 2 if b.ambiguous else int(b.partial)
+                blob_state[int(marker == "target"), int(eye == "right")] = code
+        cam = sim.camera
+        rects = read_rects(frames, getattr(self.readout, "k", 1), cam.width, cam.height)
         self.time_s["smooth"] += time.perf_counter() - t2
-        return Percept(raw, smooth, lost, coasting, self._hold_reason())
+        return Percept(raw, smooth, lost, coasting, self._hold_reason(), state, blob_state, rects,
+                       predicted, frames)
 
     def freeze(self) -> None:
         """The loop holds arm and cameras still: every feature stands still in the images from

@@ -218,7 +218,7 @@ def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
     }
 
 
-def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None) -> Episode:
+def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None, observer=None) -> Episode:
     """Run one image-in-the-loop episode on the PyBullet plant.
 
     Parameters
@@ -228,6 +228,9 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None) -> Episode
         Where ``run.npz`` (the run log, kept through a kill) goes; default a temporary
         folder that is removed afterwards. :meth:`Episode.save` and :meth:`Episode.plot`
         write the rest.
+    observer : object, optional
+        Called every period (:class:`servo.loop.ServoLoop`'s ``observer``, e.g.
+        :class:`servo.video.VideoObserver`); closed here when the run ends.
     """
     g = spec.geometry
     camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
@@ -251,9 +254,13 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None) -> Episode
                                         StereoTracker(camera, window_factor=spec.window_factor))
                 config = dataclasses.replace(spec.loop, planar=spec.scenario.planar)
                 loop = ServoLoop(sim, eyes, task, gaze, config, log, turn=spec.camera_turn,
-                                 faults=spec.faults,
+                                 faults=spec.faults, observer=observer,
                                  head_state=lambda: (sim.camera_angles(), g.head, g.E))
-                outcome = loop.run()
+                try:
+                    outcome = loop.run()
+                finally:
+                    if observer is not None:
+                        observer.close()
             run_log = load_log(str(Path(out_dir) / "run.npz"))
     finally:
         if tmp is not None:

@@ -84,11 +84,17 @@ class Fault:
     def _event(self, k: int, text: str) -> None:
         self.events.append((round(k * FRAME_DT, 6), f"{self.kind}: {text}"))
 
+    @property
+    def position(self) -> np.ndarray | None:
+        """Centre of the fault's sphere in the scene, Sigma_0 [m], or None (none in the scene):
+        the loop logs it as ``<kind>_position`` so that a replay can put it back."""
+        return getattr(self, "_position", None) if getattr(self, "_body", None) is not None else None
+
     def reset(self) -> None:
         """Forget the events and any scene object of a previous episode (the loop calls this
         at its start, so one fault object may serve several episodes)."""
         self.events = []
-        for name in ("_body", "_path"):
+        for name in ("_body", "_path", "_position"):
             if hasattr(self, name):
                 setattr(self, name, None)
 
@@ -205,14 +211,16 @@ class Occluder(Fault):
     def before_frame(self, k, sim):
         end = self.k0 + self.frames if self.frames > 0 else None
         if k == self.k0:
-            self._body = sim.add_sphere(self._place(sim), self.radius_mm * 1e-3, OCCLUDER_RGB)
+            self._position = self._place(sim)
+            self._body = sim.add_sphere(self._position, self.radius_mm * 1e-3, OCCLUDER_RGB)
             self._event(k, f"occluder in front of the {self.marker}")
         elif self._body is not None and end is not None and k >= end:
             sim.remove_body(self._body)
             self._body = None
             self._event(k, "occluder removed")
         elif self._body is not None:
-            sim.move_body(self._body, self._place(sim))
+            self._position = self._place(sim)
+            sim.move_body(self._body, self._position)
 
 
 @dataclass
@@ -248,7 +256,8 @@ class Distractor(Fault):
             self._event(k, f"red distractor enters, stopping {self.offset_mm:g} mm left of the target")
         s = min(1.0, (k - self.k0) * FRAME_DT / max(self.travel_s, FRAME_DT))
         a, b = self._path
-        sim.move_body(self._body, a + s * (b - a))
+        self._position = a + s * (b - a)
+        sim.move_body(self._body, self._position)
 
 
 #: Colour of the occluder: achromatic, so no marker's coverage (plant.sim.coverage) sees it.

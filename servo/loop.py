@@ -154,13 +154,19 @@ class ServoLoop:
         :mod:`servo.faults`).
     head_state : callable, optional
         ``() -> (alpha, head, E)`` for the tracker's ring normal; default none (line of sight).
+    observer : object, optional
+        ``observe(k, sim, percept, frame, events)`` after each period is logged (``frame``: the
+        log's fields of the period; ``events``: every event so far, ``[[t_s, text], ...]``),
+        e.g. :class:`servo.video.VideoObserver`; its owner closes it. Nothing is called
+        without one.
     """
 
     def __init__(self, sim, perception: StereoPerception, task, gaze, config: LoopConfig,
-                 log: RunLogWriter, turn=None, faults=(), head_state=None) -> None:
+                 log: RunLogWriter, turn=None, faults=(), head_state=None, observer=None) -> None:
         self.sim, self.perception, self.task, self.gaze = sim, perception, task, gaze
         self.config, self.log = config, log
         self.turn, self.faults, self.head_state = turn, list(faults), head_state
+        self.observer = observer
         self.rng = np.random.default_rng(config.seed)
         perception.corrupt = self._corrupt
 
@@ -180,6 +186,13 @@ class ServoLoop:
         if lo is None or not np.all(np.isfinite(joints)):
             return u if lo is None else np.zeros(3)
         return joint_limit_guard(u, joints, lo, hi, self.task.dt)[0]
+
+    def _events(self, loop_events: list) -> list[list]:
+        """The loop's and the faults' events so far, ``[[t_s, text], ...]`` in time order."""
+        every = list(loop_events)
+        for fault in self.faults:
+            every.extend(fault.events)
+        return [[t_s, what] for t_s, what in sorted(every, key=lambda e: e[0])]
 
     def _truth_px(self, P: np.ndarray) -> np.ndarray:
         (uL, vL), (uR, vR) = self.sim.project("left", P), self.sim.project("right", P)
@@ -201,6 +214,8 @@ class ServoLoop:
         holding = False                  # holding on inconsistent estimates (Percept.hold)
         events: list[tuple[float, str]] = []
         u_last = w_last = np.zeros(3)    # the last command computed from measured features
+        n_logged = 0                     # events written to the log so far
+        unclocked = 0.0                  # render time of the observer, not of the loop
         clock = time.perf_counter
         spent = dict.fromkeys(("control", "log", "physics"), 0.0)
         seen0, render0 = dict(self.perception.time_s), RENDER_CLOCK["wall_s"]
@@ -277,31 +292,49 @@ class ServoLoop:
             spent["control"] += t_log - t_control
             valid = np.isfinite(raw).all(axis=1) & np.isfinite(smooth).all(axis=1)  # hand, target
             hand, target = sim.hand_position(), sim.target_position()
-            self.log.append(
+            frame = dict(
                 t=t, joints=m.joints, joint_velocity_cmd=u, camera_angles=m.camera_angles,
                 hand_raw=raw[0], hand_smooth=smooth[0], target_raw=raw[1], target_smooth=smooth[1],
                 hand_valid=bool(valid[0]), target_valid=bool(valid[1]),
                 cameras_moving=bool(np.any(w != 0)),
                 truth_joints=sim.joint_angles(), truth_camera_angles=sim.camera_angles(),
                 truth_hand=hand, truth_target=target,
-                truth_hand_px=self._truth_px(hand), truth_target_px=self._truth_px(target))
+                truth_hand_px=self._truth_px(hand), truth_target_px=self._truth_px(target),
+                marker_state=p.marker_state, blob_state=p.blob_state, window_px=p.window_px,
+                predicted_px=p.predicted)
+            n_events = len(events)
+            for fault in self.faults:
+                n_events += len(fault.events)
+                if getattr(fault, "position", None) is not None:  # a sphere in the scene
+                    frame[f"{fault.kind}_position"] = fault.position
+            self.log.append(**frame)
+            if n_events != n_logged:  # events reach the log as they happen (a kill keeps them)
+                n_logged = n_events
+                self.log.update_extra(events=self._events(events))
             t_physics = clock()
             spent["log"] += t_physics - t_log
+            if self.observer is not None:
+                render_before = RENDER_CLOCK["wall_s"]
+                self.observer.observe(k, sim, p, frame, self._events(events))
+                observed = clock() - t_physics
+                spent["observe"] = spent.get("observe", 0.0) + observed
+                unclocked += RENDER_CLOCK["wall_s"] - render_before  # not the loop's render
+                t_physics += observed
             if halt:
                 break
             sim.step_frame()
             spent["physics"] += clock() - t_physics
         wall = clock() - wall0
-        render = RENDER_CLOCK["wall_s"] - render0
+        render = RENDER_CLOCK["wall_s"] - render0 - unclocked
         seen = {key: v - seen0[key] for key, v in self.perception.time_s.items()}
         spent = {"render": render, "readout": seen["readout"] - render, "track": seen["track"],
                  "smooth": seen["smooth"], **spent}
         sim.step_frame()  # one frame at zero command: how fast is the arm still moving?
         after = float(np.max(np.abs(sim.joint_velocities())))
-        for fault in self.faults:
-            events.extend(fault.events)
-        events.sort(key=lambda e: e[0])
-        self.log.update_extra(events=[[t_s, what] for t_s, what in events], stop_reason=stop)
+        every = self._events(events)
+        events = [tuple(e) for e in every]
+        self.log.update_extra(events=every, stop_reason=stop,
+                              stop_frame=k, stop_time_s=round(k * dt, 6))
         self.log.flush()
         return LoopOutcome(stop_reason=stop, frames=k + 1, sim_time_s=k * dt, wall_time_s=wall,
                            reason_text=text, events=events, joint_speed_after_stop_rad_s=after,

@@ -225,3 +225,21 @@ def test_killed_writer_leaves_a_readable_log(tmp_path):
     k = np.arange(n)
     np.testing.assert_array_equal(log.t, k / 30)      # every frame up to the last rewrite
     np.testing.assert_array_equal(log.hand_raw[:, 0], k)
+
+
+def test_a_version_1_log_still_reads_with_the_later_fields_unknown(tmp_path):
+    good = tmp_path / "good.npz"
+    write(good, n=6)
+    with np.load(good, allow_pickle=False) as d:
+        meta = json.loads(str(d["meta"]))
+    added = ("marker_state", "blob_state", "window_px", "predicted_px", "occluder_position",
+             "distractor_position")
+    _rewrite(good, tmp_path / "v1.npz", {**meta, "schema_version": 1}, **dict.fromkeys(added))
+    log = load_log(tmp_path / "v1.npz")
+    assert log.marker_state.shape == (6, 2) and (log.marker_state == -1).all()
+    assert log.window_px.shape == (6, 2, 2, 5) and np.isnan(log.window_px).all()
+    np.testing.assert_array_equal(log.hand_raw, load_log(good).hand_raw)
+    # a version-2 log must hold them
+    _rewrite(good, tmp_path / "v2.npz", None, marker_state=None)
+    with pytest.raises(LogError, match="lacks field.*marker_state"):
+        load_log(tmp_path / "v2.npz")
