@@ -19,6 +19,7 @@ import sys
 # Subcommands in the order ``lvs --help`` lists them: name -> module in servo.commands.
 COMMANDS = {
     "servo": "servo",
+    "replay": "replay",
     "record": "record",
     "calibrate": "calibrate",
     "track": "track",

@@ -73,6 +73,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write metrics.json, run.npz and plots here")
     o.add_argument("--json", action="store_true", help="print metrics.json on stdout, nothing else")
+    o.add_argument("--video", metavar="OUT.mp4",
+                   help="draw every period (both eyes, windows, marks, states, faults) into an MP4")
+    o.add_argument("--frames", metavar="DIR", help="the same pictures as PNG files, one per period")
 
 
 def spec_from_args(args):
@@ -140,13 +143,29 @@ def _check_in_view(g: Geometry, sc) -> None:
                                  "cameras centre hand and target; bring them closer together")
 
 
+def _check_outputs(video: str | None, frames: str | None) -> None:
+    """--video must name an .mp4 file in a writable place, --frames a folder."""
+    if video is not None:
+        if not video.lower().endswith(".mp4"):
+            raise ValueError(f"--video {video}: give a file name ending in .mp4")
+        if os.path.isdir(video):
+            raise ValueError(f"--video {video}: is a directory; give a file name ending in .mp4")
+    if frames is not None and os.path.exists(frames) and not os.path.isdir(frames):
+        raise ValueError(f"--frames {frames}: is a file; give a directory for the PNG files")
+
+
 def run(args) -> int:
     spec = spec_from_args(args)
     from servo.episode import run_episode
     if args.out and os.path.exists(args.out) and not os.path.isdir(args.out):
         raise ValueError(f"--out {args.out}: is a file; give a directory for metrics.json, "
                          "run.npz and the plots")
-    ep = run_episode(spec, args.out)
+    observer = None
+    if args.video or args.frames:
+        _check_outputs(args.video, args.frames)
+        from servo.video import VideoObserver
+        observer = VideoObserver(args.video, args.frames, planar=spec.scenario.planar)
+    ep = run_episode(spec, args.out, observer=observer)
     if args.out:
         ep.save(args.out)
         ep.plot(args.out)
@@ -164,8 +183,15 @@ def run(args) -> int:
               f"{num(m['final_image_error_true_px'], '.4f')} px true")
         print(f"  joint path deviation {m['joint_path_deviation_deg']:.2f} deg, hand path "
               f"{m['hand_path_length_mm']:.1f} mm")
-        if m["stop_reason"] != "converged" and m.get("stop_detail"):
-            print(f"  stopped: {m['stop_detail']}")
+        if m["stop_reason"] != "converged":
+            print(f"  stopped at frame {m['steps'] - 1}, t = {m['sim_time_s']:.3f} s"
+                  + (f": {m['stop_detail']}" if m.get("stop_detail") else ""))
+            for where in (args.video, args.frames and f"{args.frames}/frame_{m['steps'] - 1:06d}.png"):
+                if where:
+                    print(f"  look at {where}")
         if args.out:
-            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots")
+            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots (PNG and PDF)")
+        for what, where in (("video", args.video), ("frames", args.frames)):
+            if where:
+                print(f"  wrote the {what} {where}")
     return 0 if m["stop_reason"] in ("converged",) else 1

@@ -1,0 +1,71 @@
+"""Re-render a logged servo run from its logged state and draw what the cameras saw.
+
+Every period of RUN.npz (``lvs servo --out DIR`` writes DIR/run.npz) is put back into the
+simulator -- arm joints, camera angles, target, the faults' occluder and distractor spheres --
+and the windows each tracker read are rendered again at their logged rectangles and
+supersampling: pixel for pixel what the loop saw (the renders are bit-identical). The
+pictures are those of ``lvs servo --video``: both eyes side by side, the windows, the
+measurement, the smoother's output and prediction, the ground truth, each marker's state,
+the fault events, and the windows magnified.
+
+Examples:
+  lvs replay out/servo/run.npz --video out/servo/replay.mp4
+  lvs replay out/faulted/run.npz --video out/faulted/loss.mp4 --frames 30:45
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+HELP = "re-render a logged servo run into a video of what the cameras saw"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", metavar="RUN.npz", help="run log written by lvs servo --out DIR")
+    p.add_argument("--video", metavar="OUT.mp4", help="the pictures as an MP4 (mp4v, 30 fps)")
+    p.add_argument("--frames", metavar="A:B", help="only periods A..B-1 (Python slice; default all)")
+    p.add_argument("--png", metavar="DIR", help="the pictures as PNG files, one per period")
+
+
+def _frames(text: str | None, n: int) -> range:
+    """``A:B`` (either side may be empty, negatives count from the end) -> range of periods."""
+    if text is None:
+        return range(n)
+    a, sep, b = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        rng = range(n)[slice(int(a) if a.strip() else None, int(b) if b.strip() else None)]
+    except ValueError:
+        raise ValueError(f"--frames {text}: expected A:B, e.g. 30:45 (periods 30 to 44)") from None
+    if len(rng) == 0:
+        raise ValueError(f"--frames {text}: no period of the {n} in the log; choose A < B <= {n}")
+    return rng
+
+
+def run(args: argparse.Namespace) -> int:
+    from calibration.log import load_log
+
+    if not args.video and not args.png:
+        raise ValueError("nothing to write: give --video OUT.mp4 and/or --png DIR")
+    if args.video and not args.video.lower().endswith(".mp4"):
+        raise ValueError(f"--video {args.video}: give a file name ending in .mp4")
+    if args.png and os.path.exists(args.png) and not os.path.isdir(args.png):
+        raise ValueError(f"--png {args.png}: is a file; give a directory for the PNG files")
+    log = load_log(args.log)
+    if log.meta["kind"] != "servo":
+        raise ValueError(f"{args.log}: a {log.meta['kind']} log; lvs replay replays lvs servo runs")
+    frames = _frames(args.frames, len(log))
+    from plant.geometry import Geometry
+    from plant.sim import HandEyeSim
+    from servo.video import replay
+
+    g = Geometry.from_cli_dict(log.meta["geometry"])
+    with HandEyeSim(g, renderer=log.meta["extra"].get("renderer", "tiny")) as sim:
+        n = replay(log, sim, frames, video=args.video, frames_dir=args.png)
+    for what, where in (("video", args.video), ("PNG files in", args.png)):
+        if where:
+            print(f"lvs replay: {n} periods ({frames.start}..{frames.stop - 1}) of {args.log}; "
+                  f"wrote the {what} {where}")
+    return 0
