@@ -28,17 +28,19 @@ MOVABLE = "0.78"
 RISING = "tab:red"
 
 
-def _draw(ax, X, Y, a, to_xy) -> list:
-    """Shade the domains, draw U levels, rising cells, region and target on (X, Y); return
-    the legend's handles."""
+def _draw(ax, X, Y, a, to_xy, labelled: int = 3) -> list:
+    """Shade the domains, draw U levels (the ``labelled`` outermost with their values),
+    rising cells, region and target on (X, Y); return the legend's handles."""
     ax.contourf(X, Y, a.omega_movable.astype(float), levels=[0.5, 1.5], colors=[MOVABLE])
     ax.contourf(X, Y, a.omega.astype(float), levels=[0.5, 1.5], colors="none", hatches=["////"])
     ax.contour(X, Y, a.omega.astype(float), levels=[0.5], colors=STRICT, linewidths=1.4)
     ax.contourf(X, Y, (a.dUdt > 0).astype(float), levels=[0.5, 1.5], colors=[RISING], alpha=0.35)
-    levels = sorted({float(v) for v in a.U0 * np.array([0.5, 2.0, 8.0])} - {0.0})
+    hi = a.U0_movable if a.U0_movable > 4 * a.U0 else 64 * a.U0
+    levels = sorted({float(f"{v:.2g}") for v in np.geomspace(a.U0, hi, 4)[1:]} - {0.0})
     if levels:
         cs = ax.contour(X, Y, a.U, levels=levels, colors="k", linewidths=0.6)
-        ax.clabel(cs, fmt=lambda v: f"{v:.2g}", fontsize=6.5, inline=True, inline_spacing=2)
+        ax.clabel(cs, levels=levels[-labelled:], fmt=lambda v: f"{v:.2g}", fontsize=6.5, inline=True,
+                  inline_spacing=2)
     r = to_xy(region_outline())
     ax.plot(r[:, 0], r[:, 1], "-", color="tab:purple", lw=1.2)
     t = to_xy(a.target_joints[None])
@@ -64,9 +66,9 @@ def plot_all(a, out_dir: Path) -> list[Path]:
         return np.stack([p[..., 0], p[..., 2]], axis=-1)
 
     with plt.rc_context(STYLE):
-        fig, ax = plt.subplots(figsize=(COLUMN_IN, 4.4), layout="constrained")
+        fig, ax = plt.subplots(figsize=(COLUMN_IN, 3.6), layout="constrained")
         P = xz(J)
-        handles = _draw(ax, P[..., 0], P[..., 1], a, xz)
+        handles = _draw(ax, P[..., 0], P[..., 1], a, xz, labelled=1)  # the inner ones crowd here
         ax.plot([g.W * 1e3], [g.G * 1e3], "g^", ms=7)
         ax.annotate("head", (g.W * 1e3, g.G * 1e3), xytext=(6, -3), textcoords="offset points",
                     fontsize=7, color="g")

@@ -169,8 +169,16 @@ def draw(fr: OverlayFrame) -> np.ndarray:
         if e:
             cv2.line(img, (x0, HEADER_PX), (x0, HEADER_PX + H * scale), (0, 0, 0), 1)
     states = ", ".join(f"{n} {s}" for n, s in zip(_MARKERS, fr.states, strict=True))
-    _text(img, f"frame {fr.k}  t = {fr.t:.3f} s  error {fr.error_px:.3g} px (true "
-          f"{fr.error_true_px:.3g})  {states}", (6, 17), (0, 0, 0), 0.5)
+
+    def px(x):
+        return f"{x:.3g}" if np.isfinite(x) else "n/a"
+    _text(img, f"frame {fr.k}  t = {fr.t:.3f} s  error {px(fr.error_px)} px (true "
+          f"{px(fr.error_true_px)})  {states}", (6, 17), (0, 0, 0), 0.5)
+    x = pw - 330  # the key of the marks
+    for i, (label, colour) in enumerate((("measured", MEASURED_BGR), ("smoothed", SMOOTH_BGR),
+                                         ("predicted", PREDICTED_BGR), ("truth", TRUTH_BGR))):
+        cv2.circle(img, (x + 82 * i, 34), 4, colour, -1 if i == 0 else 2, cv2.LINE_AA)
+        _text(img, label, (x + 82 * i + 8, 38), (0, 0, 0), 0.4)
     recent = [(t, w) for t, w in fr.events if t <= fr.t + 1e-9]
     if recent:
         t_e, what = recent[-1]

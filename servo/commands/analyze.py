@@ -41,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--movable", default="j2>=30", metavar="CONSTRAINTS",
                    help="attraction: the movable area besides the joint limits, e.g. j2>=30 or "
                    "'j2>=30,j1<=120' (deg); '' for the joint limits alone (default j2>=30)")
-    p.add_argument("--out", metavar="DIR", help="write plots (PNG) and result.json here")
+    p.add_argument("--out", metavar="DIR", help="write plots (PNG and PDF) and result.json here")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
