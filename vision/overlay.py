@@ -40,7 +40,7 @@ TRUTH_BGR = (0, 0, 0)
 STATE_BGR = {"measured": (200, 90, 0), "coasting": (0, 140, 255), "lost": (0, 0, 230),
              "ambiguous": (160, 0, 160)}
 EVENT_BGR = (0, 0, 200)
-HEADER_PX, INSET_PX, EYE_MIN_PX = 44, 150, 480
+HEADER_PX, INSET_PX, EYE_MIN_PX = 44, 200, 480
 _SHIFT = 4  # cv2 sub-pixel drawing: coordinates in 1/16 px
 _MARKERS, _EYES = ("hand", "target"), ("left", "right")
 
@@ -128,12 +128,15 @@ def _inset(img, fr: OverlayFrame, m: int, e: int, box: tuple[int, int, int, int]
         return
     win, (u0, v0), k = entry
     win = np.asarray(win)
-    if win.shape[0] * win.shape[1] > 4 * 64 * 64:  # the whole image was read: show its middle
-        c = (fr.smooth[m, e], fr.smooth[m, 2 + e]) if np.isfinite(fr.smooth[m, [e, 2 + e]]).all() \
-            else (win.shape[1] / 2, win.shape[0] / 2)
-        cu = int(np.clip(round(c[0] - u0) - 24, 0, max(0, win.shape[1] - 48)))
-        cv = int(np.clip(round(c[1] - v0) - 24, 0, max(0, win.shape[0] - 48)))
-        win, u0, v0 = win[cv:cv + 48, cu:cu + 48], u0 + cu, v0 + cv
+    size = f"{win.shape[1]}x{win.shape[0]} px at k={k}"
+    cap_w, cap_h = (bw - 8) // 3, (bh - 26) // 3  # magnified at least 3 times: crop a larger one
+    if win.shape[1] > cap_w or win.shape[0] > cap_h:
+        c = next((a[m, [e, 2 + e]] for a in (fr.smooth, fr.predicted, fr.measured)
+                  if np.isfinite(a[m, [e, 2 + e]]).all()), (u0 + win.shape[1] / 2, v0 + win.shape[0] / 2))
+        cu = int(np.clip(round(c[0] - u0 - cap_w / 2), 0, max(0, win.shape[1] - cap_w)))
+        cv = int(np.clip(round(c[1] - v0 - cap_h / 2), 0, max(0, win.shape[0] - cap_h)))
+        win, u0, v0 = win[cv:cv + cap_h, cu:cu + cap_w], u0 + cu, v0 + cv
+        size += ", cropped"
     h, w = win.shape[:2]
     mag = max(1, min((bw - 8) // w, (bh - 26) // h))
     pix = np.clip(np.rint(np.asarray(win, dtype=np.float32)), 0, 255).astype(np.uint8)
@@ -142,7 +145,7 @@ def _inset(img, fr: OverlayFrame, m: int, e: int, box: tuple[int, int, int, int]
     ox, oy = x + (bw - w * mag) // 2, y + 22
     _marks(big, fr, m, e, mag, -int(u0) * mag, -int(v0) * mag)  # clipped to the inset
     img[oy:oy + h * mag, ox:ox + w * mag] = big
-    _text(img, f"{label}: {w}x{h} px at k={k}, x{mag}", (x + 6, y + 16),
+    _text(img, f"{label}: {size}, x{mag}", (x + 6, y + 16),
           STATE_BGR.get(fr.states[m], (0, 0, 0)), 0.4)
 
 
@@ -156,8 +159,8 @@ def draw(fr: OverlayFrame) -> np.ndarray:
         eye = np.ascontiguousarray(np.asarray(fr.images[e])[..., :3][..., ::-1])
         img[HEADER_PX:HEADER_PX + H * scale, x0:x0 + W * scale] = cv2.resize(
             eye, (W * scale, H * scale), interpolation=cv2.INTER_NEAREST)
-        for m in range(2):
-            entry = fr.windows.get((_MARKERS[m], _EYES[e]))
+        for m in sorted(range(2), key=lambda i: fr.states[i] == "measured", reverse=True):
+            entry = fr.windows.get((_MARKERS[m], _EYES[e]))  # a troubled marker's outline on top
             if entry is not None and entry[0].shape[:2] != (H, W):
                 _, (u0, v0), _ = entry
                 h, w = entry[0].shape[:2]

@@ -8,6 +8,7 @@ Examples:
   lvs servo
   lvs servo --scenario paper-2 --law cvs --miscalibrate baseline_pct=10 --out out/cvs
   lvs servo --start -250,0,350 --target 0,40,420 --camera-turn 5,1 --json
+  lvs servo --faults occluder:start=1 --out out/occluded --video out/occluded/run.mp4
 """
 
 from __future__ import annotations

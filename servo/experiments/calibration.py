@@ -12,7 +12,17 @@ from pathlib import Path
 import numpy as np
 
 from servo.experiments.plan import FINAL_MM, PATH_CHANGED_MM, PaperPlan, Run, Trace
-from servo.experiments.plotting import STYLE, draw_xz, figure_legend, mark_ends, panels, plt, save
+from servo.experiments.plotting import (
+    STYLE,
+    distance_axis,
+    draw_xz,
+    figure_legend,
+    mark_ends,
+    panels,
+    plt,
+    save,
+    styled,
+)
 from servo.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
 from servo.metrics import distance_to_path_mm, hand_path_distance_mm
 
@@ -114,6 +124,7 @@ def calibration_result(traces: dict[Run, Trace], plan: PaperPlan,
                             [table], figures, notes)
 
 
+@styled
 def plot_calibration(traces, plan, g, out: Path) -> list[str]:
     """fig12_calibration_error.png: each knob's hand path over the calibrated one (x-z), and
     its distance from the calibrated path over time."""
@@ -123,6 +134,7 @@ def plot_calibration(traces, plan, g, out: Path) -> list[str]:
     colors = plt.get_cmap("tab10").colors
     for ax, bx, s in zip(top, bottom, plan.knob_scenarios, strict=True):
         draw_xz(ax, g)
+        curves = []
         base = {law: traces[Run(s, law)] for law in ("cvs", "lvs-atan")}
         for law in ("cvs", "lvs-atan"):
             h = base[law].hand * 1e3
@@ -134,20 +146,19 @@ def plot_calibration(traces, plan, g, out: Path) -> list[str]:
             h = tr.hand * 1e3
             c = colors[(i + 2) % len(colors)]
             ax.plot(h[:, 0], h[:, 2], color=c, lw=1.0, label=f"C-VS {k}")
-            bx.plot(tr.t, distance_to_path_mm(tr.hand, base["cvs"].hand), color=c, lw=1.0)
+            curves.append(distance_to_path_mm(tr.hand, base["cvs"].hand))
+            bx.plot(tr.t, curves[-1], color=c, lw=1.0)
         for k in plan.lvs_knobs:
             tr = traces[Run(s, "lvs-atan", knob=k)]
             h = tr.hand * 1e3
             ax.plot(h[:, 0], h[:, 2], color="tab:blue", lw=0.8, ls="--")
-            bx.plot(tr.t, distance_to_path_mm(tr.hand, base["lvs-atan"].hand), color="tab:blue",
-                    lw=1.0, ls="--")
+            curves.append(distance_to_path_mm(tr.hand, base["lvs-atan"].hand))
+            bx.plot(tr.t, curves[-1], color="tab:blue", lw=1.0, ls="--")
         if plan.lvs_knobs:
             ax.plot([], [], color="tab:blue", lw=0.8, ls="--", label="L-VS under each knob")
         mark_ends(ax, base["cvs"])
-        ax.set_title(s, fontsize=10)
-        bx.set(xlabel="t [s]", ylabel="distance from the\ncalibrated path [mm]", yscale="symlog",
-               ylim=(0, None))
-        bx.grid(alpha=0.3)
+        ax.set_title(s)
+        distance_axis(bx, curves, "distance from the\ncalibrated path [mm]")
     nc = min(4, 2 * len(top))
     k = figure_legend(fig, top[0], ncol=nc)
     return [save(fig, out, "fig12_calibration_error.png",

@@ -10,9 +10,22 @@ import math
 from pathlib import Path
 
 import numpy as np
+from matplotlib.lines import Line2D
 
 from servo.experiments.plan import FINAL_MM, PaperPlan, Run, Trace
-from servo.experiments.plotting import STYLE, draw_xz, figure_legend, mark_ends, panels, plt, save
+from servo.experiments.plotting import (
+    COLUMN_IN,
+    STYLE,
+    distance_axis,
+    draw_xz,
+    figure_legend,
+    mark_ends,
+    mark_stop,
+    panels,
+    plt,
+    save,
+    styled,
+)
 from servo.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
 from servo.metrics import distance_to_path_mm, hand_path_distance_mm
 
@@ -236,6 +249,7 @@ def camera_turn_result(traces: dict[Run, Trace], plan: PaperPlan,
                             [table], figures, notes)
 
 
+@styled
 def plot_turning(traces, plan, g, out: Path) -> list[str]:
     """fig13_turning_hand_paths.png, fig14_left_image_x.png, fig15_parallax.png."""
     if not plan.turn_scenarios:
@@ -245,6 +259,7 @@ def plot_turning(traces, plan, g, out: Path) -> list[str]:
     colors = {"in-phase": "tab:orange", "opposite": "tab:green"}
     for ax, bx, s in zip(top, bottom, plan.turn_scenarios, strict=True):
         draw_xz(ax, g, with_region=False, with_head=False)
+        curves, stopped = [], False
         for f in plan.turn_forms:
             ref = traces[Run(s, f)]
             h = ref.hand * 1e3
@@ -256,8 +271,9 @@ def plot_turning(traces, plan, g, out: Path) -> list[str]:
                 ls = "-" if f == "lvs-atan" else "--"
                 ax.plot(h[:, 0], h[:, 2], color=colors[p], lw=1.0, ls=ls,
                         label=f"{STYLE[f]['label']} turning {p}")
-                bx.plot(tr.t, distance_to_path_mm(tr.hand, ref.hand), color=colors[p], lw=1.0, ls=ls,
-                        label=f"{STYLE[f]['label']} {p}")
+                curves.append(distance_to_path_mm(tr.hand, ref.hand))
+                bx.plot(tr.t, curves[-1], color=colors[p], lw=1.0, ls=ls, label=f"{STYLE[f]['label']} {p}")
+                stopped |= mark_stop(ax, bx, tr, curves[-1], colors[p])
         if "frozen" in plan.turn_cvs:
             ref = traces[Run(s, "cvs", knob="camera_angles=frozen")]
             h = ref.hand * 1e3
@@ -268,13 +284,14 @@ def plot_turning(traces, plan, g, out: Path) -> list[str]:
                 ls = ":" if p == "opposite" else "-"
                 ax.plot(h[:, 0], h[:, 2], color="tab:red", lw=1.0, ls=ls,
                         label=f"C-VS frozen angles, turning {p}")
-                bx.plot(tr.t, distance_to_path_mm(tr.hand, ref.hand), color="tab:red", lw=1.0, ls=ls,
-                        label=f"C-VS frozen {p}")
+                curves.append(distance_to_path_mm(tr.hand, ref.hand))
+                bx.plot(tr.t, curves[-1], color="tab:red", lw=1.0, ls=ls, label=f"C-VS frozen {p}")
+                stopped |= mark_stop(ax, bx, tr, curves[-1], "tab:red")
+        if stopped:
+            ax.plot([], [], "kx", ms=7, mew=1.6, ls="", label="stopped without converging")
         mark_ends(ax, traces[Run(s, plan.turn_forms[0])])
-        ax.set_title(s, fontsize=10)
-        bx.set(xlabel="t [s]", ylabel="distance from the\nfixed-camera path [mm]", yscale="symlog",
-               ylim=(0, None))
-        bx.grid(alpha=0.3)
+        ax.set_title(s)
+        distance_axis(bx, curves, "distance from the\nfixed-camera path [mm]")
     nc = min(4, 2 * len(top))
     k = figure_legend(fig, top[0], ncol=nc)
     amp = f"{plan.turn_amp_deg:g} deg at {plan.turn_freq_hz:g} Hz"
@@ -285,28 +302,31 @@ def plot_turning(traces, plan, g, out: Path) -> list[str]:
     s = "paper-1" if "paper-1" in plan.turn_scenarios else plan.turn_scenarios[0]
     f, p = plan.turn_forms[0], plan.turn_phases[0]
     fixed, turn = traces[Run(s, f)], traces[Run(s, f, turn=p)]
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    fig, ax = plt.subplots(figsize=(COLUMN_IN, 3.0), layout="constrained")
     for tr, ls, what in ((fixed, "--", "fixed"), (turn, "-", f"turning {p}")):
         ax.plot(tr.t, tr.hand_px[:, 0], "b", ls=ls, lw=1.2, label=f"hand, {what}")
         ax.plot(tr.t, tr.target_px[:, 0], "r", ls=ls, lw=1.2, label=f"target, {what}")
     ax.set(xlabel="t [s]", ylabel="u^L [px]", title=f"{s}, {STYLE[f]['label']}")
-    ax.legend(fontsize=8)
+    figure_legend(fig, ax, ncol=2)
     names.append(save(fig, out, "fig14_left_image_x.png",
                        "Fig 14 analogue: X of hand and target in the left image"))
 
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
-    for tr, ls, what in ((fixed, "--", "fixed"), (turn, "-", f"turning {p}")):
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(COLUMN_IN, 4.8), sharex=True, layout="constrained")
+    for tr, ls in ((fixed, "--"), (turn, "-")):
         d = tr.hand_px - tr.target_px
-        a1.plot(tr.t, d[:, 0] - d[:, 1], "m", ls=ls, lw=1.2, label=f"(u^L - u^R) hand - target, {what}")
-        a1.plot(tr.t, (d[:, 0] + d[:, 1]) / 2, "g", ls=ls, lw=1.2,
-                label=f"(u^L + u^R)/2 hand - target, {what}")
+        a1.plot(tr.t, d[:, 0] - d[:, 1], "m", ls=ls, lw=1.2)
+        a1.plot(tr.t, (d[:, 0] + d[:, 1]) / 2, "g", ls=ls, lw=1.2)
         err = np.max(np.abs(d[:, :2]), axis=1)
-        a2.semilogy(tr.t, np.maximum(err, 1e-4), "k", ls=ls, lw=1.2, label=what)
-    a2.axhline(turn.metrics["spec"]["tol_px"], color="0.5", lw=0.8, label="tolerance")
-    a1.set(ylabel="px", title=f"{s}, {STYLE[f]['label']}")
-    a1.legend(fontsize=7)
-    a2.set(xlabel="t [s]", ylabel="max |u_hand - u_target| [px]")
-    a2.legend(fontsize=7)
+        a2.semilogy(tr.t, np.maximum(err, 1e-4), "k", ls=ls, lw=1.2)
+    tol = turn.metrics["spec"]["tol_px"]
+    a2.axhline(tol, color="0.5", lw=0.8)
+    a1.set(ylabel="hand - target [px]", title=f"{s}, {STYLE[f]['label']}")
+    a2.set(xlabel="t [s]", ylabel="servoed error\nmax |u_hand - u_target| [px]")
+    key = [("m", "-", "u^L - u^R"), ("g", "-", "(u^L + u^R)/2"), ("k", "-", "servoed error"),
+           ("0.5", "-", f"tolerance {tol:g} px"), ("0.3", "--", "fixed cameras"),
+           ("0.3", "-", f"turning {p}")]
+    fig.legend([Line2D([], [], color=c, ls=ls) for c, ls, _ in key], [t for *_, t in key],
+               loc="outside lower center", ncol=2, frameon=False)
     names.append(save(fig, out, "fig15_parallax.png",
                        "Fig 15 analogue: parallaxes between hand and target"))
     return names

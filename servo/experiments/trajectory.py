@@ -14,7 +14,7 @@ from calibration.design import (
 from plant.geometry import Geometry
 from servo.episode import build_law
 from servo.experiments.plan import FINAL_MM, PATH_CHANGED_MM, PaperPlan, Run, Trace
-from servo.experiments.plotting import STYLE, draw_xz, mark_ends, panels, save
+from servo.experiments.plotting import STYLE, draw_xz, figure_legend, mark_ends, panels, save, styled
 from servo.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
 from servo.gaze import GazeControl, GazeOff
 from servo.kinematic import simulate
@@ -152,6 +152,7 @@ def trajectory_result(traces: dict[Run, Trace], plan: PaperPlan, geometry: Geome
                             "(Fig 12)", claims, n, [table], figures, notes)
 
 
+@styled
 def plot_trajectories(traces, plan, g, out: Path) -> list[str]:
     """fig12_hand_paths.png (x-z) and fig12_joint_paths.png (j1-j2), one panel per scenario."""
     names = []
@@ -163,8 +164,8 @@ def plot_trajectories(traces, plan, g, out: Path) -> list[str]:
             h = tr.hand * 1e3
             ax.plot(h[:, 0], h[:, 2], **STYLE[law])
         mark_ends(ax, traces[Run(s, plan.laws[0])])
-        ax.set_title(f"{s} (o start, + target)", fontsize=10)
-        ax.legend(fontsize=8, loc="best")
+        ax.set_title(f"{s} (o start, + target)")
+    figure_legend(fig, axes[0], ncol=5)
     names.append(save(fig, out, "fig12_hand_paths.png",
                        "Fig 12 analogue: hand paths in x-z, PyBullet loop (gaze on)"))
 
@@ -175,14 +176,17 @@ def plot_trajectories(traces, plan, g, out: Path) -> list[str]:
         for law in plan.laws:
             tr = traces[Run(s, law)]
             j = np.degrees(tr.joints)
-            st = dict(STYLE[law])
-            st["label"] = f"{st['label']}: dev {fmt(tr.metrics['joint_path_deviation_deg'])} deg"
-            ax.plot(j[:, 1], j[:, 2], **st)
+            ax.plot(j[:, 1], j[:, 2], **STYLE[law])
         j = np.degrees(traces[Run(s, plan.laws[0])].joints)
         ax.plot(j[[0, -1], 1], j[[0, -1], 2], "k:", lw=1, label="straight segment")
         mark_ends(ax, traces[Run(s, plan.laws[0])], xz=False)
-        ax.set(xlabel="j1 [deg]", ylabel="j2 [deg]", title=f"{s} (o start)")
-        ax.legend(fontsize=8, loc="best")
+        short = {"lvs-atan": "atan", "lvs-linear": "linear", "cvs": "C-VS"}
+        dev = ", ".join(f"{short.get(law, law)} "
+                        f"{fmt(traces[Run(s, law)].metrics['joint_path_deviation_deg'])}"
+                        for law in plan.laws)
+        ax.set(xlabel="j1 [deg]", ylabel="j2 [deg]")
+        ax.set_title(f"{s} (o start)\ndeviation [deg]: {dev}", fontsize=7)
+    figure_legend(fig, axes[0], ncol=5)
     names.append(save(fig, out, "fig12_joint_paths.png",
                        "Sec 5.2: joint paths (j1, j2) of L-VS and C-VS, PyBullet loop"))
     return names
