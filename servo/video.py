@@ -53,11 +53,19 @@ def overlay_frame(k: int, row: dict, images: tuple, windows: dict, events: list,
         events=[(float(t), str(w)) for t, w in events])
 
 
+def _whole(image, width: int, height: int) -> np.ndarray:
+    """A whole view as uint8 RGB, blank (white) for a camera without images."""
+    if image is None:
+        return np.full((height, width, 3), 255, np.uint8)
+    return np.asarray(image)
+
+
 class VideoObserver:
     """A :class:`servo.loop.ServoLoop` observer: draws each period into a video and/or PNGs.
 
-    Renders both whole views each period (for the picture only, not the loop's readout) and
-    takes the windows from the perception block's :attr:`Percept.images`.
+    Captures both whole views each period (for the picture only, not the loop's readout; a
+    camera that reports points only gives a blank view) and takes the windows from the
+    perception block's :attr:`Percept.images`.
 
     Parameters
     ----------
@@ -73,8 +81,9 @@ class VideoObserver:
         self.sink = FrameSink(video, frames_dir, fps=30.0)
         self.planar = planar
 
-    def observe(self, k: int, sim, percept, frame: dict, events: list) -> None:
-        images = (np.asarray(sim.render("left")), np.asarray(sim.render("right")))
+    def observe(self, k: int, plant, percept, frame: dict, events: list) -> None:
+        W, H = plant.image_size
+        images = tuple(_whole(plant.capture(eye).image, W, H) for eye in _EYES)
         read = {}
         images_read = percept.images or {}
         win = images_read.get("windows") or {}
