@@ -63,8 +63,8 @@ positions; a version-1 log still loads, with those fields unknown (-1) or NaN.
 Durability: :class:`RunLogWriter` keeps the frames in memory and rewrites the whole file
 atomically (temporary file + ``os.replace``) at most about once a second and at close, so a
 Ctrl-C or a kill leaves the last complete file, missing at most about the last second. The
-interval grows when a rewrite gets expensive so that writing never takes more than about a
-tenth of the run's time (see ``benchmarks/log.py``).
+interval grows when a rewrite gets expensive: the next rewrite waits at least ten times as
+long as the last one took, so writing takes at most about a tenth of the run's time.
 """
 
 from __future__ import annotations
@@ -77,9 +77,12 @@ import os
 import time
 import zipfile
 from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
 import numpy as np
+
+from vision.camera import CameraParameters
 
 __all__ = ["SCHEMA_VERSION", "FIELDS", "MARKER_STATES", "BLOB_STATES", "LogError", "RunLog",
            "RunLogWriter", "load_log",
@@ -143,7 +146,6 @@ _CAMERA_KEYS = ("px", "py", "u0", "v0", "width", "height")
 
 def package_version() -> str:
     """Installed version of binocular-lvs, or ``"source"`` when run from a source tree."""
-    from importlib.metadata import PackageNotFoundError, version
     try:
         return version("binocular-lvs")
     except PackageNotFoundError:
@@ -173,7 +175,6 @@ class RunLog:
     @property
     def camera(self):
         """The intrinsics of the metadata as :class:`vision.camera.CameraParameters`."""
-        from vision.camera import CameraParameters
         return CameraParameters(**self.meta["camera"])
 
 

@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from calibration.log import MARKER_STATES
+from plant.sim import HAND_RADIUS, HAND_RGB
+from servo.faults import OCCLUDER_RGB
 from servo.loop import image_error_px
 from vision.overlay import FrameSink, OverlayFrame, draw
 
@@ -114,9 +116,6 @@ class ReplayScene:
     """
 
     def __init__(self, sim, log) -> None:
-        from plant.sim import HAND_RADIUS, HAND_RGB
-        from servo.faults import OCCLUDER_RGB
-
         if not np.isfinite(log.window_px).any():
             raise ValueError(f"{log.path}: the log holds no window rectangles (written before "
                              "schema version 2); rerun the episode with this lvs to replay it")

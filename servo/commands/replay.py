@@ -45,7 +45,7 @@ def _frames(text: str | None, n: int) -> range:
 
 
 def run(args: argparse.Namespace) -> int:
-    from calibration.log import load_log
+    from calibration.log import load_log  # import cost: see servo.commands
 
     if not args.video and not args.png:
         raise ValueError("nothing to write: give --video OUT.mp4 and/or --png DIR")
@@ -57,9 +57,9 @@ def run(args: argparse.Namespace) -> int:
     if log.meta["kind"] != "servo":
         raise ValueError(f"{args.log}: a {log.meta['kind']} log; lvs replay replays lvs servo runs")
     frames = _frames(args.frames, len(log))
-    from plant.geometry import Geometry
-    from plant.sim import HandEyeSim
-    from servo.video import replay
+    from plant.geometry import Geometry  # import cost: see servo.commands
+    from plant.sim import HandEyeSim  # import cost: see servo.commands
+    from servo.video import replay  # import cost: see servo.commands
 
     g = Geometry.from_cli_dict(log.meta["geometry"])
     with HandEyeSim(g, renderer=log.meta["extra"].get("renderer", "tiny")) as sim:

@@ -16,11 +16,10 @@ from servo.experiments.plotting import (
     STYLE,
     distance_axis,
     draw_xz,
-    figure_legend,
     mark_ends,
     panels,
     plt,
-    save,
+    save_with_legend,
     styled,
 )
 from servo.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
@@ -158,9 +157,7 @@ def plot_calibration(traces, plan, g, out: Path) -> list[str]:
             ax.plot([], [], color="tab:blue", lw=0.8, ls="--", label="L-VS under each knob")
         mark_ends(ax, base["cvs"])
         ax.set_title(s)
-        distance_axis(bx, curves, "distance from the\ncalibrated path [mm]")
-    nc = min(4, 2 * len(top))
-    k = figure_legend(fig, top[0], ncol=nc)
-    return [save(fig, out, "fig12_calibration_error.png",
-                  "Fig 12 analogue with calibration error: C-VS under each knob (L-VS dashed: unchanged)",
-                  legend_rows=-(-k // nc))]
+        distance_axis(bx, curves, "calibrated")
+    return [save_with_legend(fig, top, out, "fig12_calibration_error.png",
+                             "Fig 12 analogue with calibration error: C-VS under each knob "
+                             "(L-VS dashed: unchanged)")]

@@ -24,6 +24,7 @@ from servo.experiments.plotting import (
     panels,
     plt,
     save,
+    save_with_legend,
     styled,
 )
 from servo.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
@@ -291,13 +292,11 @@ def plot_turning(traces, plan, g, out: Path) -> list[str]:
             ax.plot([], [], "kx", ms=7, mew=1.6, ls="", label="stopped without converging")
         mark_ends(ax, traces[Run(s, plan.turn_forms[0])])
         ax.set_title(s)
-        distance_axis(bx, curves, "distance from the\nfixed-camera path [mm]")
-    nc = min(4, 2 * len(top))
-    k = figure_legend(fig, top[0], ncol=nc)
+        distance_axis(bx, curves, "fixed-camera")
     amp = f"{plan.turn_amp_deg:g} deg at {plan.turn_freq_hz:g} Hz"
-    names.append(save(fig, out, "fig13_turning_hand_paths.png",
-                       f"Fig 13 analogue: hand paths, cameras turning {amp} (unmeasured) vs fixed, gaze on",
-                       legend_rows=-(-k // nc)))
+    names.append(save_with_legend(
+        fig, top, out, "fig13_turning_hand_paths.png",
+        f"Fig 13 analogue: hand paths, cameras turning {amp} (unmeasured) vs fixed, gaze on"))
 
     s = "paper-1" if "paper-1" in plan.turn_scenarios else plan.turn_scenarios[0]
     f, p = plan.turn_forms[0], plan.turn_phases[0]

@@ -57,9 +57,8 @@ def panels(k: int, rows_per: int = 1):
     return fig, list(axes.flat[:k])
 
 
-def save(fig, out: Path, name: str, title: str, legend_rows: int = 0) -> str:
-    """Write ``name`` (a .png) and its PDF twin; return ``name``. ``legend_rows`` is unused
-    (the constrained layout places the legend)."""
+def save(fig, out: Path, name: str, title: str) -> str:
+    """Write ``name`` (a .png) and its PDF twin; return ``name``."""
     fig.suptitle(textwrap.fill(title, int(17 * fig.get_figwidth())), fontsize=8)
     for ext in FORMATS:
         fig.savefig(out / Path(name).with_suffix(f".{ext}"))
@@ -67,13 +66,14 @@ def save(fig, out: Path, name: str, title: str, legend_rows: int = 0) -> str:
     return name
 
 
-def distance_axis(ax, curves, label: str) -> None:
-    """A distance-over-time axis whose ticks can be read: linear from 0 to just above the
-    highest curve (``curves``, the plotted distances [mm]), so no run is clipped."""
+def distance_axis(bx, curves, reference: str) -> None:
+    """A lower panel: the distance from the ``reference`` path over time [mm], on a linear
+    axis from 0 to just above the highest of ``curves`` (the plotted distances), so that its
+    ticks can be read and no run is clipped."""
     peaks = [float(np.nanmax(c)) for c in curves if len(c) and np.isfinite(c).any()]
     top = max(peaks, default=0.0)
-    ax.set_ylim(0, top * 1.08 if top > 0 else 1.0)
-    ax.set(xlabel="t [s]", ylabel=label)
+    bx.set_ylim(0, top * 1.08 if top > 0 else 1.0)
+    bx.set(xlabel="t [s]", ylabel=f"distance from the\n{reference} path [mm]")
 
 
 def draw_xz(ax, g, with_region: bool = True, with_head: bool = True):
@@ -115,3 +115,9 @@ def mark_ends(ax, tr, xz=True):
     else:
         j = np.degrees(tr.joints)
         ax.plot(j[0, 1], j[0, 2], "ko", ms=5)
+
+
+def save_with_legend(fig, top: list, out: Path, name: str, title: str) -> str:
+    """One legend right under the panels (from the first upper panel's lines), then :func:`save`."""
+    figure_legend(fig, top[0], ncol=min(4, 2 * len(top)))
+    return save(fig, out, name, title)
