@@ -9,6 +9,7 @@ Examples:
   lvs servo --scenario paper-2 --law cvs --miscalibrate baseline_pct=10 --out out/cvs
   lvs servo --start -250,0,350 --target 0,40,420 --camera-turn 5,1 --json
   lvs servo --faults occluder:start=1 --out out/occluded --video out/occluded/run.mp4
+  lvs servo --scenario region --learn online --map out/start.json --out out/learned
 """
 
 from __future__ import annotations
@@ -46,6 +47,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--miscalibrate", action="append", default=[], metavar="KEY=VALUE",
                    help="what C-VS believes wrongly: camera_position_mm, baseline_pct, focal_pct, "
                         "camera_angle_deg, link_pct, camera_angles=frozen (repeatable)")
+    c.add_argument("--learn", choices=["off", "online"], default="off",
+                   help="online: L-VS learns R from the loop's increments while it servoes, "
+                        "starting from --map (or the model map); --out DIR gets map.json")
     c.add_argument("--gaze", choices=["on", "off"], default="on",
                    help="cameras fixate the hand-target midpoint from the images (default on)")
     c.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
@@ -115,6 +119,14 @@ def spec_from_args(args):
                          "record and calibrate with j0 in use")
     check_in_view(g, sc)
     faults = parse_faults(args.faults)
+    learner = None
+    if args.learn == "online":
+        if args.law != "lvs":
+            raise ValueError("--learn online learns L-VS's R: use it with --law lvs")
+        from calibration.design import model_map
+        from calibration.online import OnlineForwardMap
+        m = m or model_map(g, form=args.form, dims="planar" if sc.planar else "3d")
+        learner = OnlineForwardMap(m.R, m.region, m.dims)
     from servo.episode import EpisodeSpec  # import cost: see servo.commands
 
     return EpisodeSpec(
@@ -122,7 +134,7 @@ def spec_from_args(args):
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
         render=args.render, supersample=args.supersample, lambda_=args.lambda_, renderer=args.renderer,
-        faults=faults, realtime=args.realtime,
+        faults=faults, realtime=args.realtime, learner=learner,
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
@@ -154,6 +166,15 @@ def run(args) -> int:
     if args.out:
         ep.save(args.out)
         ep.plot(args.out)
+    learned = None
+    if spec.learner is not None:
+        from calibration.design import model_map
+        from calibration.online import learned_map
+        start = spec.map or model_map(spec.geometry, form=spec.form,
+                                      dims="planar" if spec.scenario.planar else "3d")
+        learned = learned_map(spec.learner, start, episodes=1, scenario=spec.scenario.name)
+        if args.out:
+            learned.save(os.path.join(args.out, "map.json"))
     m = ep.metrics
     if args.json:
         json.dump(m, sys.stdout)
@@ -177,8 +198,15 @@ def run(args) -> int:
             for where in (args.video, args.frames and f"{args.frames}/frame_{m['steps'] - 1:06d}.png"):
                 if where:
                     print(f"  look at {where}")
+        if learned is not None:
+            with np.printoptions(precision=3, suppress=True):
+                print(f"  learned online: {spec.learner.updates} updates, {spec.learner.refused} "
+                      f"refused, {len(spec.learner.counted)} of {len(spec.learner.cells)} cells "
+                      f"determined; R (rad/rad) = {np.array2string(learned.R, separator=', ')}"
+                      .replace("\n", ""))
         if args.out:
-            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots (PNG and PDF)")
+            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots (PNG and PDF)"
+                  + (", map.json" if learned is not None else ""))
         for what, where in (("video", args.video), ("frames", args.frames)):
             if where:
                 print(f"  wrote the {what} {where}")
