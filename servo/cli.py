@@ -21,6 +21,7 @@ from importlib.metadata import PackageNotFoundError, version
 # Subcommands in the order ``lvs --help`` lists them: name -> module in servo.commands.
 COMMANDS = {
     "servo": "servo",
+    "replay": "replay",
     "record": "record",
     "calibrate": "calibrate",
     "track": "track",

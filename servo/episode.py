@@ -262,7 +262,7 @@ def episode_metrics(log, outcome, spec: EpisodeSpec, convergence=None) -> dict:
 
 
 def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
-                plant: HandEyePlant | None = None) -> Episode:
+                plant: HandEyePlant | None = None, observer=None) -> Episode:
     """Run one image-in-the-loop episode.
 
     Parameters
@@ -277,6 +277,9 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
         and target); default the PyBullet plant :class:`plant.sim.HandEyeSim` of
         ``spec.geometry``, put there. Metrics that need ground truth (final error in mm,
         true image error, paths) are None without :class:`plant.interface.GroundTruth`.
+    observer : object, optional
+        Called every period (:class:`servo.loop.ServoLoop`'s ``observer``, e.g.
+        :class:`servo.video.VideoObserver`); closed here when the run ends.
     """
     g, design = spec.geometry, spec.model or spec.geometry
     camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
@@ -312,10 +315,14 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                     return None if alpha is None else (alpha, g.head, g.E)
 
                 loop = ServoLoop(plant, eyes, task, gaze, config, log, turn=spec.camera_turn,
-                                 faults=spec.faults, head_state=head_state)
+                                 faults=spec.faults, head_state=head_state, observer=observer)
                 if paced is not None:
                     paced.start()
-                outcome = loop.run()
+                try:
+                    outcome = loop.run()
+                finally:
+                    if observer is not None:
+                        observer.close()
             run_log = load_log(str(Path(out_dir) / "run.npz"))
     finally:
         if tmp is not None:

@@ -169,13 +169,19 @@ class ServoLoop:
         are collected at the end.
     head_state : callable, optional
         ``() -> (alpha, head, E)`` for the tracker's ring normal; default none (line of sight).
+    observer : object, optional
+        ``observe(k, plant, percept, frame, events)`` after each period is logged (``frame``:
+        the log's fields of the period; ``events``: every event so far, ``[[t_s, text], ...]``),
+        e.g. :class:`servo.video.VideoObserver`; its owner closes it. Nothing is called
+        without one.
     """
 
     def __init__(self, plant: HandEyePlant, perception: Perception, task, gaze, config: LoopConfig,
-                 log, turn=None, faults=(), head_state=None) -> None:
+                 log, turn=None, faults=(), head_state=None, observer=None) -> None:
         self.plant, self.perception, self.task, self.gaze = plant, perception, task, gaze
         self.config, self.log = config, log
         self.turn, self.faults, self.head_state = turn, list(faults), head_state
+        self.observer = observer
         self.rules = config.stop_rules()
         self.truth = plant if isinstance(plant, GroundTruth) else None
 
@@ -185,6 +191,13 @@ class ServoLoop:
         if lo is None or not np.all(np.isfinite(joints)):
             return u if lo is None else np.zeros(3)
         return joint_limit_guard(u, joints, lo, hi, self.task.dt)[0]
+
+    def _events(self) -> list[list]:
+        """The stop rules' and the faults' events so far, ``[[t_s, text], ...]`` in time order."""
+        every = list(self.rules.events)
+        for fault in self.faults:
+            every.extend(fault.events)
+        return [[t_s, what] for t_s, what in sorted(every, key=lambda e: e[0])]
 
     def _truth_row(self) -> dict:
         """The ground-truth fields of the log (none without ground truth: NaN in the log)."""
@@ -204,6 +217,8 @@ class ServoLoop:
         delay: deque = deque(maxlen=cfg.latency_frames + 1)
         verdict = None
         u_last = w_last = np.zeros(3)    # the last command computed from measured features
+        n_logged = 0                     # events written to the log so far
+        unclocked = 0.0                  # render time of the observer, not of the loop
         clock = time.perf_counter
         spent = dict.fromkeys(("control", "log", "physics"), 0.0)
         seen0, render0 = dict(self.perception.time_s), RENDER_CLOCK["wall_s"]
@@ -248,30 +263,46 @@ class ServoLoop:
             t_log = clock()
             spent["control"] += t_log - t_control
             valid = np.isfinite(raw).all(axis=1) & np.isfinite(smooth).all(axis=1)  # hand, target
-            self.log.append(
+            frame = dict(
                 t=t, joints=m.joints, joint_velocity_cmd=u, camera_angles=alpha,
                 hand_raw=raw[0], hand_smooth=smooth[0], target_raw=raw[1], target_smooth=smooth[1],
                 hand_valid=bool(valid[0]), target_valid=bool(valid[1]),
-                cameras_moving=bool(np.any(w != 0)), **self._truth_row())
+                cameras_moving=bool(np.any(w != 0)), marker_state=p.marker_state,
+                blob_state=p.blob_state, window_px=p.window_px, predicted_px=p.predicted,
+                **self._truth_row())
+            n_events = len(rules.events)
+            for fault in self.faults:
+                n_events += len(fault.events)
+                if getattr(fault, "position", None) is not None:  # a sphere in the scene
+                    frame[f"{fault.kind}_position"] = fault.position
+            self.log.append(**frame)
+            if n_events != n_logged:  # events reach the log as they happen (a kill keeps them)
+                n_logged = n_events
+                self.log.update_extra(events=self._events())
             t_physics = clock()
             spent["log"] += t_physics - t_log
+            if self.observer is not None:
+                render_before = RENDER_CLOCK["wall_s"]
+                self.observer.observe(k, plant, p, frame, self._events())
+                observed = clock() - t_physics
+                spent["observe"] = spent.get("observe", 0.0) + observed
+                unclocked += RENDER_CLOCK["wall_s"] - render_before  # not the loop's render
+                t_physics += observed
             if halt:
                 break
             plant.step_frame()
             spent["physics"] += clock() - t_physics
         stop, text = verdict.stop or "timeout", verdict.text
         wall = clock() - wall0
-        render = RENDER_CLOCK["wall_s"] - render0
+        render = RENDER_CLOCK["wall_s"] - render0 - unclocked
         seen = {key: v - seen0[key] for key, v in self.perception.time_s.items()}
         spent = {"render": render, "readout": seen["readout"] - render, "track": seen["track"],
                  "smooth": seen["smooth"], **spent}
         plant.step_frame()  # one frame at zero command: how fast is the arm still moving?
         after = float(np.max(np.abs(plant.joint_velocities())))
-        events = list(rules.events)
-        for fault in self.faults:
-            events.extend(fault.events)
-        events.sort(key=lambda e: e[0])
-        self.log.update_extra(events=[[t_s, what] for t_s, what in events], stop_reason=stop)
+        every = self._events()
+        events = [tuple(e) for e in every]
+        self.log.update_extra(events=every, stop_reason=stop, stop_frame=k, stop_time_s=round(k * dt, 6))
         self.log.flush()
         return LoopOutcome(stop_reason=stop, frames=k + 1, sim_time_s=k * dt, wall_time_s=wall,
                            reason_text=text, events=events, joint_speed_after_stop_rad_s=after,

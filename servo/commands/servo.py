@@ -8,6 +8,7 @@ Examples:
   lvs servo
   lvs servo --scenario paper-2 --law cvs --miscalibrate baseline_pct=10 --out out/cvs
   lvs servo --start -250,0,350 --target 0,40,420 --camera-turn 5,1 --json
+  lvs servo --faults occluder:start=1 --out out/occluded --video out/occluded/run.mp4
   lvs servo --scenario region --learn online --map out/start.json --out out/learned
 """
 
@@ -85,6 +86,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write metrics.json, run.npz and plots here")
     o.add_argument("--json", action="store_true", help="print metrics.json on stdout, nothing else")
+    o.add_argument("--video", metavar="OUT.mp4",
+                   help="draw every period (both eyes, windows, marks, states, faults) into an MP4")
+    o.add_argument("--frames", metavar="DIR", help="the same pictures as PNG files, one per period")
 
 
 def spec_from_args(args):
@@ -139,13 +143,29 @@ def spec_from_args(args):
                         resume_on_reappear=args.resume_on_reappear))
 
 
+def _check_outputs(video: str | None, frames: str | None) -> None:
+    """--video must name an .mp4 file in a writable place, --frames a folder."""
+    if video is not None:
+        if not video.lower().endswith(".mp4"):
+            raise ValueError(f"--video {video}: give a file name ending in .mp4")
+        if os.path.isdir(video):
+            raise ValueError(f"--video {video}: is a directory; give a file name ending in .mp4")
+    if frames is not None and os.path.exists(frames) and not os.path.isdir(frames):
+        raise ValueError(f"--frames {frames}: is a file; give a directory for the PNG files")
+
+
 def run(args) -> int:
     spec = spec_from_args(args)
     from servo.episode import run_episode  # import cost: see servo.commands
     if args.out and os.path.exists(args.out) and not os.path.isdir(args.out):
         raise ValueError(f"--out {args.out}: is a file; give a directory for metrics.json, "
                          "run.npz and the plots")
-    ep = run_episode(spec, args.out)
+    observer = None
+    if args.video or args.frames:
+        _check_outputs(args.video, args.frames)
+        from servo.video import VideoObserver  # import cost: see servo.commands
+        observer = VideoObserver(args.video, args.frames, planar=spec.scenario.planar)
+    ep = run_episode(spec, args.out, observer=observer)
     if args.out:
         ep.save(args.out)
         ep.plot(args.out)
@@ -175,8 +195,12 @@ def run(args) -> int:
         if m["deadline_misses"] is not None:
             print(f"  real time (30 Hz): {m['deadline_misses']} deadline misses, worst "
                   f"overrun {m['worst_overrun_ms']:.1f} ms")
-        if m["stop_reason"] != "converged" and m.get("stop_detail"):
-            print(f"  stopped: {m['stop_detail']}")
+        if m["stop_reason"] != "converged":
+            print(f"  stopped at frame {m['steps'] - 1}, t = {m['sim_time_s']:.3f} s"
+                  + (f": {m['stop_detail']}" if m.get("stop_detail") else ""))
+            for where in (args.video, args.frames and f"{args.frames}/frame_{m['steps'] - 1:06d}.png"):
+                if where:
+                    print(f"  look at {where}")
         if learned is not None:
             with np.printoptions(precision=3, suppress=True):
                 print(f"  learned online: {spec.learner.updates} updates, {spec.learner.refused} "
@@ -184,6 +208,9 @@ def run(args) -> int:
                       f"determined; R (rad/rad) = {np.array2string(learned.R, separator=', ')}"
                       .replace("\n", ""))
         if args.out:
-            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots"
+            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots (PNG and PDF)"
                   + (", map.json" if learned is not None else ""))
+        for what, where in (("video", args.video), ("frames", args.frames)):
+            if where:
+                print(f"  wrote the {what} {where}")
     return 0 if m["stop_reason"] in ("converged",) else 1
