@@ -22,8 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from calibration.design import model_map
 from calibration.log import RunLogWriter, load_log
-from calibration.maps import CalibrationMap, model_map
+from calibration.maps import CalibrationMap
+from calibration.online import OnlineForwardMap
 from calibration.perception import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, StereoPerception
 from plant.geometry import Geometry
 from plant.interface import HandEyePlant
@@ -34,10 +36,11 @@ from servo.faults import FeatureCorruption
 from servo.gaze import CameraTurn, GazeControl, GazeOff
 from servo.kinematic import gaze_angles
 from servo.laws import ConventionalVS, LinearVS, Miscalibration
+from servo.learning import OnlineLVS
 from servo.loop import LoopConfig, ServoLoop, image_error_px
 from servo.metrics import hand_path_length_mm, joint_path_deviation_deg
 from servo.scenarios import Scenario
-from servo.task import ServoTask
+from servo.task import LAMBDA, ServoTask
 from vision.camera import CameraParameters
 from vision.stereo import StereoTracker
 
@@ -81,8 +84,8 @@ class EpisodeSpec:
         k of the window readout.
     window_factor : float
         Side of a marker window in units of the marker's size.
-    gain : float
-        lambda [1/s].
+    lambda_ : float
+        The gain lambda [1/s] (``metrics.json``'s ``spec`` calls it ``gain``).
     vmax : float
         Joint speed limit [rad/s] (saturation keeps the direction).
     loop : LoopConfig
@@ -92,6 +95,9 @@ class EpisodeSpec:
     realtime : bool
         Pace the plant at wall-clock rate (:class:`plant.pacing.Paced`); metrics then report
         ``deadline_misses`` and ``worst_overrun_ms``.
+    learner : calibration.online.OnlineForwardMap, optional
+        L-VS learns its R online while it servoes (:class:`servo.learning.OnlineLVS`),
+        starting from the learner's R (``map`` is then only where that came from).
     """
 
     geometry: Geometry
@@ -106,12 +112,13 @@ class EpisodeSpec:
     render: str = "windows"
     supersample: int = SUPERSAMPLE
     window_factor: float = WINDOW_FACTOR
-    gain: float = 1.5
+    lambda_: float = LAMBDA
     vmax: float = 1.0
     loop: LoopConfig = field(default_factory=LoopConfig)
     faults: list = field(default_factory=list)
     renderer: str = "tiny"
     realtime: bool = False
+    learner: OnlineForwardMap | None = None
 
     def describe(self) -> dict:
         """JSON-ready description (mm, deg) for the log and metrics."""
@@ -121,7 +128,7 @@ class EpisodeSpec:
             "target_mm": np.round(self.scenario.target * 1e3, 6).tolist(),
             "law": self.law, "form": self.form, "gaze": self.gaze,
             "camera_turn": None if self.camera_turn is None else self.camera_turn.describe(),
-            "render": self.render, "supersample": self.supersample, "gain": self.gain,
+            "render": self.render, "supersample": self.supersample, "gain": self.lambda_,
             "vmax_rad_s": self.vmax, "miscalibration": self.miscalibration.to_cli_dict(),
             "map": None if self.map is None else self.map.mode,
             "max_time_s": self.loop.max_time_s, "tol_px": self.loop.tol_px,
@@ -130,6 +137,7 @@ class EpisodeSpec:
             "resume_on_reappear": self.loop.resume_on_reappear,
             "renderer": self.renderer, "realtime": self.realtime,
             "model_geometry": None if self.model is None else self.model.to_cli_dict(),
+            "learn": "online" if self.learner is not None else "off",
         }
 
 
@@ -140,12 +148,15 @@ def build_law(spec: EpisodeSpec, camera: CameraParameters):
     design = spec.model or spec.geometry
     if spec.law == "cvs":
         return ConventionalVS(design, camera, planar=planar, miscalibration=spec.miscalibration)
+    form = spec.map.form if spec.map is not None else spec.form
+    if spec.learner is not None:
+        return OnlineLVS(spec.learner, camera, form)
     m = spec.map or model_map(design, form=spec.form, dims="planar" if planar else "3d")
     R = np.asarray(m.R)
     if planar:
         R = R[1:, :2]
     # a learned map holds R for the form of eq (4) it was fitted in; servo in that form
-    return LinearVS(R=R, form=spec.map.form if spec.map is not None else spec.form, camera=camera)
+    return LinearVS(R=R, form=form, camera=camera)
 
 
 @dataclass
@@ -272,7 +283,7 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                 plant.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target)
             paced = Paced(plant) if spec.realtime else None
             plant = paced or plant
-            task = ServoTask(law, gain=spec.gain, vmax=spec.vmax, joint_lower=g.joint_lower,
+            task = ServoTask(law, lambda_=spec.lambda_, vmax=spec.vmax, joint_lower=g.joint_lower,
                              joint_upper=g.joint_upper, dt=plant.FRAME_DT)
             with RunLogWriter(str(Path(out_dir) / "run.npz"), kind="servo", geometry=g, camera=camera,
                               seed=spec.loop.seed, extra=spec.describe()) as log:
