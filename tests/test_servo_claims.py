@@ -6,6 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from calibration.design import model_map
 from plant.geometry import Geometry
 from servo.episode import EpisodeSpec, run_episode
 from servo.gaze import CameraTurn
@@ -52,8 +53,6 @@ PLANTS = {
 def _perturbed_episode(plant: str, R_sign: float = 1.0):
     """L-VS with R fixed (the nominal model map, sign ``R_sign``), the law's pixel
     normalisation the nominal camera's, on a true plant perturbed as ``PLANTS[plant]``."""
-    from calibration.maps import model_map
-
     true = G.with_overrides(PLANTS[plant])
     nominal = model_map(G, form="atan", dims="planar")
     spec = dataclasses.replace(BASE, geometry=true, model=G, scenario=SCENARIOS["region-back"](true),
