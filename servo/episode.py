@@ -138,8 +138,8 @@ class EpisodeSpec:
             "seed": self.loop.seed, "faults": [f.describe() for f in self.faults],
             "resume_on_reappear": self.loop.resume_on_reappear,
             "renderer": self.renderer, "realtime": self.realtime,
-            "learn": "online" if self.learner is not None else "off",
             "model_geometry": None if self.model is None else self.model.to_cli_dict(),
+            "learn": "online" if self.learner is not None else "off",
         }
 
 
