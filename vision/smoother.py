@@ -128,6 +128,19 @@ class FeatureSmoother:
         """Predicted position at the next frame, shape (n,) (for tracking windows)."""
         return (self.kf.F @ self.kf.x)[: self.n, 0]
 
+    def gate_distance(self, z: np.ndarray) -> float:
+        """Squared Mahalanobis distance of ``z`` (shape (n,)) from the next prediction, as the
+        gate of :meth:`update` computes it, without changing the state (0 before the
+        first measurement: 0)."""
+        if not self.initialised:
+            return 0.0
+        F, P = self.kf.F, self.kf.P
+        x = F @ self.kf.x
+        P = F @ P @ F.T + self.kf.Q
+        y = np.asarray(z, dtype=float).reshape(self.n) - (self.kf.H @ x)[:, 0]
+        S = self.kf.H @ P @ self.kf.H.T + self.kf.R + self.gate_floor ** 2 * np.eye(self.n)
+        return float(y @ np.linalg.solve(S, y))
+
     def update(self, z: np.ndarray | None) -> np.ndarray:
         """One frame: predict, then gate and fuse ``z`` (shape (n,), or None / any NaN = missed).
 

@@ -1,0 +1,74 @@
+"""The dot tracker on real camera frames (ViSP's data; read in place, never copied here).
+
+No ground truth comes with these images: each test derives its own reference — a centroid of
+a threshold from the dot's own histogram (Otsu), a grid's homography, the dots' known number.
+"""
+
+import cv2
+import numpy as np
+import pytest
+
+from tests._realdata import real
+from vision.dot import DotTracker, find_dots
+from vision.grid import homography_rms, order_grid
+
+# where a user clicks in mire-2's first frame: the disc, then the four small dots
+MIRE2_INIT = [(160, 213), (85, 179), (215, 167), (243, 248), (93, 266)]
+
+
+def _otsu_centroid(img: np.ndarray, uv: np.ndarray, half: int) -> np.ndarray:
+    """Independent centre: binary centroid of the region holding ``uv`` above Otsu's
+    threshold of the window's own histogram."""
+    u, v = int(round(uv[0])), int(round(uv[1]))
+    x0, y0 = max(u - half, 0), max(v - half, 0)
+    win = img[y0:v + half + 1, x0:u + half + 1]
+    t, _ = cv2.threshold(win, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    _, lab = cv2.connectedComponents((win > t).astype(np.uint8), connectivity=8)
+    ys, xs = np.nonzero(lab == lab[v - y0, u - x0])
+    return np.array([xs.mean() + x0, ys.mean() + y0])
+
+
+def test_mire2_all_501_frames_five_dots():
+    d = real("visp-mire2")
+    frames = [cv2.imread(str(d / f"image.{k:04d}.png"), cv2.IMREAD_GRAYSCALE) for k in range(1, 502)]
+    trackers = [DotTracker() for _ in MIRE2_INIT]
+    track = np.zeros((len(frames), len(MIRE2_INIT), 2))
+    for k, img in enumerate(frames):
+        for j, tr in enumerate(trackers):
+            dot = tr.init(img, MIRE2_INIT[j]) if k == 0 else tr.track(img)  # raises if lost
+            assert "coasted" not in dot.flags, f"dot {j} coasted at frame {k}"
+            track[k, j] = dot.center
+    halves = [45] + [12] * 4  # the disc is ~55 px wide, the dots ~15
+    err = np.array([[np.hypot(*(_otsu_centroid(img, track[k, j], halves[j]) - track[k, j]))
+                     for j in range(len(MIRE2_INIT))] for k, img in enumerate(frames)])
+    assert np.median(err) <= 0.2 and np.percentile(err, 95) <= 0.5, (np.median(err), np.percentile(err, 95))
+    for j in range(len(MIRE2_INIT)):  # per dot as well
+        assert np.median(err[:, j]) <= 0.2 and np.percentile(err[:, j], 95) <= 0.5, j
+    step = np.hypot(*np.diff(track, axis=0).transpose(2, 0, 1))  # (frames - 1, dots)
+    # the real jumps (image.0002-0004 and image.0201) are there and were followed (every
+    # frame's centre agrees with the independent one, so the steps are the board's)
+    assert step[0:3].max() >= 8.0 and step[199].max() >= 12.0
+    assert np.all(step[199] >= 6.0)
+
+
+@pytest.mark.parametrize("folder, pattern", [("visp-grid36", "grid36-*.png"),
+                                             ("visp-circles", "circles-*.jpg")])
+def test_grids_36_dots_and_homography_rms(folder, pattern):
+    paths = sorted(real(folder).glob(pattern))
+    assert len(paths) >= 4
+    for p in paths:
+        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        dots = find_dots(img)
+        assert len(dots) == 36, p.name
+        ordered = order_grid(np.array([x.center for x in dots]), 6, 6)
+        assert homography_rms(ordered, 6, 6) <= 0.35, p.name
+
+
+def test_blob_tutorial_target_has_four_dots():
+    img = cv2.imread(str(real("visp-blob") / "target.pgm"), cv2.IMREAD_GRAYSCALE)
+    dots = find_dots(img)
+    assert len(dots) == 4
+    for x in dots:  # dark dots on light paper, whole, of one size
+        assert x.level[0] < x.background[0] - 50 and not x.flags
+    areas = [x.area for x in dots]
+    assert max(areas) < 1.2 * min(areas)
