@@ -206,6 +206,23 @@ def _score(p: np.ndarray, b: np.ndarray, w: np.ndarray, dd: float) -> tuple[np.n
     return s, r2
 
 
+def _reject_achromatic(p: np.ndarray, b: np.ndarray, s: np.ndarray, color: Sequence[float],
+                       unmix: tuple = ()) -> None:
+    """Zero the score ``s`` (in place) where a pixel's colour is mostly grey.
+
+    ``s_a`` is the score with the grey axis projected out (:func:`_prepare`'s ``achromatic``):
+    a mixture of background, marker and greys has ``s_a`` = its marker share, a grey, black or
+    white pixel ``s_a = 0`` whatever its ``s``. Where ``s_a < 0.4 s`` the pixel's score owes
+    more to grey than to the marker's colour: it is no marker (a grey disc, a black dot, a
+    grey bar over the marker), yet a shaded marker (dimmed towards black, ``s_a / s >= 0.5``
+    down to a third of its brightness) keeps its full score.
+    """
+    _, wa = _score_vector(tuple(color), tuple(np.asarray(b, dtype=np.float32).tolist()),
+                          tuple(tuple(c) for c in unmix), True)
+    sa = cv2.transform(p - b, wa[None, :])
+    s[sa < 0.4 * s] = 0.0
+
+
 def coverage_map(region: np.ndarray, color: Sequence[float],
                  background: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per-pixel coverage estimate ``s`` and colour residual ``r`` of a marker colour.
@@ -566,7 +583,10 @@ class BlobTracker:
         Other marker colours whose mixtures with the background must score no coverage
         (the hand's red anti-aliased edge inside the ring's hole is no ring).
     achromatic : bool
-        Also project out the grey axis: greys (the arm, shading of a white background) score 0.
+        Also project out the grey axis from the coverage: greys (the arm, shading of a white
+        background) score 0 and a shaded marker scores its brightness. Either way a pixel
+        whose colour is mostly grey is never the marker (:func:`_reject_achromatic`): a grey
+        or black blob is not found and a grey object over the marker is not merged into it.
     pole_tol_px, pole_tol_binary_px : float
         Ring: largest disagreement [px] between the centres of its outer and inner edge for
         the fast moment estimate, on coverage images and on all-or-nothing pixels
@@ -586,6 +606,10 @@ class BlobTracker:
         if shape != "disc" and camera is None:
             raise ValueError(f"shape={shape!r} needs camera=CameraParameters(...)")
         self.color = parse_color(color)
+        if max(self.color) - min(self.color) < 30:
+            raise ValueError(f"colour {tuple(int(c) for c in self.color)} is a grey: the coloured-marker "
+                             "tracker never takes grey, black or white for a marker; for grey-level "
+                             "dots use vision.dot (lvs track --gray)")
         self.image_size = image_size if image_size is not None else (
             (camera.width, camera.height) if camera is not None else None)
         self.background = None if background is None else np.asarray(background, dtype=float)
@@ -744,6 +768,8 @@ class BlobTracker:
                 validate: bool, window_edge: bool, normal: Sequence[float] | None) -> Blob:
         p, b, dd, w = _prepare(region, self.color, self.background, self.unmix, self.achromatic)
         s, r2 = _score(p, b, w, dd)
+        if not self.achromatic:
+            _reject_achromatic(p, b, s, self.color, self.unmix)
         mask = ((s > 0.5 * self.level) & (r2 < 0.36)).view(np.uint8)  # residual r < 0.6
         n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
         stats, cents = stats.tolist(), cents.tolist()  # Python lists: cheap to index per blob
