@@ -156,9 +156,10 @@ def _check_meta(meta: dict[str, Any], where: str) -> None:
     if not isinstance(meta.get("geometry"), dict):
         raise LogError(f"{where}: metadata has no 'geometry' object")
     cam = meta.get("camera")
-    if not isinstance(cam, dict) or set(cam) != set(_CAMERA_KEYS):
-        raise LogError(f"{where}: metadata 'camera' must hold exactly {', '.join(_CAMERA_KEYS)}")
-    for k in _CAMERA_KEYS:
+    if not isinstance(cam, dict) or not set(_CAMERA_KEYS) <= set(cam) <= set(_CAMERA_KEYS) | {"kud", "kdu"}:
+        raise LogError(f"{where}: metadata 'camera' must hold exactly {', '.join(_CAMERA_KEYS)} "
+                       "(and optionally kud, kdu)")
+    for k in cam:
         v = cam[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise LogError(f"{where}: camera {k} is {v!r}, not a finite number")
@@ -229,7 +230,8 @@ class RunLogWriter:
             "schema_version": SCHEMA_VERSION, "kind": kind,
             "geometry": geometry.to_cli_dict(),
             "camera": {k: (int(v) if k in ("width", "height") else float(v))
-                       for k, v in dataclasses.asdict(camera).items()},
+                       for k, v in dataclasses.asdict(camera).items()
+                       if k in _CAMERA_KEYS or v != 0.0},  # kud, kdu: only when distorted
             "seed": seed, "package_version": package_version(),
             "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "extra": extra or {},

@@ -10,10 +10,18 @@ convention; ViSP's ``vpImagePoint(i, j)`` is (row, column) = (v, u), the other o
 Every array here is (u, v) unless a name says ``ij``.
 
 Camera frame: x right, y down, z along the optical axis (as Sigma_0 itself).
+
+Radial distortion, ViSP's two one-coefficient models: ``kud`` maps undistorted to
+distorted, ``u = u0 + px x (1 + kud r^2)`` with ``r^2 = x^2 + y^2`` (:meth:`meter_to_pixel`);
+``kdu`` maps distorted to undistorted, ``x = (u - u0)/px (1 + kdu r_d^2)`` with
+``r_d^2 = ((u - u0)/px)^2 + ((v - v0)/py)^2`` (:meth:`pixel_to_meter`). Both 0 by default.
+A ``CAM.json`` (``lvs calibrate-camera``) holds ``px, py, u0, v0`` [px], ``kud, kdu``,
+``resolution`` [w, h] (:meth:`CameraParameters.from_json`).
 """
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 
@@ -24,7 +32,8 @@ __all__ = ["CameraParameters", "stereo_poses", "project"]
 
 @dataclass(frozen=True)
 class CameraParameters:
-    """Intrinsics ``px, py, u0, v0`` [px] and image size ``width, height`` [px]."""
+    """Intrinsics ``px, py, u0, v0`` [px], image size ``width, height`` [px] and ViSP's
+    radial distortion coefficients ``kud``, ``kdu`` (module docstring)."""
 
     px: float
     py: float
@@ -32,6 +41,35 @@ class CameraParameters:
     v0: float
     width: int
     height: int
+    kud: float = 0.0
+    kdu: float = 0.0
+
+    @classmethod
+    def from_json(cls, path: str) -> CameraParameters:
+        """Read a ``CAM.json`` (``px, py, u0, v0``, ``resolution`` [w, h], optional ``kud, kdu``).
+
+        Raises
+        ------
+        ValueError
+            Missing keys or non-positive focal lengths (the message names the file).
+        OSError
+            The file cannot be read.
+        """
+        with open(path) as f:
+            try:
+                d = json.load(f)
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{path}: not a JSON camera file ({exc.msg})") from None
+        try:
+            w, h = (int(x) for x in d["resolution"])
+            cam = cls(float(d["px"]), float(d["py"]), float(d["u0"]), float(d["v0"]), w, h,
+                      float(d.get("kud", 0.0)), float(d.get("kdu", 0.0)))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: a camera file needs px, py, u0, v0 and resolution [w, h] "
+                             f"({type(exc).__name__}: {exc})") from None
+        if not (cam.px > 0 and cam.py > 0 and w > 0 and h > 0):
+            raise ValueError(f"{path}: px, py and the resolution must be positive")
+        return cam
 
     @classmethod
     def from_sensor(cls, focal: float, sensor: tuple[float, float],
@@ -57,14 +95,20 @@ class CameraParameters:
         return np.array([[self.px, 0, self.u0], [0, self.py, self.v0], [0, 0, 1.0]])
 
     def pixel_to_meter(self, uv: np.ndarray) -> np.ndarray:
-        """(u, v) [px], shape (..., 2) -> normalised (x, y), shape (..., 2)."""
+        """(u, v) [px], shape (..., 2) -> normalised (x, y), shape (..., 2)
+        (``x = (u - u0)/px (1 + kdu r_d^2)``)."""
         uv = np.asarray(uv, dtype=float)
-        return np.stack([(uv[..., 0] - self.u0) / self.px, (uv[..., 1] - self.v0) / self.py],
-                        axis=-1)
+        xy = np.stack([(uv[..., 0] - self.u0) / self.px, (uv[..., 1] - self.v0) / self.py], axis=-1)
+        if self.kdu:
+            xy = xy * (1.0 + self.kdu * (xy ** 2).sum(axis=-1, keepdims=True))
+        return xy
 
     def meter_to_pixel(self, xy: np.ndarray) -> np.ndarray:
-        """Normalised (x, y), shape (..., 2) -> (u, v) [px], shape (..., 2)."""
+        """Normalised (x, y), shape (..., 2) -> (u, v) [px], shape (..., 2)
+        (``u = u0 + px x (1 + kud r^2)``)."""
         xy = np.asarray(xy, dtype=float)
+        if self.kud:
+            xy = xy * (1.0 + self.kud * (xy ** 2).sum(axis=-1, keepdims=True))
         return np.stack([xy[..., 0] * self.px + self.u0, xy[..., 1] * self.py + self.v0],
                         axis=-1)
 

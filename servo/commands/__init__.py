@@ -24,3 +24,19 @@ def _supersample(text: str) -> int:
     if not 1 <= k <= 16:
         raise argparse.ArgumentTypeError(f"{text}: use 1 to 16")
     return k
+
+
+def add_camera_file_option(p) -> None:
+    """``--camera CAM.json``: the intrinsics the vision believes (``lvs calibrate-camera``'s file)."""
+    p.add_argument("--camera", metavar="CAM.json", default=None,
+                   help="camera intrinsics px, py, u0, v0 (and kud, kdu) the vision believes, "
+                        "from lvs calibrate-camera (default: the simulated camera's own)")
+
+
+def load_camera_file(args):
+    """The :class:`vision.camera.CameraParameters` of ``--camera``, or None."""
+    if getattr(args, "camera", None) is None:
+        return None
+    from vision.camera import CameraParameters
+
+    return CameraParameters.from_json(args.camera)
