@@ -114,6 +114,8 @@ class RecordSpec:
         Largest joint speed of the exploration [rad/s].
     readout : FullFrames or Windows
     seed : int
+    camera : CameraParameters, optional
+        The intrinsics the vision believes (``--camera CAM.json``); default the simulated camera's.
     """
 
     geometry: Geometry
@@ -126,6 +128,7 @@ class RecordSpec:
     speed: float = 0.8
     readout: object = None
     seed: int = 0
+    camera: CameraParameters | None = None
 
 
 def _fixation(g: Geometry, P: np.ndarray) -> np.ndarray:
@@ -143,7 +146,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
     g = spec.geometry
     rng = np.random.default_rng(spec.seed)
     wps = waypoints(spec.motion, spec.samples, spec.region, rng)
-    camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+    camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     centre_j = spec.region.mean(axis=1)
     centre = forward(centre_j, g.Lu, g.Lf)
     dt = HandEyeSim.FRAME_DT

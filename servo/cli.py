@@ -22,6 +22,7 @@ COMMANDS = {
     "record": "record",
     "calibrate": "calibrate",
     "track": "track",
+    "calibrate-camera": "calibrate_camera",
     "analyze": "analyze",
     "sweep": "sweep",
     "bench": "bench",

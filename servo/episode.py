@@ -78,6 +78,9 @@ class EpisodeSpec:
     faults : list
         Fault objects of :mod:`servo.faults`.
     renderer : {"tiny", "egl"}
+    camera : CameraParameters, optional
+        The intrinsics the vision believes (``--camera CAM.json``); default the simulated
+        camera's own.
     """
 
     geometry: Geometry
@@ -96,6 +99,7 @@ class EpisodeSpec:
     loop: LoopConfig = field(default_factory=LoopConfig)
     faults: list = field(default_factory=list)
     renderer: str = "tiny"
+    camera: CameraParameters | None = None
 
     def describe(self) -> dict:
         """JSON-ready description (mm, deg) for the log and metrics."""
@@ -113,6 +117,7 @@ class EpisodeSpec:
             "seed": self.loop.seed, "faults": [f.describe() for f in self.faults],
             "resume_on_reappear": self.loop.resume_on_reappear,
             "renderer": self.renderer,
+            "camera": None if self.camera is None else dataclasses.asdict(self.camera),
         }
 
 
@@ -230,7 +235,7 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None) -> Episode
         write the rest.
     """
     g = spec.geometry
-    camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+    camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     law = build_law(spec, camera)
     task = ServoTask(law, gain=spec.gain, vmax=spec.vmax, joint_lower=g.joint_lower,
                      joint_upper=g.joint_upper, dt=HandEyeSim.FRAME_DT)

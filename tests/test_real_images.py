@@ -7,8 +7,8 @@ a threshold from the dot's own histogram (Otsu), a grid's homography, the dots' 
 import cv2
 import numpy as np
 import pytest
+from _realdata import real
 
-from tests._realdata import real
 from vision.dot import DotTracker, find_dots
 from vision.grid import homography_rms, order_grid
 

@@ -33,10 +33,15 @@ def add_camera_file_option(p) -> None:
                         "from lvs calibrate-camera (default: the simulated camera's own)")
 
 
-def load_camera_file(args):
-    """The :class:`vision.camera.CameraParameters` of ``--camera``, or None."""
+def load_camera_file(args, resolution=None):
+    """The :class:`vision.camera.CameraParameters` of ``--camera``, or None; with
+    ``resolution`` (w, h) the file must be of that image size."""
     if getattr(args, "camera", None) is None:
         return None
     from vision.camera import CameraParameters
 
-    return CameraParameters.from_json(args.camera)
+    cam = CameraParameters.from_json(args.camera)
+    if resolution is not None and (cam.width, cam.height) != tuple(int(x) for x in resolution):
+        raise ValueError(f"--camera {args.camera}: calibrated at {cam.width}x{cam.height}, the images "
+                         f"are {int(resolution[0])}x{int(resolution[1])}; calibrate at that resolution")
+    return cam

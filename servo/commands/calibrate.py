@@ -15,10 +15,13 @@ cover and the samples used. Degenerate data is refused with one line naming the 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 
 import numpy as np
+
+from servo.commands import add_camera_file_option, load_camera_file
 
 HELP = "learn R (eq 5) from a run log and write MAP.json"
 
@@ -53,6 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lag", type=_positive_int, default=None,
                    help="differential mode: frames between the two frames of a pair (default 5)")
     p.add_argument("--json", action="store_true", help="print the map as JSON on standard output")
+    add_camera_file_option(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -69,6 +73,9 @@ def run(args: argparse.Namespace) -> int:
     if args.lag is not None and args.mode != "differential":
         raise ValueError("--lag applies to --mode differential only")
     log = load_log(args.log)
+    cam = load_camera_file(args, (log.camera.width, log.camera.height))
+    if cam is not None:  # the features are normalised with the believed intrinsics
+        log.meta["camera"] = dataclasses.asdict(cam)
     from calibration.fit import DEFAULT_LAG, calibrate  # scipy: only once the log is read
 
     m = calibrate(log, args.mode, args.form, robust=args.robust, loss=args.loss, dims=args.dims,

@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from servo.commands import add_camera_options
+from servo.commands import add_camera_file_option, add_camera_options, load_camera_file
 
 HELP = "record exploration motions (images in the loop) for calibration"
 
@@ -37,6 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--region", metavar="j0=LO:HI,j1=LO:HI,j2=LO:HI",
                    help="joint region [deg] (default j0=0:0,j1=20:60,j2=60:100)")
     add_camera_options(p)
+    add_camera_file_option(p)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter, e.g. resolution=640x480")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
@@ -67,7 +68,7 @@ def run(args) -> int:
     spec = RecordSpec(geometry=g, motion=args.motion, samples=args.samples, region=region,
                       cameras=args.cameras, log_camera_angles=not args.no_camera_angles,
                       segment=args.segment, readout=READOUTS[args.render](args.supersample),
-                      seed=args.seed)
+                      seed=args.seed, camera=load_camera_file(args, g.resolution))
     n = record(spec, args.out, None if args.quiet else progress_bar("recording"))
     print(f"wrote {n} frames to {args.out}")
     return 0

@@ -20,7 +20,7 @@ import sys
 import numpy as np
 
 from plant.geometry import Geometry
-from servo.commands import add_camera_options
+from servo.commands import add_camera_file_option, add_camera_options, load_camera_file
 
 HELP = "servo the arm to a target from stereo images (L-VS eq 7/8 or C-VS eq 14)"
 
@@ -50,6 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v = p.add_argument_group("cameras and loop")
     v.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
     add_camera_options(v)
+    add_camera_file_option(v)
     v.add_argument("--noise-px", type=float, default=0.0, metavar="S",
                    help="Gaussian noise on every feature [px] (default 0)")
     v.add_argument("--latency-frames", type=int, default=0, metavar="N",
@@ -113,7 +114,7 @@ def spec_from_args(args):
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
         render=args.render, supersample=args.supersample, gain=args.gain, renderer=args.renderer,
-        faults=faults,
+        faults=faults, camera=load_camera_file(args, g.resolution),
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
