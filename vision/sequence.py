@@ -297,8 +297,9 @@ class CsvLog:
 
 
 class Overlay:
-    """Frames with each dot drawn: centre (a red disc of radius 2.5 px at the sub-pixel
-    centre, :data:`CENTRE_BGR`), window (green rectangle) and number (yellow); written to a
+    """Frames with each dot drawn: centre (a red disc of radius 3.5 px at the sub-pixel
+    centre, :data:`CENTRE_BGR`, in a black ring), window (green rectangle) and number
+    (yellow); written to a
     video (``OUT.mp4``, ``.avi``, ...; MPEG-4 at ``fps``) or to a folder of PNGs
     (``OUT/frame-000000.png``...)."""
 
@@ -313,16 +314,18 @@ class Overlay:
     def write(self, image: np.ndarray, recs: Sequence[DotRecord]) -> None:
         img = np.asarray(image)
         bgr = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
-        for r in recs:
+        for r in recs:  # every window first: no line crosses a centre drawn after
             if r.window is not None:
                 u0, v0, w, h = r.window
                 cv2.rectangle(bgr, (u0, v0), (u0 + w - 1, v0 + h - 1), (0, 255, 0), 1)
+        for r in recs:
             if r.u is None:
                 continue
             s = 16  # 4 fractional bits: the disc is drawn at the sub-pixel centre
-            cv2.circle(bgr, (int(round(r.u * s)), int(round(r.v * s))), int(2.5 * s), CENTRE_BGR,
-                       -1, cv2.LINE_AA, 4)
-            cv2.putText(bgr, str(r.dot), (int(r.u) + 6, int(r.v) - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+            centre = (int(round(r.u * s)), int(round(r.v * s)))
+            cv2.circle(bgr, centre, int(5.5 * s), (0, 0, 0), -1, cv2.LINE_AA, 4)  # a plain surround
+            cv2.circle(bgr, centre, int(3.5 * s), CENTRE_BGR, -1, cv2.LINE_AA, 4)
+            cv2.putText(bgr, str(r.dot), (int(r.u) + 9, int(r.v) - 9), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
                         (0, 255, 255), 1, cv2.LINE_AA)
         if self.video:
             if self.writer is None:
