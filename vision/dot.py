@@ -23,19 +23,24 @@ The sub-pixel centre is not the binary region's centroid: as in :mod:`vision.blo
 pixel ``p`` near the dot gets a coverage ``c = (p - B).(L - B) / |L - B|^2`` clipped to
 [0, 1], ``L`` the median of the dot's interior, ``B`` the median of a band around it, and
 the centre is the first moment of ``c`` over the mid-level region ``c > 0.5`` grown by 2 px
-(other regions excluded). It is exact for anti-aliased dots and unbiased under a symmetric
-blur. The moments vpDot2 exposes are those of ``c``: ``m00`` (the area, px^2), ``m10``,
-``m01`` and the central ``mu20, mu11, mu02`` (ViSP's j is our u, its i our v).
+(other regions excluded; its interior, eroded by 2 px, counts 1 whatever its shading, so a
+highlight on a dark dot does not pull the centre). It is exact for anti-aliased dots and
+unbiased under a symmetric blur. The moments vpDot2 exposes are those of these weights:
+``m00`` (the area, px^2), ``m10``, ``m01`` and the central ``mu20, mu11, mu02`` (ViSP's j is
+our u, its i our v).
 
 Tracking (:class:`DotTracker`): a filterpy constant-velocity smoother
 (:class:`vision.smoother.FeatureSmoother`) predicts the next centre; the window around it is
 ``window_factor`` dot sizes wide (grown twice, x2 each, when nothing valid is there); the
 valid candidate nearest the prediction wins. When the region at the prediction has grown
 beyond the size test (a dot touching a brighter background at a low threshold), the precision
-is tightened step by step, which raises the threshold until the dot stands alone again. The
-smoother's gate is as wide as the dot (a jump within a dot size per frame is motion, a jump to
-a neighbouring dot is not); a gated measurement is coasted over (flag ``coasted``), and
-:class:`FeatureLostError` is raised when nothing valid is found or coasting lasts too long.
+is tightened step by step, which raises the threshold until the dot stands alone again. A
+candidate is taken when it passes the smoother's gate (chi-square, with a floor of a third of
+the dot's size: about 1.4 dot sizes from the prediction) or lies within that radius of the
+last centre (a hand-held board stops dead or jerks back, which no constant velocity
+predicts; the smoother then restarts there); a neighbouring dot 3 sizes away does not. With
+nothing plausible the dot coasts on the prediction (flag ``coasted``, up to ``max_coast``
+frames), then :class:`FeatureLostError`.
 
 Pixel convention: (u, v), u right, v down, pixel centres at integers; ``bbox = (u, v, w, h)``.
 """
