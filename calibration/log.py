@@ -51,7 +51,6 @@ tenth of the run's time (see ``benchmarks/log.py``).
 
 from __future__ import annotations
 
-import dataclasses
 import datetime
 import json
 import math
@@ -229,9 +228,7 @@ class RunLogWriter:
         self.meta: dict[str, Any] = {
             "schema_version": SCHEMA_VERSION, "kind": kind,
             "geometry": geometry.to_cli_dict(),
-            "camera": {k: (int(v) if k in ("width", "height") else float(v))
-                       for k, v in dataclasses.asdict(camera).items()
-                       if k in _CAMERA_KEYS or v != 0.0},  # kud, kdu: only when distorted
+            "camera": camera.to_dict(),
             "seed": seed, "package_version": package_version(),
             "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "extra": extra or {},

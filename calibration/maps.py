@@ -196,7 +196,7 @@ class CalibrationMap:
             raise MapError(f"{where}: region_deg is not an object")
         cam = d["camera"]
         keys = ("px", "py", "u0", "v0", "width", "height")
-        if (not isinstance(cam, dict) or set(cam) != set(keys)
+        if (not isinstance(cam, dict) or not set(keys) <= set(cam) <= set(keys) | {"kud", "kdu"}
                 or any(isinstance(cam[k], bool) or not isinstance(cam[k], (int, float))
                        or not math.isfinite(cam[k]) for k in keys)
                 or cam["px"] <= 0 or cam["py"] <= 0):
@@ -324,6 +324,6 @@ def model_map(geometry, form: str = "atan", step_deg: float = 1.0, region: np.nd
         R=R, C=C, R_px=fit.R_pixels(R, camera), mode="model", form=form, dims=d, robust=False,
         residual_rms_deg=np.degrees(rms), residual_space="joint",
         condition_number=f.condition_number, samples=f.samples, coverage=fit.coverage(j, region),
-        region=region, camera=dataclasses.asdict(camera),
+        region=region, camera=camera.to_dict(),
         provenance={"source": "model", "geometry": geometry.to_cli_dict(), "step_deg": step_deg,
                     "created_utc": now_utc(), "package_version": package_version()})

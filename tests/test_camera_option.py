@@ -77,3 +77,12 @@ def test_servo_and_record_take_the_camera(tmp_path):
     with pytest.raises(ValueError, match="calibrated at 640x480"):
         bad = _cam_file(tmp_path / "b.json", resolution=(640, 480))
         servo.spec_from_args(p.parse_args(["--camera", bad]))
+
+
+def test_maps_and_logs_keep_their_camera_readable(tmp_path):
+    from calibration.maps import load_map, model_map
+    g = Geometry()
+    model_map(g).save(str(tmp_path / "m.json"))  # a camera without distortion: the six keys
+    assert set(load_map(str(tmp_path / "m.json")).camera) == {"px", "py", "u0", "v0", "width", "height"}
+    cam = CameraParameters(300.0, 290.0, 150.0, 110.0, 320, 240, kud=0.03, kdu=-0.029)
+    assert CameraParameters(**cam.to_dict()) == cam

@@ -89,6 +89,14 @@ class CameraParameters:
         px = 0.5 * w / math.tan(0.5 * hfov)
         return cls(px=px, py=px, u0=(w - 1) / 2, v0=(h - 1) / 2, width=int(w), height=int(h))
 
+    def to_dict(self) -> dict:
+        """``px, py, u0, v0, width, height``, and ``kud, kdu`` only when not 0 (the form run
+        logs and maps store)."""
+        d = {"px": float(self.px), "py": float(self.py), "u0": float(self.u0), "v0": float(self.v0),
+             "width": int(self.width), "height": int(self.height)}
+        d.update({k: float(getattr(self, k)) for k in ("kud", "kdu") if getattr(self, k)})
+        return d
+
     @property
     def K(self) -> np.ndarray:
         """3x3 intrinsic matrix mapping normalised (x, y, 1) to (u, v, 1)."""

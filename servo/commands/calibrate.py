@@ -15,7 +15,6 @@ cover and the samples used. Degenerate data is refused with one line naming the 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 
@@ -75,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     log = load_log(args.log)
     cam = load_camera_file(args, (log.camera.width, log.camera.height))
     if cam is not None:  # the features are normalised with the believed intrinsics
-        log.meta["camera"] = dataclasses.asdict(cam)
+        log.meta["camera"] = cam.to_dict()
     from calibration.fit import DEFAULT_LAG, calibrate  # scipy: only once the log is read
 
     m = calibrate(log, args.mode, args.form, robust=args.robust, loss=args.loss, dims=args.dims,
