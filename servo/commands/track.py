@@ -47,7 +47,7 @@ def _area(text: str) -> tuple[int, int, int, int]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("images", nargs="+", metavar="INPUT",
+    p.add_argument("images", nargs="+", metavar="IMAGE",
                    help="image files (PNG, JPEG, PGM), a glob, a pattern such as image.%%04d.png, or a video")
     p.add_argument("--color", default=None, metavar="R,G,B|hand|target",
                    help="coloured markers: R,G,B in 0..255, or 'hand' (255,0,0) / 'target' (0,255,0)"
