@@ -1,4 +1,4 @@
-"""The calibrated map of eq (5)/(8) as a file (MAP.json), and the model-based dataset.
+"""The calibrated map of eq (5)/(8) as a file (MAP.json), and the paper's fitting region.
 
 A :class:`CalibrationMap` is what ``lvs calibrate`` writes and ``lvs servo --map`` reads:
 ``R`` (3x3, binocular coordinates -> joints, rad/rad), ``C`` (3, rad; ``None`` for the
@@ -7,8 +7,9 @@ rad/px, eq 8), and how it was obtained. It is always stored 3x3: the planar fit 
 paper's level plane fills the (j1, j2) x (gamma, theta) block and leaves the j0 row and
 the delta column zero, exactly as eq (6) writes it.
 
-MAP.json keys (schema version :data:`MAP_SCHEMA_VERSION`): ``schema_version``, ``R``, ``C``,
-``R_px``, ``mode`` (absolute|differential|model), ``form`` (atan|linear), ``dims``
+MAP.json keys (schema version :data:`MAP_SCHEMA_VERSION`): ``schema_version``, ``R``, ``C_rad``
+(maps written before it was named ``C``: still read), ``R_px``, ``mode``
+(absolute|differential|model|online), ``form`` (atan|linear), ``dims``
 (planar|3d), ``robust`` (bool), ``residual_rms_deg`` (per joint j0..j2 for absolute and
 model; per visual coordinate gamma, theta, delta for differential, see ``residual_space``),
 ``residual_space`` (joint|visual), ``condition_number``, ``samples``, ``coverage`` (share of
@@ -29,23 +30,24 @@ from typing import Any
 
 import numpy as np
 
-from calibration.log import package_version
-from plant.kinematics import forward
-from vision.binocular import binocular_from_point
-from vision.camera import CameraParameters
-
 __all__ = ["MAP_SCHEMA_VERSION", "MapError", "CalibrationMap", "load_map", "PAPER_REGION",
-           "REGION_3D", "region_to_deg", "region_from_deg", "model_dataset", "model_map", "now_utc"]
+           "PAPER_REGION_DEG", "REGION_3D", "in_region", "region_to_deg", "region_from_deg", "now_utc"]
 
 MAP_SCHEMA_VERSION = 1
 
 PAPER_REGION = np.radians([[0.0, 0.0], [20.0, 60.0], [60.0, 100.0]])
-"""The paper's fitting region (Sec 2.4): rows j0, j1, j2; columns (low, high) [rad]."""
+"""The paper's fitting region (Sec 2.4): j0 = 0, 20 <= j1 <= 60 deg, 60 <= j2 <= 100 deg (the
+arm in its level plane); rows j0, j1, j2, columns (low, high) [rad]. The one place these
+numbers are written."""
 
-REGION_3D = np.radians([[-20.0, 20.0], [20.0, 60.0], [60.0, 100.0]])
+PAPER_REGION_DEG = {f"j{i}": (round(float(lo), 9), round(float(hi), 9))
+                    for i, (lo, hi) in enumerate(np.degrees(PAPER_REGION))}
+""":data:`PAPER_REGION` in degrees: ``{"j0": (lo, hi), "j1": ..., "j2": ...}``."""
+
+REGION_3D = PAPER_REGION + np.radians([[-20.0, 20.0], [0.0, 0.0], [0.0, 0.0]])
 """The paper's region with j0 in use (+-20 deg), for the 3-D map [rad]."""
 
-MODES = ("absolute", "differential", "model")
+MODES = ("absolute", "differential", "model", "online")
 FORMS = ("atan", "linear")
 DIMS = ("planar", "3d")
 
@@ -57,6 +59,31 @@ class MapError(ValueError):
 def now_utc() -> str:
     """The current UTC time, ISO 8601 to the second."""
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def in_region(j: np.ndarray, region: np.ndarray = PAPER_REGION, tol: float = 1e-9,
+              joints: tuple[int, ...] = (0, 1, 2)) -> np.ndarray | bool:
+    """Whether joint vectors lie in a region (bounds included, widened by ``tol``).
+
+    Parameters
+    ----------
+    j : array_like, shape (..., 3)
+        Joint angles [rad].
+    region : array_like, shape (3, 2)
+        (low, high) of j0, j1, j2 [rad]; default :data:`PAPER_REGION`.
+    tol : float
+        Slack on every bound [rad].
+    joints : tuple of int
+        The joints checked (``(1, 2)``: the arm plane's joints only).
+
+    Returns
+    -------
+    bool or ndarray of bool, shape (...)
+    """
+    j = np.asarray(j, dtype=float)[..., list(joints)]
+    r = np.asarray(region, dtype=float)[list(joints)]
+    inside = np.all((j >= r[:, 0] - tol) & (j <= r[:, 1] + tol), axis=-1)
+    return bool(inside) if inside.ndim == 0 else inside
 
 
 def region_to_deg(region: np.ndarray) -> dict[str, list[float]]:
@@ -85,7 +112,7 @@ class CalibrationMap:
     R : ndarray, shape (3, 3)
         ``j = R V + C``, V = (gamma, theta, delta) [rad], j = (j0, j1, j2) [rad].
     C : ndarray, shape (3,), or None
-        Intercept [rad]; None when unknown (differential mode). With cameras fixed and
+        Intercept [rad]; None when unknown (differential and online modes). With cameras fixed and
         their angles not logged, C includes the (constant) camera angles.
     R_px : ndarray, shape (3, 4)
         ``R T`` of eq (8) in pixels: joint step [rad] per pixel feature difference
@@ -119,12 +146,20 @@ class CalibrationMap:
     camera: dict[str, float]
     provenance: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def R_condition_number(self) -> float:
+        """Condition number of R's fitted block (planar: the (j1, j2) x (gamma, theta) block),
+        the factor by which R amplifies a relative error of the image error into the step;
+        not :attr:`condition_number`, which is the data's."""
+        rows, cols = ([1, 2], [0, 1]) if self.dims == "planar" else ([0, 1, 2], [0, 1, 2])
+        return float(np.linalg.cond(np.asarray(self.R)[np.ix_(rows, cols)]))
+
     def to_json_dict(self) -> dict[str, Any]:
         """The MAP.json object (plain lists and numbers)."""
         return {
             "schema_version": MAP_SCHEMA_VERSION,
             "R": np.asarray(self.R).tolist(),
-            "C": None if self.C is None else np.asarray(self.C).tolist(),
+            "C_rad": None if self.C is None else np.asarray(self.C).tolist(),
             "R_px": np.asarray(self.R_px).tolist(),
             "mode": self.mode, "form": self.form, "dims": self.dims, "robust": bool(self.robust),
             "residual_rms_deg": np.asarray(self.residual_rms_deg).tolist(),
@@ -159,7 +194,9 @@ class CalibrationMap:
         if d.get("schema_version") != MAP_SCHEMA_VERSION:
             raise MapError(f"{where}: schema version {d.get('schema_version')!r}, this lvs reads "
                            f"version {MAP_SCHEMA_VERSION}; re-run lvs calibrate")
-        required = ("R", "C", "R_px", "mode", "form", "dims", "robust", "residual_rms_deg",
+        if "C" in d and "C_rad" not in d:  # maps written before C carried its unit
+            d = {**d, "C_rad": d["C"]}
+        required = ("R", "C_rad", "R_px", "mode", "form", "dims", "robust", "residual_rms_deg",
                     "residual_space", "condition_number", "samples", "coverage", "region_deg",
                     "camera", "provenance")
         missing = [k for k in required if k not in d]
@@ -181,7 +218,7 @@ class CalibrationMap:
                              ("residual_space", ("joint", "visual"))):
             if d[key] not in allowed:
                 raise MapError(f"{where}: {key} is {d[key]!r}, expected one of {allowed}")
-        C = None if d["C"] is None and d["mode"] == "differential" else matrix("C", (3,))
+        C = None if d["C_rad"] is None and d["mode"] in ("differential", "online") else matrix("C_rad", (3,))
         for key in ("condition_number", "coverage", "samples"):
             v = d[key]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
@@ -244,86 +281,3 @@ def load_map(path: str) -> CalibrationMap:
         raise MapError(f"{where}: not valid JSON (truncated or corrupt: {exc.msg} at line {exc.lineno})") \
             from None
     return CalibrationMap.from_json_dict(d, where)
-
-
-def model_dataset(geometry, region: np.ndarray = PAPER_REGION,
-                  step_deg: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Grid of joint angles over a region, with hand points and binocular coordinates.
-
-    The model-based data of the paper's Sec 2.4: joints on a ``step_deg`` grid (both
-    bounds included), hand positions by eq (1) (:func:`plant.kinematics.forward`), and the
-    binocular coordinates of the hand (:func:`vision.binocular.binocular_from_point`).
-
-    Parameters
-    ----------
-    geometry : plant.geometry.Geometry
-    region : array_like, shape (3, 2)
-        (low, high) of j0, j1, j2 [rad]; a joint with low == high is held there.
-    step_deg : float
-        Grid step [deg].
-
-    Returns
-    -------
-    j : ndarray, shape (N, 3) [rad]
-    P : ndarray, shape (N, 3), hand in Sigma_0 [m]
-    V : ndarray, shape (N, 3), (gamma, theta, delta) [rad]
-    """
-    region = np.asarray(region, dtype=float)
-    if region.shape != (3, 2) or not np.isfinite(region).all() or np.any(region[:, 1] < region[:, 0]):
-        raise ValueError("region must be (3, 2) finite (low, high) pairs with low <= high")
-    if not (math.isfinite(step_deg) and step_deg > 0):
-        raise ValueError(f"step_deg must be positive, got {step_deg}")
-    step = math.radians(step_deg)
-    axes = [np.linspace(lo, hi, int(round((hi - lo) / step)) + 1) if hi > lo else np.array([lo])
-            for lo, hi in region]
-    j = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=-1)
-    P = forward(j, geometry.Lu, geometry.Lf)
-    return j, P, binocular_from_point(P, geometry.head, geometry.E)
-
-
-def model_map(geometry, form: str = "atan", step_deg: float = 1.0, region: np.ndarray | None = None,
-              dims: str = "auto") -> CalibrationMap:
-    """The model-based map of the paper's Sec 2.4, as a :class:`CalibrationMap`.
-
-    :func:`model_dataset` over ``region``, then :func:`calibration.fit.fit_R` of the exact
-    binocular coordinates (what eq (4) gives in the atan form for points in the epipolar
-    plane). ``form`` only records which image-to-V conversion a servo using this map should
-    apply; R does not depend on it.
-
-    Parameters
-    ----------
-    geometry : plant.geometry.Geometry
-    form : {"atan", "linear"}
-    step_deg : float
-        Grid step [deg] (1 deg: 41 x 41 points on the paper's region).
-    region : array_like, shape (3, 2), optional
-        (low, high) of j0, j1, j2 [rad]; default :data:`PAPER_REGION` (j0 = 0, j1 20..60,
-        j2 60..100 deg), or :data:`REGION_3D` when ``dims="3d"``.
-    dims : {"auto", "planar", "3d"}
-        ``auto``: 3-D when j0 spans more than a degree in the region.
-    """
-    from calibration import fit  # fit imports this module; import it at call time
-
-    if form not in FORMS:
-        raise ValueError(f"form must be one of {FORMS}, got {form!r}")
-    if region is None:
-        region = REGION_3D if dims == "3d" else PAPER_REGION
-    region = np.asarray(region, dtype=float)
-    j, _, V = model_dataset(geometry, region, step_deg)
-    d = fit.choose_dims(j, dims)
-    rows, cols = fit.FIT_JOINTS[d], fit.FIT_VISUAL[d]
-    f = fit.fit_R(V[:, cols], j[:, rows])
-    R = np.zeros((3, 3))
-    R[np.ix_(rows, cols)] = f.R
-    C = j.mean(axis=0)  # a joint the planar fit does not move is held where it is
-    C[rows] = f.C
-    rms = np.zeros(3)
-    rms[rows] = f.rms
-    camera = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
-    return CalibrationMap(
-        R=R, C=C, R_px=fit.R_pixels(R, camera), mode="model", form=form, dims=d, robust=False,
-        residual_rms_deg=np.degrees(rms), residual_space="joint",
-        condition_number=f.condition_number, samples=f.samples, coverage=fit.coverage(j, region),
-        region=region, camera=camera.to_dict(),
-        provenance={"source": "model", "geometry": geometry.to_cli_dict(), "step_deg": step_deg,
-                    "created_utc": now_utc(), "package_version": package_version()})

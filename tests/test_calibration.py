@@ -12,16 +12,16 @@ import numpy as np
 import pytest
 from _synthlog import pixel_features, synthetic_log
 
+from calibration.design import model_dataset, model_map
 from calibration.fit import (
     CalibrationError,
     calibrate,
     differential_samples,
     fit_mean_forward,
     fit_R,
-    normalized_features,
 )
 from calibration.log import load_log
-from calibration.maps import PAPER_REGION, REGION_3D, MapError, load_map, model_dataset, model_map
+from calibration.maps import PAPER_REGION, REGION_3D, MapError, load_map
 from plant.geometry import Geometry
 from plant.kinematics import forward
 from vision.binocular import (
@@ -31,6 +31,7 @@ from vision.binocular import (
     binocular_from_point,
 )
 from vision.camera import CameraParameters
+from vision.stereo import normalise_features
 
 G = Geometry()
 CAM = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)
@@ -137,7 +138,7 @@ def test_3d_absolute_matches_the_model_in_its_form(tmp_path):
     j, P, _ = model_dataset(G, REGION_3D, 2.0)
     alpha = angles_from_binocular(binocular_from_point(forward(REGION_3D.mean(axis=1), G.Lu, G.Lf),
                                                        G.head, G.E))
-    I = normalized_features(np.array([pixel_features(p, alpha, G, CAM) for p in P]), CAM)
+    I = normalise_features(np.array([pixel_features(p, alpha, G, CAM) for p in P]), CAM)
     truth = fit_R(binocular_from_image(I, alpha, "atan"), j).R
     assert row_error(m.R, truth) < 0.05
 
@@ -146,7 +147,7 @@ def test_R_px_is_R_T_of_eq8(logs):
     m = calibrate(logs["fixed"], "absolute", "linear")
     rng = np.random.default_rng(0)
     a, b = rng.uniform(50, 250, (2, 4))
-    e_V = binocular_error(normalized_features(a, CAM), normalized_features(b, CAM), "linear")
+    e_V = binocular_error(normalise_features(a, CAM), normalise_features(b, CAM), "linear")
     np.testing.assert_allclose(m.R_px @ (a - b), m.R @ e_V, rtol=1e-12, atol=1e-15)
 
 
@@ -303,3 +304,79 @@ def test_a_killed_recording_calibrates(tmp_path, lvs, capsys):
     assert lvs(["calibrate", str(path), "--out", str(tmp_path / "m.json")]) == 0
     m = load_map(tmp_path / "m.json")
     assert m.samples == n and 0 < m.coverage < 1 and np.isfinite(m.R).all()
+
+
+# ----- the defects a new user met (issue 15, part 4) -------------------------------------------------
+def test_coverage_never_exceeds_one():
+    """Every cell of the region once, plus samples a hair below the lower edges: still 100 %."""
+    from calibration.fit import coverage
+    lo, hi = PAPER_REGION[1:, 0], PAPER_REGION[1:, 1]
+    centres = np.radians(np.arange(2.5, 40, 5.0))
+    grid = np.stack(np.meshgrid(*(lo[i] + centres for i in range(2)), indexing="ij"), -1).reshape(-1, 2)
+    hair = np.array([[lo[0] - 1e-10, lo[1] + 0.1], [lo[0] + 0.1, lo[1] - 1e-10], [hi[0] + 1e-10, hi[1]]])
+    j = np.column_stack([np.zeros(len(grid) + 3), np.vstack([grid, hair])])
+    assert coverage(j, PAPER_REGION) == 1.0
+    assert coverage(j[:32], PAPER_REGION) == 0.5  # j1's lower half of the 8 x 8 cells
+
+
+def test_planar_fit_of_3d_data_is_refused_or_warned(tmp_path):
+    from calibration.fit import CalibrationWarning
+    synthetic_log(tmp_path / "3d.npz", region=REGION_3D, speed_deg_s=40.0, step_deg=8.0, seed=2)
+    log = load_log(tmp_path / "3d.npz")
+    with pytest.raises(CalibrationError, match="j0 spans 40.0 deg.*--dims 3d"):
+        calibrate(log, "absolute", dims="planar")
+    with pytest.warns(CalibrationWarning, match="j0 spans"):
+        m = calibrate(log, "absolute", dims="planar", force=True)
+    assert m.dims == "planar"
+    assert calibrate(log, "absolute").dims == "3d"  # auto stays quiet
+
+
+def _thin(logs, tmp_path):
+    """The raster's frames with j2 below 64 deg: sweeps of j1 along the region's lower edge,
+    as thin as a servo path (the 8 cells of the first j2 row, of the region's 64)."""
+    log = logs["fixed"]
+    keep = np.flatnonzero(log.joints[:, 2] < np.radians(64.0))
+    return _variant(log, tmp_path, "thin.npz", n=len(keep), **{k: v[keep] for k, v in log.data.items()})
+
+
+def test_a_single_path_is_refused_or_warned(logs, tmp_path):
+    from calibration.fit import CalibrationWarning
+    thin = _thin(logs, tmp_path)
+    with pytest.raises(CalibrationError, match="only 12 % of the region.*--force"):
+        calibrate(thin, "absolute")
+    with pytest.warns(CalibrationWarning, match="only 12 %"):
+        m = calibrate(thin, "absolute", force=True)
+    assert m.coverage == 8 / 64
+
+
+def test_cli_thin_data_condition_numbers_and_C_unit(logs, tmp_path, lvs, capsys, model):
+    thin, out = _thin(logs, tmp_path), tmp_path / "m.json"
+    assert lvs(["calibrate", thin.path, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "only 12 % of the region" in err and "--force" in err
+    assert lvs(["calibrate", thin.path, "--out", str(out), "--force"]) == 0
+    assert "WARNING (--force)" in capsys.readouterr().err
+    assert lvs(["calibrate", logs["fixed"].path, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    m = load_map(out)
+    data = m.condition_number
+    R_cond = np.linalg.cond(m.R[PLANAR])
+    assert f"condition number: data (centred V) {data:.3g}, R {R_cond:.3g}" in text
+    assert abs(R_cond - np.linalg.cond(model.R[PLANAR])) < 0.1 * R_cond  # R's own, not the data's
+    d = json.loads(out.read_text())
+    assert "C_rad" in d and "C" not in d
+    old = {("C" if k == "C_rad" else k): v for k, v in d.items()}  # a map of the older key
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    np.testing.assert_array_equal(load_map(tmp_path / "old.json").C, m.C)
+
+
+def test_in_region_is_the_papers_region_with_its_bounds():
+    from calibration.maps import in_region
+
+    d = np.radians
+    assert in_region(d([0.0, 20.0, 60.0])) and in_region(d([0.0, 60.0, 100.0]))
+    assert not in_region(d([0.0, 19.9, 80.0])) and not in_region(d([0.0, 40.0, 100.1]))
+    assert not in_region(d([1.0, 40.0, 80.0])) and in_region(d([1.0, 40.0, 80.0]), joints=(1, 2))
+    assert in_region(d([15.0, 40.0, 80.0]), REGION_3D)
+    grid = d([[0.0, 40.0, 80.0], [0.0, 70.0, 80.0]])
+    assert in_region(grid).tolist() == [True, False]

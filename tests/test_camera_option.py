@@ -80,7 +80,8 @@ def test_servo_and_record_take_the_camera(tmp_path):
 
 
 def test_maps_and_logs_keep_their_camera_readable(tmp_path):
-    from calibration.maps import load_map, model_map
+    from calibration.design import model_map
+    from calibration.maps import load_map
     g = Geometry()
     model_map(g).save(str(tmp_path / "m.json"))  # a camera without distortion: the six keys
     assert set(load_map(str(tmp_path / "m.json")).camera) == {"px", "py", "u0", "v0", "width", "height"}

@@ -52,8 +52,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
-    from vision.intrinsics import calibrate_intrinsics
-    from vision.sequence import expand_inputs
+    from vision.intrinsics import calibrate_intrinsics  # import cost: see servo.commands
+    from vision.sequence import expand_inputs  # import cost: see servo.commands
 
     cols, rows = args.grid
     cal = calibrate_intrinsics(expand_inputs(args.images), cols, rows, args.spacing_mm, args.distortion)

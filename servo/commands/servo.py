@@ -8,6 +8,7 @@ Examples:
   lvs servo
   lvs servo --scenario paper-2 --law cvs --miscalibrate baseline_pct=10 --out out/cvs
   lvs servo --start -250,0,350 --target 0,40,420 --camera-turn 5,1 --json
+  lvs servo --scenario region --learn online --map out/start.json --out out/learned
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 
 from plant.geometry import Geometry
 from servo.commands import add_camera_file_option, add_camera_options, load_camera_file
+from servo.task import LAMBDA
 
 HELP = "servo the arm to a target from stereo images (L-VS eq 7/8 or C-VS eq 14)"
 
@@ -39,10 +41,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--map", metavar="MAP.json", help="L-VS map from 'lvs calibrate' (default: model-based)")
     c.add_argument("--form", choices=["atan", "linear"], default="atan",
                    help="eq (4) with atan(x) (default) or the paper's linear x")
-    c.add_argument("--gain", type=float, default=1.5, help="lambda [1/s] (default 1.5)")
+    c.add_argument("--gain", dest="lambda_", type=float, default=LAMBDA,
+                   help=f"the gain lambda [1/s] (default {LAMBDA})")
     c.add_argument("--miscalibrate", action="append", default=[], metavar="KEY=VALUE",
                    help="what C-VS believes wrongly: camera_position_mm, baseline_pct, focal_pct, "
                         "camera_angle_deg, link_pct, camera_angles=frozen (repeatable)")
+    c.add_argument("--learn", choices=["off", "online"], default="off",
+                   help="online: L-VS learns R from the loop's increments while it servoes, "
+                        "starting from --map (or the model map); --out DIR gets map.json")
     c.add_argument("--gaze", choices=["on", "off"], default="on",
                    help="cameras fixate the hand-target midpoint from the images (default on)")
     c.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
@@ -81,12 +87,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def spec_from_args(args):
     """Parse and check every option into an EpisodeSpec before anything runs."""
-    from calibration.maps import load_map
-    from servo.faults import parse_faults
-    from servo.gaze import CameraTurn
-    from servo.laws import parse_miscalibration
-    from servo.loop import LoopConfig
-    from servo.scenarios import scenario_from_args
+    from calibration.maps import load_map  # import cost: see servo.commands
+    from servo.faults import parse_faults  # import cost: see servo.commands
+    from servo.gaze import CameraTurn  # import cost: see servo.commands
+    from servo.laws import parse_miscalibration  # import cost: see servo.commands
+    from servo.loop import LoopConfig  # import cost: see servo.commands
+    from servo.scenarios import check_in_view, scenario_from_args  # import cost: see servo.commands
 
     if args.resolution:
         try:
@@ -98,7 +104,7 @@ def spec_from_args(args):
     g = Geometry().with_overrides(overrides)
     sc = scenario_from_args(g, args.scenario, args.start, args.target, args.start_joints,
                             args.target_joints)
-    bounds = (("--gain", args.gain, 1e-3, 100), ("--noise-px", args.noise_px, 0, 50),
+    bounds = (("--gain", args.lambda_, 1e-3, 100), ("--noise-px", args.noise_px, 0, 50),
               ("--tol-px", args.tol_px, 1e-4, 100), ("--max-time", args.max_time, 0.1, 3600),
               ("--latency-frames", args.latency_frames, 0, 30))
     for name, value, lo, hi in bounds:
@@ -108,45 +114,33 @@ def spec_from_args(args):
     if m is not None and sc.planar is False and m.dims == "planar":
         raise ValueError(f"--map {args.map}: a planar map cannot servo a 3-D target; "
                          "record and calibrate with j0 in use")
-    _check_in_view(g, sc)
+    check_in_view(g, sc)
     faults = parse_faults(args.faults)
-    from servo.episode import EpisodeSpec  # the simulator and vision stack: only once all is checked
+    learner = None
+    if args.learn == "online":
+        if args.law != "lvs":
+            raise ValueError("--learn online learns L-VS's R: use it with --law lvs")
+        from calibration.design import model_map
+        from calibration.online import OnlineForwardMap
+        m = m or model_map(g, form=args.form, dims="planar" if sc.planar else "3d")
+        learner = OnlineForwardMap(m.R, m.region, m.dims)
+    from servo.episode import EpisodeSpec  # import cost: see servo.commands
 
     return EpisodeSpec(
         geometry=g, scenario=sc, law=args.law, form=args.form, map=m,
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
-        render=args.render, supersample=args.supersample, gain=args.gain, renderer=args.renderer,
-        faults=faults, realtime=args.realtime, camera=load_camera_file(args, g.resolution),
+        render=args.render, supersample=args.supersample, lambda_=args.lambda_, renderer=args.renderer,
+        faults=faults, realtime=args.realtime, learner=learner,
+        camera=load_camera_file(args, g.resolution),
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
 
 
-def _check_in_view(g: Geometry, sc) -> None:
-    """Hand and target must both be well inside both images (15 px from the edges) when the
-    cameras centre them (:func:`servo.kinematic.gaze_angles`)."""
-    from plant.kinematics import forward
-    from servo.kinematic import gaze_angles
-    from vision.camera import CameraParameters, project, stereo_poses
-
-    cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
-    hand = forward(sc.start_joints, g.Lu, g.Lf)
-    poses = stereo_poses(gaze_angles(g, hand, sc.target), g.head, g.E)
-    for label, P in (("target", sc.target), ("hand at the start", hand)):
-        for o_M_c in poses:
-            if (P - o_M_c[:3, 3]) @ o_M_c[:3, 2] <= 0.05:
-                raise ValueError(f"the {label} {np.round(P * 1e3).tolist()} mm is behind or too "
-                                 "close to the cameras; choose a point in front of the head")
-            u, v = cam.meter_to_pixel(project(o_M_c, P))
-            if not (15 <= u <= cam.width - 16 and 15 <= v <= cam.height - 16):
-                raise ValueError(f"the {label} {np.round(P * 1e3).tolist()} mm is out of view when the "
-                                 "cameras centre hand and target; bring them closer together")
-
-
 def run(args) -> int:
     spec = spec_from_args(args)
-    from servo.episode import run_episode
+    from servo.episode import run_episode  # import cost: see servo.commands
     if args.out and os.path.exists(args.out) and not os.path.isdir(args.out):
         raise ValueError(f"--out {args.out}: is a file; give a directory for metrics.json, "
                          "run.npz and the plots")
@@ -154,6 +148,15 @@ def run(args) -> int:
     if args.out:
         ep.save(args.out)
         ep.plot(args.out)
+    learned = None
+    if spec.learner is not None:
+        from calibration.design import model_map
+        from calibration.online import learned_map
+        start = spec.map or model_map(spec.geometry, form=spec.form,
+                                      dims="planar" if spec.scenario.planar else "3d")
+        learned = learned_map(spec.learner, start, episodes=1, scenario=spec.scenario.name)
+        if args.out:
+            learned.save(os.path.join(args.out, "map.json"))
     m = ep.metrics
     if args.json:
         json.dump(m, sys.stdout)
@@ -173,6 +176,13 @@ def run(args) -> int:
                   f"overrun {m['worst_overrun_ms']:.1f} ms")
         if m["stop_reason"] != "converged" and m.get("stop_detail"):
             print(f"  stopped: {m['stop_detail']}")
+        if learned is not None:
+            with np.printoptions(precision=3, suppress=True):
+                print(f"  learned online: {spec.learner.updates} updates, {spec.learner.refused} "
+                      f"refused, {len(spec.learner.counted)} of {len(spec.learner.cells)} cells "
+                      f"determined; R (rad/rad) = {np.array2string(learned.R, separator=', ')}"
+                      .replace("\n", ""))
         if args.out:
-            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots")
+            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots"
+                  + (", map.json" if learned is not None else ""))
     return 0 if m["stop_reason"] in ("converged",) else 1

@@ -82,7 +82,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_images(args: argparse.Namespace) -> int:
-    from vision.blob import FeatureLostError, ImageReadError, parse_color, track_image
+    from vision.blob import (  # import cost: see servo.commands
+        FeatureLostError,
+        ImageReadError,
+        parse_color,
+        track_image,
+    )
 
     color = parse_color(args.color or "hand")
     failed = 0
@@ -107,8 +112,14 @@ def _run_images(args: argparse.Namespace) -> int:
 
 
 def _run_sequence(args: argparse.Namespace) -> int:
-    from vision.blob import parse_color
-    from vision.sequence import CsvLog, Overlay, SequenceTracker, expand_inputs, read_frames
+    from vision.blob import parse_color  # import cost: see servo.commands
+    from vision.sequence import (  # import cost: see servo.commands
+        CsvLog,
+        Overlay,
+        SequenceTracker,
+        expand_inputs,
+        read_frames,
+    )
 
     color = None if args.color is None else parse_color(args.color)
     camera = load_camera_file(args)
