@@ -43,6 +43,11 @@ nothing plausible the dot coasts on the prediction (flag ``coasted``, up to ``ma
 frames), then :class:`FeatureLostError`.
 
 Pixel convention: (u, v), u right, v down, pixel centres at integers; ``bbox = (u, v, w, h)``.
+
+Size: over 500 lines because the dot's bounds, its two validity tests, its measurement, the
+search in an area and the tracker share one set of parameters and the private helpers
+(``_candidates``, ``_ellipse_ok``, ``_size_ok``, ``_clip_area``); split in two, each half
+would import the other's privates.
 """
 
 from __future__ import annotations
