@@ -61,7 +61,13 @@ class EpisodeSpec:
     Attributes
     ----------
     geometry : Geometry
-        The true hand-eye system.
+        The true hand-eye system (what the plant is built from).
+    model : Geometry, optional
+        The system the controller was designed for: the default L-VS map is the model map
+        of this geometry, and the laws and the gaze convert pixels with its intrinsics
+        (C-VS also believes its arm and head). Default ``geometry`` (a controller designed
+        for the true plant); a nominal geometry here and a perturbed ``geometry`` is the
+        paper's claim that L-VS needs no calibration.
     scenario : Scenario
         Start joints and target point.
     law : {"lvs", "cvs"}
@@ -101,6 +107,7 @@ class EpisodeSpec:
 
     geometry: Geometry
     scenario: Scenario
+    model: Geometry | None = None
     law: str = "lvs"
     form: str = "atan"
     map: CalibrationMap | None = None
@@ -136,20 +143,22 @@ class EpisodeSpec:
             "resume_on_reappear": self.loop.resume_on_reappear,
             "renderer": self.renderer, "realtime": self.realtime,
             "learn": "online" if self.learner is not None else "off",
+            "model_geometry": None if self.model is None else self.model.to_cli_dict(),
             "camera": None if self.camera is None else dataclasses.asdict(self.camera),
         }
 
 
 def build_law(spec: EpisodeSpec, camera: CameraParameters):
-    """The control law object the spec names (L-VS from its map, or C-VS)."""
+    """The control law object the spec names (L-VS from its map, or C-VS), designed for
+    ``spec.model`` (default the true geometry) with the intrinsics ``camera``."""
     planar = spec.scenario.planar
+    design = spec.model or spec.geometry
     if spec.law == "cvs":
-        return ConventionalVS(spec.geometry, camera, planar=planar,
-                              miscalibration=spec.miscalibration)
+        return ConventionalVS(design, camera, planar=planar, miscalibration=spec.miscalibration)
     form = spec.map.form if spec.map is not None else spec.form
     if spec.learner is not None:
         return OnlineLVS(spec.learner, camera, form)
-    m = spec.map or model_map(spec.geometry, form=spec.form, dims="planar" if planar else "3d")
+    m = spec.map or model_map(design, form=spec.form, dims="planar" if planar else "3d")
     R = np.asarray(m.R)
     if planar:
         R = R[1:, :2]
@@ -204,12 +213,21 @@ def _within_limits(joints: np.ndarray, g: Geometry, tol_rad: float = 1e-3) -> bo
     return bool(np.all((joints >= lo) & (joints <= hi)))
 
 
-def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
-    """The metrics of :data:`METRIC_KEYS` from the logged signals and the loop's outcome."""
+def episode_metrics(log, outcome, spec: EpisodeSpec, convergence=None) -> dict:
+    """The metrics of :data:`METRIC_KEYS` from the logged signals and the loop's outcome.
+
+    ``convergence`` is the loop's criterion after the run: a
+    :class:`servo.stop.SettledError` gives the tolerances it ended with
+    (``converge_tolerance_px`` of the window's mean, ``settled_image_error_px`` that mean),
+    and ``time_to_converge_s`` is then the first period after which the smoothed error
+    stays within its one-frame tolerance (``tol_px`` otherwise).
+    """
     planar = spec.scenario.planar
     err = image_error_px(np.stack([log.hand_smooth, log.target_smooth], axis=1), planar)
+    err_raw = image_error_px(np.stack([log.hand_raw, log.target_raw], axis=1), planar)
     err_true = image_error_px(np.stack([log.truth_hand_px, log.truth_target_px], axis=1), planar)
-    above = np.flatnonzero(~(err < spec.loop.tol_px))
+    frame_tol = getattr(convergence, "frame_tolerance_px", spec.loop.tol_px)
+    above = np.flatnonzero(~(err < (frame_tol if np.isfinite(frame_tol) else spec.loop.tol_px)))
     converged = outcome.stop_reason == "converged"
     if converged:
         k = above[-1] + 1 if len(above) else 0
@@ -224,6 +242,9 @@ def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
         "final_error_mm": _finite_or_none(final),
         "final_image_error_px": _finite_or_none(err[-1]),
         "final_image_error_true_px": _finite_or_none(err_true[-1]),
+        "final_image_error_raw_px": _finite_or_none(err_raw[-1]),
+        "settled_image_error_px": _finite_or_none(getattr(convergence, "settled_px", None)),
+        "converge_tolerance_px": _finite_or_none(getattr(convergence, "tolerance_px", None)),
         "time_to_converge_s": _finite_or_none(t_conv),
         "sim_time_s": round(outcome.sim_time_s, 6),
         "wall_time_s": round(outcome.wall_time_s, 3),
@@ -233,8 +254,8 @@ def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
         "time_ms_per_frame": {k: round(1e3 * v / outcome.frames, 4) for k, v in outcome.time_s.items()},
         "law": spec.law,
         "scenario": spec.scenario.name,
-        "joint_path_deviation_deg": round(joint_path_deviation_deg(log.truth_joints), 6),
-        "hand_path_length_mm": round(hand_path_length_mm(log.truth_hand), 6),
+        "joint_path_deviation_deg": _finite_or_none(joint_path_deviation_deg(log.truth_joints)),
+        "hand_path_length_mm": _finite_or_none(hand_path_length_mm(log.truth_hand)),
         "max_abs_joint_velocity_rad_s": round(float(np.max(np.abs(log.joint_velocity_cmd))), 6),
         "command_finite": bool(np.all(np.isfinite(log.joint_velocity_cmd))),
         "command_within_limit": bool(np.max(np.abs(log.joint_velocity_cmd)) <= spec.vmax * (1 + 1e-9)),
@@ -262,10 +283,12 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
         ``spec.geometry``, put there. Metrics that need ground truth (final error in mm,
         true image error, paths) are None without :class:`plant.interface.GroundTruth`.
     """
-    g = spec.geometry
+    g, design = spec.geometry, spec.model or spec.geometry
+    # --camera CAM.json: what the vision (tracker, law, gaze, log) believes, instead of both
     camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
-    law = build_law(spec, camera)
-    gaze = GazeControl(camera) if spec.gaze else GazeOff()
+    believed = spec.camera or CameraParameters.from_sensor(design.focal, design.sensor, design.resolution)
+    law = build_law(spec, believed)
+    gaze = GazeControl(believed) if spec.gaze else GazeOff()
     tmp = None
     if out_dir is None:
         tmp = tempfile.TemporaryDirectory(prefix="lvs-")
@@ -303,7 +326,7 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
     finally:
         if tmp is not None:
             tmp.cleanup()
-    metrics = episode_metrics(run_log, outcome, spec)
+    metrics = episode_metrics(run_log, outcome, spec, loop.rules.convergence)
     metrics["deadline_misses"] = None if paced is None else paced.deadline_misses
     metrics["worst_overrun_ms"] = None if paced is None else round(1e3 * paced.worst_overrun_s, 3)
     return Episode(metrics, run_log)
