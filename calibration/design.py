@@ -114,7 +114,7 @@ def model_map(geometry, form: str = "atan", step_deg: float = 1.0, region: np.nd
         R=R, C=C, R_px=R_pixels(R, camera), mode="model", form=form, dims=d, robust=False,
         residual_rms_deg=np.degrees(rms), residual_space="joint",
         condition_number=f.condition_number, samples=f.samples, coverage=coverage(j, region),
-        region=region, camera=dataclasses.asdict(camera),
+        region=region, camera=camera.to_dict(),
         provenance={"source": "model", "geometry": geometry.to_cli_dict(), "step_deg": step_deg,
                     "created_utc": now_utc(), "package_version": package_version()})
 

@@ -100,6 +100,9 @@ class EpisodeSpec:
     learner : calibration.online.OnlineForwardMap, optional
         L-VS learns its R online while it servoes (:class:`servo.learning.OnlineLVS`),
         starting from the learner's R (``map`` is then only where that came from).
+    camera : CameraParameters, optional
+        The intrinsics the vision believes (``--camera CAM.json``); default the simulated
+        camera's own.
     """
 
     geometry: Geometry
@@ -121,6 +124,7 @@ class EpisodeSpec:
     renderer: str = DEFAULT_RENDERER
     realtime: bool = False
     learner: OnlineForwardMap | None = None
+    camera: CameraParameters | None = None
 
     def describe(self) -> dict:
         """JSON-ready description (mm, deg) for the log and metrics."""
@@ -140,6 +144,7 @@ class EpisodeSpec:
             "renderer": self.renderer, "realtime": self.realtime,
             "model_geometry": None if self.model is None else self.model.to_cli_dict(),
             "learn": "online" if self.learner is not None else "off",
+            "camera": None if self.camera is None else dataclasses.asdict(self.camera),
         }
 
 
@@ -282,8 +287,9 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
         :class:`servo.video.VideoObserver`); closed here when the run ends.
     """
     g, design = spec.geometry, spec.model or spec.geometry
-    camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
-    believed = CameraParameters.from_sensor(design.focal, design.sensor, design.resolution)
+    # --camera CAM.json: what the vision (tracker, law, gaze, log) believes, instead of both
+    camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+    believed = spec.camera or CameraParameters.from_sensor(design.focal, design.sensor, design.resolution)
     law = build_law(spec, believed)
     gaze = GazeControl(believed) if spec.gaze else GazeOff()
     tmp = None

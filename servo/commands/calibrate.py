@@ -24,6 +24,8 @@ import warnings
 
 import numpy as np
 
+from servo.commands import add_camera_file_option, load_camera_file
+
 HELP = "learn R (eq 5) from a run log and write MAP.json"
 
 
@@ -60,6 +62,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fit data that is refused otherwise (coverage under 25 %%, e.g. a single "
                         "servo path; a planar fit of data whose j0 moves), with a warning")
     p.add_argument("--json", action="store_true", help="print the map as JSON on standard output")
+    add_camera_file_option(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -76,6 +79,9 @@ def run(args: argparse.Namespace) -> int:
     if args.lag is not None and args.mode != "differential":
         raise ValueError("--lag applies to --mode differential only")
     log = load_log(args.log)
+    cam = load_camera_file(args, (log.camera.width, log.camera.height))
+    if cam is not None:  # the features are normalised with the believed intrinsics
+        log.meta["camera"] = cam.to_dict()
     from calibration.fit import DEFAULT_LAG, CalibrationWarning, calibrate  # import cost: see servo.commands
 
     with warnings.catch_warnings(record=True) as caught:
