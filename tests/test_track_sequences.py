@@ -92,7 +92,7 @@ def test_search_glob_png_overlay_and_a_lost_dot(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert err.count("lost") == 1 and "dot 1 lost at frame" in err and "image.00" in err
     rows = _read_csv(tmp_path / "s.csv")
-    assert len(rows) == 16 * 3 and len(list(out.glob("frame-*.png"))) == 16
+    assert len(rows) == 16 * 3 and len(list(out.glob("frame_*.png"))) == 16
     by = {(int(r["frame"]), int(r["dot"])): r for r in rows}
     # raster order: dot 0 is the top one; the vanished dot's rows are empty once lost
     assert abs(float(by[0, 0]["u"]) - truth[0, 0, 0]) < 0.05

@@ -31,6 +31,7 @@ import numpy as np
 from vision.blob import BlobTracker, FeatureLostError, ImageReadError
 from vision.camera import CameraParameters
 from vision.dot import DotParameters, DotTracker, find_dots
+from vision.overlay import FrameSink
 
 __all__ = ["VIDEO_EXTENSIONS", "expand_inputs", "read_frames", "ColourDotTracker", "DotRecord",
            "SequenceTracker", "CsvLog", "Overlay", "DotLostError", "CENTRE_BGR"]
@@ -301,15 +302,11 @@ class Overlay:
     centre, :data:`CENTRE_BGR`, in a black ring), window (green rectangle) and number
     (yellow); written to a
     video (``OUT.mp4``, ``.avi``, ...; MPEG-4 at ``fps``) or to a folder of PNGs
-    (``OUT/frame-000000.png``...)."""
+    (``OUT/frame_000000.png``...), through :class:`vision.overlay.FrameSink`."""
 
     def __init__(self, path: str, fps: float = 25.0) -> None:
-        self.path, self.fps = path, fps
-        self.video = _is_video(path)
-        self.writer = None
-        if not self.video:
-            os.makedirs(path, exist_ok=True)
-        self.count = 0
+        video = _is_video(path)
+        self.sink = FrameSink(video=path if video else None, frames_dir=None if video else path, fps=fps)
 
     def write(self, image: np.ndarray, recs: Sequence[DotRecord]) -> None:
         img = np.asarray(image)
@@ -327,18 +324,7 @@ class Overlay:
             cv2.circle(bgr, centre, int(3.5 * s), CENTRE_BGR, -1, cv2.LINE_AA, 4)
             cv2.putText(bgr, str(r.dot), (int(r.u) + 9, int(r.v) - 9), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
                         (0, 255, 255), 1, cv2.LINE_AA)
-        if self.video:
-            if self.writer is None:
-                h, w = bgr.shape[:2]
-                self.writer = cv2.VideoWriter(self.path, cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (w, h))
-                if not self.writer.isOpened():
-                    raise OSError(f"{self.path}: cannot write a video there (try a folder for PNGs)")
-            self.writer.write(bgr)
-        else:
-            if not cv2.imwrite(os.path.join(self.path, f"frame-{self.count:06d}.png"), bgr):
-                raise OSError(f"{self.path}: cannot write PNGs there")
-        self.count += 1
+        self.sink.write(bgr)
 
     def close(self) -> None:
-        if self.writer is not None:
-            self.writer.release()
+        self.sink.close()
