@@ -18,7 +18,8 @@ from plant.kinematics import UnreachableError, forward, inverse
 from servo.kinematic import gaze_angles
 from vision.camera import CameraParameters, project, stereo_poses
 
-__all__ = ["Scenario", "SCENARIOS", "scenario_from_args", "parse_triple", "OutOfViewError", "check_in_view"]
+__all__ = ["Scenario", "SCENARIOS", "PLANTS", "scenario_from_args", "parse_triple", "OutOfViewError",
+           "check_in_view"]
 
 
 class OutOfViewError(ValueError):
@@ -63,6 +64,22 @@ def _joints_deg(*j) -> np.ndarray:
 def _paper(geometry: Geometry, start: np.ndarray, target: np.ndarray, name: str) -> Scenario:
     return Scenario(name, inverse(start, geometry.Lu, geometry.Lf), target)
 
+
+#: True plants that differ from the nominal one an L-VS map was computed for, as ``--set``
+#: overrides of the default :class:`~plant.geometry.Geometry`: links +-10 %, head +-20 mm,
+#: baseline +-10 %, focal length +-10 %, apart and together (the paper's claim that L-VS
+#: needs no calibration; ``tests/test_servo_claims.py`` and claim 5.1 of ``lvs experiment
+#: paper``).
+PLANTS: dict[str, tuple[str, ...]] = {
+    "links": ("Lu_mm=275", "Lf_mm=342"),
+    "head": ("W_mm=-180", "K_mm=-220", "G_mm=20"),
+    "baseline": ("baseline_mm=63",),
+    "focal": ("focal_mm=3.3",),
+    "all+": ("Lu_mm=275", "Lf_mm=418", "W_mm=-180", "K_mm=-180", "G_mm=20", "baseline_mm=77",
+             "focal_mm=3.3"),
+    "all-": ("Lu_mm=225", "Lf_mm=342", "W_mm=-220", "K_mm=-220", "G_mm=-20", "baseline_mm=63",
+             "focal_mm=2.7"),
+}
 
 SCENARIOS = {
     "paper-1": lambda g: _paper(g, _mm(-300, 0, 200), _mm(100, 0, 300), "paper-1"),

@@ -20,12 +20,13 @@ from servo.experiments import (
     run_paper,
 )
 from servo.metrics import distance_to_path_mm, hand_path_distance_mm
+from servo.scenarios import PLANTS, SCENARIOS
 
 G = Geometry()
 TINY = PaperPlan(name="tiny", fit_step_deg=5.0, study_step_deg=10.0, attraction_step_deg=2.0,
                  basin_step_deg=20.0, image_basin_step_deg=None, scenarios=("region",),
                  laws=("lvs-atan", "cvs"), knob_scenarios=("region",), cvs_knobs=("baseline_pct=10",),
-                 lvs_knobs=("baseline_pct=10",), turn_scenarios=("region",), turn_forms=("lvs-atan",),
+                 plants=(",".join(PLANTS["links"]),), turn_scenarios=("region",), turn_forms=("lvs-atan",),
                  turn_phases=("in-phase",), turn_cvs=(), max_time_s=2.0, turn_max_time_s=2.0)
 KEYS = ("geometry", "neck", "design", "attraction", "trajectory", "calibration", "camera_turn")
 
@@ -78,10 +79,18 @@ def test_numbers_in_the_report_are_those_the_functions_return(report):
     assert ep["final_error_mm"] == m["final_error_mm"]
     row = next(ln for ln in sections["trajectory"].splitlines() if ln.startswith("| region | yes | lvs-atan"))
     assert f"| {fmt(m['final_error_mm'])} |" in row and f"| {fmt(m['joint_path_deviation_deg'])} |" in row
-    # L-VS reads no calibration parameter: the knob run repeats the calibrated one exactly
+    # L-VS's calibration run: the simulated plant is the perturbed one (its ground-truth target
+    # is the region's end point under the longer links), the controller the nominal one's
+    p = Run("region", "lvs-atan", plant=TINY.plants[0])
+    tr = rep.traces[p]
+    true_target = SCENARIOS["region"](G.with_overrides(PLANTS["links"])).target
+    assert np.allclose(tr.target, true_target, atol=1e-9)
+    assert not np.allclose(true_target, SCENARIOS["region"](G).target, atol=1e-3)
+    assert tr.metrics["spec"]["model_geometry"] == G.to_cli_dict()
     c = rep.result("calibration").numbers
-    assert c["lvs_max_final_error_change_mm"] == 0.0 and c["lvs_max_path_change_mm"] == 0.0
-    assert rep.result("calibration").claims[0].verdict == "HELD"
+    assert c["lvs_plant_runs"] == 1 and c["lvs_plant_max_final_error_mm"] == tr.metrics["final_error_mm"]
+    assert c["lvs_plant_runs_converged_within"] == tr.converged_within
+    assert f"in {int(tr.converged_within)} of 1 runs on perturbed plants" in sections["calibration"]
     t = rep.result("camera_turn").numbers["episodes"]["region lvs-atan turn-in-phase"]
     assert f"| {fmt(t['deviation_from_fixed_mm'])} |" in sections["camera_turn"]
 

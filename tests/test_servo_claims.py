@@ -11,7 +11,7 @@ from plant.geometry import Geometry
 from servo.episode import EpisodeSpec, run_episode
 from servo.gaze import CameraTurn
 from servo.loop import LoopConfig
-from servo.scenarios import SCENARIOS
+from servo.scenarios import PLANTS, SCENARIOS
 
 G = Geometry()
 BASE = EpisodeSpec(geometry=G, scenario=SCENARIOS["region-back"](G), loop=LoopConfig(max_time_s=8))
@@ -34,20 +34,6 @@ def test_lvs_path_is_straighter_than_cvs_in_the_region(lvs):
     _converged_within_bounds(cvs)
     # the paper's Sec 5.2 claim: L-VS nearly straight in joint space, C-VS not
     assert lvs["joint_path_deviation_deg"] <= cvs["joint_path_deviation_deg"] / 3
-
-
-#: True plants that differ from the nominal one L-VS's map was computed for (--set keys):
-#: links +-10 %, head +-20 mm, baseline +-10 %, focal length +-10 %, apart and together.
-PLANTS = {
-    "links": ["Lu_mm=275", "Lf_mm=342"],
-    "head": ["W_mm=-180", "K_mm=-220", "G_mm=20"],
-    "baseline": ["baseline_mm=63"],
-    "focal": ["focal_mm=3.3"],
-    "all+": ["Lu_mm=275", "Lf_mm=418", "W_mm=-180", "K_mm=-180", "G_mm=20", "baseline_mm=77",
-             "focal_mm=3.3"],
-    "all-": ["Lu_mm=225", "Lf_mm=342", "W_mm=-220", "K_mm=-220", "G_mm=-20", "baseline_mm=63",
-             "focal_mm=2.7"],
-}
 
 
 def _perturbed_episode(plant: str, R_sign: float = 1.0):

@@ -15,8 +15,8 @@ attraction      Sec 4: the domain of attraction of eq (13) (Figs 9, 10)
 trajectory      Sec 5.2: L-VS against C-VS in the PyBullet loop, inside the fitting region
                 (``region``, ``region-back``) and in the paper's situations (``paper-1``,
                 ``paper-2``); the kinematic model beside it (Fig 12)
-calibration     Sec 5.2 / abstract: each miscalibration knob of C-VS, and L-VS under the same
-                knobs (it uses none of them)
+calibration     Sec 5.2 / abstract: L-VS with R fixed to the nominal map on perturbed true
+                plants (links, head, baseline, focal length), each miscalibration knob of C-VS
 camera_turn     Sec 5.3: cameras turning (unmeasured) against fixed cameras, L-VS in both
                 forms of eq (4), and C-VS with frozen or measured angle readings (Figs 13-15)
 ==============  ==========================================================================

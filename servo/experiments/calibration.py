@@ -1,12 +1,12 @@
-"""Sec 5.2 and the abstract: each miscalibration knob of C-VS, and L-VS under the same knobs
-(it uses none of them): the claims and the figure of the hand paths under each knob."""
+"""Sec 5.2 and the abstract: L-VS with R fixed to the nominal model map on true plants that
+differ from the nominal one, and each miscalibration knob of C-VS: the claims and the figure
+of the hand paths."""
 
 from __future__ import annotations
 
 import matplotlib
 
 matplotlib.use("Agg")
-import math
 from pathlib import Path
 
 import numpy as np
@@ -24,46 +24,65 @@ from servo.experiments.plotting import (
 )
 from servo.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
 from servo.metrics import distance_to_path_mm, hand_path_distance_mm
+from servo.scenarios import PLANTS
 
-#: Thresholds of the verdicts (stated in the report beside each claim).
-UNCHANGED_MM = 0.2                            # L-VS final error and path under a knob (issue 5)
+#: Run.plant string -> the name of the perturbation in :data:`servo.scenarios.PLANTS`.
+PLANT_NAMES = {",".join(v): k for k, v in PLANTS.items()}
 
 
 def calibration_result(traces: dict[Run, Trace], plan: PaperPlan,
                        figures: list[str]) -> ExperimentResult:
-    """Abstract and Sec 5.2: each miscalibration knob for C-VS, and L-VS under the same knobs."""
+    """Abstract and Secs 3, 5.2: L-VS on each perturbed true plant (R fixed to the nominal
+    model map), and C-VS under each miscalibration knob."""
     rows, n = [], {"episodes": {}}
-    lvs_dm, lvs_dp, cvs_dp, cvs_ok, cvs_n = [], [], [], 0, 0
+    cvs_dp, cvs_ok, cvs_n = [], 0, 0
     cvs_by_knob: dict[str, list[float]] = {}
+    lvs_err, lvs_ok, lvs_nominal, lvs_lost_at_start = [], 0, [], []
     for s in plan.knob_scenarios:
         base = {law: traces[Run(s, law)] for law in ("lvs-atan", "cvs")}
-        for law, knobs in (("cvs", plan.cvs_knobs), ("lvs-atan", plan.lvs_knobs)):
+        for law, runs in (("lvs-atan", [Run(s, "lvs-atan", plant=p) for p in plan.plants]),
+                          ("cvs", [Run(s, "cvs", knob=k) for k in plan.cvs_knobs])):
             b = base[law]
-            rows.append([s, law, "none (calibrated)", b.metrics["stop_reason"],
+            if law == "lvs-atan":
+                lvs_nominal.append(b.metrics["final_error_mm"])
+            rows.append([s, law, "none (calibrated, nominal plant)", b.metrics["stop_reason"],
                          b.metrics["final_error_mm"], b.metrics["joint_path_deviation_deg"], 0.0, 0.0])
-            for k in knobs:
-                tr = traces[Run(s, law, knob=k)]
+            for r in runs:
+                tr = traces[r]
                 m = tr.metrics
                 dm = (abs(m["final_error_mm"] - b.metrics["final_error_mm"])
                       if m["final_error_mm"] is not None and b.metrics["final_error_mm"] is not None
                       else None)
-                dp = hand_path_distance_mm(tr.hand, b.hand)
+                # a perturbed plant moves the target too: its path is not compared
+                dp = None if r.plant else hand_path_distance_mm(tr.hand, b.hand)
+                what = (f"true plant {PLANT_NAMES.get(r.plant, r.plant)}: {r.plant}" if r.plant
+                        else r.knob)
                 n["episodes"][tr.run.name] = {"stop_reason": m["stop_reason"],
                                               "final_error_mm": m["final_error_mm"],
                                               "final_error_change_mm": dm, "path_change_mm": dp,
+                                              "converged_within": tr.converged_within,
                                               "joint_path_deviation_deg": m["joint_path_deviation_deg"]}
-                rows.append([s, law, k, m["stop_reason"], m["final_error_mm"],
+                rows.append([s, law, what, m["stop_reason"], m["final_error_mm"],
                              m["joint_path_deviation_deg"], dm, dp])
-                if law == "lvs-atan":
-                    lvs_dm.append(dm if dm is not None else math.inf)
-                    lvs_dp.append(dp)
+                if r.plant:
+                    lvs_err.append(m["final_error_mm"])
+                    lvs_ok += tr.converged_within
+                    if m["stop_reason"] == "feature_lost" and tr.t.size == 1:
+                        lvs_lost_at_start.append(f"{PLANT_NAMES.get(r.plant, r.plant)} on {s}")
                 else:
                     cvs_dp.append(dp)
-                    cvs_by_knob.setdefault(k, []).append(dp)
+                    cvs_by_knob.setdefault(r.knob, []).append(dp)
                     cvs_n += 1
                     cvs_ok += tr.converged_within
-    n["lvs_max_final_error_change_mm"] = max(lvs_dm) if lvs_dm else None
-    n["lvs_max_path_change_mm"] = max(lvs_dp) if lvs_dp else None
+    lvs_n = len(lvs_err)
+    measured = [e for e in lvs_err if e is not None]
+    n["lvs_plant_runs"] = lvs_n
+    n["lvs_plant_runs_converged_within"] = int(lvs_ok)
+    n["lvs_plant_runs_without_final_error"] = lvs_n - len(measured)
+    n["lvs_plant_min_final_error_mm"] = min(measured) if measured else None
+    n["lvs_plant_max_final_error_mm"] = max(measured) if measured else None
+    n["lvs_nominal_final_error_mm"] = lvs_nominal
+    n["lvs_plant_runs_lost_in_first_frame"] = lvs_lost_at_start
     n["cvs_max_path_change_mm"] = max(cvs_dp) if cvs_dp else None
     n["cvs_median_path_change_mm"] = float(np.median(cvs_dp)) if cvs_dp else None
     n["cvs_knob_runs_changed"] = int(sum(d > PATH_CHANGED_MM for d in cvs_dp))
@@ -72,18 +91,30 @@ def calibration_result(traces: dict[Run, Trace], plan: PaperPlan,
     n["cvs_knobs_without_effect"] = [k for k, v in cvs_by_knob.items() if max(v) < 1e-6]
     n["cvs_knob_largest_effect"] = (max(cvs_by_knob, key=lambda k: max(cvs_by_knob[k]))
                                     if cvs_by_knob else None)
-    lv_ok = bool(lvs_dm) and max(lvs_dm) <= UNCHANGED_MM and max(lvs_dp) <= UNCHANGED_MM
+    missing = (f" ({n['lvs_plant_runs_without_final_error']} without a final error)"
+               if n["lvs_plant_runs_without_final_error"] else "")
+    lost = (". Stopped in the first frame with a point not found, before the law acted: "
+            + ", ".join(lvs_lost_at_start) if lvs_lost_at_start else "")
     claims = [
-        Claim("L-VS uses neither camera nor arm parameters nor angle readings, so its positioning "
-              "precision is unchanged by calibration error (abstract, Sec 3).",
-              "precision unchanged despite calibration error",
-              f"over {len(lvs_dm)} knob runs: largest change of L-VS's final error "
-              f"{fmt(n['lvs_max_final_error_change_mm'])} mm, of its hand path "
-              f"{fmt(n['lvs_max_path_change_mm'])} mm",
-              verdict(lv_ok, bool(lvs_dm) and max(lvs_dm) <= UNCHANGED_MM),
-              f"held if both stay within {fmt(UNCHANGED_MM)} mm (issue 5). The knobs change only "
-              "what C-VS believes; L-VS's law never reads them, and the episodes are "
-              "deterministic, so its runs repeat exactly." if lvs_dm else "no L-VS knob runs"),
+        Claim("L-VS needs no calibration: with R fixed to the nominal model map (nominal "
+              "intrinsics), it positions the hand on true plants whose links (+-10 %), head "
+              "(+-20 mm), baseline (+-10 %) and focal length (+-10 %) differ, apart and together "
+              "(abstract, Sec 3).",
+              "no calibration of camera or arm parameters needed",
+              f"L-VS converged within {fmt(FINAL_MM)} mm in {lvs_ok} of {lvs_n} runs on perturbed "
+              f"plants; final errors from {fmt(n['lvs_plant_min_final_error_mm'])} to "
+              f"{fmt(n['lvs_plant_max_final_error_mm'])} mm{missing}, against "
+              + ", ".join(f"{fmt(e)} mm ({s})" for e, s in zip(lvs_nominal, plan.knob_scenarios,
+                                                               strict=True))
+              + " on the nominal plant",
+              verdict(lvs_n > 0 and lvs_ok == lvs_n, lvs_ok > 0),
+              f"held if every run converges with a final error within {fmt(FINAL_MM)} mm; partly if "
+              "some do. The true plant is built with the `--set` overrides of each perturbation "
+              "while the map and the pixel normalisation stay those of the nominal geometry. The "
+              "check can fail: with R's sign flipped, L-VS on the all+ plant (scenario "
+              "region-back) does not converge (tests/test_servo_claims.py, "
+              "test_the_perturbation_test_fails_on_a_broken_law)" + lost + "."
+              if lvs_n else "no L-VS runs on perturbed plants"),
         Claim("C-VS's trajectories change with calibration error (they differ between simulation "
               "and experiment, Sec 5.2).",
               "C-VS trajectories differ",
@@ -112,22 +143,28 @@ def calibration_result(traces: dict[Run, Trace], plan: PaperPlan,
               "difference to zero; a wrong Jacobian only has to keep -J_true J_believed^-1 "
               "positive definite along the path for the loop to converge to the same image goal, "
               "which these error sizes do.")]
-    table = Table("Calibration error: each knob changes only what C-VS believes (PyBullet loop, "
-                  "gaze on); changes against the calibrated run of the same law",
-                  ["scenario", "law", "knob", "stop", "final error [mm]", "joint path dev [deg]",
-                   "final error change [mm]", "hand path change [mm]"], rows)
-    notes = ("Knobs as `lvs servo --miscalibrate`: camera_position_mm (offset of the believed "
-             "head on x, y and z), baseline_pct, focal_pct, camera_angle_deg (offset of every "
-             "angle reading), link_pct, camera_angles=frozen (first reading kept).")
+    table = Table("Calibration error: L-VS on perturbed true plants (R fixed to the nominal "
+                  "map), C-VS under each knob (which changes only what C-VS believes); PyBullet "
+                  "loop, gaze on; changes against the nominal-plant, calibrated run of the same "
+                  "law (a perturbed plant moves the target, so its path is not compared)",
+                  ["scenario", "law", "knob or true plant", "stop", "final error [mm]",
+                   "joint path dev [deg]", "final error change [mm]", "hand path change [mm]"], rows)
+    notes = ("True plants as `lvs servo --set` (the nominal geometry's links Lu_mm, Lf_mm; "
+             "head W_mm, K_mm, G_mm; baseline_mm; focal_mm); the controller is designed for the "
+             "nominal geometry. C-VS knobs as `lvs servo --miscalibrate`: camera_position_mm "
+             "(offset of the believed head on x, y and z), baseline_pct, focal_pct, "
+             "camera_angle_deg (offset of every angle reading), link_pct, "
+             "camera_angles=frozen (first reading kept).")
     return ExperimentResult("calibration", "Calibration error (abstract, Secs 3 and 5.2)", claims, n,
                             [table], figures, notes)
 
 
 @styled
 def plot_calibration(traces, plan, g, out: Path) -> list[str]:
-    """fig12_calibration_error.png: each knob's hand path over the calibrated one (x-z), and
-    its distance from the calibrated path over time."""
-    if not plan.knob_scenarios or not (plan.cvs_knobs or plan.lvs_knobs):
+    """fig12_calibration_error.png: each C-VS knob's hand path over the calibrated one (x-z),
+    and its distance from the calibrated path over time; L-VS's paths on the perturbed plants
+    in the x-z panel only (each plant has its own target)."""
+    if not plan.knob_scenarios or not (plan.cvs_knobs or plan.plants):
         return []
     fig, top, bottom = panels(len(plan.knob_scenarios), rows_per=2)
     colors = plt.get_cmap("tab10").colors
@@ -147,17 +184,14 @@ def plot_calibration(traces, plan, g, out: Path) -> list[str]:
             ax.plot(h[:, 0], h[:, 2], color=c, lw=1.0, label=f"C-VS {k}")
             curves.append(distance_to_path_mm(tr.hand, base["cvs"].hand))
             bx.plot(tr.t, curves[-1], color=c, lw=1.0)
-        for k in plan.lvs_knobs:
-            tr = traces[Run(s, "lvs-atan", knob=k)]
-            h = tr.hand * 1e3
+        for p in plan.plants:
+            h = traces[Run(s, "lvs-atan", plant=p)].hand * 1e3
             ax.plot(h[:, 0], h[:, 2], color="tab:blue", lw=0.8, ls="--")
-            curves.append(distance_to_path_mm(tr.hand, base["lvs-atan"].hand))
-            bx.plot(tr.t, curves[-1], color="tab:blue", lw=1.0, ls="--")
-        if plan.lvs_knobs:
-            ax.plot([], [], color="tab:blue", lw=0.8, ls="--", label="L-VS under each knob")
+        if plan.plants:
+            ax.plot([], [], color="tab:blue", lw=0.8, ls="--", label="L-VS on each perturbed plant")
         mark_ends(ax, base["cvs"])
         ax.set_title(s)
         distance_axis(bx, curves, "calibrated")
     return [save_with_legend(fig, top, out, "fig12_calibration_error.png",
-                             "Fig 12 analogue with calibration error: C-VS under each knob "
-                             "(L-VS dashed: unchanged)")]
+                             "Fig 12 analogue with calibration error: C-VS under each knob; "
+                             "L-VS dashed on each perturbed true plant, R unchanged")]

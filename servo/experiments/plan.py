@@ -15,10 +15,13 @@ from servo.gaze import CameraTurn
 from servo.laws import parse_miscalibration
 from servo.loop import LoopConfig, image_error_px
 from servo.runner import local_pool, run_each
-from servo.scenarios import SCENARIOS
+from servo.scenarios import PLANTS, SCENARIOS
 
 #: Law keys of the report -> (EpisodeSpec.law, EpisodeSpec.form).
 LAWS = {"lvs-atan": ("lvs", "atan"), "lvs-linear": ("lvs", "linear"), "cvs": ("cvs", "atan")}
+
+#: :data:`servo.scenarios.PLANTS` as :attr:`Run.plant` strings (comma-joined ``--set`` overrides).
+PLANT_OVERRIDES = tuple(",".join(v) for v in PLANTS.values())
 
 #: Thresholds shared by the episode experiments (stated in the report beside each claim).
 FINAL_MM = 2.0                                # final_error_mm bound at 320x240 (issue 5)
@@ -40,9 +43,14 @@ class PaperPlan:
         Start grid of the basin in the image-feature kinematic loop (None: skip).
     scenarios, laws : tuple of str
         The trajectory comparison: every law key of :data:`LAWS` on every scenario.
-    knob_scenarios, cvs_knobs, lvs_knobs : tuple of str
-        Miscalibration runs: C-VS under each of ``cvs_knobs`` and L-VS (arctangent form)
-        under each of ``lvs_knobs``, on each of ``knob_scenarios``.
+    knob_scenarios, cvs_knobs : tuple of str
+        Miscalibration runs: C-VS under each of ``cvs_knobs`` (what it believes wrongly), on
+        each of ``knob_scenarios``.
+    plants : tuple of str
+        Calibration runs of L-VS (arctangent form) on each of ``knob_scenarios``: R fixed to
+        the nominal model map, the true plant perturbed by each entry's comma-joined ``--set``
+        overrides (:meth:`full` and :meth:`quick`: :data:`PLANT_OVERRIDES`, the six of
+        :data:`servo.scenarios.PLANTS`).
     turn_scenarios, turn_forms, turn_phases : tuple of str
         Camera turning, gaze on: L-VS in each form on each scenario in each phase.
     turn_cvs : tuple of str
@@ -66,7 +74,7 @@ class PaperPlan:
     laws: tuple[str, ...] = ("lvs-atan", "lvs-linear", "cvs")
     knob_scenarios: tuple[str, ...] = ("region", "paper-1")
     cvs_knobs: tuple[str, ...] = ()
-    lvs_knobs: tuple[str, ...] = ()
+    plants: tuple[str, ...] = ()
     turn_scenarios: tuple[str, ...] = ("region", "region-back", "paper-1", "paper-2")
     turn_forms: tuple[str, ...] = ("lvs-atan", "lvs-linear")
     turn_phases: tuple[str, ...] = ("in-phase", "opposite")
@@ -84,19 +92,20 @@ class PaperPlan:
 
     @classmethod
     def full(cls) -> PaperPlan:
-        """Everything: 4 scenarios, 11 knobs, all turning variants, gaze off too."""
+        """Everything: 4 scenarios, 11 knobs, 6 true plants, all turning variants, gaze off too."""
         return cls(name="full", study_step_deg=1.0,
-                   cvs_knobs=cls.MODERATE_KNOBS + cls.LARGE_KNOBS, lvs_knobs=cls.MODERATE_KNOBS,
+                   cvs_knobs=cls.MODERATE_KNOBS + cls.LARGE_KNOBS, plants=PLANT_OVERRIDES,
                    gaze_off_scenarios=("region", "region-back", "paper-1", "paper-2"))
 
     @classmethod
     def quick(cls) -> PaperPlan:
-        """Coarser grids, fewer knobs and turning runs, shorter turning episodes."""
+        """Coarser grids, fewer knobs (all 6 true plants) and turning runs, shorter turning
+        episodes."""
         knobs = ("camera_position_mm=20", "baseline_pct=10", "camera_angle_deg=3",
                  "camera_angles=frozen")
         return cls(name="quick", fit_step_deg=1.0, study_step_deg=4.0, attraction_step_deg=1.0,
                    basin_step_deg=10.0, image_basin_step_deg=None, knob_scenarios=("region",),
-                   cvs_knobs=knobs, lvs_knobs=knobs, turn_scenarios=("region",),
+                   cvs_knobs=knobs, plants=PLANT_OVERRIDES, turn_scenarios=("region",),
                    turn_forms=("lvs-atan",), turn_cvs=("frozen",), turn_max_time_s=12.0)
 
 
@@ -112,6 +121,9 @@ class Run:
         Key of :data:`LAWS`.
     knob : str, optional
         One ``--miscalibrate KEY=VALUE``.
+    plant : str, optional
+        Comma-joined ``--set`` overrides of the true plant (e.g. ``"Lu_mm=275,Lf_mm=418"``);
+        the controller stays designed for the nominal geometry (``EpisodeSpec.model``).
     turn : {"in-phase", "opposite"}, optional
         Camera turning of the plan's amplitude and frequency.
     gaze : bool
@@ -122,12 +134,15 @@ class Run:
     knob: str | None = None
     turn: str | None = None
     gaze: bool = True
+    plant: str | None = None
 
     @property
     def name(self) -> str:
         parts = [self.scenario, self.law]
         if self.knob:
             parts.append(self.knob)
+        if self.plant:
+            parts.append(f"plant {self.plant}")
         if self.turn:
             parts.append(f"turn-{self.turn}")
         if not self.gaze:
@@ -139,11 +154,15 @@ class Run:
         return re.sub(r"[^A-Za-z0-9_.=-]+", "_", self.name)
 
     def spec(self, geometry: Geometry, plan: PaperPlan) -> EpisodeSpec:
-        """The :class:`EpisodeSpec` of this run (defaults of ``lvs servo`` otherwise)."""
+        """The :class:`EpisodeSpec` of this run (defaults of ``lvs servo`` otherwise): the
+        plant is ``geometry`` with :attr:`plant`'s overrides, the controller (map, intrinsics)
+        designed for ``geometry``."""
         law, form = LAWS[self.law]
         turn = CameraTurn(plan.turn_amp_deg, plan.turn_freq_hz, self.turn) if self.turn else None
+        true = geometry.with_overrides(self.plant.split(",")) if self.plant else geometry
         return EpisodeSpec(
-            geometry=geometry, scenario=SCENARIOS[self.scenario](geometry), law=law, form=form,
+            geometry=true, model=geometry if self.plant else None,
+            scenario=SCENARIOS[self.scenario](true), law=law, form=form,
             miscalibration=parse_miscalibration([self.knob] if self.knob else []), gaze=self.gaze,
             camera_turn=turn,
             loop=LoopConfig(max_time_s=plan.turn_max_time_s if self.turn else plan.max_time_s))
@@ -155,7 +174,7 @@ def plan_runs(plan: PaperPlan) -> list[Run]:
     for s in plan.knob_scenarios:
         runs += [Run(s, "lvs-atan"), Run(s, "cvs")]
         runs += [Run(s, "cvs", knob=k) for k in plan.cvs_knobs]
-        runs += [Run(s, "lvs-atan", knob=k) for k in plan.lvs_knobs]
+        runs += [Run(s, "lvs-atan", plant=p) for p in plan.plants]
     for s in plan.turn_scenarios:
         for phase in plan.turn_phases:
             runs += [Run(s, f, turn=phase) for f in plan.turn_forms]
