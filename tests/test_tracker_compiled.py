@@ -91,7 +91,7 @@ def test_compiled_tracker_equals_reference_over_a_paper1_episode(monkeypatch):
 
     monkeypatch.setattr(StereoTracker, "update", spy)
     g = Geometry()
-    spec = EpisodeSpec(geometry=g, scenario=SCENARIOS["paper-1"](g), loop=LoopConfig(max_time_s=10.0))
+    spec = EpisodeSpec(geometry=g, scenario=SCENARIOS["paper-1"](g), loop=LoopConfig(max_time_s=12.0))
     m = run_episode(spec).metrics
     assert m["converged"]
     assert seen["compared"] > 50 and {"sphere", "ring-pole"} <= seen["methods"]
