@@ -29,7 +29,7 @@ def test_track_json_lines_and_exit_status(tmp_path, monkeypatch, capsys):
     assert _main(monkeypatch, ["track", str(good), "--color", "target", "--json"]) == 0
     rec = json.loads(capsys.readouterr().out)
     assert abs(rec["u"] - 200.6) < 0.01 and rec["area"] > 200
-    assert _main(monkeypatch, ["track", str(good), str(junk), str(tmp_path / "missing.png"), "--json"]) == 1
+    assert _main(monkeypatch, ["track", str(good), str(junk), str(tmp_path / "missing.png"), "--json"]) == 2
     lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     assert "u" in lines[0] and "not a readable image" in lines[1]["error"]
     assert "no such file" in lines[2]["error"]

@@ -6,8 +6,8 @@
           13-15) in the PyBullet loop. Writes DIR/report.md (each claim of the paper, our
           number beside it, a verdict HELD / PARTLY / DID NOT HOLD and the likely reason),
           the figures, results.json and episodes/*.json. A progress bar on stderr.
-          About 1.5 min on 2 idle cores (longer when they are shared); --quick (coarser
-          grids, fewer episodes) about 30 s.
+          About 3 min on 2 cores (161 s measured, longer when they are shared); --quick
+          (coarser grids, fewer episodes) about 1 min (60 s measured).
 
 Examples:
   lvs experiment paper --out out/paper
@@ -29,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="DIR", default="out/paper",
                    help="where report.md, figures and results go (default out/paper)")
     p.add_argument("--quick", action="store_true",
-                   help="coarser grids, fewer knobs and turning runs (about a third of the time)")
+                   help="coarser grids, fewer knobs and turning runs (about 40 %% of the time)")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="K",
                    help="processes for the PyBullet episodes (default 2; 1 = none)")
     p.add_argument("--engine", choices=["pool", "dask"], default="pool",

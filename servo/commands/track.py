@@ -4,10 +4,11 @@ sequences and videos.
 Without --init or --search: one coloured blob per image file, one line per image:
 ``IMAGE u v area flags`` (pixels, pixel centres at integers, u right, v down), or with --json
 one JSON object per line: ``{"image", "u", "v", "area", "bbox", "flags", "method"}`` or
-``{"image", "error"}``. The exit status is 1 if any image failed.
+``{"image", "error"}``. The exit status is 2 if any file was no readable image, else 1 if a
+blob was not found.
 
 With --init U,V (repeatable; dots numbered from 0 in that order) or --search [--area X,Y,W,H]
-(every dot of the first frame, in raster order), the inputs are one sequence: image files,
+(every dot of the first frame, in raster order of each dot's top-left pixel), the inputs are one sequence: image files,
 a glob ('img/*.png'), a ViSP-style pattern (image.%04d.png) or a video. --gray tracks
 grey-level dots (vpDot2-like, bounds learned at init; the default), --color coloured markers.
 Per frame one line, or with --json one object ``{"frame", "image", "dots": [{"dot", "u",
@@ -90,12 +91,13 @@ def _run_images(args: argparse.Namespace) -> int:
     )
 
     color = parse_color(args.color or "hand")
-    failed = 0
+    failed = unreadable = 0  # exit 2 if any file was no image (bad input), else 1 if a blob was missed
     for path in args.images:
         try:
             blob = track_image(path, color)
         except (FeatureLostError, ImageReadError) as exc:
             failed += 1
+            unreadable += isinstance(exc, ImageReadError)
             if path not in str(exc):
                 exc = f"{path}: {exc}"
             if args.json:
@@ -108,7 +110,7 @@ def _run_images(args: argparse.Namespace) -> int:
         else:
             print(f"{path} u={blob.u:.4f} v={blob.v:.4f} area={blob.area:.2f} "
                   f"flags={','.join(blob.flags) or '-'}")
-    return 1 if failed else 0
+    return 2 if unreadable else 1 if failed else 0
 
 
 def _run_sequence(args: argparse.Namespace) -> int:
