@@ -19,6 +19,8 @@ field                         shape     meaning
                                         [rad/s]
 ``camera_angles``             (N, 3)    (alpha_L, alpha_R, alpha_D) as the encoders report [rad];
                                         NaN when not measured (and possibly wrong)
+``neck_angle``                (N,)      neck zeta as its encoder reports [rad]; NaN for a head
+                                        without a neck and in logs written before it existed
 ``hand_raw``, ``hand_smooth`` (N, 4)    hand features (u^L, u^R, v^L, v^R) [px] in the order of
                                         eq (8), raw tracker output and smoother output; NaN when
                                         invalid
@@ -87,6 +89,7 @@ FIELDS: dict[str, _Field] = {
     "joints": _Field((3,), float, "never", True),
     "joint_velocity_cmd": _Field((3,), float, "never", True),
     "camera_angles": _Field((3,), float, "allowed", False),
+    "neck_angle": _Field((), float, "allowed", False),
     "hand_raw": _Field((4,), float, "invalid", True),
     "hand_smooth": _Field((4,), float, "invalid", True),
     "target_raw": _Field((4,), float, "invalid", True),
@@ -102,6 +105,7 @@ FIELDS: dict[str, _Field] = {
     "truth_target_px": _Field((4,), float, "allowed", False),
 }
 _FLOATS = [name for name, spec in FIELDS.items() if spec.dtype is float]
+_ADDED = ("neck_angle",)  # fields added since schema 1 began: NaN when an older log lacks them
 _VALIDITY = {"hand_raw": "hand_valid", "hand_smooth": "hand_valid",
              "target_raw": "target_valid", "target_smooth": "target_valid"}
 _CAMERA_KEYS = ("px", "py", "u0", "v0", "width", "height")
@@ -360,11 +364,13 @@ def load_log(path: str) -> RunLog:
             names = set(z.files)
             if "meta" not in names:
                 raise LogError(f"{where}: has no 'meta' entry; not an lvs run log")
-            missing = [n for n in FIELDS if n not in names]
+            missing = [n for n in FIELDS if n not in names and n not in _ADDED]
             if missing:
                 raise LogError(f"{where}: lacks field(s) {', '.join(missing)}")
             meta_arr = z["meta"]
-            data = {n: z[n] for n in FIELDS}
+            data = {n: z[n] for n in FIELDS if n in names}
+            for n in FIELDS.keys() - data.keys():
+                data[n] = np.full((len(data["t"]), *FIELDS[n].shape), np.nan)
     except LogError:
         raise
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:

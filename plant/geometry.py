@@ -46,6 +46,15 @@ class Geometry:
         Image width and height [px] (default 320 x 240).
     joint_lower, joint_upper : tuple of float
         Arm joint limits (j0, j1, j2) [rad].
+    pan_limit : float
+        Each camera's pan is held within ``-pan_limit .. +pan_limit`` [rad] (30 deg; the paper's
+        scenarios ask for up to 43 deg, which the pans alone cannot give but the view still
+        covers: a pan at 30 deg sees directions up to about 65 deg, with the 15 px margin the
+        tracker needs).
+    neck_limit : float
+        The neck zeta is held within ``-neck_limit .. +neck_limit`` [rad] (60 deg).
+        With the half field of view (38.5 deg), pans and neck see directions up to about
+        128 deg from straight ahead.
     """
 
     Lu: float = 0.250
@@ -61,6 +70,8 @@ class Geometry:
         math.radians(-60.0), math.radians(-30.0), math.radians(5.0))
     joint_upper: tuple[float, float, float] = (
         math.radians(60.0), math.radians(135.0), math.radians(160.0))
+    pan_limit: float = math.radians(30.0)
+    neck_limit: float = math.radians(60.0)
 
     def __post_init__(self) -> None:
         positive = {"Lu": self.Lu, "Lf": self.Lf, "baseline": self.baseline,

@@ -16,6 +16,12 @@ Implementations here: :class:`plant.sim.HandEyeSim` (PyBullet, rendered images) 
 centres, eq (1)-(4)); :class:`plant.pacing.Paced` wraps any plant to run at wall-clock rate.
 Both protocols are ``runtime_checkable``: ``isinstance`` checks that the methods exist.
 
+:class:`NeckPlant` is optional too: a head whose base turns about the vertical axis through
+the baseline's centre (the paper's Fig 1, neck angle zeta) adds a neck encoder and a neck
+velocity command. A plant without them runs the same loop with the neck still (zeta = 0).
+Pans and neck are held within ``Geometry.pan_limit`` and ``Geometry.neck_limit`` by the
+plant (:func:`rate_within_limits`).
+
 Conventions (those of the whole project): joints ``(j0, j1, j2)`` [rad] as in eq (1);
 camera angles ``(alpha_L, alpha_R, alpha_D)`` [rad]; sides ``"left"``, ``"right"``; pixels
 ``(u, v)`` with u right, v down, pixel centres at integers; points in Sigma_0 [m].
@@ -29,7 +35,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Frame", "HandEyePlant", "GroundTruth", "RENDER_CLOCK", "stereo_px"]
+__all__ = ["Frame", "HandEyePlant", "NeckPlant", "GroundTruth", "RENDER_CLOCK", "stereo_px",
+           "rate_within_limits"]
 
 #: Rendering done in this process so far by simulated cameras: calls, wall and CPU seconds
 #: (read by the loop and ``lvs bench`` to split a period into drawing and the rest).
@@ -108,6 +115,43 @@ class HandEyePlant(Protocol):
         [px] (a region of interest, as real cameras read one). ``k``: samples per pixel side
         a simulated camera may integrate over (a real camera's pixels integrate light
         anyway and ignore it)."""
+
+
+@runtime_checkable
+class NeckPlant(Protocol):
+    """A head with a neck joint zeta (vertical axis through the baseline's centre; a positive
+    zeta turns both optical axes to +x, as a positive pan does). Optional: see module."""
+
+    def neck_angle(self) -> float:
+        """Neck encoder reading zeta [rad]."""
+
+    def set_neck_velocity(self, w: float) -> None:
+        """Neck velocity command zeta' [rad/s], held until changed (within the neck's limits)."""
+
+
+def rate_within_limits(w, angle, limit: float, dt: float) -> np.ndarray:
+    """Rates ``w`` cut so that ``angle + w dt`` stays within ``-limit .. +limit``: what a plant
+    applies to a pan or neck command over one period (a joint at its limit stops there).
+
+    Parameters
+    ----------
+    w, angle : array_like, same shape
+        Commanded rates [rad/s] and the angles now [rad].
+    limit : float
+        Symmetric limit [rad].
+    dt : float
+        Period [s].
+
+    Returns
+    -------
+    ndarray, shape of ``w``
+        ``clip(w, (-limit - angle)/dt, (limit - angle)/dt)``, and never pushing further out
+        an angle already past its limit.
+    """
+    w, angle = np.asarray(w, dtype=float), np.asarray(angle, dtype=float)
+    lo = np.minimum((-limit - angle) / dt, 0.0)
+    hi = np.maximum((limit - angle) / dt, 0.0)
+    return np.clip(w, lo, hi)
 
 
 @runtime_checkable

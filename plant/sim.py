@@ -30,9 +30,12 @@ No collisions are simulated.
 
 Head
 ----
-A fixed base at the head centre ``(W, K, G)``, a neck joint (vertical axis, held at 0), a common tilt
+A fixed base at the head centre ``(W, K, G)``, a neck joint zeta (vertical axis through the head
+centre, positive turning the optical axes to +x; held still unless commanded by
+:meth:`HandEyeSim.set_neck_velocity`, within ``Geometry.neck_limit``), a common tilt
 ``alpha_D`` about the baseline (x) axis, and two pans ``alpha_L``, ``alpha_R`` about each camera's own
-y axis. The optical centres lie on the gimbal axes, at ``head -+ (E, 0, 0)``; camera frame x right,
+y axis, within ``Geometry.pan_limit``. The optical centres lie on the gimbal axes, at
+``head -+ (E, 0, 0)``; camera frame x right,
 y down, z along the optical axis; rotation ``0_R_c = Rx(-alpha_D) Ry(alpha)``: positive pan turns the
 optical axis to +x, positive tilt to +y (down). This is exactly ``vision.camera.stereo_poses``.
 
@@ -99,7 +102,7 @@ from pathlib import Path
 import numpy as np
 
 from plant.geometry import Geometry
-from plant.interface import RENDER_CLOCK, Frame
+from plant.interface import RENDER_CLOCK, Frame, rate_within_limits
 
 
 @contextmanager
@@ -494,10 +497,10 @@ class HandEyeSim:
             box([x, 0.14 - half[1], z], half, palette[i % len(palette)])
 
     # ----- state -----------------------------------------------------------------------------
-    def reset(self, joints, camera_angles=(0.0, 0.0, 0.0), target=None) -> None:
+    def reset(self, joints, camera_angles=(0.0, 0.0, 0.0), target=None, neck: float = 0.0) -> None:
         """Put the arm at ``joints`` (3,) [rad], the cameras at ``camera_angles``
-        (alpha_L, alpha_R, alpha_D) [rad], all at rest, commands zero; ``target`` (3,) Sigma_0 [m]
-        places the ring, ``None`` draws no target."""
+        (alpha_L, alpha_R, alpha_D) [rad], the neck at ``neck`` [rad], all at rest, commands
+        zero; ``target`` (3,) Sigma_0 [m] places the ring, ``None`` draws no target."""
         j = _vec3(joints, "joints")
         lo, hi = np.array(self.geometry.joint_lower), np.array(self.geometry.joint_upper)
         if np.any(j < lo - 1e-9) or np.any(j > hi + 1e-9):
@@ -506,14 +509,15 @@ class HandEyeSim:
         a = _vec3(camera_angles, "camera_angles")
         for i, q in zip(_ARM_JOINTS, j, strict=True):
             self._p.resetJointState(self._arm, i, float(q), 0.0)
-        self._p.resetJointState(self._head, _NECK, 0.0, 0.0)
+        self._p.resetJointState(self._head, _NECK, float(neck), 0.0)
+        self._neck_hold, self._w_neck = float(neck), 0.0
         for i, q in zip((_LEFT, _RIGHT, _TILT), a, strict=True):
             self._p.resetJointState(self._head, i, float(q), 0.0)
         self._u = np.zeros(3)
         self._w = np.zeros(3)
         self._camera_mode = "velocity"
         self._alpha_cmd = a.copy()
-        self._sent_arm = self._sent_head = None
+        self._sent_arm = self._sent_head = self._sent_neck = None
         self.time = 0.0
         if target is None:
             if self._target_body is not None:
@@ -550,6 +554,18 @@ class HandEyeSim:
         """Command camera velocities (d alpha_L, d alpha_R, d alpha_D)/dt (3,) [rad/s], held until changed."""
         self._w = _vec3(w, "camera velocities")
         self._camera_mode = "velocity"
+
+    def set_neck_velocity(self, w: float) -> None:
+        """Command the neck's velocity zeta' [rad/s], held until changed; at 0 the neck holds
+        its angle (position control)."""
+        w = float(w)
+        if not math.isfinite(w):
+            raise PlantError(f"neck velocity {w}: must be finite")
+        self._w_neck = w
+
+    def neck_angle(self) -> float:
+        """Neck angle zeta [rad]."""
+        return float(self._cached("neck", lambda: self._p.getJointState(self._head, _NECK))[0])
 
     def set_camera_angles(self, alpha, instant: bool = False) -> None:
         """Servo the cameras to (alpha_L, alpha_R, alpha_D) [rad] (position mode; reached within a
@@ -610,16 +626,31 @@ class HandEyeSim:
         same physics as sending them every step, at a quarter of the cost.
         """
         p = self._p
-        lo, hi = self.geometry.joint_lower, self.geometry.joint_upper
-        if self._camera_mode == "velocity":
-            head = ("velocity", tuple(self._w.tolist()))
+        g = self.geometry
+        lo, hi = g.joint_lower, g.joint_upper
+        if self._camera_mode == "velocity":  # pans and neck stop at their limits
+            w = self._w.copy()
+            w[:2] = rate_within_limits(w[:2], self.camera_angles()[:2], g.pan_limit, self.FRAME_DT)
+            head = ("velocity", tuple(w.tolist()))
         else:
-            head = ("position", tuple(self._alpha_cmd.tolist()))
+            a = self._alpha_cmd.copy()
+            a[:2] = np.clip(a[:2], -g.pan_limit, g.pan_limit)
+            head = ("position", tuple(a.tolist()))
+        w_neck = (float(rate_within_limits(self._w_neck, self.neck_angle(), g.neck_limit, self.FRAME_DT))
+                  if self._w_neck != 0.0 else 0.0)
+        if w_neck == 0.0 and self._sent_neck is not None and self._sent_neck[0] == "velocity":
+            self._neck_hold = self.neck_angle()  # stopped (commanded, or at its limit): hold here
+        neck = ("velocity", w_neck) if w_neck != 0.0 else ("position", self._neck_hold)
+        if neck != self._sent_neck:
+            if neck[0] == "velocity":
+                p.setJointMotorControl2(self._head, _NECK, pybullet.VELOCITY_CONTROL, targetVelocity=w_neck,
+                                        force=CAMERA_FORCE_LIMIT)
+            else:
+                p.setJointMotorControl2(self._head, _NECK, pybullet.POSITION_CONTROL,
+                                        targetPosition=self._neck_hold, force=CAMERA_FORCE_LIMIT)
+            self._sent_neck = neck
         if head != self._sent_head:
             cam_joints = [_LEFT, _RIGHT, _TILT]
-            if self._sent_head is None:  # first step after a reset: the neck is held at 0
-                p.setJointMotorControl2(self._head, _NECK, pybullet.POSITION_CONTROL, targetPosition=0.0,
-                                        force=CAMERA_FORCE_LIMIT)
             if head[0] == "velocity":
                 p.setJointMotorControlArray(self._head, cam_joints, pybullet.VELOCITY_CONTROL,
                                             targetVelocities=list(head[1]),

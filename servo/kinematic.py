@@ -22,7 +22,7 @@ import numpy as np
 
 from calibration.perception import PointPerception
 from plant.geometry import Geometry
-from plant.interface import Frame
+from plant.interface import Frame, rate_within_limits
 from plant.kinematics import forward
 from servo.gaze import CameraTurn, GazeOff
 from servo.loop import LoopConfig, MemoryLog, ServoLoop
@@ -32,8 +32,8 @@ from servo.task import ServoTask
 from vision.binocular import angles_from_binocular, binocular_from_point
 from vision.camera import CameraParameters, project, stereo_poses
 
-__all__ = ["model_features_px", "fixation_angles", "gaze_angles", "KinematicPlant", "KinematicRun",
-           "simulate"]
+__all__ = ["model_features_px", "fixation_angles", "gaze_angles", "head_start", "neck_poses",
+           "KinematicPlant", "KinematicRun", "simulate"]
 
 
 def model_features_px(geometry: Geometry, camera: CameraParameters, alpha: np.ndarray,
@@ -66,6 +66,36 @@ def gaze_angles(geometry: Geometry, P1: np.ndarray, P2: np.ndarray) -> np.ndarra
     return 0.5 * (fixation_angles(geometry, P1) + fixation_angles(geometry, P2))
 
 
+def neck_poses(poses, head: np.ndarray, zeta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Camera poses ``(o_M_l, o_M_r)`` of a head whose base the neck turns by ``zeta`` [rad]
+    about the vertical (Sigma_0's y) through the baseline's centre ``head``: each pose
+    premultiplied by ``Ry(zeta)`` about ``head`` (:mod:`calibration.neck`'s convention)."""
+    c, s = np.cos(zeta), np.sin(zeta)
+    M = np.eye(4)
+    M[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    M[:3, 3] = head - M[:3, :3] @ head
+    return tuple(M @ o_M_c for o_M_c in poses)
+
+
+def head_start(geometry: Geometry, P1: np.ndarray, P2: np.ndarray, neck: bool = False
+               ) -> tuple[np.ndarray, float]:
+    """Start pose ``(alpha, zeta)`` of a head that looks at two points as well as its limits
+    allow: without the neck, :func:`gaze_angles` with the pans cut at ``pan_limit``
+    (zeta = 0); with it, the neck turned by the mean pan of :func:`gaze_angles` (cut at
+    ``neck_limit``), and the pans centring the points as seen from the turned base, cut at
+    ``pan_limit`` [rad]."""
+    zeta = 0.0
+    if neck:
+        a = gaze_angles(geometry, P1, P2)
+        zeta = float(np.clip(0.5 * (a[0] + a[1]), -geometry.neck_limit, geometry.neck_limit))
+    c, s = np.cos(zeta), np.sin(zeta)
+    Ry = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    h = geometry.head
+    alpha = gaze_angles(geometry, h + (np.asarray(P1) - h) @ Ry, h + (np.asarray(P2) - h) @ Ry)
+    alpha[:2] = np.clip(alpha[:2], -geometry.pan_limit, geometry.pan_limit)
+    return alpha, zeta
+
+
 class KinematicPlant:
     """Ideal velocity tracking and exact model cameras (module docstring).
 
@@ -77,6 +107,8 @@ class KinematicPlant:
         True intrinsics; default ``CameraParameters.from_sensor`` of the geometry.
     joints, camera_angles : array_like (3,)
         Start state [rad].
+    neck : float
+        Start neck angle zeta [rad] (:class:`plant.interface.NeckPlant`).
     target : array_like (3,), optional
         Target point in Sigma_0 [m] (None: no target is seen).
     noise_px : float
@@ -90,7 +122,7 @@ class KinematicPlant:
     """
 
     def __init__(self, geometry: Geometry, camera: CameraParameters | None = None, *,
-                 joints=(0.0, 0.0, 0.0), camera_angles=(0.0, 0.0, 0.0), target=None,
+                 joints=(0.0, 0.0, 0.0), camera_angles=(0.0, 0.0, 0.0), neck: float = 0.0, target=None,
                  noise_px: float = 0.0, latency_frames: int = 0, seed: int = 0,
                  dt: float = 1.0 / 30.0) -> None:
         self.geometry = geometry
@@ -102,6 +134,7 @@ class KinematicPlant:
         self._lo, self._hi = np.array(geometry.joint_lower), np.array(geometry.joint_upper)
         self._j = np.asarray(joints, dtype=float).copy()
         self._alpha = np.asarray(camera_angles, dtype=float).copy()
+        self._zeta, self._w_neck = float(neck), 0.0
         self._target = None if target is None else np.asarray(target, dtype=float).copy()
         self._u, self._w, self._v = np.zeros(3), np.zeros(3), np.zeros(3)
         self.time = 0.0
@@ -115,11 +148,16 @@ class KinematicPlant:
         return (self.camera.width, self.camera.height)
 
     def step_frame(self) -> None:
-        """Integrate the held commands over one period (joints clipped at their limits)."""
-        j = np.clip(self._j + self._u * self.FRAME_DT, self._lo, self._hi)
-        self._v = (j - self._j) / self.FRAME_DT
+        """Integrate the held commands over one period (joints, pans and neck stopped at
+        their limits)."""
+        dt, g = self.FRAME_DT, self.geometry
+        j = np.clip(self._j + self._u * dt, self._lo, self._hi)
+        self._v = (j - self._j) / dt
         self._j = j
-        self._alpha = self._alpha + self._w * self.FRAME_DT
+        w = self._w.copy()
+        w[:2] = rate_within_limits(w[:2], self._alpha[:2], g.pan_limit, dt)
+        self._alpha = self._alpha + w * dt
+        self._zeta += float(rate_within_limits(self._w_neck, self._zeta, g.neck_limit, dt)) * dt
         self.time += self.FRAME_DT
         self._poses = None
         self._seen.append(self._centres())
@@ -139,6 +177,13 @@ class KinematicPlant:
 
     def set_camera_velocities(self, w) -> None:
         self._w = np.asarray(w, dtype=float).reshape(3).copy()
+
+    # ----- NeckPlant ---------------------------------------------------------------------
+    def neck_angle(self) -> float:
+        return self._zeta
+
+    def set_neck_velocity(self, w: float) -> None:
+        self._w_neck = float(w)
 
     def capture(self, side: str, window=None, k: int = 1) -> Frame:
         """The marker centres the ``side`` camera reports (``latency_frames`` old, noisy as
@@ -168,7 +213,8 @@ class KinematicPlant:
 
     def _camera_poses(self) -> tuple[np.ndarray, np.ndarray]:
         if self._poses is None:
-            self._poses = stereo_poses(self._alpha, self.geometry.head, self.geometry.E)
+            g = self.geometry
+            self._poses = neck_poses(stereo_poses(self._alpha, g.head, g.E), g.head, self._zeta)
         return self._poses
 
     def project(self, side: str, P) -> np.ndarray:
@@ -188,7 +234,8 @@ class KinematicRun:
 
     Attributes
     ----------
-    t : (N,) [s]; joints : (N, 3) [rad]; hand : (N, 3) [m]; camera_angles : (N, 3) [rad]
+    t : (N,) [s]; joints : (N, 3) [rad]; hand : (N, 3) [m]; camera_angles : (N, 3) [rad];
+    neck : (N,) neck angle zeta [rad]
     u : (N, 3) [rad/s], the command applied from t[k] to t[k+1] (last row: the command at
         the stop). image_error_px : (N,), :func:`servo.stop.image_error_px` [px].
     target : (3,) [m]; converged : bool; stop_reason : one of
@@ -199,6 +246,7 @@ class KinematicRun:
     joints: np.ndarray
     hand: np.ndarray
     camera_angles: np.ndarray
+    neck: np.ndarray
     u: np.ndarray
     image_error_px: np.ndarray
     target: np.ndarray
@@ -220,7 +268,7 @@ class KinematicRun:
 
 def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: np.ndarray,
              camera: CameraParameters | None = None, gaze=None, turn: CameraTurn | None = None,
-             alpha_start: np.ndarray | None = None, max_time: float = 20.0,
+             alpha_start: np.ndarray | None = None, neck: bool = False, max_time: float = 20.0,
              tol_px: float = 0.01, hold_frames: int = 10, planar: bool = False,
              noise_px: float = 0.0, latency_frames: int = 0, seed: int = 0) -> KinematicRun:
     """Close :class:`servo.loop.ServoLoop` on a :class:`KinematicPlant`, at ``task.dt``.
@@ -242,7 +290,11 @@ def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: n
     turn : CameraTurn, optional
         Pan disturbance added to the cameras' rates, unknown to the laws.
     alpha_start : array_like (3,), optional
-        Start camera angles; default centring start hand and target (:func:`gaze_angles`).
+        Start camera angles; default centring start hand and target within the pan limits
+        (:func:`head_start`).
+    neck : bool
+        The head starts with its neck turned towards hand and target (:func:`head_start`);
+        the neck moves only if ``gaze`` turns it (:class:`servo.gaze.NeckGaze`).
     max_time : float [s]
     tol_px, hold_frames :
         The loop's convergence criterion (:class:`servo.stop.MeanBelow`).
@@ -256,16 +308,17 @@ def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: n
                                                     geometry.resolution)
     target = np.asarray(target, dtype=float)
     j = np.asarray(j_start, dtype=float)
-    alpha = (np.asarray(alpha_start, dtype=float) if alpha_start is not None else
-             gaze_angles(geometry, forward(j, geometry.Lu, geometry.Lf), target))
-    plant = KinematicPlant(geometry, camera, joints=j, camera_angles=alpha, target=target,
+    alpha, zeta = head_start(geometry, forward(j, geometry.Lu, geometry.Lf), target, neck)
+    if alpha_start is not None:
+        alpha = np.asarray(alpha_start, dtype=float)
+    plant = KinematicPlant(geometry, camera, joints=j, camera_angles=alpha, neck=zeta, target=target,
                            noise_px=noise_px, latency_frames=latency_frames, seed=seed, dt=task.dt)
     log = MemoryLog()
     config = LoopConfig(max_time_s=max_time, tol_px=tol_px, hold_frames=hold_frames, planar=planar)
     out = ServoLoop(plant, PointPerception(), task, gaze or GazeOff(), config, log, turn=turn).run()
     I = np.stack([log.array("hand_smooth"), log.array("target_smooth")], axis=1)
     return KinematicRun(t=log.array("t"), joints=log.array("truth_joints"), hand=log.array("truth_hand"),
-                        camera_angles=log.array("truth_camera_angles"),
+                        camera_angles=log.array("truth_camera_angles"), neck=log.array("neck_angle"),
                         u=log.array("joint_velocity_cmd"),
                         image_error_px=image_error_px(I, planar), target=target,
                         converged=out.stop_reason == "converged", stop_reason=out.stop_reason)

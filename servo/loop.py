@@ -10,6 +10,7 @@ a small block with named ports::
     latency line                    -> the features of ``latency_frames`` periods ago
     task.compute_control_law(m)     -> joint velocities u (3,)   (eq 7/8 or eq 14)
     gaze.control(m) + turn.rates(t) -> camera velocities (3,)
+    gaze.neck_rate(m)               -> neck velocity (a plant with a neck and a gaze with one)
     rules.judge(...)                -> Verdict: go on, hold, coast, or stop (servo.stop)
     plant.set_*_velocities; log.append; plant.step_frame()
 
@@ -46,7 +47,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from plant.interface import RENDER_CLOCK, GroundTruth, HandEyePlant, stereo_px
+from plant.interface import RENDER_CLOCK, GroundTruth, HandEyePlant, NeckPlant, stereo_px
 from servo.stop import STOP_REASONS, Convergence, MeanBelow, StopRules, image_error_px
 
 if TYPE_CHECKING:  # the perception block (filterpy) is imported by whoever builds the loop
@@ -157,7 +158,9 @@ class ServoLoop:
         Capture, tracker and smoothers, with the episode's noise and faults as its
         corruption (:class:`servo.faults.FeatureCorruption`).
     task : servo.task.ServoTask
-    gaze : servo.gaze.GazeControl or GazeOff
+    gaze : servo.gaze.GazeControl, GazeOff or NeckGaze
+        A gaze with a ``neck_rate`` (:class:`servo.gaze.NeckGaze`) needs a plant with a neck
+        (:class:`plant.interface.NeckPlant`); the neck angle is logged whenever the plant has one.
     config : LoopConfig
     log : calibration.log.RunLogWriter or MemoryLog
     turn : servo.gaze.CameraTurn, optional
@@ -177,6 +180,11 @@ class ServoLoop:
         self.turn, self.faults, self.head_state = turn, list(faults), head_state
         self.rules = config.stop_rules()
         self.truth = plant if isinstance(plant, GroundTruth) else None
+        self.neck = plant if isinstance(plant, NeckPlant) else None
+        self.neck_rate = getattr(gaze, "neck_rate", None)
+        if self.neck_rate is not None and self.neck is None:
+            raise TypeError(f"{type(gaze).__name__} turns the neck, but the plant "
+                            f"{type(plant).__name__} has none (plant.interface.NeckPlant)")
 
     def _guard(self, u: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """The task's joint-limit guard on a held command (measured joints)."""
@@ -207,6 +215,7 @@ class ServoLoop:
         delay: deque = deque(maxlen=cfg.latency_frames + 1)
         verdict = None
         u_last = w_last = np.zeros(3)    # the last command computed from measured features
+        z_last = 0.0
         clock = time.perf_counter
         spent = dict.fromkeys(("control", "log", "physics"), 0.0)
         seen0, render0 = dict(self.perception.time_s), RENDER_CLOCK["wall_s"]
@@ -234,25 +243,31 @@ class ServoLoop:
             m = Measurement(seen[0], seen[1], nan3 if alpha is None else alpha, plant.joint_angles())
             u = self.task.compute_control_law(m)
             w = self.gaze.control(m) + (self.turn.rates(t) if self.turn is not None else 0.0)
+            z = self.neck_rate(m) if self.neck_rate is not None else 0.0
             err = image_error_px(smooth, cfg.planar)
             verdict = rules.judge(k, k == n_max, t, p, self.task, err)
             if verdict.hold_perception:
                 self.perception.hold()  # nothing moves until the next command
             halt = bool(verdict.stop) or k == n_max
             if verdict.coast and not halt:  # hold the last command measured features gave
-                u, w = self._guard(u_last, m.joints), w_last
+                u, w, z = self._guard(u_last, m.joints), w_last, z_last
             if halt or verdict.hold or not (np.isfinite(u).all() and np.isfinite(w).all()):
                 u = np.zeros(3)
                 w = np.zeros(3) if halt or verdict.hold else np.where(np.isfinite(w), w, 0.0)
+            if halt or verdict.hold or not np.isfinite(z):
+                z = 0.0
             if not verdict.coast:
-                u_last, w_last = u, w
+                u_last, w_last, z_last = u, w, z
             plant.set_joint_velocities(u)
             plant.set_camera_velocities(w)
+            if self.neck is not None:
+                self.neck.set_neck_velocity(z)
             t_log = clock()
             spent["control"] += t_log - t_control
             valid = np.isfinite(raw).all(axis=1) & np.isfinite(smooth).all(axis=1)  # hand, target
             self.log.append(
                 t=t, joints=m.joints, joint_velocity_cmd=u, camera_angles=alpha,
+                neck_angle=self.neck.neck_angle() if self.neck is not None else np.nan,
                 hand_raw=raw[0], hand_smooth=smooth[0], target_raw=raw[1], target_smooth=smooth[1],
                 hand_valid=bool(valid[0]), target_valid=bool(valid[1]),
                 cameras_moving=bool(np.any(w != 0)), **self._truth_row())

@@ -51,7 +51,8 @@ class Measurement:
         centres at integers). NaN where the tracker has nothing.
     camera_angles : ndarray, shape (3,)
         Camera angle readings ``(alpha_L, alpha_R, alpha_D)`` [rad] as the encoders report
-        them (pan left, pan right, common tilt); NaN if not measured. Only C-VS reads them.
+        them (pan left, pan right, common tilt); NaN if not measured. Only C-VS and the
+        neck's gaze (:class:`servo.gaze.NeckGaze`) read them.
     joints : ndarray, shape (3,)
         Joint angle readings ``(j0, j1, j2)`` [rad] as the encoders report them. Only C-VS
         (robot Jacobian) and the task's joint-limit guard read them.

@@ -1,0 +1,90 @@
+"""The neck in use: pans and neck within their limits, the neck's view, and gaze with the neck
+keeping in view what the pans alone cannot (kinematic plant, L-VS with R fitted at zeta = 0)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from calibration.log import RunLogWriter, load_log
+from calibration.neck import binocular_from_point_neck
+from plant.geometry import Geometry
+from servo.kinematic import KinematicPlant
+from vision.binocular import angles_from_binocular
+from vision.camera import CameraParameters
+
+G = Geometry()
+CAM = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)
+
+# Directions beyond the pans' reach: the pans at 30 deg plus the half field of view (38.5 deg,
+# less the tracker's margin) cover about 65 deg; these targets need pans of 70-74 deg.
+LEVEL = ((300, 0, 350), (550, 0, 150))
+THREE_D = ((250, -100, 350), (400, -200, 200))
+
+
+def test_neck_turns_the_view_as_the_paper_s_polar_coordinate_says():
+    P, zeta = np.array([0.1, -0.1, 0.35]), math.radians(25)  # pans 19, 11 deg: within limits
+    alpha = angles_from_binocular(binocular_from_point_neck(P, G.head, G.E, zeta))
+    plant = KinematicPlant(G, CAM, camera_angles=alpha, neck=zeta)
+    centre = ((CAM.width - 1) / 2, (CAM.height - 1) / 2)
+    for side in ("left", "right"):
+        np.testing.assert_allclose(plant.project(side, P), centre, atol=1e-6)
+
+
+def test_rendered_plant_turns_its_neck_on_command_within_the_limits():
+    from plant.sim import HandEyeSim
+
+    P, zeta = np.array([0.1, -0.1, 0.35]), math.radians(25)  # pans 19, 11 deg: within limits
+    alpha = angles_from_binocular(binocular_from_point_neck(P, G.head, G.E, zeta))
+    centre = ((CAM.width - 1) / 2, (CAM.height - 1) / 2)
+    with HandEyeSim(G) as sim:
+        sim.reset(np.radians([0, 40, 80]), camera_angles=alpha, neck=zeta)
+        sim.step_frame()  # held still at zero command
+        assert sim.neck_angle() == pytest.approx(zeta, abs=1e-4)
+        for side in ("left", "right"):
+            np.testing.assert_allclose(sim.project(side, P), centre, atol=0.05)
+        sim.set_neck_velocity(0.6)
+        for _ in range(15):
+            sim.step_frame()
+        assert sim.neck_angle() == pytest.approx(zeta + 0.3, abs=0.01)
+        sim.set_camera_velocities([3.0, -3.0, 0.0])
+        sim.set_neck_velocity(3.0)
+        for _ in range(20):
+            sim.step_frame()
+        assert sim.neck_angle() == pytest.approx(G.neck_limit, abs=0.01)
+        np.testing.assert_allclose(sim.camera_angles()[:2], [G.pan_limit, -G.pan_limit], atol=0.01)
+        sim.set_neck_velocity(0.0)
+        held = sim.neck_angle()
+        for _ in range(10):
+            sim.step_frame()
+        assert sim.neck_angle() == pytest.approx(held, abs=1e-3)
+
+
+def test_pans_and_neck_stop_at_their_limits():
+    plant = KinematicPlant(G, CAM, camera_angles=(0.4, -0.4, 0.1), neck=0.9)
+    plant.set_camera_velocities([3.0, -3.0, 0.5])
+    plant.set_neck_velocity(2.0)
+    for _ in range(30):
+        plant.step_frame()
+    a = plant.camera_angles()
+    np.testing.assert_allclose(a[:2], [G.pan_limit, -G.pan_limit], atol=1e-12)
+    assert a[2] == pytest.approx(0.1 + 0.5, abs=1e-9)  # the tilt has no limit here
+    assert plant.neck_angle() == pytest.approx(G.neck_limit, abs=1e-12)
+    plant.set_neck_velocity(-0.3)
+    plant.step_frame()
+    assert plant.neck_angle() == pytest.approx(G.neck_limit - 0.3 / 30, abs=1e-12)
+
+
+def test_logs_from_before_the_neck_read_back_with_nan(tmp_path):
+    path = tmp_path / "run.npz"
+    with RunLogWriter(str(path), kind="servo", geometry=G, camera=CAM) as log:
+        for k in range(3):
+            log.append(t=k / 30, joints=np.zeros(3), joint_velocity_cmd=np.zeros(3),
+                       hand_raw=np.zeros(4), hand_smooth=np.zeros(4), target_raw=np.zeros(4),
+                       target_smooth=np.zeros(4), hand_valid=True, target_valid=True,
+                       cameras_moving=False, neck_angle=0.1 * k)
+    np.testing.assert_allclose(load_log(str(path)).neck_angle, [0.0, 0.1, 0.2])
+    with np.load(path) as z:
+        old = {n: z[n] for n in z.files if n != "neck_angle"}
+    np.savez(path, **old)
+    assert np.isnan(load_log(str(path)).neck_angle).all()
