@@ -3,7 +3,12 @@
 :class:`GazeControl` turns the cameras so that each fixates the midpoint of hand and target:
 a proportional law on the normalised image midpoint, per camera for pan, common for the
 tilt. It reads only the features of a :class:`servo.task.Measurement`, never the arm law,
-the camera angles or the joints. :class:`GazeOff` holds the cameras still.
+the camera angles or the joints. :class:`GazeOff` holds the cameras still. :class:`NeckGaze`
+adds the neck: the eyes centre hand and target as fast as before, the neck turns slowly to
+bring the mean pan back to the middle of the pans' range (and the eyes counter-turn by the
+neck's rate, as a vestibulo-ocular reflex does), so that hand and target stay in view beyond
+the pans' limits. A gaze block's ``neck_rate(m)`` is the neck's command; the loop sends it to
+a plant with a neck (:class:`plant.interface.NeckPlant`).
 :class:`CameraTurn` is a sinusoidal pan disturbance that the loop adds on top and no law
 is told about (the paper's Sec 5.3: cameras turned by hand at about 1 Hz).
 
@@ -22,7 +27,7 @@ import numpy as np
 from servo.task import Measurement, normalise_features
 from vision.camera import CameraParameters
 
-__all__ = ["GazeControl", "GazeOff", "CameraTurn"]
+__all__ = ["GazeControl", "GazeOff", "NeckGaze", "CameraTurn"]
 
 
 class GazeControl:
@@ -71,6 +76,47 @@ class GazeOff:
     def control(self, m: Measurement) -> np.ndarray:
         """Zero rates, shape (3,)."""
         return np.zeros(3)
+
+
+class NeckGaze:
+    """Eyes and neck together: fast eyes, a slow neck that re-centres the pans.
+
+    ``zeta' = k_n (alpha_L + alpha_R)/2`` (cut at ``vmax``) turns the neck towards where the
+    eyes look, and the eyes get ``eyes.control(m) - (zeta', zeta', 0)``: the neck's turn is
+    taken off the pans so that the fixation does not move, and the pans drift back towards 0
+    with the neck's time constant ``1/k_n``. Only the image features (through ``eyes``) and the
+    camera encoders are read; zero neck rate when either is not finite.
+
+    Parameters
+    ----------
+    eyes : GazeControl
+        The eyes' fixation law (k = 4/s by default: a time constant of 0.25 s).
+    gain : float
+        k_n [1/s]; much slower than the eyes (default 0.8/s: 1.25 s).
+    vmax : float
+        Largest neck rate [rad/s].
+    """
+
+    def __init__(self, eyes: GazeControl, gain: float = 0.8, vmax: float = 1.0) -> None:
+        if not (0 < gain < eyes.gain and vmax > 0):
+            raise ValueError(f"NeckGaze: need 0 < gain < the eyes' gain {eyes.gain} and vmax > 0, "
+                             f"got {gain}, {vmax}")
+        self.eyes, self.gain, self.vmax = eyes, float(gain), float(vmax)
+
+    def reset(self) -> None:
+        """No state."""
+
+    def neck_rate(self, m: Measurement) -> float:
+        """Neck rate zeta' [rad/s] from the pans of ``m.camera_angles``."""
+        a = np.asarray(m.camera_angles, dtype=float)
+        if not (m.features_finite and np.isfinite(a[:2]).all()):
+            return 0.0
+        return float(np.clip(self.gain * 0.5 * (a[0] + a[1]), -self.vmax, self.vmax))
+
+    def control(self, m: Measurement) -> np.ndarray:
+        """Camera rates ``(alpha_L', alpha_R', alpha_D')`` [rad/s], shape (3,)."""
+        z = self.neck_rate(m)
+        return self.eyes.control(m) - np.array([z, z, 0.0])
 
 
 @dataclass(frozen=True)

@@ -7,9 +7,14 @@ import numpy as np
 import pytest
 
 from calibration.log import RunLogWriter, load_log
+from calibration.maps import model_map
 from calibration.neck import binocular_from_point_neck
 from plant.geometry import Geometry
-from servo.kinematic import KinematicPlant
+from plant.kinematics import inverse
+from servo.gaze import GazeControl, NeckGaze
+from servo.kinematic import KinematicPlant, simulate
+from servo.laws import LinearVS
+from servo.task import ServoTask
 from vision.binocular import angles_from_binocular
 from vision.camera import CameraParameters
 
@@ -75,6 +80,35 @@ def test_pans_and_neck_stop_at_their_limits():
     assert plant.neck_angle() == pytest.approx(G.neck_limit - 0.3 / 30, abs=1e-12)
 
 
+def _run(start_mm, target_mm, neck):
+    start, target = np.array(start_mm) * 1e-3, np.array(target_mm) * 1e-3
+    planar = start[1] == 0 and target[1] == 0
+    R = np.asarray(model_map(G, dims="planar" if planar else "3d").R)  # zeta = 0
+    task = ServoTask(LinearVS(R[1:, :2] if planar else R, camera=CAM), gain=1.5, vmax=1.0,
+                     joint_lower=G.joint_lower, joint_upper=G.joint_upper, dt=1 / 30)
+    gaze = NeckGaze(GazeControl(CAM)) if neck else GazeControl(CAM)
+    return simulate(task, G, inverse(start, G.Lu, G.Lf), target, camera=CAM, gaze=gaze, neck=neck,
+                    planar=planar, tol_px=0.02, max_time=20)
+
+
+@pytest.mark.parametrize("pair", [LEVEL, THREE_D], ids=["level", "3d"])
+def test_neck_keeps_in_view_what_the_pans_alone_cannot(pair):
+    off = _run(*pair, neck=False)
+    assert off.stop_reason == "feature_lost"
+    on = _run(*pair, neck=True)
+    assert on.converged and on.final_error_mm < 2.0
+    assert np.all(np.abs(on.camera_angles[:, :2]) <= G.pan_limit + 1e-9)
+    assert math.degrees(on.neck[-1]) > 40  # the neck did the turning
+
+
+def test_paper_scenario_with_the_neck_recentres_the_pans():
+    on = _run((-300, 0, 200), (100, 0, 300), neck=True)
+    assert on.converged and on.final_error_mm < 2.0
+    # the mean pan decays with the neck's time constant: well inside the limits at the end
+    assert abs(np.mean(on.camera_angles[-1, :2])) < math.radians(5)
+    assert on.neck[-1] > on.neck[0] + math.radians(20)
+
+
 def test_logs_from_before_the_neck_read_back_with_nan(tmp_path):
     path = tmp_path / "run.npz"
     with RunLogWriter(str(path), kind="servo", geometry=G, camera=CAM) as log:
@@ -88,3 +122,15 @@ def test_logs_from_before_the_neck_read_back_with_nan(tmp_path):
         old = {n: z[n] for n in z.files if n != "neck_angle"}
     np.savez(path, **old)
     assert np.isnan(load_log(str(path)).neck_angle).all()
+
+
+def test_neck_gaze_turns_the_neck_by_the_mean_pan_and_takes_it_off_the_pans():
+    from servo.task import Measurement
+
+    centre = np.array([(CAM.width - 1) / 2] * 2 + [(CAM.height - 1) / 2] * 2)
+    gaze = NeckGaze(GazeControl(CAM), gain=0.8)
+    m = Measurement(centre, centre, np.array([0.4, 0.2, 0.1]), np.zeros(3))  # fixated
+    assert gaze.neck_rate(m) == pytest.approx(0.8 * 0.3)
+    np.testing.assert_allclose(gaze.control(m), [-0.24, -0.24, 0.0], atol=1e-12)
+    blind = Measurement(centre, centre, np.full(3, np.nan), np.zeros(3))
+    assert gaze.neck_rate(blind) == 0.0
