@@ -129,6 +129,9 @@ CASES: list[tuple[str, list[str], str]] = [
     ("learn", ["learn", "--map", "{d}/good.json", "--out", "{d}/o", "--method", "x"], "invalid choice"),
     ("learn", ["learn", "--map", "{d}/good.json", "--out", "{d}/short.npz"], "is a file"),
     ("servo", ["servo", "--learn", "online", "--law", "cvs"], "--law lvs"),
+    ("servo", ["servo", "--neck", "on", "--law", "cvs"], "--neck on"),
+    ("servo", ["servo", "--neck", "on", "--gaze", "off"], "--gaze on"),
+    ("servo", ["servo", "--neck", "sideways"], "invalid choice"),
 ]
 
 

@@ -32,8 +32,8 @@ from plant.kinematics import forward
 from plant.pacing import Paced
 from plant.sim import HandEyeSim
 from servo.faults import FeatureCorruption
-from servo.gaze import CameraTurn, GazeControl, GazeOff
-from servo.kinematic import gaze_angles
+from servo.gaze import CameraTurn, GazeControl, GazeOff, NeckGaze
+from servo.kinematic import head_start
 from servo.laws import ConventionalVS, LinearVS, Miscalibration
 from servo.learning import OnlineLVS
 from servo.loop import LoopConfig, ServoLoop, image_error_px
@@ -71,6 +71,10 @@ class EpisodeSpec:
         What C-VS believes wrongly (L-VS ignores it).
     gaze : bool
         Cameras fixate the hand-target midpoint from image features.
+    neck : bool
+        The neck turns with the gaze (:class:`servo.gaze.NeckGaze`) and the head starts with
+        it turned towards hand and target (:func:`servo.kinematic.head_start`); default off,
+        as in the paper's experiments (the neck held at 0).
     camera_turn : CameraTurn, optional
     render : {"windows", "full"}
     supersample : int
@@ -100,6 +104,7 @@ class EpisodeSpec:
     map: CalibrationMap | None = None
     miscalibration: Miscalibration = field(default_factory=Miscalibration)
     gaze: bool = True
+    neck: bool = False
     camera_turn: CameraTurn | None = None
     render: str = "windows"
     supersample: int = SUPERSAMPLE
@@ -118,7 +123,7 @@ class EpisodeSpec:
             "scenario": self.scenario.name,
             "start_joints_deg": np.round(np.degrees(self.scenario.start_joints), 6).tolist(),
             "target_mm": np.round(self.scenario.target * 1e3, 6).tolist(),
-            "law": self.law, "form": self.form, "gaze": self.gaze,
+            "law": self.law, "form": self.form, "gaze": self.gaze, "neck": self.neck,
             "camera_turn": None if self.camera_turn is None else self.camera_turn.describe(),
             "render": self.render, "supersample": self.supersample, "gain": self.gain,
             "vmax_rad_s": self.vmax, "miscalibration": self.miscalibration.to_cli_dict(),
@@ -258,6 +263,8 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
     camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     law = build_law(spec, camera)
     gaze = GazeControl(camera) if spec.gaze else GazeOff()
+    if spec.neck:
+        gaze = NeckGaze(gaze)
     tmp = None
     if out_dir is None:
         tmp = tempfile.TemporaryDirectory(prefix="lvs-")
@@ -268,8 +275,9 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
             if plant is None:
                 plant = stack.enter_context(HandEyeSim(g, renderer=spec.renderer, seed=spec.loop.seed))
                 start_hand = forward(spec.scenario.start_joints, g.Lu, g.Lf)
-                alpha0 = gaze_angles(g, start_hand, spec.scenario.target)
-                plant.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target)
+                alpha0, zeta0 = head_start(g, start_hand, spec.scenario.target, spec.neck)
+                plant.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target,
+                            neck=zeta0)
             paced = Paced(plant) if spec.realtime else None
             plant = paced or plant
             task = ServoTask(law, gain=spec.gain, vmax=spec.vmax, joint_lower=g.joint_lower,

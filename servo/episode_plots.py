@@ -48,7 +48,9 @@ def plot_episode(ep, out_dir: Path) -> list[Path]:
     a1.legend(fontsize=8)
     for i in range(3):
         a2.plot(t, j[:, i], label=f"j{i}")
-    a2.set(xlabel="t [s]", ylabel="joint [deg]", title="joints over time")
+    if np.isfinite(log.neck_angle).any():  # a head with a neck (lvs servo --neck on)
+        a2.plot(t, np.degrees(log.neck_angle), "k--", label="neck zeta")
+    a2.set(xlabel="t [s]", ylabel="joint [deg]", title="joints (and neck) over time")
     a2.legend(fontsize=8)
     save(fig, "fig13_joint_paths.png")
 

@@ -92,12 +92,14 @@ class NeckGaze:
     eyes : GazeControl
         The eyes' fixation law (k = 4/s by default: a time constant of 0.25 s).
     gain : float
-        k_n [1/s]; much slower than the eyes (default 0.8/s: 1.25 s).
+        k_n [1/s]; much slower than the eyes (default 0.4/s: 2.5 s, ten times the eyes'
+        0.25 s; at 0.8/s the neck follows a 1 Hz pan disturbance enough that the rendered
+        paper-1 run with ``--camera-turn 5,1`` measured 0.025 px and never converged).
     vmax : float
         Largest neck rate [rad/s].
     """
 
-    def __init__(self, eyes: GazeControl, gain: float = 0.8, vmax: float = 1.0) -> None:
+    def __init__(self, eyes: GazeControl, gain: float = 0.4, vmax: float = 1.0) -> None:
         if not (0 < gain < eyes.gain and vmax > 0):
             raise ValueError(f"NeckGaze: need 0 < gain < the eyes' gain {eyes.gain} and vmax > 0, "
                              f"got {gain}, {vmax}")

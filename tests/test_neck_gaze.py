@@ -134,3 +134,19 @@ def test_neck_gaze_turns_the_neck_by_the_mean_pan_and_takes_it_off_the_pans():
     np.testing.assert_allclose(gaze.control(m), [-0.24, -0.24, 0.0], atol=1e-12)
     blind = Measurement(centre, centre, np.full(3, np.nan), np.zeros(3))
     assert gaze.neck_rate(blind) == 0.0
+
+
+def test_rendered_episode_with_the_neck_reaches_a_target_beyond_the_pans(tmp_path):
+    """The one rendered episode: a 3-D pair beyond the pans' reach, images in the loop, R at
+    zeta = 0; the neck angle is logged and plotted."""
+    from servo.episode import EpisodeSpec, run_episode
+    from servo.scenarios import Scenario
+
+    start, target = np.array([300, -150, 300]) * 1e-3, np.array([450, -200, 200]) * 1e-3
+    sc = Scenario("custom", inverse(start, G.Lu, G.Lf), target)
+    ep = run_episode(EpisodeSpec(geometry=G, scenario=sc, neck=True), tmp_path)
+    assert ep.metrics["converged"] and ep.metrics["final_error_mm"] < 2.0
+    assert ep.metrics["spec"]["neck"] is True
+    assert math.degrees(np.min(ep.log.neck_angle)) > 40
+    assert np.all(np.abs(ep.log.camera_angles[:, :2]) <= G.pan_limit + 0.01)
+    assert any(p.name.startswith("fig13") for p in ep.plot(tmp_path))

@@ -49,6 +49,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "starting from --map (or the model map); --out DIR gets map.json")
     c.add_argument("--gaze", choices=["on", "off"], default="on",
                    help="cameras fixate the hand-target midpoint from the images (default on)")
+    c.add_argument("--neck", choices=["on", "off"], default="off",
+                   help="on: the neck turns slowly to bring the pans (limited to +-50 deg) back "
+                        "to the middle, so hand and target stay in view beyond the pans' reach "
+                        "(default off, as in the paper)")
     c.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
                    help="sinusoidal pan disturbance no law is told about, e.g. 5,1")
     v = p.add_argument_group("cameras and loop")
@@ -113,6 +117,9 @@ def spec_from_args(args):
                          "record and calibrate with j0 in use")
     _check_in_view(g, sc)
     faults = parse_faults(args.faults)
+    if args.neck == "on" and (args.gaze == "off" or args.law != "lvs"):
+        raise ValueError("--neck on turns the neck with the gaze for L-VS: use it with --gaze on "
+                         "and --law lvs (C-VS's model has no neck)")
     learner = None
     if args.learn == "online":
         if args.law != "lvs":
@@ -126,6 +133,7 @@ def spec_from_args(args):
     return EpisodeSpec(
         geometry=g, scenario=sc, law=args.law, form=args.form, map=m,
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
+        neck=args.neck == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
         render=args.render, supersample=args.supersample, gain=args.gain, renderer=args.renderer,
         faults=faults, realtime=args.realtime, learner=learner,
