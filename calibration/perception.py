@@ -9,16 +9,17 @@ is logged for calibration is what the servo will see. :class:`PointPerception` i
 same block for a plant whose cameras report marker centres (no images, no tracker).
 
 Ports of a perception block (:class:`Perception`): input the plant and the head state
-``(alpha, head, E)``; output a :class:`Percept`; two commands from the loop: :meth:`hold`
-(arm and cameras hold still from now on) and :meth:`restart_lost` (the next measurement
-of a lost marker starts a new track).
+``(alpha, head, E)``; output a :class:`Percept`; three commands from whoever drives the
+plant: :meth:`hold` (arm and cameras hold still from now on), :meth:`expect_motion` (a new
+motion starts: velocities unknown, windows sized for it) and :meth:`restart_lost` (the next
+measurement of a lost marker starts a new track).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -29,7 +30,7 @@ from vision.smoother import FeatureSmoother
 from vision.stereo import StereoTracker
 
 __all__ = ["FullFrames", "Windows", "Percept", "Perception", "StereoPerception", "PointPerception",
-           "READOUTS", "servo_smoother", "WINDOW_FACTOR", "SUPERSAMPLE"]
+           "READOUTS", "servo_smoother", "read_rects", "WINDOW_FACTOR", "SUPERSAMPLE"]
 
 #: Side of the tracker's windows in units of the blob's size, for recording and servoing: a
 #: window's pixels do not depend on its size, so any window that holds the blob gives the
@@ -38,6 +39,20 @@ __all__ = ["FullFrames", "Windows", "Percept", "Perception", "StereoPerception",
 #: same stop reasons and final errors as 2.0 in 12 % less wall time; 1.25 no faster (the ring
 #: is cut by its window more often, which asks for a larger one).
 WINDOW_FACTOR = 1.5
+
+#: Smallest side of a tracking window [px] (that of :meth:`vision.blob.BlobTracker.window`).
+MIN_WINDOW_PX = 24
+
+#: A window holds the blob and this many standard deviations of the smoother's predicted
+#: position on either side. While the velocity is unknown (the first frame of a track, the
+#: start of a commanded motion, :meth:`StereoPerception.expect_motion`) that is a large window,
+#: 30 px on either side at ``v0_sigma`` = 30 px/frame: the hand moves up to ~15 px/frame in
+#: the first frames of a servo run at 640x480 (measured), and before this rule the window
+#: centred on the zero-velocity prediction lost it in frame 1 of nearly every windowed run.
+#: Otherwise the margin (1.6 px in steady state) stays inside the blob-sized window and
+#: changes nothing. (2 sigma rendered 26 % more samples over a 3 s episode at 320x240, all
+#: of it in frame 1; 1 sigma costs a few %.)
+WINDOW_SIGMAS = 1.0
 
 #: Default ``k`` of the supersampled windows, for recording and servoing. Measured on the same
 #: 60 episodes: k = 2 halves the rendering and keeps final errors within 0.6 mm, but with the
@@ -50,8 +65,10 @@ class Readout(Protocol):
 
     name: str
 
-    def capture(self, plant: HandEyePlant, tracker: StereoTracker) -> dict:
-        """Capture what the tracker needs; return keyword arguments of ``tracker.update``."""
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker,
+                min_sides: Mapping[tuple[str, str], int] | None = None) -> dict:
+        """Capture what the tracker needs; return keyword arguments of ``tracker.update``.
+        ``min_sides``: smallest window side per (marker, eye) [px] (windows only)."""
 
 
 @dataclass(frozen=True)
@@ -60,7 +77,7 @@ class FullFrames:
 
     name: str = "full"
 
-    def capture(self, plant: HandEyePlant, tracker: StereoTracker) -> dict:
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None) -> dict:
         return {"left": plant.capture("left").image, "right": plant.capture("right").image}
 
 
@@ -78,11 +95,14 @@ class Windows:
     k: int = SUPERSAMPLE
     name: str = "windows"
 
-    def capture(self, plant: HandEyePlant, tracker: StereoTracker) -> dict:
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None) -> dict:
         W, H = plant.image_size
         full: dict[str, np.ndarray] = {}
         by_eye: dict[str, list] = {}
-        for (marker, eye), rect in tracker.windows().items():
+        min_sides = min_sides or {}
+        for key, t in tracker.trackers.items():
+            marker, eye = key
+            rect = t.window(None, min_side=min_sides.get(key, MIN_WINDOW_PX))
             if rect[2] >= W and rect[3] >= H:  # no track: whole image, once per eye
                 if eye not in full:
                     full[eye] = plant.capture(eye).image
@@ -137,6 +157,19 @@ class Percept:
         restarted on a lasting jump (a camera jerk moves every feature at once) while the
         other is still coasting on its old prediction, so their difference -- the servo
         error -- is meaningless until the coasting one is measured again.
+    marker_state : ndarray, shape (2,), int
+        Hand, target: 0 measured, 1 coasting, 2 lost or not acquired
+        (:data:`calibration.log.MARKER_STATES`).
+    blob_state : ndarray, shape (2, 2), int
+        [marker, eye]: 0 found, 1 partial, 2 ambiguous, 3 not found
+        (:data:`calibration.log.BLOB_STATES`).
+    window_px : ndarray, shape (2, 2, 5)
+        [marker, eye]: ``(u0, v0, w, h, k)`` of the image the tracker read; NaN if none.
+    predicted : ndarray, shape (2, 4)
+        The smoothers' prediction for this period, made before its measurement [px]; NaN
+        without a track.
+    images : dict, optional
+        What the readout rendered (``tracker.update``'s keyword arguments): for an observer.
     """
 
     raw: np.ndarray
@@ -144,6 +177,29 @@ class Percept:
     lost: str
     coasting: str = ""
     hold: str = ""
+    marker_state: np.ndarray = field(default_factory=lambda: np.full(2, -1))
+    blob_state: np.ndarray = field(default_factory=lambda: np.full((2, 2), -1))
+    window_px: np.ndarray = field(default_factory=lambda: np.full((2, 2, 5), np.nan))
+    predicted: np.ndarray = field(default_factory=lambda: np.full((2, 4), np.nan))
+    images: dict = field(default_factory=dict, repr=False)
+
+
+def read_rects(images: dict, k: int, width: int, height: int) -> np.ndarray:
+    """``(u0, v0, w, h, k)`` per [marker, eye] of what the tracker read, shape (2, 2, 5).
+
+    ``images`` are a readout's ``capture`` result: a window entry wins over the eye's full
+    frame (read at k = 1); NaN where the tracker got no image.
+    """
+    out = np.full((2, 2, 5), np.nan)
+    windows = images.get("windows") or {}
+    for m, marker in enumerate(("hand", "target")):
+        for e, eye in enumerate(("left", "right")):
+            if (marker, eye) in windows:
+                img, (u0, v0) = windows[(marker, eye)]
+                out[m, e] = (u0, v0, img.shape[1], img.shape[0], k)
+            elif images.get(eye) is not None:
+                out[m, e] = (0, 0, width, height, 1)
+    return out
 
 
 def servo_smoother() -> FeatureSmoother:
@@ -180,6 +236,9 @@ class Perception(Protocol):
 
     def hold(self) -> None:
         """Command: arm and cameras hold still from now on (every feature stands still)."""
+
+    def expect_motion(self) -> None:
+        """Command: a new motion starts now; the features' velocities are unknown again."""
 
     def restart_lost(self) -> None:
         """Command: the next measurement of a lost marker starts a new track."""
@@ -232,7 +291,7 @@ class StereoPerception:
         included; ``track``; ``smooth``, the corruption included) [s].
         """
         t0 = time.perf_counter()
-        frames = self.readout.capture(plant, self.tracker)
+        frames = self.readout.capture(plant, self.tracker, self._window_sides())
         t1 = time.perf_counter()
         feats = self.tracker.update(**frames, head_state=head_state)
         t2 = time.perf_counter()
@@ -242,7 +301,44 @@ class StereoPerception:
         for i in range(2):  # a centre the tracker flags unreliable (a partly hidden blob's
             if not feats.reliable[i].all():  # plain centroid) is no measurement
                 raw[i] = np.nan
-        return self._smooth(raw, t2)
+        p = self._smooth(raw, t2)
+        p.blob_state = np.full((2, 2), 3)
+        for (marker, eye), b in feats.blobs.items():
+            if b is not None:
+                p.blob_state[int(marker == "target"), int(eye == "right")] = \
+                    2 if b.ambiguous else int(b.partial)
+        p.window_px = read_rects(frames, getattr(self.readout, "k", 1), *plant.image_size)
+        p.images = frames
+        return p
+
+    def _window_sides(self) -> dict[tuple[str, str], int]:
+        """Smallest window side per (marker, eye) [px]: the blob plus :data:`WINDOW_SIGMAS`
+        standard deviations of the smoother's predicted position on either side."""
+        sides = {}
+        for name, sm in zip(("hand", "target"), self.smoothers, strict=True):
+            if not sm.initialised or sm.lost:
+                continue
+            kf = sm.kf
+            var = np.diag(kf.F @ kf.P @ kf.F.T + kf.Q)[: sm.n]  # (uL, uR, vL, vR) [px^2]
+            for e, eye in enumerate(("left", "right")):
+                last = self.tracker.trackers[(name, eye)].last
+                if last is None:
+                    continue
+                sigma = float(np.sqrt(max(var[e], var[2 + e])))
+                blob = max(last.bbox[2], last.bbox[3])
+                sides[(name, eye)] = max(MIN_WINDOW_PX, int(np.ceil(blob + 2 * WINDOW_SIGMAS * sigma)))
+        return sides
+
+    def expect_motion(self) -> None:
+        """Command: the arm or the cameras start a new motion now (e.g. from rest), so the
+        features' velocities are unknown again: their uncertainty goes back to the
+        smoothers' initial ``v0_sigma`` and the next windows are sized for it."""
+        for sm in self.smoothers:
+            if sm.initialised and not sm.lost:
+                n = sm.n
+                sm.kf.P[n:, :] = 0.0
+                sm.kf.P[:, n:] = 0.0
+                sm.kf.P[n:, n:] = np.eye(n) * sm.v0_sigma ** 2
 
     def _smooth(self, raw: np.ndarray, t_start: float) -> Percept:
         """Corrupt and smooth the raw (2, 4) features of this period."""
@@ -250,10 +346,13 @@ class StereoPerception:
             raw = self._corrupt(self.k, raw)
         self.k += 1
         smooth = np.full((2, 4), np.nan)
+        predicted = np.full((2, 4), np.nan)
         lost = ""
         for i, (name, sm) in enumerate(zip(("hand", "target"), self.smoothers, strict=True)):
             if name not in self.markers:
                 continue
+            if sm.initialised and not sm.lost:
+                predicted[i] = sm.predict_next()
             z = raw[i] if np.isfinite(raw[i]).all() else None
             try:
                 smooth[i] = sm.update(z)
@@ -264,8 +363,10 @@ class StereoPerception:
         coasting = " and ".join(name for name, sm in zip(("hand", "target"), self.smoothers, strict=True)
                                 if name in self.markers and sm.initialised and not sm.lost
                                 and sm.coasting)
+        state = np.array([2 if not sm.initialised or sm.lost else int(bool(sm.coasting))
+                          for sm in self.smoothers])
         self.time_s["smooth"] += time.perf_counter() - t_start
-        return Percept(raw, smooth, lost, coasting, self._hold_reason())
+        return Percept(raw, smooth, lost, coasting, self._hold_reason(), state, predicted=predicted)
 
     def hold(self) -> None:
         """Command: the loop holds arm and cameras still, so every feature stands still in the
@@ -328,6 +429,9 @@ class PointPerception:
 
     def hold(self) -> None:
         """Nothing to hold: no state is carried between periods."""
+
+    def expect_motion(self) -> None:
+        """Nothing to expect: the centres are reported wherever they are."""
 
     def restart_lost(self) -> None:
         """Nothing to restart."""

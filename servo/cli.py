@@ -5,7 +5,8 @@ Each subcommand lives in its own module of :mod:`servo.commands` with a one-line
 cause (bad arguments, bad files, unreachable targets, lost features) end as one line on
 standard error and exit status 2; any other exception is a bug and also ends as one line,
 ``lvs CMD: internal error (...)``, with exit status 3; set ``LVS_DEBUG=1`` to see the
-traceback instead.
+traceback instead. The contract (commands, exit statuses, ``metrics.json`` keys) is written
+down in docs/architecture.md.
 """
 
 from __future__ import annotations
@@ -15,10 +16,12 @@ import importlib
 import os
 import re
 import sys
+from importlib.metadata import PackageNotFoundError, version
 
 # Subcommands in the order ``lvs --help`` lists them: name -> module in servo.commands.
 COMMANDS = {
     "servo": "servo",
+    "replay": "replay",
     "record": "record",
     "calibrate": "calibrate",
     "track": "track",
@@ -41,7 +44,6 @@ def build_parser() -> argparse.ArgumentParser:
     """The full ``lvs`` parser with every subcommand."""
     parser = _Parser(prog="lvs", description="Linear Visual Servoing on a binocular "
                      "PyBullet hand-eye system (Mitsuda et al.).")
-    from importlib.metadata import PackageNotFoundError, version
     try:
         v = version("binocular-lvs")
     except PackageNotFoundError:  # running from a source tree
@@ -93,8 +95,8 @@ def is_user_error(exc: BaseException) -> bool:
     """Errors a user can cause and fix: bad values (``ValueError`` and the package's typed
     errors deriving from it), files (``OSError``), lost features and refused servo inputs.
     Anything else (``TypeError``, ``KeyError``, ...) is a bug of the program."""
-    from servo.task import ServoError
-    from vision.blob import FeatureLostError
+    from servo.task import ServoError  # import cost: see servo.commands
+    from vision.blob import FeatureLostError  # import cost: see servo.commands
 
     return isinstance(exc, (ValueError, OSError, FeatureLostError, ServoError))
 

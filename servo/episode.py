@@ -22,10 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
+from calibration.design import model_map
 from calibration.log import RunLogWriter, load_log
-from calibration.maps import CalibrationMap, model_map
+from calibration.maps import CalibrationMap
 from calibration.online import OnlineForwardMap
 from calibration.perception import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, StereoPerception
+from plant import DEFAULT_RENDERER
 from plant.geometry import Geometry
 from plant.interface import HandEyePlant
 from plant.kinematics import forward
@@ -39,7 +41,7 @@ from servo.learning import OnlineLVS
 from servo.loop import LoopConfig, ServoLoop, image_error_px
 from servo.metrics import hand_path_length_mm, joint_path_deviation_deg
 from servo.scenarios import Scenario
-from servo.task import ServoTask
+from servo.task import LAMBDA, ServoTask
 from vision.camera import CameraParameters
 from vision.stereo import StereoTracker
 
@@ -59,7 +61,13 @@ class EpisodeSpec:
     Attributes
     ----------
     geometry : Geometry
-        The true hand-eye system.
+        The true hand-eye system (what the plant is built from).
+    model : Geometry, optional
+        The system the controller was designed for: the default L-VS map is the model map
+        of this geometry, and the laws and the gaze convert pixels with its intrinsics
+        (C-VS also believes its arm and head). Default ``geometry`` (a controller designed
+        for the true plant); a nominal geometry here and a perturbed ``geometry`` is the
+        paper's claim that L-VS needs no calibration.
     scenario : Scenario
         Start joints and target point.
     law : {"lvs", "cvs"}
@@ -81,14 +89,15 @@ class EpisodeSpec:
         k of the window readout.
     window_factor : float
         Side of a marker window in units of the marker's size.
-    gain : float
-        lambda [1/s].
+    lambda_ : float
+        The gain lambda [1/s] (``metrics.json``'s ``spec`` calls it ``gain``).
     vmax : float
         Joint speed limit [rad/s] (saturation keeps the direction).
     loop : LoopConfig
     faults : list
         Fault objects of :mod:`servo.faults`.
-    renderer : {"tiny", "egl"}
+    renderer : {"compiled", "tiny", "egl"}
+        Of :class:`plant.sim.HandEyeSim`; default :data:`plant.DEFAULT_RENDERER`.
     realtime : bool
         Pace the plant at wall-clock rate (:class:`plant.pacing.Paced`); metrics then report
         ``deadline_misses`` and ``worst_overrun_ms``.
@@ -99,6 +108,7 @@ class EpisodeSpec:
 
     geometry: Geometry
     scenario: Scenario
+    model: Geometry | None = None
     law: str = "lvs"
     form: str = "atan"
     map: CalibrationMap | None = None
@@ -109,11 +119,11 @@ class EpisodeSpec:
     render: str = "windows"
     supersample: int = SUPERSAMPLE
     window_factor: float = WINDOW_FACTOR
-    gain: float = 1.5
+    lambda_: float = LAMBDA
     vmax: float = 1.0
     loop: LoopConfig = field(default_factory=LoopConfig)
     faults: list = field(default_factory=list)
-    renderer: str = "tiny"
+    renderer: str = DEFAULT_RENDERER
     realtime: bool = False
     learner: OnlineForwardMap | None = None
 
@@ -125,7 +135,7 @@ class EpisodeSpec:
             "target_mm": np.round(self.scenario.target * 1e3, 6).tolist(),
             "law": self.law, "form": self.form, "gaze": self.gaze, "neck": self.neck,
             "camera_turn": None if self.camera_turn is None else self.camera_turn.describe(),
-            "render": self.render, "supersample": self.supersample, "gain": self.gain,
+            "render": self.render, "supersample": self.supersample, "gain": self.lambda_,
             "vmax_rad_s": self.vmax, "miscalibration": self.miscalibration.to_cli_dict(),
             "map": None if self.map is None else self.map.mode,
             "max_time_s": self.loop.max_time_s, "tol_px": self.loop.tol_px,
@@ -134,19 +144,21 @@ class EpisodeSpec:
             "resume_on_reappear": self.loop.resume_on_reappear,
             "renderer": self.renderer, "realtime": self.realtime,
             "learn": "online" if self.learner is not None else "off",
+            "model_geometry": None if self.model is None else self.model.to_cli_dict(),
         }
 
 
 def build_law(spec: EpisodeSpec, camera: CameraParameters):
-    """The control law object the spec names (L-VS from its map, or C-VS)."""
+    """The control law object the spec names (L-VS from its map, or C-VS), designed for
+    ``spec.model`` (default the true geometry) with the intrinsics ``camera``."""
     planar = spec.scenario.planar
+    design = spec.model or spec.geometry
     if spec.law == "cvs":
-        return ConventionalVS(spec.geometry, camera, planar=planar,
-                              miscalibration=spec.miscalibration)
+        return ConventionalVS(design, camera, planar=planar, miscalibration=spec.miscalibration)
     form = spec.map.form if spec.map is not None else spec.form
     if spec.learner is not None:
         return OnlineLVS(spec.learner, camera, form)
-    m = spec.map or model_map(spec.geometry, form=spec.form, dims="planar" if planar else "3d")
+    m = spec.map or model_map(design, form=spec.form, dims="planar" if planar else "3d")
     R = np.asarray(m.R)
     if planar:
         R = R[1:, :2]
@@ -201,12 +213,21 @@ def _within_limits(joints: np.ndarray, g: Geometry, tol_rad: float = 1e-3) -> bo
     return bool(np.all((joints >= lo) & (joints <= hi)))
 
 
-def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
-    """The metrics of :data:`METRIC_KEYS` from the logged signals and the loop's outcome."""
+def episode_metrics(log, outcome, spec: EpisodeSpec, convergence=None) -> dict:
+    """The metrics of :data:`METRIC_KEYS` from the logged signals and the loop's outcome.
+
+    ``convergence`` is the loop's criterion after the run: a
+    :class:`servo.stop.SettledError` gives the tolerances it ended with
+    (``converge_tolerance_px`` of the window's mean, ``settled_image_error_px`` that mean),
+    and ``time_to_converge_s`` is then the first period after which the smoothed error
+    stays within its one-frame tolerance (``tol_px`` otherwise).
+    """
     planar = spec.scenario.planar
     err = image_error_px(np.stack([log.hand_smooth, log.target_smooth], axis=1), planar)
+    err_raw = image_error_px(np.stack([log.hand_raw, log.target_raw], axis=1), planar)
     err_true = image_error_px(np.stack([log.truth_hand_px, log.truth_target_px], axis=1), planar)
-    above = np.flatnonzero(~(err < spec.loop.tol_px))
+    frame_tol = getattr(convergence, "frame_tolerance_px", spec.loop.tol_px)
+    above = np.flatnonzero(~(err < (frame_tol if np.isfinite(frame_tol) else spec.loop.tol_px)))
     converged = outcome.stop_reason == "converged"
     if converged:
         k = above[-1] + 1 if len(above) else 0
@@ -221,6 +242,9 @@ def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
         "final_error_mm": _finite_or_none(final),
         "final_image_error_px": _finite_or_none(err[-1]),
         "final_image_error_true_px": _finite_or_none(err_true[-1]),
+        "final_image_error_raw_px": _finite_or_none(err_raw[-1]),
+        "settled_image_error_px": _finite_or_none(getattr(convergence, "settled_px", None)),
+        "converge_tolerance_px": _finite_or_none(getattr(convergence, "tolerance_px", None)),
         "time_to_converge_s": _finite_or_none(t_conv),
         "sim_time_s": round(outcome.sim_time_s, 6),
         "wall_time_s": round(outcome.wall_time_s, 3),
@@ -230,8 +254,8 @@ def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
         "time_ms_per_frame": {k: round(1e3 * v / outcome.frames, 4) for k, v in outcome.time_s.items()},
         "law": spec.law,
         "scenario": spec.scenario.name,
-        "joint_path_deviation_deg": round(joint_path_deviation_deg(log.truth_joints), 6),
-        "hand_path_length_mm": round(hand_path_length_mm(log.truth_hand), 6),
+        "joint_path_deviation_deg": _finite_or_none(joint_path_deviation_deg(log.truth_joints)),
+        "hand_path_length_mm": _finite_or_none(hand_path_length_mm(log.truth_hand)),
         "max_abs_joint_velocity_rad_s": round(float(np.max(np.abs(log.joint_velocity_cmd))), 6),
         "command_finite": bool(np.all(np.isfinite(log.joint_velocity_cmd))),
         "command_within_limit": bool(np.max(np.abs(log.joint_velocity_cmd)) <= spec.vmax * (1 + 1e-9)),
@@ -243,7 +267,7 @@ def episode_metrics(log, outcome, spec: EpisodeSpec) -> dict:
 
 
 def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
-                plant: HandEyePlant | None = None) -> Episode:
+                plant: HandEyePlant | None = None, observer=None) -> Episode:
     """Run one image-in-the-loop episode.
 
     Parameters
@@ -258,11 +282,15 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
         and target); default the PyBullet plant :class:`plant.sim.HandEyeSim` of
         ``spec.geometry``, put there. Metrics that need ground truth (final error in mm,
         true image error, paths) are None without :class:`plant.interface.GroundTruth`.
+    observer : object, optional
+        Called every period (:class:`servo.loop.ServoLoop`'s ``observer``, e.g.
+        :class:`servo.video.VideoObserver`); closed here when the run ends.
     """
-    g = spec.geometry
+    g, design = spec.geometry, spec.model or spec.geometry
     camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
-    law = build_law(spec, camera)
-    gaze = GazeControl(camera) if spec.gaze else GazeOff()
+    believed = CameraParameters.from_sensor(design.focal, design.sensor, design.resolution)
+    law = build_law(spec, believed)
+    gaze = GazeControl(believed) if spec.gaze else GazeOff()
     if spec.neck:
         gaze = NeckGaze(gaze)
     tmp = None
@@ -280,7 +308,7 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                             neck=zeta0)
             paced = Paced(plant) if spec.realtime else None
             plant = paced or plant
-            task = ServoTask(law, gain=spec.gain, vmax=spec.vmax, joint_lower=g.joint_lower,
+            task = ServoTask(law, lambda_=spec.lambda_, vmax=spec.vmax, joint_lower=g.joint_lower,
                              joint_upper=g.joint_upper, dt=plant.FRAME_DT)
             with RunLogWriter(str(Path(out_dir) / "run.npz"), kind="servo", geometry=g, camera=camera,
                               seed=spec.loop.seed, extra=spec.describe()) as log:
@@ -295,15 +323,19 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                     return None if alpha is None else (alpha, g.head, g.E)
 
                 loop = ServoLoop(plant, eyes, task, gaze, config, log, turn=spec.camera_turn,
-                                 faults=spec.faults, head_state=head_state)
+                                 faults=spec.faults, head_state=head_state, observer=observer)
                 if paced is not None:
                     paced.start()
-                outcome = loop.run()
+                try:
+                    outcome = loop.run()
+                finally:
+                    if observer is not None:
+                        observer.close()
             run_log = load_log(str(Path(out_dir) / "run.npz"))
     finally:
         if tmp is not None:
             tmp.cleanup()
-    metrics = episode_metrics(run_log, outcome, spec)
+    metrics = episode_metrics(run_log, outcome, spec, loop.rules.convergence)
     metrics["deadline_misses"] = None if paced is None else paced.deadline_misses
     metrics["worst_overrun_ms"] = None if paced is None else round(1e3 * paced.worst_overrun_s, 3)
     return Episode(metrics, run_log)

@@ -3,10 +3,12 @@
 A fault is a small object with three methods that :class:`servo.loop.ServoLoop` calls:
 
 * ``before_frame(k, sim)``: plant-side actions before period ``k`` is perceived (a camera
-  jerk, an occluder or a distractor moving in the scene: real geometry the cameras render);
+  jerk, an occluder or a distractor moving in the scene: real geometry the cameras render;
+  these need the simulator's scene methods, :class:`plant.sim.HandEyeSim`);
 * ``corrupt(k, raw, rng) -> raw``: feature-side actions on the raw tracker output, shape
   (2, 4) = hand, target x (u^L, u^R, v^L, v^R) [px], NaN = not measured; ``rng`` is the
-  loop's seeded ``numpy.random.Generator``;
+  episode's seeded ``numpy.random.Generator``, and :class:`FeatureCorruption` (noise, then
+  every fault's ``corrupt``) is the perception's corruption port built from them;
 * ``describe() -> dict``: the fault as JSON (it goes into the log meta and metrics.json);
   ``events`` lists ``(t_s, text)`` of what it did, in the order it did it.
 
@@ -48,6 +50,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from plant.sim import HAND_RADIUS, HAND_RGB
+
 __all__ = ["FaultError", "FeatureCorruption", "Fault", "Occlusion", "Drop", "Outlier", "Jerk",
            "Occluder", "Distractor", "parse_fault", "parse_faults", "FAULT_KINDS", "FRAME_DT", "CAMPAIGN"]
 
@@ -84,11 +88,17 @@ class Fault:
     def _event(self, k: int, text: str) -> None:
         self.events.append((round(k * FRAME_DT, 6), f"{self.kind}: {text}"))
 
+    @property
+    def position(self) -> np.ndarray | None:
+        """Centre of the fault's sphere in the scene, Sigma_0 [m], or None (none in the scene):
+        the loop logs it as ``<kind>_position`` so that a replay can put it back."""
+        return getattr(self, "_position", None) if getattr(self, "_body", None) is not None else None
+
     def reset(self) -> None:
         """Forget the events and any scene object of a previous episode (the loop calls this
         at its start, so one fault object may serve several episodes)."""
         self.events = []
-        for name in ("_body", "_path"):
+        for name in ("_body", "_path", "_position"):
             if hasattr(self, name):
                 setattr(self, name, None)
 
@@ -205,14 +215,16 @@ class Occluder(Fault):
     def before_frame(self, k, sim):
         end = self.k0 + self.frames if self.frames > 0 else None
         if k == self.k0:
-            self._body = sim.add_sphere(self._place(sim), self.radius_mm * 1e-3, OCCLUDER_RGB)
+            self._position = self._place(sim)
+            self._body = sim.add_sphere(self._position, self.radius_mm * 1e-3, OCCLUDER_RGB)
             self._event(k, f"occluder in front of the {self.marker}")
         elif self._body is not None and end is not None and k >= end:
             sim.remove_body(self._body)
             self._body = None
             self._event(k, "occluder removed")
         elif self._body is not None:
-            sim.move_body(self._body, self._place(sim))
+            self._position = self._place(sim)
+            sim.move_body(self._body, self._position)
 
 
 @dataclass
@@ -229,8 +241,6 @@ class Distractor(Fault):
     _path: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def before_frame(self, k, sim):
-        from plant.sim import HAND_RADIUS, HAND_RGB
-
         if k < self.k0 or (self.frames > 0 and k > self.k0 + self.frames):
             return
         if self.frames > 0 and k == self.k0 + self.frames:
@@ -248,7 +258,8 @@ class Distractor(Fault):
             self._event(k, f"red distractor enters, stopping {self.offset_mm:g} mm left of the target")
         s = min(1.0, (k - self.k0) * FRAME_DT / max(self.travel_s, FRAME_DT))
         a, b = self._path
-        sim.move_body(self._body, a + s * (b - a))
+        self._position = a + s * (b - a)
+        sim.move_body(self._body, self._position)
 
 
 #: Colour of the occluder: achromatic, so no marker's coverage (plant.sim.coverage) sees it.

@@ -24,8 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servo.task import Measurement, normalise_features
+from servo.task import Measurement
 from vision.camera import CameraParameters
+from vision.stereo import normalise_features
 
 __all__ = ["GazeControl", "GazeOff", "NeckGaze", "CameraTurn"]
 

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
+from calibration.design import model_map
 from calibration.log import RunLogWriter, load_log
-from calibration.maps import model_map
 from calibration.neck import binocular_from_point_neck
 from plant.geometry import Geometry
 from plant.kinematics import inverse
@@ -84,7 +84,7 @@ def _run(start_mm, target_mm, neck):
     start, target = np.array(start_mm) * 1e-3, np.array(target_mm) * 1e-3
     planar = start[1] == 0 and target[1] == 0
     R = np.asarray(model_map(G, dims="planar" if planar else "3d").R)  # zeta = 0
-    task = ServoTask(LinearVS(R[1:, :2] if planar else R, camera=CAM), gain=1.5, vmax=1.0,
+    task = ServoTask(LinearVS(R[1:, :2] if planar else R, camera=CAM), lambda_=1.5, vmax=1.0,
                      joint_lower=G.joint_lower, joint_upper=G.joint_upper, dt=1 / 30)
     gaze = NeckGaze(GazeControl(CAM)) if neck else GazeControl(CAM)
     return simulate(task, G, inverse(start, G.Lu, G.Lf), target, camera=CAM, gaze=gaze, neck=neck,

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calibration.maps import PAPER_REGION, model_map
+from calibration.design import model_map
+from calibration.maps import PAPER_REGION
 from calibration.online import (
     BroydenCell,
     OnlineForwardMap,

@@ -23,6 +23,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
+from pathlib import Path
 
 import numpy as np
 
@@ -50,7 +52,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--map-out", metavar="MAP.json",
                    help="geometry: write the model-based map of this (believed) geometry, eq (5) "
                    "over the paper's region, in the MAP.json format that lvs servo --map reads")
-    p.add_argument("--out", metavar="DIR", help="write plots (PNG) and result.json here")
+    p.add_argument("--out", metavar="DIR", help="write plots (PNG; Figs 9-10 also PDF) and result.json here")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
@@ -67,8 +69,8 @@ def _geometry(args) -> dict:
     if args.map_out:
         _check_out_file(args.map_out, "--map-out")
     g = Geometry().with_overrides(args.set)
-    from calibration.design import geometry_study  # scipy: imported only when used
-    from calibration.neck import neck_study
+    from calibration.design import geometry_study  # import cost: see servo.commands
+    from calibration.neck import neck_study  # import cost: see servo.commands
 
     study = geometry_study(g, step_deg=args.grid_deg)
     neck = neck_study(g, zetas, step_deg=max(args.grid_deg, 1.0))
@@ -78,7 +80,7 @@ def _geometry(args) -> dict:
     result = study.to_dict()
     result["neck"] = neck.to_dict()
     if args.map_out:
-        from calibration.maps import model_map
+        from calibration.design import model_map
         model_map(g, step_deg=args.grid_deg).save(args.map_out)
     if not args.json:
         R, C = np.array(result["R"]), np.array(result["C"])
@@ -119,10 +121,8 @@ def _check_out_file(path: str, option: str) -> None:
 
 
 def _attraction(args) -> dict:
-    import time
-
-    from calibration.design import model_fit
-    from servo.stability import attraction_analysis, parse_movable
+    from calibration.design import model_fit  # import cost: see servo.commands
+    from servo.stability import attraction_analysis, parse_movable  # import cost: see servo.commands
 
     if not (np.isfinite(args.grid_deg) and 0.1 <= args.grid_deg <= 5):
         raise ValueError(f"--grid-deg {args.grid_deg}: use a step between 0.1 and 5 deg for "
@@ -170,7 +170,6 @@ ANALYSES = {"geometry": _geometry, "attraction": _attraction}
 def run(args) -> int:
     result = ANALYSES[args.what](args)
     if args.out:
-        from pathlib import Path
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         tmp = out / "result.json.tmp"

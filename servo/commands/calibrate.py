@@ -63,8 +63,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from calibration.log import load_log
-    from calibration.maps import MapError, region_to_deg
+    from calibration.log import load_log  # import cost: see servo.commands
+    from calibration.maps import MapError, region_to_deg  # import cost: see servo.commands
 
     out_dir = os.path.dirname(os.path.abspath(args.out))
     if not os.path.isdir(out_dir):
@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     if args.lag is not None and args.mode != "differential":
         raise ValueError("--lag applies to --mode differential only")
     log = load_log(args.log)
-    from calibration.fit import DEFAULT_LAG, CalibrationWarning, calibrate  # scipy: once read
+    from calibration.fit import DEFAULT_LAG, CalibrationWarning, calibrate  # import cost: see servo.commands
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CalibrationWarning)

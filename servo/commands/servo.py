@@ -8,6 +8,7 @@ Examples:
   lvs servo
   lvs servo --scenario paper-2 --law cvs --miscalibrate baseline_pct=10 --out out/cvs
   lvs servo --start -250,0,350 --target 0,40,420 --camera-turn 5,1 --json
+  lvs servo --faults occluder:start=1 --out out/occluded --video out/occluded/run.mp4
   lvs servo --scenario region --learn online --map out/start.json --out out/learned
 """
 
@@ -20,8 +21,10 @@ import sys
 
 import numpy as np
 
+from plant import DEFAULT_RENDERER
 from plant.geometry import Geometry
 from servo.commands import add_camera_options
+from servo.task import LAMBDA
 
 HELP = "servo the arm to a target from stereo images (L-VS eq 7/8 or C-VS eq 14)"
 
@@ -40,7 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--map", metavar="MAP.json", help="L-VS map from 'lvs calibrate' (default: model-based)")
     c.add_argument("--form", choices=["atan", "linear"], default="atan",
                    help="eq (4) with atan(x) (default) or the paper's linear x")
-    c.add_argument("--gain", type=float, default=1.5, help="lambda [1/s] (default 1.5)")
+    c.add_argument("--gain", dest="lambda_", type=float, default=LAMBDA,
+                   help=f"the gain lambda [1/s] (default {LAMBDA})")
     c.add_argument("--miscalibrate", action="append", default=[], metavar="KEY=VALUE",
                    help="what C-VS believes wrongly: camera_position_mm, baseline_pct, focal_pct, "
                         "camera_angle_deg, link_pct, camera_angles=frozen (repeatable)")
@@ -50,7 +54,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--gaze", choices=["on", "off"], default="on",
                    help="cameras fixate the hand-target midpoint from the images (default on)")
     c.add_argument("--neck", choices=["on", "off"], default="off",
-                   help="on: the neck turns slowly to bring the pans (limited to +-50 deg) back "
+                   help="on: the neck turns slowly to bring the pans (limited to +-30 deg) back "
                         "to the middle, so hand and target stay in view beyond the pans' reach "
                         "(default off, as in the paper)")
     c.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
@@ -69,14 +73,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v.add_argument("--resume-on-reappear", action="store_true",
                    help="a marker lost and measured again resumes the run (default: stop at the loss)")
     v.add_argument("--tol-px", type=float, default=0.02,
-                   help="convergence: image error below this now and on average over 10 frames "
-                        "(default 0.02)")
+                   help="convergence: the image error settled below this over 2 s, widened by the "
+                        "measured feature noise (servo.stop.SettledError; default 0.02)")
     v.add_argument("--max-time", type=float, default=20.0, metavar="S",
                    help="timeout [s] of simulated time (default 20)")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter of the true system, e.g. baseline_mm=65")
-    v.add_argument("--renderer", choices=["tiny", "egl"], default="tiny",
-                   help="PyBullet renderer (default TinyRenderer)")
+    v.add_argument("--renderer", choices=["compiled", "tiny", "egl"], default=DEFAULT_RENDERER,
+                   help="compiled: windows by the numba rasteriser, full frames by TinyRenderer; "
+                        "tiny: TinyRenderer for both; egl: PyBullet's EGL plugin "
+                        f"(default {DEFAULT_RENDERER})")
     v.add_argument("--realtime", action="store_true",
                    help="run at wall-clock rate (30 Hz), as a real robot must; metrics.json "
                         "reports deadline_misses and worst_overrun_ms")
@@ -84,16 +90,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write metrics.json, run.npz and plots here")
     o.add_argument("--json", action="store_true", help="print metrics.json on stdout, nothing else")
+    o.add_argument("--video", metavar="OUT.mp4",
+                   help="draw every period (both eyes, windows, marks, states, faults) into an MP4")
+    o.add_argument("--frames", metavar="DIR", help="the same pictures as PNG files, one per period")
 
 
 def spec_from_args(args):
     """Parse and check every option into an EpisodeSpec before anything runs."""
-    from calibration.maps import load_map
-    from servo.faults import parse_faults
-    from servo.gaze import CameraTurn
-    from servo.laws import parse_miscalibration
-    from servo.loop import LoopConfig
-    from servo.scenarios import scenario_from_args
+    from calibration.maps import load_map  # import cost: see servo.commands
+    from servo.faults import parse_faults  # import cost: see servo.commands
+    from servo.gaze import CameraTurn  # import cost: see servo.commands
+    from servo.laws import parse_miscalibration  # import cost: see servo.commands
+    from servo.loop import LoopConfig  # import cost: see servo.commands
+    from servo.scenarios import check_in_view, scenario_from_args  # import cost: see servo.commands
 
     if args.resolution:
         try:
@@ -105,7 +114,7 @@ def spec_from_args(args):
     g = Geometry().with_overrides(overrides)
     sc = scenario_from_args(g, args.scenario, args.start, args.target, args.start_joints,
                             args.target_joints)
-    bounds = (("--gain", args.gain, 1e-3, 100), ("--noise-px", args.noise_px, 0, 50),
+    bounds = (("--gain", args.lambda_, 1e-3, 100), ("--noise-px", args.noise_px, 0, 50),
               ("--tol-px", args.tol_px, 1e-4, 100), ("--max-time", args.max_time, 0.1, 3600),
               ("--latency-frames", args.latency_frames, 0, 30))
     for name, value, lo, hi in bounds:
@@ -115,7 +124,7 @@ def spec_from_args(args):
     if m is not None and sc.planar is False and m.dims == "planar":
         raise ValueError(f"--map {args.map}: a planar map cannot servo a 3-D target; "
                          "record and calibrate with j0 in use")
-    _check_in_view(g, sc)
+    check_in_view(g, sc)
     faults = parse_faults(args.faults)
     if args.neck == "on" and (args.gaze == "off" or args.law != "lvs"):
         raise ValueError("--neck on turns the neck with the gaze for L-VS: use it with --gaze on "
@@ -124,58 +133,53 @@ def spec_from_args(args):
     if args.learn == "online":
         if args.law != "lvs":
             raise ValueError("--learn online learns L-VS's R: use it with --law lvs")
-        from calibration.maps import model_map
+        from calibration.design import model_map
         from calibration.online import OnlineForwardMap
         m = m or model_map(g, form=args.form, dims="planar" if sc.planar else "3d")
         learner = OnlineForwardMap(m.R, m.region, m.dims)
-    from servo.episode import EpisodeSpec  # the simulator and vision stack: only once all is checked
+    from servo.episode import EpisodeSpec  # import cost: see servo.commands
 
     return EpisodeSpec(
         geometry=g, scenario=sc, law=args.law, form=args.form, map=m,
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         neck=args.neck == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
-        render=args.render, supersample=args.supersample, gain=args.gain, renderer=args.renderer,
+        render=args.render, supersample=args.supersample, lambda_=args.lambda_, renderer=args.renderer,
         faults=faults, realtime=args.realtime, learner=learner,
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
 
 
-def _check_in_view(g: Geometry, sc) -> None:
-    """Hand and target must both be well inside both images (15 px from the edges) when the
-    cameras centre them (:func:`servo.kinematic.gaze_angles`)."""
-    from plant.kinematics import forward
-    from servo.kinematic import gaze_angles
-    from vision.camera import CameraParameters, project, stereo_poses
-
-    cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
-    hand = forward(sc.start_joints, g.Lu, g.Lf)
-    poses = stereo_poses(gaze_angles(g, hand, sc.target), g.head, g.E)
-    for label, P in (("target", sc.target), ("hand at the start", hand)):
-        for o_M_c in poses:
-            if (P - o_M_c[:3, 3]) @ o_M_c[:3, 2] <= 0.05:
-                raise ValueError(f"the {label} {np.round(P * 1e3).tolist()} mm is behind or too "
-                                 "close to the cameras; choose a point in front of the head")
-            u, v = cam.meter_to_pixel(project(o_M_c, P))
-            if not (15 <= u <= cam.width - 16 and 15 <= v <= cam.height - 16):
-                raise ValueError(f"the {label} {np.round(P * 1e3).tolist()} mm is out of view when the "
-                                 "cameras centre hand and target; bring them closer together")
+def _check_outputs(video: str | None, frames: str | None) -> None:
+    """--video must name an .mp4 file in a writable place, --frames a folder."""
+    if video is not None:
+        if not video.lower().endswith(".mp4"):
+            raise ValueError(f"--video {video}: give a file name ending in .mp4")
+        if os.path.isdir(video):
+            raise ValueError(f"--video {video}: is a directory; give a file name ending in .mp4")
+    if frames is not None and os.path.exists(frames) and not os.path.isdir(frames):
+        raise ValueError(f"--frames {frames}: is a file; give a directory for the PNG files")
 
 
 def run(args) -> int:
     spec = spec_from_args(args)
-    from servo.episode import run_episode
+    from servo.episode import run_episode  # import cost: see servo.commands
     if args.out and os.path.exists(args.out) and not os.path.isdir(args.out):
         raise ValueError(f"--out {args.out}: is a file; give a directory for metrics.json, "
                          "run.npz and the plots")
-    ep = run_episode(spec, args.out)
+    observer = None
+    if args.video or args.frames:
+        _check_outputs(args.video, args.frames)
+        from servo.video import VideoObserver  # import cost: see servo.commands
+        observer = VideoObserver(args.video, args.frames, planar=spec.scenario.planar)
+    ep = run_episode(spec, args.out, observer=observer)
     if args.out:
         ep.save(args.out)
         ep.plot(args.out)
     learned = None
     if spec.learner is not None:
-        from calibration.maps import model_map
+        from calibration.design import model_map
         from calibration.online import learned_map
         start = spec.map or model_map(spec.geometry, form=spec.form,
                                       dims="planar" if spec.scenario.planar else "3d")
@@ -199,8 +203,12 @@ def run(args) -> int:
         if m["deadline_misses"] is not None:
             print(f"  real time (30 Hz): {m['deadline_misses']} deadline misses, worst "
                   f"overrun {m['worst_overrun_ms']:.1f} ms")
-        if m["stop_reason"] != "converged" and m.get("stop_detail"):
-            print(f"  stopped: {m['stop_detail']}")
+        if m["stop_reason"] != "converged":
+            print(f"  stopped at frame {m['steps'] - 1}, t = {m['sim_time_s']:.3f} s"
+                  + (f": {m['stop_detail']}" if m.get("stop_detail") else ""))
+            for where in (args.video, args.frames and f"{args.frames}/frame_{m['steps'] - 1:06d}.png"):
+                if where:
+                    print(f"  look at {where}")
         if learned is not None:
             with np.printoptions(precision=3, suppress=True):
                 print(f"  learned online: {spec.learner.updates} updates, {spec.learner.refused} "
@@ -208,6 +216,9 @@ def run(args) -> int:
                       f"determined; R (rad/rad) = {np.array2string(learned.R, separator=', ')}"
                       .replace("\n", ""))
         if args.out:
-            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots"
+            print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots (PNG and PDF)"
                   + (", map.json" if learned is not None else ""))
+        for what, where in (("video", args.video), ("frames", args.frames)):
+            if where:
+                print(f"  wrote the {what} {where}")
     return 0 if m["stop_reason"] in ("converged",) else 1

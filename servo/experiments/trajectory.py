@@ -3,24 +3,23 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
-from calibration.design import (
-    PAPER_REGION_DEG,
-    region_outline,
-)
+from calibration.design import region_outline
+from calibration.maps import in_region
 from plant.geometry import Geometry
 from servo.episode import build_law
 from servo.experiments.plan import FINAL_MM, PATH_CHANGED_MM, PaperPlan, Run, Trace
-from servo.experiments.plotting import STYLE, draw_xz, mark_ends, panels, save
+from servo.experiments.plotting import STYLE, draw_xz, figure_legend, mark_ends, panels, save, styled
 from servo.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
 from servo.gaze import GazeControl, GazeOff
 from servo.kinematic import simulate
 from servo.metrics import hand_path_distance_mm, joint_path_deviation_deg
 from servo.scenarios import SCENARIOS
-from servo.task import ServoTask
+from servo.task import LAMBDA, ServoTask
 from vision.camera import CameraParameters
 
 #: Thresholds of the verdicts (stated in the report beside each claim).
@@ -31,16 +30,11 @@ def _kinematic_run(run: Run, geometry: Geometry, plan: PaperPlan):
     """The same episode in the kinematic model of :mod:`servo.kinematic` (no images)."""
     spec = run.spec(geometry, plan)
     cam = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
-    task = ServoTask(build_law(spec, cam), gain=spec.gain, vmax=spec.vmax,
+    task = ServoTask(build_law(spec, cam), lambda_=spec.lambda_, vmax=spec.vmax,
                      joint_lower=geometry.joint_lower, joint_upper=geometry.joint_upper)
     return simulate(task, geometry, spec.scenario.start_joints, spec.scenario.target, camera=cam,
                     gaze=GazeControl(cam) if spec.gaze else GazeOff(), turn=spec.camera_turn,
                     max_time=spec.loop.max_time_s, tol_px=spec.loop.tol_px)
-
-
-def _in_region(j_deg: np.ndarray) -> bool:
-    (a1, b1), (a2, b2) = PAPER_REGION_DEG["j1"], PAPER_REGION_DEG["j2"]
-    return bool(a1 - 1e-6 <= j_deg[1] <= b1 + 1e-6 and a2 - 1e-6 <= j_deg[2] <= b2 + 1e-6)
 
 
 def trajectory_result(traces: dict[Run, Trace], plan: PaperPlan, geometry: Geometry,
@@ -50,8 +44,8 @@ def trajectory_result(traces: dict[Run, Trace], plan: PaperPlan, geometry: Geome
     ratios: dict[str, dict[str, float]] = {}
     for s in plan.scenarios:
         sc = SCENARIOS[s](geometry)
-        inside = (_in_region(np.degrees(sc.start_joints))
-                  and _in_region(np.degrees(sc.target_joints(geometry))))
+        inside = all(in_region(j, tol=math.radians(1e-6), joints=(1, 2))
+                     for j in (sc.start_joints, sc.target_joints(geometry)))
         for law in plan.laws:
             r = Run(s, law)
             m, k = traces[r].metrics, kinematic.get(r)
@@ -143,7 +137,7 @@ def trajectory_result(traces: dict[Run, Trace], plan: PaperPlan, geometry: Geome
                                 "time [s]", "joint path dev [deg]", "kinematic model dev [deg]",
                                 "hand path [mm]", "loop vs model [mm]"], rows)
     notes = ("PyBullet, image in the loop: `lvs servo` defaults (320x240, supersampled marker "
-             "windows, gain 1.5/s, gaze on). joint_path_deviation_deg = largest distance of the "
+             f"windows, gain {fmt(LAMBDA)}/s, gaze on). joint_path_deviation_deg = largest distance of the "
              "(j0, j1, j2) path from the straight segment between its ends. `region` is (j1, j2) = "
              "(55, 95) -> (25, 65) deg, `region-back` the reverse; `paper-1` is the paper's first "
              "situation, `paper-2` the second. Distances between hand paths are symmetric "
@@ -152,6 +146,7 @@ def trajectory_result(traces: dict[Run, Trace], plan: PaperPlan, geometry: Geome
                             "(Fig 12)", claims, n, [table], figures, notes)
 
 
+@styled
 def plot_trajectories(traces, plan, g, out: Path) -> list[str]:
     """fig12_hand_paths.png (x-z) and fig12_joint_paths.png (j1-j2), one panel per scenario."""
     names = []
@@ -163,8 +158,8 @@ def plot_trajectories(traces, plan, g, out: Path) -> list[str]:
             h = tr.hand * 1e3
             ax.plot(h[:, 0], h[:, 2], **STYLE[law])
         mark_ends(ax, traces[Run(s, plan.laws[0])])
-        ax.set_title(f"{s} (o start, + target)", fontsize=10)
-        ax.legend(fontsize=8, loc="best")
+        ax.set_title(f"{s} (o start, + target)")
+    figure_legend(fig, axes[0], ncol=5)
     names.append(save(fig, out, "fig12_hand_paths.png",
                        "Fig 12 analogue: hand paths in x-z, PyBullet loop (gaze on)"))
 
@@ -175,14 +170,17 @@ def plot_trajectories(traces, plan, g, out: Path) -> list[str]:
         for law in plan.laws:
             tr = traces[Run(s, law)]
             j = np.degrees(tr.joints)
-            st = dict(STYLE[law])
-            st["label"] = f"{st['label']}: dev {fmt(tr.metrics['joint_path_deviation_deg'])} deg"
-            ax.plot(j[:, 1], j[:, 2], **st)
+            ax.plot(j[:, 1], j[:, 2], **STYLE[law])
         j = np.degrees(traces[Run(s, plan.laws[0])].joints)
         ax.plot(j[[0, -1], 1], j[[0, -1], 2], "k:", lw=1, label="straight segment")
         mark_ends(ax, traces[Run(s, plan.laws[0])], xz=False)
-        ax.set(xlabel="j1 [deg]", ylabel="j2 [deg]", title=f"{s} (o start)")
-        ax.legend(fontsize=8, loc="best")
+        short = {"lvs-atan": "atan", "lvs-linear": "linear", "cvs": "C-VS"}
+        dev = ", ".join(f"{short.get(law, law)} "
+                        f"{fmt(traces[Run(s, law)].metrics['joint_path_deviation_deg'])}"
+                        for law in plan.laws)
+        ax.set(xlabel="j1 [deg]", ylabel="j2 [deg]")
+        ax.set_title(f"{s} (o start)\ndeviation [deg]: {dev}", fontsize=7)
+    figure_legend(fig, axes[0], ncol=5)
     names.append(save(fig, out, "fig12_joint_paths.png",
                        "Sec 5.2: joint paths (j1, j2) of L-VS and C-VS, PyBullet loop"))
     return names
