@@ -129,7 +129,9 @@ class ReplayScene:
     def set_state(self, k: int) -> None:
         """The simulator in the state the loop perceived in period ``k``."""
         log, sim = self.log, self.sim
-        sim.reset(log.truth_joints[k], log.truth_camera_angles[k], log.truth_target[k])
+        zeta = float(log.neck_angle[k])  # NaN in a log without a neck: held at 0
+        sim.reset(log.truth_joints[k], log.truth_camera_angles[k], log.truth_target[k],
+                  neck=zeta if np.isfinite(zeta) else 0.0)
         for kind, (radius, rgb) in self._looks.items():
             P = getattr(log, f"{kind}_position")[k]
             body = self._bodies.get(kind)

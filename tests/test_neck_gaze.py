@@ -150,3 +150,12 @@ def test_rendered_episode_with_the_neck_reaches_a_target_beyond_the_pans(tmp_pat
     assert math.degrees(np.min(ep.log.neck_angle)) > 40
     assert np.all(np.abs(ep.log.camera_angles[:, :2]) <= G.pan_limit + 0.01)
     assert any(p.name.startswith("fig13") for p in ep.plot(tmp_path))
+    from plant.sim import HandEyeSim
+    from servo.video import ReplayScene
+
+    k = len(ep.log.t) // 2  # lvs replay puts the neck where the loop had it
+    with HandEyeSim(G) as sim:
+        ReplayScene(sim, ep.log).set_state(k)
+        assert sim.neck_angle() == pytest.approx(ep.log.neck_angle[k], abs=1e-9)
+        np.testing.assert_allclose(sim.project("left", ep.log.truth_hand[k]),
+                                   ep.log.truth_hand_px[k, [0, 2]], atol=1e-6)
