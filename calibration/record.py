@@ -131,7 +131,11 @@ class RecordSpec:
 
 
 def _fixation(g: Geometry, P: np.ndarray) -> np.ndarray:
-    return angles_from_binocular(binocular_from_point(P, g.head, g.E))
+    """Camera angles fixating P, the pans cut at their limits (a saccade's goal beyond them
+    would never be reached)."""
+    alpha = angles_from_binocular(binocular_from_point(P, g.head, g.E))
+    alpha[:2] = np.clip(alpha[:2], -g.pan_limit, g.pan_limit)
+    return alpha
 
 
 def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None = None,
