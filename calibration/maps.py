@@ -233,7 +233,7 @@ class CalibrationMap:
             raise MapError(f"{where}: region_deg is not an object")
         cam = d["camera"]
         keys = ("px", "py", "u0", "v0", "width", "height")
-        if (not isinstance(cam, dict) or set(cam) != set(keys)
+        if (not isinstance(cam, dict) or not set(keys) <= set(cam) <= set(keys) | {"kud", "kdu"}
                 or any(isinstance(cam[k], bool) or not isinstance(cam[k], (int, float))
                        or not math.isfinite(cam[k]) for k in keys)
                 or cam["px"] <= 0 or cam["py"] <= 0):

@@ -25,6 +25,7 @@ COMMANDS = {
     "record": "record",
     "calibrate": "calibrate",
     "track": "track",
+    "calibrate-camera": "calibrate_camera",
     "analyze": "analyze",
     "learn": "learn",
     "sweep": "sweep",

@@ -7,6 +7,11 @@
 - :mod:`vision.binocular`  eqs (2)-(4), T of eq (8)
 - :mod:`vision.smoother`   FeatureSmoother (filterpy constant-velocity Kalman), rts_smooth
 - :mod:`vision.synthetic`  anti-aliased test frames with exactly known centres
+- :mod:`vision.dot`        vpDot2-style grey-level and colour dots for real frames, find_dots,
+                           search_dots_in_area, DotTracker
+- :mod:`vision.grid`       a dot grid's order and homography
+- :mod:`vision.sequence`   sequences and videos, several dots, CSV and overlay (``lvs track``)
+- :mod:`vision.intrinsics` camera intrinsics from dot-grid images (``lvs calibrate-camera``)
 """
 
 import cv2 as _cv2

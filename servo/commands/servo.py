@@ -23,7 +23,7 @@ import numpy as np
 
 from plant import DEFAULT_RENDERER
 from plant.geometry import Geometry
-from servo.commands import add_camera_options
+from servo.commands import add_camera_file_option, add_camera_options, load_camera_file
 from servo.task import LAMBDA
 
 HELP = "servo the arm to a target from stereo images (L-VS eq 7/8 or C-VS eq 14)"
@@ -62,6 +62,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v = p.add_argument_group("cameras and loop")
     v.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
     add_camera_options(v)
+    add_camera_file_option(v)
     v.add_argument("--noise-px", type=float, default=0.0, metavar="S",
                    help="Gaussian noise on every feature [px] (default 0)")
     v.add_argument("--latency-frames", type=int, default=0, metavar="N",
@@ -146,6 +147,7 @@ def spec_from_args(args):
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
         render=args.render, supersample=args.supersample, lambda_=args.lambda_, renderer=args.renderer,
         faults=faults, realtime=args.realtime, learner=learner,
+        camera=load_camera_file(args, g.resolution),
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
