@@ -19,6 +19,8 @@ field                         shape     meaning
                                         [rad/s]
 ``camera_angles``             (N, 3)    (alpha_L, alpha_R, alpha_D) as the encoders report [rad];
                                         NaN when not measured (and possibly wrong)
+``neck_angle``                (N,)      neck zeta as its encoder reports [rad]; NaN for a head
+                                        without a neck and in logs written before it existed
 ``hand_raw``, ``hand_smooth`` (N, 4)    hand features (u^L, u^R, v^L, v^R) [px] in the order of
                                         eq (8), raw tracker output and smoother output; NaN when
                                         invalid
@@ -110,6 +112,7 @@ FIELDS: dict[str, _Field] = {
     "joints": _Field((3,), float, "never", True),
     "joint_velocity_cmd": _Field((3,), float, "never", True),
     "camera_angles": _Field((3,), float, "allowed", False),
+    "neck_angle": _Field((), float, "allowed", False),
     "hand_raw": _Field((4,), float, "invalid", True),
     "hand_smooth": _Field((4,), float, "invalid", True),
     "target_raw": _Field((4,), float, "invalid", True),
@@ -138,6 +141,9 @@ MARKER_STATES = ("measured", "coasting", "lost")
 BLOB_STATES = ("found", "partial", "ambiguous", "missing")
 _STRICT = [name for name, spec in FIELDS.items() if spec.dtype is float and spec.nan != "allowed"]
 _LOOSE = [name for name, spec in FIELDS.items() if spec.dtype is float and spec.nan == "allowed"]
+#: Fields added within version 2: a file of any version written before them lacks them, read
+#: as unknown (NaN).
+LATER = ("neck_angle",)
 _VALIDITY = {"hand_raw": "hand_valid", "hand_smooth": "hand_valid",
              "target_raw": "target_valid", "target_smooth": "target_valid"}
 _CAMERA_KEYS = ("px", "py", "u0", "v0", "width", "height")
@@ -401,7 +407,8 @@ def load_log(path: str) -> RunLog:
             if "meta" not in names:
                 raise LogError(f"{where}: has no 'meta' entry; not an lvs run log")
             old = _version_of(z["meta"]) == 1
-            missing = [n for n in FIELDS if n not in names and not (old and n in ADDED)]
+            missing = [n for n in FIELDS
+                       if n not in names and not (old and n in ADDED) and n not in LATER]
             if missing:
                 raise LogError(f"{where}: lacks field(s) {', '.join(missing)}")
             meta_arr = z["meta"]
@@ -422,7 +429,7 @@ def load_log(path: str) -> RunLog:
         raise LogError(f"{where}: metadata is not valid JSON ({exc.msg})") from None
     _check_meta(meta, where)
     n = len(data["t"])
-    for name in ADDED:  # a version-1 log: the fields it predates are unknown
+    for name in ADDED + LATER:  # an older log: the fields it predates are unknown
         if name not in data:
             data[name] = _unknown(FIELDS[name], (n,))
     _check_frames(data, where)

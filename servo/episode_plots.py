@@ -149,6 +149,8 @@ def plot_episode(ep, out_dir: Path) -> list[Path]:
         a1.margins(0.08)
         for i in range(3):
             a2.plot(t, j[:, i], label=f"j{i}")
+        if spec.get("neck"):  # lvs servo --neck on
+            a2.plot(t, np.degrees(log.neck_angle), "k--", label="neck zeta")
         mark_events(a2, log)
         a2.set(xlabel="t [s]", ylabel="joint [deg]")
         fig.suptitle(f"Fig 13: joint path\n{title}", fontsize=7)
