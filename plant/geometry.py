@@ -47,10 +47,10 @@ class Geometry:
     joint_lower, joint_upper : tuple of float
         Arm joint limits (j0, j1, j2) [rad].
     pan_limit : float
-        Each camera's pan is held within ``-pan_limit .. +pan_limit`` [rad] (30 deg; the paper's
-        scenarios ask for up to 43 deg, which the pans alone cannot give but the view still
-        covers: a pan at 30 deg sees directions up to about 65 deg, with the 15 px margin the
-        tracker needs).
+        Each camera's pan is held within ``-pan_limit .. +pan_limit`` [rad] (default 60 deg,
+        beyond the 43 deg the paper's scenarios ask for, so that they run as in the paper;
+        ``--set pan_limit_deg=30`` gives a head whose pans alone see directions up to about
+        65 deg, with the 15 px margin the tracker needs: the head of the neck's demonstration).
     neck_limit : float
         The neck zeta is held within ``-neck_limit .. +neck_limit`` [rad] (60 deg).
         With the half field of view (38.5 deg), pans and neck see directions up to about
@@ -70,13 +70,14 @@ class Geometry:
         math.radians(-60.0), math.radians(-30.0), math.radians(5.0))
     joint_upper: tuple[float, float, float] = (
         math.radians(60.0), math.radians(135.0), math.radians(160.0))
-    pan_limit: float = math.radians(30.0)
+    pan_limit: float = math.radians(60.0)
     neck_limit: float = math.radians(60.0)
 
     def __post_init__(self) -> None:
         positive = {"Lu": self.Lu, "Lf": self.Lf, "baseline": self.baseline,
                     "focal": self.focal, "sensor width": self.sensor[0],
-                    "sensor height": self.sensor[1]}
+                    "sensor height": self.sensor[1], "pan limit": self.pan_limit,
+                    "neck limit": self.neck_limit}
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
                 raise GeometryError(f"geometry: {name} must be a positive finite number, got {value}")
@@ -200,6 +201,10 @@ def _resolution(value: str) -> tuple[int, int]:
     return int(w), int(h)
 
 
+def _deg(value: str) -> float:
+    return math.radians(_finite(value))
+
+
 def _sensor(value: str) -> tuple[float, float]:
     return _pair(value, _mm)
 
@@ -214,7 +219,9 @@ OVERRIDE_KEYS = {
     "focal_mm": ("focal", _mm),
     "sensor_mm": ("sensor", _sensor),
     "resolution": ("resolution", _resolution),
+    "pan_limit_deg": ("pan_limit", _deg),
+    "neck_limit_deg": ("neck_limit", _deg),
 }
 _EXAMPLES = {"Lu_mm": "250", "Lf_mm": "380", "W_mm": "-160", "K_mm": "-200", "G_mm": "0",
              "baseline_mm": "65", "focal_mm": "3", "sensor_mm": "4.8x3.6",
-             "resolution": "640x480"}
+             "resolution": "640x480", "pan_limit_deg": "30", "neck_limit_deg": "60"}

@@ -18,7 +18,7 @@ from servo.task import ServoTask
 from vision.binocular import angles_from_binocular
 from vision.camera import CameraParameters
 
-G = Geometry()
+G = Geometry(pan_limit=math.radians(30.0))  # the neck demonstration's head (--set pan_limit_deg=30)
 CAM = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)
 
 # Directions beyond the pans' reach: the pans at 30 deg plus the half field of view (38.5 deg,
