@@ -108,7 +108,8 @@ def trajectory_result(traces: dict[Run, Trace], plan: PaperPlan, geometry: Geome
         f"{n['converged_within']} of {n['episodes_total']} episodes converged with final_error_mm "
         f"<= {fmt(FINAL_MM)}",
         verdict(all(conv), any(conv)),
-        f"converged = the loop's criterion (servo.stop.SettledError: the smoothed image error settled below the tolerance and its noise allowance) and the true "
+        f"converged = the loop's criterion (servo.stop.SettledError: the smoothed image error "
+        f"settled below the tolerance and its noise allowance) and the true "
         f"3-D error <= {fmt(FINAL_MM)} mm (issue 5's bound at 320x240)."))
     if kinematic:
         lv = [n["episodes"][r.name]["loop_vs_kinematic_mm"] for r in kinematic if r.law != "cvs"]
