@@ -9,7 +9,8 @@ blob was not found.
 
 With --init U,V (repeatable; dots numbered from 0 in that order) or --search [--area X,Y,W,H]
 (every dot of the first frame, in raster order of each dot's top-left pixel), the inputs
-are one sequence: image files, a glob ('img/*.png'), a ViSP-style pattern (image.%04d.png) or a video. --gray tracks
+are one sequence: image files, a glob ('img/*.png'), a ViSP-style pattern (image.%04d.png)
+or a video. --gray tracks
 grey-level dots (vpDot2-like, bounds learned at init; the default), --color coloured markers.
 Per frame one line, or with --json one object ``{"frame", "image", "dots": [{"dot", "u",
 "v", "area", "flags"}]}``; --csv OUT.csv has one row per frame and dot
