@@ -37,10 +37,13 @@ from vision.dot import DotTracker, find_dots
 from vision.grid import homography_rms, order_grid
 
 ROOT = Path(__file__).resolve().parent.parent
+#: where a user clicks in mire-2's first frame: the disc, then the four small dots
 MIRE2_INIT = [(160, 213), (85, 179), (215, 167), (243, 248), (93, 266)]
 
 
-def _otsu_centroid(img, uv, half):
+def otsu_centroid(img: np.ndarray, uv: np.ndarray, half: int) -> np.ndarray:
+    """Independent centre (the tests' reference too): binary centroid of the region holding
+    ``uv`` above Otsu's threshold of the window's own histogram (no code of the tracker)."""
     u, v = int(round(uv[0])), int(round(uv[1]))
     x0, y0 = max(u - half, 0), max(v - half, 0)
     win = img[y0:v + half + 1, x0:u + half + 1]
@@ -76,7 +79,7 @@ def mire2(data: Path, tmp: Path) -> dict:
         img = cv2.imread(pattern % (f + 1), cv2.IMREAD_GRAYSCALE)
         for j in range(k):
             if np.isfinite(uv[f, j, 0]):
-                err[f, j] = np.hypot(*(_otsu_centroid(img, uv[f, j], halves[j]) - uv[f, j]))
+                err[f, j] = np.hypot(*(otsu_centroid(img, uv[f, j], halves[j]) - uv[f, j]))
     step = np.hypot(*np.diff(uv, axis=0).transpose(2, 0, 1))
     cap = cv2.VideoCapture(str(tmp / "mire2.mp4"))
     drawn, worst = 0, 0.0

@@ -9,23 +9,9 @@ import numpy as np
 import pytest
 from _realdata import real
 
+from benchmarks.real_images import MIRE2_INIT, otsu_centroid
 from vision.dot import DotTracker, find_dots
 from vision.grid import homography_rms, order_grid
-
-# where a user clicks in mire-2's first frame: the disc, then the four small dots
-MIRE2_INIT = [(160, 213), (85, 179), (215, 167), (243, 248), (93, 266)]
-
-
-def _otsu_centroid(img: np.ndarray, uv: np.ndarray, half: int) -> np.ndarray:
-    """Independent centre: binary centroid of the region holding ``uv`` above Otsu's
-    threshold of the window's own histogram."""
-    u, v = int(round(uv[0])), int(round(uv[1]))
-    x0, y0 = max(u - half, 0), max(v - half, 0)
-    win = img[y0:v + half + 1, x0:u + half + 1]
-    t, _ = cv2.threshold(win, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    _, lab = cv2.connectedComponents((win > t).astype(np.uint8), connectivity=8)
-    ys, xs = np.nonzero(lab == lab[v - y0, u - x0])
-    return np.array([xs.mean() + x0, ys.mean() + y0])
 
 
 def test_mire2_all_501_frames_five_dots():
@@ -39,7 +25,7 @@ def test_mire2_all_501_frames_five_dots():
             assert "coasted" not in dot.flags, f"dot {j} coasted at frame {k}"
             track[k, j] = dot.center
     halves = [45] + [12] * 4  # the disc is ~55 px wide, the dots ~15
-    err = np.array([[np.hypot(*(_otsu_centroid(img, track[k, j], halves[j]) - track[k, j]))
+    err = np.array([[np.hypot(*(otsu_centroid(img, track[k, j], halves[j]) - track[k, j]))
                      for j in range(len(MIRE2_INIT))] for k, img in enumerate(frames)])
     assert np.median(err) <= 0.2 and np.percentile(err, 95) <= 0.5, (np.median(err), np.percentile(err, 95))
     for j in range(len(MIRE2_INIT)):  # per dot as well
