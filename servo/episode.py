@@ -330,8 +330,8 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
 
                 loop = ServoLoop(plant, eyes, task, gaze, config, log, turn=spec.camera_turn,
                                  faults=spec.faults, head_state=head_state, observer=observer)
-                if paced is not None:
-                    paced.start()
+                # a paced run's schedule starts at its first step_frame: the first period (the
+                # search of the whole images, loading the compiled renderer) is not timed
                 try:
                     outcome = loop.run()
                 finally:
