@@ -7,7 +7,11 @@ integrate the held velocity commands exactly over each period (``j += u dt``, cl
 the joint limits); its cameras are the model head (:func:`vision.camera.stereo_poses`,
 :func:`vision.camera.project`, true intrinsics) and report the exact marker centres of
 eq (1)-(4) (:attr:`plant.interface.Frame.points`), optionally with seeded Gaussian noise
-and a latency of whole periods. :func:`simulate` closes :class:`servo.loop.ServoLoop` on it
+and a latency of whole periods. What the cameras report is a block of its own:
+:class:`PinholeCameras` (default) project through the model's pinhole cameras and lose a
+point outside the image; :class:`AngularCameras` are ideal angle sensors whose features give
+eq (4)'s binocular coordinates exactly, so that L-VS through the loop is eq (7) in joint
+space (the Sec 4 basin). :func:`simulate` closes :class:`servo.loop.ServoLoop` on it
 with :class:`calibration.perception.PointPerception`: the same loop, stop rules and image
 error as the PyBullet runs, fast enough for the joint-path comparison of Sec 5.2 and the
 simulated basin of Sec 4. It lives in ``servo`` because its cameras are the vision model's.
@@ -15,6 +19,7 @@ simulated basin of Sec 4. It lives in ``servo`` because its cameras are the visi
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -33,7 +38,7 @@ from vision.binocular import angles_from_binocular, binocular_from_point
 from vision.camera import CameraParameters, project, stereo_poses
 
 __all__ = ["model_features_px", "fixation_angles", "gaze_angles", "head_start", "neck_poses",
-           "KinematicPlant", "KinematicRun", "simulate"]
+           "PinholeCameras", "AngularCameras", "KinematicPlant", "KinematicRun", "simulate"]
 
 
 def model_features_px(geometry: Geometry, camera: CameraParameters, alpha: np.ndarray,
@@ -96,6 +101,50 @@ def head_start(geometry: Geometry, P1: np.ndarray, P2: np.ndarray, neck: bool = 
     return alpha, zeta
 
 
+class PinholeCameras:
+    """The model head's pinhole cameras: :func:`model_features_px` at the plant's camera poses
+    (neck included); NaN outside an image or behind a camera."""
+
+    def features_px(self, plant: KinematicPlant, P: np.ndarray) -> np.ndarray:
+        """Pixel features ``(u^L, u^R, v^L, v^R)`` of point P [m], (4,)."""
+        return _features_px(plant.camera, plant._camera_poses(), P)
+
+    def project(self, plant: KinematicPlant, side: str, P: np.ndarray) -> np.ndarray:
+        """Pixel (u, v) of P in the ``side`` image, outside the image too."""
+        o_M_c = plant._camera_poses()[("left", "right").index(side)]
+        return plant.camera.meter_to_pixel(project(o_M_c, np.asarray(P, dtype=float)))
+
+
+class AngularCameras:
+    """Ideal angle sensors, the inverse of eq (4)'s arctan form: for a point whose fixating
+    angles (:func:`fixation_angles`, seen from the neck-turned base) are
+    ``(a_L, a_R, a_D)``, camera e reports ``x^e = tan(a_e - alpha_e)``,
+    ``y^e = tan(a_D - alpha_D)`` (normalised, then pixels through the intrinsics).
+
+    Then :func:`vision.binocular.binocular_error` of two points is exactly
+    ``V(P_1) - V(P_2)`` of eq (2), where real cameras are exact only in the epipolar plane;
+    a point 90 degrees or more off a camera's axis is not reported (NaN). No field-of-view
+    limit otherwise.
+    """
+
+    def features_px(self, plant: KinematicPlant, P: np.ndarray) -> np.ndarray:
+        """Pixel features ``(u^L, u^R, v^L, v^R)`` of point P [m], (4,)."""
+        g, cam, z = plant.geometry, plant.camera, plant.neck_angle()
+        X, Y, Z = np.asarray(P, dtype=float) - g.head  # then seen from the neck-turned base
+        X, Z = math.cos(z) * X - math.sin(z) * Z, math.sin(z) * X + math.cos(z) * Z
+        zbar = math.hypot(Y, Z)  # as binocular_from_point: the angles fixating P
+        a = (math.atan2(X + g.E, zbar), math.atan2(X - g.E, zbar), math.atan2(Y, Z))
+        x = [math.tan(d) if abs(d) < math.pi / 2 else math.nan
+             for d in np.subtract(a, plant._alpha)]
+        return np.array([cam.u0 + cam.px * x[0], cam.u0 + cam.px * x[1],
+                         cam.v0 + cam.py * x[2], cam.v0 + cam.py * x[2]])
+
+    def project(self, plant: KinematicPlant, side: str, P: np.ndarray) -> np.ndarray:
+        """Pixel (u, v) of P in the ``side`` image."""
+        I, e = self.features_px(plant, P), ("left", "right").index(side)
+        return np.array([I[e], I[2 + e]])
+
+
 class KinematicPlant:
     """Ideal velocity tracking and exact model cameras (module docstring).
 
@@ -119,13 +168,17 @@ class KinematicPlant:
         Seeds the noise.
     dt : float
         Control period [s].
+    cameras : PinholeCameras or AngularCameras
+        What the cameras report (default :class:`PinholeCameras`).
     """
 
     def __init__(self, geometry: Geometry, camera: CameraParameters | None = None, *,
                  joints=(0.0, 0.0, 0.0), camera_angles=(0.0, 0.0, 0.0), neck: float = 0.0, target=None,
                  noise_px: float = 0.0, latency_frames: int = 0, seed: int = 0,
-                 dt: float = 1.0 / 30.0) -> None:
+                 dt: float = 1.0 / 30.0, cameras: PinholeCameras | AngularCameras | None = None
+                 ) -> None:
         self.geometry = geometry
+        self.cameras = cameras or PinholeCameras()
         self.camera = camera or CameraParameters.from_sensor(geometry.focal, geometry.sensor,
                                                              geometry.resolution)
         self.FRAME_DT = float(dt)
@@ -195,9 +248,8 @@ class KinematicPlant:
 
     def _centres(self) -> np.ndarray:
         """Centres seen now, (2, 4) [px] (hand, target), with this period's noise."""
-        poses = self._camera_poses()
-        I = np.stack([_features_px(self.camera, poses, self.hand_position()),
-                      _features_px(self.camera, poses, self._target)
+        I = np.stack([self.cameras.features_px(self, self.hand_position()),
+                      self.cameras.features_px(self, self._target)
                       if self._target is not None else np.full(4, np.nan)])
         if self.noise_px > 0:
             I = I + self._rng.normal(0.0, self.noise_px, I.shape)
@@ -218,8 +270,7 @@ class KinematicPlant:
         return self._poses
 
     def project(self, side: str, P) -> np.ndarray:
-        o_M_c = self._camera_poses()[("left", "right").index(side)]
-        return self.camera.meter_to_pixel(project(o_M_c, np.asarray(P, dtype=float)))
+        return self.cameras.project(self, side, P)
 
     def true_joint_angles(self) -> np.ndarray:
         return self._j.copy()
@@ -270,7 +321,8 @@ def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: n
              camera: CameraParameters | None = None, gaze=None, turn: CameraTurn | None = None,
              alpha_start: np.ndarray | None = None, neck: bool = False, max_time: float = 20.0,
              tol_px: float = 0.01, hold_frames: int = 10, planar: bool = False,
-             noise_px: float = 0.0, latency_frames: int = 0, seed: int = 0) -> KinematicRun:
+             noise_px: float = 0.0, latency_frames: int = 0, seed: int = 0,
+             cameras: PinholeCameras | AngularCameras | None = None) -> KinematicRun:
     """Close :class:`servo.loop.ServoLoop` on a :class:`KinematicPlant`, at ``task.dt``.
 
     Parameters
@@ -304,6 +356,8 @@ def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: n
         counts too (the exact features have no vertical disparity noise to ignore).
     noise_px, latency_frames, seed :
         The plant's camera noise [px], latency [periods] and its seed.
+    cameras : PinholeCameras or AngularCameras, optional
+        What the plant's cameras report (:class:`KinematicPlant`).
     """
     camera = camera or CameraParameters.from_sensor(geometry.focal, geometry.sensor,
                                                     geometry.resolution)
@@ -313,7 +367,8 @@ def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: n
     if alpha_start is not None:
         alpha = np.asarray(alpha_start, dtype=float)
     plant = KinematicPlant(geometry, camera, joints=j, camera_angles=alpha, neck=zeta, target=target,
-                           noise_px=noise_px, latency_frames=latency_frames, seed=seed, dt=task.dt)
+                           noise_px=noise_px, latency_frames=latency_frames, seed=seed, dt=task.dt,
+                           cameras=cameras)
     log = MemoryLog()
     config = LoopConfig(max_time_s=max_time, tol_px=tol_px, hold_frames=hold_frames, planar=planar,
                         convergence=MeanBelow(tol_px, hold_frames))

@@ -12,12 +12,13 @@ where ``M(j)`` is the Jacobian from joint space to binocular space. With
 (joint limits plus constraints like ``j2 >= 30 deg``: the set may then end at the area's
 edge, provided the flow there points inward, the paper's "slope of the tangent to the state
 trajectory on its boundaries"), the share of the fitting region inside each, and a
-simulated basin: the share of a grid of starts that converge in the kinematic closed loop of
-eq (7) with exact binocular coordinates, 30 Hz Euler steps and joints clipped at their
-limits (a vectorised Euler integration of eq (7), all starts at once: the model, not a
-servo loop), and, beside it, the same share in the image-feature kinematic loop
-(:func:`servo.kinematic.simulate`: :class:`servo.loop.ServoLoop` on the kinematic plant,
-model cameras, gaze on: features that leave a view end a run).
+simulated basin: the share of a grid of starts that converge in the servo loop
+(:class:`servo.loop.ServoLoop` on :class:`servo.kinematic.KinematicPlant` with
+:class:`servo.kinematic.AngularCameras`, whose features give exact binocular coordinates, so
+that the loop's L-VS is eq (7) in joint space: 30 Hz Euler steps, joints clipped at their
+limits, the loop's stop rules and convergence test; about 0.06 s a start), and, beside it,
+the same share with the model's pinhole cameras (:func:`servo.kinematic.simulate`: gaze on,
+features that leave a view end a run).
 Planar throughout (the paper's Figs 9 and 10): ``V = (gamma, theta)``,
 ``j = (j1, j2)``, j0 = 0, R the 2x2 map of eq (6).
 """
@@ -34,10 +35,21 @@ from scipy import ndimage
 
 from calibration import maps
 from calibration.maps import PAPER_REGION_DEG
+from calibration.perception import PointPerception
 from plant.geometry import Geometry
 from plant.kinematics import forward
-from servo.task import LAMBDA
+from servo.gaze import GazeControl
+from servo.kinematic import AngularCameras, KinematicPlant, head_start, simulate
+from servo.laws import LinearVS
+from servo.loop import LoopConfig, MemoryLog, ServoLoop
+from servo.stop import MeanBelow
+from servo.task import LAMBDA, ServoTask
 from vision.binocular import binocular_from_point
+from vision.camera import CameraParameters
+
+#: Convergence threshold of the simulated basin's loop [px]: 0.005 px at the default camera
+#: (px = 200) is 2.5e-5 rad of gamma, a hand within 0.1 deg of the target joints.
+BASIN_TOL_PX = 0.005
 
 __all__ = ["binocular_of_joints", "binocular_jacobian", "error_dynamics", "lyapunov",
            "lyapunov_rate", "Constraint", "parse_movable", "AttractionAnalysis",
@@ -272,36 +284,45 @@ def _limiting_cell(U: np.ndarray, allowed: np.ndarray, reasons: dict[str, np.nda
             "reason": best[1]}
 
 
-def _simulate_basin(starts: np.ndarray, geometry: Geometry, R: np.ndarray, V_d: np.ndarray,
-                    j_d: np.ndarray, movable: list[Constraint], lambda_: float, dt: float,
-                    max_time: float, tol_deg: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
-    """Kinematic closed loop of eq (7), all starts at once: ``j <- clip(j - lambda dt R e_V)``
-    with exact binocular coordinates. Returns (converged, converged without leaving the
-    movable area), each (N,) bool."""
-    lower, upper = np.array(geometry.joint_lower), np.array(geometry.joint_upper)
-    j = starts.copy()
-    stayed = np.ones(len(j), dtype=bool)
-    for c in movable:
-        stayed &= c.holds(j)
-    for _ in range(int(round(max_time / dt))):
-        e = binocular_of_joints(j, geometry)[:, :2] - V_d[:2]
-        j[:, 1:] = j[:, 1:] - lambda_ * dt * e @ R.T
-        j = np.clip(j, lower, upper)
+def _basin_episode(start: np.ndarray, geometry: Geometry, R: np.ndarray, target: np.ndarray,
+                   lambda_: float, dt: float, max_time: float, tol_px: float) -> tuple[bool, np.ndarray]:
+    """One start of the simulated basin: :class:`servo.loop.ServoLoop` closing planar L-VS
+    (eq 7, atan form) on a :class:`servo.kinematic.KinematicPlant` with
+    :class:`servo.kinematic.AngularCameras`, gaze on (which moves the cameras, not e_V).
+
+    The loop's stop rules with :class:`servo.stop.MeanBelow` ``(tol_px, 10)`` as convergence
+    and no divergence test (eq 7 may first move away from the target; only the clock ends such
+    a run), the joints clipped at their limits by the plant, not stopped by a guard.
+    Returns (converged, the joint path (N, 3) [rad])."""
+    cam = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
+    alpha, _ = head_start(geometry, forward(start, geometry.Lu, geometry.Lf), target)
+    plant = KinematicPlant(geometry, cam, joints=start, camera_angles=alpha, target=target,
+                           dt=dt, cameras=AngularCameras())
+    task = ServoTask(LinearVS(R, camera=cam), lambda_=lambda_, dt=dt)
+    config = LoopConfig(max_time_s=max_time, tol_px=tol_px, hold_frames=10, planar=True,
+                        diverge_px=math.inf, convergence=MeanBelow(tol_px, 10))
+    log = MemoryLog()
+    out = ServoLoop(plant, PointPerception(), task, GazeControl(cam), config, log).run()
+    return out.stop_reason == "converged", log.array("truth_joints")
+
+
+def _simulate_basin(starts: np.ndarray, geometry: Geometry, R: np.ndarray, j_d: np.ndarray,
+                    movable: list[Constraint], lambda_: float, dt: float, max_time: float,
+                    tol_px: float = BASIN_TOL_PX) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_basin_episode` from every start. Returns (converged, converged without
+    leaving the movable area), each (N,) bool."""
+    target = forward(j_d, geometry.Lu, geometry.Lf)
+    conv, stayed = np.zeros(len(starts), dtype=bool), np.ones(len(starts), dtype=bool)
+    for i, start in enumerate(starts):
+        conv[i], path = _basin_episode(start, geometry, R, target, lambda_, dt, max_time, tol_px)
         for c in movable:
-            stayed &= c.holds(j)
-    conv = np.all(np.abs(np.degrees(j - j_d)) < tol_deg, axis=1)
+            stayed[i] &= bool(np.all(c.holds(path)))
     return conv, conv & stayed
 
 
 def _image_loop_basin(geometry: Geometry, R: np.ndarray, j_d: np.ndarray, step_deg: float,
                       lambda_: float, max_time: float) -> dict:
     """Share of a start grid that converges in the image-feature kinematic loop."""
-    from servo.gaze import GazeControl
-    from servo.kinematic import simulate
-    from servo.laws import LinearVS
-    from servo.task import ServoTask
-    from vision.camera import CameraParameters
-
     cam = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
     lower, upper = np.array(geometry.joint_lower), np.array(geometry.joint_upper)
     target = forward(j_d, geometry.Lu, geometry.Lf)
@@ -402,7 +423,7 @@ def attraction_analysis(geometry: Geometry, R: np.ndarray, target_joints: np.nda
     b1 = np.arange(lower[1], upper[1] + 1e-9, bstep)
     b2 = np.arange(lower[2], upper[2] + 1e-9, bstep)
     starts = np.stack(np.meshgrid(np.zeros(1), b1, b2, indexing="ij"), axis=-1).reshape(-1, 3)
-    conv, conv_m = _simulate_basin(starts, geometry, R, V_d, j_d, movable, lambda_, dt, basin_time)
+    conv, conv_m = _simulate_basin(starts, geometry, R, j_d, movable, lambda_, dt, basin_time)
     image_loop = (_image_loop_basin(geometry, R, j_d, image_step_deg, lambda_, basin_time)
                   if image_step_deg else None)
     return AttractionAnalysis(

@@ -19,7 +19,9 @@ from calibration.design import model_fit
 from plant.geometry import Geometry
 from plant.kinematics import forward, jacobian
 from servo.stability import (
+    BASIN_TOL_PX,
     MovableError,
+    _basin_episode,
     _largest_level,
     attraction_analysis,
     binocular_jacobian,
@@ -177,7 +179,8 @@ def test_planar_target_required():
 
 def test_cli_attraction_json(tmp_path):
     out = subprocess.run([sys.executable, "-m", "servo.cli", "analyze", "attraction", "--json",
-                          "--grid-deg", "2", "--target-joints", "0,35,75", "--out", str(tmp_path)],
+                          "--grid-deg", "2", "--basin-deg", "20", "--target-joints", "0,35,75",
+                          "--out", str(tmp_path)],
                          capture_output=True, text=True, check=True)
     d = json.loads(out.stdout)
     assert d["target_joints_deg"] == [0.0, 35.0, 75.0]
@@ -189,3 +192,26 @@ def test_cli_attraction_json(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "servo.cli", "analyze", "attraction",
                           "--movable", "j2=>30"], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--movable" in bad.stderr
+
+
+@pytest.mark.parametrize("start_deg", [(0.0, 60.0, 35.0), (0.0, -20.0, 150.0), (0.0, 120.0, 140.0)])
+def test_basin_loop_is_eq7_in_joint_space(start_deg):
+    """The simulated basin runs ServoLoop on the kinematic plant with angular cameras; its
+    joint path must be the 30 Hz Euler recursion of eq (7) with exact binocular coordinates,
+    ``j <- clip(j - lambda dt R (V(j) - V_d))`` (V from eq 2 of the arm's true hand point),
+    while the cameras turn (gaze on) and a joint runs into its limit (the last start)."""
+    start = np.radians(start_deg)
+    conv, path = _basin_episode(start, G, R2, forward(TARGET, G.Lu, G.Lf), 1.5, 1 / 30, 20.0,
+                                BASIN_TOL_PX)
+    lo, up = np.array(G.joint_lower), np.array(G.joint_upper)
+    V_d = binocular_of_joints(TARGET, G)[:2]
+    j = start.copy()
+    ref = [j]
+    for _ in range(len(path) - 1):
+        j = j.copy()
+        j[1:] -= 1.5 / 30 * R2 @ (binocular_of_joints(j, G)[:2] - V_d)
+        j = np.clip(j, lo, up)
+        ref.append(j)
+    assert conv
+    assert np.abs(path - np.array(ref)).max() < 1e-9
+    assert np.degrees(np.abs(path[-1] - TARGET)).max() < 0.1  # BASIN_TOL_PX is that tight

@@ -46,6 +46,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--movable", default="j2>=30", metavar="CONSTRAINTS",
                    help="attraction: the movable area besides the joint limits, e.g. j2>=30 or "
                    "'j2>=30,j1<=120' (deg); '' for the joint limits alone (default j2>=30)")
+    p.add_argument("--basin-deg", type=float, default=5.0, metavar="STEP",
+                   help="attraction: start grid step of the simulated basin, one servo-loop run "
+                   "per start (default 5: 1,088 starts, about a minute) [deg]")
     p.add_argument("--neck-deg", default="-20,0,20", metavar="Z1,Z2,...",
                    help="geometry: neck angles at which Sec 2.4's folding of zeta into theta is "
                    "measured [deg] (default -20,0,20)")
@@ -134,10 +137,13 @@ def _attraction(args) -> dict:
     if target.shape != (3,) or not np.all(np.isfinite(target)):
         raise ValueError(f"--target-joints {args.target_joints}: expected J0,J1,J2 in degrees, "
                          "for example 0,40,80")
+    if not (np.isfinite(args.basin_deg) and 1 <= args.basin_deg <= 45):
+        raise ValueError(f"--basin-deg {args.basin_deg}: use a step between 1 and 45 deg")
     t0 = time.perf_counter()
     g = Geometry().with_overrides(args.set)
     fit = model_fit(g, args.grid_deg)
-    a = attraction_analysis(g, fit.R, target, parse_movable(args.movable), step_deg=args.grid_deg)
+    a = attraction_analysis(g, fit.R, target, parse_movable(args.movable), step_deg=args.grid_deg,
+                            basin_step_deg=args.basin_deg)
     if args.out:
         a.plot(args.out)
     result = a.to_dict()
@@ -156,7 +162,7 @@ def _attraction(args) -> dict:
         print(f"  simulated basin: {100 * result['simulated_basin_fraction']:.1f} % of "
               f"{result['basin_starts']} starts converge "
               f"({100 * result['simulated_basin_fraction_in_region']:.1f} % of those in the region) "
-              "with exact binocular coordinates")
+              "in the servo loop with exact binocular coordinates")
         img = result["simulated_basin_image_loop"]
         print(f"  image-feature loop (gaze on): {100 * img['fraction']:.1f} % of {img['starts']} starts "
               f"converge ({100 * img['fraction_in_region']:.1f} % of those in the region)")
