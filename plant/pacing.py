@@ -12,6 +12,12 @@ schedule restarts from that moment (``t_0`` moves by the overrun): one late peri
 miss and the loop keeps its period afterwards, instead of rushing through the periods the
 stall swallowed. Everything else is passed through to the wrapped plant.
 
+Python's cyclic garbage collector is the other stall: a full (generation 2) pass scans every
+object the process holds, 50-65 ms measured in frame 176 of a 320x240 paced run, twice the
+period. When the schedule starts, :class:`Paced` collects once and freezes what exists then
+(:func:`gc.freeze`: the modules, the simulator, the compiled code), so that later passes scan
+only what the loop itself allocates.
+
 The clock and the sleep are injectable (default :func:`time.perf_counter` and
 :func:`time.sleep`), so that a test can stall the loop on a fake clock and check the
 schedule exactly.
@@ -19,6 +25,7 @@ schedule exactly.
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable
 
@@ -72,10 +79,13 @@ class Paced:
     def start(self) -> None:
         """Start the schedule now (otherwise the first :meth:`step_frame` starts it, so
         the first period's work is not timed)."""
+        _quiet_collector()
         self._deadline = self._clock() + self.plant.FRAME_DT
 
     def step_frame(self) -> None:
         """Wait for this period's deadline (or count a miss), then step the plant."""
+        if self._deadline is None:
+            _quiet_collector()
         now = self._clock()
         if self._deadline is None:
             self._deadline = now
@@ -88,3 +98,10 @@ class Paced:
         self.step_times.append(self._clock())
         self._deadline += self.plant.FRAME_DT
         self.plant.step_frame()
+
+
+def _quiet_collector() -> None:
+    """Collect once, then freeze every object alive now out of the collector's later passes
+    (module docstring)."""
+    gc.collect()
+    gc.freeze()

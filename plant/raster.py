@@ -55,18 +55,18 @@ __all__ = ["CompiledWindows", "load_obj", "box_mesh", "rasterise_window"]
 def load_obj(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (n, 3) float64 and triangles (m, 3) int32 of a Wavefront OBJ file
     (``v`` and ``f`` lines; a polygon face is split into a fan, as tinyobjloader does)."""
-    verts, tris = [], []
-    for line in Path(path).read_text().splitlines():
-        parts = line.split()
-        if not parts:
-            continue
-        if parts[0] == "v":
-            verts.append([float(x) for x in parts[1:4]])
-        elif parts[0] == "f":
-            idx = [int(p.split("/")[0]) for p in parts[1:]]
-            idx = [i - 1 if i > 0 else len(verts) + i for i in idx]
-            tris += [[idx[0], idx[j], idx[j + 1]] for j in range(1, len(idx) - 1)]
-    return np.array(verts, dtype=float).reshape(-1, 3), np.array(tris, dtype=np.int32).reshape(-1, 3)
+    rows = [line.split() for line in Path(path).read_text().splitlines()]
+    verts = np.array([r[1:4] for r in rows if r and r[0] == "v"], dtype=float).reshape(-1, 3)
+    faces = [r[1:] for r in rows if r and r[0] == "f"]
+    if all(len(f) == 3 and "/" not in "".join(f) for f in faces):  # plain triangles: at once
+        idx = np.array(faces, dtype=np.int64).reshape(-1, 3)
+        return verts, np.where(idx > 0, idx - 1, len(verts) + idx).astype(np.int32)
+    tris = []
+    for f in faces:
+        idx = [int(p.split("/")[0]) for p in f]
+        idx = [i - 1 if i > 0 else len(verts) + i for i in idx]
+        tris += [[idx[0], idx[j], idx[j + 1]] for j in range(1, len(idx) - 1)]
+    return verts, np.array(tris, dtype=np.int32).reshape(-1, 3)
 
 
 def box_mesh(size) -> tuple[np.ndarray, np.ndarray]:
@@ -235,6 +235,9 @@ class CompiledWindows:
         self.sim = sim
         self._key = None
         self._scene = None
+        # read the meshes and load the compiled kernel now, not in the first period a paced
+        # loop times (measured: 30 ms of OBJ parsing and 10 ms of cache load in period 1)
+        self._render("left", 0, 0, 1, 1, 1)
 
     def _bodies(self) -> tuple:
         """The drawn bodies, with the visual data of the added ones: PyBullet reuses the id of a

@@ -84,3 +84,21 @@ def test_a_100ms_stall_is_one_miss_and_the_period_is_kept_after_it():
     assert d[:19] == pytest.approx(np.full(19, DT), abs=1e-9)   # before the stall
     assert d[19] == pytest.approx(0.104, abs=1e-9)              # the late period
     assert d[20:] == pytest.approx(np.full(len(d) - 20, DT), abs=1e-9)  # the period kept
+
+
+def test_the_schedule_starts_with_a_frozen_collector():
+    """Objects alive when the schedule starts are out of the collector's later full passes
+    (a 50-65 ms generation-2 pass was a deadline miss in every 10 s paced run)."""
+    import gc
+
+    gc.unfreeze()
+    clock = FakeClock()
+    paced = Paced(KinematicPlant(G, CAM, joints=np.radians([0.0, 40.0, 80.0])), clock=clock,
+                  sleep=clock.sleep)
+    assert gc.get_freeze_count() == 0
+    paced.step_frame()
+    frozen = gc.get_freeze_count()
+    assert frozen > 1000  # this process's modules and plant, at least
+    paced.step_frame()
+    assert gc.get_freeze_count() == frozen  # once, when the schedule starts
+    gc.unfreeze()
