@@ -48,7 +48,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from plant.interface import RENDER_CLOCK, GroundTruth, HandEyePlant, NeckPlant, stereo_px
-from servo.stop import STOP_REASONS, Convergence, SettledError, StopRules, image_error_px
+from servo.stop import (
+    SETTLE_FRAMES,
+    STOP_REASONS,
+    TOL_PX,
+    Convergence,
+    SettledError,
+    StopRules,
+    image_error_px,
+)
 from servo.task import Measurement, joint_limit_guard
 
 if TYPE_CHECKING:  # the perception block (filterpy) is imported by whoever builds the loop
@@ -90,8 +98,8 @@ class LoopConfig:
     """
 
     max_time_s: float = 20.0
-    tol_px: float = 0.02
-    hold_frames: int = 60
+    tol_px: float = TOL_PX
+    hold_frames: int = SETTLE_FRAMES
     latency_frames: int = 0
     noise_px: float = 0.0
     diverge_px: float = 60.0

@@ -49,10 +49,13 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["STOP_REASONS", "image_error_px", "servo_error", "Convergence", "MeanBelow", "SettledError",
-           "Verdict", "StopRules"]
+__all__ = ["STOP_REASONS", "TOL_PX", "SETTLE_FRAMES", "image_error_px", "servo_error", "Convergence",
+           "MeanBelow", "SettledError", "Verdict", "StopRules"]
 
 STOP_REASONS = ("converged", "timeout", "feature_lost", "diverged", "joint_limit")
+
+#: Default threshold of the settled error without noise [px] and window [periods] (2 s at 30 Hz).
+TOL_PX, SETTLE_FRAMES = 0.02, 60
 
 
 def image_error_px(I_px: np.ndarray, planar: bool = False) -> float:
@@ -154,7 +157,7 @@ class SettledError:
         The largest per-coordinate threshold of one frame, ``tol_px + z sigma_c`` [px].
     """
 
-    def __init__(self, tol_px: float = 0.02, frames: int = 60, z: float = 3.0,
+    def __init__(self, tol_px: float = TOL_PX, frames: int = SETTLE_FRAMES, z: float = 3.0,
                  planar: bool = True) -> None:
         if frames < 3:
             raise ValueError(f"SettledError: frames={frames}; needs at least 3")

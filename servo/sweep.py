@@ -75,6 +75,7 @@ from servo.laws import parse_miscalibration
 from servo.loop import LoopConfig
 from servo.runner import check_engine, open_executor, run_each
 from servo.scenarios import SCENARIOS, Scenario, check_in_view
+from servo.stop import TOL_PX
 from servo.sweep_plots import column_floats, plot_summary
 from servo.task import LAMBDA
 
@@ -192,7 +193,7 @@ def episode_spec(i: int, settings: dict):
         camera_turn=CameraTurn.parse(p["camera_turn"]) if p["camera_turn"] else None,
         render=settings["render"], supersample=settings["supersample"],
         window_factor=settings["window_factor"], lambda_=settings.get("gain", LAMBDA),
-        loop=LoopConfig(max_time_s=settings["max_time_s"], tol_px=settings.get("tol_px", 0.02),
+        loop=LoopConfig(max_time_s=settings["max_time_s"], tol_px=settings.get("tol_px", TOL_PX),
                         noise_px=p["noise_px"], seed=p["seed"],
                         latency_frames=settings["latency_frames"],
                         resume_on_reappear=settings["resume_on_reappear"]),
@@ -337,7 +338,7 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
               render: str = "windows", supersample: int = SUPERSAMPLE, window_factor: float = WINDOW_FACTOR,
               overrides: Sequence[str] = (), start_method: str = "spawn", latency_frames: int = 0,
               resume_on_reappear: bool = False, map_path: str | None = None, gain: float = LAMBDA,
-              law: str | None = None, tol_px: float = 0.02, resolution: str | None = None,
+              law: str | None = None, tol_px: float = TOL_PX, resolution: str | None = None,
               camera_turn: str | None = None, engine: str = "pool", scheduler: str | None = None,
               batch: int | None = None, executor: Executor | None = None,
               progress: Callable[[int, int, dict], None] | None = None) -> dict:

@@ -24,6 +24,7 @@ import numpy as np
 from plant import DEFAULT_RENDERER
 from plant.geometry import Geometry
 from servo.commands import add_camera_file_option, add_camera_options, load_camera_file
+from servo.stop import TOL_PX
 from servo.task import LAMBDA
 
 HELP = "servo the arm to a target from stereo images (L-VS eq 7/8 or C-VS eq 14)"
@@ -73,9 +74,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "occluder:start=3 | distractor:start=1 (see servo/faults.py)")
     v.add_argument("--resume-on-reappear", action="store_true",
                    help="a marker lost and measured again resumes the run (default: stop at the loss)")
-    v.add_argument("--tol-px", type=float, default=0.02,
+    v.add_argument("--tol-px", type=float, default=TOL_PX,
                    help="convergence: the image error settled below this over 2 s, widened by the "
-                        "measured feature noise (servo.stop.SettledError; default 0.02)")
+                        "measured feature noise (servo.stop.SettledError; default %(default)s)")
     v.add_argument("--max-time", type=float, default=20.0, metavar="S",
                    help="timeout [s] of simulated time (default 20)")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

@@ -17,6 +17,7 @@ import json
 import sys
 
 from servo.commands import add_camera_options
+from servo.stop import TOL_PX
 from servo.task import LAMBDA
 
 HELP = "Monte Carlo sweep of servo episodes over targets, laws, miscalibration, noise, faults"
@@ -43,8 +44,8 @@ def add_arguments(p) -> None:
     p.add_argument("--gain", type=float, default=LAMBDA, help=f"lambda [1/s] (default {LAMBDA})")
     p.add_argument("--law", choices=["lvs", "cvs"],
                    help="the law of every episode (default lvs; --vary law draws it instead)")
-    p.add_argument("--tol-px", type=float, default=0.02, metavar="PX",
-                   help="convergence threshold of the settled image error [px] (default 0.02)")
+    p.add_argument("--tol-px", type=float, default=TOL_PX, metavar="PX",
+                   help="convergence threshold of the settled image error [px] (default %(default)s)")
     p.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
     p.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
                    help="the same pan disturbance in every episode (--vary camera_turn draws it)")
