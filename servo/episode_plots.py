@@ -179,9 +179,11 @@ def plot_episode(ep, out_dir: Path) -> list[Path]:
         e_true = image_error_px(np.stack([log.truth_hand_px, log.truth_target_px], axis=1), planar)
         a2.semilogy(t, np.maximum(e, 1e-4), "k-", label="servoed error, measured")
         a2.semilogy(t, np.maximum(e_true, 1e-4), "g--", label="servoed error, true")
-        tol = spec.get("tol_px")
+        tol = m.get("converge_tolerance_px")  # what the settled mean was held to, noise included
         if tol:
-            a2.axhline(tol, color="0.5", lw=0.8, ls=":", label=f"tolerance {tol:g} px")
+            a2.axhline(tol, color="0.5", lw=0.8, ls=":", label=f"tolerance of the 2 s mean {tol:.3g} px")
+        elif spec.get("tol_px"):
+            a2.axhline(spec["tol_px"], color="0.5", lw=0.8, ls=":", label=f"tolerance {spec['tol_px']:g} px")
         mark_events(a2, log)
         a2.set(xlabel="t [s]", ylabel="image error [px]")
         fig.suptitle(f"Fig 15: parallaxes and the servoed image error\n{title}", fontsize=7)
