@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from servo.experiments.plan import FINAL_MM, PATH_CHANGED_MM, PaperPlan, Run, Trace
+from plant.geometry import Geometry
+from servo.experiments.plan import FINAL_MM, PATH_CHANGED_MM, PaperPlan, Run, Trace, out_of_view
 from servo.experiments.plotting import (
     STYLE,
     distance_axis,
@@ -30,17 +31,29 @@ from servo.scenarios import PLANTS
 PLANT_NAMES = {",".join(v): k for k, v in PLANTS.items()}
 
 
-def calibration_result(traces: dict[Run, Trace], plan: PaperPlan,
+def calibration_result(traces: dict[Run, Trace], plan: PaperPlan, geometry: Geometry,
                        figures: list[str]) -> ExperimentResult:
     """Abstract and Secs 3, 5.2: L-VS on each perturbed true plant (R fixed to the nominal
-    model map), and C-VS under each miscalibration knob."""
+    model map), and C-VS under each miscalibration knob. A plant run that cannot start
+    (:func:`servo.experiments.plan.out_of_view`) is not run; the claim lists it."""
     rows, n = [], {"episodes": {}}
+    not_run: dict[str, str] = {}
     cvs_dp, cvs_ok, cvs_n = [], 0, 0
     cvs_by_knob: dict[str, list[float]] = {}
     lvs_err, lvs_ok, lvs_nominal, lvs_lost_at_start = [], 0, [], []
     for s in plan.knob_scenarios:
         base = {law: traces[Run(s, law)] for law in ("lvs-atan", "cvs")}
-        for law, runs in (("lvs-atan", [Run(s, "lvs-atan", plant=p) for p in plan.plants]),
+        plant_runs = []
+        for p in plan.plants:
+            r = Run(s, "lvs-atan", plant=p)
+            why = out_of_view(r, geometry)
+            if why is None:
+                plant_runs.append(r)
+            else:
+                not_run[f"{PLANT_NAMES.get(p, p)} on {s}"] = why
+                rows.append([s, "lvs-atan", f"true plant {PLANT_NAMES.get(p, p)}: {p}",
+                             "not run (out of view)", None, None, None, None])
+        for law, runs in (("lvs-atan", plant_runs),
                           ("cvs", [Run(s, "cvs", knob=k) for k in plan.cvs_knobs])):
             b = base[law]
             if law == "lvs-atan":
@@ -83,6 +96,7 @@ def calibration_result(traces: dict[Run, Trace], plan: PaperPlan,
     n["lvs_plant_max_final_error_mm"] = max(measured) if measured else None
     n["lvs_nominal_final_error_mm"] = lvs_nominal
     n["lvs_plant_runs_lost_in_first_frame"] = lvs_lost_at_start
+    n["lvs_plant_runs_not_run"] = not_run
     n["cvs_max_path_change_mm"] = max(cvs_dp) if cvs_dp else None
     n["cvs_median_path_change_mm"] = float(np.median(cvs_dp)) if cvs_dp else None
     n["cvs_knob_runs_changed"] = int(sum(d > PATH_CHANGED_MM for d in cvs_dp))
@@ -95,6 +109,10 @@ def calibration_result(traces: dict[Run, Trace], plan: PaperPlan,
                if n["lvs_plant_runs_without_final_error"] else "")
     lost = (". Stopped in the first frame with a point not found, before the law acted: "
             + ", ".join(lvs_lost_at_start) if lvs_lost_at_start else "")
+    if not_run:  # what lvs servo refuses to start is not run, and not counted
+        lost += (". Not run, because on that true plant " + "; ".join(
+            f"{k}: {v.replace('; bring them closer together', '')}" for k, v in not_run.items())
+            + " (the check lvs servo makes before it starts)")
     claims = [
         Claim("L-VS needs no calibration: with R fixed to the nominal model map (nominal "
               "intrinsics), it positions the hand on true plants whose links (+-10 %), head "
@@ -185,6 +203,8 @@ def plot_calibration(traces, plan, g, out: Path) -> list[str]:
             curves.append(distance_to_path_mm(tr.hand, base["cvs"].hand))
             bx.plot(tr.t, curves[-1], color=c, lw=1.0)
         for p in plan.plants:
+            if Run(s, "lvs-atan", plant=p) not in traces:  # not run: out of view
+                continue
             h = traces[Run(s, "lvs-atan", plant=p)].hand * 1e3
             ax.plot(h[:, 0], h[:, 2], color="tab:blue", lw=0.8, ls="--")
         if plan.plants:

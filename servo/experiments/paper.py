@@ -151,7 +151,7 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
     g = geometry or Geometry()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    runs = plan_runs(plan)
+    runs = plan_runs(plan, g)
     traj_runs = [Run(s, law) for s in plan.scenarios for law in plan.laws]
     bar = Progress(len(runs) + 3 + len(traj_runs), progress_stream)
     timings: dict[str, float] = {}
@@ -203,7 +203,7 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
                design_result(study, des_figs, plan.study_step_deg),
                attraction_result(a, afigs),
                trajectory_result(traces, plan, g, kin, fig12),
-               calibration_result(traces, plan, fig_cal) if plan.cvs_knobs or plan.plants else None,
+               calibration_result(traces, plan, g, fig_cal) if plan.cvs_knobs or plan.plants else None,
                camera_turn_result(traces, plan, fig13) if plan.turn_scenarios else None]
     results = [r for r in results if r is not None]
     report = PaperReport(plan, results, traces, 0.0, {k: round(v, 3) for k, v in timings.items()},

@@ -15,7 +15,7 @@ from servo.gaze import CameraTurn
 from servo.laws import parse_miscalibration
 from servo.loop import LoopConfig, image_error_px
 from servo.runner import local_pool, run_each
-from servo.scenarios import PLANTS, SCENARIOS
+from servo.scenarios import PLANTS, SCENARIOS, OutOfViewError, check_in_view
 
 #: Law keys of the report -> (EpisodeSpec.law, EpisodeSpec.form).
 LAWS = {"lvs-atan": ("lvs", "atan"), "lvs-linear": ("lvs", "linear"), "cvs": ("cvs", "atan")}
@@ -168,13 +168,29 @@ class Run:
             loop=LoopConfig(max_time_s=plan.turn_max_time_s if self.turn else plan.max_time_s))
 
 
-def plan_runs(plan: PaperPlan) -> list[Run]:
-    """Every episode the plan needs, each once (references are shared between experiments)."""
+def out_of_view(run: Run, geometry: Geometry) -> str | None:
+    """Why ``run`` cannot start on its true plant, as ``lvs servo`` would refuse it
+    (:func:`servo.scenarios.check_in_view`: hand and target inside both images when the
+    cameras centre them), or None."""
+    true = geometry.with_overrides(run.plant.split(",")) if run.plant else geometry
+    try:
+        check_in_view(true, SCENARIOS[run.scenario](true))
+    except OutOfViewError as exc:
+        return str(exc)
+    return None
+
+
+def plan_runs(plan: PaperPlan, geometry: Geometry | None = None) -> list[Run]:
+    """Every episode the plan needs, each once (references are shared between experiments),
+    less the plant runs that cannot start (:func:`out_of_view` on ``geometry``, default the
+    nominal one): the report lists those."""
+    geometry = geometry or Geometry()
     runs = [Run(s, law) for s in plan.scenarios for law in plan.laws]
     for s in plan.knob_scenarios:
         runs += [Run(s, "lvs-atan"), Run(s, "cvs")]
         runs += [Run(s, "cvs", knob=k) for k in plan.cvs_knobs]
-        runs += [Run(s, "lvs-atan", plant=p) for p in plan.plants]
+        runs += [r for r in (Run(s, "lvs-atan", plant=p) for p in plan.plants)
+                 if out_of_view(r, geometry) is None]
     for s in plan.turn_scenarios:
         for phase in plan.turn_phases:
             runs += [Run(s, f, turn=phase) for f in plan.turn_forms]
