@@ -137,3 +137,28 @@ def test_path_distances_against_geometry():
     assert hand_path_distance_mm(a, c) == pytest.approx(30.0)
     # points between a path's samples count as on the path (point-to-segment)
     assert hand_path_distance_mm(a[::5], a) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_plant_run_out_of_view_is_not_run():
+    """paper-1's hand and target are 400 mm apart; the all+ plant's 10 % longer focal length
+    narrows the view so that, with the cameras centring both, the target's image lies outside
+    the 320-px image (independently: its projection below)."""
+    from plant.kinematics import forward
+    from servo.experiments.plan import out_of_view, plan_runs
+    from servo.kinematic import gaze_angles
+    from vision.camera import CameraParameters, project, stereo_poses
+
+    allp = ",".join(PLANTS["all+"])
+    true = G.with_overrides(allp.split(","))
+    sc = SCENARIOS["paper-1"](true)
+    cam = CameraParameters.from_sensor(true.focal, true.sensor, true.resolution)
+    poses = stereo_poses(gaze_angles(true, forward(sc.start_joints, true.Lu, true.Lf), sc.target),
+                         true.head, true.E)
+    u = [cam.meter_to_pixel(project(M, sc.target))[0] for M in poses]
+    assert not all(15 <= x <= cam.width - 16 for x in u)
+    assert "out of view" in out_of_view(Run("paper-1", "lvs-atan", plant=allp), G)
+    assert out_of_view(Run("region", "lvs-atan", plant=allp), G) is None
+    plan = PaperPlan(name="p", knob_scenarios=("region", "paper-1"), cvs_knobs=(), plants=(allp,))
+    runs = plan_runs(plan, G)
+    assert Run("region", "lvs-atan", plant=allp) in runs
+    assert Run("paper-1", "lvs-atan", plant=allp) not in runs
