@@ -141,8 +141,9 @@ def test_path_distances_against_geometry():
 
 def test_a_plant_run_out_of_view_is_not_run():
     """paper-1's hand and target are 400 mm apart; the all+ plant's 10 % longer focal length
-    narrows the view so that, with the cameras centring both, the target's image lies outside
-    the 320-px image (independently: its projection below)."""
+    narrows the view so that, with the cameras centring both, the target's centre lies within
+    15 px of the 320-px image's edge (u = 308 px in the right image; computed independently
+    below), the margin lvs servo requires: the ring is cut by the edge there."""
     from plant.kinematics import forward
     from servo.experiments.plan import out_of_view, plan_runs
     from servo.kinematic import gaze_angles
