@@ -191,6 +191,9 @@ class CalibrationMap:
         """Validate a MAP.json object; raises :class:`MapError` naming the first problem."""
         if not isinstance(d, dict):
             raise MapError(f"{where}: top level is not a JSON object")
+        if "schema_version" not in d and "R" not in d:
+            raise MapError(f"{where}: not a map (no R in it); give the MAP.json written by lvs "
+                           "calibrate, lvs learn or lvs analyze geometry --map-out")
         if d.get("schema_version") != MAP_SCHEMA_VERSION:
             raise MapError(f"{where}: schema version {d.get('schema_version')!r}, this lvs reads "
                            f"version {MAP_SCHEMA_VERSION}; re-run lvs calibrate")

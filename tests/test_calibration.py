@@ -217,6 +217,7 @@ def test_map_round_trip_and_bad_maps(logs, tmp_path):
         "Cnull": (json.dumps({**good, "mode": "absolute"}), "C"),
         "lacks": (json.dumps({k: v for k, v in good.items() if k != "R_px"}), "lacks key"),
         "list": ("[1, 2]", "not a JSON object"),
+        "metrics": (json.dumps({"converged": True, "final_error_mm": 0.1}), "not a map"),
     }
     for name, (content, message) in cases.items():
         (tmp_path / f"{name}.json").write_text(content)
