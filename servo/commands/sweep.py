@@ -90,6 +90,7 @@ def run(args) -> int:
     else:
         a = s["all"]
         print(f"{a['episodes']} episodes in {args.out}/episodes.csv ({s['episodes_run']} run now, "
-              f"{s['wall_time_s']} s on {s['workers']} workers): success rate {a['success_rate']}, "
+              f"{s['wall_time_s']} s of wall time on {s['workers']} worker"
+              f"{'s' if s['workers'] != 1 else ''}): success rate {a['success_rate']}, "
               f"median final error {a['final_error_mm_median']} mm")
     return 0
