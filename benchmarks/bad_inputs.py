@@ -132,6 +132,32 @@ CASES: list[tuple[str, list[str], str]] = [
     ("servo", ["servo", "--neck", "on", "--law", "cvs"], "--neck on"),
     ("servo", ["servo", "--neck", "on", "--gaze", "off"], "--gaze on"),
     ("servo", ["servo", "--neck", "sideways"], "invalid choice"),
+    ("servo", ["servo", "--map", "{d}/metrics.json"], "not a map"),
+    ("servo", ["servo", "--camera", "{d}/good.json"], "camera file"),
+    ("analyze", ["analyze", "attraction", "--basin-deg", "0"], "--basin-deg"),
+    # lvs replay
+    ("replay", ["replay", "{d}/missing.npz", "--video", "{d}/o.mp4"], "no such file"),
+    ("replay", ["replay", "{d}/text.npz", "--video", "{d}/o.mp4"], "not an .npz"),
+    ("replay", ["replay", "{d}/short.npz", "--video", "{d}/o.avi"], ".mp4"),
+    ("replay", ["replay", "{d}/short.npz", "--video", "{d}/o.mp4"], "lvs servo runs"),
+    # lvs calibrate-camera and dot tracking
+    ("calibrate-camera", ["calibrate-camera", "{d}/missing.png", "--grid", "6x6", "--spacing-mm", "34",
+                          "--out", "{d}/c.json"], "no such file"),
+    ("calibrate-camera", ["calibrate-camera", "{d}/good.png", "--grid", "6", "--spacing-mm", "34",
+                          "--out", "{d}/c.json"], "COLSxROWS"),
+    ("calibrate-camera", ["calibrate-camera", "{d}/good.png", "--grid", "6x6", "--spacing-mm", "-3",
+                          "--out", "{d}/c.json"], "positive"),
+    ("calibrate-camera", ["calibrate-camera", "{d}/good.png", "--grid", "6x6", "--spacing-mm", "34",
+                          "--out", "{d}/c.json"], "at least 2 images"),
+    ("track", ["track", "{d}/good.png", "--init", "5"], "U,V"),
+    ("track", ["track", "{d}/good.png", "--search", "--area", "1,2"], "X,Y,W,H"),
+    # lvs sweep, experiment, bench
+    ("sweep", ["sweep", "--out", "{d}/sw", "--episodes", "0"], "--episodes"),
+    ("sweep", ["sweep", "--out", "{d}/sw", "--workers", "0"], "--workers"),
+    ("sweep", ["sweep", "--out", "{d}/sw", "--vary", "bogus"], "unknown"),
+    ("experiment", ["experiment", "nosuch"], "invalid choice"),
+    ("experiment", ["experiment", "paper", "--out", "{d}/e", "--workers", "0"], "--workers"),
+    ("bench", ["bench", "--resolution", "7"], "WxH"),
 ]
 
 
@@ -192,6 +218,7 @@ def make_fixtures(d: Path) -> None:
     (d / "nan.json").write_text(json.dumps({**obj, "R": [[float("nan")] * 3] * 3}))
     (d / "schema.json").write_text(json.dumps({**obj, "schema_version": 0}))
     (d / "R_string.json").write_text(json.dumps({**obj, "R": "identity"}))
+    (d / "metrics.json").write_text(json.dumps({"converged": True, "final_error_mm": 0.1}))
     # images
     img = np.full((60, 80, 3), 255, np.uint8)
     yy, xx = np.mgrid[:60, :80]

@@ -27,7 +27,8 @@ def answers(tmp_path_factory):
 
 def test_at_least_forty_cases_across_every_subcommand():
     assert len(CASES) >= 40
-    assert {c[0] for c in CASES} >= {"lvs", "servo", "record", "calibrate", "track", "analyze"}
+    assert {c[0] for c in CASES} >= {"lvs", "servo", "record", "calibrate", "track", "analyze", "learn",
+                                     "replay", "calibrate-camera", "sweep", "experiment", "bench"}
 
 
 def test_every_bad_input_gets_one_clear_line(answers):
