@@ -213,7 +213,7 @@ def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls",
         Start map (planar); its R is where the learner begins.
     episodes : int
     method : {"rls", "broyden"}
-        The cell estimator (:data:`calibration.online.ESTIMATORS`).
+        The estimator of the forward model (:data:`calibration.online.ESTIMATORS`).
     seed : int
         Seed of the pairs.
     geometry : Geometry, optional

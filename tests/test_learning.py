@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_online import region_mean_R_3x3, wrong_start
+from test_online import eq5_R, wrong_start
 
 from calibration.design import model_map
 from calibration.maps import load_map
@@ -18,26 +18,43 @@ G = Geometry()
 def learned(tmp_path_factory):
     out = tmp_path_factory.mktemp("learn")
     start = model_map(G, step_deg=2.0).replace(R=wrong_start())
-    return start, learn_episodes(start, 12, method="rls", seed=0, out_dir=out), out
+    return start, learn_episodes(start, 20, method="rls", seed=1, out_dir=out), out
 
 
-def test_learning_from_a_wrong_start_moves_R_to_the_region_mean(learned):
+def test_learning_from_a_wrong_start_moves_R_to_the_eq5_fit(learned):
     start, run, _ = learned
-    truth = region_mean_R_3x3()  # the analytic region-mean Jacobian's inverse
+    truth = eq5_R()  # eq (5) fitted to the analytic model over the region
     assert row_relative_error(start.R, truth) > 0.2
-    assert row_relative_error(run.R[-1], truth) < 0.08
+    assert row_relative_error(run.R[-1], truth) < 0.02  # measured 0.09 %
     assert all(r["converged"] and r["within_joint_limits"] for r in run.rows)
     assert all(r["final_error_mm"] < 0.5 for r in run.rows)
     assert sum(r["updates"] for r in run.rows) > 100
 
 
+def test_learned_R_lands_within_8_percent_of_the_recorded_absolute_map(learned, tmp_path):
+    """The issue's line: ``lvs record`` + ``lvs calibrate`` (rendered, absolute eq 5) against
+    20 RLS episodes from the wrong start; the joint paths of the last 5 against that map's."""
+    import servo.cli as cli
+    start, run, _ = learned
+    log, ref = str(tmp_path / "explore.npz"), str(tmp_path / "map.json")
+    assert cli.main(["record", "--out", log, "--quiet"]) == 0
+    assert cli.main(["calibrate", log, "--out", ref]) == 0
+    batch = load_map(ref)
+    assert batch.mode == "absolute" and row_relative_error(start.R, batch.R) > 0.3
+    assert row_relative_error(run.R[-1], batch.R) < 0.08  # measured 3.4 %
+    fixed = fixed_map_episodes(batch, 20, seed=1)
+    mine = np.mean([r["joint_path_deviation_deg"] for r in run.rows[-5:]])
+    theirs = np.mean([f.joint_path_deviation_deg for f in fixed[-5:]])
+    assert mine <= 1.5 * theirs  # measured 0.88
+
+
 def test_files_round_trip(learned):
     _, run, out = learned
     back = LearningRun.read_csv(out / "learning.csv")
-    assert len(back.rows) == 12 and back.rows[-1]["stop_reason"] == run.rows[-1]["stop_reason"]
+    assert len(back.rows) == 20 and back.rows[-1]["stop_reason"] == run.rows[-1]["stop_reason"]
     np.testing.assert_allclose(back.R, run.R)
     m = load_map(str(out / "map.json"))
-    assert m.mode == "online" and m.C is None and m.provenance["episodes"] == 12
+    assert m.mode == "online" and m.C is None and m.provenance["episodes"] == 20
     np.testing.assert_allclose(m.R, run.R[-1])
     assert run.plot(out).exists()
 

@@ -8,9 +8,9 @@ import pytest
 from calibration.design import model_map
 from calibration.maps import PAPER_REGION
 from calibration.online import (
-    BroydenCell,
+    BroydenModel,
     OnlineForwardMap,
-    RLSCell,
+    RLSModel,
     broyden_update,
     descends,
     rls_update,
@@ -36,14 +36,6 @@ def jacobian(j, h=1e-6):
         d[i] = h
         J[:, c] = (V_of(j + d) - V_of(j - d))[:2] / (2 * h)
     return J
-
-
-def region_mean_R(step_deg=1.0):
-    """The inverse of the region-mean analytic Jacobian: what cell-averaged learning tends to."""
-    a1 = np.radians(np.arange(20 + step_deg / 2, 60, step_deg))
-    a2 = np.radians(np.arange(60 + step_deg / 2, 100, step_deg))
-    M = np.mean([jacobian(np.array([0, x, y])) for x in a1 for y in a2], axis=0)
-    return np.linalg.inv(M)
 
 
 def row_error(R, R_ref):
@@ -90,45 +82,57 @@ def test_descent_test_is_eq12():
     assert not descends(rot @ M, R)
 
 
-@pytest.mark.parametrize("estimator, tol", [(RLSCell, 0.01), (BroydenCell, 0.02)])
-def test_learned_R_tends_to_the_region_mean_from_a_wrong_start(estimator, tol):
+def eq5_R():
+    """Eq (5) fitted to the analytic model over the region's 1-degree grid (model_map)."""
+    return model_map(G, step_deg=1.0).R
+
+
+@pytest.mark.parametrize("estimator", [RLSModel, BroydenModel])
+def test_learned_R_tends_to_the_eq5_fit_from_a_wrong_start(estimator):
     R0 = wrong_start()
-    truth = region_mean_R()
+    truth = eq5_R()[BLOCK]
     assert row_error(R0[BLOCK], truth) > 0.2
     learner = OnlineForwardMap(R0, PAPER_REGION, "planar", estimator)
     for dj, dV, j in increments(3000, np.random.default_rng(1)):
-        learner.update(dj, dV, j)
+        learner.update(j - dj / 2, j + dj / 2, dV)
     assert learner.refused == 0 and learner.updates > 2900  # the rest: steps under 0.05 deg
-    assert row_error(learner.R[BLOCK], truth) < tol
+    assert learner.determined and row_error(learner.R[BLOCK], truth) < 0.005  # measured 0.1 %
     assert np.all(learner.R[0] == 0) and np.all(learner.R[:, 2] == 0)
+    # the model's local Jacobian is the analytic one (the guards judge descent with it)
+    for j in ([0, 0.5, 1.2], [0, 0.9, 1.6]):
+        np.testing.assert_allclose(learner.jacobian(np.array(j)), jacobian(np.array(j)), rtol=0.02,
+                                   atol=0.002)
 
 
-def test_one_global_estimate_is_biased_by_where_the_samples_fall():
-    """Samples crowded in one corner: one cell (cells=1) learns that corner's map, the 3 x 3
-    cells keep the start map elsewhere until they see data."""
+def test_where_the_samples_fall_does_not_weight_the_cubic_model():
+    """Two thirds of the increments crowded in one corner: one forward map (degree 1) learns
+    that corner's map (86 % off), the cubic model of V still gives eq (5)'s R (0.14 %)."""
     rng = np.random.default_rng(2)
-    corner = [(dj, dV, j) for dj, dV, j in increments(4000, rng) if j[1] < 0.5 and j[2] < 1.2]
-    one = OnlineForwardMap(region_mean_R_3x3(), PAPER_REGION, "planar", RLSCell, cells=1)
-    for dj, dV, j in corner:
-        one.update(dj, dV, j)
-    local = np.linalg.inv(jacobian(np.radians([0, 24, 65])))
-    assert row_error(one.R[BLOCK], local) < 0.15 and row_error(one.R[BLOCK], region_mean_R()) > 0.1
-
-
-def region_mean_R_3x3():
-    R = np.zeros((3, 3))
-    R[BLOCK] = region_mean_R(2.0)
-    return R
+    inc = list(increments(6000, rng))
+    crowd = [x for x in inc if x[2][1] < 0.5 and x[2][2] < 1.2] + inc[:150]
+    R = {}
+    for degree in (1, 3):
+        learner = OnlineForwardMap(wrong_start(), PAPER_REGION, "planar", RLSModel, degree=degree)
+        for dj, dV, j in crowd:
+            learner.update(j - dj / 2, j + dj / 2, dV)
+        R[degree] = learner.R[BLOCK]
+    assert row_error(R[3], eq5_R()[BLOCK]) < 0.01
+    assert row_error(R[1], eq5_R()[BLOCK]) > 0.3
+    local = np.linalg.inv(jacobian(np.radians([0, 24, 64])))
+    assert row_error(R[1], local) < row_error(R[1], eq5_R()[BLOCK]) / 2
 
 
 def test_guards_refuse_and_count():
-    learner = OnlineForwardMap(region_mean_R_3x3(), PAPER_REGION, "planar", BroydenCell, cells=1)
-    M = np.linalg.inv(region_mean_R(2.0))
-    dj = np.radians([0, 1.0, 0.0])
+    learner = OnlineForwardMap(eq5_R(), PAPER_REGION, "planar", BroydenModel)
     j = PAPER_REGION.mean(axis=1)
-    assert learner.update(dj, -5 * M @ dj[1:], j) is False  # the secant would flip descent
-    assert learner.update(dj * 1e-3, M @ dj[1:], j) is None  # too small a step: skipped
-    assert learner.update(dj, M @ dj[1:], j) is True
+    dj = np.radians([0, 1.0, 0.0])
+    M = jacobian(j)
+    assert learner.update(j, j + dj, -5 * M @ dj[1:]) is False  # the secant would flip descent
+    assert learner.update(j, j + dj * 1e-3, M @ dj[1:]) is None  # too small a step: skipped
+    assert learner.update(j, j + dj, M @ dj[1:]) is True
     assert (learner.updates, learner.refused) == (1, 1)
+    assert not learner.determined and np.array_equal(learner.R, eq5_R())  # one direction only
     with pytest.raises(ValueError, match="condition number"):
         OnlineForwardMap(np.diag([0, 1.0, 1e-6]), PAPER_REGION)
+    with pytest.raises(ValueError, match="must move"):
+        OnlineForwardMap(np.eye(3), PAPER_REGION, "3d")

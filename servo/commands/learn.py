@@ -2,9 +2,11 @@
 
 Each episode servoes from a random start to a random target of the fitting region (j0 = 0,
 20 <= j1 <= 60, 60 <= j2 <= 100 deg) with L-VS, while calibration.online updates R from the
-increments the loop sees: the forward map dV = M dj per 3 x 3 cell of the region (recursive
-least squares, or Broyden's update of uncalibrated servoing), R = M^-1; updates that would
-make R ill-conditioned or flip the law's descent are refused and counted. The map is carried
+increments the loop sees: the forward map, a model of V cubic in the joints whose secants are
+the increments dV (recursive least squares, or Broyden's update of uncalibrated servoing),
+and R its least-squares inverse over the region (eq 5 fitted to the model, as lvs calibrate
+fits it to a recording); updates that would make R ill-conditioned or flip the law's descent
+are refused and counted. The map is carried
 from one episode to the next. Episodes run on the kinematic model (ideal joint tracking,
 exact features of the model cameras, gaze on): what is measured is the learner, not the
 tracker, and 20 episodes take seconds instead of minutes.
@@ -47,7 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=_count, default=20, metavar="N", help="episodes (default 20)")
     p.add_argument("--out", required=True, metavar="DIR", help="where learning.csv, map.json go")
     p.add_argument("--method", choices=("rls", "broyden"), default="rls",
-                   help="cell estimator: recursive least squares (default) or Broyden's update")
+                   help="estimator: recursive least squares (default) or Broyden's update")
     p.add_argument("--seed", type=int, default=0, help="seed of the start/target pairs (default 0)")
     p.add_argument("--reference", metavar="MAP.json",
                    help="a map to measure the learned R against (e.g. lvs record + lvs calibrate)")

@@ -212,10 +212,10 @@ def run(args) -> int:
                 if where:
                     print(f"  look at {where}")
         if learned is not None:
+            state = "determined" if spec.learner.determined else "not yet determined (R: the start map's)"
             with np.printoptions(precision=3, suppress=True):
                 print(f"  learned online: {spec.learner.updates} updates, {spec.learner.refused} "
-                      f"refused, {len(spec.learner.counted)} of {len(spec.learner.cells)} cells "
-                      f"determined; R (rad/rad) = {np.array2string(learned.R, separator=', ')}"
+                      f"refused, model {state}; R (rad/rad) = {np.array2string(learned.R, separator=', ')}"
                       .replace("\n", ""))
         if args.out:
             print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots (PNG and PDF)"
