@@ -32,6 +32,9 @@ whose cell-mean Jacobians are the exact ones is 3.7 % from the eq (5) fit for a 
 over 20 episodes from a start 34 % off the batch map (``lvs learn``, seeds 0/1/2), the cells
 ended 7.3/10.8/9.1 % from it, this model 3.3/3.4/3.5 % (README, "Learn R while servoing");
 3.3 % is the floor: the eq (5) fit of the exact model is 3.3 % from the recording's.
+A per-episode demeaned least-squares fit over whole paths (weighted by path length) depends
+on where the paths go: on the batch map's own 20 paths of seeds 0/1/2, 0.4/5.6/17.7 % off
+(forward fit, inverted) and 9.0/0.7/7.6 % (j on V).
 
 Two estimators of Theta, both pure functions with a small state object:
 
