@@ -154,6 +154,7 @@ class LearningRun:
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        from matplotlib.ticker import MaxNLocator
 
         ep = [r["episode"] for r in self.rows]
         R = self.R
@@ -172,6 +173,8 @@ class LearningRun:
         b.set_xlabel("episode")
         b.set_ylabel("joint-path deviation [deg]")
         b.set_title("bow of each episode's joint path")
+        for ax in (a, b):
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # episodes are whole
         fig.tight_layout()
         path = Path(out_dir) / "learning.png"
         fig.savefig(path, dpi=100)
