@@ -89,11 +89,17 @@ def _legend_below(fig, axes, ncol: int = 3) -> None:
                    frameon=False, handlelength=1.6, columnspacing=1.0)
 
 
+#: The markers' colours in the plots, as in the scene (plant.sim.HAND_RGB red, TARGET_RGB green).
+HAND_C, TARGET_C = "tab:red", "tab:green"
+
+
 def _path_panel(ax, hand, target, i: int, j: int, names: tuple[str, str], legend: bool) -> None:
-    ax.plot(hand[:, i], hand[:, j], "b-", label="hand path" if legend else None)
-    ax.plot(hand[0, i], hand[0, j], "bo", ms=5, label="start" if legend else None)
-    ax.plot(hand[-1, i], hand[-1, j], "bs", ms=4, mfc="none", label="end" if legend else None)
-    ax.plot(target[-1, i], target[-1, j], "r+", ms=10, mew=1.5, label="target" if legend else None)
+    ax.plot(hand[:, i], hand[:, j], "-", color=HAND_C, label="hand path" if legend else None)
+    ax.plot(hand[0, i], hand[0, j], "o", color=HAND_C, ms=5, label="start" if legend else None)
+    ax.plot(hand[-1, i], hand[-1, j], "s", color=HAND_C, ms=4, mfc="none",
+            label="end" if legend else None)
+    ax.plot(target[-1, i], target[-1, j], "+", color=TARGET_C, ms=10, mew=1.5,
+            label="target" if legend else None)
     ax.set(xlabel=f"{names[0]} [mm]", ylabel=f"{names[1]} [mm]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.margins(0.08)
@@ -158,8 +164,8 @@ def plot_episode(ep, out_dir: Path) -> list[Path]:
         paths += save(fig, out_dir, "fig13_joint_paths")
 
         fig, ax = plt.subplots(figsize=(COLUMN_IN, 2.8), layout="constrained")
-        ax.plot(t, log.hand_smooth[:, 0], "b-", label="hand")
-        ax.plot(t, log.target_smooth[:, 0], "r-", label="target")
+        ax.plot(t, log.hand_smooth[:, 0], "-", color=HAND_C, label="hand")
+        ax.plot(t, log.target_smooth[:, 0], "-", color=TARGET_C, label="target")
         mark_events(ax, log)
         ax.set(xlabel="t [s]", ylabel="u^L [px]")
         fig.suptitle(f"Fig 14: X in the left image (smoothed)\n{title}", fontsize=7)
@@ -181,7 +187,7 @@ def plot_episode(ep, out_dir: Path) -> list[Path]:
         a2.semilogy(t, np.maximum(e_true, 1e-4), "g--", label="servoed error, true")
         tol = m.get("converge_tolerance_px")  # what the settled mean was held to, noise included
         if tol:
-            a2.axhline(tol, color="0.5", lw=0.8, ls=":", label=f"tolerance of the 2 s mean {tol:.3g} px")
+            a2.axhline(tol, color="0.5", lw=0.8, ls=":", label=f"tolerance {tol:.2g} px (2 s mean)")
         elif spec.get("tol_px"):
             a2.axhline(spec["tol_px"], color="0.5", lw=0.8, ls=":", label=f"tolerance {spec['tol_px']:g} px")
         mark_events(a2, log)
