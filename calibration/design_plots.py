@@ -36,10 +36,11 @@ def plot_all(study, out_dir: Path) -> list[Path]:
     g, fit = study.geometry, study.fit
     paths = []
 
-    def save(fig, name):
+    def save(fig, name):  # PNG (returned) and, like Figs 9-15, a PDF beside it
         p = out_dir / name
         fig.tight_layout()
-        fig.savefig(p, dpi=110)
+        fig.savefig(p, dpi=150)
+        fig.savefig(p.with_suffix(".pdf"))
         plt.close(fig)
         paths.append(p)
 

@@ -173,7 +173,8 @@ class NeckStudy:
         b.legend(fontsize=8, markerscale=4)
         fig.tight_layout()
         path = out / "neck_R_and_vergence.png"
-        fig.savefig(path, dpi=100)
+        fig.savefig(path, dpi=150)
+        fig.savefig(path.with_suffix(".pdf"))
         plt.close(fig)
         self.figures = [path.name]
         return [path]

@@ -55,7 +55,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--map-out", metavar="MAP.json",
                    help="geometry: write the model-based map of this (believed) geometry, eq (5) "
                    "over the paper's region, in the MAP.json format that lvs servo --map reads")
-    p.add_argument("--out", metavar="DIR", help="write plots (PNG; Figs 9-10 also PDF) and result.json here")
+    p.add_argument("--out", metavar="DIR", help="write plots (PNG and PDF) and result.json here")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
