@@ -127,11 +127,18 @@ def test_cli_replay_writes_the_periods_asked_for(video, tmp_path):
     ep, path = video
     run = path.parent / "run" / "run.npz"
     out = subprocess.run([sys.executable, "-m", "servo.cli", "replay", str(run), "--video",
-                          str(tmp_path / "r.mp4"), "--frames", "3:9"], capture_output=True, text=True)
+                          str(tmp_path / "r.mp4"), "--periods", "3:9"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     cap = cv2.VideoCapture(str(tmp_path / "r.mp4"))
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 6
     cap.release()
     bad = subprocess.run([sys.executable, "-m", "servo.cli", "replay", str(run), "--video",
-                          str(tmp_path / "r.mp4"), "--frames", "50:60"], capture_output=True, text=True)
-    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--frames" in bad.stderr
+                          str(tmp_path / "r.mp4"), "--periods", "50:60"], capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--periods" in bad.stderr
+    pngs = subprocess.run([sys.executable, "-m", "servo.cli", "replay", str(run), "--frames",
+                           str(tmp_path / "pics"), "--periods", "0:3"], capture_output=True, text=True)
+    assert pngs.returncode == 0, pngs.stderr
+    assert len(list((tmp_path / "pics").glob("*.png"))) == 3
+    old = subprocess.run([sys.executable, "-m", "servo.cli", "replay", str(run), "--frames", "3:9"],
+                         capture_output=True, text=True)  # the slice of the former --frames
+    assert old.returncode == 2 and "--periods 3:9" in old.stderr

@@ -10,13 +10,15 @@ the fault events, and the windows magnified.
 
 Examples:
   lvs replay out/servo/run.npz --video out/servo/replay.mp4
-  lvs replay out/faulted/run.npz --video out/faulted/loss.mp4 --frames 30:45
+  lvs replay out/faulted/run.npz --video out/faulted/loss.mp4 --periods 30:45
+  lvs replay out/servo/run.npz --frames out/servo/pictures      # one PNG per period
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 
 HELP = "re-render a logged servo run into a video of what the cameras saw"
 
@@ -24,11 +26,12 @@ HELP = "re-render a logged servo run into a video of what the cameras saw"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", metavar="RUN.npz", help="run log written by lvs servo --out DIR")
     p.add_argument("--video", metavar="OUT.mp4", help="the pictures as an MP4 (mp4v, 30 fps)")
-    p.add_argument("--frames", metavar="A:B", help="only periods A..B-1 (Python slice; default all)")
-    p.add_argument("--png", metavar="DIR", help="the pictures as PNG files, one per period")
+    p.add_argument("--periods", metavar="A:B", help="only periods A..B-1 (Python slice; default all)")
+    p.add_argument("--frames", metavar="DIR", help="the pictures as PNG files, one per period (as "
+                   "lvs servo --frames)")
 
 
-def _frames(text: str | None, n: int) -> range:
+def _periods(text: str | None, n: int) -> range:
     """``A:B`` (either side may be empty, negatives count from the end) -> range of periods."""
     if text is None:
         return range(n)
@@ -38,33 +41,36 @@ def _frames(text: str | None, n: int) -> range:
             raise ValueError
         rng = range(n)[slice(int(a) if a.strip() else None, int(b) if b.strip() else None)]
     except ValueError:
-        raise ValueError(f"--frames {text}: expected A:B, e.g. 30:45 (periods 30 to 44)") from None
+        raise ValueError(f"--periods {text}: expected A:B, e.g. 30:45 (periods 30 to 44)") from None
     if len(rng) == 0:
-        raise ValueError(f"--frames {text}: no period of the {n} in the log; choose A < B <= {n}")
+        raise ValueError(f"--periods {text}: no period of the {n} in the log; choose A < B <= {n}")
     return rng
 
 
 def run(args: argparse.Namespace) -> int:
     from calibration.log import load_log  # import cost: see servo.commands
 
-    if not args.video and not args.png:
-        raise ValueError("nothing to write: give --video OUT.mp4 and/or --png DIR")
+    if not args.video and not args.frames:
+        raise ValueError("nothing to write: give --video OUT.mp4 and/or --frames DIR")
     if args.video and not args.video.lower().endswith(".mp4"):
         raise ValueError(f"--video {args.video}: give a file name ending in .mp4")
-    if args.png and os.path.exists(args.png) and not os.path.isdir(args.png):
-        raise ValueError(f"--png {args.png}: is a file; give a directory for the PNG files")
+    if args.frames and re.fullmatch(r"-?\d*:-?\d*", args.frames):
+        raise ValueError(f"--frames {args.frames}: --frames names the folder for the PNG files; "
+                         f"choose periods with --periods {args.frames}")
+    if args.frames and os.path.exists(args.frames) and not os.path.isdir(args.frames):
+        raise ValueError(f"--frames {args.frames}: is a file; give a directory for the PNG files")
     log = load_log(args.log)
     if log.meta["kind"] != "servo":
         raise ValueError(f"{args.log}: a {log.meta['kind']} log; lvs replay replays lvs servo runs")
-    frames = _frames(args.frames, len(log))
+    frames = _periods(args.periods, len(log))
     from plant.geometry import Geometry  # import cost: see servo.commands
     from plant.sim import HandEyeSim  # import cost: see servo.commands
     from servo.video import replay  # import cost: see servo.commands
 
     g = Geometry.from_cli_dict(log.meta["geometry"])
     with HandEyeSim(g, renderer=log.meta["extra"].get("renderer", "tiny")) as sim:
-        n = replay(log, sim, frames, video=args.video, frames_dir=args.png)
-    for what, where in (("video", args.video), ("PNG files in", args.png)):
+        n = replay(log, sim, frames, video=args.video, frames_dir=args.frames)
+    for what, where in (("video", args.video), ("PNG files in", args.frames)):
         if where:
             print(f"lvs replay: {n} periods ({frames.start}..{frames.stop - 1}) of {args.log}; "
                   f"wrote the {what} {where}")
