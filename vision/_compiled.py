@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["score_mask", "blob_weights"]
+__all__ = ["score_mask", "blob_weights", "ray_profiles", "fit_conic", "robust_conic", "cone_axis",
+           "sphere_center", "pole_center", "ring_edges", "ring_conics"]
 
 
 @njit(cache=True, nogil=True)
@@ -130,3 +131,360 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
     if u_hi >= 0:
         bbox[0], bbox[1], bbox[2], bbox[3] = u_lo, v_lo, u_hi - u_lo + 1, v_hi - v_lo + 1
     return comp, wts, foreign, n_foreign, level, mom, bbox
+
+
+# ----- the ring and sphere estimators' inner loops -------------------------------------------
+
+@njit(cache=True, nogil=True)
+def ray_profiles(w, foreign, cu, cv, ray_u, ray_v, step):  # pragma: no cover (compiled)
+    """:func:`vision.blob._ray_integrals` in one pass.
+
+    w (h, wd) float32 weights, foreign (h, wd) float32 (0/1; shape (0, 0): none), (cu, cv)
+    float32 ray origin in w's pixels, ray_u/ray_v (n_rays, n_s) float32 offsets, step [px].
+    The samples are ``cv2.remap(w, ray_u + cu, ray_v + cv, INTER_LINEAR, BORDER_CONSTANT)``
+    (OpenCV 5 interpolates float32 images at the exact position: bilinear in float32, pixels
+    outside the image 0; written out here, as a called helper runs 2.5x slower).
+    Returns the samples ws (n_rays, n_s) float32, A0 = sum(ws) step, A1 = sum(ws rho) step,
+    ok (A0 above 0.4 of the median positive A0, and no foreign pixel under a sample where
+    ws > 0.01) and once (ws starts above 0.95 and never rises by more than 0.05 after
+    falling: the rays of :func:`vision.blob.sphere_center_arcs`).
+    """
+    n_rays, n_s = ray_u.shape
+    h, wd = w.shape
+    ws = np.zeros((n_rays, n_s), np.float32)
+    A0 = np.zeros(n_rays)
+    A1 = np.zeros(n_rays)
+    clear = np.ones(n_rays, np.bool_)
+    once = np.zeros(n_rays, np.bool_)
+    has_f = foreign.shape[0] > 0
+    z = np.float32(0.0)
+    for r in range(n_rays):
+        for k in range(n_s):
+            x, y = ray_u[r, k] + cu, ray_v[r, k] + cv
+            if not (x > -1.0 and y > -1.0 and x < wd and y < h):
+                continue
+            sx = int(x) if x >= 0 else -1  # floor on (-1, wd)
+            sy = int(y) if y >= 0 else -1
+            ax, ay = x - np.float32(sx), y - np.float32(sy)
+            in0, in1, top_in, bot_in = sx >= 0, sx + 1 < wd, sy >= 0, sy + 1 < h
+            v00 = v01 = v10 = v11 = z
+            if top_in:
+                v00 = w[sy, sx] if in0 else z
+                v01 = w[sy, sx + 1] if in1 else z
+            if bot_in:
+                v10 = w[sy + 1, sx] if in0 else z
+                v11 = w[sy + 1, sx + 1] if in1 else z
+            t = v00 + ax * (v01 - v00)
+            v = t + ay * ((v10 + ax * (v11 - v10)) - t)
+            ws[r, k] = v
+            if has_f and v > 0.01 and clear[r]:  # a foreign pixel under a positive weight
+                f00 = top_in and in0 and foreign[sy, sx] > 0 and (ax < 1 and ay < 1)
+                f01 = top_in and in1 and foreign[sy, sx + 1] > 0 and (ax > 0 and ay < 1)
+                f10 = bot_in and in0 and foreign[sy + 1, sx] > 0 and (ax < 1 and ay > 0)
+                f11 = bot_in and in1 and foreign[sy + 1, sx + 1] > 0 and (ax > 0 and ay > 0)
+                if f00 or f01 or f10 or f11:
+                    clear[r] = False
+    for r in range(n_rays):
+        a0 = a1 = 0.0
+        top = z
+        ok_once = ws[r, 0] > 0.95
+        for k in range(n_s - 1, -1, -1):  # from the far end: max of ws from rho on
+            v = ws[r, k]
+            a0 += v
+            a1 += v * k
+            top = max(top, v)
+            if top - v > 0.05:
+                ok_once = False
+        A0[r], A1[r] = a0 * step, a1 * step * step
+        once[r] = ok_once
+    pos = A0[A0 > 0]
+    ok = np.zeros(n_rays, np.bool_)
+    if len(pos) > 0:
+        med = _median_of(pos)
+        for r in range(n_rays):
+            ok[r] = A0[r] > 0.4 * med and clear[r]
+    return ws, A0, A1, ok, once
+
+
+@njit(cache=True, nogil=True)
+def _median_of(a):  # pragma: no cover (compiled)
+    s = np.sort(a)
+    n = len(s)
+    return 0.5 * (s[(n - 1) // 2] + s[n // 2])
+
+
+@njit(cache=True, nogil=True)
+def fit_conic(P, keep):  # pragma: no cover (compiled)
+    """:func:`vision.blob.fit_conic` of ``P[keep]`` (the direct least-squares ellipse, Fitzgibbon;
+    Halir and Flusser's reduced 3x3 problem, solved as a symmetric one through a Cholesky
+    factor). Returns (ok, C 3x3); ok False when the reduced scatter is not positive definite or
+    the fit is no ellipse (the caller then takes OpenCV's fit, the reference)."""
+    n = 0
+    mu = mv = 0.0
+    for i in range(len(P)):
+        if keep[i]:
+            mu += P[i, 0]
+            mv += P[i, 1]
+            n += 1
+    C = np.zeros((3, 3))
+    if n < 6:
+        return False, C
+    mu, mv = mu / n, mv / n
+    q = np.empty((n, 2))
+    j = 0
+    for i in range(len(P)):
+        if keep[i]:  # the reference hands OpenCV float32 points, centred on their mean
+            q[j, 0] = np.float64(np.float32(P[i, 0] - mu))
+            q[j, 1] = np.float64(np.float32(P[i, 1] - mv))
+            j += 1
+    cu, cv, s = q[:, 0].mean(), q[:, 1].mean(), 0.0
+    for i in range(n):
+        s += abs(q[i, 0] - cu) + abs(q[i, 1] - cv)
+    sc = 100.0 / max(s, 1e-7)
+    S = np.zeros((6, 6))
+    d = np.empty(6)
+    for i in range(n):
+        x, y = (q[i, 0] - cu) * sc, (q[i, 1] - cv) * sc
+        d[0], d[1], d[2], d[3], d[4], d[5] = x * x, x * y, y * y, x, y, 1.0
+        for a in range(6):
+            for b in range(6):
+                S[a, b] += d[a] * d[b]
+    S1, S2, S3 = S[:3, :3].copy(), S[:3, 3:].copy(), S[3:, 3:].copy()
+    T = -np.linalg.solve(S3, S2.T)  # linear terms = T @ quadratic terms
+    M = S1 + np.ascontiguousarray(S2) @ np.ascontiguousarray(T)  # reduced scatter: positive definite
+    # for points off any one conic
+    L = np.zeros((3, 3))
+    for a in range(3):  # Cholesky M = L L^T
+        for b in range(a + 1):
+            t = M[a, b]
+            for k in range(b):
+                t -= L[a, k] * L[b, k]
+            if a == b:
+                if not t > 1e-12 * M[0, 0]:
+                    return False, C
+                L[a, a] = np.sqrt(t)
+            else:
+                L[a, b] = t / L[b, b]
+    C1 = np.array([[0.0, 0.0, 2.0], [0.0, -1.0, 0.0], [2.0, 0.0, 0.0]])  # a^T C1 a = 4ac - b^2
+    Li = np.linalg.inv(L)
+    lam, vec = np.linalg.eigh(Li @ C1 @ Li.T)  # M a = mu C1 a: the one positive eigenvalue
+    a1 = Li.T @ vec[:, 2]
+    a2 = T @ a1
+    A, B, Cq, D, E, F = a1[0], a1[1], a1[2], a2[0], a2[1], a2[2]
+    det = A * Cq - 0.25 * B * B
+    if not det > 0:
+        return False, C
+    # centre and value there, in the scaled centred coordinates, then back to pixels
+    xc = (0.5 * B * 0.5 * E - Cq * 0.5 * D) / det
+    yc = (0.5 * B * 0.5 * D - A * 0.5 * E) / det
+    fc = F + 0.5 * D * xc + 0.5 * E * yc
+    if not fc != 0:
+        return False, C
+    k = -sc * sc / fc  # (p - c)^T [[a, b], [b, c]] (p - c) = 1 in pixels
+    a, b, c = A * k, 0.5 * B * k, Cq * k
+    if not (a > 0 and a * c - b * b > 0 and np.isfinite(a + b + c)):
+        return False, C
+    pu, pv = xc / sc + cu + mu, yc / sc + cv + mv
+    gu, gv = -(a * pu + b * pv), -(b * pu + c * pv)
+    C[0, 0], C[0, 1], C[1, 0], C[1, 1] = a, b, b, c
+    C[0, 2], C[2, 0], C[1, 2], C[2, 1] = gu, gu, gv, gv
+    C[2, 2] = -(gu * pu + gv * pv) - 1.0
+    return True, C
+
+
+@njit(cache=True, nogil=True)
+def robust_conic(P):  # pragma: no cover (compiled)
+    """:func:`vision.blob._robust_conic`: the conic fit with two rounds of rejecting points
+    beyond 3 robust sigmas of the algebraic-gradient distance (min 0.05 px). Returns (ok, C)."""
+    n = len(P)
+    keep = np.ones(n, np.bool_)
+    ok, C = fit_conic(P, keep)
+    if not ok:
+        return False, C
+    r = np.empty(n)
+    for _ in range(2):
+        for i in range(n):
+            x, y = P[i, 0], P[i, 1]
+            g0 = x * C[0, 0] + y * C[1, 0] + C[2, 0]
+            g1 = x * C[0, 1] + y * C[1, 1] + C[2, 1]
+            g2 = x * C[0, 2] + y * C[1, 2] + C[2, 2]
+            r[i] = abs((g0 * x + g1 * y + g2) / max(2 * np.hypot(g0, g1), 1e-12))
+        tol = max(3 * 1.4826 * _median_of(r[keep]), 0.05)
+        new = r < tol
+        if new.sum() < 6 or np.all(new == keep):
+            break
+        keep = new
+        ok, C = fit_conic(P, keep)
+        if not ok:
+            return False, C
+    return True, C
+
+
+@njit(cache=True, nogil=True)
+def cone_axis(P, K, Kinv):  # pragma: no cover (compiled)
+    """The robust cone fit of :func:`vision.blob.sphere_center_arcs`: unit rays X_i of the
+    outline points P (n, 2) [px], the plane a . X = cos(phi) fitted with three rounds of
+    rejecting beyond 3 robust sigmas (min 1e-5); returns the image of the axis (u, v) and the
+    points kept."""
+    n = len(P)
+    X = np.empty((n, 3))
+    for i in range(n):
+        for a in range(3):
+            X[i, a] = P[i, 0] * Kinv[a, 0] + P[i, 1] * Kinv[a, 1] + Kinv[a, 2]
+        X[i] /= np.sqrt(X[i, 0] ** 2 + X[i, 1] ** 2 + X[i, 2] ** 2)
+    keep = np.ones(n, np.bool_)
+    ax = np.zeros(3)
+    r = np.empty(n)
+    for _ in range(3):
+        Xk = X[keep]
+        m = np.empty(3)
+        for a in range(3):
+            m[a] = Xk[:, a].mean()
+        Y = Xk - m
+        cov = (Y.T @ Y) / (len(Xk) - 1)
+        ax = np.linalg.eigh(cov)[1][:, 0].copy()
+        for i in range(n):
+            r[i] = abs((X[i, 0] - m[0]) * ax[0] + (X[i, 1] - m[1]) * ax[1] + (X[i, 2] - m[2]) * ax[2])
+        tol = max(3 * 1.4826 * _median_of(r[keep]), 1e-5)
+        new = r < tol
+        if new.sum() < 8 or np.all(new == keep):
+            break
+        keep = new
+    if not ax[2] > 0:
+        ax = -ax
+    p = K @ ax
+    return p[0] / p[2], p[1] / p[2], keep.sum()
+
+
+@njit(cache=True, nogil=True)
+def _conic_from_moments(cu, cv, muu, muv, mvv, box_var):  # pragma: no cover (compiled)
+    """:func:`vision.blob.conic_from_moments`."""
+    suu, suv, svv = muu - box_var, muv, mvv - box_var
+    k = 0.25 / (suu * svv - suv * suv)
+    a, b, c = k * svv, -k * suv, k * suu
+    gu, gv = -(a * cu + b * cv), -(b * cu + c * cv)
+    C = np.empty((3, 3))
+    C[0, 0], C[0, 1], C[0, 2] = a, b, gu
+    C[1, 0], C[1, 1], C[1, 2] = b, c, gv
+    C[2, 0], C[2, 1], C[2, 2] = gu, gv, -(gu * cu + gv * cv) - 1.0
+    return C
+
+
+@njit(cache=True, nogil=True)
+def sphere_center(cu, cv, muu, muv, mvv, box_var, K):  # pragma: no cover (compiled)
+    """:func:`vision.blob.sphere_center`: the axis of the cone ``K^T C K`` of the outline conic
+    of these moments (its eigenvector of unique-signed eigenvalue), imaged: (u, v), or NaNs
+    when the moments give no finite conic (the caller then takes the reference path)."""
+    C = _conic_from_moments(cu, cv, muu, muv, mvv, box_var)
+    if not np.all(np.isfinite(C)):
+        return np.nan, np.nan
+    lam, vec = np.linalg.eigh(K.T @ C @ K)
+    i = np.argmax(lam) if (lam > 0).sum() == 1 else np.argmin(lam)
+    p = K @ vec[:, i]
+    return p[0] / p[2], p[1] / p[2]
+
+
+@njit(cache=True, nogil=True)
+def pole_center(C, l0, l1, l2):  # pragma: no cover (compiled)
+    """:func:`vision.blob.pole_center`: ``adj(C) l`` of the vanishing line l, imaged."""
+    a, b, d, c, e, f = C[0, 0], C[0, 1], C[0, 2], C[1, 1], C[1, 2], C[2, 2]
+    p0 = (c * f - e * e) * l0 + (d * e - b * f) * l1 + (b * e - c * d) * l2
+    p1 = (d * e - b * f) * l0 + (a * f - d * d) * l1 + (b * d - a * e) * l2
+    p2 = (b * e - c * d) * l0 + (b * d - a * e) * l1 + (a * c - b * b) * l2
+    return p0 / p2, p1 / p2
+
+
+@njit(cache=True, nogil=True)
+def ring_edges(ok, A0, A1, dirs, ou, ov, l0, l1, l2):  # pragma: no cover (compiled)
+    """The end of :func:`vision.blob.ring_center`: from the rays' integrals, the inner and outer
+    edge points ``rho = A1/A0 -+ A0/2``, a robust conic through each, and the mean of their
+    poles. Returns (status, u, v): status 0 done, 1 a conic fit refused (the caller takes the
+    reference path)."""
+    n = 0
+    for r in range(len(ok)):
+        if ok[r]:
+            n += 1
+    us = np.zeros(2)
+    vs = np.zeros(2)
+    for e in range(2):
+        P = np.empty((n, 2))
+        j = 0
+        for r in range(len(ok)):
+            if ok[r]:
+                mid, half = A1[r] / A0[r], 0.5 * A0[r]
+                rho = mid - half if e == 0 else mid + half
+                P[j, 0] = ou + rho * dirs[r, 0]
+                P[j, 1] = ov + rho * dirs[r, 1]
+                j += 1
+        good, C = robust_conic(P)
+        if not good:
+            return 1, 0.0, 0.0
+        us[e], vs[e] = pole_center(C, l0, l1, l2)
+    return 0, 0.5 * (us[0] + us[1]), 0.5 * (vs[0] + vs[1])
+
+
+@njit(cache=True, nogil=True)
+def ring_conics(w, ring, ou, ov, box_var):  # pragma: no cover (compiled)
+    """:func:`vision.blob.ring_conics`: the hole (non-ring pixels not 4-connected to the corner),
+    grown 3 x 3, its coverage ``h = 1 - w`` and the moments of ``w + h`` (outer edge) and ``h``
+    (inner edge). Returns (status, outer, inner): status 0 two conics, 1 none (no hole, or the
+    grown hole reaches the outside), 2 no weight."""
+    hh, wd = w.shape
+    outer = np.zeros((3, 3))
+    inner = np.zeros((3, 3))
+    if ring[0, 0]:
+        return 1, outer, inner
+    region = np.where(ring, np.uint8(0), np.uint8(2))
+    stack = np.empty((hh * wd, 2), np.int64)  # flood fill from the corner, 4-connected
+    region[0, 0] = 1
+    stack[0, 0], stack[0, 1] = 0, 0
+    top = 1
+    while top > 0:
+        top -= 1
+        i, j = stack[top, 0], stack[top, 1]
+        for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+            a, c = i + di, j + dj
+            if 0 <= a < hh and 0 <= c < wd and region[a, c] == 2:
+                region[a, c] = 1
+                stack[top, 0], stack[top, 1] = a, c
+                top += 1
+    any_hole = False
+    for i in range(hh):
+        for j in range(wd):
+            if region[i, j] == 2:
+                any_hole = True
+    if not any_hole:
+        return 1, outer, inner
+    m = np.zeros((2, 6))  # m00, m10, m01, m20, m11, m02 of w + h and of h
+    for i in range(hh):
+        for j in range(wd):
+            grown = False  # 3 x 3 dilation of the hole
+            for a in range(max(i - 1, 0), min(i + 2, hh)):
+                for c in range(max(j - 1, 0), min(j + 2, wd)):
+                    if region[a, c] == 2:
+                        grown = True
+            hv = np.float32(0.0)
+            if grown:
+                if region[i, j] == 1:
+                    return 1, outer, inner  # a band a pixel wide
+                hv = np.float32(1.0) - w[i, j]
+            for e in range(2):
+                x = np.float64(w[i, j] + hv) if e == 0 else np.float64(hv)
+                m[e, 0] += x
+                m[e, 1] += x * j
+                m[e, 2] += x * i
+                m[e, 3] += x * j * j
+                m[e, 4] += x * j * i
+                m[e, 5] += x * i * i
+    for e in range(2):
+        m00 = m[e, 0]
+        if not m00 > 0:
+            return 2, outer, inner
+        cx, cy = m[e, 1] / m00, m[e, 2] / m00
+        C = _conic_from_moments(cx + ou, cy + ov, (m[e, 3] - m[e, 1] * cx) / m00,
+                                (m[e, 4] - m[e, 1] * cy) / m00, (m[e, 5] - m[e, 2] * cy) / m00, box_var)
+        if e == 0:
+            outer = C
+        else:
+            inner = C
+    return 0, outer, inner

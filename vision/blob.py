@@ -299,6 +299,11 @@ def sphere_center(centroid: Sequence[float], mu: np.ndarray, camera: CameraParam
     -------
     ndarray, shape (2,): (u, v) [px]
     """
+    if COMPILED:
+        u, v = _compiled.sphere_center(float(centroid[0]), float(centroid[1]), float(mu[0][0]),
+                                       float(mu[0][1]), float(mu[1][1]), _BOX_VARIANCE, camera.K)
+        if math.isfinite(u) and math.isfinite(v):
+            return np.array([u, v])
     return sphere_center_from_conic(conic_from_moments(centroid, mu), camera)
 
 
@@ -352,6 +357,10 @@ def _conic_distance(C: np.ndarray, P: np.ndarray) -> np.ndarray:
 
 def _robust_conic(P: np.ndarray) -> np.ndarray:
     """Conic fit with two rounds of rejecting points beyond 3 robust sigmas (min 0.05 px)."""
+    if COMPILED:  # the same fit and rejections compiled; OpenCV's fit where its own refuses
+        ok, C = _compiled.robust_conic(np.ascontiguousarray(P, dtype=float))
+        if ok:
+            return C
     keep = np.ones(len(P), bool)
     C = fit_conic(P)
     for _ in range(2):
@@ -371,14 +380,19 @@ def pole_center(C: np.ndarray, normal: Sequence[float], camera: CameraParameters
     ``normal``: the circle plane's normal in the camera frame (x right, y down, z forward);
     its sign does not matter. Returns (u, v) [px].
     """
-    nx, ny, nz = (float(x) for x in normal)
-    l0, l1 = nx / camera.px, ny / camera.py
-    l2 = nz - camera.u0 * l0 - camera.v0 * l1
+    l0, l1, l2 = _vanishing_line(normal, camera)
     (a, b, d), (_, c, e), (_, _, f) = C.tolist()  # symmetric: p ~ adj(C) l (scale cancels)
     p0 = (c * f - e * e) * l0 + (d * e - b * f) * l1 + (b * e - c * d) * l2
     p1 = (d * e - b * f) * l0 + (a * f - d * d) * l1 + (b * d - a * e) * l2
     p2 = (b * e - c * d) * l0 + (b * d - a * e) * l1 + (a * c - b * b) * l2
     return np.array([p0 / p2, p1 / p2])
+
+
+def _vanishing_line(normal: Sequence[float], camera: CameraParameters) -> tuple[float, float, float]:
+    """``l = K^-T n`` [px^-1] of a plane with this normal (camera frame), as three floats."""
+    nx, ny, nz = (float(x) for x in normal)
+    l0, l1 = nx / camera.px, ny / camera.py
+    return l0, l1, nz - camera.u0 * l0 - camera.v0 * l1
 
 
 _RAY_STEP = 0.25  # sample spacing along a ray [px]
@@ -403,13 +417,20 @@ def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
     """Coverage integrals ``A0 = int w drho``, ``A1 = int w rho drho`` along rays from ``c0``.
 
     Returns ok (rays clear of ``foreign`` pixels and with enough coverage), A0, A1, the unit
-    directions (n_rays, 2) and ``c0`` in the coordinates of ``w``.
+    directions (n_rays, 2) and ``c0`` in the coordinates of ``w``; with ``return_profiles`` also
+    the sampled profiles (n_rays, n_samples) and whether each starts inside (above 0.95) and
+    leaves once (never rises by more than 0.05 after falling).
     """
     h, wd = w.shape
     c = np.asarray(c0, dtype=float) - np.asarray(origin, dtype=float)
     corners = np.array([[0, 0], [wd - 1, 0], [0, h - 1], [wd - 1, h - 1]], float)
     rho_max = float(np.max(np.linalg.norm(corners - c, axis=1)))
     rho, dirs, ray_u, ray_v = _rays(n_rays, int(rho_max / _RAY_STEP) + 2)
+    if COMPILED:  # the same samples (cv2.remap's 1/32 px grid and weights) in one pass
+        f32 = np.zeros((0, 0), np.float32) if foreign is None else foreign.astype(np.float32)
+        ws, A0, A1, ok, once = _compiled.ray_profiles(w.astype(np.float32, copy=False), f32, np.float32(c[0]),
+                                                      np.float32(c[1]), ray_u, ray_v, _RAY_STEP)
+        return (ok, A0, A1, dirs, c, ws, once) if return_profiles else (ok, A0, A1, dirs, c)
     map_u, map_v = ray_u + np.float32(c[0]), ray_v + np.float32(c[1])
     ws = cv2.remap(w.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     A0 = ws.sum(axis=1) * _RAY_STEP
@@ -423,7 +444,9 @@ def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
                        borderMode=cv2.BORDER_CONSTANT)
         ok &= (fs * (ws > 0.01)).max(axis=1) <= 0.0
     if return_profiles:
-        return ok, A0, A1, dirs, c, ws
+        drop = np.maximum.accumulate(ws[:, ::-1], axis=1)[:, ::-1]  # max of w from rho on
+        once = (ws[:, 0] > 0.95) & np.all(drop - ws <= 0.05, axis=1)
+        return ok, A0, A1, dirs, c, ws, once
     return ok, A0, A1, dirs, c
 
 
@@ -454,9 +477,14 @@ def ring_center(w: np.ndarray, origin: Sequence[float], c0: Sequence[float], cam
     ok, A0, A1, dirs, c = _ray_integrals(w, origin, c0, foreign, n_rays)
     if ok.sum() < 12:
         raise FeatureLostError(f"ring: only {int(ok.sum())} of {n_rays} rays see an unoccluded ring")
+    o = np.asarray(origin, dtype=float)
+    if COMPILED:  # edges, robust conics and poles compiled; the reference where a fit is refused
+        status, u, v = _compiled.ring_edges(ok, A0, A1, dirs, o[0] + c[0], o[1] + c[1],
+                                            *_vanishing_line(normal, camera))
+        if status == 0:
+            return np.array([u, v]), int(ok.sum())
     mid = A1[ok] / A0[ok]
     half = 0.5 * A0[ok]
-    o = np.asarray(origin, dtype=float)
     centres = []
     for r_edge in (mid - half, mid + half):
         pts = o + c + r_edge[:, None] * dirs[ok]
@@ -487,6 +515,13 @@ def ring_conics(w: np.ndarray, ring: np.ndarray,
     -------
     (outer, inner) : two 3x3 conics in full-image pixels, or None
     """
+    if COMPILED:  # flood fill, grown hole and both moments in one pass
+        status, outer, inner = _compiled.ring_conics(np.asarray(w, dtype=np.float32),
+                                                     np.asarray(ring, dtype=bool), float(origin[0]),
+                                                     float(origin[1]), _BOX_VARIANCE)
+        if status == 2:
+            raise FeatureLostError("blob has no weight")
+        return (outer, inner) if status == 0 else None
     if ring[0, 0]:
         return None
     region = (~ring).view(np.uint8) * np.uint8(2)  # 2: not ring
@@ -527,13 +562,16 @@ def sphere_center_arcs(w: np.ndarray, origin: Sequence[float], pieces: Sequence[
         dist = cv2.distanceTransform(np.pad(piece.astype(np.uint8), 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
         vi, ui = np.unravel_index(int(np.argmax(dist)), dist.shape)
         c0 = o + (ui, vi)
-        ok, A0, _, dirs, c, ws = _ray_integrals(w, o, c0, foreign, n_rays, return_profiles=True)
-        drop = np.maximum.accumulate(ws[:, ::-1], axis=1)[:, ::-1]  # max of w from rho on
-        ok &= (ws[:, 0] > 0.95) & np.all(drop - ws <= 0.05, axis=1)  # starts inside, leaves once
+        ok, A0, _, dirs, c, _, once = _ray_integrals(w, o, c0, foreign, n_rays, return_profiles=True)
+        ok &= once  # starts inside, leaves once
         pts.append(o + c + A0[ok, None] * dirs[ok])
     P = np.concatenate(pts) if pts else np.zeros((0, 2))
     if len(P) < 8:
         raise FeatureLostError(f"sphere: only {len(P)} outline points visible, need 8")
+    if COMPILED:  # the same robust cone fit, compiled
+        K = camera.K
+        u, v, n_kept = _compiled.cone_axis(np.ascontiguousarray(P, dtype=float), K, np.linalg.inv(K))
+        return np.array([u, v]), int(n_kept)
     X = np.column_stack([P, np.ones(len(P))]) @ np.linalg.inv(camera.K).T
     X /= np.linalg.norm(X, axis=1, keepdims=True)
     keep = np.ones(len(X), bool)
