@@ -63,24 +63,33 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
     for i in range(h):
         for j in range(wd):
             v = lab[i, j]
-            for g in group:
-                if v == g:
-                    comp[i, j] = True
+            if v != 0:
+                for g in group:
+                    if v == g:
+                        comp[i, j] = True
+                        break
+    # erosion 3 x 3 (outside counting as inside) and dilation 5 x 5, each as a row then a column pass
+    row_in = np.empty((h, wd), np.bool_)
+    row_sup = np.empty((h, wd), np.bool_)
+    for i in range(h):
+        for j in range(wd):
+            e = comp[i, j]
+            if e and j > 0:
+                e = comp[i, j - 1]
+            if e and j + 1 < wd:
+                e = comp[i, j + 1]
+            row_in[i, j] = e
+            d = False
+            for c in range(max(j - 2, 0), min(j + 3, wd)):
+                if comp[i, c]:
+                    d = True
                     break
-    # interior (3 x 3 erosion, outside counting as inside) and its median coverage
+            row_sup[i, j] = d
     vals = np.empty(h * wd, np.float32)
     n = 0
     for i in range(h):
         for j in range(wd):
-            if not comp[i, j]:
-                continue
-            inside = True
-            for di in range(-1, 2):
-                for dj in range(-1, 2):
-                    a, c = i + di, j + dj
-                    if 0 <= a < h and 0 <= c < wd and not comp[a, c]:
-                        inside = False
-            if inside:
+            if row_in[i, j] and (i == 0 or row_in[i - 1, j]) and (i + 1 == h or row_in[i + 1, j]):
                 vals[n] = s[i, j]
                 n += 1
     if n >= 5:
@@ -97,9 +106,9 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
         for j in range(wd):
             sup = False  # 5 x 5 dilation of the component
             for a in range(max(i - 2, 0), min(i + 3, h)):
-                for c in range(max(j - 2, 0), min(j + 3, wd)):
-                    if comp[a, c]:
-                        sup = True
+                if row_sup[a, j]:
+                    sup = True
+                    break
             if not sup:
                 continue
             if others and lab[i, j] != 0 and not comp[i, j]:
@@ -488,3 +497,27 @@ def ring_conics(w, ring, ou, ov, box_var):  # pragma: no cover (compiled)
         else:
             inner = C
     return 0, outer, inner
+
+
+# ----- the window's segmentation: background, score, mask and its components ------------------
+
+@njit(cache=True, nogil=True)
+def edge_median(p):  # pragma: no cover (compiled)
+    """Per-channel median (``np.partition``'s upper median) of every other pixel of the window's
+    outermost rows and columns: :func:`vision.blob._prepare`'s background estimate."""
+    h, wd = p.shape[0], p.shape[1]
+    n = 2 * ((wd + 1) // 2) + 2 * ((h + 1) // 2)
+    b = np.empty(3, np.float32)
+    e = np.empty(n, np.float32)
+    for ch in range(3):
+        k = 0
+        for j in range(0, wd, 2):
+            e[k] = p[0, j, ch]
+            e[k + 1] = p[h - 1, j, ch]
+            k += 2
+        for i in range(0, h, 2):
+            e[k] = p[i, 0, ch]
+            e[k + 1] = p[i, wd - 1, ch]
+            k += 2
+        b[ch] = np.sort(e)[n // 2]
+    return b

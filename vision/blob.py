@@ -178,7 +178,9 @@ def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[fl
         raise ValueError(f"expected an RGB image of shape (h, w, 3), got shape {p.shape}")
     if p.shape[2] > 3:
         p = np.ascontiguousarray(p[..., :3])
-    if background is None:
+    if background is None and COMPILED:
+        b = _compiled.edge_median(p)  # the same median, in one call
+    elif background is None:
         edge = np.concatenate([p[0, ::2], p[-1, ::2], p[::2, 0], p[::2, -1]])
         k = len(edge) // 2
         b = np.partition(edge, k, axis=0)[k]  # per-channel median
@@ -300,8 +302,9 @@ def sphere_center(centroid: Sequence[float], mu: np.ndarray, camera: CameraParam
     ndarray, shape (2,): (u, v) [px]
     """
     if COMPILED:
-        u, v = _compiled.sphere_center(float(centroid[0]), float(centroid[1]), float(mu[0][0]),
-                                       float(mu[0][1]), float(mu[1][1]), _BOX_VARIANCE, camera.K)
+        (cu, cv), ((muu, muv), (_, mvv)) = centroid, mu
+        u, v = _compiled.sphere_center(float(cu), float(cv), float(muu), float(muv), float(mvv),
+                                       _BOX_VARIANCE, _intrinsics(camera)[0])
         if math.isfinite(u) and math.isfinite(v):
             return np.array([u, v])
     return sphere_center_from_conic(conic_from_moments(centroid, mu), camera)
@@ -320,6 +323,16 @@ def sphere_center_from_conic(C: np.ndarray, camera: CameraParameters) -> np.ndar
     i = int(np.argmax(lam)) if (lam > 0).sum() == 1 else int(np.argmin(lam))
     p = K @ vec[:, i]
     return p[:2] / p[2]
+
+
+@functools.lru_cache(maxsize=16)
+def _intrinsics(camera: CameraParameters) -> tuple[np.ndarray, np.ndarray]:
+    """``K`` and ``K^-1`` of a camera (3, 3), cached (read-only) for the compiled estimators."""
+    K = camera.K
+    out = (K, np.linalg.inv(K))
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def _median(a: np.ndarray) -> float:
@@ -422,9 +435,9 @@ def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
     leaves once (never rises by more than 0.05 after falling).
     """
     h, wd = w.shape
-    c = np.asarray(c0, dtype=float) - np.asarray(origin, dtype=float)
-    corners = np.array([[0, 0], [wd - 1, 0], [0, h - 1], [wd - 1, h - 1]], float)
-    rho_max = float(np.max(np.linalg.norm(corners - c, axis=1)))
+    c = np.array([float(c0[0]) - float(origin[0]), float(c0[1]) - float(origin[1])])
+    du, dv = max(abs(c[0]), abs(wd - 1 - c[0])), max(abs(c[1]), abs(h - 1 - c[1]))
+    rho_max = math.hypot(du, dv)  # to the farthest corner
     rho, dirs, ray_u, ray_v = _rays(n_rays, int(rho_max / _RAY_STEP) + 2)
     if COMPILED:  # the same samples (cv2.remap's 1/32 px grid and weights) in one pass
         f32 = np.zeros((0, 0), np.float32) if foreign is None else foreign.astype(np.float32)
@@ -569,8 +582,7 @@ def sphere_center_arcs(w: np.ndarray, origin: Sequence[float], pieces: Sequence[
     if len(P) < 8:
         raise FeatureLostError(f"sphere: only {len(P)} outline points visible, need 8")
     if COMPILED:  # the same robust cone fit, compiled
-        K = camera.K
-        u, v, n_kept = _compiled.cone_axis(np.ascontiguousarray(P, dtype=float), K, np.linalg.inv(K))
+        u, v, n_kept = _compiled.cone_axis(np.ascontiguousarray(P, dtype=float), *_intrinsics(camera))
         return np.array([u, v]), int(n_kept)
     X = np.column_stack([P, np.ones(len(P))]) @ np.linalg.inv(camera.K).T
     X /= np.linalg.norm(X, axis=1, keepdims=True)
@@ -838,7 +850,7 @@ class BlobTracker:
             ok = []
             for i in cand:
                 group = self._group(i, stats, cand)
-                a, bw, bh = self._group_stats(group, stats)
+                a, bw, bh, _, _ = self._group_stats(group, stats)
                 # vpDot2's size test against growth (a distractor merging in); shrinking is
                 # allowed, since a marker sliding behind the other one or the arm shrinks, and
                 # _measure flags such a blob partial.
@@ -882,19 +894,21 @@ class BlobTracker:
         return out
 
     @staticmethod
-    def _group_stats(group: list[int], stats: np.ndarray) -> tuple[int, int, int]:
+    def _group_stats(group: list[int], stats: list) -> tuple[int, int, int, int, int]:
+        """Mask pixels, bbox width and height, and bbox left and top of a group of components."""
+        if len(group) == 1:
+            x0, y0, bw, bh, area = stats[group[0]][:5]
+            return area, bw, bh, x0, y0
         x0 = min(stats[j][0] for j in group)
         y0 = min(stats[j][1] for j in group)
         x1 = max(stats[j][0] + stats[j][2] for j in group)
         y1 = max(stats[j][1] + stats[j][3] for j in group)
-        return int(sum(stats[j][4] for j in group)), int(x1 - x0), int(y1 - y0)
+        return int(sum(stats[j][4] for j in group)), int(x1 - x0), int(y1 - y0), x0, y0
 
     def _measure(self, r2, origin, s, lab, stats, group, window_edge, normal) -> Blob:
         n_labels = len(stats)
         h, w = s.shape
-        area_px, bw, bh = self._group_stats(group, stats)
-        x0 = min(stats[j][0] for j in group)
-        y0 = min(stats[j][1] for j in group)
+        area_px, bw, bh, x0, y0 = self._group_stats(group, stats)
         xa, ya = max(x0 - 2, 0), max(y0 - 2, 0)
         xb, yb = min(x0 + bw + 2, w), min(y0 + bh + 2, h)
         lab_s = lab[ya:yb, xa:xb]
