@@ -152,7 +152,8 @@ def ray_profiles(w, foreign, cu, cv, ray_u, ray_v, step):  # pragma: no cover (c
     float32 ray origin in w's pixels, ray_u/ray_v (n_rays, n_s) float32 offsets, step [px].
     The samples are ``cv2.remap(w, ray_u + cu, ray_v + cv, INTER_LINEAR, BORDER_CONSTANT)``
     (OpenCV 5 interpolates float32 images at the exact position: bilinear in float32, pixels
-    outside the image 0; written out here, as a called helper runs 2.5x slower).
+    outside the image 0; written out here, as a called helper runs 2.5x slower), taken only
+    inside the box of w's nonzero pixels grown by one (the samples elsewhere are 0).
     Returns the samples ws (n_rays, n_s) float32, A0 = sum(ws) step, A1 = sum(ws rho) step,
     ok (A0 above 0.4 of the median positive A0, and no foreign pixel under a sample where
     ws > 0.01) and once (ws starts above 0.95 and never rises by more than 0.05 after
@@ -167,31 +168,41 @@ def ray_profiles(w, foreign, cu, cv, ray_u, ray_v, step):  # pragma: no cover (c
     once = np.zeros(n_rays, np.bool_)
     has_f = foreign.shape[0] > 0
     z = np.float32(0.0)
+    # w padded by a pixel of zeros (no bounds tests per neighbour), and the box of its nonzero
+    # pixels grown by one: samples outside it are 0 (a ray crosses the box once)
+    wp = np.zeros((h + 2, wd + 2), np.float32)
+    fp = np.zeros((h + 2, wd + 2), np.bool_)
+    x_lo, y_lo, x_hi, y_hi = wd, h, -1, -1
+    for i in range(h):
+        for j in range(wd):
+            v = w[i, j]
+            wp[i + 1, j + 1] = v
+            if v != 0:
+                x_lo, x_hi = min(x_lo, j), max(x_hi, j)
+                y_lo, y_hi = min(y_lo, i), max(y_hi, i)
+            if has_f:
+                fp[i + 1, j + 1] = foreign[i, j] > 0
+    bx0, by0, bx1, by1 = x_lo - 1.0, y_lo - 1.0, x_hi + 1.0, y_hi + 1.0
     for r in range(n_rays):
+        entered = False
         for k in range(n_s):
             x, y = ray_u[r, k] + cu, ray_v[r, k] + cv
-            if not (x > -1.0 and y > -1.0 and x < wd and y < h):
+            if not (x > bx0 and y > by0 and x < bx1 and y < by1):
+                if entered:
+                    break  # left the box: zero from here on
                 continue
-            sx = int(x) if x >= 0 else -1  # floor on (-1, wd)
-            sy = int(y) if y >= 0 else -1
-            ax, ay = x - np.float32(sx), y - np.float32(sy)
-            in0, in1, top_in, bot_in = sx >= 0, sx + 1 < wd, sy >= 0, sy + 1 < h
-            v00 = v01 = v10 = v11 = z
-            if top_in:
-                v00 = w[sy, sx] if in0 else z
-                v01 = w[sy, sx + 1] if in1 else z
-            if bot_in:
-                v10 = w[sy + 1, sx] if in0 else z
-                v11 = w[sy + 1, sx + 1] if in1 else z
+            entered = True
+            sx = int(x) + 1 if x >= 0 else 0  # floor + 1 (the padding) on (-1, wd)
+            sy = int(y) + 1 if y >= 0 else 0
+            ax, ay = x - np.float32(sx - 1), y - np.float32(sy - 1)
+            v00, v01, v10, v11 = wp[sy, sx], wp[sy, sx + 1], wp[sy + 1, sx], wp[sy + 1, sx + 1]
             t = v00 + ax * (v01 - v00)
             v = t + ay * ((v10 + ax * (v11 - v10)) - t)
             ws[r, k] = v
             if has_f and v > 0.01 and clear[r]:  # a foreign pixel under a positive weight
-                f00 = top_in and in0 and foreign[sy, sx] > 0 and (ax < 1 and ay < 1)
-                f01 = top_in and in1 and foreign[sy, sx + 1] > 0 and (ax > 0 and ay < 1)
-                f10 = bot_in and in0 and foreign[sy + 1, sx] > 0 and (ax < 1 and ay > 0)
-                f11 = bot_in and in1 and foreign[sy + 1, sx + 1] > 0 and (ax > 0 and ay > 0)
-                if f00 or f01 or f10 or f11:
+                if ((fp[sy, sx] and ax < 1 and ay < 1) or (fp[sy, sx + 1] and ax > 0 and ay < 1)
+                        or (fp[sy + 1, sx] and ax < 1 and ay > 0)
+                        or (fp[sy + 1, sx + 1] and ax > 0 and ay > 0)):
                     clear[r] = False
     for r in range(n_rays):
         a0 = a1 = 0.0
