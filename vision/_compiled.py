@@ -1,15 +1,30 @@
 """The tracker's per-blob pass compiled with numba: the same arithmetic as the numpy/OpenCV
-path of :mod:`vision.blob` (its reference in tests), in one call each instead of ~20.
+path of :mod:`vision.blob` (its reference in tests), in a few calls a blob instead of ~25.
 
-- :func:`score_mask`: coverage ``s = (p - b) . w``, squared colour residual
-  ``r2 = |p - b|^2 / |d|^2 - s^2`` and the mask ``s > s_min and r2 < r2_max``, one pass.
-- :func:`blob_weights`: for one candidate (the labels of its pieces): the support (the
+- :func:`edge_median`: the window's background (median of its outermost pixels).
+- :func:`search`: coverage ``s = (p - b) . w``, squared colour residual
+  ``r2 = |p - b|^2 / |d|^2 - s^2``, the mask ``s > s_min and r2 < r2_max``, its components
+  (:func:`components`, numbered as OpenCV numbers them), the candidates, vpDot2's size test,
+  the one nearest the prediction and its pieces, then :func:`blob_weights`: the support (the
   component dilated 5 x 5, kept off other components), the median coverage of its interior
   (the component eroded 3 x 3, outside the array counting as inside, as ``cv2.erode`` does),
   the weights ``clip(s / level, 0, 1)`` on the support, the foreign pixels, the weights'
   moments (``cv2.moments``' definitions) and the bounding box of the weights above 0.02.
+- The centre estimators' inner loops: :func:`sphere_center` (the cone axis of the moments'
+  conic), :func:`ring_conics` (hole, grown hole, both edges' moments), :func:`ray_profiles`
+  (the rays of ``ring_center`` and ``sphere_center_arcs``, sampled as ``cv2.remap`` samples),
+  :func:`fit_conic` / :func:`robust_conic` (the direct least-squares ellipse and its outlier
+  rounds), :func:`ring_edges` (both edges' conics and poles) and :func:`cone_axis` (the
+  sphere's outline cone).
 
-Compiled on first use and cached in ``vision/__pycache__`` (``cache=True``).
+Each returns what the reference computes, or a status where the reference would raise or
+where a fit is refused (the caller then takes the reference path). Compiled on first use and
+cached in ``vision/__pycache__`` (``cache=True``).
+
+Size: over 500 lines because each kernel is the compiled twin of one step of vision/blob.py
+(which is the reference that tests/test_tracker_compiled.py compares it with) and is written out
+loop by loop: numba runs a called helper inside a pixel loop 2.5x slower than the same lines
+inlined, so the kernels repeat small pieces (bilinear sampling, moments) instead of sharing them.
 """
 
 from __future__ import annotations
@@ -17,32 +32,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["score_mask", "blob_weights", "ray_profiles", "fit_conic", "robust_conic", "cone_axis",
-           "sphere_center", "pole_center", "ring_edges", "ring_conics"]
-
-
-@njit(cache=True, nogil=True)
-def score_mask(p, b, w, inv_dd, s_min, r2_max):  # pragma: no cover (compiled)
-    """p (h, wd, 3) float32, b (3,) float32, w (3,) float32 -> s, r2 float32 (h, wd), mask uint8."""
-    h, wd = p.shape[0], p.shape[1]
-    s = np.empty((h, wd), np.float32)
-    r2 = np.empty((h, wd), np.float32)
-    mask = np.zeros((h, wd), np.uint8)
-    b0, b1, b2 = b[0], b[1], b[2]
-    w0, w1, w2 = w[0], w[1], w[2]
-    k = np.float32(inv_dd)
-    for i in range(h):
-        for j in range(wd):
-            q0 = p[i, j, 0] - b0
-            q1 = p[i, j, 1] - b1
-            q2 = p[i, j, 2] - b2
-            sv = q0 * w0 + q1 * w1 + q2 * w2
-            rv = (q0 * q0 + q1 * q1 + q2 * q2) * k - sv * sv
-            s[i, j] = sv
-            r2[i, j] = rv
-            if sv > s_min and rv < r2_max:
-                mask[i, j] = 1
-    return s, r2, mask
+__all__ = ["edge_median", "search", "components", "blob_weights", "ray_profiles", "fit_conic", "robust_conic",
+           "cone_axis", "sphere_center", "pole_center", "ring_edges", "ring_conics"]
 
 
 @njit(cache=True, nogil=True)
@@ -510,7 +501,7 @@ def ring_conics(w, ring, ou, ov, box_var):  # pragma: no cover (compiled)
     return 0, outer, inner
 
 
-# ----- the window's segmentation: background, score, mask and its components ------------------
+# ----- the window's segmentation: background, score, mask, components and the chosen blob ----
 
 @njit(cache=True, nogil=True)
 def edge_median(p):  # pragma: no cover (compiled)
@@ -532,3 +523,196 @@ def edge_median(p):  # pragma: no cover (compiled)
             k += 2
         b[ch] = np.sort(e)[n // 2]
     return b
+
+
+@njit(cache=True, nogil=True)
+def _find(parent, x):  # pragma: no cover (compiled)
+    while parent[x] != x:
+        parent[x] = parent[parent[x]]
+        x = parent[x]
+    return x
+
+
+@njit(cache=True, nogil=True)
+def components(mask):  # pragma: no cover (compiled)
+    """``cv2.connectedComponentsWithStats(mask, connectivity=8)``: n, labels (h, wd) int32 (0 the
+    background), stats (n, 5) int32 (left, top, width, height, area; row 0 unused) and
+    centroids (n, 2). Components are numbered as OpenCV's block-based labelling numbers them
+    (identical labels on 3000 random masks): by the first 2 x 2 block (block row, then block
+    column) that holds one of their pixels."""
+    h, wd = mask.shape
+    lab = np.zeros((h, wd), np.int32)
+    parent = np.empty(h * wd + 1, np.int64)
+    n = 0
+    for i in range(h):  # provisional labels, 8-connected union-find
+        for j in range(wd):
+            if mask[i, j] == 0:
+                continue
+            best = 0
+            for di, dj in ((-1, -1), (-1, 0), (-1, 1), (0, -1)):
+                a, c = i + di, j + dj
+                if 0 <= a and 0 <= c < wd and lab[a, c] > 0:
+                    r = _find(parent, lab[a, c])
+                    if best == 0:
+                        best = r
+                    elif r != best:
+                        lo, hi = min(r, best), max(r, best)
+                        parent[hi] = lo
+                        best = lo
+            if best == 0:
+                n += 1
+                parent[n] = n
+                best = n
+            lab[i, j] = best
+    key = np.full(n + 1, np.int64(1) << 62)  # the first block of each root, in OpenCV's order
+    for i in range(h):
+        for j in range(wd):
+            if lab[i, j] > 0:
+                r = _find(parent, lab[i, j])
+                key[r] = min(key[r], (i // 2) * (wd + 1) + j // 2)
+    roots = np.empty(n, np.int64)
+    m = 0
+    for x in range(1, n + 1):
+        if _find(parent, x) == x:
+            roots[m] = x
+            m += 1
+    order = roots[:m][np.argsort(key[roots[:m]], kind="mergesort")]
+    final = np.zeros(n + 1, np.int32)
+    for k in range(m):
+        final[order[k]] = k + 1
+    stats = np.zeros((m + 1, 5), np.int32)
+    sums = np.zeros((m + 1, 2))
+    x0 = np.full(m + 1, wd)
+    y0 = np.full(m + 1, h)
+    x1 = np.full(m + 1, -1)
+    y1 = np.full(m + 1, -1)
+    for i in range(h):
+        for j in range(wd):
+            L = final[_find(parent, lab[i, j])] if lab[i, j] > 0 else 0
+            lab[i, j] = L
+            if L > 0:
+                stats[L, 4] += 1
+                sums[L, 0] += j
+                sums[L, 1] += i
+                x0[L], x1[L] = min(x0[L], j), max(x1[L], j)
+                y0[L], y1[L] = min(y0[L], i), max(y1[L], i)
+    cents = np.zeros((m + 1, 2))
+    for L in range(1, m + 1):
+        stats[L, 0], stats[L, 1] = x0[L], y0[L]
+        stats[L, 2], stats[L, 3] = x1[L] - x0[L] + 1, y1[L] - y0[L] + 1
+        cents[L, 0], cents[L, 1] = sums[L, 0] / stats[L, 4], sums[L, 1] / stats[L, 4]
+    return m + 1, lab, stats, cents
+
+
+@njit(cache=True, nogil=True)
+def _group_of(i, stats, cand, side_ref, disc):  # pragma: no cover (compiled)
+    """:meth:`vision.blob.BlobTracker._group`: the candidates whose bbox centres lie within
+    0.6 of the blob's side (the last whole blob's, ``side_ref`` >= 0, else this one's) of i's."""
+    if disc:
+        out = np.empty(1, np.int64)
+        out[0] = i
+        return out
+    side = side_ref if side_ref >= 0 else max(stats[i, 2], stats[i, 3])
+    cx, cy = stats[i, 0] + stats[i, 2] / 2, stats[i, 1] + stats[i, 3] / 2
+    keep = np.zeros(len(cand), np.bool_)
+    for k in range(len(cand)):
+        j = cand[k]
+        jw, jh = stats[j, 2], stats[j, 3]
+        keep[k] = (abs(stats[j, 0] + jw / 2 - cx) <= side * 0.6 + jw / 2
+                   and abs(stats[j, 1] + jh / 2 - cy) <= side * 0.6 + jh / 2)
+    return cand[keep]
+
+
+@njit(cache=True, nogil=True)
+def _group_box(group, stats):  # pragma: no cover (compiled)
+    """Mask pixels, bbox width, height, left and top of a group of components."""
+    x0, y0, x1, y1, a = 1 << 30, 1 << 30, -(1 << 30), -(1 << 30), 0
+    for j in group:
+        x0, y0 = min(x0, stats[j, 0]), min(y0, stats[j, 1])
+        x1, y1 = max(x1, stats[j, 0] + stats[j, 2]), max(y1, stats[j, 1] + stats[j, 3])
+        a += stats[j, 4]
+    return a, x1 - x0, y1 - y0, x0, y0
+
+
+@njit(cache=True, nogil=True)
+def search(p, b, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, ref, ps, side_ref, disc,
+           pu, pv, has_pred, level, foreign_r2):  # pragma: no cover (compiled)
+    """:meth:`vision.blob.BlobTracker._search` up to the blob's weights, in one call.
+
+    Score, squared residual and mask (as the reference's ``_score``; with ``reject_grey`` the score of a
+    mostly grey pixel, ``(p - b) . wa < 0.4 s``, zeroed as :func:`vision.blob._reject_achromatic`
+    does), the mask's 8-connected components (:func:`components`, OpenCV's numbering), the
+    candidates (at least ``min_pixels``; with ``ref = (area, width, height)`` of the last whole
+    blob (area < 0: none) only those whose group does not outgrow it by vpDot2's ``ps``), the
+    one nearest the prediction ``(pu, pv)`` (window pixels; without one the largest), its group
+    and whether another candidate lies within twice the reference side of the prediction
+    (ambiguous), then :func:`blob_weights` of the group's box grown by 2 px.
+
+    Returns (status, n_labels, lab crop, group, (area, width, height, left, top), (xa, ya, xb,
+    yb) crop, ambiguous, and blob_weights' comp, wts, foreign, n_foreign, level, moments, box);
+    status 1: no candidate.
+    """
+    h, wd = p.shape[0], p.shape[1]
+    s = np.empty((h, wd), np.float32)
+    r2 = np.empty((h, wd), np.float32)
+    mask = np.zeros((h, wd), np.uint8)
+    k = np.float32(inv_dd)
+    for i in range(h):
+        for j in range(wd):
+            q0, q1, q2 = p[i, j, 0] - b[0], p[i, j, 1] - b[1], p[i, j, 2] - b[2]
+            sv = q0 * w[0] + q1 * w[1] + q2 * w[2]
+            rv = (q0 * q0 + q1 * q1 + q2 * q2) * k - sv * sv
+            if reject_grey and q0 * wa[0] + q1 * wa[1] + q2 * wa[2] < np.float32(0.4) * sv:
+                sv = np.float32(0.0)
+            s[i, j] = sv
+            r2[i, j] = rv
+            if sv > s_min and rv < r2_max:
+                mask[i, j] = 1
+    n, lab, stats, cents = components(mask)
+    nc = 0
+    cand = np.empty(n, np.int64)
+    for i in range(1, n):
+        if stats[i, 4] >= min_pixels:
+            cand[nc] = i
+            nc += 1
+    cand = cand[:nc].copy()
+    validate = ref[0] >= 0
+    if validate:
+        ok = np.zeros(nc, np.bool_)
+        for k2 in range(nc):
+            a, bw, bh, _, _ = _group_box(_group_of(cand[k2], stats, cand, side_ref, disc), stats)
+            ok[k2] = a < ref[0] / (ps * ps) and bw + 1 <= (ref[1] + 1) / ps and bh + 1 <= (ref[2] + 1) / ps
+        cand = cand[ok]
+        nc = len(cand)
+    empty_b = np.zeros((0, 0), np.bool_)
+    empty_f = np.zeros((0, 0), np.float32)
+    if nc == 0:
+        return (1, n, lab[:0, :0], cand, (0, 0, 0, 0, 0), (0, 0, 0, 0), False, empty_b, empty_f, empty_b, 0,
+                level, np.zeros(6), np.zeros(4, np.int64))
+    best = cand[0]
+    dist = np.zeros(nc)
+    if has_pred:
+        d_best = np.inf
+        for k2 in range(nc):
+            dist[k2] = np.hypot(cents[cand[k2], 0] - pu, cents[cand[k2], 1] - pv)
+            if dist[k2] < d_best:  # the first of the nearest, as min()
+                d_best, best = dist[k2], cand[k2]
+    else:
+        for k2 in range(nc):
+            if stats[cand[k2], 4] > stats[best, 4]:
+                best = cand[k2]
+    group = _group_of(best, stats, cand, side_ref, disc)
+    ambiguous = False
+    if validate and has_pred:
+        reach = 2.0 * max(ref[1], ref[2])
+        for k2 in range(nc):
+            if dist[k2] < reach and not np.any(group == cand[k2]):
+                ambiguous = True
+    area, bw, bh, x0, y0 = _group_box(group, stats)
+    xa, ya = max(x0 - 2, 0), max(y0 - 2, 0)
+    xb, yb = min(x0 + bw + 2, wd), min(y0 + bh + 2, h)
+    lab_s = lab[ya:yb, xa:xb]
+    comp, wts, foreign, n_foreign, level, mom, box = blob_weights(
+        s[ya:yb, xa:xb], r2[ya:yb, xa:xb], lab_s, group, n > 2, level, foreign_r2)
+    return (0, n, lab_s, group, (area, bw, bh, x0, y0), (xa, ya, xb, yb), ambiguous, comp, wts, foreign,
+            n_foreign, level, mom, box)

@@ -54,8 +54,9 @@ try:  # the compiled per-blob pass (vision/_compiled.py); the numpy/OpenCV path 
 except ImportError:  # numba not installed
     _compiled = None
 
-#: Use :mod:`vision._compiled` for the score, mask, weights and moments of each blob (same
-#: results within float32 rounding; tests compare the two paths). False: numpy and OpenCV.
+#: Use :mod:`vision._compiled` for each blob's pass (score, mask, components, choice, weights,
+#: moments) and the centre estimators' inner loops (same results within float32 rounding;
+#: tests/test_tracker_compiled.py compares the two paths). False: numpy and OpenCV.
 COMPILED = _compiled is not None
 
 __all__ = [
@@ -833,11 +834,9 @@ class BlobTracker:
                 validate: bool, window_edge: bool, normal: Sequence[float] | None) -> Blob:
         p, b, dd, w = _prepare(region, self.color, self.background, self.unmix, self.achromatic)
         if COMPILED:
-            s, r2, mask = _compiled.score_mask(p, b, w, 1.0 / dd, np.float32(0.5 * self.level),
-                                               np.float32(0.36))
-        else:
-            s, r2 = _score(p, b, w, dd)
-            mask = ((s > 0.5 * self.level) & (r2 < 0.36)).view(np.uint8)  # residual r < 0.6
+            return self._search_compiled(p, b, dd, w, origin, pred, validate, window_edge, normal)
+        s, r2 = _score(p, b, w, dd)
+        mask = ((s > 0.5 * self.level) & (r2 < 0.36)).view(np.uint8)  # residual r < 0.6
         if not self.achromatic:  # a mostly grey pixel is never the marker, in either path
             _reject_achromatic(p, b, s, self.color, self.unmix)
             mask &= (s > 0.5 * self.level).view(np.uint8)
@@ -873,6 +872,36 @@ class BlobTracker:
             reach = 2.0 * max(self._ref[1], self._ref[2])
             ambiguous = any(dist[i] < reach for i in cand if i not in group)
         blob = self._measure(r2, origin, s, lab, stats, group, window_edge, normal)
+        return dataclasses.replace(blob, ambiguous=True) if ambiguous else blob
+
+    def _search_compiled(self, p, b, dd, w, origin, pred, validate, window_edge, normal) -> Blob:
+        """:meth:`_search` with the score, mask, components, candidates, choice and weights in
+        one compiled call (:func:`vision._compiled.search`); the same blob."""
+        grey = not self.achromatic  # a mostly grey pixel is never the marker, in either path
+        wa = _score_vector(tuple(self.color), tuple(b.tolist()), self.unmix, True)[1] if grey else w
+        ref = self._ref if validate and self._ref is not None else (-1, 0, 0)
+        side_ref = max(self._ref[1], self._ref[2]) if self._ref is not None and self.last is not None else -1
+        has_pred = pred is not None
+        pu, pv = (float(pred[0]) - origin[0], float(pred[1]) - origin[1]) if has_pred else (0.0, 0.0)
+        (status, n_labels, lab_s, group, (area_px, bw, bh, x0, y0), (xa, ya, xb, yb), ambiguous, comp, wts,
+         foreign, n_foreign, level, mom, box) = _compiled.search(
+            p, b, w, wa, grey, 1.0 / dd, np.float32(0.5 * self.level), np.float32(0.36), self.min_pixels,
+            np.array(ref, dtype=float), self.p_s, side_ref, self.shape == "disc", pu, pv, has_pred,
+            float(self.level), np.float32(self.foreign_tol ** 2))
+        if status:
+            what = "matching the previous blob" if validate else "of colour"
+            raise FeatureLostError(f"no blob {what} {tuple(int(c) for c in self.color)} in the "
+                                   f"{p.shape[1]}x{p.shape[0]} region at {origin}")
+        self.level = level
+        m00 = float(mom[0])
+        if m00 <= 0:
+            raise FeatureLostError("blob has no weight")
+        o = (origin[0] + int(xa), origin[1] + int(ya))
+        c = np.array([mom[1] / m00 + o[0], mom[2] / m00 + o[1]])
+        mu = np.array([[mom[3], mom[4]], [mom[4], mom[5]]]) / m00
+        blob = self._finish(origin, p.shape[:2], o, (int(x) for x in box), (xb - xa, yb - ya), lab_s,
+                            list(group), (int(area_px), int(bw), int(bh), int(x0), int(y0)), comp, wts,
+                            foreign, n_foreign, m00, c, mu, window_edge, normal)
         return dataclasses.replace(blob, ambiguous=True) if ambiguous else blob
 
     def _group(self, i: int, stats: np.ndarray, cand: list[int]) -> list[int]:
@@ -913,39 +942,38 @@ class BlobTracker:
         xb, yb = min(x0 + bw + 2, w), min(y0 + bh + 2, h)
         lab_s = lab[ya:yb, xa:xb]
         o = (origin[0] + xa, origin[1] + ya)
-        if COMPILED:  # the same as below, in one compiled pass
-            comp, wts, foreign, n_foreign, self.level, mom, box = _compiled.blob_weights(
-                s[ya:yb, xa:xb], r2[ya:yb, xa:xb], lab_s, np.array(group, dtype=np.int64), n_labels > 2,
-                float(self.level), np.float32(self.foreign_tol ** 2))
-            m00 = float(mom[0])
-            if m00 <= 0:
-                raise FeatureLostError("blob has no weight")
-            c = np.array([mom[1] / m00 + o[0], mom[2] / m00 + o[1]])
-            mu = np.array([[mom[3], mom[4]], [mom[4], mom[5]]]) / m00
-            bu, bv, bw_t, bh_t = (int(x) for x in box)
-        else:
-            comp = np.isin(lab_s, group) if len(group) > 1 else lab_s == group[0]
-            comp8 = comp.view(np.uint8)
-            support = cv2.dilate(comp8, _K5).view(bool)
-            if n_labels > 2:  # other components nearby: the weights stay off them
-                support &= (lab_s == 0) | comp
-            s_s = s[ya:yb, xa:xb]
-            si = s_s[cv2.erode(comp8, _K3).view(bool)]
-            if len(si) >= 5:
-                level = float(np.partition(si, len(si) // 2)[len(si) // 2])  # median of the interior
-                if level > 0.2:
-                    self.level = level
-            wts = s_s * np.float32(1.0 / self.level)
-            np.clip(wts, 0.0, 1.0, out=wts)
-            wts *= support
-            foreign = support & ~comp & (r2[ya:yb, xa:xb] > self.foreign_tol ** 2)
-            n_foreign = int(np.count_nonzero(foreign))
-            m00, c, mu = moments_of(wts, o)
-            # the weights reach 2 px beyond the mask: test their extent against the edges
-            bu, bv, bw_t, bh_t = cv2.boundingRect((wts > 0.02).view(np.uint8))
+        comp = np.isin(lab_s, group) if len(group) > 1 else lab_s == group[0]
+        comp8 = comp.view(np.uint8)
+        support = cv2.dilate(comp8, _K5).view(bool)
+        if n_labels > 2:  # other components nearby: the weights stay off them
+            support &= (lab_s == 0) | comp
+        s_s = s[ya:yb, xa:xb]
+        si = s_s[cv2.erode(comp8, _K3).view(bool)]
+        if len(si) >= 5:
+            level = float(np.partition(si, len(si) // 2)[len(si) // 2])  # median of the interior
+            if level > 0.2:
+                self.level = level
+        wts = s_s * np.float32(1.0 / self.level)
+        np.clip(wts, 0.0, 1.0, out=wts)
+        wts *= support
+        foreign = support & ~comp & (r2[ya:yb, xa:xb] > self.foreign_tol ** 2)
+        n_foreign = int(np.count_nonzero(foreign))
+        m00, c, mu = moments_of(wts, o)
+        # the weights reach 2 px beyond the mask: test their extent against the edges
+        box = cv2.boundingRect((wts > 0.02).view(np.uint8))
+        return self._finish(origin, (h, w), o, box, (xb - xa, yb - ya), lab_s, group,
+                            (area_px, bw, bh, x0, y0), comp, wts, foreign, n_foreign, m00, c, mu,
+                            window_edge, normal)
+
+    def _finish(self, origin, hw, o, box, crop_wh, lab_s, group, group_box, comp, wts, foreign, n_foreign,
+                m00, c, mu, window_edge, normal) -> Blob:
+        """The blob from its weights (crop ``lab_s``/``wts`` at ``o``): edge tests, shape model."""
+        h, w = hw
+        bu, bv, bw_t, bh_t = box
+        area_px, bw, bh, x0, y0 = group_box
         W, H = self.image_size
         if bw_t == 0:
-            bu, bv, bw_t, bh_t = 0, 0, xb - xa, yb - ya
+            bu, bv, (bw_t, bh_t) = 0, 0, crop_wh
         tu0, tv0 = o[0] + bu, o[1] + bv
         tu1, tv1 = tu0 + bw_t - 1, tv0 + bh_t - 1
         border = tu0 <= 0 or tv0 <= 0 or tu1 >= W - 1 or tv1 >= H - 1
