@@ -44,12 +44,14 @@ times include waiting for a core, the CPU times do not. The episode's CPU per fr
 of the standard episode less a 4-frame one (the setting up), over the extra frames.
 
 ``raster`` (not per resolution; absent without numba)
-    The compiled code's one-off costs: ``compile_s``, the extra time of the first window of a
-    process with an empty numba cache (compiling :func:`plant.raster.rasterise_window`; measured
-    in a child process whose cache goes to a temporary directory), ``cached_load_s``, the same
-    in a process that finds the cache; ``tracker_compile_s``, ``tracker_cached_load_s``, the
-    same for the first blob tracked (the kernels of :mod:`vision._compiled`); and
-    ``numba_installed_mb``, the size on disk of the installed ``numba`` and ``llvmlite``.
+    The compiled code's one-off costs, measured in a child process whose numba cache goes to a
+    temporary directory: ``compile_s``, the extra time of a ``HandEyeSim`` with the compiled
+    renderer over one with TinyRenderer in a process with an empty cache (compiling
+    :func:`plant.raster.rasterise_window`), ``cached_load_s``, the same in a process that finds
+    the cache; ``tracker_compile_s``, ``tracker_cached_load_s``, the same for the tracker: the
+    first standard episode (paper-1's transit, default windows) less the second in that process
+    (compiling every kernel of :mod:`vision._compiled`); and ``numba_installed_mb``, the size on
+    disk of the installed ``numba`` and ``llvmlite``.
 
 ``fit_ms`` (not per resolution): :func:`calibration.fit.fit_R` (least squares, eq 5) on N
 model samples of the paper's region with 0.1 px noise, N = 10^3 .. 10^6, best of 3.
@@ -286,19 +288,23 @@ def bench_fit(sizes: Sequence[int] = (10**3, 10**4, 10**5, 10**6), seed: int = 0
     return out
 
 
-_FIRST_WINDOW = """
+_FIRST_RUN = """
 import time
+from plant.geometry import Geometry
 from plant.sim import HandEyeSim
-from vision.blob import BlobTracker
-s = HandEyeSim(renderer="compiled")
-u, v = (int(x) - 12 for x in s.project("left", s.hand_position()))
+from servo.episode import EpisodeSpec, run_episode
+from servo.loop import LoopConfig
+from servo.scenarios import SCENARIOS
 t = [time.perf_counter()]
-for _ in range(2):
-    w = s.render_window("left", u, v, 24, 24, 4)
+for renderer in ("compiled", "tiny"):  # the compiled renderer loads (or compiles) its kernel at once
+    HandEyeSim(renderer=renderer).close()
     t.append(time.perf_counter())
-    BlobTracker("hand", image_size=(320, 240)).track(w, (u, v))
+g = Geometry()
+spec = EpisodeSpec(geometry=g, scenario=SCENARIOS["paper-1"](g), loop=LoopConfig(max_time_s=3.0))
+for _ in range(2):  # the transit: every kernel of the tracker runs in it
+    run_episode(spec)
     t.append(time.perf_counter())
-print((t[1] - t[0]) - (t[3] - t[2]), (t[2] - t[1]) - (t[4] - t[3]))
+print((t[1] - t[0]) - (t[2] - t[1]), (t[3] - t[2]) - (t[4] - t[3]))
 """
 
 
@@ -312,7 +318,7 @@ def bench_raster() -> dict[str, float]:
             env = dict(os.environ, NUMBA_CACHE_DIR=cache,
                        PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[1]),
                                                    os.environ.get("PYTHONPATH", "")]))
-            r = subprocess.run([sys.executable, "-c", _FIRST_WINDOW], env=env, capture_output=True,
+            r = subprocess.run([sys.executable, "-c", _FIRST_RUN], env=env, capture_output=True,
                                text=True, check=True)
             raster_s, tracker_s = (float(x) for x in r.stdout.split()[-2:])
             out[run] = round(raster_s, 3)
