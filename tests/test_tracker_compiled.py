@@ -166,3 +166,32 @@ def test_compiled_rays_and_conics_equal_opencv():
         centre, centre_ref = (-np.linalg.solve(M[:2, :2], M[:2, 2]) for M in (C, C_ref))
         np.testing.assert_allclose(centre, centre_ref, rtol=0, atol=1e-4)
         np.testing.assert_allclose(C, C_ref, rtol=0, atol=1e-5 * np.abs(C_ref).max())
+
+
+def test_compiled_blob_tracker_equals_reference_with_grey_rejection():
+    """A plain BlobTracker (achromatic=False: the grey-rejection step of both paths) on the
+    bench's frames with a grey bar, soft-edged, across the right of each marker: same centres."""
+    g = Geometry()
+    sc = SCENARIOS["paper-1"](g)
+    with HandEyeSim(g) as sim:
+        sim.reset(sc.start_joints, gaze_angles(g, forward(sc.start_joints, g.Lu, g.Lf), sc.target), sc.target)
+        frames = _tracker_frames(sim, 8)
+    worst, n = 0.0, 0
+    for m, color in enumerate(("hand", "target")):
+        tr = blob.BlobTracker(color, image_size=g.resolution)
+        for left, _, truth, _ in frames:
+            left = left.astype(np.float32)
+            u, v = int(round(truth[m, 0])), int(round(truth[m, 2]))
+            left[v - 12:v + 12, u + 2:u + 12] = 128.0  # a grey bar over the marker's right part
+            left[v - 12:v + 12, u + 1] = 0.5 * left[v - 12:v + 12, u + 1] + 64.0  # its soft edge
+            ref = copy.deepcopy(tr)
+            blob.COMPILED = False
+            try:
+                b_ref = ref.track(left)
+            finally:
+                blob.COMPILED = True
+            b = tr.track(left)
+            assert (b.partial, b.bbox) == (b_ref.partial, b_ref.bbox)
+            worst = max(worst, abs(b.u - b_ref.u), abs(b.v - b_ref.v))
+            n += 1
+    assert n == 16 and worst < TOL_PX, worst
