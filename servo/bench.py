@@ -226,6 +226,7 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
         sim.reset(sc.start_joints, camera_angles=alpha, target=sc.target)
         frames = _tracker_frames(sim, track_frames)
     dt_ms = 1e3 * HandEyeSim.FRAME_DT
+    _episode(g, sc, "windows", spec.supersample, episode_time_s)  # loads (or compiles) the tracker's kernels
     (m_full, c_full, rc_full), (m_win, c_win, _), (m_def, c_def, _) = (
         _episode(g, sc, "full", 1, episode_time_s), _episode(g, sc, "windows", 1, episode_time_s),
         _episode(g, sc, "windows", spec.supersample, episode_time_s))
