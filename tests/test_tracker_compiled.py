@@ -135,6 +135,7 @@ def test_compiled_components_number_as_opencv():
 def test_compiled_rays_and_conics_equal_opencv():
     """The rays' samples equal cv2.remap's (float32 rounding), with the same rays kept; the
     direct ellipse fit equals cv2.fitEllipseDirect's (through vision.blob.fit_conic)."""
+    cv2 = pytest.importorskip("cv2")
     from vision import _compiled
 
     rng = np.random.default_rng(4)
@@ -154,6 +155,15 @@ def test_compiled_rays_and_conics_equal_opencv():
             np.testing.assert_allclose(got[5], ref[5], rtol=0, atol=1e-6)  # samples
             np.testing.assert_array_equal(got[0], ref[0])  # rays kept
             np.testing.assert_array_equal(got[6], ref[6])  # start inside, leave once
+        # OpenCV 4's remap rounds the positions to 1/32 px: the kernel's grid32 samples equal
+        # remap's at positions so rounded (exact 1/32 positions: the same in OpenCV 4 and 5)
+        _, _, ray_u, ray_v = blob._rays(72, 80)
+        cu, cv = np.float32(c0[0] - 3), np.float32(c0[1] - 4)
+        ws = _compiled.ray_profiles(wts, np.zeros((0, 0), np.float32), cu, cv, ray_u, ray_v, 0.25, True)[0]
+        grid = [(np.rint((r + c) * np.float32(32)) / np.float32(32)).astype(np.float32)
+                for r, c in ((ray_u, cu), (ray_v, cv))]
+        ref_ws = cv2.remap(wts, *grid, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        np.testing.assert_allclose(ws, ref_ws, rtol=0, atol=1e-6)
     for _ in range(100):
         t = rng.uniform(0, 2 * np.pi, rng.integers(8, 80))
         a, b, ang = rng.uniform(3, 30), rng.uniform(3, 30), rng.uniform(0, np.pi)

@@ -136,14 +136,15 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
 # ----- the ring and sphere estimators' inner loops -------------------------------------------
 
 @njit(cache=True, nogil=True)
-def ray_profiles(w, foreign, cu, cv, ray_u, ray_v, step):  # pragma: no cover (compiled)
+def ray_profiles(w, foreign, cu, cv, ray_u, ray_v, step, grid32):  # pragma: no cover (compiled)
     """:func:`vision.blob._ray_integrals` in one pass.
 
     w (h, wd) float32 weights, foreign (h, wd) float32 (0/1; shape (0, 0): none), (cu, cv)
     float32 ray origin in w's pixels, ray_u/ray_v (n_rays, n_s) float32 offsets, step [px].
-    The samples are ``cv2.remap(w, ray_u + cu, ray_v + cv, INTER_LINEAR, BORDER_CONSTANT)``
-    (OpenCV 5 interpolates float32 images at the exact position: bilinear in float32, pixels
-    outside the image 0; written out here, as a called helper runs 2.5x slower), taken only
+    The samples are ``cv2.remap(w, ray_u + cu, ray_v + cv, INTER_LINEAR, BORDER_CONSTANT)``:
+    bilinear in float32, pixels outside the image 0, at the exact position (OpenCV 5.1, measured)
+    or, with ``grid32``, at the position rounded to 1/32 px as OpenCV 4's fixed-point maps do
+    (``INTER_TAB_SIZE``); written out here, as a called helper runs 2.5x slower; taken only
     inside the box of w's nonzero pixels grown by one (the samples elsewhere are 0).
     Returns the samples ws (n_rays, n_s) float32, A0 = sum(ws) step, A1 = sum(ws rho) step,
     ok (A0 above 0.4 of the median positive A0, and no foreign pixel under a sample where
@@ -178,6 +179,9 @@ def ray_profiles(w, foreign, cu, cv, ray_u, ray_v, step):  # pragma: no cover (c
         entered = False
         for k in range(n_s):
             x, y = ray_u[r, k] + cu, ray_v[r, k] + cv
+            if grid32:  # round half to even, as cvRound
+                x = np.float32(np.rint(x * np.float32(32.0)) * np.float32(1.0 / 32.0))
+                y = np.float32(np.rint(y * np.float32(32.0)) * np.float32(1.0 / 32.0))
             if not (x > bx0 and y > by0 and x < bx1 and y < by1):
                 if entered:
                     break  # left the box: zero from here on

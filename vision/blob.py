@@ -413,6 +413,16 @@ def _vanishing_line(normal: Sequence[float], camera: CameraParameters) -> tuple[
 _RAY_STEP = 0.25  # sample spacing along a ray [px]
 
 
+@functools.lru_cache(maxsize=1)
+def _remap_grid32() -> bool:
+    """Whether this OpenCV's ``cv2.remap`` rounds float positions to 1/32 px (OpenCV 4's
+    fixed-point maps) rather than interpolating at them (OpenCV 5.1): 0.03 px into a 0-to-1
+    ramp gives 0.03125 or 0.03."""
+    ramp = np.array([[0.0, 1.0]], np.float32)
+    x, y = np.array([[0.03]], np.float32), np.zeros((1, 1), np.float32)
+    return abs(float(cv2.remap(ramp, x, y, cv2.INTER_LINEAR)[0, 0]) - 0.03125) < 1e-6
+
+
 @functools.lru_cache(maxsize=64)
 def _rays(n_rays: int, n_samples: int):
     """Sample radii (n_samples,), unit directions (n_rays, 2) and the (n_rays, n_samples) offsets
@@ -441,10 +451,11 @@ def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
     du, dv = max(abs(c[0]), abs(wd - 1 - c[0])), max(abs(c[1]), abs(h - 1 - c[1]))
     rho_max = math.hypot(du, dv)  # to the farthest corner
     rho, dirs, ray_u, ray_v = _rays(n_rays, int(rho_max / _RAY_STEP) + 2)
-    if COMPILED:  # the same samples (cv2.remap's 1/32 px grid and weights) in one pass
+    if COMPILED:  # the same samples as cv2.remap's, in one pass
         f32 = np.zeros((0, 0), np.float32) if foreign is None else foreign.astype(np.float32)
         ws, A0, A1, ok, once = _compiled.ray_profiles(w.astype(np.float32, copy=False), f32, np.float32(c[0]),
-                                                      np.float32(c[1]), ray_u, ray_v, _RAY_STEP)
+                                                      np.float32(c[1]), ray_u, ray_v, _RAY_STEP,
+                                                      _remap_grid32())
         return (ok, A0, A1, dirs, c, ws, once) if return_profiles else (ok, A0, A1, dirs, c)
     map_u, map_v = ray_u + np.float32(c[0]), ray_v + np.float32(c[1])
     ws = cv2.remap(w.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
