@@ -26,8 +26,9 @@ Shape models (the tracked centre is the image of the marker's 3-D centre):
 :func:`sphere_center_arcs` where an occluder touches it; ``shape="ring"``: the pole of the
 vanishing line with respect to its edges, from :func:`ring_conics` (moments of the hole and
 the filled disc) when the ring is whole, else from :func:`ring_center` (edge points along
-rays that miss the occluder). The fast estimators cost ~20-60 us, the occlusion-proof ones
-~200-300 us a window (``lvs bench``).
+rays that miss the occluder). Measured over paper-1's transit (320x240, load ~1): the fast
+estimators cost 20-25 us a window compiled (35-60 us on the numpy path), the occlusion-proof
+ones 110-170 us (290-380 us).
 
 Size: over 500 lines because the tracker and its four centre estimators share one representation
 (the coverage weights and the component mask of a window, in full-image coordinates) and one set
@@ -54,8 +55,9 @@ try:  # the compiled per-blob pass (vision/_compiled.py); the numpy/OpenCV path 
 except ImportError:  # numba not installed
     _compiled = None
 
-#: Use :mod:`vision._compiled` for the score, mask, weights and moments of each blob (same
-#: results within float32 rounding; tests compare the two paths). False: numpy and OpenCV.
+#: Use :mod:`vision._compiled` for each blob's pass (score, mask, components, choice, weights,
+#: moments) and the centre estimators' inner loops (same results within float32 rounding;
+#: tests/test_tracker_compiled.py compares the two paths). False: numpy and OpenCV.
 COMPILED = _compiled is not None
 
 __all__ = [
@@ -178,7 +180,9 @@ def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[fl
         raise ValueError(f"expected an RGB image of shape (h, w, 3), got shape {p.shape}")
     if p.shape[2] > 3:
         p = np.ascontiguousarray(p[..., :3])
-    if background is None:
+    if background is None and COMPILED:
+        b = _compiled.edge_median(p)  # the same median, in one call
+    elif background is None:
         edge = np.concatenate([p[0, ::2], p[-1, ::2], p[::2, 0], p[::2, -1]])
         k = len(edge) // 2
         b = np.partition(edge, k, axis=0)[k]  # per-channel median
@@ -299,6 +303,12 @@ def sphere_center(centroid: Sequence[float], mu: np.ndarray, camera: CameraParam
     -------
     ndarray, shape (2,): (u, v) [px]
     """
+    if COMPILED:
+        (cu, cv), ((muu, muv), (_, mvv)) = centroid, mu
+        u, v = _compiled.sphere_center(float(cu), float(cv), float(muu), float(muv), float(mvv),
+                                       _BOX_VARIANCE, _intrinsics(camera)[0])
+        if math.isfinite(u) and math.isfinite(v):
+            return np.array([u, v])
     return sphere_center_from_conic(conic_from_moments(centroid, mu), camera)
 
 
@@ -315,6 +325,16 @@ def sphere_center_from_conic(C: np.ndarray, camera: CameraParameters) -> np.ndar
     i = int(np.argmax(lam)) if (lam > 0).sum() == 1 else int(np.argmin(lam))
     p = K @ vec[:, i]
     return p[:2] / p[2]
+
+
+@functools.lru_cache(maxsize=16)
+def _intrinsics(camera: CameraParameters) -> tuple[np.ndarray, np.ndarray]:
+    """``K`` and ``K^-1`` of a camera (3, 3), cached (read-only) for the compiled estimators."""
+    K = camera.K
+    out = (K, np.linalg.inv(K))
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def _median(a: np.ndarray) -> float:
@@ -352,6 +372,10 @@ def _conic_distance(C: np.ndarray, P: np.ndarray) -> np.ndarray:
 
 def _robust_conic(P: np.ndarray) -> np.ndarray:
     """Conic fit with two rounds of rejecting points beyond 3 robust sigmas (min 0.05 px)."""
+    if COMPILED:  # the same fit and rejections compiled; OpenCV's fit where its own refuses
+        ok, C = _compiled.robust_conic(np.ascontiguousarray(P, dtype=float))
+        if ok:
+            return C
     keep = np.ones(len(P), bool)
     C = fit_conic(P)
     for _ in range(2):
@@ -371,9 +395,7 @@ def pole_center(C: np.ndarray, normal: Sequence[float], camera: CameraParameters
     ``normal``: the circle plane's normal in the camera frame (x right, y down, z forward);
     its sign does not matter. Returns (u, v) [px].
     """
-    nx, ny, nz = (float(x) for x in normal)
-    l0, l1 = nx / camera.px, ny / camera.py
-    l2 = nz - camera.u0 * l0 - camera.v0 * l1
+    l0, l1, l2 = _vanishing_line(normal, camera)
     (a, b, d), (_, c, e), (_, _, f) = C.tolist()  # symmetric: p ~ adj(C) l (scale cancels)
     p0 = (c * f - e * e) * l0 + (d * e - b * f) * l1 + (b * e - c * d) * l2
     p1 = (d * e - b * f) * l0 + (a * f - d * d) * l1 + (b * d - a * e) * l2
@@ -381,7 +403,24 @@ def pole_center(C: np.ndarray, normal: Sequence[float], camera: CameraParameters
     return np.array([p0 / p2, p1 / p2])
 
 
+def _vanishing_line(normal: Sequence[float], camera: CameraParameters) -> tuple[float, float, float]:
+    """``l = K^-T n`` [px^-1] of a plane with this normal (camera frame), as three floats."""
+    nx, ny, nz = (float(x) for x in normal)
+    l0, l1 = nx / camera.px, ny / camera.py
+    return l0, l1, nz - camera.u0 * l0 - camera.v0 * l1
+
+
 _RAY_STEP = 0.25  # sample spacing along a ray [px]
+
+
+@functools.lru_cache(maxsize=1)
+def _remap_grid32() -> bool:
+    """Whether this OpenCV's ``cv2.remap`` rounds float positions to 1/32 px (OpenCV 4's
+    fixed-point maps) rather than interpolating at them (OpenCV 5.1): 0.03 px into a 0-to-1
+    ramp gives 0.03125 or 0.03."""
+    ramp = np.array([[0.0, 1.0]], np.float32)
+    x, y = np.array([[0.03]], np.float32), np.zeros((1, 1), np.float32)
+    return abs(float(cv2.remap(ramp, x, y, cv2.INTER_LINEAR)[0, 0]) - 0.03125) < 1e-6
 
 
 @functools.lru_cache(maxsize=64)
@@ -403,13 +442,21 @@ def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
     """Coverage integrals ``A0 = int w drho``, ``A1 = int w rho drho`` along rays from ``c0``.
 
     Returns ok (rays clear of ``foreign`` pixels and with enough coverage), A0, A1, the unit
-    directions (n_rays, 2) and ``c0`` in the coordinates of ``w``.
+    directions (n_rays, 2) and ``c0`` in the coordinates of ``w``; with ``return_profiles`` also
+    the sampled profiles (n_rays, n_samples) and whether each starts inside (above 0.95) and
+    leaves once (never rises by more than 0.05 after falling).
     """
     h, wd = w.shape
-    c = np.asarray(c0, dtype=float) - np.asarray(origin, dtype=float)
-    corners = np.array([[0, 0], [wd - 1, 0], [0, h - 1], [wd - 1, h - 1]], float)
-    rho_max = float(np.max(np.linalg.norm(corners - c, axis=1)))
+    c = np.array([float(c0[0]) - float(origin[0]), float(c0[1]) - float(origin[1])])
+    du, dv = max(abs(c[0]), abs(wd - 1 - c[0])), max(abs(c[1]), abs(h - 1 - c[1]))
+    rho_max = math.hypot(du, dv)  # to the farthest corner
     rho, dirs, ray_u, ray_v = _rays(n_rays, int(rho_max / _RAY_STEP) + 2)
+    if COMPILED:  # the same samples as cv2.remap's, in one pass
+        f32 = np.zeros((0, 0), np.float32) if foreign is None else foreign.astype(np.float32)
+        ws, A0, A1, ok, once = _compiled.ray_profiles(w.astype(np.float32, copy=False), f32, np.float32(c[0]),
+                                                      np.float32(c[1]), ray_u, ray_v, _RAY_STEP,
+                                                      _remap_grid32())
+        return (ok, A0, A1, dirs, c, ws, once) if return_profiles else (ok, A0, A1, dirs, c)
     map_u, map_v = ray_u + np.float32(c[0]), ray_v + np.float32(c[1])
     ws = cv2.remap(w.astype(np.float32), map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     A0 = ws.sum(axis=1) * _RAY_STEP
@@ -423,7 +470,9 @@ def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
                        borderMode=cv2.BORDER_CONSTANT)
         ok &= (fs * (ws > 0.01)).max(axis=1) <= 0.0
     if return_profiles:
-        return ok, A0, A1, dirs, c, ws
+        drop = np.maximum.accumulate(ws[:, ::-1], axis=1)[:, ::-1]  # max of w from rho on
+        once = (ws[:, 0] > 0.95) & np.all(drop - ws <= 0.05, axis=1)
+        return ok, A0, A1, dirs, c, ws, once
     return ok, A0, A1, dirs, c
 
 
@@ -454,9 +503,14 @@ def ring_center(w: np.ndarray, origin: Sequence[float], c0: Sequence[float], cam
     ok, A0, A1, dirs, c = _ray_integrals(w, origin, c0, foreign, n_rays)
     if ok.sum() < 12:
         raise FeatureLostError(f"ring: only {int(ok.sum())} of {n_rays} rays see an unoccluded ring")
+    o = np.asarray(origin, dtype=float)
+    if COMPILED:  # edges, robust conics and poles compiled; the reference where a fit is refused
+        status, u, v = _compiled.ring_edges(ok, A0, A1, dirs, o[0] + c[0], o[1] + c[1],
+                                            *_vanishing_line(normal, camera))
+        if status == 0:
+            return np.array([u, v]), int(ok.sum())
     mid = A1[ok] / A0[ok]
     half = 0.5 * A0[ok]
-    o = np.asarray(origin, dtype=float)
     centres = []
     for r_edge in (mid - half, mid + half):
         pts = o + c + r_edge[:, None] * dirs[ok]
@@ -487,6 +541,13 @@ def ring_conics(w: np.ndarray, ring: np.ndarray,
     -------
     (outer, inner) : two 3x3 conics in full-image pixels, or None
     """
+    if COMPILED:  # flood fill, grown hole and both moments in one pass
+        status, outer, inner = _compiled.ring_conics(np.asarray(w, dtype=np.float32),
+                                                     np.asarray(ring, dtype=bool), float(origin[0]),
+                                                     float(origin[1]), _BOX_VARIANCE)
+        if status == 2:
+            raise FeatureLostError("blob has no weight")
+        return (outer, inner) if status == 0 else None
     if ring[0, 0]:
         return None
     region = (~ring).view(np.uint8) * np.uint8(2)  # 2: not ring
@@ -527,13 +588,15 @@ def sphere_center_arcs(w: np.ndarray, origin: Sequence[float], pieces: Sequence[
         dist = cv2.distanceTransform(np.pad(piece.astype(np.uint8), 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
         vi, ui = np.unravel_index(int(np.argmax(dist)), dist.shape)
         c0 = o + (ui, vi)
-        ok, A0, _, dirs, c, ws = _ray_integrals(w, o, c0, foreign, n_rays, return_profiles=True)
-        drop = np.maximum.accumulate(ws[:, ::-1], axis=1)[:, ::-1]  # max of w from rho on
-        ok &= (ws[:, 0] > 0.95) & np.all(drop - ws <= 0.05, axis=1)  # starts inside, leaves once
+        ok, A0, _, dirs, c, _, once = _ray_integrals(w, o, c0, foreign, n_rays, return_profiles=True)
+        ok &= once  # starts inside, leaves once
         pts.append(o + c + A0[ok, None] * dirs[ok])
     P = np.concatenate(pts) if pts else np.zeros((0, 2))
     if len(P) < 8:
         raise FeatureLostError(f"sphere: only {len(P)} outline points visible, need 8")
+    if COMPILED:  # the same robust cone fit, compiled
+        u, v, n_kept = _compiled.cone_axis(np.ascontiguousarray(P, dtype=float), *_intrinsics(camera))
+        return np.array([u, v]), int(n_kept)
     X = np.column_stack([P, np.ones(len(P))]) @ np.linalg.inv(camera.K).T
     X /= np.linalg.norm(X, axis=1, keepdims=True)
     keep = np.ones(len(X), bool)
@@ -783,11 +846,9 @@ class BlobTracker:
                 validate: bool, window_edge: bool, normal: Sequence[float] | None) -> Blob:
         p, b, dd, w = _prepare(region, self.color, self.background, self.unmix, self.achromatic)
         if COMPILED:
-            s, r2, mask = _compiled.score_mask(p, b, w, 1.0 / dd, np.float32(0.5 * self.level),
-                                               np.float32(0.36))
-        else:
-            s, r2 = _score(p, b, w, dd)
-            mask = ((s > 0.5 * self.level) & (r2 < 0.36)).view(np.uint8)  # residual r < 0.6
+            return self._search_compiled(p, b, dd, w, origin, pred, validate, window_edge, normal)
+        s, r2 = _score(p, b, w, dd)
+        mask = ((s > 0.5 * self.level) & (r2 < 0.36)).view(np.uint8)  # residual r < 0.6
         if not self.achromatic:  # a mostly grey pixel is never the marker, in either path
             _reject_achromatic(p, b, s, self.color, self.unmix)
             mask &= (s > 0.5 * self.level).view(np.uint8)
@@ -800,7 +861,7 @@ class BlobTracker:
             ok = []
             for i in cand:
                 group = self._group(i, stats, cand)
-                a, bw, bh = self._group_stats(group, stats)
+                a, bw, bh, _, _ = self._group_stats(group, stats)
                 # vpDot2's size test against growth (a distractor merging in); shrinking is
                 # allowed, since a marker sliding behind the other one or the arm shrinks, and
                 # _measure flags such a blob partial.
@@ -825,6 +886,36 @@ class BlobTracker:
         blob = self._measure(r2, origin, s, lab, stats, group, window_edge, normal)
         return dataclasses.replace(blob, ambiguous=True) if ambiguous else blob
 
+    def _search_compiled(self, p, b, dd, w, origin, pred, validate, window_edge, normal) -> Blob:
+        """:meth:`_search` with the score, mask, components, candidates, choice and weights in
+        one compiled call (:func:`vision._compiled.search`); the same blob."""
+        grey = not self.achromatic  # a mostly grey pixel is never the marker, in either path
+        wa = _score_vector(tuple(self.color), tuple(b.tolist()), self.unmix, True)[1] if grey else w
+        ref = self._ref if validate and self._ref is not None else (-1, 0, 0)
+        side_ref = max(self._ref[1], self._ref[2]) if self._ref is not None and self.last is not None else -1
+        has_pred = pred is not None
+        pu, pv = (float(pred[0]) - origin[0], float(pred[1]) - origin[1]) if has_pred else (0.0, 0.0)
+        (status, n_labels, lab_s, group, (area_px, bw, bh, x0, y0), (xa, ya, xb, yb), ambiguous, comp, wts,
+         foreign, n_foreign, level, mom, box) = _compiled.search(
+            p, b, w, wa, grey, 1.0 / dd, np.float32(0.5 * self.level), np.float32(0.36), self.min_pixels,
+            np.array(ref, dtype=float), self.p_s, side_ref, self.shape == "disc", pu, pv, has_pred,
+            float(self.level), np.float32(self.foreign_tol ** 2))
+        if status:
+            what = "matching the previous blob" if validate else "of colour"
+            raise FeatureLostError(f"no blob {what} {tuple(int(c) for c in self.color)} in the "
+                                   f"{p.shape[1]}x{p.shape[0]} region at {origin}")
+        self.level = level
+        m00 = float(mom[0])
+        if m00 <= 0:
+            raise FeatureLostError("blob has no weight")
+        o = (origin[0] + int(xa), origin[1] + int(ya))
+        c = np.array([mom[1] / m00 + o[0], mom[2] / m00 + o[1]])
+        mu = np.array([[mom[3], mom[4]], [mom[4], mom[5]]]) / m00
+        blob = self._finish(origin, p.shape[:2], o, (int(x) for x in box), (xb - xa, yb - ya), lab_s,
+                            list(group), (int(area_px), int(bw), int(bh), int(x0), int(y0)), comp, wts,
+                            foreign, n_foreign, m00, c, mu, window_edge, normal)
+        return dataclasses.replace(blob, ambiguous=True) if ambiguous else blob
+
     def _group(self, i: int, stats: np.ndarray, cand: list[int]) -> list[int]:
         """A ring hidden across a sector, or a sphere behind it, falls apart: gather the pieces."""
         if self.shape == "disc":
@@ -844,56 +935,57 @@ class BlobTracker:
         return out
 
     @staticmethod
-    def _group_stats(group: list[int], stats: np.ndarray) -> tuple[int, int, int]:
+    def _group_stats(group: list[int], stats: list) -> tuple[int, int, int, int, int]:
+        """Mask pixels, bbox width and height, and bbox left and top of a group of components."""
+        if len(group) == 1:
+            x0, y0, bw, bh, area = stats[group[0]][:5]
+            return area, bw, bh, x0, y0
         x0 = min(stats[j][0] for j in group)
         y0 = min(stats[j][1] for j in group)
         x1 = max(stats[j][0] + stats[j][2] for j in group)
         y1 = max(stats[j][1] + stats[j][3] for j in group)
-        return int(sum(stats[j][4] for j in group)), int(x1 - x0), int(y1 - y0)
+        return int(sum(stats[j][4] for j in group)), int(x1 - x0), int(y1 - y0), x0, y0
 
     def _measure(self, r2, origin, s, lab, stats, group, window_edge, normal) -> Blob:
         n_labels = len(stats)
         h, w = s.shape
-        area_px, bw, bh = self._group_stats(group, stats)
-        x0 = min(stats[j][0] for j in group)
-        y0 = min(stats[j][1] for j in group)
+        area_px, bw, bh, x0, y0 = self._group_stats(group, stats)
         xa, ya = max(x0 - 2, 0), max(y0 - 2, 0)
         xb, yb = min(x0 + bw + 2, w), min(y0 + bh + 2, h)
         lab_s = lab[ya:yb, xa:xb]
         o = (origin[0] + xa, origin[1] + ya)
-        if COMPILED:  # the same as below, in one compiled pass
-            comp, wts, foreign, n_foreign, self.level, mom, box = _compiled.blob_weights(
-                s[ya:yb, xa:xb], r2[ya:yb, xa:xb], lab_s, np.array(group, dtype=np.int64), n_labels > 2,
-                float(self.level), np.float32(self.foreign_tol ** 2))
-            m00 = float(mom[0])
-            if m00 <= 0:
-                raise FeatureLostError("blob has no weight")
-            c = np.array([mom[1] / m00 + o[0], mom[2] / m00 + o[1]])
-            mu = np.array([[mom[3], mom[4]], [mom[4], mom[5]]]) / m00
-            bu, bv, bw_t, bh_t = (int(x) for x in box)
-        else:
-            comp = np.isin(lab_s, group) if len(group) > 1 else lab_s == group[0]
-            comp8 = comp.view(np.uint8)
-            support = cv2.dilate(comp8, _K5).view(bool)
-            if n_labels > 2:  # other components nearby: the weights stay off them
-                support &= (lab_s == 0) | comp
-            s_s = s[ya:yb, xa:xb]
-            si = s_s[cv2.erode(comp8, _K3).view(bool)]
-            if len(si) >= 5:
-                level = float(np.partition(si, len(si) // 2)[len(si) // 2])  # median of the interior
-                if level > 0.2:
-                    self.level = level
-            wts = s_s * np.float32(1.0 / self.level)
-            np.clip(wts, 0.0, 1.0, out=wts)
-            wts *= support
-            foreign = support & ~comp & (r2[ya:yb, xa:xb] > self.foreign_tol ** 2)
-            n_foreign = int(np.count_nonzero(foreign))
-            m00, c, mu = moments_of(wts, o)
-            # the weights reach 2 px beyond the mask: test their extent against the edges
-            bu, bv, bw_t, bh_t = cv2.boundingRect((wts > 0.02).view(np.uint8))
+        comp = np.isin(lab_s, group) if len(group) > 1 else lab_s == group[0]
+        comp8 = comp.view(np.uint8)
+        support = cv2.dilate(comp8, _K5).view(bool)
+        if n_labels > 2:  # other components nearby: the weights stay off them
+            support &= (lab_s == 0) | comp
+        s_s = s[ya:yb, xa:xb]
+        si = s_s[cv2.erode(comp8, _K3).view(bool)]
+        if len(si) >= 5:
+            level = float(np.partition(si, len(si) // 2)[len(si) // 2])  # median of the interior
+            if level > 0.2:
+                self.level = level
+        wts = s_s * np.float32(1.0 / self.level)
+        np.clip(wts, 0.0, 1.0, out=wts)
+        wts *= support
+        foreign = support & ~comp & (r2[ya:yb, xa:xb] > self.foreign_tol ** 2)
+        n_foreign = int(np.count_nonzero(foreign))
+        m00, c, mu = moments_of(wts, o)
+        # the weights reach 2 px beyond the mask: test their extent against the edges
+        box = cv2.boundingRect((wts > 0.02).view(np.uint8))
+        return self._finish(origin, (h, w), o, box, (xb - xa, yb - ya), lab_s, group,
+                            (area_px, bw, bh, x0, y0), comp, wts, foreign, n_foreign, m00, c, mu,
+                            window_edge, normal)
+
+    def _finish(self, origin, hw, o, box, crop_wh, lab_s, group, group_box, comp, wts, foreign, n_foreign,
+                m00, c, mu, window_edge, normal) -> Blob:
+        """The blob from its weights (crop ``lab_s``/``wts`` at ``o``): edge tests, shape model."""
+        h, w = hw
+        bu, bv, bw_t, bh_t = box
+        area_px, bw, bh, x0, y0 = group_box
         W, H = self.image_size
         if bw_t == 0:
-            bu, bv, bw_t, bh_t = 0, 0, xb - xa, yb - ya
+            bu, bv, (bw_t, bh_t) = 0, 0, crop_wh
         tu0, tv0 = o[0] + bu, o[1] + bv
         tu1, tv1 = tu0 + bw_t - 1, tv0 + bh_t - 1
         border = tu0 <= 0 or tv0 <= 0 or tu1 >= W - 1 or tv1 >= H - 1
