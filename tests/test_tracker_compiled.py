@@ -93,6 +93,7 @@ def test_compiled_tracker_equals_reference_over_a_paper1_episode(monkeypatch):
 
     monkeypatch.setattr(StereoTracker, "update", spy)
     from vision import _compiled
+    kernels = {name: getattr(_compiled, name) for name in _compiled.SIGNATURES}
     calls = {"ring_edges": 0, "cone_axis": 0}
 
     def counting(name):
@@ -112,6 +113,10 @@ def test_compiled_tracker_equals_reference_over_a_paper1_episode(monkeypatch):
     assert seen["compared"] > 50 and {"sphere", "sphere-arcs", "ring-pole"} <= seen["methods"]
     assert min(calls.values()) > 10, calls
     assert seen["worst"] < TOL_PX, seen
+    # warm_up (when the trackers were built) compiled every signature the episode used: no
+    # kernel was first compiled or loaded inside the loop
+    for name, sigs in _compiled.SIGNATURES.items():
+        assert len(kernels[name].signatures) == len(sigs), (name, kernels[name].signatures)
 
 
 def test_compiled_components_number_as_opencv():

@@ -18,8 +18,12 @@ path of :mod:`vision.blob` (its reference in tests), in a few calls a blob inste
   sphere's outline cone).
 
 Each returns what the reference computes, or a status where the reference would raise or
-where a fit is refused (the caller then takes the reference path). Compiled on first use and
-cached in ``vision/__pycache__`` (``cache=True``).
+where a fit is refused (the caller then takes the reference path). Compiled once and cached
+in ``vision/__pycache__`` (``cache=True``). :func:`warm_up` compiles (first run, about 23 s)
+or loads from that cache (about 0.2 s) every kernel for the argument types
+:mod:`vision.blob` passes (:data:`SIGNATURES`), when a :class:`vision.stereo.StereoTracker`
+is built: so no kernel is first loaded inside a servo loop, where a paced run would miss a
+deadline (the ring-edge fit is first called at the first occlusion, seconds into a run).
 
 Size: over 500 lines because each kernel is the compiled twin of one step of vision/blob.py
 (which is the reference that tests/test_tracker_compiled.py compares it with) and is written out
@@ -31,9 +35,11 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numba import types as nt
 
-__all__ = ["edge_median", "search", "components", "blob_weights", "ray_profiles", "fit_conic", "robust_conic",
-           "cone_axis", "sphere_center", "pole_center", "ring_edges", "ring_conics"]
+__all__ = ["SIGNATURES", "warm_up", "edge_median", "search", "components", "blob_weights", "ray_profiles",
+           "fit_conic", "robust_conic", "cone_axis", "sphere_center", "pole_center", "ring_edges",
+           "ring_conics"]
 
 
 @njit(cache=True, nogil=True)
@@ -720,3 +726,38 @@ def search(p, b, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, ref, ps,
         s[ya:yb, xa:xb], r2[ya:yb, xa:xb], lab_s, group, n > 2, level, foreign_r2)
     return (0, n, lab_s, group, (area, bw, bh, x0, y0), (xa, ya, xb, yb), ambiguous, comp, wts, foreign,
             n_foreign, level, mom, box)
+
+
+def _A(dtype, ndim: int, layout: str = "C", readonly: bool = False):
+    return nt.Array(dtype, ndim, layout, readonly=readonly)
+
+
+_f4, _f8, _i8, _b = nt.float32, nt.float64, nt.int64, nt.boolean
+#: The argument types vision/blob.py calls each kernel with (tests/test_tracker_compiled.py
+#: checks that a paper-1 episode compiles no other).
+SIGNATURES = {
+    "edge_median": [(_A(_f4, 3),)],
+    "search": [(_A(_f4, 3), _A(_f4, 1), _A(_f4, 1, readonly=True), _A(_f4, 1, readonly=True), _b,
+                _f8, _f4, _f4, _i8, _A(_f8, 1), _f8, _i8, _b, _f8, _f8, _b, _f8, _f4)],
+    "sphere_center": [(_f8, _f8, _f8, _f8, _f8, _f8, _A(_f8, 2, readonly=True))],
+    "robust_conic": [(_A(_f8, 2),)],
+    "ray_profiles": [(_A(_f4, 2), _A(_f4, 2), _f4, _f4, _A(_f4, 2, readonly=True),
+                      _A(_f4, 2, readonly=True), _f8, _b)],
+    "ring_edges": [(_A(_b, 1), _A(_f8, 1), _A(_f8, 1), _A(_f8, 2, readonly=True), _f8, _f8, _f8, _f8,
+                    _f8)],
+    "ring_conics": [(_A(_f4, 2), _A(_b, 2), _f8, _f8, _f8)],
+    "cone_axis": [(_A(_f8, 2), _A(_f8, 2, readonly=True), _A(_f8, 2, readonly=True))],
+}
+
+_KERNELS = {name: globals()[name] for name in SIGNATURES}
+_warm = False
+
+
+def warm_up() -> None:
+    """Compile or load every kernel of :data:`SIGNATURES` now (once a process)."""
+    global _warm
+    if not _warm:
+        for name, sigs in SIGNATURES.items():
+            for sig in sigs:
+                _KERNELS[name].compile(sig)
+        _warm = True

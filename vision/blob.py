@@ -700,6 +700,8 @@ class BlobTracker:
         self.unmix = tuple(parse_color(c) for c in unmix)
         self.achromatic = bool(achromatic)
         self.pole_tol_px, self.pole_tol_binary_px = float(pole_tol_px), float(pole_tol_binary_px)
+        if COMPILED:
+            _compiled.warm_up()  # every kernel now, none first inside a (paced) loop
         self.reset()
 
     def reset(self) -> None:
