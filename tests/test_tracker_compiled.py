@@ -108,6 +108,7 @@ def test_compiled_tracker_equals_reference_over_a_paper1_episode(monkeypatch):
         monkeypatch.setattr(_compiled, name, counting(name))
     g = Geometry()
     spec = EpisodeSpec(geometry=g, scenario=SCENARIOS["paper-1"](g), loop=LoopConfig(max_time_s=12.0))
+    before = {name: set(k.signatures) for name, k in kernels.items()}  # other tests' calls too
     m = run_episode(spec).metrics
     assert m["converged"]
     assert seen["compared"] > 50 and {"sphere", "sphere-arcs", "ring-pole"} <= seen["methods"]
@@ -116,7 +117,8 @@ def test_compiled_tracker_equals_reference_over_a_paper1_episode(monkeypatch):
     # warm_up (when the trackers were built) compiled every signature the episode used: no
     # kernel was first compiled or loaded inside the loop
     for name, sigs in _compiled.SIGNATURES.items():
-        assert len(kernels[name].signatures) == len(sigs), (name, kernels[name].signatures)
+        new = set(kernels[name].signatures) - before[name] - {tuple(sig) for sig in sigs}
+        assert not new, (name, new)
 
 
 def test_compiled_components_number_as_opencv():
