@@ -6,8 +6,9 @@
           13-15) in the PyBullet loop. Writes DIR/report.md (each claim of the paper, our
           number beside it, a verdict HELD / PARTLY / DID NOT HOLD and the likely reason),
           the figures, results.json and episodes/*.json. A progress bar on stderr.
-          About 3 min on 2 cores (161 s measured, longer when they are shared); --quick
-          (coarser grids, fewer episodes) about 1 min (60 s measured).
+          About 1.5 min on 2 cores (84 s measured at load ~1, longer when they are shared;
+          the simulated basin's 1,088 loop runs take most of it); --quick (coarser grids,
+          fewer episodes) 26 s.
 
 Examples:
   lvs experiment paper --out out/paper
