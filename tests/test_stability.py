@@ -194,7 +194,7 @@ def test_cli_attraction_json(tmp_path):
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--movable" in bad.stderr
 
 
-@pytest.mark.parametrize("start_deg", [(0.0, 60.0, 35.0), (0.0, -20.0, 150.0), (0.0, 120.0, 140.0)])
+@pytest.mark.parametrize("start_deg", [(0.0, 60.0, 35.0), (0.0, -20.0, 150.0), (0.0, 130.0, 155.0)])
 def test_basin_loop_is_eq7_in_joint_space(start_deg):
     """The simulated basin runs ServoLoop on the kinematic plant with angular cameras; its
     joint path must be the 30 Hz Euler recursion of eq (7) with exact binocular coordinates,
@@ -214,4 +214,6 @@ def test_basin_loop_is_eq7_in_joint_space(start_deg):
         ref.append(j)
     assert conv
     assert np.abs(path - np.array(ref)).max() < 1e-9
+    if start_deg[1] == 130.0:  # this start's path is clipped at a joint limit on its way
+        assert np.any((path <= lo + 1e-12) | (path >= up - 1e-12))
     assert np.degrees(np.abs(path[-1] - TARGET)).max() < 0.1  # BASIN_TOL_PX is that tight
