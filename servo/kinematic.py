@@ -19,12 +19,12 @@ simulated basin of Sec 4. It lives in ``servo`` because its cameras are the visi
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
+from calibration.neck import binocular_from_point_neck
 from calibration.perception import PointPerception
 from plant.geometry import Geometry
 from plant.interface import Frame, rate_within_limits
@@ -129,19 +129,16 @@ class AngularCameras:
 
     def features_px(self, plant: KinematicPlant, P: np.ndarray) -> np.ndarray:
         """Pixel features ``(u^L, u^R, v^L, v^R)`` of point P [m], (4,)."""
-        g, cam, z = plant.geometry, plant.camera, plant.neck_angle()
-        X, Y, Z = np.asarray(P, dtype=float) - g.head  # then seen from the neck-turned base
-        X, Z = math.cos(z) * X - math.sin(z) * Z, math.sin(z) * X + math.cos(z) * Z
-        zbar = math.hypot(Y, Z)  # as binocular_from_point: the angles fixating P
-        a = (math.atan2(X + g.E, zbar), math.atan2(X - g.E, zbar), math.atan2(Y, Z))
-        x = [math.tan(d) if abs(d) < math.pi / 2 else math.nan
-             for d in np.subtract(a, plant._alpha)]
+        g, cam = plant.geometry, plant.camera
+        a = angles_from_binocular(binocular_from_point_neck(P, g.head, g.E, plant.neck_angle()))
+        d = a - plant.camera_angles()
+        x = np.where(np.abs(d) < np.pi / 2, np.tan(d), np.nan)
         return np.array([cam.u0 + cam.px * x[0], cam.u0 + cam.px * x[1],
                          cam.v0 + cam.py * x[2], cam.v0 + cam.py * x[2]])
 
     def project(self, plant: KinematicPlant, side: str, P: np.ndarray) -> np.ndarray:
         """Pixel (u, v) of P in the ``side`` image."""
-        I, e = self.features_px(plant, P), ("left", "right").index(side)
+        I, e = plant.features_px(P), ("left", "right").index(side)
         return np.array([I[e], I[2 + e]])
 
 
@@ -192,6 +189,7 @@ class KinematicPlant:
         self._u, self._w, self._v = np.zeros(3), np.zeros(3), np.zeros(3)
         self.time = 0.0
         self._poses = None  # camera poses of the current camera angles, computed once
+        self._features: dict = {}  # this period's features of a point (centres and truth alike)
         self._seen: deque = deque(maxlen=self.latency_frames + 1)  # the last periods' centres
         self._seen.append(self._centres())
 
@@ -212,7 +210,7 @@ class KinematicPlant:
         self._alpha = self._alpha + w * dt
         self._zeta += float(rate_within_limits(self._w_neck, self._zeta, g.neck_limit, dt)) * dt
         self.time += self.FRAME_DT
-        self._poses = None
+        self._poses, self._features = None, {}
         self._seen.append(self._centres())
 
     def joint_angles(self) -> np.ndarray:
@@ -246,10 +244,17 @@ class KinematicPlant:
         return Frame(self.time, None, (0, 0),
                      {name: (I[m, e], I[m, 2 + e]) for m, name in enumerate(("hand", "target"))})
 
+    def features_px(self, P: np.ndarray) -> np.ndarray:
+        """The cameras' exact features of point P this period, (4,) [px] (computed once)."""
+        key = np.asarray(P, dtype=float).tobytes()
+        if key not in self._features:
+            self._features[key] = self.cameras.features_px(self, P)
+        return self._features[key]
+
     def _centres(self) -> np.ndarray:
         """Centres seen now, (2, 4) [px] (hand, target), with this period's noise."""
-        I = np.stack([self.cameras.features_px(self, self.hand_position()),
-                      self.cameras.features_px(self, self._target)
+        I = np.stack([self.features_px(self.hand_position()),
+                      self.features_px(self._target)
                       if self._target is not None else np.full(4, np.nan)])
         if self.noise_px > 0:
             I = I + self._rng.normal(0.0, self.noise_px, I.shape)
