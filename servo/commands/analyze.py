@@ -48,7 +48,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "'j2>=30,j1<=120' (deg); '' for the joint limits alone (default j2>=30)")
     p.add_argument("--basin-deg", type=float, default=5.0, metavar="STEP",
                    help="attraction: start grid step of the simulated basin, one servo-loop run "
-                   "per start (default 5: 1,088 starts, about a minute) [deg]")
+                   "per start (default 5: 1,088 starts, 1-2 min) [deg]")
     p.add_argument("--neck-deg", default="-20,0,20", metavar="Z1,Z2,...",
                    help="geometry: neck angles at which Sec 2.4's folding of zeta into theta is "
                    "measured [deg] (default -20,0,20)")
