@@ -147,6 +147,9 @@ LATER = ("neck_angle",)
 _VALIDITY = {"hand_raw": "hand_valid", "hand_smooth": "hand_valid",
              "target_raw": "target_valid", "target_smooth": "target_valid"}
 _CAMERA_KEYS = ("px", "py", "u0", "v0", "width", "height")
+#: What an omitted optional field is stored as (one frame): NaN for floats, -1 for integers.
+_UNKNOWN = {name: -1 if spec.dtype is int else np.nan for name, spec in FIELDS.items()}
+_REQUIRED = [name for name, spec in FIELDS.items() if spec.required]
 
 
 def package_version() -> str:
@@ -322,26 +325,32 @@ class RunLogWriter:
                 grown = np.empty((2 * len(a), *a.shape[1:]), dtype=a.dtype)
                 grown[: self._n] = a[: self._n]
                 self._buf[name] = grown
-        row = {}
+        n, buf = self._n, self._buf
+        for name in _REQUIRED:
+            if frame.get(name) is None:
+                raise LogError(f"log {self.path}: frame {n} lacks required field {name!r}")
+        usual = True  # every value an array of its field's shape (or a number for a scalar field)
         for name, spec in FIELDS.items():
             value = frame.get(name)
             if value is None:
-                if spec.required:
-                    raise LogError(f"log {self.path}: frame {self._n} lacks required field {name!r}")
-                row[name] = _unknown(spec, ())
-            else:
-                row[name] = np.asarray(value, dtype=spec.dtype)
-        # a frame of right shapes, finite numbers where NaN is not allowed and no inf is valid at
-        # a glance (the usual one); any other is checked field by field, and may still be valid
-        if not (all(a.shape == FIELDS[name].shape for name, a in row.items())
-                and np.isfinite(np.concatenate([row[name].reshape(-1) for name in _STRICT])).all()
-                and not np.isinf(np.concatenate([row[name].reshape(-1) for name in _LOOSE])).any()):
-            _check_frames({name: a[None] for name, a in row.items()}, f"log {self.path}, frame {self._n}")
-        if self._n and row["t"] < self._buf["t"][self._n - 1]:
-            raise LogError(f"log {self.path}: frame {self._n} has t={float(row['t'])}, "
+                value = _UNKNOWN[name]
+            elif not (value.shape == spec.shape if isinstance(value, (np.ndarray, np.generic))
+                      else not spec.shape and isinstance(value, (float, int))):
+                usual = False
+                break
+            buf[name][n] = value
+        # such a frame with finite numbers where NaN is not allowed and no inf is valid at a
+        # glance (the usual one); any other is checked field by field, and may still be valid
+        if not (usual and np.isfinite(np.concatenate([buf[name][n].reshape(-1) for name in _STRICT])).all()
+                and not np.isinf(np.concatenate([buf[name][n].reshape(-1) for name in _LOOSE])).any()):
+            row = {name: _unknown(spec, ()) if frame.get(name) is None
+                   else np.asarray(frame[name], dtype=spec.dtype) for name, spec in FIELDS.items()}
+            _check_frames({name: a[None] for name, a in row.items()}, f"log {self.path}, frame {n}")
+            for name, a in row.items():
+                buf[name][n] = a
+        if n and buf["t"][n] < buf["t"][n - 1]:
+            raise LogError(f"log {self.path}: frame {n} has t={float(buf['t'][n])}, "
                            f"before the previous frame")
-        for name, a in row.items():
-            self._buf[name][self._n] = a
         self._n += 1
         if time.monotonic() - self._last_flush >= self._interval:
             self.flush()

@@ -91,6 +91,7 @@ class FeatureSmoother:
         self.max_coast = max_coast
         self.v0_sigma = v0_sigma
         self.reacquire, self.reacquire_step = int(reacquire), float(reacquire_step)
+        self._gate_floor_I = gate_floor ** 2 * np.eye(n)
         self.reset()
 
     def reset(self) -> None:
@@ -170,9 +171,10 @@ class FeatureSmoother:
             raise SmootherLostError("smoother: track already lost; call reset()")
         self.kf.predict()
         measured = zz is not None
-        if measured:
-            y = zz - (self.kf.H @ self.kf.x)[:, 0]
-            S = self.kf.H @ self.kf.P @ self.kf.H.T + self.kf.R + self.gate_floor ** 2 * np.eye(self.n)
+        if measured:  # H = [I 0]: H x^- and H P^- H^T are the position block (the same numbers)
+            n = self.n
+            y = zz - self.kf.x[:n, 0]
+            S = self.kf.P[:n, :n] + self.kf.R + self._gate_floor_I
             self.last_d2 = float(y @ np.linalg.solve(S, y))
             if self.last_d2 > self.gate:
                 self.rejected += 1
