@@ -166,22 +166,28 @@ class SettledError:
 
     def reset(self) -> None:
         """Forget the window (after a restart, a resumption)."""
-        self._raw: deque = deque(maxlen=self.frames)
-        self._smooth: deque = deque(maxlen=self.frames)
+        # the errors of the last ``frames`` periods, raw and smoothed, each kept twice (rows i
+        # and i + frames): the window in time order is always one contiguous slice
+        width = 2 if self.planar else 3
+        self._raw = np.zeros((2 * self.frames, width))
+        self._smooth = np.zeros((2 * self.frames, width))
+        self._n = 0  # periods added
         self.tolerance_px = self.settled_px = self.frame_tolerance_px = float("nan")
 
     def update(self, err_px: float, percept) -> bool:
         """Add one period's percept (``raw`` and ``smooth``, each shape (2, 4) [px]; ``err_px``
         is not used); True when converged."""
-        raw, smooth = percept.raw, percept.smooth
-        self._raw.append(servo_error(raw, self.planar))
-        self._smooth.append(servo_error(smooth, self.planar))
-        if len(self._smooth) < self.frames:
+        i, n = self._n % self.frames, self.frames
+        self._raw[i] = self._raw[i + n] = servo_error(percept.raw, self.planar)
+        self._smooth[i] = self._smooth[i + n] = servo_error(percept.smooth, self.planar)
+        self._n += 1
+        if self._n < n:
             return False
-        s = np.array(self._smooth)
+        first = self._n % n  # the oldest period of the window
+        s = self._smooth[first:first + n]
         if not np.isfinite(s).all():
             return False
-        steps = np.diff(np.array(self._raw), axis=0)
+        steps = np.diff(self._raw[first:first + n], axis=0)
         steps = steps[np.isfinite(steps).all(axis=1)]
         if len(steps) < 2:
             return False

@@ -126,8 +126,10 @@ def binocular_from_image(I: np.ndarray, alpha: np.ndarray | None = None,
         I = np.arctan(I)
     elif form != "linear":
         raise ValueError(f"form must be 'linear' or 'atan', got {form!r}")
-    V = np.stack([I[..., 0] - I[..., 1], 0.5 * (I[..., 0] + I[..., 1]),
-                  0.5 * (I[..., 2] + I[..., 3])], axis=-1)
+    V = np.empty(I.shape[:-1] + (3,))
+    V[..., 0] = I[..., 0] - I[..., 1]
+    V[..., 1] = 0.5 * (I[..., 0] + I[..., 1])
+    V[..., 2] = 0.5 * (I[..., 2] + I[..., 3])
     if alpha is not None:
         V = V + binocular_from_angles(alpha)
     return V

@@ -83,8 +83,10 @@ class StereoFeatures:
 def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray:
     """(X^L, X^R, Y^L, Y^R) [px], shape (..., 4) -> normalised ``((u - u0)/px, ..., (v - v0)/py)``."""
     I_px = np.asarray(I_px, dtype=float)
-    return np.concatenate([(I_px[..., :2] - camera.u0) / camera.px,
-                           (I_px[..., 2:] - camera.v0) / camera.py], axis=-1)
+    I = np.empty(I_px.shape)
+    I[..., :2] = (I_px[..., :2] - camera.u0) / camera.px
+    I[..., 2:] = (I_px[..., 2:] - camera.v0) / camera.py
+    return I
 
 
 class StereoTracker:
