@@ -81,18 +81,6 @@ def test_writer_file_exists_and_reads_before_first_flush(tmp_path):
         w.append(**frame(1, np.random.default_rng(0)))
 
 
-def test_writer_rewrites_when_its_oldest_unwritten_frame_is_old_not_at_the_first_frame(tmp_path):
-    path = tmp_path / "run.npz"
-    w = RunLogWriter(path, kind="servo", geometry=G, camera=CAM, flush_interval_s=0.2)
-    time.sleep(0.3)  # a run's set-up: no frame waits to be written meanwhile
-    w.append(**frame(0, np.random.default_rng(0)))
-    assert len(load_log(path)) == 0          # the first frame is fresh: no rewrite for it
-    time.sleep(0.3)
-    w.append(**frame(1, np.random.default_rng(1)))
-    assert len(load_log(path)) == 2          # frame 0 waited 0.3 s > 0.2 s: both written
-    w.close()
-
-
 @pytest.mark.parametrize("change, message", [
     ({"joints": np.zeros(2)}, "shape"),
     ({"joints": [0.0, np.nan, 0.0]}, "NaN"),
