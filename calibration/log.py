@@ -63,12 +63,10 @@ Schema version 2 added ``marker_state``, ``blob_state``, ``window_px``, ``predic
 positions; a version-1 log still loads, with those fields unknown (-1) or NaN.
 
 Durability: :class:`RunLogWriter` keeps the frames in memory and rewrites the whole file
-atomically (temporary file + ``os.replace``) when its oldest frame not yet written is about a
-second old, and at close, so a Ctrl-C or a kill leaves the last complete file, missing at
-most about the last second (the time spent before the first frame, e.g. setting up a run,
-is no reason to rewrite the file at that frame). The interval grows when a rewrite gets
-expensive: the next rewrite waits at least ten times as long as the last one took, so
-writing takes at most about a tenth of the run's time.
+atomically (temporary file + ``os.replace``) at most about once a second and at close, so a
+Ctrl-C or a kill leaves the last complete file, missing at most about the last second. The
+interval grows when a rewrite gets expensive: the next rewrite waits at least ten times as
+long as the last one took, so writing takes at most about a tenth of the run's time.
 """
 
 from __future__ import annotations
@@ -267,8 +265,8 @@ class RunLogWriter:
     extra : dict, optional
         Free-form JSON-serialisable metadata (the motion, the region, the law, ...).
     flush_interval_s : float
-        Longest wall time a frame waits to be written (default 1 s), stretched so that
-        rewriting stays below ~10 % of the wall time.
+        Longest wall time between rewrites (default 1 s), stretched so that rewriting
+        stays below ~10 % of the wall time.
 
     Use as a context manager, or call :meth:`close`; :meth:`append` takes one frame.
     """
@@ -292,8 +290,7 @@ class RunLogWriter:
         self.flush_interval_s = float(flush_interval_s)
         self._n = 0
         self._buf = {name: np.empty((64, *spec.shape), dtype=spec.dtype) for name, spec in FIELDS.items()}
-        self._written = 0  # frames in the file
-        self._unwritten_since = 0.0  # when the first frame not in the file was appended
+        self._last_flush = time.monotonic()
         self._interval = self.flush_interval_s
         self._closed = False
         self.flush()
@@ -355,10 +352,7 @@ class RunLogWriter:
             raise LogError(f"log {self.path}: frame {n} has t={float(buf['t'][n])}, "
                            f"before the previous frame")
         self._n += 1
-        now = time.monotonic()
-        if self._written == n:
-            self._unwritten_since = now
-        if now - self._unwritten_since >= self._interval:
+        if time.monotonic() - self._last_flush >= self._interval:
             self.flush()
 
     def flush(self) -> None:
@@ -374,7 +368,7 @@ class RunLogWriter:
             raise LogError(f"log {self.path}: cannot write ({exc.strerror or exc})") from None
         now = time.monotonic()
         self._interval = max(self.flush_interval_s, 10.0 * (now - t0))
-        self._written = self._n
+        self._last_flush = now
 
     def close(self) -> None:
         """Write every frame and close; further appends are an error."""
