@@ -94,14 +94,15 @@ def test_compiled_tracker_equals_reference_over_a_paper1_episode(monkeypatch):
     monkeypatch.setattr(StereoTracker, "update", spy)
     from vision import _compiled
     kernels = {name: getattr(_compiled, name) for name in _compiled.SIGNATURES}
-    calls = {"ring_edges": 0, "cone_axis": 0}
+    calls = {"ring_pole": 0, "cone_axis": 0}  # ring_pole: the calls that took the rays (status 1)
 
     def counting(name):
         kernel = getattr(_compiled, name)
 
         def counted(*a):
-            calls[name] += 1
-            return kernel(*a)
+            out = kernel(*a)
+            calls[name] += name != "ring_pole" or out[0] == 1
+            return out
         return counted
 
     for name in calls:  # the occlusion-proof estimators' compiled parts run in this episode

@@ -39,7 +39,7 @@ from numba import types as nt
 
 __all__ = ["SIGNATURES", "warm_up", "edge_median", "search", "components", "blob_weights", "ray_profiles",
            "fit_conic", "robust_conic", "cone_axis", "sphere_center", "pole_center", "ring_edges",
-           "ring_conics"]
+           "ring_conics", "ring_pole"]
 
 
 @njit(cache=True, nogil=True)
@@ -511,6 +511,55 @@ def ring_conics(w, ring, ou, ov, box_var):  # pragma: no cover (compiled)
     return 0, outer, inner
 
 
+@njit(cache=True, nogil=True)
+def ring_pole(wts, comp, foreign, ou, ov, cu, cv, l0, l1, l2, tol_px, tol_binary_px, ray_u, ray_v, dirs,
+              step, grid32, box_var):  # pragma: no cover (compiled)
+    """:meth:`vision.blob.BlobTracker._ring_pole` in one call: :func:`ring_conics`' two edges and
+    their poles, kept when they agree within ``tol_px`` (``tol_binary_px`` when no weight lies
+    strictly between 0.02 and 0.98), else ``ring_center``: :func:`ray_profiles` from the centroid
+    ``(cu, cv)`` (full-image pixels; ``wts`` starts at ``(ou, ov)``) along the rays
+    ``ray_u``/``ray_v``/``dirs`` of :func:`vision.blob._rays`, then :func:`ring_edges`.
+
+    Returns (status, u, v, n_rays_used): status 0 the edges' poles, 1 the rays' (the centre
+    (u, v) [px] either way), 2 no weight, 3 fewer than 12 clear rays, 4 a conic fit refused
+    (the caller takes the reference ``ring_center``).
+    """
+    status, outer, inner = ring_conics(wts, comp, ou, ov, box_var)
+    if status == 2:
+        return 2, 0.0, 0.0, 0
+    if status == 0:
+        uo, vo = pole_center(outer, l0, l1, l2)
+        ui, vi = pole_center(inner, l0, l1, l2)
+        coverage = False
+        h, wd = wts.shape
+        for i in range(h):
+            for j in range(wd):
+                if wts[i, j] > 0.02 and wts[i, j] < 0.98:
+                    coverage = True
+                    break
+            if coverage:
+                break
+        tol = tol_px if coverage else tol_binary_px
+        if np.hypot(uo - ui, vo - vi) < tol:
+            return 0, 0.5 * (uo + ui), 0.5 * (vo + vi), 0
+    f32 = np.empty(foreign.shape, np.float32)
+    for i in range(foreign.shape[0]):
+        for j in range(foreign.shape[1]):
+            f32[i, j] = np.float32(1.0) if foreign[i, j] else np.float32(0.0)
+    du, dv = cu - ou, cv - ov  # the centroid in wts' pixels
+    _, A0, A1, ok, _ = ray_profiles(wts, f32, np.float32(du), np.float32(dv), ray_u, ray_v, step, grid32)
+    n_ok = 0
+    for r in range(len(ok)):
+        if ok[r]:
+            n_ok += 1
+    if n_ok < 12:
+        return 3, 0.0, 0.0, n_ok
+    status, u, v = ring_edges(ok, A0, A1, dirs, ou + du, ov + dv, l0, l1, l2)
+    if status != 0:
+        return 4, 0.0, 0.0, n_ok
+    return 1, u, v, n_ok
+
+
 # ----- the window's segmentation: background, score, mask, components and the chosen blob ----
 
 @njit(cache=True, nogil=True)
@@ -747,6 +796,9 @@ SIGNATURES = {
                     _f8)],
     "ring_conics": [(_A(_f4, 2), _A(_b, 2), _f8, _f8, _f8)],
     "cone_axis": [(_A(_f8, 2), _A(_f8, 2, readonly=True), _A(_f8, 2, readonly=True))],
+    "ring_pole": [(_A(_f4, 2), _A(_b, 2), _A(_b, 2), _f8, _f8, _f8, _f8, _f8, _f8, _f8, _f8, _f8,
+                   _A(_f4, 2, readonly=True), _A(_f4, 2, readonly=True), _A(_f8, 2, readonly=True), _f8, _b,
+                   _f8)],
 }
 
 _KERNELS = {name: globals()[name] for name in SIGNATURES}

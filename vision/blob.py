@@ -437,6 +437,15 @@ def _rays(n_rays: int, n_samples: int):
     return out
 
 
+def _ray_table(shape: tuple[int, int], c0: Sequence[float], origin: Sequence[float], n_rays: int):
+    """:func:`_rays` reaching from ``c0`` (full image) to the farthest corner of an array of this
+    ``shape`` whose top-left pixel is at ``origin``."""
+    h, wd = shape
+    cu, cv = float(c0[0]) - float(origin[0]), float(c0[1]) - float(origin[1])
+    du, dv = max(abs(cu), abs(wd - 1 - cu)), max(abs(cv), abs(h - 1 - cv))
+    return _rays(n_rays, int(math.hypot(du, dv) / _RAY_STEP) + 2)  # to the farthest corner
+
+
 def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
                    foreign: np.ndarray | None, n_rays: int, return_profiles: bool = False):
     """Coverage integrals ``A0 = int w drho``, ``A1 = int w rho drho`` along rays from ``c0``.
@@ -446,11 +455,8 @@ def _ray_integrals(w: np.ndarray, origin: Sequence[float], c0: Sequence[float],
     the sampled profiles (n_rays, n_samples) and whether each starts inside (above 0.95) and
     leaves once (never rises by more than 0.05 after falling).
     """
-    h, wd = w.shape
     c = np.array([float(c0[0]) - float(origin[0]), float(c0[1]) - float(origin[1])])
-    du, dv = max(abs(c[0]), abs(wd - 1 - c[0])), max(abs(c[1]), abs(h - 1 - c[1]))
-    rho_max = math.hypot(du, dv)  # to the farthest corner
-    rho, dirs, ray_u, ray_v = _rays(n_rays, int(rho_max / _RAY_STEP) + 2)
+    rho, dirs, ray_u, ray_v = _ray_table(w.shape, c0, origin, n_rays)
     if COMPILED:  # the same samples as cv2.remap's, in one pass
         f32 = np.zeros((0, 0), np.float32) if foreign is None else foreign.astype(np.float32)
         ws, A0, A1, ok, once = _compiled.ray_profiles(w.astype(np.float32, copy=False), f32, np.float32(c[0]),
@@ -837,6 +843,20 @@ class BlobTracker:
         apart. Otherwise :func:`ring_center`, which drops the rays through the hidden sector.
         """
         wts, o, foreign, c, _, comp = self._last_weights
+        if COMPILED:  # conics, poles, agreement test and the rays in one call
+            l0, l1, l2 = _vanishing_line(normal, self.camera)
+            _, dirs, ray_u, ray_v = _ray_table(wts.shape, c, o, 72)
+            status, u, v, n_ok = _compiled.ring_pole(
+                wts, comp, foreign, float(o[0]), float(o[1]), float(c[0]), float(c[1]), l0, l1, l2,
+                self.pole_tol_px, self.pole_tol_binary_px, ray_u, ray_v, dirs, _RAY_STEP, _remap_grid32(),
+                _BOX_VARIANCE)
+            if status <= 1:
+                return np.array([u, v])
+            if status == 2:
+                raise FeatureLostError("blob has no weight")
+            if status == 3:
+                raise FeatureLostError(f"ring: only {n_ok} of 72 rays see an unoccluded ring")
+            return ring_center(wts, o, c, self.camera, normal, foreign)[0]  # a fit refused: the reference
         conics = ring_conics(wts, comp, o)
         if conics is not None:
             p_out, p_in = (pole_center(C, normal, self.camera) for C in conics)
