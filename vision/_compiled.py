@@ -39,7 +39,7 @@ from numba import types as nt
 
 __all__ = ["SIGNATURES", "warm_up", "edge_median", "search", "components", "blob_weights", "ray_profiles",
            "fit_conic", "robust_conic", "cone_axis", "sphere_center", "pole_center", "ring_edges",
-           "ring_conics", "ring_pole"]
+           "ring_conics", "ring_pole", "track_blob"]
 
 
 @njit(cache=True, nogil=True)
@@ -777,6 +777,52 @@ def search(p, b, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, ref, ps,
             n_foreign, level, mom, box)
 
 
+@njit(cache=True, nogil=True)
+def track_blob(p, b, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, r_area, r_width, r_height, ps,
+               side_ref, disc, pu, pv, has_pred, level, foreign_r2, ou, ov, W, H, window_edge, sphere, K,
+               box_var):  # pragma: no cover (compiled)
+    """:func:`search` (``ref = (r_area, r_width, r_height)``) and what :meth:`vision.blob.BlobTracker._finish`
+    computes from its result, in one call: the weights' centroid and central second moments
+    (full-image pixels), the edge tests of the box of the weights above 0.02 (``border``: on the
+    ``W x H`` image's edge; ``cut``: with ``window_edge``, on the edge of the region, whose top-left
+    pixel is at ``(ou, ov)``) and, with ``sphere``, for a whole blob with fewer than two foreign
+    pixels, :func:`sphere_center` (NaN where its conic is not finite).
+
+    Returns (status, lab crop, group, (area, width, height, left, top), ambiguous, comp, wts, foreign,
+    n_foreign, level, (cu, cv, muu, muv, mvv, m00), (crop left, crop top) in the full image, border,
+    cut, (u, v) of the sphere's centre); status 1: no candidate, 2: no weight.
+    """
+    ref = np.empty(3)
+    ref[0], ref[1], ref[2] = r_area, r_width, r_height
+    (status, _, lab_s, group, gbox, crop, ambiguous, comp, wts, foreign, n_foreign, level, mom,
+     box) = search(p, b, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, ref, ps, side_ref, disc,
+                   pu, pv, has_pred, level, foreign_r2)
+    xa, ya, xb, yb = crop
+    o0, o1 = ou + xa, ov + ya
+    m00 = mom[0]
+    if status == 0 and m00 <= 0:
+        status = 2
+    if status != 0:
+        return (status, lab_s, group, gbox, ambiguous, comp, wts, foreign, n_foreign, level,
+                (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (o0, o1), False, False, (np.nan, np.nan))
+    cu, cv = mom[1] / m00 + o0, mom[2] / m00 + o1
+    muu, muv, mvv = mom[3] / m00, mom[4] / m00, mom[5] / m00
+    bu, bv, bw_t, bh_t = box[0], box[1], box[2], box[3]
+    if bw_t == 0:
+        bu, bv, bw_t, bh_t = 0, 0, xb - xa, yb - ya
+    tu0, tv0 = o0 + bu, o1 + bv
+    tu1, tv1 = tu0 + bw_t - 1, tv0 + bh_t - 1
+    h, wd = p.shape[0], p.shape[1]
+    border = tu0 <= 0 or tv0 <= 0 or tu1 >= W - 1 or tv1 >= H - 1
+    cut = (window_edge and (tu0 <= ou or tv0 <= ov or tu1 >= ou + wd - 1 or tv1 >= ov + h - 1)
+           and not border)
+    su, sv = np.nan, np.nan
+    if sphere and not border and not cut and n_foreign < 2:
+        su, sv = sphere_center(cu, cv, muu, muv, mvv, box_var, K)
+    return (status, lab_s, group, gbox, ambiguous, comp, wts, foreign, n_foreign, level,
+            (cu, cv, muu, muv, mvv, m00), (o0, o1), border, cut, (su, sv))
+
+
 def _A(dtype, ndim: int, layout: str = "C", readonly: bool = False):
     return nt.Array(dtype, ndim, layout, readonly=readonly)
 
@@ -796,6 +842,9 @@ SIGNATURES = {
                     _f8)],
     "ring_conics": [(_A(_f4, 2), _A(_b, 2), _f8, _f8, _f8)],
     "cone_axis": [(_A(_f8, 2), _A(_f8, 2, readonly=True), _A(_f8, 2, readonly=True))],
+    "track_blob": [(_A(_f4, 3), _A(_f4, 1), _A(_f4, 1, readonly=True), _A(_f4, 1, readonly=True), _b, _f8,
+                    _f4, _f4, _i8, _f8, _f8, _f8, _f8, _i8, _b, _f8, _f8, _b, _f8, _f4, _i8, _i8, _i8, _i8,
+                    _b, _b, _A(_f8, 2, readonly=True), _f8)],
     "ring_pole": [(_A(_f4, 2), _A(_b, 2), _A(_b, 2), _f8, _f8, _f8, _f8, _f8, _f8, _f8, _f8, _f8,
                    _A(_f4, 2, readonly=True), _A(_f4, 2, readonly=True), _A(_f8, 2, readonly=True), _f8, _b,
                    _f8)],

@@ -71,6 +71,8 @@ MARKER_COLORS = {"hand": (255.0, 0.0, 0.0), "target": (0.0, 255.0, 0.0)}
 """The plant's flat marker colours (RGB): hand sphere pure red, target ring pure green."""
 
 _BOX_VARIANCE = 1.0 / 12.0  # variance a pixel's box filter adds to a coverage image [px^2]
+_NO_K = np.eye(3)  # the compiled pass's intrinsics argument for a tracker without a camera (shape "disc")
+_NO_K.flags.writeable = False
 _K3, _K5 = np.ones((3, 3), np.uint8), np.ones((5, 5), np.uint8)
 
 
@@ -911,33 +913,36 @@ class BlobTracker:
         return dataclasses.replace(blob, ambiguous=True) if ambiguous else blob
 
     def _search_compiled(self, p, b, dd, w, origin, pred, validate, window_edge, normal) -> Blob:
-        """:meth:`_search` with the score, mask, components, candidates, choice and weights in
-        one compiled call (:func:`vision._compiled.search`); the same blob."""
+        """:meth:`_search` with the score, mask, components, candidates, choice, weights, moments,
+        edge tests and the sphere's centre in one compiled call (:func:`vision._compiled.track_blob`);
+        the same blob."""
         grey = not self.achromatic  # a mostly grey pixel is never the marker, in either path
-        wa = _score_vector(tuple(self.color), tuple(b.tolist()), self.unmix, True)[1] if grey else w
-        ref = self._ref if validate and self._ref is not None else (-1, 0, 0)
-        side_ref = max(self._ref[1], self._ref[2]) if self._ref is not None and self.last is not None else -1
-        has_pred = pred is not None
-        pu, pv = (float(pred[0]) - origin[0], float(pred[1]) - origin[1]) if has_pred else (0.0, 0.0)
-        (status, n_labels, lab_s, group, (area_px, bw, bh, x0, y0), (xa, ya, xb, yb), ambiguous, comp, wts,
-         foreign, n_foreign, level, mom, box) = _compiled.search(
+        wa = _score_vector(self.color, tuple(b.tolist()), self.unmix, True)[1] if grey else w
+        ref = self._ref
+        r_a, r_w, r_h = (float(x) for x in ref) if validate and ref is not None else (-1.0, 0.0, 0.0)
+        side_ref = max(ref[1], ref[2]) if ref is not None and self.last is not None else -1
+        if pred is None:
+            pu = pv = 0.0
+        else:
+            pu, pv = float(pred[0]) - origin[0], float(pred[1]) - origin[1]
+        W, H = self.image_size
+        (status, lab_s, group, group_box, ambiguous, comp, wts, foreign, n_foreign, level,
+         (cu, cv, muu, muv, mvv, m00), o, border, cut, sphere_uv) = _compiled.track_blob(
             p, b, w, wa, grey, 1.0 / dd, np.float32(0.5 * self.level), np.float32(0.36), self.min_pixels,
-            np.array(ref, dtype=float), self.p_s, side_ref, self.shape == "disc", pu, pv, has_pred,
-            float(self.level), np.float32(self.foreign_tol ** 2))
-        if status:
+            r_a, r_w, r_h, self.p_s, side_ref, self.shape == "disc", pu, pv, pred is not None,
+            float(self.level), np.float32(self.foreign_tol ** 2), origin[0], origin[1], W, H, window_edge,
+            self.shape == "sphere", _intrinsics(self.camera)[0] if self.camera is not None else _NO_K,
+            _BOX_VARIANCE)
+        if status == 1:
             what = "matching the previous blob" if validate else "of colour"
             raise FeatureLostError(f"no blob {what} {tuple(int(c) for c in self.color)} in the "
                                    f"{p.shape[1]}x{p.shape[0]} region at {origin}")
         self.level = level
-        m00 = float(mom[0])
-        if m00 <= 0:
+        if status == 2:
             raise FeatureLostError("blob has no weight")
-        o = (origin[0] + int(xa), origin[1] + int(ya))
-        c = np.array([mom[1] / m00 + o[0], mom[2] / m00 + o[1]])
-        mu = np.array([[mom[3], mom[4]], [mom[4], mom[5]]]) / m00
-        blob = self._finish(origin, p.shape[:2], o, (int(x) for x in box), (xb - xa, yb - ya), lab_s,
-                            list(group), (int(area_px), int(bw), int(bh), int(x0), int(y0)), comp, wts,
-                            foreign, n_foreign, m00, c, mu, window_edge, normal)
+        mu = np.array([[muu, muv], [muv, mvv]])
+        blob = self._conclude(origin, o, lab_s, group, group_box, comp, wts, foreign, n_foreign, m00,
+                              (cu, cv), mu, border, cut, normal, sphere_uv)
         return dataclasses.replace(blob, ambiguous=True) if ambiguous else blob
 
     def _group(self, i: int, stats: np.ndarray, cand: list[int]) -> list[int]:
@@ -1006,7 +1011,6 @@ class BlobTracker:
         """The blob from its weights (crop ``lab_s``/``wts`` at ``o``): edge tests, shape model."""
         h, w = hw
         bu, bv, bw_t, bh_t = box
-        area_px, bw, bh, x0, y0 = group_box
         W, H = self.image_size
         if bw_t == 0:
             bu, bv, (bw_t, bh_t) = 0, 0, crop_wh
@@ -1015,6 +1019,14 @@ class BlobTracker:
         border = tu0 <= 0 or tv0 <= 0 or tu1 >= W - 1 or tv1 >= H - 1
         cut = window_edge and (tu0 <= origin[0] or tv0 <= origin[1] or tu1 >= origin[0] + w - 1
                                or tv1 >= origin[1] + h - 1) and not border
+        return self._conclude(origin, o, lab_s, group, group_box, comp, wts, foreign, n_foreign, m00, c, mu,
+                              border, cut, normal)
+
+    def _conclude(self, origin, o, lab_s, group, group_box, comp, wts, foreign, n_foreign, m00, c, mu,
+                  border, cut, normal, sphere_uv=None) -> Blob:
+        """The blob from its weights and edge tests: flags, shape model, the reference size.
+        ``sphere_uv``: :func:`sphere_center` already computed (the compiled path), NaN if refused."""
+        area_px, bw, bh, x0, y0 = group_box
         self._cut = bool(cut)
         partial = bool(border or cut or n_foreign >= 2)
         whole = not border and not cut
@@ -1022,7 +1034,13 @@ class BlobTracker:
         centre, method = c, "centroid"
         if self.shape == "sphere" and whole:
             if n_foreign < 2:
-                centre, method = sphere_center(c, mu, self.camera), "sphere"
+                if sphere_uv is not None and math.isfinite(sphere_uv[0]) and math.isfinite(sphere_uv[1]):
+                    centre = sphere_uv
+                elif sphere_uv is not None:  # no finite conic: the reference
+                    centre = sphere_center_from_conic(conic_from_moments(c, mu), self.camera)
+                else:
+                    centre = sphere_center(c, mu, self.camera)
+                method = "sphere"
             else:
                 try:
                     pieces = [lab_s == j for j in group]
