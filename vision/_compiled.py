@@ -778,10 +778,13 @@ def search(p, b, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, ref, ps,
 
 
 @njit(cache=True, nogil=True)
-def track_blob(p, b, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, r_area, r_width, r_height, ps,
-               side_ref, disc, pu, pv, has_pred, level, foreign_r2, ou, ov, W, H, window_edge, sphere, K,
-               box_var):  # pragma: no cover (compiled)
-    """:func:`search` (``ref = (r_area, r_width, r_height)``) and what :meth:`vision.blob.BlobTracker._finish`
+def track_blob(p, bg, has_bg, b_last, known, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, r_area,
+               r_width, r_height, ps, side_ref, disc, pu, pv, has_pred, level, foreign_r2, ou, ov, W, H,
+               window_edge, sphere, K, box_var):  # pragma: no cover (compiled)
+    """The window's background ``b`` (``bg`` if ``has_bg``, else :func:`edge_median`), then, if the
+    score vectors ``w``, ``wa`` and ``inv_dd`` given are those of ``b`` (``known`` and ``b`` equals
+    ``b_last``; else status 3: the caller computes them for ``b`` and calls again),
+    :func:`search` (``ref = (r_area, r_width, r_height)``) and what :meth:`vision.blob.BlobTracker._finish`
     computes from its result, in one call: the weights' centroid and central second moments
     (full-image pixels), the edge tests of the box of the weights above 0.02 (``border``: on the
     ``W x H`` image's edge; ``cut``: with ``window_edge``, on the edge of the region, whose top-left
@@ -790,8 +793,17 @@ def track_blob(p, b, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, r_ar
 
     Returns (status, lab crop, group, (area, width, height, left, top), ambiguous, comp, wts, foreign,
     n_foreign, level, (cu, cv, muu, muv, mvv, m00), (crop left, crop top) in the full image, border,
-    cut, (u, v) of the sphere's centre); status 1: no candidate, 2: no weight.
+    cut, (u, v) of the sphere's centre, b); status 1: no candidate, 2: no weight, 3: new background.
     """
+    b = bg if has_bg else edge_median(p)
+    same = known
+    for ch in range(3):  # NaN equal to NaN: the score vectors are a function of b's values
+        same = same and (b[ch] == b_last[ch] or (np.isnan(b[ch]) and np.isnan(b_last[ch])))
+    if not same:
+        e_b = np.zeros((0, 0), np.bool_)
+        return (3, np.zeros((0, 0), np.int32), np.zeros(0, np.int64), (0, 0, 0, 0, 0), False, e_b,
+                np.zeros((0, 0), np.float32), e_b, 0, level, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0, 0), False,
+                False, (np.nan, np.nan), b)
     ref = np.empty(3)
     ref[0], ref[1], ref[2] = r_area, r_width, r_height
     (status, _, lab_s, group, gbox, crop, ambiguous, comp, wts, foreign, n_foreign, level, mom,
@@ -804,7 +816,7 @@ def track_blob(p, b, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, r_ar
         status = 2
     if status != 0:
         return (status, lab_s, group, gbox, ambiguous, comp, wts, foreign, n_foreign, level,
-                (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (o0, o1), False, False, (np.nan, np.nan))
+                (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (o0, o1), False, False, (np.nan, np.nan), b)
     cu, cv = mom[1] / m00 + o0, mom[2] / m00 + o1
     muu, muv, mvv = mom[3] / m00, mom[4] / m00, mom[5] / m00
     bu, bv, bw_t, bh_t = box[0], box[1], box[2], box[3]
@@ -820,7 +832,7 @@ def track_blob(p, b, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, r_ar
     if sphere and not border and not cut and n_foreign < 2:
         su, sv = sphere_center(cu, cv, muu, muv, mvv, box_var, K)
     return (status, lab_s, group, gbox, ambiguous, comp, wts, foreign, n_foreign, level,
-            (cu, cv, muu, muv, mvv, m00), (o0, o1), border, cut, (su, sv))
+            (cu, cv, muu, muv, mvv, m00), (o0, o1), border, cut, (su, sv), b)
 
 
 def _A(dtype, ndim: int, layout: str = "C", readonly: bool = False):
@@ -842,7 +854,8 @@ SIGNATURES = {
                     _f8)],
     "ring_conics": [(_A(_f4, 2), _A(_b, 2), _f8, _f8, _f8)],
     "cone_axis": [(_A(_f8, 2), _A(_f8, 2, readonly=True), _A(_f8, 2, readonly=True))],
-    "track_blob": [(_A(_f4, 3), _A(_f4, 1), _A(_f4, 1, readonly=True), _A(_f4, 1, readonly=True), _b, _f8,
+    "track_blob": [(_A(_f4, 3), _A(_f4, 1), _b, _A(_f4, 1), _b, _A(_f4, 1, readonly=True),
+                    _A(_f4, 1, readonly=True), _b, _f8,
                     _f4, _f4, _i8, _f8, _f8, _f8, _f8, _i8, _b, _f8, _f8, _b, _f8, _f4, _i8, _i8, _i8, _i8,
                     _b, _b, _A(_f8, 2, readonly=True), _f8)],
     "ring_pole": [(_A(_f4, 2), _A(_b, 2), _A(_b, 2), _f8, _f8, _f8, _f8, _f8, _f8, _f8, _f8, _f8,

@@ -73,6 +73,8 @@ MARKER_COLORS = {"hand": (255.0, 0.0, 0.0), "target": (0.0, 255.0, 0.0)}
 _BOX_VARIANCE = 1.0 / 12.0  # variance a pixel's box filter adds to a coverage image [px^2]
 _NO_K = np.eye(3)  # the compiled pass's intrinsics argument for a tracker without a camera (shape "disc")
 _NO_K.flags.writeable = False
+_NO_B = np.zeros(3, np.float32)  # ... and its background and score vector arguments when they are not known
+_NO_B.flags.writeable = False
 _K3, _K5 = np.ones((3, 3), np.uint8), np.ones((5, 5), np.uint8)
 
 
@@ -168,6 +170,16 @@ class Blob:
                 "flags": self.flags, "method": self.method}
 
 
+def _rgb32(region: np.ndarray) -> np.ndarray:
+    """The region's RGB pixels as float32 (h, w, 3)."""
+    p = np.asarray(region, dtype=np.float32)
+    if p.ndim != 3 or p.shape[2] < 3:
+        raise ValueError(f"expected an RGB image of shape (h, w, 3), got shape {p.shape}")
+    if p.shape[2] > 3:
+        p = np.ascontiguousarray(p[..., :3])
+    return p
+
+
 def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[float] | None,
              unmix: Sequence[Sequence[float]] = (), achromatic: bool = False):
     """float32 RGB pixels, background b, |d|^2 (d = m - b) and the score vector w.
@@ -177,11 +189,7 @@ def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[fl
     projected out: a pixel mixing background, greys and those colours scores 0, one mixing
     in the marker scores its coverage exactly (see module docstring).
     """
-    p = np.asarray(region, dtype=np.float32)
-    if p.ndim != 3 or p.shape[2] < 3:
-        raise ValueError(f"expected an RGB image of shape (h, w, 3), got shape {p.shape}")
-    if p.shape[2] > 3:
-        p = np.ascontiguousarray(p[..., :3])
+    p = _rgb32(region)
     if background is None and COMPILED:
         b = _compiled.edge_median(p)  # the same median, in one call
     elif background is None:
@@ -710,6 +718,7 @@ class BlobTracker:
         self.unmix = tuple(parse_color(c) for c in unmix)
         self.achromatic = bool(achromatic)
         self.pole_tol_px, self.pole_tol_binary_px = float(pole_tol_px), float(pole_tol_binary_px)
+        self._scores = None  # (b, 1/|d|^2, w, wa) of the last background seen (the compiled path's)
         if COMPILED:
             _compiled.warm_up()  # every kernel now, none first inside a (paced) loop
         self.reset()
@@ -870,9 +879,9 @@ class BlobTracker:
 
     def _search(self, region: np.ndarray, origin: tuple[int, int], pred: np.ndarray | None,
                 validate: bool, window_edge: bool, normal: Sequence[float] | None) -> Blob:
-        p, b, dd, w = _prepare(region, self.color, self.background, self.unmix, self.achromatic)
         if COMPILED:
-            return self._search_compiled(p, b, dd, w, origin, pred, validate, window_edge, normal)
+            return self._search_compiled(_rgb32(region), origin, pred, validate, window_edge, normal)
+        p, b, dd, w = _prepare(region, self.color, self.background, self.unmix, self.achromatic)
         s, r2 = _score(p, b, w, dd)
         mask = ((s > 0.5 * self.level) & (r2 < 0.36)).view(np.uint8)  # residual r < 0.6
         if not self.achromatic:  # a mostly grey pixel is never the marker, in either path
@@ -912,12 +921,12 @@ class BlobTracker:
         blob = self._measure(r2, origin, s, lab, stats, group, window_edge, normal)
         return dataclasses.replace(blob, ambiguous=True) if ambiguous else blob
 
-    def _search_compiled(self, p, b, dd, w, origin, pred, validate, window_edge, normal) -> Blob:
-        """:meth:`_search` with the score, mask, components, candidates, choice, weights, moments,
-        edge tests and the sphere's centre in one compiled call (:func:`vision._compiled.track_blob`);
-        the same blob."""
+    def _search_compiled(self, p, origin, pred, validate, window_edge, normal) -> Blob:
+        """:meth:`_search` with the background, score, mask, components, candidates, choice, weights,
+        moments, edge tests and the sphere's centre in one compiled call
+        (:func:`vision._compiled.track_blob`); the same blob. The score vectors of the last
+        background are kept (:func:`_score_vector` of a new one, and the call again)."""
         grey = not self.achromatic  # a mostly grey pixel is never the marker, in either path
-        wa = _score_vector(self.color, tuple(b.tolist()), self.unmix, True)[1] if grey else w
         ref = self._ref
         r_a, r_w, r_h = (float(x) for x in ref) if validate and ref is not None else (-1.0, 0.0, 0.0)
         side_ref = max(ref[1], ref[2]) if ref is not None and self.last is not None else -1
@@ -925,14 +934,26 @@ class BlobTracker:
             pu = pv = 0.0
         else:
             pu, pv = float(pred[0]) - origin[0], float(pred[1]) - origin[1]
+        has_bg = self.background is not None
+        bg = np.asarray(self.background, dtype=np.float32) if has_bg else _NO_B
         W, H = self.image_size
-        (status, lab_s, group, group_box, ambiguous, comp, wts, foreign, n_foreign, level,
-         (cu, cv, muu, muv, mvv, m00), o, border, cut, sphere_uv) = _compiled.track_blob(
-            p, b, w, wa, grey, 1.0 / dd, np.float32(0.5 * self.level), np.float32(0.36), self.min_pixels,
-            r_a, r_w, r_h, self.p_s, side_ref, self.shape == "disc", pu, pv, pred is not None,
-            float(self.level), np.float32(self.foreign_tol ** 2), origin[0], origin[1], W, H, window_edge,
-            self.shape == "sphere", _intrinsics(self.camera)[0] if self.camera is not None else _NO_K,
-            _BOX_VARIANCE)
+        K = _intrinsics(self.camera)[0] if self.camera is not None else _NO_K
+        known = self._scores is not None
+        while True:
+            b_last, inv_dd, w, wa = self._scores if known else (_NO_B, 1.0, _NO_B, _NO_B)
+            (status, lab_s, group, group_box, ambiguous, comp, wts, foreign, n_foreign, level,
+             (cu, cv, muu, muv, mvv, m00), o, border, cut, sphere_uv, b) = _compiled.track_blob(
+                p, bg, has_bg, b_last, known, w, wa, grey, inv_dd, np.float32(0.5 * self.level),
+                np.float32(0.36), self.min_pixels, r_a, r_w, r_h, self.p_s, side_ref,
+                self.shape == "disc", pu, pv, pred is not None, float(self.level),
+                np.float32(self.foreign_tol ** 2), origin[0], origin[1], W, H, window_edge,
+                self.shape == "sphere", K, _BOX_VARIANCE)
+            if status != 3:
+                break
+            b_key = tuple(b.tolist())  # a new background: its score vectors (may raise)
+            dd, w = _score_vector(self.color, b_key, self.unmix, self.achromatic)
+            wa = _score_vector(self.color, b_key, self.unmix, True)[1] if grey else w
+            self._scores, known = (b, 1.0 / dd, w, wa), True
         if status == 1:
             what = "matching the previous blob" if validate else "of colour"
             raise FeatureLostError(f"no blob {what} {tuple(int(c) for c in self.color)} in the "
