@@ -213,3 +213,35 @@ def test_compiled_blob_tracker_equals_reference_with_grey_rejection():
             worst = max(worst, abs(b.u - b_ref.u), abs(b.v - b_ref.v))
             n += 1
     assert n == 16 and worst < TOL_PX, worst
+
+
+def test_compiled_blob_tracker_follows_a_changing_background():
+    """The compiled pass keeps the score vectors of the last background it saw: with the
+    background estimated (it changes from frame to frame here: white, a grey, a tinted grey)
+    and with a background given, the compiled tracker's centres and coverage areas equal the
+    reference path's, which computes the vectors afresh every frame."""
+    g = Geometry()
+    sc = SCENARIOS["paper-1"](g)
+    with HandEyeSim(g) as sim:
+        sim.reset(sc.start_joints, gaze_angles(g, forward(sc.start_joints, g.Lu, g.Lf), sc.target), sc.target)
+        frames = _tracker_frames(sim, 6)
+    tints = [(0.0, 0.0, 0.0), (-40.0, -40.0, -40.0), (-60.0, -30.0, -45.0)]
+    worst, n = 0.0, 0
+    for background in (None, (215.0, 225.0, 210.0)):
+        tr = blob.BlobTracker("hand", image_size=g.resolution, background=background)
+        for i, (left, _, _, _) in enumerate(frames):
+            img = left.astype(np.float32)
+            white = img.min(axis=2) > 250.0  # the white background
+            img[white] += np.float32(tints[i % 3])
+            ref = copy.deepcopy(tr)
+            blob.COMPILED = False
+            try:
+                b_ref = ref.track(img)
+            finally:
+                blob.COMPILED = True
+            b = tr.track(img)
+            assert (b.partial, b.bbox) == (b_ref.partial, b_ref.bbox)
+            worst = max(worst, abs(b.u - b_ref.u), abs(b.v - b_ref.v), abs(b.area - b_ref.area),
+                        abs(tr.level - ref.level))
+            n += 1
+    assert n == 12 and worst < TOL_PX, worst
