@@ -10,6 +10,12 @@ path of :mod:`vision.blob` (its reference in tests), in a few calls a blob inste
   (the component eroded 3 x 3, outside the array counting as inside, as ``cv2.erode`` does),
   the weights ``clip(s / level, 0, 1)`` on the support, the foreign pixels, the weights'
   moments (``cv2.moments``' definitions) and the bounding box of the weights above 0.02.
+- :func:`track_blob`: one call a blob for :meth:`vision.blob.BlobTracker._search`: the background
+  (:func:`edge_median`, or the given one), :func:`search`, then the weights' centroid and
+  moments, the edge tests and the sphere's centre (:func:`sphere_center`) of ``_finish``.
+- :func:`ring_pole`: one call a ring for :meth:`vision.blob.BlobTracker._ring_pole`
+  (:func:`ring_conics`, the two poles and their agreement test, else :func:`ray_profiles` and
+  :func:`ring_edges`).
 - The centre estimators' inner loops: :func:`sphere_center` (the cone axis of the moments'
   conic), :func:`ring_conics` (hole, grown hole, both edges' moments), :func:`ray_profiles`
   (the rays of ``ring_center`` and ``sphere_center_arcs``, sampled as ``cv2.remap`` samples),

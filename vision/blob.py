@@ -726,7 +726,7 @@ class BlobTracker:
     def reset(self) -> None:
         """Forget the track: the next call searches the whole image."""
         self.last: Blob | None = None
-        self._prev_center: np.ndarray | None = None
+        self._prev_center: tuple[float, float] | None = None  # centre (u, v) of the blob before last
         self._ref: tuple[float, int, int] | None = None  # mask pixels, bbox w, h of the last blob
         self.level = 1.0
         self._grow = 1.0
@@ -734,12 +734,17 @@ class BlobTracker:
     # ----- geometry of the search -----------------------------------------------------
     def predict(self) -> np.ndarray | None:
         """Predicted centre (u, v) [px]: constant velocity from the last two blobs."""
+        uv = self._predicted()
+        return None if uv is None else np.array(uv)
+
+    def _predicted(self) -> tuple[float, float] | None:
+        """:meth:`predict` as two floats (the same values)."""
         if self.last is None:
             return None
-        c = self.last.center
+        u, v = self.last.u, self.last.v
         if self._prev_center is None:
-            return c
-        return 2 * c - self._prev_center
+            return u, v
+        return 2 * u - self._prev_center[0], 2 * v - self._prev_center[1]
 
     def window(self, predicted: Sequence[float] | None = None,
                min_side: int = 24) -> tuple[int, int, int, int]:
@@ -751,7 +756,7 @@ class BlobTracker:
         if self.image_size is None:
             raise ValueError("window() needs image_size (give it to BlobTracker or track a full frame first)")
         W, H = self.image_size
-        c = self.predict() if predicted is None else np.asarray(predicted, dtype=float)
+        c = self._predicted() if predicted is None else predicted
         if c is None or self.last is None:
             return (0, 0, W, H)
         side = max(self.last.bbox[2], self.last.bbox[3]) * self.window_factor * self._grow
@@ -797,7 +802,7 @@ class BlobTracker:
                 raise ValueError("a window needs image_size: give BlobTracker(image_size=(W, H)) or camera")
             self.image_size = (w, h)
         is_full = o == (0, 0) and (w, h) == tuple(self.image_size)
-        pred = self.predict() if predicted is None else np.asarray(predicted, dtype=float)
+        pred = self._predicted() if predicted is None else np.asarray(predicted, dtype=float)
         try:
             if not is_full or self.last is None:
                 blob = self._search(img, o, pred, validate=self.last is not None, window_edge=not is_full,
@@ -825,7 +830,7 @@ class BlobTracker:
         self._grow = 2.0 if self._cut else 1.0  # a window that cut the blob: a larger one next
         if blob.ambiguous and self.last is not None:
             return blob  # keep predicting from the last unambiguous blob, not from a look-alike
-        self._prev_center = None if self.last is None else self.last.center
+        self._prev_center = None if self.last is None else (self.last.u, self.last.v)
         self.last = blob
         return blob
 
