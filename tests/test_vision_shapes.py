@@ -258,24 +258,3 @@ def test_fit_conic_recovers_an_ellipse():
     centre = np.linalg.solve(C[:2, :2], -C[:2, 2])
     assert np.allclose(centre, c, atol=1e-6)
     assert np.dot([*c, 1.0], C @ [*c, 1.0]) < 0  # negative inside
-
-
-def test_stereo_ring_normals_equal_the_triangulation_they_inline():
-    """The tracker's inlined ring normals (vision.stereo._ring_normals) equal, to the last bit,
-    eq (4) then eq (3) through vision.binocular and the poses of vision.camera.stereo_poses."""
-    from vision.binocular import binocular_from_image, point_from_binocular
-    from vision.stereo import _ring_normals
-
-    rng = np.random.default_rng(5)
-    for _ in range(300):
-        alpha = np.array([rng.uniform(0.3, 0.9), rng.uniform(0.3, 0.9), rng.uniform(-0.3, 0.7)])
-        head, E = rng.uniform(-0.3, 0.3, 3), rng.uniform(0.02, 0.06)
-        cl, cr = (tuple(rng.uniform(0, 320, 2)) for _ in range(2))
-        x = (np.array([cl[0], cr[0]]) - CAM.u0) / CAM.px
-        y = (np.array([cl[1], cr[1]]) - CAM.v0) / CAM.py
-        V = binocular_from_image(np.array([x[0], x[1], y[0], y[1]]), alpha, form="atan")
-        P = point_from_binocular(V, head, E)
-        ref = [ring_normal_in_camera(P, head, M) for M in stereo_poses(alpha, head, E)]
-        got = _ring_normals(cl, cr, (alpha, head, E), CAM)
-        for n, n_ref in zip(got, ref, strict=True):
-            np.testing.assert_array_equal(n, n_ref)

@@ -19,14 +19,14 @@ approximation whose error the tests measure).
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from vision.blob import Blob, BlobTracker, FeatureLostError
-from vision.camera import CameraParameters
+from vision.binocular import binocular_from_image, point_from_binocular
+from vision.blob import Blob, BlobTracker, FeatureLostError, ring_normal_in_camera
+from vision.camera import CameraParameters, stereo_poses
 
 __all__ = ["StereoTracker", "StereoFeatures", "normalise_features", "MARKERS", "EYES"]
 
@@ -195,54 +195,25 @@ class StereoTracker:
         if trs[0].shape != "ring":
             return
         bl = [blobs[("target", eye)] for eye in EYES]
-        cam = self.camera
         normals: list[np.ndarray | None] = [None, None]
-        if head_state is not None and bl[0] is not None and bl[1] is not None:
-            normals = list(_ring_normals(bl[0].centroid, bl[1].centroid, head_state, cam))
+        if head_state is not None and all(b is not None for b in bl):
+            alpha, head, E = head_state
+            c = [np.array(b.centroid) for b in bl]
+            x = (np.array([c[0][0], c[1][0]]) - self.camera.u0) / self.camera.px
+            y = (np.array([c[0][1], c[1][1]]) - self.camera.v0) / self.camera.py
+            V = binocular_from_image(np.array([x[0], x[1], y[0], y[1]]), alpha, form="atan")
+            P = point_from_binocular(V, head, E)
+            poses = stereo_poses(alpha, head, E)
+            normals = [ring_normal_in_camera(P, head, M) for M in poses]
         for i, (tr, b) in enumerate(zip(trs, bl, strict=True)):
             if b is None or b.ambiguous:  # an ambiguous blob is no measurement anyway
                 continue
             n = normals[i]
             if n is None:  # facing the camera along the line of sight
-                n = ((b.centroid[0] - cam.u0) / cam.px, (b.centroid[1] - cam.v0) / cam.py, 1.0)
+                n = np.array([(b.centroid[0] - self.camera.u0) / self.camera.px,
+                              (b.centroid[1] - self.camera.v0) / self.camera.py, 1.0])
             try:
                 blobs[("target", EYES[i])] = tr.recenter_ring(n)
             except FeatureLostError as exc:  # too little ring visible: keep the centroid, flagged
                 errors[("target", EYES[i])] = str(exc)
                 blobs[("target", EYES[i])] = dataclasses.replace(b, partial=True)
-
-
-def _ring_normals(c_left: Sequence[float], c_right: Sequence[float],
-                  head_state: tuple[Sequence[float], Sequence[float], float],
-                  camera: CameraParameters) -> tuple[np.ndarray, np.ndarray]:
-    """The ring's normal in each camera's frame, shape (3,) each, from its two centroids [px].
-
-    Eq (4) (``form="atan"``) then eq (3) triangulate the ring's position ``P``; the ring faces the
-    head centre (:func:`vision.blob.ring_normal_in_camera`), seen from the cameras of
-    :func:`vision.camera.stereo_poses`. The same arithmetic as
-    ``binocular_from_image``/``point_from_binocular``/``stereo_poses`` (which the tests compare it
-    with), on scalars: the numpy ufuncs (arctan, sin, cos) and products stay those functions'.
-    """
-    alpha, head, E = head_state
-    aL, aR, aD = (float(a) for a in alpha)
-    I = np.array([(c_left[0] - camera.u0) / camera.px, (c_right[0] - camera.u0) / camera.px,
-                  (c_left[1] - camera.v0) / camera.py, (c_right[1] - camera.v0) / camera.py])
-    xl, xr, yl, yr = np.arctan(I).tolist()
-    g = (xl - xr) + (aL - aR)  # eq (4): image part plus eq (2)'s angles
-    t = 0.5 * (xl + xr) + 0.5 * (aL + aR)
-    d = 0.5 * (yl + yr) + aD
-    sg = np.sin(g)  # eq (3)
-    x = E * np.sin(2 * t) / sg
-    zbar = E * (np.cos(g) + np.cos(2 * t)) / sg
-    head = np.asarray(head, dtype=float)
-    P = np.array([x, zbar * np.sin(d), zbar * np.cos(d)]) + head
-    n = head - P
-    n = n / np.linalg.norm(n)
-    cd, sd = math.cos(aD), math.sin(aD)
-    Rx = np.array([[1, 0, 0], [0, cd, sd], [0, -sd, cd]])  # Rx(-alpha_D), as stereo_poses
-    out = []
-    for a in (aL, aR):
-        ca, sa = math.cos(a), math.sin(a)
-        R = Rx @ np.array([[ca, 0, sa], [0, 1, 0], [-sa, 0, ca]])
-        out.append(R.T @ n)
-    return out[0], out[1]
