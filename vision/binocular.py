@@ -43,8 +43,12 @@ def binocular_from_angles(alpha: np.ndarray) -> np.ndarray:
         (gamma, theta, delta) [rad].
     """
     a = np.asarray(alpha, dtype=float)
-    aL, aR, aD = a[..., 0], a[..., 1], a[..., 2]
-    return np.stack([aL - aR, 0.5 * (aL + aR), aD], axis=-1)
+    aL, aR = a[..., 0], a[..., 1]
+    V = np.empty(a.shape[:-1] + (3,))
+    V[..., 0] = aL - aR
+    V[..., 1] = 0.5 * (aL + aR)
+    V[..., 2] = a[..., 2]
+    return V
 
 
 def angles_from_binocular(V: np.ndarray) -> np.ndarray:
@@ -94,9 +98,12 @@ def point_from_binocular(V: np.ndarray, head: np.ndarray, E: float) -> np.ndarra
     V = np.asarray(V, dtype=float)
     g, t, d = V[..., 0], V[..., 1], V[..., 2]
     sg = np.sin(g)
-    x = E * np.sin(2 * t) / sg
     zbar = E * (np.cos(g) + np.cos(2 * t)) / sg
-    return np.stack([x, zbar * np.sin(d), zbar * np.cos(d)], axis=-1) + np.asarray(head)
+    P = np.empty(V.shape[:-1] + (3,))  # E: a number (the half baseline)
+    P[..., 0] = E * np.sin(2 * t) / sg
+    P[..., 1] = zbar * np.sin(d)
+    P[..., 2] = zbar * np.cos(d)
+    return P + np.asarray(head)
 
 
 def binocular_from_image(I: np.ndarray, alpha: np.ndarray | None = None,

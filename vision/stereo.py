@@ -198,10 +198,10 @@ class StereoTracker:
         normals: list[np.ndarray | None] = [None, None]
         if head_state is not None and all(b is not None for b in bl):
             alpha, head, E = head_state
-            c = [np.array(b.centroid) for b in bl]
-            x = (np.array([c[0][0], c[1][0]]) - self.camera.u0) / self.camera.px
-            y = (np.array([c[0][1], c[1][1]]) - self.camera.v0) / self.camera.py
-            V = binocular_from_image(np.array([x[0], x[1], y[0], y[1]]), alpha, form="atan")
+            (ul, vl), (ur, vr), cam = bl[0].centroid, bl[1].centroid, self.camera
+            I = np.array([(ul - cam.u0) / cam.px, (ur - cam.u0) / cam.px,  # eq (8), normalised
+                          (vl - cam.v0) / cam.py, (vr - cam.v0) / cam.py])
+            V = binocular_from_image(I, alpha, form="atan")
             P = point_from_binocular(V, head, E)
             poses = stereo_poses(alpha, head, E)
             normals = [ring_normal_in_camera(P, head, M) for M in poses]
