@@ -96,7 +96,9 @@ module-level functions here.
 
 from __future__ import annotations
 
+import functools
 import importlib.util
+import inspect
 import math
 import os
 import sys
@@ -173,11 +175,26 @@ _ARM_JOINTS = (0, 1, 2)
 _HAND_LINK = 3
 _NECK, _TILT, _LEFT, _RIGHT = 0, 1, 2, 3
 _CAMERA_LINK = {"left": _LEFT, "right": _RIGHT}
+_CAMERA_JOINTS = (_LEFT, _RIGHT, _TILT)
 _LINKS = [0, 1, 2, 3]  # every link of either multibody
 
 
 class PlantError(ValueError):
     """A bad argument to the simulated plant (shape, side, window, option)."""
+
+
+class _Client(bullet_client.BulletClient):
+    """pybullet_utils' client with pybullet's functions bound to its client id once, when it
+    connects. ``BulletClient.__getattr__`` runs ``inspect.isbuiltin`` and builds a new
+    ``functools.partial`` on every call (~15 calls a period); here a call is one instance
+    attribute lookup. ``disconnect`` still goes through ``__getattr__``, which marks the
+    client closed."""
+
+    def __init__(self, connection_mode: int) -> None:
+        super().__init__(connection_mode=connection_mode)
+        for name, f in vars(pybullet).items():
+            if name != "disconnect" and inspect.isbuiltin(f):
+                self.__dict__[name] = functools.partial(f, physicsClientId=self._client)
 
 
 @dataclass(frozen=True)
@@ -309,7 +326,7 @@ class HandEyeSim:
         self.lighting = lighting
         self.seed = int(seed)
         with _quiet_fds((1, 2)):  # connecting prints "argv[0]=" on stdout
-            self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+            self._p = _Client(pybullet.DIRECT)
         self._p.setGravity(0, 0, -9.81)
         self._p.setTimeStep(self.PHYSICS_DT)
         self._p.setPhysicsEngineParameter(fixedTimeStep=self.PHYSICS_DT, numSubSteps=0,
@@ -573,7 +590,7 @@ class HandEyeSim:
 
     def neck_angle(self) -> float:
         """Neck angle zeta [rad]."""
-        return float(self._cached("neck", lambda: self._p.getJointState(self._head, _NECK))[0])
+        return float(self._cached("neck", self._p.getJointState, self._head, _NECK)[0])
 
     def set_camera_angles(self, alpha, instant: bool = False) -> None:
         """Servo the cameras to (alpha_L, alpha_R, alpha_D) [rad] (position mode; reached within a
@@ -668,12 +685,21 @@ class HandEyeSim:
                                             targetPositions=list(head[1]),
                                             forces=[CAMERA_FORCE_LIMIT] * 3, positionGains=[0.5] * 3)
             self._sent_head = head
-        joint_states, step = p.getJointStates, p.stepSimulation  # one client lookup each, not 8
+        joint_states, step, arm = p.getJointStates, p.stepSimulation, self._arm
         u_cmd = self._u.tolist()
+        # the joints commanded to move, and the limit each one moves towards: only those can
+        # be stopped by a limit (a joint commanded to stand still needs no reading)
+        moving = [(i, hi[i] if ui > 0 else lo[i], ui > 0) for i, ui in enumerate(u_cmd) if ui != 0]
         for _ in range(self.STEPS_PER_FRAME):
-            q = [s[0] for s in joint_states(self._arm, _ARM_JOINTS)]
-            u = [0.0 if (qi >= h and ui > 0) or (qi <= lw and ui < 0) else ui
-                 for qi, ui, lw, h in zip(q, u_cmd, lo, hi, strict=True)]
+            u = u_cmd
+            if moving:
+                states = joint_states(arm, _ARM_JOINTS)
+                for i, limit, up in moving:
+                    q = states[i][0]
+                    if (q >= limit) if up else (q <= limit):
+                        if u is u_cmd:
+                            u = list(u_cmd)
+                        u[i] = 0.0
             if u != self._sent_arm:
                 p.setJointMotorControlArray(self._arm, _ARM_JOINTS, pybullet.VELOCITY_CONTROL,
                                             targetVelocities=u, forces=[ARM_FORCE_LIMIT] * 3)
@@ -691,18 +717,22 @@ class HandEyeSim:
         """The simulation state changed: forget the ground truth read from the old one."""
         self._cache.clear()
 
-    def _cached(self, key, read):
-        """``read()`` on the current simulation state, called once per state (not a copy)."""
-        if key not in self._cache:
-            self._cache[key] = read()
-        return self._cache[key]
+    def _cached(self, key, read, *args):
+        """``read(*args)`` on the current simulation state, called once per state (not a copy)."""
+        value = self._cache.get(key)
+        if value is None:
+            value = self._cache[key] = read(*args)
+        return value
 
     def _arm_states(self) -> list:
-        return self._cached("arm", lambda: self._p.getJointStates(self._arm, _ARM_JOINTS))
+        return self._cached("arm", self._p.getJointStates, self._arm, _ARM_JOINTS)
+
+    def _joint_angles(self) -> np.ndarray:
+        return np.array([s[0] for s in self._arm_states()])
 
     def joint_angles(self) -> np.ndarray:
         """Arm joints (j0, j1, j2) [rad], shape (3,)."""
-        return np.array([s[0] for s in self._arm_states()])
+        return self._cached("joints", self._joint_angles).copy()
 
     def joint_velocities(self) -> np.ndarray:
         """Measured arm joint velocities [rad/s], shape (3,)."""
@@ -717,14 +747,19 @@ class HandEyeSim:
         q = self.joint_angles()
         return (q <= np.array(self.geometry.joint_lower)) | (q >= np.array(self.geometry.joint_upper))
 
+    def _camera_angles(self) -> np.ndarray:
+        return np.array([s[0] for s in self._p.getJointStates(self._head, _CAMERA_JOINTS)])
+
     def camera_angles(self) -> np.ndarray:
         """(alpha_L, alpha_R, alpha_D) [rad], shape (3,)."""
-        states = self._cached("head", lambda: self._p.getJointStates(self._head, [_LEFT, _RIGHT, _TILT]))
-        return np.array([s[0] for s in states])
+        return self._cached("head", self._camera_angles).copy()
 
     def _link_pose(self, body: int, link: int) -> np.ndarray:
         """``o_M_link`` (4, 4) in Sigma_0 (not a copy); all links of ``body`` are read at once."""
-        return self._cached(body, lambda: self._link_poses(body))[link]
+        poses = self._cache.get(body)
+        if poses is None:
+            poses = self._cache[body] = self._link_poses(body)
+        return poses[link]
 
     def _link_poses(self, body: int) -> np.ndarray:
         p = self._p
@@ -740,12 +775,14 @@ class HandEyeSim:
         """Centre of the hand marker = hand point of eq (1), Sigma_0 [m], shape (3,)."""
         return self._link_pose(self._arm, _HAND_LINK)[:3, 3].copy()
 
+    def _target_position(self) -> np.ndarray:
+        return world_to_sigma(self._p.getBasePositionAndOrientation(self._target_body)[0])
+
     def target_position(self) -> np.ndarray | None:
         """Centre of the target ring, Sigma_0 [m], shape (3,); None when no target is drawn."""
         if self._target_body is None:
             return None
-        return world_to_sigma(self._cached(
-            "target", lambda: self._p.getBasePositionAndOrientation(self._target_body)[0]))
+        return self._cached("target", self._target_position).copy()
 
     def camera_pose(self, side: str) -> np.ndarray:
         """``o_M_c`` (4, 4): pose of the left/right camera frame in Sigma_0, from the link state."""
