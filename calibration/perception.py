@@ -17,6 +17,7 @@ measurement of a lost marker starts a new track).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -130,6 +131,9 @@ def _overlapping(items: list) -> list[list]:
             return [items]
     return [[it] for it in items]
 
+
+#: (2, 4) features of no marker: what a period's outputs start from.
+_NAN_FEATURES = np.full((2, 4), np.nan)
 
 #: Command-line names of the readouts.
 READOUTS = {"full": lambda k: FullFrames(), "windows": lambda k: Windows(k)}
@@ -288,45 +292,49 @@ class StereoPerception:
         """Perceive one period. ``head_state = (alpha, head, E)`` refines the ring centre.
 
         Adds the wall time of its three stages to :attr:`time_s` (``readout``, the rendering
-        included; ``track``; ``smooth``, the corruption included) [s].
+        included; ``track``; ``smooth``: the corruption, the smoothing and the smoothers'
+        prediction, made first because the windows are sized by it) [s].
         """
         t0 = time.perf_counter()
-        frames = self.readout.capture(plant, self.tracker, self._window_sides())
+        for sm in self.smoothers:
+            sm.predict()
         t1 = time.perf_counter()
-        feats = self.tracker.update(**frames, head_state=head_state)
+        frames = self.readout.capture(plant, self.tracker, self._window_sides())
         t2 = time.perf_counter()
-        self.time_s["readout"] += t1 - t0
-        self.time_s["track"] += t2 - t1
+        feats = self.tracker.update(**frames, head_state=head_state)
+        t3 = time.perf_counter()
+        self.time_s["readout"] += t2 - t1
+        self.time_s["track"] += t3 - t2
+        self.time_s["smooth"] += t1 - t0
         raw = feats.I_px.copy()
-        for i in range(2):  # a centre the tracker flags unreliable (a partly hidden blob's
-            if not feats.reliable[i].all():  # plain centroid) is no measurement
-                raw[i] = np.nan
-        p = self._smooth(raw, t2)
-        p.blob_state = np.full((2, 2), 3)
+        if not feats.reliable.all():  # a centre the tracker flags unreliable (a partly
+            raw[~feats.reliable.all(axis=1)] = np.nan  # hidden blob's plain centroid): none
+        p = self._smooth(raw, t3)
+        blob_state = [3, 3, 3, 3]  # [marker, eye], flattened
         for (marker, eye), b in feats.blobs.items():
             if b is not None:
-                p.blob_state[int(marker == "target"), int(eye == "right")] = \
-                    2 if b.ambiguous else int(b.partial)
+                blob_state[2 * (marker == "target") + (eye == "right")] = 2 if b.ambiguous else int(b.partial)
+        p.blob_state = np.array(blob_state).reshape(2, 2)
         p.window_px = read_rects(frames, getattr(self.readout, "k", 1), *plant.image_size)
         p.images = frames
         return p
 
     def _window_sides(self) -> dict[tuple[str, str], int]:
         """Smallest window side per (marker, eye) [px]: the blob plus :data:`WINDOW_SIGMAS`
-        standard deviations of the smoother's predicted position on either side."""
+        standard deviations of the smoother's predicted position (the prior ``P^-`` of
+        :meth:`FeatureSmoother.predict`, made before) on either side."""
         sides = {}
         for name, sm in zip(("hand", "target"), self.smoothers, strict=True):
             if not sm.initialised or sm.lost:
                 continue
-            kf = sm.kf
-            var = np.diag(kf.F @ kf.P @ kf.F.T + kf.Q)[: sm.n]  # (uL, uR, vL, vR) [px^2]
+            var = sm.kf.P.diagonal()  # (uL, uR, vL, vR, then the velocities) [px^2]
             for e, eye in enumerate(("left", "right")):
                 last = self.tracker.trackers[(name, eye)].last
                 if last is None:
                     continue
-                sigma = float(np.sqrt(max(var[e], var[2 + e])))
+                sigma = math.sqrt(max(var[e], var[2 + e]))
                 blob = max(last.bbox[2], last.bbox[3])
-                sides[(name, eye)] = max(MIN_WINDOW_PX, int(np.ceil(blob + 2 * WINDOW_SIGMAS * sigma)))
+                sides[(name, eye)] = max(MIN_WINDOW_PX, math.ceil(blob + 2 * WINDOW_SIGMAS * sigma))
         return sides
 
     def expect_motion(self) -> None:
@@ -345,8 +353,8 @@ class StereoPerception:
         if self._corrupt is not None:
             raw = self._corrupt(self.k, raw)
         self.k += 1
-        smooth = np.full((2, 4), np.nan)
-        predicted = np.full((2, 4), np.nan)
+        smooth = _NAN_FEATURES.copy()
+        predicted = _NAN_FEATURES.copy()
         lost = ""
         for i, (name, sm) in enumerate(zip(("hand", "target"), self.smoothers, strict=True)):
             if name not in self.markers:

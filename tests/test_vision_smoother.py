@@ -76,3 +76,26 @@ def test_rts_smoother_beats_the_filter_and_bridges_gaps():
     e_s = np.sqrt(((smooth - truth)[60:] ** 2).mean())
     assert e_s < 0.7 * e_f
     assert np.abs(smooth[200:205] - truth[200:205]).max() < 0.5
+
+
+def test_predict_first_is_the_same_frame_as_update_alone():
+    """predict() makes the frame's prior once (F x, F P F^T + Q, from the posterior before
+    it); the update after it fuses into that prior and gives exactly what update alone gives,
+    outliers and missed frames included; a second predict() changes nothing."""
+    truth, z = _ramp(np.random.default_rng(23))
+    z[150, 2] += 40.0   # rejected
+    z[200] = np.nan     # missed
+    alone, first = FeatureSmoother(n=4), FeatureSmoother(n=4)
+    for zi in z[:300]:
+        before_x, before_P = first.kf.x.copy(), first.kf.P.copy()
+        first.predict()
+        if first.initialised:
+            F, Q = first.kf.F, first.kf.Q
+            assert np.array_equal(first.kf.P, F @ before_P @ F.T + Q)
+            assert np.array_equal(first.predict_next(), (F @ before_x)[:4, 0])
+            first.predict()
+            assert np.array_equal(first.kf.P, F @ before_P @ F.T + Q)
+            assert first.gate_distance(zi) == alone.gate_distance(zi) or np.isnan(zi).any()
+        assert np.array_equal(first.update(zi), alone.update(zi))
+        assert np.array_equal(first.kf.P, alone.kf.P)
+    assert first.rejected == alone.rejected == 1

@@ -104,6 +104,7 @@ class FeatureSmoother:
         self.reacquired = 0
         self._rejected_run: list[np.ndarray] = []
         self.last_d2: float | None = None
+        self._predicted = False  # predict() ran for the coming update
 
     @property
     def x(self) -> np.ndarray:
@@ -125,8 +126,21 @@ class FeatureSmoother:
         zero the velocity estimate, keep the covariance, so that coasting predicts no motion."""
         self.kf.x[self.n:] = 0.0
 
+    def predict(self) -> None:
+        """Make the coming frame's prediction now, ``x^- = F x``, ``P^- = F P F^T + Q``
+        (filterpy's ``predict``), once: afterwards ``kf.x`` and ``kf.P`` are the prior, and the
+        next :meth:`update` fuses its measurement into it instead of predicting again (so a
+        caller that sizes its search by ``P^-`` before measuring computes it once a frame).
+        Nothing to predict before the first measurement or once lost."""
+        if self.initialised and not self.lost and not self._predicted:
+            self.kf.predict()
+            self._predicted = True
+
     def predict_next(self) -> np.ndarray:
-        """Predicted position at the next frame, shape (n,) (for tracking windows)."""
+        """Predicted position at the next frame, shape (n,) (for tracking windows): the
+        prior's after :meth:`predict`."""
+        if self._predicted:
+            return self.kf.x[: self.n, 0].copy()
         return (self.kf.F @ self.kf.x)[: self.n, 0]
 
     def gate_distance(self, z: np.ndarray) -> float:
@@ -135,15 +149,17 @@ class FeatureSmoother:
         first measurement: 0)."""
         if not self.initialised:
             return 0.0
-        F, P = self.kf.F, self.kf.P
-        x = F @ self.kf.x
-        P = F @ P @ F.T + self.kf.Q
+        F, x, P = self.kf.F, self.kf.x, self.kf.P
+        if not self._predicted:
+            x = F @ x
+            P = F @ P @ F.T + self.kf.Q
         y = np.asarray(z, dtype=float).reshape(self.n) - (self.kf.H @ x)[:, 0]
         S = self.kf.H @ P @ self.kf.H.T + self.kf.R + self.gate_floor ** 2 * np.eye(self.n)
         return float(y @ np.linalg.solve(S, y))
 
     def update(self, z: np.ndarray | None) -> np.ndarray:
-        """One frame: predict, then gate and fuse ``z`` (shape (n,), or None / any NaN = missed).
+        """One frame: predict (unless :meth:`predict` did), then gate and fuse ``z`` (shape
+        (n,), or None / any NaN = missed).
 
         Returns
         -------
@@ -169,7 +185,9 @@ class FeatureSmoother:
             return self.x
         if self.lost:
             raise SmootherLostError("smoother: track already lost; call reset()")
-        self.kf.predict()
+        if not self._predicted:
+            self.kf.predict()
+        self._predicted = False
         measured = zz is not None
         if measured:  # H = [I 0]: H x^- and H P^- H^T are the position block (the same numbers)
             n = self.n
@@ -193,7 +211,7 @@ class FeatureSmoother:
                 raise SmootherLostError(f"smoother: {self.missed} consecutive frames missed or rejected "
                                         f"(max_coast={self.max_coast}); reset the track")
         else:
-            self.kf.update(zz)
+            self.kf.update(zz[:, None], self.kf.R, self.kf.H)  # a column: no reshape in filterpy
             self.missed = 0
         return self.x
 
