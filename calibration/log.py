@@ -150,6 +150,15 @@ _CAMERA_KEYS = ("px", "py", "u0", "v0", "width", "height")
 #: What an omitted optional field is stored as (one frame): NaN for floats, -1 for integers.
 _UNKNOWN = {name: -1 if spec.dtype is int else np.nan for name, spec in FIELDS.items()}
 _REQUIRED = [name for name, spec in FIELDS.items() if spec.required]
+#: Columns of each float field in the writer's row of one frame's floats: the fields where
+#: NaN is not allowed first (_STRICT), then the others, so that checking a frame is two
+#: slices of one row (RunLogWriter.append).
+_COLUMNS: dict[str, int] = {}
+for _name in _STRICT + _LOOSE:
+    _COLUMNS[_name] = sum(math.prod(FIELDS[n].shape) for n in _COLUMNS)
+_N_STRICT = sum(math.prod(FIELDS[n].shape) for n in _STRICT)
+_N_FLOATS = sum(math.prod(FIELDS[n].shape) for n in _COLUMNS)
+del _name
 
 
 def package_version() -> str:
@@ -289,7 +298,7 @@ class RunLogWriter:
             raise LogError(f"log {self.path}: metadata is not JSON-serialisable ({exc})") from None
         self.flush_interval_s = float(flush_interval_s)
         self._n = 0
-        self._buf = {name: np.empty((64, *spec.shape), dtype=spec.dtype) for name, spec in FIELDS.items()}
+        self._allocate(64)
         self._last_flush = time.monotonic()
         self._interval = self.flush_interval_s
         self._closed = False
@@ -297,6 +306,23 @@ class RunLogWriter:
 
     def __len__(self) -> int:
         return self._n
+
+    def _allocate(self, rows: int) -> None:
+        """Buffers for ``rows`` frames, the frames so far copied in. The float fields are
+        views of one (rows, :data:`_N_FLOATS`) array, so one frame's floats are one row."""
+        floats = np.empty((rows, _N_FLOATS))
+        buf = {}
+        for name, spec in FIELDS.items():
+            if spec.dtype is float:
+                inner = tuple(floats.itemsize * math.prod(spec.shape[i + 1:]) for i in range(len(spec.shape)))
+                buf[name] = np.lib.stride_tricks.as_strided(
+                    floats[:, _COLUMNS[name]:], (rows, *spec.shape), (floats.strides[0], *inner))
+            else:
+                buf[name] = np.empty((rows, *spec.shape), dtype=spec.dtype)
+            if self._n:
+                buf[name][: self._n] = self._buf[name][: self._n]
+        self._floats, self._buf = floats, buf
+        self._plan = [(name, buf[name], spec.shape) for name, spec in FIELDS.items()]
 
     def update_extra(self, **items: Any) -> None:
         """Add JSON-ready entries to ``meta["extra"]`` (e.g. fault events); written at the
@@ -320,29 +346,26 @@ class RunLogWriter:
         unknown = frame.keys() - FIELDS.keys()
         if unknown:
             raise LogError(f"log {self.path}: unknown field(s) {sorted(unknown)}; known: {list(FIELDS)}")
-        if self._n == len(self._buf["t"]):
-            for name, a in self._buf.items():
-                grown = np.empty((2 * len(a), *a.shape[1:]), dtype=a.dtype)
-                grown[: self._n] = a[: self._n]
-                self._buf[name] = grown
+        if self._n == len(self._floats):
+            self._allocate(2 * self._n)
         n, buf = self._n, self._buf
         for name in _REQUIRED:
             if frame.get(name) is None:
                 raise LogError(f"log {self.path}: frame {n} lacks required field {name!r}")
         usual = True  # every value an array of its field's shape (or a number for a scalar field)
-        for name, spec in FIELDS.items():
+        for name, a, shape in self._plan:
             value = frame.get(name)
             if value is None:
                 value = _UNKNOWN[name]
-            elif not (value.shape == spec.shape if isinstance(value, (np.ndarray, np.generic))
-                      else not spec.shape and isinstance(value, (float, int))):
+            elif not (value.shape == shape if isinstance(value, (np.ndarray, np.generic))
+                      else not shape and isinstance(value, (float, int))):
                 usual = False
                 break
-            buf[name][n] = value
+            a[n] = value
         # such a frame with finite numbers where NaN is not allowed and no inf is valid at a
         # glance (the usual one); any other is checked field by field, and may still be valid
-        if not (usual and np.isfinite(np.concatenate([buf[name][n].reshape(-1) for name in _STRICT])).all()
-                and not np.isinf(np.concatenate([buf[name][n].reshape(-1) for name in _LOOSE])).any()):
+        row = self._floats[n]
+        if not (usual and np.isfinite(row[:_N_STRICT]).all() and not np.isinf(row[_N_STRICT:]).any()):
             row = {name: _unknown(spec, ()) if frame.get(name) is None
                    else np.asarray(frame[name], dtype=spec.dtype) for name, spec in FIELDS.items()}
             _check_frames({name: a[None] for name, a in row.items()}, f"log {self.path}, frame {n}")

@@ -178,5 +178,6 @@ def stereo_px(truth: GroundTruth, P) -> np.ndarray:
     """Exact stereo features ``(u^L, u^R, v^L, v^R)`` [px] of a Sigma_0 point (4,), NaN if None."""
     if P is None:
         return np.full(4, np.nan)
-    (uL, vL), (uR, vR) = truth.project("left", P), truth.project("right", P)
-    return np.array([uL, uR, vL, vR])
+    I = np.empty(4)
+    I[0::2], I[1::2] = truth.project("left", P), truth.project("right", P)  # (uL, vL), (uR, vR)
+    return I

@@ -320,6 +320,8 @@ class HandEyeSim:
                              f"with lighting {lighting!r}; use renderer='tiny'")
         self.geometry = geometry
         self.camera = Intrinsics.from_geometry(geometry)
+        self._focal_px = np.array([self.camera.px, self.camera.py])  # (px, py) and (u0, v0) of project
+        self._centre_px = np.array([self.camera.u0, self.camera.v0])
         self.renderer = renderer
         self.background_rgb = BACKGROUND_RGB_BY_RENDERER[renderer]
         self.scene = scene
@@ -792,8 +794,7 @@ class HandEyeSim:
         """Pixel (u, v) where Sigma_0 points ``P`` (..., 3) appear in the ``side`` image, (..., 2)."""
         M = self._link_pose(self._head, self._camera_link(side))
         Pc = (np.asarray(P, dtype=float) - M[:3, 3]) @ M[:3, :3]
-        c = self.camera  # u = px X/Z + u0, v = py Y/Z + v0
-        return np.array([c.px, c.py]) * Pc[..., :2] / Pc[..., 2:] + np.array([c.u0, c.v0])
+        return self._focal_px * Pc[..., :2] / Pc[..., 2:] + self._centre_px  # u = px X/Z + u0, ...
 
     # ----- rendering -------------------------------------------------------------------------
     @staticmethod

@@ -243,3 +243,26 @@ def test_a_version_1_log_still_reads_with_the_later_fields_unknown(tmp_path):
     _rewrite(good, tmp_path / "v2.npz", None, marker_state=None)
     with pytest.raises(LogError, match="lacks field.*marker_state"):
         load_log(tmp_path / "v2.npz")
+
+
+def test_every_field_round_trips_past_the_buffers_growth(tmp_path):
+    """200 frames (the writer starts with room for 64 and grows twice), every field given
+    with its own numbers: each reads back exactly, in its shape (the float fields share one
+    row per frame inside the writer)."""
+    rng = np.random.default_rng(5)
+    frames = []
+    for k in range(200):
+        f = {name: (rng.normal(size=spec.shape) if spec.shape else float(rng.normal()))
+             for name, spec in FIELDS.items() if spec.dtype is float}
+        f.update(t=k / 30, hand_valid=True, target_valid=bool(k % 2), cameras_moving=k % 3 == 0,
+                 marker_state=rng.integers(0, 3, 2), blob_state=rng.integers(0, 4, (2, 2)))
+        frames.append(f)
+    with RunLogWriter(tmp_path / "run.npz", kind="servo", geometry=G, camera=CAM) as w:
+        for f in frames:
+            w.append(**f)
+    log = load_log(tmp_path / "run.npz")
+    assert len(log) == 200
+    for name, spec in FIELDS.items():
+        want = np.array([f[name] for f in frames])
+        assert log.data[name].shape == (200, *spec.shape)
+        np.testing.assert_array_equal(log.data[name], want, err_msg=name)
