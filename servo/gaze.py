@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from servo.laws import normalised
 from servo.task import Measurement
 from vision.camera import CameraParameters
-from vision.stereo import normalise_features
 
 __all__ = ["GazeControl", "GazeOff", "NeckGaze", "CameraTurn"]
 
@@ -61,10 +61,11 @@ class GazeControl:
         feature is not finite."""
         if not m.features_finite:
             return np.zeros(3)
-        mid = 0.5 * (normalise_features(m.I_hand_px, self.camera)
-                     + normalise_features(m.I_target_px, self.camera))
-        w = self.gain * np.array([mid[0], mid[1], 0.5 * (mid[2] + mid[3])])
-        peak = float(np.max(np.abs(w)))
+        hand, target = normalised(m, self.camera)
+        x_l, x_r, y_l, y_r = (0.5 * (hand + target)).tolist()
+        k = self.gain
+        w = np.array([k * x_l, k * x_r, k * (0.5 * (y_l + y_r))])
+        peak = max(abs(k * x_l), abs(k * x_r), abs(k * (0.5 * (y_l + y_r))))
         return w * (self.vmax / peak) if peak > self.vmax else w
 
 

@@ -40,7 +40,22 @@ __all__ = ["lvs_law", "LinearVS", "cvs_law", "triangulate",
 def _embed(u_sub: np.ndarray) -> np.ndarray:
     """(j1, j2) velocities -> (0, j1, j2); a 3-vector is returned as it is."""
     u_sub = np.asarray(u_sub, dtype=float)
-    return np.concatenate([[0.0], u_sub]) if u_sub.shape == (2,) else u_sub
+    if u_sub.shape != (2,):
+        return u_sub
+    u = np.empty(3)
+    u[0], u[1:] = 0.0, u_sub
+    return u
+
+
+def normalised(m: Measurement, camera: CameraParameters) -> tuple[np.ndarray, np.ndarray]:
+    """Hand and target features of ``m`` in ``camera``'s normalised coordinates
+    (:func:`vision.stereo.normalise_features`), shape (4,) each, computed once per
+    measurement and camera: a period's law and gaze read the same pair (do not modify it)."""
+    memo = m._normalised
+    if memo is None or memo[0] is not camera:
+        memo = (camera, normalise_features(m.I_hand_px, camera), normalise_features(m.I_target_px, camera))
+        object.__setattr__(m, "_normalised", memo)
+    return memo[1], memo[2]
 
 
 # ----- L-VS ------------------------------------------------------------------------------
@@ -127,8 +142,7 @@ class LinearVS:
             raise ServoInputError("L-VS: a hand or target feature is not finite (feature lost)")
         if self.R_px is not None:
             return m.I_hand_px - m.I_target_px
-        e_V = binocular_error(normalise_features(m.I_hand_px, self.camera),
-                              normalise_features(m.I_target_px, self.camera), self.form)
+        e_V = binocular_error(*normalised(m, self.camera), self.form)
         return e_V[:2] if self.planar else e_V
 
     def control(self, m: Measurement, lambda_: float, e: np.ndarray | None = None) -> np.ndarray:

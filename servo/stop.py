@@ -76,7 +76,7 @@ def image_error_px(I_px: np.ndarray, planar: bool = False) -> float:
     e = np.abs(d[..., :2])
     if not planar:
         e = np.concatenate([e, np.abs(0.5 * (d[..., 2:3] + d[..., 3:4]))], axis=-1)
-    return np.max(e, axis=-1) if e.ndim > 1 else float(np.max(e))
+    return np.max(e, axis=-1) if e.ndim > 1 else float(e.max())
 
 
 class Convergence(Protocol):
@@ -276,7 +276,7 @@ class StopRules:
             self.first_err = err
         v = self._judge(k, last, t, percept, task, err)
         self._holding = v.hold and bool(percept.hold)
-        return Verdict(v.stop, v.text, v.hold, v.coast, self._holding)
+        return Verdict(v.stop, v.text, v.hold, v.coast, True) if self._holding else v
 
     def _judge(self, k, last, t, p, task, err) -> Verdict:
         if p.lost and not self.resume_on_reappear:

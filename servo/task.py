@@ -19,7 +19,7 @@ clock and decide (``feature_lost``) from the flag. Laws themselves raise
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -64,18 +64,31 @@ class Measurement:
     I_target_px: np.ndarray
     camera_angles: np.ndarray
     joints: np.ndarray
+    # what the law and the gaze of one period both derive from it, derived once (this
+    # period's measurement only): features_finite, and servo.laws.normalised's
+    _finite: bool | None = field(default=None, init=False, repr=False, compare=False)
+    _normalised: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        for name, n in (("I_hand_px", 4), ("I_target_px", 4), ("camera_angles", 3), ("joints", 3)):
-            a = np.asarray(getattr(self, name), dtype=float).reshape(-1)
-            if a.shape != (n,):
-                raise ValueError(f"Measurement.{name} must have {n} entries, got shape {a.shape}")
-            object.__setattr__(self, name, a)
+        for name, n in _SIZES:
+            a = getattr(self, name)
+            if type(a) is not np.ndarray or a.shape != (n,) or a.dtype != _FLOAT:  # else as it is
+                a = np.asarray(a, dtype=float).reshape(-1)
+                if a.shape != (n,):
+                    raise ValueError(f"Measurement.{name} must have {n} entries, got shape {a.shape}")
+                object.__setattr__(self, name, a)
 
     @property
     def features_finite(self) -> bool:
         """True if both hand and target features are finite numbers."""
-        return bool(np.isfinite(self.I_hand_px).all() and np.isfinite(self.I_target_px).all())
+        if self._finite is None:
+            object.__setattr__(self, "_finite", bool(np.isfinite(self.I_hand_px).all()
+                                                     and np.isfinite(self.I_target_px).all()))
+        return self._finite
+
+
+_SIZES = (("I_hand_px", 4), ("I_target_px", 4), ("camera_angles", 3), ("joints", 3))
+_FLOAT = np.dtype(float)
 
 
 class Law(Protocol):
@@ -179,11 +192,22 @@ def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np
     acted : bool
     """
     u = np.asarray(u, dtype=float)
-    j = np.asarray(j, dtype=float)
-    up = np.maximum((np.asarray(upper) - j) / dt, 0.0)
-    lo = np.minimum((np.asarray(lower) - j) / dt, 0.0)
-    clipped = np.clip(u, lo, up)
-    return clipped, bool((clipped != u).any())
+    if u.shape != (3,):  # any other shape: the same rule by array operations
+        j = np.asarray(j, dtype=float)
+        up = np.maximum((np.asarray(upper) - j) / dt, 0.0)
+        lo = np.minimum((np.asarray(lower) - j) / dt, 0.0)
+        clipped = np.clip(u, lo, up)
+        return clipped, bool((clipped != u).any())
+    # three joints, number by number (the same IEEE operations as np.clip's, without a
+    # dozen array calls a period): clip(u, min((lower - j)/dt, 0), max((upper - j)/dt, 0))
+    out = []
+    for ui, ji, lw, hi in zip(u.tolist(), np.asarray(j, dtype=float).tolist(),
+                              np.asarray(lower, dtype=float).tolist(),
+                              np.asarray(upper, dtype=float).tolist(), strict=True):
+        lo_i, up_i = min((lw - ji) / dt, 0.0), max((hi - ji) / dt, 0.0)
+        c = ui if (ui != ui or ui > lo_i) else lo_i
+        out.append(c if (c != c or c < up_i) else up_i)
+    return np.array(out), out != u.tolist()
 
 
 class ServoTask:
@@ -268,7 +292,7 @@ class ServoTask:
             self.lambda_value, self.valid = 0.0, False
             self.flags, self.reason = frozenset({"invalid_input"}), str(exc)
             return np.zeros(3)
-        lam = self._gain(float(np.abs(u1).max()) if u1.size else 0.0)
+        lam = self._gain(max(map(abs, u1.tolist())) if u1.size else 0.0)
         u, sat = saturate(lam * u1, self.vmax)
         if sat:
             flags.add("saturated")

@@ -85,6 +85,22 @@ def test_joint_limit_guard():
     assert not acted2 and np.array_equal(g2, -u)
 
 
+def test_joint_limit_guard_of_three_joints_is_the_clip_rule():
+    """The three-joint path (numbers, not arrays) gives the rule's array form bit for bit:
+    clip(u, min((lower - j)/dt, 0), max((upper - j)/dt, 0)), joints inside, at and past
+    their limits."""
+    rng = np.random.default_rng(7)
+    lower, upper, dt = np.radians([-60, -30, 5]), np.radians([60, 135, 160]), 1 / 30
+    for _ in range(500):
+        j = rng.uniform(lower - 0.05, upper + 0.05)
+        at_lower, at_upper = rng.random(3) < 0.1, rng.random(3) < 0.1  # some exactly at a limit
+        j[at_lower], j[at_upper] = lower[at_lower], upper[at_upper]
+        u = rng.normal(0, 2, 3)
+        want = np.clip(u, np.minimum((lower - j) / dt, 0.0), np.maximum((upper - j) / dt, 0.0))
+        got, acted = joint_limit_guard(u, j, lower, upper, dt)
+        assert got.tobytes() == want.tobytes() and acted == bool((want != u).any())
+
+
 def test_task_gives_zero_not_nan_on_invalid_input():
     law = LinearVS(R2, camera=CAM)
     task = ServoTask(law, lambda_=AdaptiveGain(4, 0.4, 30), joint_lower=G.joint_lower,
