@@ -112,11 +112,13 @@ class Windows:
         windows = {}
         for eye, items in by_eye.items():
             for group in _overlapping(items):
-                u0 = min(r[0] for _, r in group)
-                v0 = min(r[1] for _, r in group)
-                u1 = max(r[0] + r[2] for _, r in group)
-                v1 = max(r[1] + r[3] for _, r in group)
-                img = plant.capture(eye, (u0, v0, u1 - u0, v1 - v0), self.k).image
+                if len(group) == 1:
+                    u0, v0, w, h = group[0][1]
+                else:  # their bounding box
+                    u0, v0 = min(r[0] for _, r in group), min(r[1] for _, r in group)
+                    w = max(r[0] + r[2] for _, r in group) - u0
+                    h = max(r[1] + r[3] for _, r in group) - v0
+                img = plant.capture(eye, (u0, v0, w, h), self.k).image
                 for marker, _ in group:
                     windows[(marker, eye)] = (img, (u0, v0))
         return {"left": full.get("left"), "right": full.get("right"), "windows": windows}
@@ -131,6 +133,9 @@ def _overlapping(items: list) -> list[list]:
             return [items]
     return [[it] for it in items]
 
+
+#: read_rects's entry where the tracker got no image.
+_NAN_RECT = (np.nan,) * 5
 
 #: (2, 4) features of no marker: what a period's outputs start from.
 _NAN_FEATURES = np.full((2, 4), np.nan)
@@ -194,16 +199,16 @@ def read_rects(images: dict, k: int, width: int, height: int) -> np.ndarray:
     ``images`` are a readout's ``capture`` result: a window entry wins over the eye's full
     frame (read at k = 1); NaN where the tracker got no image.
     """
-    out = np.full((2, 2, 5), np.nan)
     windows = images.get("windows") or {}
-    for m, marker in enumerate(("hand", "target")):
-        for e, eye in enumerate(("left", "right")):
+    rows = []
+    for marker in ("hand", "target"):
+        for eye in ("left", "right"):
             if (marker, eye) in windows:
                 img, (u0, v0) = windows[(marker, eye)]
-                out[m, e] = (u0, v0, img.shape[1], img.shape[0], k)
-            elif images.get(eye) is not None:
-                out[m, e] = (0, 0, width, height, 1)
-    return out
+                rows.append((u0, v0, img.shape[1], img.shape[0], k))
+            else:
+                rows.append(_NAN_RECT if images.get(eye) is None else (0, 0, width, height, 1))
+    return np.array(rows, dtype=float).reshape(2, 2, 5)
 
 
 def servo_smoother() -> FeatureSmoother:
@@ -309,15 +314,13 @@ class StereoPerception:
         raw = feats.I_px.copy()
         if not feats.reliable.all():  # a centre the tracker flags unreliable (a partly
             raw[~feats.reliable.all(axis=1)] = np.nan  # hidden blob's plain centroid): none
-        p = self._smooth(raw, t3)
         blob_state = [3, 3, 3, 3]  # [marker, eye], flattened
         for (marker, eye), b in feats.blobs.items():
             if b is not None:
                 blob_state[2 * (marker == "target") + (eye == "right")] = 2 if b.ambiguous else int(b.partial)
-        p.blob_state = np.array(blob_state).reshape(2, 2)
-        p.window_px = read_rects(frames, getattr(self.readout, "k", 1), *plant.image_size)
-        p.images = frames
-        return p
+        return self._smooth(raw, time.perf_counter(), blob_state=np.array(blob_state).reshape(2, 2),
+                            window_px=read_rects(frames, getattr(self.readout, "k", 1), *plant.image_size),
+                            images=frames)
 
     def _window_sides(self) -> dict[tuple[str, str], int]:
         """Smallest window side per (marker, eye) [px]: the blob plus :data:`WINDOW_SIGMAS`
@@ -348,8 +351,9 @@ class StereoPerception:
                 sm.kf.P[:, n:] = 0.0
                 sm.kf.P[n:, n:] = np.eye(n) * sm.v0_sigma ** 2
 
-    def _smooth(self, raw: np.ndarray, t_start: float) -> Percept:
-        """Corrupt and smooth the raw (2, 4) features of this period."""
+    def _smooth(self, raw: np.ndarray, t_start: float, **outputs) -> Percept:
+        """Corrupt and smooth the raw (2, 4) features of this period; ``outputs``: the
+        percept's other fields."""
         if self._corrupt is not None:
             raw = self._corrupt(self.k, raw)
         self.k += 1
@@ -374,7 +378,8 @@ class StereoPerception:
         state = np.array([2 if not sm.initialised or sm.lost else int(bool(sm.coasting))
                           for sm in self.smoothers])
         self.time_s["smooth"] += time.perf_counter() - t_start
-        return Percept(raw, smooth, lost, coasting, self._hold_reason(), state, predicted=predicted)
+        return Percept(raw, smooth, lost, coasting, self._hold_reason(), state, predicted=predicted,
+                       **outputs)
 
     def hold(self) -> None:
         """Command: the loop holds arm and cameras still, so every feature stands still in the

@@ -57,7 +57,7 @@ from servo.stop import (
     StopRules,
     image_error_px,
 )
-from servo.task import Measurement, joint_limit_guard
+from servo.task import Measurement, all_finite, joint_limit_guard
 
 if TYPE_CHECKING:  # the perception block (filterpy) is imported by whoever builds the loop
     from calibration.perception import Perception
@@ -271,7 +271,7 @@ class ServoLoop:
             halt = bool(verdict.stop) or k == n_max
             if verdict.coast and not halt:  # hold the last command measured features gave
                 u, w, z = self._guard(u_last, m.joints), w_last, z_last
-            if halt or verdict.hold or not (np.isfinite(u).all() and np.isfinite(w).all()):
+            if halt or verdict.hold or not (all_finite(u) and all_finite(w)):
                 u = np.zeros(3)
                 w = np.zeros(3) if halt or verdict.hold else np.where(np.isfinite(w), w, 0.0)
             if halt or verdict.hold or not np.isfinite(z):

@@ -43,6 +43,7 @@ run to their timeout and each test replayed on the logged features): see the REA
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -51,6 +52,8 @@ import numpy as np
 
 __all__ = ["STOP_REASONS", "TOL_PX", "SETTLE_FRAMES", "image_error_px", "servo_error", "Convergence",
            "MeanBelow", "SettledError", "Verdict", "StopRules"]
+
+_SQRT2 = math.sqrt(2.0)
 
 STOP_REASONS = ("converged", "timeout", "feature_lost", "diverged", "joint_limit")
 
@@ -187,16 +190,23 @@ class SettledError:
         s = self._smooth[first:first + n]
         if not np.isfinite(s).all():
             return False
-        steps = np.diff(self._raw[first:first + n], axis=0)
-        steps = steps[np.isfinite(steps).all(axis=1)]
-        if len(steps) < 2:
+        r = self._raw[first:first + n]
+        steps = r[1:] - r[:-1]  # np.diff
+        finite = np.isfinite(steps)
+        if not finite.all():
+            steps = steps[finite.all(axis=1)]
+        m = len(steps)
+        if m < 2:
             return False
-        sigma = np.std(steps, axis=0) / np.sqrt(2.0)
-        tol_mean = self.tol_px + self.z * sigma / np.sqrt(self.frames)
+        # np.std(steps, axis=0), written out (the same operations, without its dispatch):
+        # the root of the mean squared deviation from the mean
+        d = steps - steps.sum(axis=0, keepdims=True) / m
+        sigma = np.sqrt((d * d).sum(axis=0) / m) / _SQRT2
+        tol_mean = self.tol_px + self.z * sigma / math.sqrt(self.frames)
         mean = np.abs(s.mean(axis=0))
         self.tolerance_px, self.settled_px = float(tol_mean.max()), float(mean.max())
         self.frame_tolerance_px = float(self.tol_px + self.z * sigma.max())
-        return bool(np.all(mean < tol_mean) and np.all(np.abs(s[-1]) < self.tol_px + self.z * sigma))
+        return bool((mean < tol_mean).all() and (np.abs(s[-1]) < self.tol_px + self.z * sigma).all())
 
 
 @dataclass(frozen=True)

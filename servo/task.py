@@ -24,7 +24,7 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["Measurement", "ServoError", "ServoInputError", "AdaptiveGain", "adaptive_gain",
+__all__ = ["all_finite", "Measurement", "ServoError", "ServoInputError", "AdaptiveGain", "adaptive_gain",
            "saturate", "joint_limit_guard", "ServoTask", "Law", "LAMBDA"]
 
 #: The servo gain lambda [1/s] of the laws (eq 7, 8, 14), the one default of ``ServoTask``,
@@ -104,6 +104,12 @@ class Law(Protocol):
 
     def reset(self) -> None:
         """Forget any state kept between periods."""
+
+
+def all_finite(a: np.ndarray) -> bool:
+    """Every entry of ``a`` is finite: ``np.isfinite(a).all()``, by numbers (a few entries,
+    every period)."""
+    return all(map(math.isfinite, np.asarray(a, dtype=float).ravel().tolist()))
 
 
 def adaptive_gain(x: float, l0: float, linf: float, dl0: float) -> float:
@@ -282,9 +288,9 @@ class ServoTask:
         try:
             e = np.asarray(self.law.error(m), dtype=float)
             u1 = np.asarray(self.law.control(m, 1.0, e), dtype=float)
-            if not (np.isfinite(e).all() and np.isfinite(u1).all()):
+            if not (all_finite(e) and all_finite(u1)):
                 raise ServoInputError("the law gave a non-finite error or command")
-            if self.joint_lower is not None and not np.isfinite(m.joints).all():
+            if self.joint_lower is not None and not all_finite(m.joints):
                 raise ServoInputError("joint readings are not finite: the joint-limit guard "
                                       "cannot act")
         except ServoInputError as exc:
