@@ -794,6 +794,9 @@ class HandEyeSim:
         """Pixel (u, v) where Sigma_0 points ``P`` (..., 3) appear in the ``side`` image, (..., 2)."""
         M = self._link_pose(self._head, self._camera_link(side))
         Pc = (np.asarray(P, dtype=float) - M[:3, 3]) @ M[:3, :3]
+        if Pc.ndim == 1:  # one point: the same operations by numbers
+            c, (X, Y, Z) = self.camera, Pc.tolist()
+            return np.array([c.px * X / Z + c.u0, c.py * Y / Z + c.v0])
         return self._focal_px * Pc[..., :2] / Pc[..., 2:] + self._centre_px  # u = px X/Z + u0, ...
 
     # ----- rendering -------------------------------------------------------------------------
@@ -867,8 +870,9 @@ class HandEyeSim:
         ndarray, float32, shape (h, w, 3), values 0..255.
         """
         self._camera_link(side)
-        if not all(isinstance(n, (int, np.integer)) for n in (u0, v0, w, h, k)):
-            raise PlantError("render_window: u0, v0, w, h, k must be integers (pixel indices)")
+        for n in (u0, v0, w, h, k):
+            if not isinstance(n, (int, np.integer)):
+                raise PlantError("render_window: u0, v0, w, h, k must be integers (pixel indices)")
         if w < 1 or h < 1 or k < 1 or k * w > 4096 or k * h > 4096:
             raise PlantError(f"render_window: window {w}x{h} at k={k} is empty or larger than 4096 "
                              "samples per side; use a smaller window or k")

@@ -164,9 +164,13 @@ def saturate(v: np.ndarray, vmax: np.ndarray | float | None) -> tuple[np.ndarray
     v = np.asarray(v, dtype=float)
     if vmax is None:
         return v, False
-    a = np.abs(v)
-    ratios = np.where(a > 0, np.asarray(vmax, dtype=float) / np.where(a > 0, a, 1.0), np.inf)
-    k = float(ratios.min()) if ratios.size else math.inf
+    if v.ndim == 1 and np.ndim(vmax) == 0:  # a command and one limit: by numbers
+        vm = float(vmax)
+        k = min((vm / abs(x) for x in v.tolist() if abs(x) > 0), default=math.inf)
+    else:
+        a = np.abs(v)
+        ratios = np.where(a > 0, np.asarray(vmax, dtype=float) / np.where(a > 0, a, 1.0), np.inf)
+        k = float(ratios.min()) if ratios.size else math.inf
     if k >= 1.0:
         return v, False
     return v * k, True
