@@ -365,7 +365,7 @@ class StereoPerception:
                 continue
             if sm.initialised and not sm.lost:
                 predicted[i] = sm.predict_next()
-            z = raw[i] if np.isfinite(raw[i]).all() else None
+            z = raw[i] if all(map(math.isfinite, raw[i].tolist())) else None
             try:
                 smooth[i] = sm.update(z)
             except FeatureLostError as exc:

@@ -22,6 +22,8 @@ accelerates harder than it is noisy.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter, rts_smoother
@@ -173,7 +175,7 @@ class FeatureSmoother:
             ``z`` is missing on the first frame (nothing to start from).
         """
         zz = None if z is None else np.asarray(z, dtype=float).reshape(self.n)
-        if zz is not None and np.isnan(zz).any():
+        if zz is not None and any(map(math.isnan, zz.tolist())):
             zz = None
         if not self.initialised:
             if zz is None:
