@@ -99,3 +99,22 @@ def test_predict_first_is_the_same_frame_as_update_alone():
         assert np.array_equal(first.update(zi), alone.update(zi))
         assert np.array_equal(first.kf.P, alone.kf.P)
     assert first.rejected == alone.rejected == 1
+
+
+def test_the_gate_accepts_by_its_bound_exactly_as_by_the_solve():
+    """A measurement whose |y|^2 is below half the gate times (gate_floor^2 + sigma_z^2) is
+    accepted without solving S; the smoother then gives exactly what one that always solves
+    gives, over jumps from well inside to well outside the gate, and last_d2 is the solved
+    distance whenever it is read."""
+    rng = np.random.default_rng(24)
+    truth, z = _ramp(rng)
+    z[:, 1] += rng.uniform(0, 25, T) * (rng.random(T) < 0.15)  # one-frame jumps
+    fast, solving = FeatureSmoother(n=4, max_coast=T), FeatureSmoother(n=4, max_coast=T)
+    solving._surely_inside = 0.0
+    assert fast._surely_inside > 0
+    shortcut = 0
+    for zi in z:
+        assert np.array_equal(fast.update(zi), solving.update(zi))
+        shortcut += fast._last_d2 is None and fast._gate_terms is not None
+        assert fast.last_d2 == solving.last_d2
+    assert fast.rejected == solving.rejected > 10 and shortcut > 100

@@ -94,6 +94,10 @@ class FeatureSmoother:
         self.v0_sigma = v0_sigma
         self.reacquire, self.reacquire_step = int(reacquire), float(reacquire_step)
         self._gate_floor_I = gate_floor ** 2 * np.eye(n)
+        # S >= (gate_floor^2 + sigma_z^2) I (P^- is a covariance), so y^T S^-1 y is at most
+        # |y|^2 / (gate_floor^2 + sigma_z^2): below half the gate no solve can reject it
+        floor = gate_floor ** 2 + sigma_z ** 2
+        self._surely_inside = 0.5 * self.gate * floor if floor >= 1e-6 else 0.0
         self.reset()
 
     def reset(self) -> None:
@@ -105,7 +109,8 @@ class FeatureSmoother:
         self.rejected = 0
         self.reacquired = 0
         self._rejected_run: list[np.ndarray] = []
-        self.last_d2: float | None = None
+        self._gate_terms: tuple[np.ndarray, np.ndarray] | None = None  # (y, S) of last_d2
+        self._last_d2: float | None = None
         self._predicted = False  # predict() ran for the coming update
 
     @property
@@ -117,6 +122,16 @@ class FeatureSmoother:
     def velocity(self) -> np.ndarray:
         """Filtered velocity [units / dt], shape (n,)."""
         return self.kf.x[self.n:, 0].copy()
+
+    @property
+    def last_d2(self) -> float | None:
+        """``y^T S^-1 y`` of the last gated measurement (None before one), solved when asked:
+        :meth:`update` solves it only for a measurement it cannot accept by the bound
+        ``|y|^2 / (gate_floor^2 + sigma_z^2)``."""
+        if self._last_d2 is None and self._gate_terms is not None:
+            y, S = self._gate_terms
+            self._last_d2 = float(y @ np.linalg.solve(S, y))
+        return self._last_d2
 
     @property
     def coasting(self) -> bool:
@@ -195,8 +210,8 @@ class FeatureSmoother:
             n = self.n
             y = zz - self.kf.x[:n, 0]
             S = self.kf.P[:n, :n] + self.kf.R + self._gate_floor_I
-            self.last_d2 = float(y @ np.linalg.solve(S, y))
-            if self.last_d2 > self.gate:
+            self._gate_terms, self._last_d2 = (y, S), None
+            if float(y @ y) >= self._surely_inside and self.last_d2 > self.gate:
                 self.rejected += 1
                 self._rejected_run.append(zz)
                 if self._consistent_run():
