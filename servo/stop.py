@@ -201,12 +201,16 @@ class SettledError:
         # np.std(steps, axis=0), written out (the same operations, without its dispatch):
         # the root of the mean squared deviation from the mean
         d = steps - steps.sum(axis=0, keepdims=True) / m
-        sigma = np.sqrt((d * d).sum(axis=0) / m) / _SQRT2
-        tol_mean = self.tol_px + self.z * sigma / math.sqrt(self.frames)
-        mean = np.abs(s.mean(axis=0))
-        self.tolerance_px, self.settled_px = float(tol_mean.max()), float(mean.max())
-        self.frame_tolerance_px = float(self.tol_px + self.z * sigma.max())
-        return bool((mean < tol_mean).all() and (np.abs(s[-1]) < self.tol_px + self.z * sigma).all())
+        sigma = (np.sqrt((d * d).sum(axis=0) / m) / _SQRT2).tolist()
+        # per coordinate, by numbers (two or three of them): the thresholds and the tests
+        root_n = math.sqrt(self.frames)
+        tol_mean = [self.tol_px + self.z * sg / root_n for sg in sigma]
+        mean = [abs(x) for x in s.mean(axis=0).tolist()]
+        self.tolerance_px, self.settled_px = max(tol_mean), max(mean)
+        self.frame_tolerance_px = self.tol_px + self.z * max(sigma)
+        last = s[-1].tolist()
+        return (all(a < b for a, b in zip(mean, tol_mean, strict=True))
+                and all(abs(x) < self.tol_px + self.z * sg for x, sg in zip(last, sigma, strict=True)))
 
 
 @dataclass(frozen=True)
@@ -282,7 +286,7 @@ class StopRules:
 
     def judge(self, k: int, last: bool, t: float, percept, task, err: float) -> Verdict:
         """The verdict of period ``k`` (``last``: the final period of the clock)."""
-        if self.first_err is None and np.isfinite(err):
+        if self.first_err is None and math.isfinite(err):
             self.first_err = err
         v = self._judge(k, last, t, percept, task, err)
         self._holding = v.hold and bool(percept.hold)
