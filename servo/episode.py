@@ -324,9 +324,12 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                                                                   spec.loop.seed))
                 config = dataclasses.replace(spec.loop, planar=spec.scenario.planar)
 
+                head, E = g.head, g.E  # of a frozen geometry: not rebuilt every period
+                head.flags.writeable = False
+
                 def head_state():
                     alpha = plant.camera_angles()
-                    return None if alpha is None else (alpha, g.head, g.E)
+                    return None if alpha is None else (alpha, head, E)
 
                 loop = ServoLoop(plant, eyes, task, gaze, config, log, turn=spec.camera_turn,
                                  faults=spec.faults, head_state=head_state, observer=observer)
