@@ -257,7 +257,7 @@ def _quat_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
 
 def _vec3(a, name: str) -> np.ndarray:
     v = np.asarray(a, dtype=float).reshape(-1)
-    if v.shape != (3,) or not np.isfinite(v).all():
+    if v.shape != (3,) or not all(map(math.isfinite, v.tolist())):
         raise PlantError(f"{name} must be 3 finite numbers, got {a!r}")
     return v
 
