@@ -36,7 +36,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 __all__ = ["Frame", "HandEyePlant", "NeckPlant", "GroundTruth", "RENDER_CLOCK", "stereo_px",
-           "rate_within_limits"]
+           "rate_within_limits", "clip_number"]
 
 #: Rendering done in this process so far by simulated cameras: calls, wall and CPU seconds
 #: (read by the loop and ``lvs bench`` to split a period into drawing and the rest).
@@ -149,9 +149,20 @@ def rate_within_limits(w, angle, limit: float, dt: float) -> np.ndarray:
         an angle already past its limit.
     """
     w, angle = np.asarray(w, dtype=float), np.asarray(angle, dtype=float)
+    if w.ndim <= 1 and w.shape == angle.shape:  # a few joints (every period): by numbers
+        return np.array([clip_number(wi, min((-limit - ai) / dt, 0.0), max((limit - ai) / dt, 0.0))
+                         for wi, ai in zip(w.ravel().tolist(), angle.ravel().tolist(), strict=True)]
+                        ).reshape(w.shape)
     lo = np.minimum((-limit - angle) / dt, 0.0)
     hi = np.maximum((limit - angle) / dt, 0.0)
     return np.clip(w, lo, hi)
+
+
+def clip_number(x: float, lo: float, hi: float) -> float:
+    """``np.clip(x, lo, hi)`` of one number, by np.clip's own rule (NaN stays NaN; at a tie
+    the bound): ``min(max(x, lo), hi)`` without an array call."""
+    x = x if (x != x or x > lo) else lo
+    return x if (x != x or x < hi) else hi
 
 
 @runtime_checkable

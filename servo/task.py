@@ -24,6 +24,8 @@ from typing import Protocol
 
 import numpy as np
 
+from plant.interface import clip_number
+
 __all__ = ["all_finite", "Measurement", "ServoError", "ServoInputError", "AdaptiveGain", "adaptive_gain",
            "saturate", "joint_limit_guard", "ServoTask", "Law", "LAMBDA"]
 
@@ -210,13 +212,10 @@ def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np
         return clipped, bool((clipped != u).any())
     # three joints, number by number (the same IEEE operations as np.clip's, without a
     # dozen array calls a period): clip(u, min((lower - j)/dt, 0), max((upper - j)/dt, 0))
-    out = []
-    for ui, ji, lw, hi in zip(u.tolist(), np.asarray(j, dtype=float).tolist(),
-                              np.asarray(lower, dtype=float).tolist(),
-                              np.asarray(upper, dtype=float).tolist(), strict=True):
-        lo_i, up_i = min((lw - ji) / dt, 0.0), max((hi - ji) / dt, 0.0)
-        c = ui if (ui != ui or ui > lo_i) else lo_i
-        out.append(c if (c != c or c < up_i) else up_i)
+    out = [clip_number(ui, min((lw - ji) / dt, 0.0), max((hi - ji) / dt, 0.0))
+           for ui, ji, lw, hi in zip(u.tolist(), np.asarray(j, dtype=float).tolist(),
+                                     np.asarray(lower, dtype=float).tolist(),
+                                     np.asarray(upper, dtype=float).tolist(), strict=True)]
     return np.array(out), out != u.tolist()
 
 

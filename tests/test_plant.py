@@ -387,3 +387,19 @@ def test_import_and_render_are_silent():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout == "" and r.stderr == ""
+
+
+def test_rate_within_limits_by_numbers_is_the_clip_rule():
+    """The pans' and the neck's rate limit (numbers for a few joints) equals its array form,
+    clip(w, min((-limit - a)/dt, 0), max((limit - a)/dt, 0)), bit for bit, at and past the
+    limits too."""
+    from plant.interface import rate_within_limits
+    rng = np.random.default_rng(8)
+    limit, dt = 0.8, 1 / 30
+    for _ in range(2000):
+        w, a = rng.normal(0, 3, 2), rng.uniform(-1, 1, 2)
+        a[rng.random(2) < 0.2] = limit
+        want = np.clip(w, np.minimum((-limit - a) / dt, 0.0), np.maximum((limit - a) / dt, 0.0))
+        assert rate_within_limits(w, a, limit, dt).tobytes() == want.tobytes()
+    assert float(rate_within_limits(5.0, limit, limit, dt)) == 0.0  # at the limit, outward: stop
+    assert float(rate_within_limits(-5.0, limit, limit, dt)) == -5.0
