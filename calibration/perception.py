@@ -17,6 +17,7 @@ measurement of a lost marker starts a new track).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -111,11 +112,13 @@ class Windows:
         windows = {}
         for eye, items in by_eye.items():
             for group in _overlapping(items):
-                u0 = min(r[0] for _, r in group)
-                v0 = min(r[1] for _, r in group)
-                u1 = max(r[0] + r[2] for _, r in group)
-                v1 = max(r[1] + r[3] for _, r in group)
-                img = plant.capture(eye, (u0, v0, u1 - u0, v1 - v0), self.k).image
+                if len(group) == 1:
+                    u0, v0, w, h = group[0][1]
+                else:  # their bounding box
+                    u0, v0 = min(r[0] for _, r in group), min(r[1] for _, r in group)
+                    w = max(r[0] + r[2] for _, r in group) - u0
+                    h = max(r[1] + r[3] for _, r in group) - v0
+                img = plant.capture(eye, (u0, v0, w, h), self.k).image
                 for marker, _ in group:
                     windows[(marker, eye)] = (img, (u0, v0))
         return {"left": full.get("left"), "right": full.get("right"), "windows": windows}
@@ -130,6 +133,12 @@ def _overlapping(items: list) -> list[list]:
             return [items]
     return [[it] for it in items]
 
+
+#: read_rects's entry where the tracker got no image.
+_NAN_RECT = (np.nan,) * 5
+
+#: (2, 4) features of no marker: what a period's outputs start from.
+_NAN_FEATURES = np.full((2, 4), np.nan)
 
 #: Command-line names of the readouts.
 READOUTS = {"full": lambda k: FullFrames(), "windows": lambda k: Windows(k)}
@@ -190,16 +199,16 @@ def read_rects(images: dict, k: int, width: int, height: int) -> np.ndarray:
     ``images`` are a readout's ``capture`` result: a window entry wins over the eye's full
     frame (read at k = 1); NaN where the tracker got no image.
     """
-    out = np.full((2, 2, 5), np.nan)
     windows = images.get("windows") or {}
-    for m, marker in enumerate(("hand", "target")):
-        for e, eye in enumerate(("left", "right")):
+    rows = []
+    for marker in ("hand", "target"):
+        for eye in ("left", "right"):
             if (marker, eye) in windows:
                 img, (u0, v0) = windows[(marker, eye)]
-                out[m, e] = (u0, v0, img.shape[1], img.shape[0], k)
-            elif images.get(eye) is not None:
-                out[m, e] = (0, 0, width, height, 1)
-    return out
+                rows.append((u0, v0, img.shape[1], img.shape[0], k))
+            else:
+                rows.append(_NAN_RECT if images.get(eye) is None else (0, 0, width, height, 1))
+    return np.array(rows, dtype=float).reshape(2, 2, 5)
 
 
 def servo_smoother() -> FeatureSmoother:
@@ -288,45 +297,47 @@ class StereoPerception:
         """Perceive one period. ``head_state = (alpha, head, E)`` refines the ring centre.
 
         Adds the wall time of its three stages to :attr:`time_s` (``readout``, the rendering
-        included; ``track``; ``smooth``, the corruption included) [s].
+        included; ``track``; ``smooth``: the corruption, the smoothing and the smoothers'
+        prediction, made first because the windows are sized by it) [s].
         """
         t0 = time.perf_counter()
-        frames = self.readout.capture(plant, self.tracker, self._window_sides())
+        for sm in self.smoothers:
+            sm.predict()
         t1 = time.perf_counter()
-        feats = self.tracker.update(**frames, head_state=head_state)
+        frames = self.readout.capture(plant, self.tracker, self._window_sides())
         t2 = time.perf_counter()
-        self.time_s["readout"] += t1 - t0
-        self.time_s["track"] += t2 - t1
+        feats = self.tracker.update(**frames, head_state=head_state)
+        t3 = time.perf_counter()
+        self.time_s["readout"] += t2 - t1
+        self.time_s["track"] += t3 - t2
+        self.time_s["smooth"] += t1 - t0
         raw = feats.I_px.copy()
-        for i in range(2):  # a centre the tracker flags unreliable (a partly hidden blob's
-            if not feats.reliable[i].all():  # plain centroid) is no measurement
-                raw[i] = np.nan
-        p = self._smooth(raw, t2)
-        p.blob_state = np.full((2, 2), 3)
+        if not feats.reliable.all():  # a centre the tracker flags unreliable (a partly
+            raw[~feats.reliable.all(axis=1)] = np.nan  # hidden blob's plain centroid): none
+        blob_state = [3, 3, 3, 3]  # [marker, eye], flattened
         for (marker, eye), b in feats.blobs.items():
             if b is not None:
-                p.blob_state[int(marker == "target"), int(eye == "right")] = \
-                    2 if b.ambiguous else int(b.partial)
-        p.window_px = read_rects(frames, getattr(self.readout, "k", 1), *plant.image_size)
-        p.images = frames
-        return p
+                blob_state[2 * (marker == "target") + (eye == "right")] = 2 if b.ambiguous else int(b.partial)
+        return self._smooth(raw, time.perf_counter(), blob_state=np.array(blob_state).reshape(2, 2),
+                            window_px=read_rects(frames, getattr(self.readout, "k", 1), *plant.image_size),
+                            images=frames)
 
     def _window_sides(self) -> dict[tuple[str, str], int]:
         """Smallest window side per (marker, eye) [px]: the blob plus :data:`WINDOW_SIGMAS`
-        standard deviations of the smoother's predicted position on either side."""
+        standard deviations of the smoother's predicted position (the prior ``P^-`` of
+        :meth:`FeatureSmoother.predict`, made before) on either side."""
         sides = {}
         for name, sm in zip(("hand", "target"), self.smoothers, strict=True):
             if not sm.initialised or sm.lost:
                 continue
-            kf = sm.kf
-            var = np.diag(kf.F @ kf.P @ kf.F.T + kf.Q)[: sm.n]  # (uL, uR, vL, vR) [px^2]
+            var = sm.kf.P.diagonal()  # (uL, uR, vL, vR, then the velocities) [px^2]
             for e, eye in enumerate(("left", "right")):
                 last = self.tracker.trackers[(name, eye)].last
                 if last is None:
                     continue
-                sigma = float(np.sqrt(max(var[e], var[2 + e])))
+                sigma = math.sqrt(max(var[e], var[2 + e]))
                 blob = max(last.bbox[2], last.bbox[3])
-                sides[(name, eye)] = max(MIN_WINDOW_PX, int(np.ceil(blob + 2 * WINDOW_SIGMAS * sigma)))
+                sides[(name, eye)] = max(MIN_WINDOW_PX, math.ceil(blob + 2 * WINDOW_SIGMAS * sigma))
         return sides
 
     def expect_motion(self) -> None:
@@ -340,20 +351,21 @@ class StereoPerception:
                 sm.kf.P[:, n:] = 0.0
                 sm.kf.P[n:, n:] = np.eye(n) * sm.v0_sigma ** 2
 
-    def _smooth(self, raw: np.ndarray, t_start: float) -> Percept:
-        """Corrupt and smooth the raw (2, 4) features of this period."""
+    def _smooth(self, raw: np.ndarray, t_start: float, **outputs) -> Percept:
+        """Corrupt and smooth the raw (2, 4) features of this period; ``outputs``: the
+        percept's other fields."""
         if self._corrupt is not None:
             raw = self._corrupt(self.k, raw)
         self.k += 1
-        smooth = np.full((2, 4), np.nan)
-        predicted = np.full((2, 4), np.nan)
+        smooth = _NAN_FEATURES.copy()
+        predicted = _NAN_FEATURES.copy()
         lost = ""
         for i, (name, sm) in enumerate(zip(("hand", "target"), self.smoothers, strict=True)):
             if name not in self.markers:
                 continue
             if sm.initialised and not sm.lost:
                 predicted[i] = sm.predict_next()
-            z = raw[i] if np.isfinite(raw[i]).all() else None
+            z = raw[i] if all(map(math.isfinite, raw[i].tolist())) else None
             try:
                 smooth[i] = sm.update(z)
             except FeatureLostError as exc:
@@ -366,7 +378,8 @@ class StereoPerception:
         state = np.array([2 if not sm.initialised or sm.lost else int(bool(sm.coasting))
                           for sm in self.smoothers])
         self.time_s["smooth"] += time.perf_counter() - t_start
-        return Percept(raw, smooth, lost, coasting, self._hold_reason(), state, predicted=predicted)
+        return Percept(raw, smooth, lost, coasting, self._hold_reason(), state, predicted=predicted,
+                       **outputs)
 
     def hold(self) -> None:
         """Command: the loop holds arm and cameras still, so every feature stands still in the

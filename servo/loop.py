@@ -57,7 +57,7 @@ from servo.stop import (
     StopRules,
     image_error_px,
 )
-from servo.task import Measurement, joint_limit_guard
+from servo.task import Measurement, all_finite, joint_limit_guard
 
 if TYPE_CHECKING:  # the perception block (filterpy) is imported by whoever builds the loop
     from calibration.perception import Perception
@@ -271,7 +271,7 @@ class ServoLoop:
             halt = bool(verdict.stop) or k == n_max
             if verdict.coast and not halt:  # hold the last command measured features gave
                 u, w, z = self._guard(u_last, m.joints), w_last, z_last
-            if halt or verdict.hold or not (np.isfinite(u).all() and np.isfinite(w).all()):
+            if halt or verdict.hold or not (all_finite(u) and all_finite(w)):
                 u = np.zeros(3)
                 w = np.zeros(3) if halt or verdict.hold else np.where(np.isfinite(w), w, 0.0)
             if halt or verdict.hold or not np.isfinite(z):
@@ -284,13 +284,13 @@ class ServoLoop:
                 self.neck.set_neck_velocity(z)
             t_log = clock()
             spent["control"] += t_log - t_control
-            valid = np.isfinite(raw).all(axis=1) & np.isfinite(smooth).all(axis=1)  # hand, target
             frame = dict(
                 t=t, joints=m.joints, joint_velocity_cmd=u, camera_angles=alpha,
                 neck_angle=self.neck.neck_angle() if self.neck is not None else np.nan,
                 hand_raw=raw[0], hand_smooth=smooth[0], target_raw=raw[1], target_smooth=smooth[1],
-                hand_valid=bool(valid[0]), target_valid=bool(valid[1]),
-                cameras_moving=bool(np.any(w != 0) or z != 0), marker_state=p.marker_state,
+                hand_valid=all_finite(raw[0]) and all_finite(smooth[0]),
+                target_valid=all_finite(raw[1]) and all_finite(smooth[1]),
+                cameras_moving=bool(w.any() or z != 0), marker_state=p.marker_state,
                 blob_state=p.blob_state, window_px=p.window_px, predicted_px=p.predicted,
                 **self._truth_row())
             n_events = len(rules.events)

@@ -43,6 +43,7 @@ run to their timeout and each test replayed on the logged features): see the REA
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -51,6 +52,8 @@ import numpy as np
 
 __all__ = ["STOP_REASONS", "TOL_PX", "SETTLE_FRAMES", "image_error_px", "servo_error", "Convergence",
            "MeanBelow", "SettledError", "Verdict", "StopRules"]
+
+_SQRT2 = math.sqrt(2.0)
 
 STOP_REASONS = ("converged", "timeout", "feature_lost", "diverged", "joint_limit")
 
@@ -76,7 +79,7 @@ def image_error_px(I_px: np.ndarray, planar: bool = False) -> float:
     e = np.abs(d[..., :2])
     if not planar:
         e = np.concatenate([e, np.abs(0.5 * (d[..., 2:3] + d[..., 3:4]))], axis=-1)
-    return np.max(e, axis=-1) if e.ndim > 1 else float(np.max(e))
+    return np.max(e, axis=-1) if e.ndim > 1 else float(e.max())
 
 
 class Convergence(Protocol):
@@ -187,16 +190,27 @@ class SettledError:
         s = self._smooth[first:first + n]
         if not np.isfinite(s).all():
             return False
-        steps = np.diff(self._raw[first:first + n], axis=0)
-        steps = steps[np.isfinite(steps).all(axis=1)]
-        if len(steps) < 2:
+        r = self._raw[first:first + n]
+        steps = r[1:] - r[:-1]  # np.diff
+        finite = np.isfinite(steps)
+        if not finite.all():
+            steps = steps[finite.all(axis=1)]
+        m = len(steps)
+        if m < 2:
             return False
-        sigma = np.std(steps, axis=0) / np.sqrt(2.0)
-        tol_mean = self.tol_px + self.z * sigma / np.sqrt(self.frames)
-        mean = np.abs(s.mean(axis=0))
-        self.tolerance_px, self.settled_px = float(tol_mean.max()), float(mean.max())
-        self.frame_tolerance_px = float(self.tol_px + self.z * sigma.max())
-        return bool(np.all(mean < tol_mean) and np.all(np.abs(s[-1]) < self.tol_px + self.z * sigma))
+        # np.std(steps, axis=0), written out (the same operations, without its dispatch):
+        # the root of the mean squared deviation from the mean
+        d = steps - steps.sum(axis=0, keepdims=True) / m
+        sigma = (np.sqrt((d * d).sum(axis=0) / m) / _SQRT2).tolist()
+        # per coordinate, by numbers (two or three of them): the thresholds and the tests
+        root_n = math.sqrt(self.frames)
+        tol_mean = [self.tol_px + self.z * sg / root_n for sg in sigma]
+        mean = [abs(x) for x in s.mean(axis=0).tolist()]
+        self.tolerance_px, self.settled_px = max(tol_mean), max(mean)
+        self.frame_tolerance_px = self.tol_px + self.z * max(sigma)
+        last = s[-1].tolist()
+        return (all(a < b for a, b in zip(mean, tol_mean, strict=True))
+                and all(abs(x) < self.tol_px + self.z * sg for x, sg in zip(last, sigma, strict=True)))
 
 
 @dataclass(frozen=True)
@@ -272,11 +286,11 @@ class StopRules:
 
     def judge(self, k: int, last: bool, t: float, percept, task, err: float) -> Verdict:
         """The verdict of period ``k`` (``last``: the final period of the clock)."""
-        if self.first_err is None and np.isfinite(err):
+        if self.first_err is None and math.isfinite(err):
             self.first_err = err
         v = self._judge(k, last, t, percept, task, err)
         self._holding = v.hold and bool(percept.hold)
-        return Verdict(v.stop, v.text, v.hold, v.coast, self._holding)
+        return Verdict(v.stop, v.text, v.hold, v.coast, True) if self._holding else v
 
     def _judge(self, k, last, t, p, task, err) -> Verdict:
         if p.lost and not self.resume_on_reappear:

@@ -19,12 +19,14 @@ clock and decide (``feature_lost``) from the flag. Laws themselves raise
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
-__all__ = ["Measurement", "ServoError", "ServoInputError", "AdaptiveGain", "adaptive_gain",
+from plant.interface import clip_number
+
+__all__ = ["all_finite", "Measurement", "ServoError", "ServoInputError", "AdaptiveGain", "adaptive_gain",
            "saturate", "joint_limit_guard", "ServoTask", "Law", "LAMBDA"]
 
 #: The servo gain lambda [1/s] of the laws (eq 7, 8, 14), the one default of ``ServoTask``,
@@ -64,18 +66,31 @@ class Measurement:
     I_target_px: np.ndarray
     camera_angles: np.ndarray
     joints: np.ndarray
+    # what the law and the gaze of one period both derive from it, derived once (this
+    # period's measurement only): features_finite, and servo.laws.normalised's
+    _finite: bool | None = field(default=None, init=False, repr=False, compare=False)
+    _normalised: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        for name, n in (("I_hand_px", 4), ("I_target_px", 4), ("camera_angles", 3), ("joints", 3)):
-            a = np.asarray(getattr(self, name), dtype=float).reshape(-1)
-            if a.shape != (n,):
-                raise ValueError(f"Measurement.{name} must have {n} entries, got shape {a.shape}")
-            object.__setattr__(self, name, a)
+        for name, n in _SIZES:
+            a = getattr(self, name)
+            if type(a) is not np.ndarray or a.shape != (n,) or a.dtype != _FLOAT:  # else as it is
+                a = np.asarray(a, dtype=float).reshape(-1)
+                if a.shape != (n,):
+                    raise ValueError(f"Measurement.{name} must have {n} entries, got shape {a.shape}")
+                object.__setattr__(self, name, a)
 
     @property
     def features_finite(self) -> bool:
         """True if both hand and target features are finite numbers."""
-        return bool(np.isfinite(self.I_hand_px).all() and np.isfinite(self.I_target_px).all())
+        if self._finite is None:
+            object.__setattr__(self, "_finite", bool(np.isfinite(self.I_hand_px).all()
+                                                     and np.isfinite(self.I_target_px).all()))
+        return self._finite
+
+
+_SIZES = (("I_hand_px", 4), ("I_target_px", 4), ("camera_angles", 3), ("joints", 3))
+_FLOAT = np.dtype(float)
 
 
 class Law(Protocol):
@@ -91,6 +106,12 @@ class Law(Protocol):
 
     def reset(self) -> None:
         """Forget any state kept between periods."""
+
+
+def all_finite(a: np.ndarray) -> bool:
+    """Every entry of ``a`` is finite: ``np.isfinite(a).all()``, by numbers (a few entries,
+    every period)."""
+    return all(map(math.isfinite, np.asarray(a, dtype=float).ravel().tolist()))
 
 
 def adaptive_gain(x: float, l0: float, linf: float, dl0: float) -> float:
@@ -145,9 +166,13 @@ def saturate(v: np.ndarray, vmax: np.ndarray | float | None) -> tuple[np.ndarray
     v = np.asarray(v, dtype=float)
     if vmax is None:
         return v, False
-    a = np.abs(v)
-    ratios = np.where(a > 0, np.asarray(vmax, dtype=float) / np.where(a > 0, a, 1.0), np.inf)
-    k = float(ratios.min()) if ratios.size else math.inf
+    if v.ndim == 1 and np.ndim(vmax) == 0:  # a command and one limit: by numbers
+        vm = float(vmax)
+        k = min((vm / abs(x) for x in v.tolist() if abs(x) > 0), default=math.inf)
+    else:
+        a = np.abs(v)
+        ratios = np.where(a > 0, np.asarray(vmax, dtype=float) / np.where(a > 0, a, 1.0), np.inf)
+        k = float(ratios.min()) if ratios.size else math.inf
     if k >= 1.0:
         return v, False
     return v * k, True
@@ -179,11 +204,19 @@ def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np
     acted : bool
     """
     u = np.asarray(u, dtype=float)
-    j = np.asarray(j, dtype=float)
-    up = np.maximum((np.asarray(upper) - j) / dt, 0.0)
-    lo = np.minimum((np.asarray(lower) - j) / dt, 0.0)
-    clipped = np.clip(u, lo, up)
-    return clipped, bool((clipped != u).any())
+    if u.shape != (3,):  # any other shape: the same rule by array operations
+        j = np.asarray(j, dtype=float)
+        up = np.maximum((np.asarray(upper) - j) / dt, 0.0)
+        lo = np.minimum((np.asarray(lower) - j) / dt, 0.0)
+        clipped = np.clip(u, lo, up)
+        return clipped, bool((clipped != u).any())
+    # three joints, number by number (the same IEEE operations as np.clip's, without a
+    # dozen array calls a period): clip(u, min((lower - j)/dt, 0), max((upper - j)/dt, 0))
+    out = [clip_number(ui, min((lw - ji) / dt, 0.0), max((hi - ji) / dt, 0.0))
+           for ui, ji, lw, hi in zip(u.tolist(), np.asarray(j, dtype=float).tolist(),
+                                     np.asarray(lower, dtype=float).tolist(),
+                                     np.asarray(upper, dtype=float).tolist(), strict=True)]
+    return np.array(out), out != u.tolist()
 
 
 class ServoTask:
@@ -258,9 +291,9 @@ class ServoTask:
         try:
             e = np.asarray(self.law.error(m), dtype=float)
             u1 = np.asarray(self.law.control(m, 1.0, e), dtype=float)
-            if not (np.isfinite(e).all() and np.isfinite(u1).all()):
+            if not (all_finite(e) and all_finite(u1)):
                 raise ServoInputError("the law gave a non-finite error or command")
-            if self.joint_lower is not None and not np.isfinite(m.joints).all():
+            if self.joint_lower is not None and not all_finite(m.joints):
                 raise ServoInputError("joint readings are not finite: the joint-limit guard "
                                       "cannot act")
         except ServoInputError as exc:
@@ -268,7 +301,7 @@ class ServoTask:
             self.lambda_value, self.valid = 0.0, False
             self.flags, self.reason = frozenset({"invalid_input"}), str(exc)
             return np.zeros(3)
-        lam = self._gain(float(np.abs(u1).max()) if u1.size else 0.0)
+        lam = self._gain(max(map(abs, u1.tolist())) if u1.size else 0.0)
         u, sat = saturate(lam * u1, self.vmax)
         if sat:
             flags.add("saturated")

@@ -22,6 +22,8 @@ accelerates harder than it is noisy.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter, rts_smoother
@@ -92,6 +94,10 @@ class FeatureSmoother:
         self.v0_sigma = v0_sigma
         self.reacquire, self.reacquire_step = int(reacquire), float(reacquire_step)
         self._gate_floor_I = gate_floor ** 2 * np.eye(n)
+        # S >= (gate_floor^2 + sigma_z^2) I (P^- is a covariance), so y^T S^-1 y is at most
+        # |y|^2 / (gate_floor^2 + sigma_z^2): below half the gate no solve can reject it
+        floor = gate_floor ** 2 + sigma_z ** 2
+        self._surely_inside = 0.5 * self.gate * floor if floor >= 1e-6 else 0.0
         self.reset()
 
     def reset(self) -> None:
@@ -103,7 +109,9 @@ class FeatureSmoother:
         self.rejected = 0
         self.reacquired = 0
         self._rejected_run: list[np.ndarray] = []
-        self.last_d2: float | None = None
+        self._gate_terms: tuple[np.ndarray, np.ndarray] | None = None  # (y, S) of last_d2
+        self._last_d2: float | None = None
+        self._predicted = False  # predict() ran for the coming update
 
     @property
     def x(self) -> np.ndarray:
@@ -116,6 +124,16 @@ class FeatureSmoother:
         return self.kf.x[self.n:, 0].copy()
 
     @property
+    def last_d2(self) -> float | None:
+        """``y^T S^-1 y`` of the last gated measurement (None before one), solved when asked:
+        :meth:`update` solves it only for a measurement it cannot accept by the bound
+        ``|y|^2 / (gate_floor^2 + sigma_z^2)``."""
+        if self._last_d2 is None and self._gate_terms is not None:
+            y, S = self._gate_terms
+            self._last_d2 = float(y @ np.linalg.solve(S, y))
+        return self._last_d2
+
+    @property
     def coasting(self) -> bool:
         """The last output is a prediction (missed or rejected measurement)."""
         return self.missed > 0
@@ -125,8 +143,21 @@ class FeatureSmoother:
         zero the velocity estimate, keep the covariance, so that coasting predicts no motion."""
         self.kf.x[self.n:] = 0.0
 
+    def predict(self) -> None:
+        """Make the coming frame's prediction now, ``x^- = F x``, ``P^- = F P F^T + Q``
+        (filterpy's ``predict``), once: afterwards ``kf.x`` and ``kf.P`` are the prior, and the
+        next :meth:`update` fuses its measurement into it instead of predicting again (so a
+        caller that sizes its search by ``P^-`` before measuring computes it once a frame).
+        Nothing to predict before the first measurement or once lost."""
+        if self.initialised and not self.lost and not self._predicted:
+            self.kf.predict()
+            self._predicted = True
+
     def predict_next(self) -> np.ndarray:
-        """Predicted position at the next frame, shape (n,) (for tracking windows)."""
+        """Predicted position at the next frame, shape (n,) (for tracking windows): the
+        prior's after :meth:`predict`."""
+        if self._predicted:
+            return self.kf.x[: self.n, 0].copy()
         return (self.kf.F @ self.kf.x)[: self.n, 0]
 
     def gate_distance(self, z: np.ndarray) -> float:
@@ -135,15 +166,17 @@ class FeatureSmoother:
         first measurement: 0)."""
         if not self.initialised:
             return 0.0
-        F, P = self.kf.F, self.kf.P
-        x = F @ self.kf.x
-        P = F @ P @ F.T + self.kf.Q
+        F, x, P = self.kf.F, self.kf.x, self.kf.P
+        if not self._predicted:
+            x = F @ x
+            P = F @ P @ F.T + self.kf.Q
         y = np.asarray(z, dtype=float).reshape(self.n) - (self.kf.H @ x)[:, 0]
         S = self.kf.H @ P @ self.kf.H.T + self.kf.R + self.gate_floor ** 2 * np.eye(self.n)
         return float(y @ np.linalg.solve(S, y))
 
     def update(self, z: np.ndarray | None) -> np.ndarray:
-        """One frame: predict, then gate and fuse ``z`` (shape (n,), or None / any NaN = missed).
+        """One frame: predict (unless :meth:`predict` did), then gate and fuse ``z`` (shape
+        (n,), or None / any NaN = missed).
 
         Returns
         -------
@@ -157,7 +190,7 @@ class FeatureSmoother:
             ``z`` is missing on the first frame (nothing to start from).
         """
         zz = None if z is None else np.asarray(z, dtype=float).reshape(self.n)
-        if zz is not None and np.isnan(zz).any():
+        if zz is not None and any(map(math.isnan, zz.tolist())):
             zz = None
         if not self.initialised:
             if zz is None:
@@ -169,14 +202,16 @@ class FeatureSmoother:
             return self.x
         if self.lost:
             raise SmootherLostError("smoother: track already lost; call reset()")
-        self.kf.predict()
+        if not self._predicted:
+            self.kf.predict()
+        self._predicted = False
         measured = zz is not None
         if measured:  # H = [I 0]: H x^- and H P^- H^T are the position block (the same numbers)
             n = self.n
             y = zz - self.kf.x[:n, 0]
             S = self.kf.P[:n, :n] + self.kf.R + self._gate_floor_I
-            self.last_d2 = float(y @ np.linalg.solve(S, y))
-            if self.last_d2 > self.gate:
+            self._gate_terms, self._last_d2 = (y, S), None
+            if float(y @ y) >= self._surely_inside and self.last_d2 > self.gate:
                 self.rejected += 1
                 self._rejected_run.append(zz)
                 if self._consistent_run():
@@ -193,7 +228,7 @@ class FeatureSmoother:
                 raise SmootherLostError(f"smoother: {self.missed} consecutive frames missed or rejected "
                                         f"(max_coast={self.max_coast}); reset the track")
         else:
-            self.kf.update(zz)
+            self.kf.update(zz[:, None], self.kf.R, self.kf.H)  # a column: no reshape in filterpy
             self.missed = 0
         return self.x
 
