@@ -136,23 +136,27 @@ def rasterise_window(verts, tris, item_v, item_t, centre, radius, colour, R, t,
             a, b, c = tris[f, 0], tris[f, 1], tris[f, 2]
             if iz[a] < 0 or iz[b] < 0 or iz[c] < 0:
                 continue
+            Ax, Ay, Bx, By, Qx, Qy = sx[a], sy[a], sx[b], sy[b], sx[c], sy[c]
+            xmin = max(0.0, min(Ax, min(Bx, Qx)))
+            xmax = min(W - 1.0, max(Ax, max(Bx, Qx)))
+            ymin = max(0.0, min(Ay, min(By, Qy)))
+            ymax = min(H - 1.0, max(Ay, max(By, Qy)))
+            # off the window, or no sample centre (integer x and y) in its box widened by 1e-3
+            # sample: it covers none (most of the ring's triangles are smaller than a sample at
+            # k = 1). Tested before the back face: the cheaper test rejects more.
+            if (xmax < xmin or ymax < ymin or math.floor(xmax + 1e-3) < xmin - 1e-3
+                    or math.floor(ymax + 1e-3) < ymin - 1e-3):
+                continue
             # back faces (seen from the camera centre) are culled, as TinyRenderer does
             e1x, e1y, e1z = X[b] - X[a], Y[b] - Y[a], Z[b] - Z[a]
             e2x, e2y, e2z = X[c] - X[a], Y[c] - Y[a], Z[c] - Z[a]
             if (X[a] * (e1y * e2z - e1z * e2y) + Y[a] * (e1z * e2x - e1x * e2z)
                     + Z[a] * (e1x * e2y - e1y * e2x)) >= 0:
                 continue
-            Ax, Ay, Bx, By, Qx, Qy = sx[a], sy[a], sx[b], sy[b], sx[c], sy[c]
             # TinyRenderer's barycentric(): u = (C-A, B-A, A-P)_x cross (C-A, B-A, A-P)_y
             uz = (Qx - Ax) * (By - Ay) - (Bx - Ax) * (Qy - Ay)
             if abs(uz) <= 1e-2:
                 continue  # degenerate (sub-sample) triangle: TinyRenderer draws nothing
-            xmin = max(0.0, min(Ax, min(Bx, Qx)))
-            xmax = min(W - 1.0, max(Ax, max(Bx, Qx)))
-            ymin = max(0.0, min(Ay, min(By, Qy)))
-            ymax = min(H - 1.0, max(Ay, max(By, Qy)))
-            if xmax < xmin or ymax < ymin:
-                continue
             inv = 1.0 / uz
             za, zb, zc = iz[a], iz[b], iz[c]
             i0, i1 = int(xmin), int(math.floor(xmax))
