@@ -90,7 +90,10 @@ class Windows:
     box-filters it down to pixel size, so that its pixels integrate light like a real
     camera's (``k = 1``: the plain crop of the full frame). Windows of one eye that overlap
     (hand and target near convergence) are captured once, as their bounding box. Where
-    the tracker has no track it asks for the whole image, captured once per eye.
+    the tracker has no track it asks for the whole image, captured once per eye as a window
+    that covers it at ``k = 1``: drawn by the plant's window renderer like every other
+    window (the simulator's compiled one draws a 320x240 image in well under a millisecond,
+    TinyRenderer's full frame takes ~3.5 ms; the same pixels but for silhouette edges).
     """
 
     k: int = SUPERSAMPLE
@@ -106,7 +109,7 @@ class Windows:
             rect = t.window(None, min_side=min_sides.get(key, MIN_WINDOW_PX))
             if rect[2] >= W and rect[3] >= H:  # no track: whole image, once per eye
                 if eye not in full:
-                    full[eye] = plant.capture(eye).image
+                    full[eye] = plant.capture(eye, (0, 0, W, H), 1).image
             else:
                 by_eye.setdefault(eye, []).append((marker, rect))
         windows = {}
