@@ -149,13 +149,9 @@ def rate_within_limits(w, angle, limit: float, dt: float) -> np.ndarray:
         an angle already past its limit.
     """
     w, angle = np.asarray(w, dtype=float), np.asarray(angle, dtype=float)
-    if w.ndim <= 1 and w.shape == angle.shape:  # a few joints (every period): by numbers
-        return np.array([clip_number(wi, min((-limit - ai) / dt, 0.0), max((limit - ai) / dt, 0.0))
-                         for wi, ai in zip(w.ravel().tolist(), angle.ravel().tolist(), strict=True)]
-                        ).reshape(w.shape)
-    lo = np.minimum((-limit - angle) / dt, 0.0)
-    hi = np.maximum((limit - angle) / dt, 0.0)
-    return np.clip(w, lo, hi)
+    return np.array([clip_number(wi, min((-limit - ai) / dt, 0.0), max((limit - ai) / dt, 0.0))
+                     for wi, ai in zip(w.ravel().tolist(), angle.ravel().tolist(), strict=True)]
+                    ).reshape(w.shape)
 
 
 def clip_number(x: float, lo: float, hi: float) -> float:

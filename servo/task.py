@@ -166,13 +166,9 @@ def saturate(v: np.ndarray, vmax: np.ndarray | float | None) -> tuple[np.ndarray
     v = np.asarray(v, dtype=float)
     if vmax is None:
         return v, False
-    if v.ndim == 1 and np.ndim(vmax) == 0:  # a command and one limit: by numbers
-        vm = float(vmax)
-        k = min((vm / abs(x) for x in v.tolist() if abs(x) > 0), default=math.inf)
-    else:
-        a = np.abs(v)
-        ratios = np.where(a > 0, np.asarray(vmax, dtype=float) / np.where(a > 0, a, 1.0), np.inf)
-        k = float(ratios.min()) if ratios.size else math.inf
+    limits = np.broadcast_to(np.asarray(vmax, dtype=float), v.shape).ravel().tolist()
+    k = min((m / abs(x) for x, m in zip(v.ravel().tolist(), limits, strict=True) if abs(x) > 0),
+            default=math.inf)
     if k >= 1.0:
         return v, False
     return v * k, True
@@ -203,20 +199,14 @@ def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np
     u_guarded : ndarray, shape (3,)
     acted : bool
     """
-    u = np.asarray(u, dtype=float)
-    if u.shape != (3,):  # any other shape: the same rule by array operations
-        j = np.asarray(j, dtype=float)
-        up = np.maximum((np.asarray(upper) - j) / dt, 0.0)
-        lo = np.minimum((np.asarray(lower) - j) / dt, 0.0)
-        clipped = np.clip(u, lo, up)
-        return clipped, bool((clipped != u).any())
-    # three joints, number by number (the same IEEE operations as np.clip's, without a
-    # dozen array calls a period): clip(u, min((lower - j)/dt, 0), max((upper - j)/dt, 0))
+    # number by number (np.clip's rule, plant.interface.clip_number; a dozen array calls a
+    # period fewer): clip(u, min((lower - j)/dt, 0), max((upper - j)/dt, 0))
+    u = np.asarray(u, dtype=float).tolist()
     out = [clip_number(ui, min((lw - ji) / dt, 0.0), max((hi - ji) / dt, 0.0))
-           for ui, ji, lw, hi in zip(u.tolist(), np.asarray(j, dtype=float).tolist(),
+           for ui, ji, lw, hi in zip(u, np.asarray(j, dtype=float).tolist(),
                                      np.asarray(lower, dtype=float).tolist(),
                                      np.asarray(upper, dtype=float).tolist(), strict=True)]
-    return np.array(out), out != u.tolist()
+    return np.array(out), out != u
 
 
 class ServoTask:
