@@ -48,6 +48,18 @@ def _agree(f, f_ref) -> float:
     return float(np.nanmax(d)) if np.isfinite(d).any() else 0.0
 
 
+def _track_both(tr, img):
+    """``tr.track(img)`` compiled, and a copy of ``tr`` tracking it on the reference path:
+    (compiled blob, reference blob, the reference tracker)."""
+    ref = copy.deepcopy(tr)
+    blob.COMPILED = False
+    try:
+        b_ref = ref.track(img)
+    finally:
+        blob.COMPILED = True
+    return tr.track(img), b_ref, ref
+
+
 def test_compiled_tracker_equals_reference_on_the_bench_frames(monkeypatch):
     g = Geometry()
     sc = SCENARIOS["paper-1"](g)
@@ -202,13 +214,7 @@ def test_compiled_blob_tracker_equals_reference_with_grey_rejection():
             u, v = int(round(truth[m, 0])), int(round(truth[m, 2]))
             left[v - 12:v + 12, u + 2:u + 12] = 128.0  # a grey bar over the marker's right part
             left[v - 12:v + 12, u + 1] = 0.5 * left[v - 12:v + 12, u + 1] + 64.0  # its soft edge
-            ref = copy.deepcopy(tr)
-            blob.COMPILED = False
-            try:
-                b_ref = ref.track(left)
-            finally:
-                blob.COMPILED = True
-            b = tr.track(left)
+            b, b_ref, _ = _track_both(tr, left)
             assert (b.partial, b.bbox) == (b_ref.partial, b_ref.bbox)
             worst = max(worst, abs(b.u - b_ref.u), abs(b.v - b_ref.v))
             n += 1
@@ -233,13 +239,7 @@ def test_compiled_blob_tracker_follows_a_changing_background():
             img = left.astype(np.float32)
             white = img.min(axis=2) > 250.0  # the white background
             img[white] += np.float32(tints[i % 3])
-            ref = copy.deepcopy(tr)
-            blob.COMPILED = False
-            try:
-                b_ref = ref.track(img)
-            finally:
-                blob.COMPILED = True
-            b = tr.track(img)
+            b, b_ref, ref = _track_both(tr, img)
             assert (b.partial, b.bbox) == (b_ref.partial, b_ref.bbox)
             worst = max(worst, abs(b.u - b_ref.u), abs(b.v - b_ref.v), abs(b.area - b_ref.area),
                         abs(tr.level - ref.level))
