@@ -758,10 +758,7 @@ class HandEyeSim:
 
     def _link_pose(self, body: int, link: int) -> np.ndarray:
         """``o_M_link`` (4, 4) in Sigma_0 (not a copy); all links of ``body`` are read at once."""
-        poses = self._cache.get(body)
-        if poses is None:
-            poses = self._cache[body] = self._link_poses(body)
-        return poses[link]
+        return self._cached(body, self._link_poses, body)[link]
 
     def _link_poses(self, body: int) -> np.ndarray:
         p = self._p
@@ -794,9 +791,6 @@ class HandEyeSim:
         """Pixel (u, v) where Sigma_0 points ``P`` (..., 3) appear in the ``side`` image, (..., 2)."""
         M = self._link_pose(self._head, self._camera_link(side))
         Pc = (np.asarray(P, dtype=float) - M[:3, 3]) @ M[:3, :3]
-        if Pc.ndim == 1:  # one point: the same operations by numbers
-            c, (X, Y, Z) = self.camera, Pc.tolist()
-            return np.array([c.px * X / Z + c.u0, c.py * Y / Z + c.v0])
         return self._focal_px * Pc[..., :2] / Pc[..., 2:] + self._centre_px  # u = px X/Z + u0, ...
 
     # ----- rendering -------------------------------------------------------------------------

@@ -63,9 +63,8 @@ class GazeControl:
             return np.zeros(3)
         hand, target = normalised(m, self.camera)
         x_l, x_r, y_l, y_r = (0.5 * (hand + target)).tolist()
-        k = self.gain
-        w = np.array([k * x_l, k * x_r, k * (0.5 * (y_l + y_r))])
-        peak = max(abs(k * x_l), abs(k * x_r), abs(k * (0.5 * (y_l + y_r))))
+        w = self.gain * np.array([x_l, x_r, 0.5 * (y_l + y_r)])
+        peak = max(map(abs, w.tolist()))
         return w * (self.vmax / peak) if peak > self.vmax else w
 
 

@@ -195,13 +195,9 @@ class SettledError:
         finite = np.isfinite(steps)
         if not finite.all():
             steps = steps[finite.all(axis=1)]
-        m = len(steps)
-        if m < 2:
+        if len(steps) < 2:
             return False
-        # np.std(steps, axis=0), written out (the same operations, without its dispatch):
-        # the root of the mean squared deviation from the mean
-        d = steps - steps.sum(axis=0, keepdims=True) / m
-        sigma = (np.sqrt((d * d).sum(axis=0) / m) / _SQRT2).tolist()
+        sigma = (np.std(steps, axis=0) / _SQRT2).tolist()
         # per coordinate, by numbers (two or three of them): the thresholds and the tests
         root_n = math.sqrt(self.frames)
         tol_mean = [self.tol_px + self.z * sg / root_n for sg in sigma]

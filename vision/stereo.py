@@ -198,9 +198,8 @@ class StereoTracker:
         normals: list[np.ndarray | None] = [None, None]
         if head_state is not None and all(b is not None for b in bl):
             alpha, head, E = head_state
-            (ul, vl), (ur, vr), cam = bl[0].centroid, bl[1].centroid, self.camera
-            I = np.array([(ul - cam.u0) / cam.px, (ur - cam.u0) / cam.px,  # eq (8), normalised
-                          (vl - cam.v0) / cam.py, (vr - cam.v0) / cam.py])
+            (ul, vl), (ur, vr) = bl[0].centroid, bl[1].centroid
+            I = normalise_features(np.array([ul, ur, vl, vr]), self.camera)
             V = binocular_from_image(I, alpha, form="atan")
             P = point_from_binocular(V, head, E)
             poses = stereo_poses(alpha, head, E)
