@@ -6,7 +6,7 @@
           13-15) in the PyBullet loop. Writes DIR/report.md (each claim of the paper, our
           number beside it, a verdict HELD / PARTLY / DID NOT HOLD and the likely reason),
           the figures, results.json and episodes/*.json. A progress bar on stderr.
-          About 2 min on 2 cores (103 s measured at load ~1, longer when they are shared;
+          About 2 min on 2 cores (90 s measured at load ~1, longer when they are shared;
           the simulated basin's 1,088 loop runs take most of it); --quick (coarser grids,
           fewer episodes) 26 s.
 
