@@ -20,8 +20,12 @@ it (``tests/test_raster.py``):
   (TinyRenderer's ``zbuffer > depth`` rejects only strictly farther fragments); depth is
   ``1/Z`` interpolated linearly in the image, which orders fragments as TinyRenderer's
   perspective-correct clip depth does;
-- back faces are culled (TinyRenderer's test: a triangle is drawn only when its normal
-  ``(B - A) x (C - A)`` has a negative dot product with the ray to ``A``);
+- back faces are culled. TinyRenderer draws a triangle only when its normal ``(B - A) x (C - A)``
+  has a negative dot product with the ray to ``A``. That product is ``det(A, B, C)``, which is
+  ``-uz Z_A Z_B Z_C / (fx fy)``, where ``uz`` is the doubled screen area that the barycentric
+  step computes anyway. So a triangle is drawn when ``uz > 0.01``, which is also the degenerate
+  test. The two tests could disagree only where ``|uz|`` is within rounding of 0, and such a
+  triangle is dropped as degenerate either way;
 - nothing is lit: in flat lighting (ambient 1, diffuse and specular 0) TinyRenderer gives every
   pixel of a body exactly its ``rgbaColor`` times 255 (measured on all 256 levels), so a sample
   here is the body's colour or the background.
@@ -113,50 +117,42 @@ def rasterise_window(verts, tris, item_v, item_t, centre, radius, colour, R, t,
             continue
         v0, v1 = item_v[it], item_v[it + 1]
         n = v1 - v0
-        X = np.empty(n)
-        Y = np.empty(n)
-        Z = np.empty(n)
         sx = np.empty(n)
         sy = np.empty(n)
         iz = np.empty(n)
         for a in range(n):
             p = verts[v0 + a]
-            X[a] = Rm[0, 0] * p[0] + Rm[0, 1] * p[1] + Rm[0, 2] * p[2] + tv[0]
-            Y[a] = Rm[1, 0] * p[0] + Rm[1, 1] * p[1] + Rm[1, 2] * p[2] + tv[1]
-            Z[a] = Rm[2, 0] * p[0] + Rm[2, 1] * p[1] + Rm[2, 2] * p[2] + tv[2]
-            if Z[a] < near:
+            X = Rm[0, 0] * p[0] + Rm[0, 1] * p[1] + Rm[0, 2] * p[2] + tv[0]
+            Y = Rm[1, 0] * p[0] + Rm[1, 1] * p[1] + Rm[1, 2] * p[2] + tv[1]
+            Z = Rm[2, 0] * p[0] + Rm[2, 1] * p[1] + Rm[2, 2] * p[2] + tv[2]
+            if Z < near:
                 iz[a] = -1.0  # marks a vertex before the near plane
                 sx[a] = sy[a] = 0.0
             else:
-                iz[a] = 1.0 / Z[a]
-                sx[a] = fx * X[a] * iz[a] + cx
-                sy[a] = fy * Y[a] * iz[a] + cy
+                iz[a] = 1.0 / Z
+                sx[a] = fx * X * iz[a] + cx
+                sy[a] = fy * Y * iz[a] + cy
         cr, cg, cb = colour[it, 0], colour[it, 1], colour[it, 2]
         for f in range(item_t[it], item_t[it + 1]):
             a, b, c = tris[f, 0], tris[f, 1], tris[f, 2]
             if iz[a] < 0 or iz[b] < 0 or iz[c] < 0:
                 continue
             Ax, Ay, Bx, By, Qx, Qy = sx[a], sy[a], sx[b], sy[b], sx[c], sy[c]
+            # TinyRenderer's barycentric(): u = (C-A, B-A, A-P)_x cross (C-A, B-A, A-P)_y; first,
+            # as it rejects half of a closed mesh with two products
+            uz = (Qx - Ax) * (By - Ay) - (Bx - Ax) * (Qy - Ay)
+            if uz <= 1e-2:
+                continue  # a back face, or degenerate
             xmin = max(0.0, min(Ax, min(Bx, Qx)))
             xmax = min(W - 1.0, max(Ax, max(Bx, Qx)))
             ymin = max(0.0, min(Ay, min(By, Qy)))
             ymax = min(H - 1.0, max(Ay, max(By, Qy)))
             # off the window, or no sample centre (integer x and y) in its box widened by 1e-3
             # sample: it covers none (most of the ring's triangles are smaller than a sample at
-            # k = 1). Tested before the back face: the cheaper test rejects more.
+            # k = 1).
             if (xmax < xmin or ymax < ymin or math.floor(xmax + 1e-3) < xmin - 1e-3
                     or math.floor(ymax + 1e-3) < ymin - 1e-3):
                 continue
-            # back faces (seen from the camera centre) are culled, as TinyRenderer does
-            e1x, e1y, e1z = X[b] - X[a], Y[b] - Y[a], Z[b] - Z[a]
-            e2x, e2y, e2z = X[c] - X[a], Y[c] - Y[a], Z[c] - Z[a]
-            if (X[a] * (e1y * e2z - e1z * e2y) + Y[a] * (e1z * e2x - e1x * e2z)
-                    + Z[a] * (e1x * e2y - e1y * e2x)) >= 0:
-                continue
-            # TinyRenderer's barycentric(): u = (C-A, B-A, A-P)_x cross (C-A, B-A, A-P)_y
-            uz = (Qx - Ax) * (By - Ay) - (Bx - Ax) * (Qy - Ay)
-            if abs(uz) <= 1e-2:
-                continue  # degenerate (sub-sample) triangle: TinyRenderer draws nothing
             inv = 1.0 / uz
             za, zb, zc = iz[a], iz[b], iz[c]
             i0, i1 = int(xmin), int(math.floor(xmax))
