@@ -117,27 +117,29 @@ def rasterise_window(verts, tris, item_v, item_t, centre, radius, colour, R, t,
             continue
         v0, v1 = item_v[it], item_v[it + 1]
         n = v1 - v0
-        sx = np.empty(n)
-        sy = np.empty(n)
-        iz = np.empty(n)
+        scr = np.empty((n, 3))  # per vertex: sample x, y and 1/Z (-1: before the near plane)
         for a in range(n):
             p = verts[v0 + a]
             X = Rm[0, 0] * p[0] + Rm[0, 1] * p[1] + Rm[0, 2] * p[2] + tv[0]
             Y = Rm[1, 0] * p[0] + Rm[1, 1] * p[1] + Rm[1, 2] * p[2] + tv[1]
             Z = Rm[2, 0] * p[0] + Rm[2, 1] * p[1] + Rm[2, 2] * p[2] + tv[2]
             if Z < near:
-                iz[a] = -1.0  # marks a vertex before the near plane
-                sx[a] = sy[a] = 0.0
+                scr[a, 0] = scr[a, 1] = 0.0
+                scr[a, 2] = -1.0
             else:
-                iz[a] = 1.0 / Z
-                sx[a] = fx * X * iz[a] + cx
-                sy[a] = fy * Y * iz[a] + cy
+                q = 1.0 / Z
+                scr[a, 0] = fx * X * q + cx
+                scr[a, 1] = fy * Y * q + cy
+                scr[a, 2] = q
         cr, cg, cb = colour[it, 0], colour[it, 1], colour[it, 2]
         for f in range(item_t[it], item_t[it + 1]):
-            a, b, c = tris[f, 0], tris[f, 1], tris[f, 2]
-            if iz[a] < 0 or iz[b] < 0 or iz[c] < 0:
+            # unsigned indices: numba checks a signed index for wraparound at every gather
+            a, b, c = np.uintp(tris[f, 0]), np.uintp(tris[f, 1]), np.uintp(tris[f, 2])
+            Ax, Ay, za = scr[a, 0], scr[a, 1], scr[a, 2]
+            Bx, By, zb = scr[b, 0], scr[b, 1], scr[b, 2]
+            Qx, Qy, zc = scr[c, 0], scr[c, 1], scr[c, 2]
+            if za < 0 or zb < 0 or zc < 0:
                 continue
-            Ax, Ay, Bx, By, Qx, Qy = sx[a], sy[a], sx[b], sy[b], sx[c], sy[c]
             # TinyRenderer's barycentric(): u = (C-A, B-A, A-P)_x cross (C-A, B-A, A-P)_y; first,
             # as it rejects half of a closed mesh with two products
             uz = (Qx - Ax) * (By - Ay) - (Bx - Ax) * (Qy - Ay)
@@ -154,23 +156,27 @@ def rasterise_window(verts, tris, item_v, item_t, centre, radius, colour, R, t,
                     or math.floor(ymax + 1e-3) < ymin - 1e-3):
                 continue
             inv = 1.0 / uz
-            za, zb, zc = iz[a], iz[b], iz[c]
             i0, i1 = int(xmin), int(math.floor(xmax))
+            # the barycentric coordinates along a row: w_i = p_i + q_i x; the row's span where
+            # all are >= 0, widened by a sample (each sample is still tested exactly, so the
+            # span's ends may be computed with the reciprocals of q_i, a few 1e-13 off)
+            q1 = -(Qy - Ay) * inv
+            q2 = (By - Ay) * inv
+            q3 = -q1 - q2
+            r1 = 1.0 / q1 if q1 != 0 else 0.0
+            r2 = 1.0 / q2 if q2 != 0 else 0.0
+            r3 = 1.0 / q3 if q3 != 0 else 0.0
             for py in range(int(ymin), int(math.floor(ymax)) + 1):
                 dy = Ay - py
-                # the barycentric coordinates along the row: w_i = p_i + q_i x; the row's span
-                # where all are >= 0, widened by a sample (each sample is still tested exactly)
-                q1 = -(Qy - Ay) * inv
                 p1 = (Ax * (Qy - Ay) - (Qx - Ax) * dy) * inv
-                q2 = (By - Ay) * inv
                 p2 = ((Bx - Ax) * dy - Ax * (By - Ay)) * inv
                 lo, hi = float(i0), float(i1)
-                for pq in ((p1, q1), (p2, q2), (1.0 - p1 - p2, -q1 - q2)):
-                    pp, qq = pq
+                for pq in ((p1, q1, r1), (p2, q2, r2), (1.0 - p1 - p2, q3, r3)):
+                    pp, qq, rr = pq
                     if qq > 0:
-                        lo = max(lo, -pp / qq - 1.0)
+                        lo = max(lo, -pp * rr - 1.0)
                     elif qq < 0:
-                        hi = min(hi, -pp / qq + 1.0)
+                        hi = min(hi, -pp * rr + 1.0)
                     elif pp < -1e-12:
                         hi = lo - 1.0
                 if hi < lo:
