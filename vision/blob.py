@@ -76,6 +76,7 @@ _NO_K.flags.writeable = False
 _NO_B = np.zeros(3, np.float32)  # ... and its background and score vector arguments when they are not known
 _NO_B.flags.writeable = False
 _K3, _K5 = np.ones((3, 3), np.uint8), np.ones((5, 5), np.uint8)
+_R2_MAX = np.float32(0.36)  # the mask's largest squared colour residual (r < 0.6)
 
 
 class FeatureLostError(RuntimeError):
@@ -647,8 +648,7 @@ def ring_normal_in_camera(ring_position: Sequence[float], head: Sequence[float],
     o_M_c : (4, 4) camera pose from :func:`vision.camera.stereo_poses`.
     """
     n = np.asarray(head, dtype=float) - np.asarray(ring_position, dtype=float)
-    n = o_M_c[:3, :3].T @ (n / np.linalg.norm(n))
-    return n
+    return o_M_c[:3, :3].T @ (n / math.sqrt(n @ n))  # np.linalg.norm's sqrt(n . n), without its checks
 
 
 class BlobTracker:
@@ -719,6 +719,12 @@ class BlobTracker:
         self.achromatic = bool(achromatic)
         self.pole_tol_px, self.pole_tol_binary_px = float(pole_tol_px), float(pole_tol_binary_px)
         self._scores = None  # (b, 1/|d|^2, w, wa) of the last background seen (the compiled path's)
+        # the compiled pass's arguments fixed at construction: has a background, it as float32,
+        # K, the foreign residual threshold (float32)
+        bg = self.background
+        self._kernel_args = (bg is not None, _NO_B if bg is None else np.asarray(bg, dtype=np.float32),
+                             _NO_K if camera is None else _intrinsics(camera)[0],
+                             np.float32(foreign_tol ** 2))
         if COMPILED:
             _compiled.warm_up()  # every kernel now, none first inside a (paced) loop
         self.reset()
@@ -933,25 +939,27 @@ class BlobTracker:
         background are kept (:func:`_score_vector` of a new one, and the call again)."""
         grey = not self.achromatic  # a mostly grey pixel is never the marker, in either path
         ref = self._ref
-        r_a, r_w, r_h = (float(x) for x in ref) if validate and ref is not None else (-1.0, 0.0, 0.0)
+        if validate and ref is not None:
+            r_a, r_w, r_h = float(ref[0]), float(ref[1]), float(ref[2])
+        else:
+            r_a, r_w, r_h = -1.0, 0.0, 0.0
         side_ref = max(ref[1], ref[2]) if ref is not None and self.last is not None else -1
         if pred is None:
             pu = pv = 0.0
         else:
             pu, pv = float(pred[0]) - origin[0], float(pred[1]) - origin[1]
-        has_bg = self.background is not None
-        bg = np.asarray(self.background, dtype=np.float32) if has_bg else _NO_B
+        has_bg, bg, K, foreign_r2 = self._kernel_args
         W, H = self.image_size
-        K = _intrinsics(self.camera)[0] if self.camera is not None else _NO_K
         known = self._scores is not None
+        level = self.level
         while True:
             b_last, inv_dd, w, wa = self._scores if known else (_NO_B, 1.0, _NO_B, _NO_B)
             (status, lab_s, group, group_box, ambiguous, comp, wts, foreign, n_foreign, level,
              (cu, cv, muu, muv, mvv, m00), o, border, cut, sphere_uv, b) = _compiled.track_blob(
-                p, bg, has_bg, b_last, known, w, wa, grey, inv_dd, np.float32(0.5 * self.level),
-                np.float32(0.36), self.min_pixels, r_a, r_w, r_h, self.p_s, side_ref,
-                self.shape == "disc", pu, pv, pred is not None, float(self.level),
-                np.float32(self.foreign_tol ** 2), origin[0], origin[1], W, H, window_edge,
+                p, bg, has_bg, b_last, known, w, wa, grey, inv_dd, np.float32(0.5 * level),
+                _R2_MAX, self.min_pixels, r_a, r_w, r_h, self.p_s, side_ref,
+                self.shape == "disc", pu, pv, pred is not None, level,
+                foreign_r2, origin[0], origin[1], W, H, window_edge,
                 self.shape == "sphere", K, _BOX_VARIANCE)
             if status != 3:
                 break

@@ -145,17 +145,22 @@ def stereo_poses(alpha: np.ndarray, head: np.ndarray, E: float) -> tuple[np.ndar
         Homogeneous poses (camera frame in Sigma_0), ViSP's ``aMb`` naming.
     """
     aL, aR, aD = (float(a) for a in alpha)
-    head = np.asarray(head, dtype=float)
+    hx, hy, hz = (float(h) for h in head)
     cd, sd = math.cos(aD), math.sin(aD)
-    Rx = np.array([[1, 0, 0], [0, cd, sd], [0, -sd, cd]])  # Rx(-alpha_D)
     poses = []
     for a, sign in ((aL, -1.0), (aR, 1.0)):
         ca, sa = math.cos(a), math.sin(a)
-        Ry = np.array([[ca, 0, sa], [0, 1, 0], [-sa, 0, ca]])
-        M = np.eye(4)
-        M[:3, :3] = Rx @ Ry
-        M[:3, 3] = head + np.array([sign * E, 0.0, 0.0])
-        poses.append(M)
+        # 0_R_c = Rx @ Ry with Rx = [[1, 0, 0], [0, cd, sd], [0, -sd, cd]] and Ry = [[ca, 0, sa],
+        # [0, 1, 0], [-sa, 0, ca]], each entry the product's sum of three terms (the same numbers,
+        # signed zeros included, as numpy's product, in a fraction of its time)
+        poses.append(np.array([
+            [ca + 0.0 * 0.0 + 0.0 * -sa, 0.0 + 0.0 + 0.0, sa + 0.0 * 0.0 + 0.0 * ca,
+             hx + sign * E],
+            [0.0 * ca + cd * 0.0 + sd * -sa, 0.0 * 0.0 + cd + sd * 0.0, 0.0 * sa + cd * 0.0 + sd * ca,
+             hy + 0.0],
+            [0.0 * ca + -sd * 0.0 + cd * -sa, 0.0 * 0.0 - sd + cd * 0.0, 0.0 * sa + -sd * 0.0 + cd * ca,
+             hz + 0.0],
+            [0.0, 0.0, 0.0, 1.0]]))
     return poses[0], poses[1]
 
 
