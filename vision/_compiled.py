@@ -482,7 +482,8 @@ def ring_conics(w, ring, ou, ov, box_var):  # pragma: no cover (compiled)
                 any_hole = True
     if not any_hole:
         return 1, outer, inner
-    m = np.zeros((2, 6))  # m00, m10, m01, m20, m11, m02 of w + h and of h
+    # m00, m10, m01, m20, m11, m02 of w + h (a) and of h (b), in scalars (kept in registers)
+    a0 = a1 = a2 = a3 = a4 = a5 = b0 = b1 = b2 = b3 = b4 = b5 = 0.0
     for i in range(hh):
         for j in range(wd):
             grown = False  # 3 x 3 dilation of the hole
@@ -490,30 +491,36 @@ def ring_conics(w, ring, ou, ov, box_var):  # pragma: no cover (compiled)
                 for c in range(max(j - 1, 0), min(j + 2, wd)):
                     if region[a, c] == 2:
                         grown = True
+                        break
+                if grown:
+                    break
             hv = np.float32(0.0)
             if grown:
                 if region[i, j] == 1:
                     return 1, outer, inner  # a band a pixel wide
                 hv = np.float32(1.0) - w[i, j]
-            for e in range(2):
-                x = np.float64(w[i, j] + hv) if e == 0 else np.float64(hv)
-                m[e, 0] += x
-                m[e, 1] += x * j
-                m[e, 2] += x * i
-                m[e, 3] += x * j * j
-                m[e, 4] += x * j * i
-                m[e, 5] += x * i * i
-    for e in range(2):
-        m00 = m[e, 0]
-        if not m00 > 0:
-            return 2, outer, inner
-        cx, cy = m[e, 1] / m00, m[e, 2] / m00
-        C = _conic_from_moments(cx + ou, cy + ov, (m[e, 3] - m[e, 1] * cx) / m00,
-                                (m[e, 4] - m[e, 1] * cy) / m00, (m[e, 5] - m[e, 2] * cy) / m00, box_var)
-        if e == 0:
-            outer = C
-        else:
-            inner = C
+            x = np.float64(w[i, j] + hv)
+            a0 += x
+            a1 += x * j
+            a2 += x * i
+            a3 += x * j * j
+            a4 += x * j * i
+            a5 += x * i * i
+            x = np.float64(hv)
+            b0 += x
+            b1 += x * j
+            b2 += x * i
+            b3 += x * j * j
+            b4 += x * j * i
+            b5 += x * i * i
+    if not (a0 > 0 and b0 > 0):
+        return 2, outer, inner
+    cx, cy = a1 / a0, a2 / a0
+    outer = _conic_from_moments(cx + ou, cy + ov, (a3 - a1 * cx) / a0, (a4 - a1 * cy) / a0,
+                                (a5 - a2 * cy) / a0, box_var)
+    cx, cy = b1 / b0, b2 / b0
+    inner = _conic_from_moments(cx + ou, cy + ov, (b3 - b1 * cx) / b0, (b4 - b1 * cy) / b0,
+                                (b5 - b2 * cy) / b0, box_var)
     return 0, outer, inner
 
 

@@ -416,7 +416,7 @@ def pole_center(C: np.ndarray, normal: Sequence[float], camera: CameraParameters
 
 def _vanishing_line(normal: Sequence[float], camera: CameraParameters) -> tuple[float, float, float]:
     """``l = K^-T n`` [px^-1] of a plane with this normal (camera frame), as three floats."""
-    nx, ny, nz = (float(x) for x in normal)
+    nx, ny, nz = float(normal[0]), float(normal[1]), float(normal[2])
     l0, l1 = nx / camera.px, ny / camera.py
     return l0, l1, nz - camera.u0 * l0 - camera.v0 * l1
 

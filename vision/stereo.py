@@ -19,6 +19,8 @@ approximation whose error the tests measure).
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -82,11 +84,19 @@ class StereoFeatures:
 
 def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray:
     """(X^L, X^R, Y^L, Y^R) [px], shape (..., 4) -> normalised ``((u - u0)/px, ..., (v - v0)/py)``."""
-    I_px = np.asarray(I_px, dtype=float)
-    I = np.empty(I_px.shape)
-    I[..., :2] = (I_px[..., :2] - camera.u0) / camera.px
-    I[..., 2:] = (I_px[..., 2:] - camera.v0) / camera.py
-    return I
+    offset, scale = _feature_scale(camera)
+    return (np.asarray(I_px, dtype=float) - offset) / scale
+
+
+@functools.lru_cache(maxsize=16)
+def _feature_scale(camera: CameraParameters) -> tuple[np.ndarray, np.ndarray]:
+    """``(u0, u0, v0, v0)`` and ``(px, px, py, py)`` of a camera (read-only, cached: the
+    camera is immutable) for :func:`normalise_features`."""
+    out = (np.array([camera.u0, camera.u0, camera.v0, camera.v0]),
+           np.array([camera.px, camera.px, camera.py, camera.py]))
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 class StereoTracker:
@@ -176,16 +186,16 @@ class StereoTracker:
                 blobs[(marker, eye)] = None
                 errors[(marker, eye)] = str(exc)
         self._ring_centres(blobs, errors, head_state)
-        I_px = np.full((2, 4), np.nan)
-        partial = np.zeros((2, 2), bool)
-        reliable = np.zeros((2, 2), bool)
-        for m, marker in enumerate(MARKERS):
-            for e, eye in enumerate(EYES):
-                b = blobs[(marker, eye)]
-                if b is not None:
-                    I_px[m, e], I_px[m, 2 + e] = b.u, b.v
-                    partial[m, e] = b.partial
-                    reliable[m, e] = b.reliable
+        rows, partial, reliable = [], [], []  # as lists, then one array each
+        for marker in MARKERS:
+            bl, br = blobs[(marker, "left")], blobs[(marker, "right")]
+            u_l, v_l = (math.nan, math.nan) if bl is None else (bl.u, bl.v)
+            u_r, v_r = (math.nan, math.nan) if br is None else (br.u, br.v)
+            rows.append((u_l, u_r, v_l, v_r))
+            partial.append((bl is not None and bl.partial, br is not None and br.partial))
+            reliable.append((bl is not None and bl.reliable, br is not None and br.reliable))
+        I_px = np.array(rows)
+        partial, reliable = np.array(partial, bool), np.array(reliable, bool)
         valid = ~np.isnan(I_px)
         I = normalise_features(I_px, self.camera)
         return StereoFeatures(I_px, I, valid, partial, reliable, blobs, errors)
