@@ -63,18 +63,26 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
     """
     h, wd = s.shape
     comp = np.zeros((h, wd), np.bool_)
-    for i in range(h):
-        for j in range(wd):
-            v = lab[i, j]
-            if v != 0:
-                for g in group:
-                    if v == g:
-                        comp[i, j] = True
-                        break
-    # erosion 3 x 3 (outside counting as inside) and dilation 5 x 5, each as a row then a column pass
+    if len(group) == 1:
+        g0 = group[0]
+        for i in range(h):
+            for j in range(wd):
+                comp[i, j] = lab[i, j] == g0
+    else:
+        for i in range(h):
+            for j in range(wd):
+                v = lab[i, j]
+                if v != 0:
+                    for g in group:
+                        if v == g:
+                            comp[i, j] = True
+                            break
+    # erosion 3 x 3 (outside counting as inside) and dilation 5 x 5, the dilation as a row then a
+    # column pass of "a component pixel within 2", from the last one seen on either side
     row_in = np.empty((h, wd), np.bool_)
     row_sup = np.empty((h, wd), np.bool_)
     for i in range(h):
+        last = -10
         for j in range(wd):
             e = comp[i, j]
             if e and j > 0:
@@ -82,12 +90,28 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
             if e and j + 1 < wd:
                 e = comp[i, j + 1]
             row_in[i, j] = e
-            d = False
-            for c in range(max(j - 2, 0), min(j + 3, wd)):
-                if comp[i, c]:
-                    d = True
-                    break
-            row_sup[i, j] = d
+            if comp[i, j]:
+                last = j
+            row_sup[i, j] = j - last <= 2
+        nxt = wd + 10
+        for j in range(wd - 1, -1, -1):
+            if comp[i, j]:
+                nxt = j
+            if nxt - j <= 2:
+                row_sup[i, j] = True
+    sup = np.empty((h, wd), np.bool_)
+    for j in range(wd):
+        last = -10
+        for i in range(h):
+            if row_sup[i, j]:
+                last = i
+            sup[i, j] = i - last <= 2
+        nxt = h + 10
+        for i in range(h - 1, -1, -1):
+            if row_sup[i, j]:
+                nxt = i
+            if nxt - i <= 2:
+                sup[i, j] = True
     vals = np.empty(h * wd, np.float32)
     n = 0
     for i in range(h):
@@ -107,31 +131,28 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
     u_lo, v_lo, u_hi, v_hi = wd, h, -1, -1
     for i in range(h):
         for j in range(wd):
-            sup = False  # 5 x 5 dilation of the component
-            for a in range(max(i - 2, 0), min(i + 3, h)):
-                if row_sup[a, j]:
-                    sup = True
-                    break
-            if not sup:
+            if not sup[i, j]:
                 continue
-            if others and lab[i, j] != 0 and not comp[i, j]:
+            c = comp[i, j]
+            if others and lab[i, j] != 0 and not c:
                 continue
             x = s[i, j] * scale
             x = min(max(x, np.float32(0.0)), np.float32(1.0))
             wts[i, j] = x
-            if not comp[i, j] and r2[i, j] > foreign_r2:
+            if not c and r2[i, j] > foreign_r2:
                 foreign[i, j] = True
                 n_foreign += 1
-            xd = np.float64(x)
-            m00 += xd
-            m10 += xd * j
-            m01 += xd * i
-            m20 += xd * j * j
-            m11 += xd * j * i
-            m02 += xd * i * i
-            if x > 0.02:
-                u_lo, u_hi = min(u_lo, j), max(u_hi, j)
-                v_lo, v_hi = min(v_lo, i), max(v_hi, i)
+            if x != 0:  # a zero weight adds nothing to the moments
+                xd = np.float64(x)
+                m00 += xd
+                m10 += xd * j
+                m01 += xd * i
+                m20 += xd * j * j
+                m11 += xd * j * i
+                m02 += xd * i * i
+                if x > 0.02:
+                    u_lo, u_hi = min(u_lo, j), max(u_hi, j)
+                    v_lo, v_hi = min(v_lo, i), max(v_hi, i)
     mom = np.zeros(6)
     mom[0], mom[1], mom[2] = m00, m10, m01
     if m00 > 0:
@@ -636,18 +657,20 @@ def components(mask):  # pragma: no cover (compiled)
                 parent[n] = n
                 best = n
             lab[i, j] = best
+    root = np.empty(n + 1, np.int64)  # each provisional label's root, found once
+    roots = np.empty(n, np.int64)
+    m = 0
+    for x in range(1, n + 1):
+        root[x] = _find(parent, x)
+        if root[x] == x:
+            roots[m] = x
+            m += 1
     key = np.full(n + 1, np.int64(1) << 62)  # the first block of each root, in OpenCV's order
     for i in range(h):
         for j in range(wd):
             if lab[i, j] > 0:
-                r = _find(parent, lab[i, j])
+                r = root[lab[i, j]]
                 key[r] = min(key[r], (i // 2) * (wd + 1) + j // 2)
-    roots = np.empty(n, np.int64)
-    m = 0
-    for x in range(1, n + 1):
-        if _find(parent, x) == x:
-            roots[m] = x
-            m += 1
     order = roots[:m][np.argsort(key[roots[:m]], kind="mergesort")]
     final = np.zeros(n + 1, np.int32)
     for k in range(m):
@@ -660,7 +683,7 @@ def components(mask):  # pragma: no cover (compiled)
     y1 = np.full(m + 1, -1)
     for i in range(h):
         for j in range(wd):
-            L = final[_find(parent, lab[i, j])] if lab[i, j] > 0 else 0
+            L = final[root[lab[i, j]]] if lab[i, j] > 0 else 0
             lab[i, j] = L
             if L > 0:
                 stats[L, 4] += 1
