@@ -599,7 +599,9 @@ def ring_pole(wts, comp, foreign, ou, ov, cu, cv, l0, l1, l2, tol_px, tol_binary
 @njit(cache=True, nogil=True)
 def edge_median(p):  # pragma: no cover (compiled)
     """Per-channel median (``np.partition``'s upper median) of every other pixel of the window's
-    outermost rows and columns: :func:`vision.blob._prepare`'s background estimate."""
+    outermost rows and columns: :func:`vision.blob._prepare`'s background estimate. The k-th
+    smallest value by selection (:func:`_kth_smallest`; ``np.sort`` where a NaN is present,
+    which it orders last): the same value as sorting."""
     h, wd = p.shape[0], p.shape[1]
     n = 2 * ((wd + 1) // 2) + 2 * ((h + 1) // 2)
     b = np.empty(3, np.float32)
@@ -614,8 +616,37 @@ def edge_median(p):  # pragma: no cover (compiled)
             e[k] = p[i, 0, ch]
             e[k + 1] = p[i, wd - 1, ch]
             k += 2
-        b[ch] = np.sort(e)[n // 2]
+        nan = False
+        for q in range(n):
+            if np.isnan(e[q]):
+                nan = True
+        b[ch] = np.sort(e)[n // 2] if nan else _kth_smallest(e, n // 2)
     return b
+
+
+@njit(cache=True, nogil=True)
+def _kth_smallest(e, k):  # pragma: no cover (compiled)
+    """The k-th smallest of ``e`` (no NaN), which it reorders: Hoare's selection."""
+    lo, hi = 0, len(e) - 1
+    while lo < hi:
+        x = e[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:  # partition: e[lo..j] <= x <= e[i..hi]
+            while e[i] < x:
+                i += 1
+            while x < e[j]:
+                j -= 1
+            if i <= j:
+                e[i], e[j] = e[j], e[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:  # between the two parts: equal to x
+            break
+    return e[k]
 
 
 @njit(cache=True, nogil=True)

@@ -605,7 +605,7 @@ def sphere_center_arcs(w: np.ndarray, origin: Sequence[float], pieces: Sequence[
         framed = np.zeros((piece.shape[0] + 2, piece.shape[1] + 2), np.uint8)  # a zero border
         framed[1:-1, 1:-1] = piece
         dist = cv2.distanceTransform(framed, cv2.DIST_L2, 5)[1:-1, 1:-1]
-        vi, ui = np.unravel_index(int(np.argmax(dist)), dist.shape)
+        vi, ui = divmod(int(np.argmax(dist)), dist.shape[1])  # its row and column
         c0 = o + (ui, vi)
         ok, A0, _, dirs, c, _, once = _ray_integrals(w, o, c0, foreign, n_rays, return_profiles=True)
         ok &= once  # starts inside, leaves once
