@@ -62,10 +62,14 @@ class GazeControl:
         if not m.features_finite:
             return np.zeros(3)
         hand, target = normalised(m, self.camera)
-        x_l, x_r, y_l, y_r = (0.5 * (hand + target)).tolist()
-        w = self.gain * np.array([x_l, x_r, 0.5 * (y_l + y_r)])
-        peak = max(map(abs, w.tolist()))
-        return w * (self.vmax / peak) if peak > self.vmax else w
+        # by numbers (the same arithmetic as on arrays): the midpoint, the rates, the cut
+        x_l, x_r, y_l, y_r = (0.5 * (h + t) for h, t in zip(hand.tolist(), target.tolist(), strict=True))
+        w = [self.gain * x_l, self.gain * x_r, self.gain * (0.5 * (y_l + y_r))]
+        peak = max(map(abs, w))
+        if peak > self.vmax:
+            scale = self.vmax / peak
+            w = [x * scale for x in w]
+        return np.array(w)
 
 
 class GazeOff:

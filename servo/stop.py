@@ -75,6 +75,12 @@ def image_error_px(I_px: np.ndarray, planar: bool = False) -> float:
         Rows hand and target, columns (u^L, u^R, v^L, v^R). NaN in, NaN out.
     planar : bool
     """
+    if type(I_px) is np.ndarray and I_px.shape == (2, 4):  # one period's: by numbers
+        h, t = I_px.tolist()
+        e = [abs(h[0] - t[0]), abs(h[1] - t[1])]
+        if not planar:
+            e.append(abs(0.5 * ((h[2] - t[2]) + (h[3] - t[3]))))
+        return math.nan if any(map(math.isnan, e)) else float(max(e))
     d = np.asarray(I_px[..., 0, :] - I_px[..., 1, :], dtype=float)
     e = np.abs(d[..., :2])
     if not planar:

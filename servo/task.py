@@ -84,8 +84,8 @@ class Measurement:
     def features_finite(self) -> bool:
         """True if both hand and target features are finite numbers."""
         if self._finite is None:
-            object.__setattr__(self, "_finite", bool(np.isfinite(self.I_hand_px).all()
-                                                     and np.isfinite(self.I_target_px).all()))
+            object.__setattr__(self, "_finite", all(map(math.isfinite, self.I_hand_px.tolist()))
+                               and all(map(math.isfinite, self.I_target_px.tolist())))
         return self._finite
 
 
@@ -166,12 +166,20 @@ def saturate(v: np.ndarray, vmax: np.ndarray | float | None) -> tuple[np.ndarray
     v = np.asarray(v, dtype=float)
     if vmax is None:
         return v, False
-    limits = np.broadcast_to(np.asarray(vmax, dtype=float), v.shape).ravel().tolist()
-    k = min((m / abs(x) for x, m in zip(v.ravel().tolist(), limits, strict=True) if abs(x) > 0),
-            default=math.inf)
+    k = _saturation(v.ravel().tolist(), vmax)
     if k >= 1.0:
         return v, False
     return v * k, True
+
+
+def _saturation(v: list[float], vmax: np.ndarray | float) -> float:
+    """The factor ``min_i vmax_i / |v_i|`` of :func:`saturate` (inf when ``v`` is zero), by
+    numbers: ``v`` the command's entries, ``vmax`` one limit for all or one per entry."""
+    if isinstance(vmax, (float, int)):
+        limits = [float(vmax)] * len(v)
+    else:
+        limits = np.broadcast_to(np.asarray(vmax, dtype=float), (len(v),)).tolist()
+    return min((m / abs(x) for x, m in zip(v, limits, strict=True) if abs(x) > 0), default=math.inf)
 
 
 def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -199,14 +207,18 @@ def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np
     u_guarded : ndarray, shape (3,)
     acted : bool
     """
-    # number by number (np.clip's rule, plant.interface.clip_number; a dozen array calls a
-    # period fewer): clip(u, min((lower - j)/dt, 0), max((upper - j)/dt, 0))
     u = np.asarray(u, dtype=float).tolist()
-    out = [clip_number(ui, min((lw - ji) / dt, 0.0), max((hi - ji) / dt, 0.0))
-           for ui, ji, lw, hi in zip(u, np.asarray(j, dtype=float).tolist(),
-                                     np.asarray(lower, dtype=float).tolist(),
-                                     np.asarray(upper, dtype=float).tolist(), strict=True)]
+    out = _guard(u, np.asarray(j, dtype=float).tolist(), np.asarray(lower, dtype=float).tolist(),
+                 np.asarray(upper, dtype=float).tolist(), dt)
     return np.array(out), out != u
+
+
+def _guard(u: list[float], j: list[float], lower: list[float], upper: list[float],
+           dt: float) -> list[float]:
+    """:func:`joint_limit_guard` on lists of numbers, number by number (np.clip's rule,
+    :func:`plant.interface.clip_number`): ``clip(u, min((lower - j)/dt, 0), max((upper - j)/dt, 0))``."""
+    return [clip_number(ui, min((lw - ji) / dt, 0.0), max((hi - ji) / dt, 0.0))
+            for ui, ji, lw, hi in zip(u, j, lower, upper, strict=True)]
 
 
 class ServoTask:
@@ -277,13 +289,13 @@ class ServoTask:
         ``u = sat(lambda(||u1||_inf) u1)`` with ``u1 = law.control(m, 1)`` (the law's
         equation at unit gain, e.g. ``-R e_V`` for eq 7), then the joint-limit guard.
         """
-        flags = set()
         try:
             e = np.asarray(self.law.error(m), dtype=float)
-            u1 = np.asarray(self.law.control(m, 1.0, e), dtype=float)
-            if not (all_finite(e) and all_finite(u1)):
+            u1 = np.asarray(self.law.control(m, 1.0, e), dtype=float).ravel().tolist()
+            if not (all_finite(e) and all(map(math.isfinite, u1))):
                 raise ServoInputError("the law gave a non-finite error or command")
-            if self.joint_lower is not None and not all_finite(m.joints):
+            joints = None if self.joint_lower is None else m.joints.tolist()
+            if joints is not None and not all(map(math.isfinite, joints)):
                 raise ServoInputError("joint readings are not finite: the joint-limit guard "
                                       "cannot act")
         except ServoInputError as exc:
@@ -291,14 +303,20 @@ class ServoTask:
             self.lambda_value, self.valid = 0.0, False
             self.flags, self.reason = frozenset({"invalid_input"}), str(exc)
             return np.zeros(3)
-        lam = self._gain(max(map(abs, u1.tolist())) if u1.size else 0.0)
-        u, sat = saturate(lam * u1, self.vmax)
-        if sat:
-            flags.add("saturated")
-        if self.joint_lower is not None:
-            u, acted = joint_limit_guard(u, m.joints, self.joint_lower, self.joint_upper, self.dt)
-            if acted:
-                flags.add("joint_limit")
+        # saturate and guard (the functions above) on the command's numbers: one array at the end
+        lam = self._gain(max(map(abs, u1)) if u1 else 0.0)
+        u = [lam * x for x in u1]
+        flags = []
+        if self.vmax is not None:
+            k = _saturation(u, self.vmax)
+            if k < 1.0:
+                u = [x * k for x in u]
+                flags.append("saturated")
+        if joints is not None:
+            guarded = _guard(u, joints, self.joint_lower.tolist(), self.joint_upper.tolist(), self.dt)
+            if guarded != u:
+                u = guarded
+                flags.append("joint_limit")
         self.error, self.lambda_value, self.valid = e, lam, True
         self.flags, self.reason = frozenset(flags), ""
-        return u
+        return np.array(u)

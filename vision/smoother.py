@@ -109,7 +109,7 @@ class FeatureSmoother:
         self.rejected = 0
         self.reacquired = 0
         self._rejected_run: list[np.ndarray] = []
-        self._gate_terms: tuple[np.ndarray, np.ndarray] | None = None  # (y, S) of last_d2
+        self._gate_terms: tuple | None = None  # (z as numbers, x^-, P^-): last_d2's y and S
         self._last_d2: float | None = None
         self._predicted = False  # predict() ran for the coming update
 
@@ -129,7 +129,9 @@ class FeatureSmoother:
         :meth:`update` solves it only for a measurement it cannot accept by the bound
         ``|y|^2 / (gate_floor^2 + sigma_z^2)``."""
         if self._last_d2 is None and self._gate_terms is not None:
-            y, S = self._gate_terms
+            z, x, P = self._gate_terms  # H = [I 0]: H x^- and H P^- H^T are position blocks
+            y = np.array(z) - x[: self.n, 0]
+            S = P[: self.n, : self.n] + self.kf.R + self._gate_floor_I
             self._last_d2 = float(y @ np.linalg.solve(S, y))
         return self._last_d2
 
@@ -190,7 +192,8 @@ class FeatureSmoother:
             ``z`` is missing on the first frame (nothing to start from).
         """
         zz = None if z is None else np.asarray(z, dtype=float).reshape(self.n)
-        if zz is not None and any(map(math.isnan, zz.tolist())):
+        zl = None if zz is None else zz.tolist()
+        if zl is not None and any(map(math.isnan, zl)):
             zz = None
         if not self.initialised:
             if zz is None:
@@ -206,20 +209,20 @@ class FeatureSmoother:
             self.kf.predict()
         self._predicted = False
         measured = zz is not None
-        if measured:  # H = [I 0]: H x^- and H P^- H^T are the position block (the same numbers)
-            n = self.n
-            y = zz - self.kf.x[:n, 0]
-            S = self.kf.P[:n, :n] + self.kf.R + self._gate_floor_I
-            self._gate_terms, self._last_d2 = (y, S), None
-            if float(y @ y) >= self._surely_inside and self.last_d2 > self.gate:
+        if measured:
+            # the prior's arrays themselves: filterpy's update and predict replace kf.x and kf.P
+            # with new arrays, and nothing writes their position blocks in place
+            self._gate_terms, self._last_d2 = (zl, self.kf.x, self.kf.P), None
+            y2 = sum((a - b) ** 2 for a, b in zip(zl, self.kf.x[: self.n, 0].tolist(), strict=True))
+            if y2 >= self._surely_inside and self.last_d2 > self.gate:
                 self.rejected += 1
                 self._rejected_run.append(zz)
                 if self._consistent_run():
                     return self._restart(self._rejected_run[-1], self._rejected_run[-2])
                 zz = None
-            else:
+            elif self._rejected_run:
                 self._rejected_run = []
-        if not measured:
+        elif self._rejected_run:
             self._rejected_run = []  # a missed frame breaks a run of rejected measurements
         if zz is None:
             self.missed += 1
