@@ -149,7 +149,7 @@ _VALIDITY = {"hand_raw": "hand_valid", "hand_smooth": "hand_valid",
 _CAMERA_KEYS = ("px", "py", "u0", "v0", "width", "height")
 #: What an omitted optional field is stored as (one frame): NaN for floats, -1 for integers.
 _UNKNOWN = {name: -1 if spec.dtype is int else np.nan for name, spec in FIELDS.items()}
-_REQUIRED = [name for name, spec in FIELDS.items() if spec.required]
+_FIELD_NAMES = frozenset(FIELDS)
 #: Columns of each float field in the writer's row of one frame's floats: the fields where
 #: NaN is not allowed first (_STRICT), then the others, so that checking a frame is two
 #: slices of one row (RunLogWriter.append).
@@ -322,7 +322,7 @@ class RunLogWriter:
             if self._n:
                 buf[name][: self._n] = self._buf[name][: self._n]
         self._floats, self._buf = floats, buf
-        self._plan = [(name, buf[name], spec.shape) for name, spec in FIELDS.items()]
+        self._plan = [(name, buf[name], spec.shape, spec.required) for name, spec in FIELDS.items()]
 
     def update_extra(self, **items: Any) -> None:
         """Add JSON-ready entries to ``meta["extra"]`` (e.g. fault events); written at the
@@ -343,25 +343,24 @@ class RunLogWriter:
         """
         if self._closed:
             raise LogError(f"log {self.path}: append after close")
-        unknown = frame.keys() - FIELDS.keys()
-        if unknown:
+        if not frame.keys() <= _FIELD_NAMES:
+            unknown = frame.keys() - _FIELD_NAMES
             raise LogError(f"log {self.path}: unknown field(s) {sorted(unknown)}; known: {list(FIELDS)}")
         if self._n == len(self._floats):
             self._allocate(2 * self._n)
         n, buf = self._n, self._buf
-        for name in _REQUIRED:
-            if frame.get(name) is None:
-                raise LogError(f"log {self.path}: frame {n} lacks required field {name!r}")
         usual = True  # every value an array of its field's shape (or a number for a scalar field)
-        for name, a, shape in self._plan:
+        for name, a, shape, required in self._plan:
             value = frame.get(name)
             if value is None:
+                if required:  # (frame n is not counted yet: what was written of it is dropped)
+                    raise LogError(f"log {self.path}: frame {n} lacks required field {name!r}")
                 value = _UNKNOWN[name]
             elif not (value.shape == shape if isinstance(value, (np.ndarray, np.generic))
                       else not shape and isinstance(value, (float, int))):
-                usual = False
-                break
-            a[n] = value
+                usual = False  # written below, after the field-by-field check
+            if usual:
+                a[n] = value
         # such a frame with finite numbers where NaN is not allowed and no inf is valid at a
         # glance (the usual one); any other is checked field by field, and may still be valid
         row = self._floats[n]

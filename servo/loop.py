@@ -40,6 +40,7 @@ never reappears the run ends at the timeout with ``feature_lost``.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -274,7 +275,7 @@ class ServoLoop:
             if halt or verdict.hold or not (all_finite(u) and all_finite(w)):
                 u = np.zeros(3)
                 w = np.zeros(3) if halt or verdict.hold else np.where(np.isfinite(w), w, 0.0)
-            if halt or verdict.hold or not np.isfinite(z):
+            if halt or verdict.hold or not math.isfinite(z):
                 z = 0.0
             if not verdict.coast:
                 u_last, w_last, z_last = u, w, z
@@ -290,7 +291,7 @@ class ServoLoop:
                 hand_raw=raw[0], hand_smooth=smooth[0], target_raw=raw[1], target_smooth=smooth[1],
                 hand_valid=all_finite(raw[0]) and all_finite(smooth[0]),
                 target_valid=all_finite(raw[1]) and all_finite(smooth[1]),
-                cameras_moving=bool(w.any() or z != 0), marker_state=p.marker_state,
+                cameras_moving=bool(any(w.tolist()) or z != 0), marker_state=p.marker_state,
                 blob_state=p.blob_state, window_px=p.window_px, predicted_px=p.predicted,
                 **self._truth_row())
             n_events = len(rules.events)

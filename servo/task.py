@@ -111,7 +111,9 @@ class Law(Protocol):
 def all_finite(a: np.ndarray) -> bool:
     """Every entry of ``a`` is finite: ``np.isfinite(a).all()``, by numbers (a few entries,
     every period)."""
-    return all(map(math.isfinite, np.asarray(a, dtype=float).ravel().tolist()))
+    if type(a) is not np.ndarray or a.ndim != 1 or a.dtype.kind != "f":
+        a = np.asarray(a, dtype=float).ravel()
+    return all(map(math.isfinite, a.tolist()))
 
 
 def adaptive_gain(x: float, l0: float, linf: float, dl0: float) -> float:

@@ -213,7 +213,7 @@ class FeatureSmoother:
             # the prior's arrays themselves: filterpy's update and predict replace kf.x and kf.P
             # with new arrays, and nothing writes their position blocks in place
             self._gate_terms, self._last_d2 = (zl, self.kf.x, self.kf.P), None
-            y2 = sum((a - b) ** 2 for a, b in zip(zl, self.kf.x[: self.n, 0].tolist(), strict=True))
+            y2 = math.dist(zl, self.kf.x[: self.n, 0].tolist()) ** 2  # |y|^2, y = z - H x^-
             if y2 >= self._surely_inside and self.last_d2 > self.gate:
                 self.rejected += 1
                 self._rejected_run.append(zz)
