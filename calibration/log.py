@@ -159,6 +159,11 @@ for _name in _STRICT + _LOOSE:
 _N_STRICT = sum(math.prod(FIELDS[n].shape) for n in _STRICT)
 _N_FLOATS = sum(math.prod(FIELDS[n].shape) for n in _COLUMNS)
 del _name
+#: The float fields in column order, each with what an omitted one writes (NaN numbers): one
+#: frame's floats are gathered as numbers and written as one row (RunLogWriter.append).
+_FLOAT_PLAN = [(name, FIELDS[name].shape, FIELDS[name].required, [math.nan] * math.prod(FIELDS[name].shape))
+               for name in _COLUMNS]
+_OTHER_PLAN = [(name, spec.shape, spec.required) for name, spec in FIELDS.items() if spec.dtype is not float]
 
 
 def package_version() -> str:
@@ -322,7 +327,6 @@ class RunLogWriter:
             if self._n:
                 buf[name][: self._n] = self._buf[name][: self._n]
         self._floats, self._buf = floats, buf
-        self._plan = [(name, buf[name], spec.shape, spec.required) for name, spec in FIELDS.items()]
 
     def update_extra(self, **items: Any) -> None:
         """Add JSON-ready entries to ``meta["extra"]`` (e.g. fault events); written at the
@@ -350,7 +354,22 @@ class RunLogWriter:
             self._allocate(2 * self._n)
         n, buf = self._n, self._buf
         usual = True  # every value an array of its field's shape (or a number for a scalar field)
-        for name, a, shape, required in self._plan:
+        floats = []   # the float fields' numbers in column order: row n of the float buffer
+        for name, shape, required, unknown in _FLOAT_PLAN:
+            value = frame.get(name)
+            if value is None:
+                if required:
+                    raise LogError(f"log {self.path}: frame {n} lacks required field {name!r}")
+                floats += unknown
+            elif not shape and isinstance(value, (float, int)):
+                floats.append(value)
+            elif isinstance(value, (np.ndarray, np.generic)) and value.shape == shape:
+                floats += (value if value.ndim == 1 else value.reshape(-1)).tolist()
+            else:
+                usual = False  # written below, after the field-by-field check
+        if usual:
+            self._floats[n] = floats
+        for name, shape, required in _OTHER_PLAN:
             value = frame.get(name)
             if value is None:
                 if required:  # (frame n is not counted yet: what was written of it is dropped)
@@ -358,13 +377,15 @@ class RunLogWriter:
                 value = _UNKNOWN[name]
             elif not (value.shape == shape if isinstance(value, (np.ndarray, np.generic))
                       else not shape and isinstance(value, (float, int))):
-                usual = False  # written below, after the field-by-field check
+                usual = False
             if usual:
-                a[n] = value
-        # such a frame with finite numbers where NaN is not allowed and no inf is valid at a
-        # glance (the usual one); any other is checked field by field, and may still be valid
-        row = self._floats[n]
-        if not (usual and np.isfinite(row[:_N_STRICT]).all() and not np.isinf(row[_N_STRICT:]).any()):
+                buf[name][n] = value
+        # such a frame with finite numbers where NaN is not allowed (their sum is finite only
+        # then, or it overflowed: checked below) and no inf is valid at a glance (the usual
+        # one); any other is checked field by field, and may still be valid
+        loose = floats[_N_STRICT:]
+        if not (usual and math.isfinite(sum(floats[:_N_STRICT]))
+                and math.inf not in loose and -math.inf not in loose):
             row = {name: _unknown(spec, ()) if frame.get(name) is None
                    else np.asarray(frame[name], dtype=spec.dtype) for name, spec in FIELDS.items()}
             _check_frames({name: a[None] for name, a in row.items()}, f"log {self.path}, frame {n}")
