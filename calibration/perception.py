@@ -363,23 +363,23 @@ class StereoPerception:
         smooth = _NAN_FEATURES.copy()
         predicted = _NAN_FEATURES.copy()
         lost = ""
+        rows = raw.tolist()
         for i, (name, sm) in enumerate(zip(("hand", "target"), self.smoothers, strict=True)):
             if name not in self.markers:
                 continue
             if sm.initialised and not sm.lost:
                 predicted[i] = sm.predict_next()
-            z = raw[i] if all(map(math.isfinite, raw[i].tolist())) else None
+            z = raw[i] if all(map(math.isfinite, rows[i])) else None
             try:
                 smooth[i] = sm.update(z)
             except FeatureLostError as exc:
                 lost = lost or f"{name}: {exc}"
             if sm.reacquired != self._restarts[i]:
                 self._restarts[i], self._restart_k[i] = sm.reacquired, self.k
-        coasting = " and ".join(name for name, sm in zip(("hand", "target"), self.smoothers, strict=True)
-                                if name in self.markers and sm.initialised and not sm.lost
-                                and sm.coasting)
-        state = np.array([2 if not sm.initialised or sm.lost else int(bool(sm.coasting))
-                          for sm in self.smoothers])
+        states = [2 if not sm.initialised or sm.lost else int(sm.coasting) for sm in self.smoothers]
+        coasting = " and ".join(name for name, state in zip(("hand", "target"), states, strict=True)
+                                if state == 1 and name in self.markers)
+        state = np.array(states)
         self.time_s["smooth"] += time.perf_counter() - t_start
         return Percept(raw, smooth, lost, coasting, self._hold_reason(), state, predicted=predicted,
                        **outputs)

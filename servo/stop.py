@@ -137,6 +137,10 @@ def servo_error(I_px: np.ndarray, planar: bool = True) -> np.ndarray:
     ndarray, shape (2,) or (3,): NaN where a feature is NaN. ``max(abs(.))`` of it is
     :func:`image_error_px`.
     """
+    if type(I_px) is np.ndarray and I_px.shape == (2, 4):  # by numbers, the same arithmetic
+        h, t = I_px.tolist()
+        d = [h[0] - t[0], h[1] - t[1]]
+        return np.array(d if planar else [*d, 0.5 * ((h[2] - t[2]) + (h[3] - t[3]))])
     d = np.asarray(I_px[0] - I_px[1], dtype=float)
     return d[:2].copy() if planar else np.r_[d[:2], 0.5 * (d[2] + d[3])]
 
@@ -241,6 +245,10 @@ class Verdict:
     hold_perception: bool = False
 
 
+#: The verdict of a period that goes on (a frozen value, shared).
+_GO_ON = Verdict()
+
+
 class StopRules:
     """The stop rules (module docstring), with the state they keep between periods.
 
@@ -312,4 +320,4 @@ class StopRules:
             return Verdict("joint_limit", "a joint reached its limit")
         if self.first_err is not None and err > max(self.diverge_px, 3 * self.first_err):
             return Verdict("diverged", f"image error grew to {err:.1f} px")
-        return Verdict("converged") if self.convergence.update(err, p) else Verdict()
+        return Verdict("converged") if self.convergence.update(err, p) else _GO_ON
