@@ -76,10 +76,7 @@ def image_error_px(I_px: np.ndarray, planar: bool = False) -> float:
     planar : bool
     """
     if type(I_px) is np.ndarray and I_px.shape == (2, 4):  # one period's: by numbers
-        h, t = I_px.tolist()
-        e = [abs(h[0] - t[0]), abs(h[1] - t[1])]
-        if not planar:
-            e.append(abs(0.5 * ((h[2] - t[2]) + (h[3] - t[3]))))
+        e = [abs(x) for x in _differences(*I_px.tolist(), planar)]
         return math.nan if any(map(math.isnan, e)) else float(max(e))
     d = np.asarray(I_px[..., 0, :] - I_px[..., 1, :], dtype=float)
     e = np.abs(d[..., :2])
@@ -137,12 +134,14 @@ def servo_error(I_px: np.ndarray, planar: bool = True) -> np.ndarray:
     ndarray, shape (2,) or (3,): NaN where a feature is NaN. ``max(abs(.))`` of it is
     :func:`image_error_px`.
     """
-    if type(I_px) is np.ndarray and I_px.shape == (2, 4):  # by numbers, the same arithmetic
-        h, t = I_px.tolist()
-        d = [h[0] - t[0], h[1] - t[1]]
-        return np.array(d if planar else [*d, 0.5 * ((h[2] - t[2]) + (h[3] - t[3]))])
-    d = np.asarray(I_px[0] - I_px[1], dtype=float)
-    return d[:2].copy() if planar else np.r_[d[:2], 0.5 * (d[2] + d[3])]
+    return np.array(_differences(*np.asarray(I_px, dtype=float).tolist(), planar))
+
+
+def _differences(hand: list[float], target: list[float], planar: bool) -> list[float]:
+    """:func:`servo_error` of one pair of feature rows, by numbers: ``du^L, du^R`` and unless
+    planar ``(dv^L + dv^R) / 2``, ``d = hand - target``."""
+    d = [hand[0] - target[0], hand[1] - target[1]]
+    return d if planar else [*d, 0.5 * ((hand[2] - target[2]) + (hand[3] - target[3]))]
 
 
 class SettledError:

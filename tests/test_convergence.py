@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from servo.stop import SettledError
+from servo.stop import SettledError, image_error_px, servo_error
 
 
 class _P:
@@ -56,3 +56,22 @@ def test_reset_forgets_the_window():
     assert [t.update(0.0, _P(I, I)) for _ in range(3)] == [False, False, True]
     t.reset()
     assert t.update(0.0, _P(I, I)) is False
+
+
+def test_one_periods_errors_by_numbers_equal_the_array_rule():
+    """servo_error and image_error_px of one (2, 4) period work on numbers; they equal the
+    array arithmetic (d = hand - target; |du^L|, |du^R| and |(dv^L + dv^R)/2|; NaN in, NaN out)
+    bit for bit, and image_error_px of a stack of periods (its array path) row by row."""
+    rng = np.random.default_rng(5)
+    I = rng.normal(0.0, 100.0, (2000, 2, 4))
+    I[::7, 1, 2] = np.nan
+    I[::11, 0, 0] = np.nan
+    for planar in (True, False):
+        d = I[:, 0] - I[:, 1]
+        signed = d[:, :2] if planar else np.concatenate([d[:, :2], 0.5 * (d[:, 2:3] + d[:, 3:4])], axis=1)
+        err = np.abs(signed).max(axis=1)
+        assert np.array_equal(np.array([servo_error(x, planar) for x in I]), signed, equal_nan=True)
+        assert np.array_equal(np.array([image_error_px(x, planar) for x in I]), err, equal_nan=True)
+        assert np.array_equal(image_error_px(I, planar), err, equal_nan=True)
+        assert np.isnan(err).sum() == (np.isnan(I[:, :, :2]).any(axis=(1, 2)) if planar
+                                       else np.isnan(I).any(axis=(1, 2))).sum() > 0
