@@ -134,6 +134,32 @@ def test_task_gain_on_infinity_norm_of_step():
     assert u == pytest.approx(task.lambda_value * u1)
 
 
+def test_task_command_is_saturate_then_guard_on_arrays_bit_for_bit():
+    """compute_control_law works on the command's numbers; it equals saturate() then
+    joint_limit_guard() on arrays, bit for bit, with its flags, over random periods that
+    saturate, hit a limit, both and neither."""
+    rng = np.random.default_rng(7)
+    law = LinearVS(R2, camera=CAM)
+    lo, hi = np.array(G.joint_lower), np.array(G.joint_upper)
+    seen = set()
+    for _ in range(400):
+        vmax = float(rng.choice([0.05, 0.5, 5.0]))
+        task = ServoTask(law, lambda_=1.5, vmax=vmax, joint_lower=lo, joint_upper=hi)
+        m = _measure(np.radians(A_DEG), _target(B_DEG))
+        joints = lo + (hi - lo) * rng.choice([0.0005, 0.5, 0.9995], 3)
+        I_h = m.I_hand_px + rng.normal(0, 30, 4)
+        m = Measurement(I_h, m.I_target_px, m.camera_angles, joints)
+        u1 = law.control(m, 1.0)
+        lam = 1.5
+        v, sat = saturate(lam * u1, vmax)
+        want, acted = joint_limit_guard(v, joints, lo, hi, task.dt)
+        got = task.compute_control_law(m)
+        assert np.array_equal(got, want) and got.dtype == want.dtype
+        assert task.flags == {name for name, on in (("saturated", sat), ("joint_limit", acted)) if on}
+        seen.add(task.flags)
+    assert len(seen) == 4
+
+
 # ----- L-VS ------------------------------------------------------------------------------
 def test_lvs_ignores_camera_angles_and_joints():
     rng = np.random.default_rng(1)
@@ -277,6 +303,25 @@ def test_gaze_fixates_midpoint():
     assert mid_px[:2] == pytest.approx([CAM.u0, CAM.u0], abs=0.01)
     assert np.mean(mid_px[2:]) == pytest.approx(CAM.v0, abs=0.01)
     assert np.array_equal(GazeOff().control(m), np.zeros(3))
+
+
+def test_gaze_rates_equal_the_array_formula_bit_for_bit():
+    """The gaze's rates, worked out on numbers, are k (m_x^L, m_x^R, (m_y^L + m_y^R)/2) on
+    arrays, m the normalised midpoint, scaled to vmax when faster, bit for bit."""
+    rng = np.random.default_rng(8)
+    gaze = GazeControl(CAM, gain=4.0, vmax=3.0)
+    scaled = 0
+    for _ in range(500):
+        h, t = rng.uniform(-400, 900, 4), rng.uniform(-400, 900, 4)
+        m = Measurement(h, t, np.full(3, np.nan), np.full(3, np.nan))
+        mid = 0.5 * ((h - np.r_[CAM.u0, CAM.u0, CAM.v0, CAM.v0]) / np.r_[CAM.px, CAM.px, CAM.py, CAM.py]
+                     + (t - np.r_[CAM.u0, CAM.u0, CAM.v0, CAM.v0]) / np.r_[CAM.px, CAM.px, CAM.py, CAM.py])
+        w = 4.0 * np.array([mid[0], mid[1], 0.5 * (mid[2] + mid[3])])
+        peak = np.abs(w).max()
+        scaled += peak > 3.0
+        want = w * (3.0 / peak) if peak > 3.0 else w
+        assert np.array_equal(gaze.control(m), want)
+    assert 0 < scaled < 500
 
 
 def test_camera_turn():
