@@ -34,6 +34,9 @@ from vision.blob import FeatureLostError
 __all__ = ["FeatureSmoother", "SmootherLostError", "rts_smooth", "cv_filter"]
 
 
+_FLOAT = np.dtype(float)
+
+
 class SmootherLostError(FeatureLostError):
     """More consecutive frames missed or rejected than the smoother may coast through."""
 
@@ -191,10 +194,13 @@ class FeatureSmoother:
         FeatureLostError
             ``z`` is missing on the first frame (nothing to start from).
         """
-        zz = None if z is None else np.asarray(z, dtype=float).reshape(self.n)
-        zl = None if zz is None else zz.tolist()
-        if zl is not None and any(map(math.isnan, zl)):
-            zz = None
+        zz = zl = None
+        if z is not None:
+            zz = z if type(z) is np.ndarray and z.shape == (self.n,) and z.dtype == _FLOAT \
+                else np.asarray(z, dtype=float).reshape(self.n)
+            zl = zz.tolist()
+            if any(map(math.isnan, zl)):
+                zz = None
         if not self.initialised:
             if zz is None:
                 raise FeatureLostError("smoother: no measurement to start the track from")
@@ -233,7 +239,7 @@ class FeatureSmoother:
         else:
             self.kf.update(zz[:, None], self.kf.R, self.kf.H)  # a column: no reshape in filterpy
             self.missed = 0
-        return self.x
+        return self.kf.x[: self.n, 0].copy()  # self.x
 
 
     def _consistent_run(self) -> bool:
