@@ -159,11 +159,11 @@ for _name in _STRICT + _LOOSE:
 _N_STRICT = sum(math.prod(FIELDS[n].shape) for n in _STRICT)
 _N_FLOATS = sum(math.prod(FIELDS[n].shape) for n in _COLUMNS)
 del _name
-#: The float fields in column order, each with what an omitted one writes (NaN numbers): one
-#: frame's floats are gathered as numbers and written as one row (RunLogWriter.append).
-_FLOAT_PLAN = [(name, FIELDS[name].shape, FIELDS[name].required, [math.nan] * math.prod(FIELDS[name].shape))
-               for name in _COLUMNS]
-_OTHER_PLAN = [(name, spec.shape, spec.required) for name, spec in FIELDS.items() if spec.dtype is not float]
+#: The float fields in column order, with what an omitted one writes: a frame's floats are
+#: gathered as numbers and written as one row (RunLogWriter.append).
+_FLOAT_PLAN = [(n, FIELDS[n].shape, FIELDS[n].required, [math.nan] * math.prod(FIELDS[n].shape))
+               for n in _COLUMNS]
+_OTHER_PLAN = [(n, spec.shape, spec.required) for n, spec in FIELDS.items() if spec.dtype is not float]
 
 
 def package_version() -> str:
@@ -372,7 +372,7 @@ class RunLogWriter:
         for name, shape, required in _OTHER_PLAN:
             value = frame.get(name)
             if value is None:
-                if required:  # (frame n is not counted yet: what was written of it is dropped)
+                if required:  # (frame n is not counted yet: what was written is dropped)
                     raise LogError(f"log {self.path}: frame {n} lacks required field {name!r}")
                 value = _UNKNOWN[name]
             elif not (value.shape == shape if isinstance(value, (np.ndarray, np.generic))
@@ -380,9 +380,8 @@ class RunLogWriter:
                 usual = False
             if usual:
                 buf[name][n] = value
-        # such a frame with finite numbers where NaN is not allowed (their sum is finite only
-        # then, or it overflowed: checked below) and no inf is valid at a glance (the usual
-        # one); any other is checked field by field, and may still be valid
+        # such a frame with finite numbers where NaN is not allowed (a finite sum; one that
+        # overflowed is checked below) and no inf is valid at a glance; any other field by field
         loose = floats[_N_STRICT:]
         if not (usual and math.isfinite(sum(floats[:_N_STRICT]))
                 and math.inf not in loose and -math.inf not in loose):
