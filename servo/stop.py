@@ -75,6 +75,9 @@ def image_error_px(I_px: np.ndarray, planar: bool = False) -> float:
         Rows hand and target, columns (u^L, u^R, v^L, v^R). NaN in, NaN out.
     planar : bool
     """
+    if type(I_px) is np.ndarray and I_px.shape == (2, 4):  # one period's: by numbers
+        e = [abs(x) for x in _differences(*I_px.tolist(), planar)]
+        return math.nan if any(map(math.isnan, e)) else float(max(e))
     d = np.asarray(I_px[..., 0, :] - I_px[..., 1, :], dtype=float)
     e = np.abs(d[..., :2])
     if not planar:
@@ -131,8 +134,14 @@ def servo_error(I_px: np.ndarray, planar: bool = True) -> np.ndarray:
     ndarray, shape (2,) or (3,): NaN where a feature is NaN. ``max(abs(.))`` of it is
     :func:`image_error_px`.
     """
-    d = np.asarray(I_px[0] - I_px[1], dtype=float)
-    return d[:2].copy() if planar else np.r_[d[:2], 0.5 * (d[2] + d[3])]
+    return np.array(_differences(*np.asarray(I_px, dtype=float).tolist(), planar))
+
+
+def _differences(hand: list[float], target: list[float], planar: bool) -> list[float]:
+    """:func:`servo_error` of one pair of feature rows, by numbers: ``du^L, du^R`` and unless
+    planar ``(dv^L + dv^R) / 2``, ``d = hand - target``."""
+    d = [hand[0] - target[0], hand[1] - target[1]]
+    return d if planar else [*d, 0.5 * ((hand[2] - target[2]) + (hand[3] - target[3]))]
 
 
 class SettledError:
@@ -235,6 +244,10 @@ class Verdict:
     hold_perception: bool = False
 
 
+#: The verdict of a period that goes on (a frozen value, shared).
+_GO_ON = Verdict()
+
+
 class StopRules:
     """The stop rules (module docstring), with the state they keep between periods.
 
@@ -306,4 +319,4 @@ class StopRules:
             return Verdict("joint_limit", "a joint reached its limit")
         if self.first_err is not None and err > max(self.diverge_px, 3 * self.first_err):
             return Verdict("diverged", f"image error grew to {err:.1f} px")
-        return Verdict("converged") if self.convergence.update(err, p) else Verdict()
+        return Verdict("converged") if self.convergence.update(err, p) else _GO_ON
