@@ -49,6 +49,24 @@ __all__ = ["SIGNATURES", "warm_up", "edge_median", "search", "components", "blob
 
 
 @njit(cache=True, nogil=True)
+def _within_2(src, dst):  # pragma: no cover (compiled)
+    """``dst[k]``: some ``src`` is True within 2 places of k (a 1-D dilation by 5), from the last
+    True seen on either side."""
+    n = src.shape[0]
+    last = -10
+    for k in range(n):
+        if src[k]:
+            last = k
+        dst[k] = k - last <= 2
+    nxt = n + 10
+    for k in range(n - 1, -1, -1):
+        if src[k]:
+            nxt = k
+        if nxt - k <= 2:
+            dst[k] = True
+
+
+@njit(cache=True, nogil=True)
 def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no cover (compiled)
     """One candidate's weights and moments (see the module docstring).
 
@@ -78,11 +96,10 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
                             comp[i, j] = True
                             break
     # erosion 3 x 3 (outside counting as inside) and dilation 5 x 5, the dilation as a row then a
-    # column pass of "a component pixel within 2", from the last one seen on either side
+    # column pass of "a component pixel within 2" (_within_2)
     row_in = np.empty((h, wd), np.bool_)
     row_sup = np.empty((h, wd), np.bool_)
     for i in range(h):
-        last = -10
         for j in range(wd):
             e = comp[i, j]
             if e and j > 0:
@@ -90,28 +107,10 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
             if e and j + 1 < wd:
                 e = comp[i, j + 1]
             row_in[i, j] = e
-            if comp[i, j]:
-                last = j
-            row_sup[i, j] = j - last <= 2
-        nxt = wd + 10
-        for j in range(wd - 1, -1, -1):
-            if comp[i, j]:
-                nxt = j
-            if nxt - j <= 2:
-                row_sup[i, j] = True
+        _within_2(comp[i], row_sup[i])
     sup = np.empty((h, wd), np.bool_)
     for j in range(wd):
-        last = -10
-        for i in range(h):
-            if row_sup[i, j]:
-                last = i
-            sup[i, j] = i - last <= 2
-        nxt = h + 10
-        for i in range(h - 1, -1, -1):
-            if row_sup[i, j]:
-                nxt = i
-            if nxt - i <= 2:
-                sup[i, j] = True
+        _within_2(row_sup[:, j], sup[:, j])
     vals = np.empty(h * wd, np.float32)
     n = 0
     for i in range(h):
