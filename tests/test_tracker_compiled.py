@@ -104,34 +104,40 @@ def test_compiled_tracker_equals_reference_over_a_paper1_episode(monkeypatch):
         return f
 
     monkeypatch.setattr(StereoTracker, "update", spy)
-    from vision import _compiled
-    kernels = {name: getattr(_compiled, name) for name in _compiled.SIGNATURES}
-    calls = {"ring_pole": 0, "cone_axis": 0}  # ring_pole: the calls that took the rays (status 1)
+    from numba import typeof
+    from numba.core.typing.typeof import Purpose
 
-    def counting(name):
+    from vision import _compiled
+    calls = {"ring_pole": 0, "cone_axis": 0}  # ring_pole: the calls that took the rays (status 1)
+    used: dict[str, set] = {name: set() for name in _compiled.SIGNATURES}  # argument types
+
+    def watching(name):
         kernel = getattr(_compiled, name)
 
-        def counted(*a):
+        def watched(*a):
+            used[name].add(tuple(typeof(x, Purpose.argument) for x in a))  # as numba dispatches
             out = kernel(*a)
-            calls[name] += name != "ring_pole" or out[0] == 1
+            if name in calls:
+                calls[name] += name != "ring_pole" or out[0] == 1
             return out
-        return counted
+        return watched
 
-    for name in calls:  # the occlusion-proof estimators' compiled parts run in this episode
-        monkeypatch.setattr(_compiled, name, counting(name))
+    for name in used:
+        monkeypatch.setattr(_compiled, name, watching(name))
     g = Geometry()
     spec = EpisodeSpec(geometry=g, scenario=SCENARIOS["paper-1"](g), loop=LoopConfig(max_time_s=12.0))
-    before = {name: set(k.signatures) for name, k in kernels.items()}  # other tests' calls too
     m = run_episode(spec).metrics
     assert m["converged"]
     assert seen["compared"] > 50 and {"sphere", "sphere-arcs", "ring-pole"} <= seen["methods"]
+    # the occlusion-proof estimators' compiled parts ran in this episode
     assert min(calls.values()) > 10, calls
     assert seen["worst"] < TOL_PX, seen
-    # warm_up (when the trackers were built) compiled every signature the episode used: no
-    # kernel was first compiled or loaded inside the loop
-    for name, sigs in _compiled.SIGNATURES.items():
-        new = set(kernels[name].signatures) - before[name] - {tuple(sig) for sig in sigs}
-        assert not new, (name, new)
+    # warm_up (when the trackers were built) compiles SIGNATURES: every argument type the
+    # episode called a kernel with is among them, so no kernel was first compiled or loaded
+    # inside the loop (whatever other tests of this process compiled before)
+    for name, types in used.items():
+        declared = {tuple(sig) for sig in _compiled.SIGNATURES[name]}
+        assert types <= declared, (name, types - declared)
 
 
 def test_compiled_components_number_as_opencv():

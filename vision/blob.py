@@ -722,7 +722,10 @@ class BlobTracker:
         # the compiled pass's arguments fixed at construction: has a background, it as float32,
         # K, the foreign residual threshold (float32)
         bg = self.background
-        self._kernel_args = (bg is not None, _NO_B if bg is None else np.asarray(bg, dtype=np.float32),
+        if bg is not None:  # read-only, as _NO_B: the one argument type warm_up compiled
+            bg = np.array(bg, dtype=np.float32)
+            bg.flags.writeable = False
+        self._kernel_args = (bg is not None, _NO_B if bg is None else bg,
                              _NO_K if camera is None else _intrinsics(camera)[0],
                              np.float32(foreign_tol ** 2))
         if COMPILED:
@@ -966,6 +969,7 @@ class BlobTracker:
             b_key = tuple(b.tolist())  # a new background: its score vectors (may raise)
             dd, w = _score_vector(self.color, b_key, self.unmix, self.achromatic)
             wa = _score_vector(self.color, b_key, self.unmix, True)[1] if grey else w
+            b.flags.writeable = False  # the kept background, read-only as _NO_B (one signature)
             self._scores, known = (b, 1.0 / dd, w, wa), True
         if status == 1:
             what = "matching the previous blob" if validate else "of colour"
