@@ -49,6 +49,13 @@ __all__ = ["SIGNATURES", "warm_up", "edge_median", "search", "components", "blob
 
 
 @njit(cache=True, nogil=True)
+def _moments_add(m, x, j, i):  # pragma: no cover (compiled)
+    """The raw moments ``m = (m00, m10, m01, m20, m11, m02)`` with weight ``x`` at column ``j``,
+    row ``i`` added (a tuple of scalars: kept in registers)."""
+    return (m[0] + x, m[1] + x * j, m[2] + x * i, m[3] + x * j * j, m[4] + x * j * i, m[5] + x * i * i)
+
+
+@njit(cache=True, nogil=True)
 def _within_2(src, dst):  # pragma: no cover (compiled)
     """``dst[k]``: some ``src`` is True within 2 places of k (a 1-D dilation by 5), from the last
     True seen on either side."""
@@ -126,7 +133,7 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
     wts = np.zeros((h, wd), np.float32)
     foreign = np.zeros((h, wd), np.bool_)
     n_foreign = 0
-    m00 = m10 = m01 = m20 = m11 = m02 = 0.0
+    m = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     u_lo, v_lo, u_hi, v_hi = wd, h, -1, -1
     for i in range(h):
         for j in range(wd):
@@ -142,16 +149,11 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
                 foreign[i, j] = True
                 n_foreign += 1
             if x != 0:  # a zero weight adds nothing to the moments
-                xd = np.float64(x)
-                m00 += xd
-                m10 += xd * j
-                m01 += xd * i
-                m20 += xd * j * j
-                m11 += xd * j * i
-                m02 += xd * i * i
+                m = _moments_add(m, np.float64(x), j, i)
                 if x > 0.02:
                     u_lo, u_hi = min(u_lo, j), max(u_hi, j)
                     v_lo, v_hi = min(v_lo, i), max(v_hi, i)
+    m00, m10, m01, m20, m11, m02 = m
     mom = np.zeros(6)
     mom[0], mom[1], mom[2] = m00, m10, m01
     if m00 > 0:
@@ -502,8 +504,8 @@ def ring_conics(w, ring, ou, ov, box_var):  # pragma: no cover (compiled)
                 any_hole = True
     if not any_hole:
         return 1, outer, inner
-    # m00, m10, m01, m20, m11, m02 of w + h (a) and of h (b), in scalars (kept in registers)
-    a0 = a1 = a2 = a3 = a4 = a5 = b0 = b1 = b2 = b3 = b4 = b5 = 0.0
+    # the raw moments of w + h (mw) and of h (mh)
+    mw = mh = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     for i in range(hh):
         for j in range(wd):
             grown = False  # 3 x 3 dilation of the hole
@@ -519,20 +521,10 @@ def ring_conics(w, ring, ou, ov, box_var):  # pragma: no cover (compiled)
                 if region[i, j] == 1:
                     return 1, outer, inner  # a band a pixel wide
                 hv = np.float32(1.0) - w[i, j]
-            x = np.float64(w[i, j] + hv)
-            a0 += x
-            a1 += x * j
-            a2 += x * i
-            a3 += x * j * j
-            a4 += x * j * i
-            a5 += x * i * i
-            x = np.float64(hv)
-            b0 += x
-            b1 += x * j
-            b2 += x * i
-            b3 += x * j * j
-            b4 += x * j * i
-            b5 += x * i * i
+            mw = _moments_add(mw, np.float64(w[i, j] + hv), j, i)
+            mh = _moments_add(mh, np.float64(hv), j, i)
+    a0, a1, a2, a3, a4, a5 = mw
+    b0, b1, b2, b3, b4, b5 = mh
     if not (a0 > 0 and b0 > 0):
         return 2, outer, inner
     cx, cy = a1 / a0, a2 / a0
