@@ -137,9 +137,10 @@ class AngularCameras:
                          cam.v0 + cam.py * x[2], cam.v0 + cam.py * x[2]])
 
     def project(self, plant: KinematicPlant, side: str, P: np.ndarray) -> np.ndarray:
-        """Pixel (u, v) of P in the ``side`` image."""
-        I, e = plant.features_px(P), ("left", "right").index(side)
-        return np.array([I[e], I[2 + e]])
+        """Pixel (u, v) of Sigma_0 points P (..., 3) in the ``side`` image, (..., 2)."""
+        P, e = np.asarray(P, dtype=float), ("left", "right").index(side)
+        uv = [(I[e], I[2 + e]) for I in map(plant.features_px, P.reshape(-1, 3))]
+        return np.array(uv).reshape(P.shape[:-1] + (2,))
 
 
 class KinematicPlant:

@@ -19,7 +19,7 @@ from plant.geometry import Geometry
 from plant.interface import GroundTruth, HandEyePlant
 from plant.kinematics import forward
 from servo.gaze import GazeOff
-from servo.kinematic import KinematicPlant, simulate
+from servo.kinematic import AngularCameras, KinematicPlant, PinholeCameras, simulate
 from servo.laws import LinearVS
 from servo.loop import LoopConfig, MemoryLog, ServoLoop
 from servo.task import ServoTask
@@ -94,6 +94,19 @@ def test_kinematic_plant_implements_both_interfaces_and_reports_exact_pixels():
     plant.step_frame()
     assert plant.joint_angles() == pytest.approx(J_START + np.array([0, 0.3, -0.2]) / 30, abs=1e-15)
     assert plant.time == pytest.approx(1 / 30)
+
+
+@pytest.mark.parametrize("cameras", [PinholeCameras, AngularCameras])
+def test_kinematic_plant_projects_points_of_any_leading_shape(cameras):
+    """GroundTruth.project takes points (..., 3): a stack of points projects as each alone."""
+    plant = KinematicPlant(G, joints=J_START, camera_angles=np.radians([5.0, -3.0, 10.0]),
+                           target=forward(J_TARGET, G.Lu, G.Lf), cameras=cameras())
+    P = np.stack([forward(J_START, G.Lu, G.Lf), forward(J_TARGET, G.Lu, G.Lf), [0.05, 0.1, 0.4]])
+    for side in ("left", "right"):
+        one = np.array([plant.project(side, p) for p in P])
+        assert one.shape == (3, 2) and np.isfinite(one).all()
+        assert np.array_equal(plant.project(side, P), one)
+        assert np.array_equal(plant.project(side, P.reshape(3, 1, 3)), one.reshape(3, 1, 2))
 
 
 def test_kinematic_plant_latency_and_seeded_noise():
