@@ -239,7 +239,7 @@ class FeatureSmoother:
         else:
             self.kf.update(zz[:, None], self.kf.R, self.kf.H)  # a column: no reshape in filterpy
             self.missed = 0
-        return self.kf.x[: self.n, 0].copy()  # self.x
+        return self.x
 
 
     def _consistent_run(self) -> bool:
