@@ -87,3 +87,23 @@ def test_maps_and_logs_keep_their_camera_readable(tmp_path):
     assert set(load_map(str(tmp_path / "m.json")).camera) == {"px", "py", "u0", "v0", "width", "height"}
     cam = CameraParameters(300.0, 290.0, 150.0, 110.0, 320, 240, kud=0.03, kdu=-0.029)
     assert CameraParameters(**cam.to_dict()) == cam
+
+
+def test_the_law_features_undistort_with_the_believed_kdu():
+    """The features every law, the gaze and the calibration read (normalise_features) map each
+    eye's pixel as ViSP's pixel-to-meter conversion with distortion does,
+    x = (u - u0)/px (1 + kdu r_d^2): written out here per eye, with and without kdu."""
+    from vision.stereo import normalise_features
+
+    I_px = np.array([[10.0, 250.0, 20.0, 200.0], [150.0, 160.0, 110.0, 100.0]])  # (X^L, X^R, Y^L, Y^R)
+    for kdu in (0.0, -0.2, 0.15):
+        cam = CameraParameters(300.0, 290.0, 150.0, 110.0, 320, 240, 0.0, kdu)
+        expect = np.empty_like(I_px)
+        for row, out in zip(I_px, expect, strict=True):
+            for e in (0, 1):  # left, right
+                x, y = (row[e] - 150.0) / 300.0, (row[2 + e] - 110.0) / 290.0
+                f = 1.0 + kdu * (x * x + y * y)
+                out[e], out[2 + e] = x * f, y * f
+        assert np.allclose(normalise_features(I_px, cam), expect, rtol=0, atol=1e-15)
+        assert np.allclose(normalise_features(I_px[0], cam), expect[0], rtol=0, atol=1e-15)
+    assert abs(expect[0, 0] - (10.0 - 150.0) / 300.0) > 0.01  # the distortion moves this one by ~5 %

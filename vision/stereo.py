@@ -83,9 +83,15 @@ class StereoFeatures:
 
 
 def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray:
-    """(X^L, X^R, Y^L, Y^R) [px], shape (..., 4) -> normalised ``((u - u0)/px, ..., (v - v0)/py)``."""
+    """(X^L, X^R, Y^L, Y^R) [px], shape (..., 4) -> normalised (x^L, x^R, y^L, y^R): each eye's
+    (u, v) as :meth:`CameraParameters.pixel_to_meter` maps it, ``x = (u - u0)/px (1 + kdu r_d^2)``,
+    ``y = (v - v0)/py (1 + kdu r_d^2)``, ``r_d^2 = ((u - u0)/px)^2 + ((v - v0)/py)^2``."""
     offset, scale = _feature_scale(camera)
-    return (np.asarray(I_px, dtype=float) - offset) / scale
+    I = (np.asarray(I_px, dtype=float) - offset) / scale
+    if camera.kdu:
+        f = 1.0 + camera.kdu * (I[..., :2] ** 2 + I[..., 2:] ** 2)  # per eye: (L, R)
+        I = I * np.concatenate([f, f], axis=-1)
+    return I
 
 
 @functools.lru_cache(maxsize=16)
@@ -219,8 +225,7 @@ class StereoTracker:
                 continue
             n = normals[i]
             if n is None:  # facing the camera along the line of sight
-                n = np.array([(b.centroid[0] - self.camera.u0) / self.camera.px,
-                              (b.centroid[1] - self.camera.v0) / self.camera.py, 1.0])
+                n = np.append(self.camera.pixel_to_meter(b.centroid), 1.0)
             try:
                 blobs[("target", EYES[i])] = tr.recenter_ring(n)
             except FeatureLostError as exc:  # too little ring visible: keep the centroid, flagged
