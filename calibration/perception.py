@@ -409,9 +409,9 @@ class StereoPerception:
 class PointPerception:
     """Perception for a plant whose cameras report the marker centres (:attr:`Frame.points`).
 
-    No images and no tracker: the raw features are the reported centres, corrupted as given;
-    with no smoother (default) they are also the output, and a marker not reported (NaN) is
-    lost at once. Same ports as :class:`StereoPerception`.
+    No images, no tracker and no smoother: the raw features are the reported centres,
+    corrupted as given, and also the output; a marker not reported (NaN) is lost at once.
+    Same ports as :class:`StereoPerception`.
 
     Parameters
     ----------

@@ -72,8 +72,13 @@ def image_error_px(I_px: np.ndarray, planar: bool = False) -> float:
     Parameters
     ----------
     I_px : ndarray, shape (..., 2, 4)
-        Rows hand and target, columns (u^L, u^R, v^L, v^R). NaN in, NaN out.
+        Rows hand and target, columns (u^L, u^R, v^L, v^R). NaN in a servoed coordinate, NaN
+        out (planar: the v columns are not read).
     planar : bool
+
+    Returns
+    -------
+    float, or ndarray of shape ``I_px.shape[:-2]`` for stacked periods (the same values).
     """
     if type(I_px) is np.ndarray and I_px.shape == (2, 4):  # one period's: by numbers
         e = [abs(x) for x in _differences(*I_px.tolist(), planar)]

@@ -24,7 +24,7 @@ from typing import Protocol
 
 import numpy as np
 
-from plant.interface import clip_number
+from plant.interface import rate_within
 
 __all__ = ["all_finite", "Measurement", "ServoError", "ServoInputError", "AdaptiveGain", "adaptive_gain",
            "saturate", "joint_limit_guard", "ServoTask", "Law", "LAMBDA"]
@@ -217,10 +217,9 @@ def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np
 
 def _guard(u: list[float], j: list[float], lower: list[float], upper: list[float],
            dt: float) -> list[float]:
-    """:func:`joint_limit_guard` on lists of numbers, number by number (np.clip's rule,
-    :func:`plant.interface.clip_number`): ``clip(u, min((lower - j)/dt, 0), max((upper - j)/dt, 0))``."""
-    return [clip_number(ui, min((lw - ji) / dt, 0.0), max((hi - ji) / dt, 0.0))
-            for ui, ji, lw, hi in zip(u, j, lower, upper, strict=True)]
+    """:func:`joint_limit_guard` on lists of numbers, number by number
+    (:func:`plant.interface.rate_within`)."""
+    return [rate_within(ui, ji, lw, hi, dt) for ui, ji, lw, hi in zip(u, j, lower, upper, strict=True)]
 
 
 class ServoTask:
@@ -243,8 +242,9 @@ class ServoTask:
     Attributes (outputs of the last period)
     ----------
     error : ndarray
-        The law's error e (L-VS: e_V, 2 or 3 entries [rad]; C-VS: I - I_d, 4 normalised
-        entries). NaN-filled when the input was invalid.
+        The law's error e (L-VS: e_V, 2 or 3 entries [rad], or with ``R_px`` I - I_d, 4
+        entries [px]; C-VS: I - I_d, 4 normalised entries). NaN-filled when the input was
+        invalid.
     lambda_value : float
         lambda used (0 when the input was invalid).
     valid : bool

@@ -25,16 +25,17 @@ path of :mod:`vision.blob` (its reference in tests), in a few calls a blob inste
 
 Each returns what the reference computes, or a status where the reference would raise or
 where a fit is refused (the caller then takes the reference path). Compiled once and cached
-in ``vision/__pycache__`` (``cache=True``). :func:`warm_up` compiles (first run, about 23 s)
+in ``vision/__pycache__`` (``cache=True``). :func:`warm_up` compiles (first run, about 30 s)
 or loads from that cache (about 0.2 s) every kernel for the argument types
 :mod:`vision.blob` passes (:data:`SIGNATURES`), when a :class:`vision.stereo.StereoTracker`
 is built: so no kernel is first loaded inside a servo loop, where a paced run would miss a
 deadline (the ring-edge fit is first called at the first occlusion, seconds into a run).
 
-Size: over 500 lines because each kernel is the compiled twin of one step of vision/blob.py
+Size: over 900 lines because each kernel is the compiled twin of one step of vision/blob.py
 (which is the reference that tests/test_tracker_compiled.py compares it with) and is written out
-loop by loop: numba runs a called helper inside a pixel loop 2.5x slower than the same lines
-inlined, so the kernels repeat small pieces (bilinear sampling, moments) instead of sharing them.
+loop by loop. The rays' bilinear sampling is written out where it is used (as a called helper
+it ran 2.5x slower); the two small helpers the pixel loops call, :func:`_moments_add` and
+:func:`_within_2`, cost nothing measurable (the track stage A/B, three rounds).
 """
 
 from __future__ import annotations
@@ -902,8 +903,6 @@ _f4, _f8, _i8, _b = nt.float32, nt.float64, nt.int64, nt.boolean
 #: checks that a paper-1 episode compiles no other).
 SIGNATURES = {
     "edge_median": [(_A(_f4, 3),)],
-    "search": [(_A(_f4, 3), _A(_f4, 1), _A(_f4, 1, readonly=True), _A(_f4, 1, readonly=True), _b,
-                _f8, _f4, _f4, _i8, _A(_f8, 1), _f8, _i8, _b, _f8, _f8, _b, _f8, _f4)],
     "sphere_center": [(_f8, _f8, _f8, _f8, _f8, _f8, _A(_f8, 2, readonly=True))],
     "robust_conic": [(_A(_f8, 2),)],
     "ray_profiles": [(_A(_f4, 2), _A(_f4, 2), _f4, _f4, _A(_f4, 2, readonly=True),

@@ -11,12 +11,13 @@ count by their coverage rather than by a threshold. ``level`` is the median ``s`
 blob's interior (1 on flat colours; follows brightness changes and the lit interior).
 
 Tracking (vpDot2): search a window ``window_factor`` times the blob size around the
-predicted position; candidates must match the previous blob in bounding-box width and
-height within ``(p_s w, w / p_s)`` and in area within ``(p_s^2 A, A / p_s^2)`` (``p_s`` =
-0.65); the nearest valid one wins. Otherwise the window is doubled and searched again up to
-the whole image; then :class:`FeatureLostError`. Given a window (float32 supersampled render
-plus its origin ``(u0, v0)`` in the full image) the tracker cannot grow it itself: it raises
-and :meth:`BlobTracker.window` asks for a larger one next frame.
+predicted position; candidates must not outgrow the previous whole blob (vpDot2's size test,
+its growth side: area below ``A / p_s^2``, bounding-box width and height at most
+``(w + 1) / p_s - 1``, ``p_s`` = 0.65; a candidate may shrink, as a marker sliding behind the
+other or the arm does); the nearest valid one wins. Otherwise the window is doubled and
+searched again up to the whole image; then :class:`FeatureLostError`. Given a window (float32
+supersampled render plus its origin ``(u0, v0)`` in the full image) the tracker cannot grow it
+itself: it raises and :meth:`BlobTracker.window` asks for a larger one next frame.
 
 Coordinates are full-image pixels (u, v), u right, v down, pixel centres at integers;
 ``bbox = (u_min, v_min, width, height)``. ViSP's vpImagePoint is (i, j) = (v, u).
@@ -663,7 +664,8 @@ class BlobTracker:
     background : RGB, optional
         Known background colour; default: estimated from the searched region's edge.
     p_s : float
-        vpDot2's size tolerance: width/height in ``(p_s x, x / p_s)``, area in ``(p_s^2 A, A / p_s^2)``.
+        vpDot2's size tolerance, its growth side: area below ``A / p_s^2``, width and height
+        at most ``(x + 1) / p_s - 1`` of the last whole blob's (shrinking is allowed).
     window_factor : float
         Side of the tracking window in units of the blob's larger bbox side (doubled per loss;
         vpDot2 searches 5x when lost).
