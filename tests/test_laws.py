@@ -135,9 +135,10 @@ def test_task_gain_on_infinity_norm_of_step():
 
 
 def test_task_command_is_saturate_then_guard_on_arrays_bit_for_bit():
-    """compute_control_law works on the command's numbers; it equals saturate() then
-    joint_limit_guard() on arrays, bit for bit, with its flags, over random periods that
-    saturate, hit a limit, both and neither."""
+    """compute_control_law works on the command's numbers; it equals the two rules written
+    here in numpy, bit for bit, with its flags, over random periods that saturate, hit a
+    limit, both and neither: ViSP's saturation (scale by min(1, min_i vmax / |v_i|)), then
+    np.clip of each joint rate to what keeps the joint inside its limits within a frame."""
     rng = np.random.default_rng(7)
     law = LinearVS(R2, camera=CAM)
     lo, hi = np.array(G.joint_lower), np.array(G.joint_upper)
@@ -151,8 +152,12 @@ def test_task_command_is_saturate_then_guard_on_arrays_bit_for_bit():
         m = Measurement(I_h, m.I_target_px, m.camera_angles, joints)
         u1 = law.control(m, 1.0)
         lam = 1.5
-        v, sat = saturate(lam * u1, vmax)
-        want, acted = joint_limit_guard(v, joints, lo, hi, task.dt)
+        v = lam * u1
+        k = min(1.0, float(np.min(vmax / np.abs(v[v != 0])))) if np.any(v) else 1.0
+        sat = k < 1.0
+        v = v * k if sat else v
+        want = np.clip(v, np.minimum((lo - joints) / task.dt, 0.0), np.maximum((hi - joints) / task.dt, 0.0))
+        acted = not np.array_equal(want, v)
         got = task.compute_control_law(m)
         assert np.array_equal(got, want) and got.dtype == want.dtype
         assert task.flags == {name for name, on in (("saturated", sat), ("joint_limit", acted)) if on}
