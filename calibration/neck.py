@@ -31,18 +31,24 @@ from calibration.maps import PAPER_REGION
 from plant.geometry import Geometry
 from vision.binocular import binocular_from_point
 
-__all__ = ["binocular_from_point_neck", "fold_neck", "row_relative", "NeckStudy", "neck_study",
-           "NECK_ANGLES_DEG"]
+__all__ = ["neck_rotation", "binocular_from_point_neck", "fold_neck", "row_relative", "NeckStudy",
+           "neck_study", "NECK_ANGLES_DEG"]
 
 NECK_ANGLES_DEG = (-20.0, 0.0, 20.0)
 """The neck angles of the study (the issue's example) [deg]."""
 
 
-def binocular_from_point_neck(P: np.ndarray, head: np.ndarray, E: float, zeta: float) -> np.ndarray:
-    """Eq (2) for a head whose base is turned by the neck: ``V`` of ``Ry(zeta)^T (P - head)``.
+def neck_rotation(zeta: float) -> np.ndarray:
+    """``Ry(zeta) = [[cos, 0, sin], [0, 1, 0], [-sin, 0, cos]]``, shape (3, 3): the neck's turn of
+    the head's base by ``zeta`` [rad] about Sigma_0's vertical (y, down)."""
+    c, s = np.cos(zeta), np.sin(zeta)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
-    ``Ry(zeta) = [[cos, 0, sin], [0, 1, 0], [-sin, 0, cos]]`` (Sigma_0: y down), so the
-    base-frame point is ``(X cos - Z sin, Y, X sin + Z cos)`` of ``(X, Y, Z) = P - head``.
+
+def binocular_from_point_neck(P: np.ndarray, head: np.ndarray, E: float, zeta: float) -> np.ndarray:
+    """Eq (2) for a head whose base is turned by the neck: ``V`` of ``Ry(zeta)^T (P - head)``
+    (:func:`neck_rotation`), the base-frame point ``(X cos - Z sin, Y, X sin + Z cos)`` of
+    ``(X, Y, Z) = P - head``.
 
     Parameters
     ----------
@@ -60,9 +66,7 @@ def binocular_from_point_neck(P: np.ndarray, head: np.ndarray, E: float, zeta: f
     ndarray, shape (..., 3)
         (gamma, theta, delta) measured by the camera angles, relative to the base [rad].
     """
-    d = np.asarray(P, dtype=float) - np.asarray(head, dtype=float)
-    c, s = math.cos(zeta), math.sin(zeta)
-    base = np.stack([c * d[..., 0] - s * d[..., 2], d[..., 1], s * d[..., 0] + c * d[..., 2]], axis=-1)
+    base = (np.asarray(P, dtype=float) - np.asarray(head, dtype=float)) @ neck_rotation(zeta)
     return binocular_from_point(base, np.zeros(3), E)
 
 

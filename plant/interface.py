@@ -35,7 +35,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Frame", "HandEyePlant", "NeckPlant", "GroundTruth", "RENDER_CLOCK", "stereo_px",
+__all__ = ["Frame", "HandEyePlant", "NeckPlant", "GroundTruth", "RENDER_CLOCK", "stereo_px", "rate_within",
            "rate_within_limits", "clip_number"]
 
 #: Rendering done in this process so far by simulated cameras: calls, wall and CPU seconds
@@ -149,9 +149,17 @@ def rate_within_limits(w, angle, limit: float, dt: float) -> np.ndarray:
         an angle already past its limit.
     """
     w, angle = np.asarray(w, dtype=float), np.asarray(angle, dtype=float)
-    return np.array([clip_number(wi, min((-limit - ai) / dt, 0.0), max((limit - ai) / dt, 0.0))
+    return np.array([rate_within(wi, ai, -limit, limit, dt)
                      for wi, ai in zip(w.ravel().tolist(), angle.ravel().tolist(), strict=True)]
                     ).reshape(w.shape)
+
+
+def rate_within(w: float, q: float, lower: float, upper: float, dt: float) -> float:
+    """One rate ``w`` [rad/s] cut so that ``q + w dt`` stays within ``lower .. upper`` [rad],
+    by numbers: ``clip(w, min((lower - q)/dt, 0), max((upper - q)/dt, 0))`` (never pushing
+    further out a ``q`` already past a limit; np.clip's rule, :func:`clip_number`). The rule of
+    :func:`rate_within_limits` and of the servo task's joint-limit guard."""
+    return clip_number(w, min((lower - q) / dt, 0.0), max((upper - q) / dt, 0.0))
 
 
 def clip_number(x: float, lo: float, hi: float) -> float:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from servo.laws import normalised
-from servo.task import Measurement
+from servo.task import Measurement, saturate
 from vision.camera import CameraParameters
 
 __all__ = ["GazeControl", "GazeOff", "NeckGaze", "CameraTurn"]
@@ -65,11 +65,7 @@ class GazeControl:
         # by numbers (the same arithmetic as on arrays): the midpoint, the rates, the cut
         x_l, x_r, y_l, y_r = (0.5 * (h + t) for h, t in zip(hand.tolist(), target.tolist(), strict=True))
         w = [self.gain * x_l, self.gain * x_r, self.gain * (0.5 * (y_l + y_r))]
-        peak = max(map(abs, w))
-        if peak > self.vmax:
-            scale = self.vmax / peak
-            w = [x * scale for x in w]
-        return np.array(w)
+        return saturate(np.array(w), self.vmax)[0]
 
 
 class GazeOff:

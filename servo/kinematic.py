@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calibration.neck import binocular_from_point_neck
+from calibration.neck import binocular_from_point_neck, neck_rotation
 from calibration.perception import PointPerception
 from plant.geometry import Geometry
 from plant.interface import Frame, rate_within_limits
@@ -75,9 +75,8 @@ def neck_poses(poses, head: np.ndarray, zeta: float) -> tuple[np.ndarray, np.nda
     """Camera poses ``(o_M_l, o_M_r)`` of a head whose base the neck turns by ``zeta`` [rad]
     about the vertical (Sigma_0's y) through the baseline's centre ``head``: each pose
     premultiplied by ``Ry(zeta)`` about ``head`` (:mod:`calibration.neck`'s convention)."""
-    c, s = np.cos(zeta), np.sin(zeta)
     M = np.eye(4)
-    M[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    M[:3, :3] = neck_rotation(zeta)
     M[:3, 3] = head - M[:3, :3] @ head
     return tuple(M @ o_M_c for o_M_c in poses)
 
@@ -93,8 +92,7 @@ def head_start(geometry: Geometry, P1: np.ndarray, P2: np.ndarray, neck: bool = 
     if neck:
         a = gaze_angles(geometry, P1, P2)
         zeta = float(np.clip(0.5 * (a[0] + a[1]), -geometry.neck_limit, geometry.neck_limit))
-    c, s = np.cos(zeta), np.sin(zeta)
-    Ry = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    Ry = neck_rotation(zeta)
     h = geometry.head
     alpha = gaze_angles(geometry, h + (np.asarray(P1) - h) @ Ry, h + (np.asarray(P2) - h) @ Ry)
     alpha[:2] = np.clip(alpha[:2], -geometry.pan_limit, geometry.pan_limit)

@@ -52,6 +52,13 @@ def cv_filter(n: int, dt: float, sigma_z: float, sigma_a: float) -> KalmanFilter
     return kf
 
 
+def _start(z: np.ndarray, v: np.ndarray, sigma_z: float, v0_sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """A track's first state: ``x = (z, v)`` as a column, ``P = diag(sigma_z^2 I, v0_sigma^2 I)``."""
+    n = len(z)
+    return (np.concatenate([z, v])[:, None],
+            np.diag(np.r_[np.full(n, sigma_z ** 2), np.full(n, v0_sigma ** 2)]))
+
+
 class FeatureSmoother:
     """Constant-velocity Kalman smoother of an n-vector of features, one call per frame.
 
@@ -122,21 +129,20 @@ class FeatureSmoother:
         return self.kf.x[: self.n, 0].copy()
 
     @property
-    def velocity(self) -> np.ndarray:
-        """Filtered velocity [units / dt], shape (n,)."""
-        return self.kf.x[self.n:, 0].copy()
-
-    @property
     def last_d2(self) -> float | None:
         """``y^T S^-1 y`` of the last gated measurement (None before one), solved when asked:
         :meth:`update` solves it only for a measurement it cannot accept by the bound
         ``|y|^2 / (gate_floor^2 + sigma_z^2)``."""
         if self._last_d2 is None and self._gate_terms is not None:
-            z, x, P = self._gate_terms  # H = [I 0]: H x^- and H P^- H^T are position blocks
-            y = np.array(z) - x[: self.n, 0]
-            S = P[: self.n, : self.n] + self.kf.R + self._gate_floor_I
-            self._last_d2 = float(y @ np.linalg.solve(S, y))
+            self._last_d2 = self._d2(*self._gate_terms)
         return self._last_d2
+
+    def _d2(self, z, x: np.ndarray, P: np.ndarray) -> float:
+        """``y^T S^-1 y`` of ``z`` (n numbers) against the prior ``x, P``: with ``H = [I 0]``,
+        ``H x`` and ``H P H^T`` are the position blocks, ``S = H P H^T + R + gate_floor^2 I``."""
+        y = np.asarray(z, dtype=float).reshape(self.n) - x[: self.n, 0]
+        S = P[: self.n, : self.n] + self.kf.R + self._gate_floor_I
+        return float(y @ np.linalg.solve(S, y))
 
     @property
     def coasting(self) -> bool:
@@ -175,9 +181,7 @@ class FeatureSmoother:
         if not self._predicted:
             x = F @ x
             P = F @ P @ F.T + self.kf.Q
-        y = np.asarray(z, dtype=float).reshape(self.n) - (self.kf.H @ x)[:, 0]
-        S = self.kf.H @ P @ self.kf.H.T + self.kf.R + self.gate_floor ** 2 * np.eye(self.n)
-        return float(y @ np.linalg.solve(S, y))
+        return self._d2(z, x, P)
 
     def update(self, z: np.ndarray | None) -> np.ndarray:
         """One frame: predict (unless :meth:`predict` did), then gate and fuse ``z`` (shape
@@ -204,9 +208,7 @@ class FeatureSmoother:
         if not self.initialised:
             if zz is None:
                 raise FeatureLostError("smoother: no measurement to start the track from")
-            self.kf.x = np.concatenate([zz, np.zeros(self.n)])[:, None]
-            self.kf.P = np.diag(np.r_[np.full(self.n, self.sigma_z ** 2),
-                                      np.full(self.n, self.v0_sigma ** 2)])
+            self.kf.x, self.kf.P = _start(zz, np.zeros(self.n), self.sigma_z, self.v0_sigma)
             self.initialised = True
             return self.x
         if self.lost:
@@ -251,8 +253,7 @@ class FeatureSmoother:
 
     def _restart(self, z: np.ndarray, z_prev: np.ndarray) -> np.ndarray:
         """Restart the track on a consistent run of rejected measurements."""
-        self.kf.x = np.concatenate([z, (z - z_prev) / self.dt])[:, None]
-        self.kf.P = np.diag(np.r_[np.full(self.n, self.sigma_z ** 2), np.full(self.n, self.v0_sigma ** 2)])
+        self.kf.x, self.kf.P = _start(z, (z - z_prev) / self.dt, self.sigma_z, self.v0_sigma)
         self.missed, self._rejected_run = 0, []
         self.reacquired += 1
         return self.x
@@ -278,8 +279,7 @@ def rts_smooth(zs: np.ndarray, dt: float = 1.0, sigma_z: float = 0.5, sigma_a: f
         raise FeatureLostError("rts_smooth: no valid measurement in the log")
     kf = cv_filter(n, dt, sigma_z, sigma_a)
     first = int(np.argmax(good))
-    kf.x = np.concatenate([zs[first], np.zeros(n)])[:, None]
-    kf.P = np.diag(np.r_[np.full(n, sigma_z ** 2), np.full(n, v0_sigma ** 2)])
+    kf.x, kf.P = _start(zs[first], np.zeros(n), sigma_z, v0_sigma)
     meas = [zs[i][:, None] if good[i] else None for i in range(T)]
     mu, cov, _, _ = kf.batch_filter(meas)
     xs, _, _, _ = rts_smoother(mu, cov, [kf.F] * T, [kf.Q] * T)
