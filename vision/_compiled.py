@@ -31,7 +31,7 @@ or loads from that cache (about 0.2 s) every kernel for the argument types
 is built: so no kernel is first loaded inside a servo loop, where a paced run would miss a
 deadline (the ring-edge fit is first called at the first occlusion, seconds into a run).
 
-Size: over 900 lines because each kernel is the compiled twin of one step of vision/blob.py
+Size: over 500 lines because each kernel is the compiled twin of one step of vision/blob.py
 (which is the reference that tests/test_tracker_compiled.py compares it with) and is written out
 loop by loop. The rays' bilinear sampling is written out where it is used (as a called helper
 it ran 2.5x slower); the two small helpers the pixel loops call, :func:`_moments_add` and
