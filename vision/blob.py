@@ -27,9 +27,11 @@ Shape models (the tracked centre is the image of the marker's 3-D centre):
 :func:`sphere_center_arcs` where an occluder touches it; ``shape="ring"``: the pole of the
 vanishing line with respect to its edges, from :func:`ring_conics` (moments of the hole and
 the filled disc) when the ring is whole, else from :func:`ring_center` (edge points along
-rays that miss the occluder). Measured over paper-1's transit (320x240, load ~1): the fast
-estimators cost 20-25 us a window compiled (35-60 us on the numpy path), the occlusion-proof
-ones 110-170 us (290-380 us).
+rays that miss the occluder). Measured on paper-1's recorded windows (320x240, default k = 4,
+12 s: 626 ring windows, 471 whole sphere windows and 155 touched by an occluder; each
+estimator called back to back on its windows, best of 10, 2026-12-17): the fast estimators
+cost 5-11 us a window compiled (17-34 us on the numpy path), the occlusion-proof ones 54-75 us
+(183-213 us).
 
 Size: over 500 lines because the tracker and its four centre estimators share one representation
 (the coverage weights and the component mask of a window, in full-image coordinates) and one set
