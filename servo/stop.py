@@ -83,10 +83,9 @@ def image_error_px(I_px: np.ndarray, planar: bool = False) -> float:
     if type(I_px) is np.ndarray and I_px.shape == (2, 4):  # one period's: by numbers
         e = [abs(x) for x in _differences(*I_px.tolist(), planar)]
         return math.nan if any(map(math.isnan, e)) else float(max(e))
-    d = np.asarray(I_px[..., 0, :] - I_px[..., 1, :], dtype=float)
-    e = np.abs(d[..., :2])
-    if not planar:
-        e = np.concatenate([e, np.abs(0.5 * (d[..., 2:3] + d[..., 3:4]))], axis=-1)
+    I_px = np.asarray(I_px, dtype=float)  # the same rule on columns: hand[0] is every period's u^L
+    e = np.abs(np.stack(_differences(np.moveaxis(I_px[..., 0, :], -1, 0),
+                                     np.moveaxis(I_px[..., 1, :], -1, 0), planar), axis=-1))
     return np.max(e, axis=-1) if e.ndim > 1 else float(e.max())
 
 
@@ -142,9 +141,9 @@ def servo_error(I_px: np.ndarray, planar: bool = True) -> np.ndarray:
     return np.array(_differences(*np.asarray(I_px, dtype=float).tolist(), planar))
 
 
-def _differences(hand: list[float], target: list[float], planar: bool) -> list[float]:
-    """:func:`servo_error` of one pair of feature rows, by numbers: ``du^L, du^R`` and unless
-    planar ``(dv^L + dv^R) / 2``, ``d = hand - target``."""
+def _differences(hand, target, planar: bool) -> list:
+    """:func:`servo_error` of one pair of feature rows, by numbers (or by arrays of periods, one
+    per feature): ``du^L, du^R`` and unless planar ``(dv^L + dv^R) / 2``, ``d = hand - target``."""
     d = [hand[0] - target[0], hand[1] - target[1]]
     return d if planar else [*d, 0.5 * ((hand[2] - target[2]) + (hand[3] - target[3]))]
 

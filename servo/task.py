@@ -168,20 +168,19 @@ def saturate(v: np.ndarray, vmax: np.ndarray | float | None) -> tuple[np.ndarray
     v = np.asarray(v, dtype=float)
     if vmax is None:
         return v, False
-    k = _saturation(v.ravel().tolist(), vmax)
-    if k >= 1.0:
-        return v, False
-    return v * k, True
+    out, saturated = _saturated(v.ravel().tolist(), vmax)
+    return (np.array(out).reshape(v.shape), True) if saturated else (v, False)
 
 
-def _saturation(v: list[float], vmax: np.ndarray | float) -> float:
-    """The factor ``min_i vmax_i / |v_i|`` of :func:`saturate` (inf when ``v`` is zero), by
-    numbers: ``v`` the command's entries, ``vmax`` one limit for all or one per entry."""
+def _saturated(v: list[float], vmax: np.ndarray | float) -> tuple[list[float], bool]:
+    """:func:`saturate` by numbers: ``v`` the command's entries, ``vmax`` one limit for all or
+    one per entry; the entries times ``k = min_i vmax_i / |v_i|`` when ``k < 1``."""
     if isinstance(vmax, (float, int)):
         limits = [float(vmax)] * len(v)
     else:
         limits = np.broadcast_to(np.asarray(vmax, dtype=float), (len(v),)).tolist()
-    return min((m / abs(x) for x, m in zip(v, limits, strict=True) if abs(x) > 0), default=math.inf)
+    k = min((m / abs(x) for x, m in zip(v, limits, strict=True) if abs(x) > 0), default=math.inf)
+    return ([x * k for x in v], True) if k < 1.0 else (v, False)
 
 
 def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -310,9 +309,8 @@ class ServoTask:
         u = [lam * x for x in u1]
         flags = []
         if self.vmax is not None:
-            k = _saturation(u, self.vmax)
-            if k < 1.0:
-                u = [x * k for x in u]
+            u, saturated = _saturated(u, self.vmax)
+            if saturated:
                 flags.append("saturated")
         if joints is not None:
             guarded = _guard(u, joints, self.joint_lower.tolist(), self.joint_upper.tolist(), self.dt)
