@@ -1,6 +1,6 @@
 """Every bad input we try on the ``lvs`` command line, and what the program answered.
 
-Each case runs ``python -m servo.cli ARGS`` in a subprocess on files made here (a valid run
+Each case runs ``python -m lvs.cli ARGS`` in a subprocess on files made here (a valid run
 log, map and image first, then broken copies: empty, truncated, wrong type, wrong schema,
 NaN inside, pickled); the answer is the process's standard error and exit status. Run::
 
@@ -175,10 +175,10 @@ def _png(path: Path, rgb: np.ndarray) -> None:
 
 def make_fixtures(d: Path) -> None:
     """Valid files and broken copies of them in folder ``d``."""
-    from calibration.design import model_map
-    from calibration.log import RunLogWriter
-    from plant.geometry import Geometry
-    from vision.camera import CameraParameters
+    from lvs.calibration.design import model_map
+    from lvs.model.camera import CameraParameters
+    from lvs.model.geometry import Geometry
+    from lvs.runtime.log import RunLogWriter
 
     g = Geometry()
     cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
@@ -236,7 +236,7 @@ def run_case(args: list[str], d: Path, timeout: float = 60.0) -> tuple[int, str]
     argv = [a.replace("{d}", str(d)) for a in args]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     env.pop("LVS_DEBUG", None)
-    p = subprocess.run([sys.executable, "-m", "servo.cli", *argv], cwd=ROOT, env=env,
+    p = subprocess.run([sys.executable, "-m", "lvs.cli", *argv], cwd=ROOT, env=env,
                        capture_output=True, text=True, timeout=timeout)
     return p.returncode, p.stderr
 

@@ -21,11 +21,11 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from _synthlog import synthetic_log  # noqa: E402
 
-from calibration.design import model_map  # noqa: E402
-from calibration.fit import calibrate  # noqa: E402
-from calibration.log import load_log  # noqa: E402
-from calibration.maps import PAPER_REGION, REGION_3D  # noqa: E402
-from plant.geometry import Geometry  # noqa: E402
+from lvs.calibration.design import model_map  # noqa: E402
+from lvs.calibration.fit import calibrate  # noqa: E402
+from lvs.calibration.maps import PAPER_REGION, REGION_3D  # noqa: E402
+from lvs.model.geometry import Geometry  # noqa: E402
+from lvs.runtime.log import load_log  # noqa: E402
 
 
 def row_error(R, R_ref):

@@ -19,9 +19,9 @@ import json
 
 import numpy as np
 
-from plant.geometry import Geometry
-from plant.sim import HAND_RADIUS, HAND_RGB, HandEyeSim, coverage
-from vision.binocular import angles_from_binocular, binocular_from_point
+from lvs.model.binocular import angles_from_binocular, binocular_from_point
+from lvs.model.geometry import Geometry
+from lvs.plant.sim import HAND_RADIUS, HAND_RGB, HandEyeSim, coverage
 
 
 def sphere_image_centre(sim: HandEyeSim, side: str, P: np.ndarray, r: float) -> np.ndarray:

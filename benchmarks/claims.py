@@ -57,7 +57,7 @@ def rows(maps: dict[str, str]) -> list[tuple[str, str]]:
 
 
 def run(opts: str, tmp: str) -> dict:
-    cmd = [sys.executable, "-m", "servo.cli", "servo", "--json"] + opts.format(tmp=tmp).split()
+    cmd = [sys.executable, "-m", "lvs.cli", "servo", "--json"] + opts.format(tmp=tmp).split()
     p = subprocess.run(cmd, capture_output=True, text=True)
     if not p.stdout.strip():
         return {"error": p.stderr.strip()[-200:]}
@@ -69,7 +69,7 @@ def turn_deviations(tmp: str) -> None:
     the fixed-camera run's, point to nearest point."""
     import numpy as np
 
-    from calibration.log import load_log
+    from lvs.runtime.log import load_log
 
     for sc in ("paper-1", "paper-2"):
         for form in ("atan", "linear"):

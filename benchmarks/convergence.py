@@ -28,12 +28,12 @@ import numpy as np
 
 def _record(i: int, seed: int, vary: list[str], max_time_s: float, out: str) -> str:
     """Episode i of the sweep with convergence off; its log is written to out/ep<i>/run.npz."""
-    from plant.geometry import Geometry
-    from servo.episode import EpisodeSpec, run_episode
-    from servo.gaze import CameraTurn
-    from servo.laws import parse_miscalibration
-    from servo.loop import LoopConfig
-    from servo.sweep import episode_params
+    from lvs.model.geometry import Geometry
+    from lvs.servo.episode import EpisodeSpec, run_episode
+    from lvs.servo.gaze import CameraTurn
+    from lvs.servo.laws import parse_miscalibration
+    from lvs.servo.loop import LoopConfig
+    from lvs.studies.sweep import episode_params
 
     g = Geometry()
     p = episode_params(i, seed, vary, g)
@@ -68,7 +68,7 @@ class OldTest:
         self.planar, self.tol, self.recent = planar, tol_px, deque(maxlen=frames)
 
     def update(self, err_px, percept) -> bool:
-        from servo.loop import image_error_px
+        from lvs.servo.loop import image_error_px
         err = image_error_px(percept.smooth, self.planar)
         self.recent.append(err)
         return len(self.recent) == self.recent.maxlen and np.mean(self.recent) < self.tol and err < self.tol
@@ -81,7 +81,7 @@ class _Percept:
 
 def replay(run_dir: Path, make_test) -> tuple[int | None, float, float]:
     """(stop frame or None, true error there or at the end [mm], its time [s])."""
-    from calibration.log import load_log
+    from lvs.runtime.log import load_log
 
     log = load_log(str(run_dir / "run.npz"))
     info = json.loads((run_dir / "info.json").read_text())
@@ -98,7 +98,7 @@ def replay(run_dir: Path, make_test) -> tuple[int | None, float, float]:
 
 
 def main() -> None:
-    from servo.stop import SettledError
+    from lvs.servo.stop import SettledError
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=40)

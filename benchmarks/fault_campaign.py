@@ -14,7 +14,7 @@ import argparse
 import time
 from pathlib import Path
 
-from servo.sweep import load_table, run_sweep
+from lvs.studies.sweep import load_table, run_sweep
 
 # (name, promise, sweep options); faults start at 1 s, while the arm is still moving.
 # promise: "converge" (a fault the smoother bridges), "stop" (it cannot: a safe stop), or

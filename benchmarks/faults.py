@@ -3,7 +3,7 @@
 Each row is one ``region-back`` episode at 320x240 (L-VS, model map, supersampled windows)
 with one fault at t = 1 s, against the clean run: how it stopped, the final 3-D error, the
 largest joint command, the arm's speed one frame after the stop, and how far the hand path
-bends away from the clean run's (:func:`servo.metrics.path_deviation_mm`). Run::
+bends away from the clean run's (:func:`lvs.servo.metrics.path_deviation_mm`). Run::
 
     PYTHONPATH=. python benchmarks/faults.py [--max-time 8] [--resolution 320x240]
 """
@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import argparse
 
-from plant.geometry import Geometry
-from servo.episode import EpisodeSpec, run_episode
-from servo.faults import parse_faults
-from servo.loop import LoopConfig
-from servo.metrics import path_deviation_mm
-from servo.scenarios import SCENARIOS
+from lvs.model.geometry import Geometry
+from lvs.runtime.faults import parse_faults
+from lvs.servo.episode import EpisodeSpec, run_episode
+from lvs.servo.loop import LoopConfig
+from lvs.servo.metrics import path_deviation_mm
+from lvs.servo.scenarios import SCENARIOS
 
 FAULTS = [
     [], ["occlusion:marker=hand,start=1,frames=1"], ["occlusion:marker=hand,start=1,frames=5"],

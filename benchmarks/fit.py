@@ -18,13 +18,13 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
 
-from calibration.fit import fit_mean_forward, fit_R, fit_region_mean_forward  # noqa: E402
-from calibration.log import RunLogWriter, load_log  # noqa: E402
-from calibration.maps import PAPER_REGION  # noqa: E402
-from plant.geometry import Geometry  # noqa: E402
-from plant.kinematics import forward  # noqa: E402
-from vision.binocular import binocular_from_point  # noqa: E402
-from vision.camera import CameraParameters  # noqa: E402
+from lvs.calibration.fit import fit_mean_forward, fit_R, fit_region_mean_forward  # noqa: E402
+from lvs.calibration.maps import PAPER_REGION  # noqa: E402
+from lvs.model.binocular import binocular_from_point  # noqa: E402
+from lvs.model.camera import CameraParameters  # noqa: E402
+from lvs.model.geometry import Geometry  # noqa: E402
+from lvs.model.kinematics import forward  # noqa: E402
+from lvs.runtime.log import RunLogWriter, load_log  # noqa: E402
 
 
 def best(f, *args, repeat=3, **kwargs):

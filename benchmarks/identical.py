@@ -45,7 +45,7 @@ def run_all() -> dict[str, np.ndarray]:
     out = {}
     for i, args in enumerate(RUNS):
         with tempfile.TemporaryDirectory() as d:
-            r = subprocess.run([sys.executable, "-m", "servo.cli", "servo", *args, "--out", d],
+            r = subprocess.run([sys.executable, "-m", "lvs.cli", "servo", *args, "--out", d],
                                capture_output=True, text=True)
             if r.returncode not in (0, 1):
                 sys.exit(f"lvs servo {' '.join(args)} failed: {r.stderr.strip().splitlines()[-1]}")

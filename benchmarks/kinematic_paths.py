@@ -9,14 +9,14 @@ import time
 
 import numpy as np
 
-from calibration.design import model_fit
-from plant.geometry import Geometry
-from plant.kinematics import forward, inverse
-from servo.gaze import CameraTurn, GazeControl
-from servo.kinematic import simulate
-from servo.laws import ConventionalVS, LinearVS, parse_miscalibration
-from servo.task import ServoTask
-from vision.camera import CameraParameters
+from lvs.calibration.design import model_fit
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward, inverse
+from lvs.servo.gaze import CameraTurn, GazeControl
+from lvs.servo.laws import ConventionalVS, LinearVS, parse_miscalibration
+from lvs.servo.simulate import simulate
+from lvs.servo.task import ServoTask
 
 g = Geometry()
 cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)

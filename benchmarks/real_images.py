@@ -32,9 +32,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vision import synthetic as syn
-from vision.dot import DotTracker, find_dots
-from vision.grid import homography_rms, order_grid
+from lvs.vision import synthetic as syn
+from lvs.vision.dot import DotTracker, find_dots
+from lvs.vision.grid import homography_rms, order_grid
 
 ROOT = Path(__file__).resolve().parent.parent
 #: where a user clicks in mire-2's first frame: the disc, then the four small dots
@@ -55,7 +55,7 @@ def otsu_centroid(img: np.ndarray, uv: np.ndarray, half: int) -> np.ndarray:
 
 def _lvs(*argv):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, "-m", "servo.cli", *argv], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "lvs.cli", *argv], capture_output=True, text=True,
                           env=env, cwd=ROOT)
 
 

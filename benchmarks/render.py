@@ -17,10 +17,10 @@ import time
 
 import numpy as np
 
-from plant.geometry import Geometry
-from plant.kinematics import inverse
-from plant.sim import HandEyeSim
-from vision.binocular import angles_from_binocular, binocular_from_point
+from lvs.model.binocular import angles_from_binocular, binocular_from_point
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import inverse
+from lvs.plant.sim import HandEyeSim
 
 
 def fixation_angles(g: Geometry, P: np.ndarray) -> np.ndarray:

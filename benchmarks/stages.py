@@ -25,11 +25,11 @@ import pstats
 import sys
 from dataclasses import dataclass
 
-from plant.geometry import Geometry
-from servo.episode import EpisodeSpec, run_episode
-from servo.faults import Fault
-from servo.loop import LoopConfig
-from servo.scenarios import SCENARIOS
+from lvs.model.geometry import Geometry
+from lvs.runtime.faults import Fault
+from lvs.servo.episode import EpisodeSpec, run_episode
+from lvs.servo.loop import LoopConfig
+from lvs.servo.scenarios import SCENARIOS
 
 NON_RENDER = ("track", "smooth", "control", "log", "physics")
 

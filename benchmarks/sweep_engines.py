@@ -21,7 +21,7 @@ import shutil
 import time
 from pathlib import Path
 
-from servo.sweep import TIMING_COLUMNS, load_table, run_sweep
+from lvs.studies.sweep import TIMING_COLUMNS, load_table, run_sweep
 
 
 def main() -> None:

@@ -20,8 +20,8 @@ import time
 import cv2
 import numpy as np
 
-from vision import synthetic as syn
-from vision.blob import BlobTracker
+from lvs.vision import synthetic as syn
+from lvs.vision.blob import BlobTracker
 
 SIZE = (320, 240)
 

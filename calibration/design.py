@@ -3,7 +3,7 @@
 :func:`model_fit` fits eq (5) over the paper's fitting region (j0 = 0, 20 <= j1 <= 60
 deg, 60 <= j2 <= 100 deg, arm in the level plane y = 0), sampled through eq (1) and the
 binocular coordinates of eq (2) by :func:`model_dataset`, with
-:func:`calibration.fit.fit_R`. :func:`ssd` is the design criterion of Figs 7 and 8: the
+:func:`lvs.calibration.fit.fit_R`. :func:`ssd` is the design criterion of Figs 7 and 8: the
 sum of squared joint residuals of that fit [rad^2], as a function of where the head is.
 :class:`GeometryStudy` gathers everything ``lvs analyze geometry`` reports, with
 ``.to_dict()`` for JSON and ``.plot(out_dir)`` for the figures.
@@ -18,13 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from calibration.fit import FIT_JOINTS, FIT_VISUAL, LinearFit, R_pixels, choose_dims, coverage, fit_R
-from calibration.log import package_version
-from calibration.maps import FORMS, PAPER_REGION, PAPER_REGION_DEG, REGION_3D, CalibrationMap, now_utc
-from plant.geometry import Geometry
-from plant.kinematics import forward
-from vision.binocular import binocular_from_point
-from vision.camera import CameraParameters
+from lvs.calibration.fit import FIT_JOINTS, FIT_VISUAL, LinearFit, R_pixels, choose_dims, coverage, fit_R
+from lvs.calibration.maps import FORMS, PAPER_REGION, PAPER_REGION_DEG, REGION_3D, CalibrationMap, now_utc
+from lvs.model.binocular import binocular_from_point
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
+from lvs.runtime.log import package_version
 
 __all__ = ["model_dataset", "model_map", "model_fit", "ssd", "GeometryStudy", "geometry_study",
            "region_outline"]
@@ -43,12 +43,12 @@ def model_dataset(geometry, region: np.ndarray = PAPER_REGION,
     """Grid of joint angles over a region, with hand points and binocular coordinates.
 
     The model-based data of the paper's Sec 2.4: joints on a ``step_deg`` grid (both
-    bounds included), hand positions by eq (1) (:func:`plant.kinematics.forward`), and the
-    binocular coordinates of the hand (:func:`vision.binocular.binocular_from_point`).
+    bounds included), hand positions by eq (1) (:func:`lvs.model.kinematics.forward`), and the
+    binocular coordinates of the hand (:func:`lvs.model.binocular.binocular_from_point`).
 
     Parameters
     ----------
-    geometry : plant.geometry.Geometry
+    geometry : lvs.model.geometry.Geometry
     region : array_like, shape (3, 2)
         (low, high) of j0, j1, j2 [rad]; a joint with low == high is held there.
     step_deg : float
@@ -84,7 +84,7 @@ def model_map(geometry, form: str = "atan", step_deg: float = 1.0, region: np.nd
 
     Parameters
     ----------
-    geometry : plant.geometry.Geometry
+    geometry : lvs.model.geometry.Geometry
     form : {"atan", "linear"}
     step_deg : float
         Grid step [deg] (1 deg: 41 x 41 points on the paper's region).
@@ -206,7 +206,7 @@ class GeometryStudy:
 
     def plot(self, out_dir: str | Path) -> list[Path]:
         """Write PNG analogues of the paper's Figs 2, 4, 6, 7 and 8; return their paths."""
-        from calibration import design_plots  # matplotlib.pyplot: 0.6-1.5 s to import (-X importtime)
+        from lvs.calibration import design_plots  # matplotlib.pyplot: 0.6-1.5 s to import (-X importtime)
 
         paths = design_plots.plot_all(self, Path(out_dir))
         self.figures = [p.name for p in paths]

@@ -1,6 +1,6 @@
 """Figures of ``lvs analyze geometry``: analogues of the paper's Figs 2, 4, 6, 7 and 8.
 
-Drawing only; every number comes from a :class:`calibration.design.GeometryStudy`.
+Drawing only; every number comes from a :class:`lvs.calibration.design.GeometryStudy`.
 """
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from calibration.maps import PAPER_REGION_DEG  # noqa: E402
-from plant.geometry import Geometry  # noqa: E402
-from plant.kinematics import forward  # noqa: E402
-from vision.binocular import binocular_from_point, point_from_binocular  # noqa: E402
+from lvs.calibration.maps import PAPER_REGION_DEG  # noqa: E402
+from lvs.model.binocular import binocular_from_point, point_from_binocular  # noqa: E402
+from lvs.model.geometry import Geometry  # noqa: E402
+from lvs.model.kinematics import forward  # noqa: E402
 
 
 def _joint_lines(n: int = 40) -> list[np.ndarray]:

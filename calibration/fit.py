@@ -17,8 +17,8 @@ mean of the local inverses (what dj-on-dV estimates) is not the inverse of the m
 on the paper's region it is ~25 % off the eq (5) fit, while the inverse of the mean forward
 Jacobian is within ~3 % (see ``tests/test_calibration.py``).
 
-:func:`calibrate` turns a :class:`calibration.log.RunLog` into a
-:class:`calibration.maps.CalibrationMap`; :func:`calibration.design.model_map` builds the
+:func:`calibrate` turns a :class:`lvs.runtime.log.RunLog` into a
+:class:`lvs.calibration.maps.CalibrationMap`; :func:`lvs.calibration.design.model_map` builds the
 model-based map of Sec 2.4 in the same object.
 
 Planar or 3-D (``dims``): the paper's level plane has j0 = 0 and R 2x2 from (gamma, theta)
@@ -38,11 +38,11 @@ from typing import Literal
 import numpy as np
 from scipy.optimize import least_squares
 
-from calibration.log import RunLog, package_version
-from calibration.maps import PAPER_REGION, REGION_3D, CalibrationMap, now_utc, region_from_deg
-from vision.binocular import Form, T_matrix, binocular_error, binocular_from_image
-from vision.camera import CameraParameters
-from vision.stereo import normalise_features
+from lvs.calibration.maps import PAPER_REGION, REGION_3D, CalibrationMap, now_utc, region_from_deg
+from lvs.model.binocular import Form, T_matrix, binocular_error, binocular_from_image
+from lvs.model.camera import CameraParameters
+from lvs.runtime.log import RunLog, package_version
+from lvs.vision.stereo import normalise_features
 
 __all__ = ["LinearFit", "CalibrationError", "CalibrationWarning", "fit_R", "fit_mean_forward",
            "fit_region_mean_forward",
@@ -242,7 +242,7 @@ def fit_region_mean_forward(dj: np.ndarray, dV: np.ndarray, j_mid: np.ndarray, *
 def R_pixels(R: np.ndarray, camera: CameraParameters) -> np.ndarray:
     """``R_px = R T`` of eq (8) for pixel features ``I - I_d`` [px], shape (n, 4) [rad/px].
 
-    ``T`` is :func:`vision.binocular.T_matrix` on normalised coordinates, divided per
+    ``T`` is :func:`lvs.model.binocular.T_matrix` on normalised coordinates, divided per
     column by the focal length in pixels (px for u, py for v; ``T_matrix(px)`` when square).
     A planar R, shape (n, 2), uses T's (gamma, theta) rows; a 3-D R, shape (n, 3), all three.
     """

@@ -2,11 +2,11 @@
 
 The target is still, so between two frames the change of the hand-target difference in
 binocular coordinates is the hand's own change, whatever the cameras do (their angles
-cancel in eq 4, see :func:`vision.binocular.binocular_error`):
+cancel in eq 4, see :func:`lvs.model.binocular.binocular_error`):
 
     dV = e_V(k) - e_V(k - lag) = V(j(k)) - V(j(k - lag))                        (eq 9, discrete)
 
-As in the differential calibration (:mod:`calibration.fit`) the *forward* map is estimated
+As in the differential calibration (:mod:`lvs.calibration.fit`) the *forward* map is estimated
 (the noise sits in dV, the regressand), here as a model of V over the region that is cubic
 in the joints and linear in its coefficients Theta (n_V, K):
 
@@ -17,7 +17,7 @@ with psi the K monomials of x of degree 1 to ``degree`` (9 for the plane, 19 in 
 increment is one linear regression sample, at its own place: where the samples fall no
 longer weights the answer (the model, not the sampling, says how M = dV/dj varies over the
 region). R is then eq (5) fitted to the learned model, as Sec 2.4 fits it to the drawings'
-model (:func:`calibration.design.model_map`): the least-squares fit of j on V over a 1-degree
+model (:func:`lvs.calibration.design.model_map`): the least-squares fit of j on V over a 1-degree
 grid of the region, ``R = cov(j, V) cov(V)^-1`` -- the least-squares inverse of the forward
 map over the region, which is what ``lvs calibrate`` estimates from a recording.
 
@@ -65,9 +65,9 @@ from itertools import product
 
 import numpy as np
 
-from calibration.fit import R_pixels, coverage
-from calibration.maps import CalibrationMap, now_utc
-from vision.camera import CameraParameters
+from lvs.calibration.fit import R_pixels, coverage
+from lvs.calibration.maps import CalibrationMap, now_utc
+from lvs.model.camera import CameraParameters
 
 __all__ = ["rls_update", "broyden_update", "descends", "RLSModel", "BroydenModel", "ESTIMATORS",
            "OnlineForwardMap", "FIT_ROWS_COLS", "learned_map"]

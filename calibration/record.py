@@ -2,7 +2,7 @@
 
 The arm visits waypoints that cover a joint region (default the paper's fitting region,
 j0 = 0, 20 <= j1 <= 60 deg, 60 <= j2 <= 100 deg) under joint-velocity control; every
-1/30 s period the same eyes as the servo's (:class:`calibration.perception.StereoPerception`)
+1/30 s period the same eyes as the servo's (:class:`lvs.runtime.perception.StereoPerception`)
 track the hand, and the frame is logged: joints, commands, camera angles, raw and
 smoothed hand features, and apart from them the simulator's ground truth.
 
@@ -22,16 +22,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calibration.log import RunLogWriter
-from calibration.maps import PAPER_REGION
-from calibration.perception import WINDOW_FACTOR, StereoPerception, Windows
-from plant.geometry import Geometry
-from plant.interface import GroundTruth, HandEyePlant, stereo_px
-from plant.kinematics import forward
-from plant.sim import HandEyeSim
-from vision.binocular import angles_from_binocular, binocular_from_point
-from vision.camera import CameraParameters
-from vision.stereo import StereoTracker
+from lvs.calibration.maps import PAPER_REGION
+from lvs.model.binocular import angles_from_binocular, binocular_from_point
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
+from lvs.plant.interface import GroundTruth, HandEyePlant, stereo_px
+from lvs.plant.sim import HandEyeSim
+from lvs.runtime.log import RunLogWriter
+from lvs.runtime.perception import WINDOW_FACTOR, StereoPerception, Windows
+from lvs.vision.stereo import StereoTracker
 
 __all__ = ["waypoints", "RecordSpec", "record", "MOTIONS", "parse_region"]
 
@@ -155,10 +155,10 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
         Run log path.
     progress : callable, optional
         Called with the fraction of the plan done.
-    plant : plant.interface.HandEyePlant, optional
+    plant : lvs.plant.interface.HandEyePlant, optional
         The hand-eye system, with the arm at the first waypoint and the cameras on the
-        region's centre; default a :class:`plant.sim.HandEyeSim` of ``spec.geometry`` put
-        there. Ground truth is logged when it implements :class:`plant.interface.GroundTruth`.
+        region's centre; default a :class:`lvs.plant.sim.HandEyeSim` of ``spec.geometry`` put
+        there. Ground truth is logged when it implements :class:`lvs.plant.interface.GroundTruth`.
     """
     g = spec.geometry
     rng = np.random.default_rng(spec.seed)

@@ -1,7 +1,7 @@
 """What a controller may use of a hand-eye system, and, apart, what only evaluation may read.
 
-:class:`HandEyePlant` is the whole of what :class:`servo.loop.ServoLoop`, the perception
-block (:mod:`calibration.perception`), ``lvs record`` and the episodes use of a plant: a
+:class:`HandEyePlant` is the whole of what :class:`lvs.servo.loop.ServoLoop`, the perception
+block (:mod:`lvs.runtime.perception`), ``lvs record`` and the episodes use of a plant: a
 real stereo head with an arm, another simulator or a replayed run implements it and runs
 the same loop. Per control period the loop reads the encoders, captures both cameras (full
 frames or windows around the pixels it asks for), commands joint and camera velocities and
@@ -11,9 +11,9 @@ calls :meth:`HandEyePlant.step_frame`, which returns at the start of the next pe
 positions, their exact projections and the true angles. The loop logs them for evaluation
 when ``isinstance(plant, GroundTruth)``, and runs without them otherwise (NaN in the log).
 
-Implementations here: :class:`plant.sim.HandEyeSim` (PyBullet, rendered images) and
-:class:`plant.kinematic.KinematicPlant` (no rendering: its cameras report the marker
-centres, eq (1)-(4)); :class:`plant.pacing.Paced` wraps any plant to run at wall-clock rate.
+Implementations here: :class:`lvs.plant.sim.HandEyeSim` (PyBullet, rendered images) and
+:class:`lvs.plant.kinematic.KinematicPlant` (no rendering: its cameras report the marker
+centres, eq (1)-(4)); :class:`lvs.plant.pacing.Paced` wraps any plant to run at wall-clock rate.
 Both protocols are ``runtime_checkable``: ``isinstance`` checks that the methods exist.
 
 :class:`NeckPlant` is optional too: a head whose base turns about the vertical axis through

@@ -2,7 +2,7 @@
 
 A real robot's period is the wall clock's: the loop must capture, decide and command
 within ``FRAME_DT`` and then wait for the next period. :class:`Paced` wraps any
-:class:`plant.interface.HandEyePlant` so that :meth:`Paced.step_frame` returns at the next
+:class:`lvs.plant.interface.HandEyePlant` so that :meth:`Paced.step_frame` returns at the next
 deadline of a fixed schedule ``t_k = t_0 + k FRAME_DT`` (wall time; ``t_0`` is the first
 call): it sleeps for what is left of the period, then steps the plant.
 
@@ -37,7 +37,7 @@ class Paced:
 
     Parameters
     ----------
-    plant : plant.interface.HandEyePlant
+    plant : lvs.plant.interface.HandEyePlant
     clock : callable
         ``() -> float`` wall time [s], monotonic.
     sleep : callable

@@ -4,13 +4,13 @@ TinyRenderer (PyBullet's CPU renderer) spends most of a window's time outside th
 draws: the Python side of ``getCameraImage``, the set-up of every mesh in the scene, its own
 buffers. :class:`CompiledWindows` draws the same meshes at the same poses with the same
 colours through the same off-axis sub-frustum, supersampled ``k x k`` and box-filtered like
-:meth:`plant.sim.HandEyeSim.render_window`, in one compiled call.
+:meth:`lvs.plant.sim.HandEyeSim.render_window`, in one compiled call.
 
 The rules are TinyRenderer's (``our_gl.cpp``, ``triangle``), checked pixel by pixel against
 it (``tests/test_raster.py``):
 
 - a sample is taken at each sample's centre (TinyRenderer takes it at integer viewport
-  coordinates; the frustum shift :data:`plant.sim.RENDERER_OFFSET_PX` makes those the centres);
+  coordinates; the frustum shift :data:`lvs.plant.sim.RENDERER_OFFSET_PX` makes those the centres);
 - a sample is inside a triangle when all three barycentric coordinates are >= 0 (edges and
   vertices are inside: no top-left rule, a sample on an edge shared by two triangles is drawn
   by both);
@@ -32,7 +32,7 @@ it (``tests/test_raster.py``):
 
 Drawn are the bodies that can appear in a window of the lean scene: the arm's links (upper
 arm, forearm, hand marker), the head's boxes, the target ring and the objects added at run
-time (:meth:`plant.sim.HandEyeSim.add_sphere`: occluders, distractors). Meshes, scales, local
+time (:meth:`lvs.plant.sim.HandEyeSim.add_sphere`: occluders, distractors). Meshes, scales, local
 frames and colours are read from PyBullet's own visual shape data, so what is drawn is what
 TinyRenderer was given. Triangles with a vertex closer than the near plane are skipped
 (TinyRenderer clips them); no body of the lean scene comes that close to a camera in view.
@@ -50,8 +50,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from plant.frames import NEAR, SIGMA_TO_WORLD, world_to_sigma
-from plant.interface import RENDER_CLOCK
+from lvs.model.frames import NEAR, SIGMA_TO_WORLD, world_to_sigma
+from lvs.plant.interface import RENDER_CLOCK
 
 __all__ = ["CompiledWindows", "load_obj", "box_mesh", "rasterise_window"]
 
@@ -228,7 +228,7 @@ def _mesh(kind: int, dims, filename: bytes) -> tuple[np.ndarray, np.ndarray]:
 
 
 class CompiledWindows:
-    """The window renderer of a :class:`plant.sim.HandEyeSim`: ``(side, u0, v0, w, h, k)`` ->
+    """The window renderer of a :class:`lvs.plant.sim.HandEyeSim`: ``(side, u0, v0, w, h, k)`` ->
     float32 (h, w, 3), what ``render_window`` returns, drawn by :func:`rasterise_window`.
 
     Parameters

@@ -6,7 +6,7 @@ Everything runs in PyBullet's DIRECT mode (no GUI); the meshes are shipped in ``
 Frames
 ------
 Sigma_0 (the paper's): origin at the shoulder, x lateral, y *down*, z forward. PyBullet's world is
-z-up. The one transform between them is :data:`plant.frames.SIGMA_TO_WORLD`::
+z-up. The one transform between them is :data:`lvs.model.frames.SIGMA_TO_WORLD`::
 
     world = (x0, z0, -y0)      i.e.  world X = Sigma x,  world Y = Sigma z,  world Z = -Sigma y
 
@@ -16,10 +16,10 @@ every link frame and joint axis below is written in Sigma_0 axes; :func:`sigma_t
 
 Arm
 ---
-Joints ``j = (j0, j1, j2)`` as in eq (1) (:func:`plant.kinematics.forward`): j0 turns the arm plane
+Joints ``j = (j0, j1, j2)`` as in eq (1) (:func:`lvs.model.kinematics.forward`): j0 turns the arm plane
 about the lateral x axis (positive j0 moves the hand down, +y), j1 is the shoulder (from +x towards
 +z in the arm plane), j2 the elbow. Shoulder at the Sigma_0 origin, upper arm ``Lu``, forearm ``Lf``
-(from :class:`plant.geometry.Geometry`). A fixed "hand" link sits at the forearm tip: its origin is
+(from :class:`lvs.model.geometry.Geometry`). A fixed "hand" link sits at the forearm tip: its origin is
 the hand point of eq (1) and the centre of the hand marker. Joints are velocity controlled: a
 command set by :meth:`HandEyeSim.set_joint_velocities` is held until changed, PyBullet's velocity
 motor tracks it with a force limit of :data:`ARM_FORCE_LIMIT` (50 Nm; the gravity load of the
@@ -37,12 +37,12 @@ centre, positive turning the optical axes to +x; held still unless commanded by
 y axis, within ``Geometry.pan_limit``. The optical centres lie on the gimbal axes, at
 ``head -+ (E, 0, 0)``; camera frame x right,
 y down, z along the optical axis; rotation ``0_R_c = Rx(-alpha_D) Ry(alpha)``: positive pan turns the
-optical axis to +x, positive tilt to +y (down). This is exactly ``vision.camera.stereo_poses``.
+optical axis to +x, positive tilt to +y (down). This is exactly ``lvs.model.camera.stereo_poses``.
 
 Rendering
 ---------
 Pinhole intrinsics from focal length, sensor size and resolution (:class:`Intrinsics`, the formula of
-``vision.camera.CameraParameters.from_sensor``: ``px = focal W / sensor_w``, ``u0 = (W - 1)/2``;
+``lvs.model.camera.CameraParameters.from_sensor``: ``px = focal W / sensor_w``, ``u0 = (W - 1)/2``;
 pixel centres at integer coordinates). The projection matrix is a frustum computed from them with
 ``pybullet.computeProjectionMatrix(left, right, bottom, top, near, far)``, never a free field of
 view. TinyRenderer draws its image +0.5 px right and -0.5 px up of the frustum it is given
@@ -109,10 +109,10 @@ from pathlib import Path
 
 import numpy as np
 
-from plant import DEFAULT_RENDERER
-from plant.frames import FAR, NEAR, SIGMA_TO_WORLD, sigma_to_world, world_to_sigma
-from plant.geometry import Geometry
-from plant.interface import RENDER_CLOCK, Frame, rate_within_limits
+from lvs.model.frames import FAR, NEAR, SIGMA_TO_WORLD, sigma_to_world, world_to_sigma
+from lvs.model.geometry import Geometry
+from lvs.plant import DEFAULT_RENDERER
+from lvs.plant.interface import RENDER_CLOCK, Frame, rate_within_limits
 
 
 @contextmanager
@@ -265,16 +265,16 @@ def _vec3(a, name: str) -> np.ndarray:
 class HandEyeSim:
     """The simulated hand-eye system (see the module docstring for frames and conventions).
 
-    It implements both :class:`plant.interface.HandEyePlant` (what a controller uses:
+    It implements both :class:`lvs.plant.interface.HandEyePlant` (what a controller uses:
     encoders, velocity commands, :meth:`capture`, :meth:`step_frame`) and
-    :class:`plant.interface.GroundTruth` (what evaluation reads).
+    :class:`lvs.plant.interface.GroundTruth` (what evaluation reads).
 
     Parameters
     ----------
     geometry : Geometry
         Link lengths, head position, baseline, camera (focal, sensor, resolution), joint limits.
     renderer : {"compiled", "tiny", "egl"} or None
-        "compiled": windows drawn by the compiled rasteriser of :mod:`plant.raster` (TinyRenderer's
+        "compiled": windows drawn by the compiled rasteriser of :mod:`lvs.plant.raster` (TinyRenderer's
         rules, pixel for pixel but along some edges, ~10x faster), full frames by TinyRenderer;
         lean scene and flat lighting only. "tiny": TinyRenderer (CPU) for everything. "egl": the
         EGL plugin (software Mesa here; colours are then lit by its own shader and not exactly
@@ -366,7 +366,7 @@ class HandEyeSim:
         self._sent_head: tuple | None = None
         self._cache: dict = {}  # ground truth read from the current simulation state (_cached)
         if renderer == "compiled":
-            from plant.raster import CompiledWindows
+            from lvs.plant.raster import CompiledWindows
             self._window = CompiledWindows(self)
         else:
             self._window = self._tiny_window
@@ -887,7 +887,7 @@ class HandEyeSim:
             s += rows[:, :, i, :3]
         return s.astype(np.float32) / np.float32(k * k)
 
-    # ----- the plant interface (plant.interface.HandEyePlant, GroundTruth) --------------------
+    # ----- the plant interface (lvs.plant.interface.HandEyePlant, GroundTruth) --------------------
     @property
     def image_size(self) -> tuple[int, int]:
         """``(width, height)`` of each camera's image [px]."""

@@ -3,8 +3,8 @@
 :class:`EpisodeSpec` is every choice of ``lvs servo`` as typed fields (SI inside); the
 strategy names of the command line become objects here, once, never inside the loop.
 :func:`run_episode` builds the plant (the PyBullet simulator unless one is given: any
-:class:`plant.interface.HandEyePlant`), readout, tracker, smoother, task and gaze, runs
-:class:`servo.loop.ServoLoop` with a run log, and returns an :class:`Episode`: ``metrics``
+:class:`lvs.plant.interface.HandEyePlant`), readout, tracker, smoother, task and gaze, runs
+:class:`lvs.servo.loop.ServoLoop` with a run log, and returns an :class:`Episode`: ``metrics``
 (the keys of :data:`METRIC_KEYS`), the logged signals, ``.plot()`` and ``.save()``;
 :meth:`Episode.load` reads a saved one back.
 """
@@ -22,28 +22,27 @@ from pathlib import Path
 
 import numpy as np
 
-from calibration.design import model_map
-from calibration.log import RunLogWriter, load_log
-from calibration.maps import CalibrationMap
-from calibration.online import OnlineForwardMap
-from calibration.perception import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, StereoPerception
-from plant import DEFAULT_RENDERER
-from plant.geometry import Geometry
-from plant.interface import HandEyePlant
-from plant.kinematics import forward
-from plant.pacing import Paced
-from plant.sim import HandEyeSim
-from servo.faults import FeatureCorruption
-from servo.gaze import CameraTurn, GazeControl, GazeOff, NeckGaze
-from servo.kinematic import head_start
-from servo.laws import ConventionalVS, LinearVS, Miscalibration
-from servo.learning import OnlineLVS
-from servo.loop import LoopConfig, ServoLoop, image_error_px
-from servo.metrics import hand_path_length_mm, joint_path_deviation_deg
-from servo.scenarios import Scenario
-from servo.task import LAMBDA, ServoTask
-from vision.camera import CameraParameters
-from vision.stereo import StereoTracker
+from lvs.calibration.design import model_map
+from lvs.calibration.maps import CalibrationMap
+from lvs.calibration.online import OnlineForwardMap
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
+from lvs.plant import DEFAULT_RENDERER
+from lvs.plant.interface import HandEyePlant
+from lvs.plant.kinematic import head_start
+from lvs.plant.pacing import Paced
+from lvs.plant.sim import HandEyeSim
+from lvs.runtime.faults import FeatureCorruption
+from lvs.runtime.log import RunLogWriter, load_log
+from lvs.runtime.perception import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, StereoPerception
+from lvs.servo.gaze import CameraTurn, GazeControl, GazeOff, NeckGaze
+from lvs.servo.laws import ConventionalVS, LinearVS, Miscalibration, OnlineLVS
+from lvs.servo.loop import LoopConfig, ServoLoop, image_error_px
+from lvs.servo.metrics import hand_path_length_mm, joint_path_deviation_deg
+from lvs.servo.scenarios import Scenario
+from lvs.servo.task import LAMBDA, ServoTask
+from lvs.vision.stereo import StereoTracker
 
 __all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS"]
 
@@ -80,8 +79,8 @@ class EpisodeSpec:
     gaze : bool
         Cameras fixate the hand-target midpoint from image features.
     neck : bool
-        The neck turns with the gaze (:class:`servo.gaze.NeckGaze`) and the head starts with
-        it turned towards hand and target (:func:`servo.kinematic.head_start`); default off,
+        The neck turns with the gaze (:class:`lvs.servo.gaze.NeckGaze`) and the head starts with
+        it turned towards hand and target (:func:`lvs.plant.kinematic.head_start`); default off,
         as in the paper's experiments (the neck held at 0).
     camera_turn : CameraTurn, optional
     render : {"windows", "full"}
@@ -95,14 +94,14 @@ class EpisodeSpec:
         Joint speed limit [rad/s] (saturation keeps the direction).
     loop : LoopConfig
     faults : list
-        Fault objects of :mod:`servo.faults`.
+        Fault objects of :mod:`lvs.runtime.faults`.
     renderer : {"compiled", "tiny", "egl"}
-        Of :class:`plant.sim.HandEyeSim`; default :data:`plant.DEFAULT_RENDERER`.
+        Of :class:`lvs.plant.sim.HandEyeSim`; default :data:`plant.DEFAULT_RENDERER`.
     realtime : bool
-        Pace the plant at wall-clock rate (:class:`plant.pacing.Paced`); metrics then report
+        Pace the plant at wall-clock rate (:class:`lvs.plant.pacing.Paced`); metrics then report
         ``deadline_misses`` and ``worst_overrun_ms``.
-    learner : calibration.online.OnlineForwardMap, optional
-        L-VS learns its R online while it servoes (:class:`servo.learning.OnlineLVS`),
+    learner : lvs.calibration.online.OnlineForwardMap, optional
+        L-VS learns its R online while it servoes (:class:`lvs.servo.laws.OnlineLVS`),
         starting from the learner's R (``map`` is then only where that came from).
     camera : CameraParameters, optional
         The intrinsics the vision believes (``--camera CAM.json``); default the simulated
@@ -179,8 +178,8 @@ class Episode:
     ----------
     metrics : dict
         The keys of :data:`METRIC_KEYS` and a few more (units in the names).
-    log : calibration.log.RunLog
-        Every period's signals (see :mod:`calibration.log`).
+    log : lvs.runtime.log.RunLog
+        Every period's signals (see :mod:`lvs.runtime.log`).
     """
 
     metrics: dict
@@ -188,7 +187,7 @@ class Episode:
 
     def plot(self, out_dir: str | Path) -> list[Path]:
         """Write analogues of the paper's Figs 12-15; return the paths."""
-        from servo.episode_plots import plot_episode
+        from lvs.servo.episode_plots import plot_episode
         return plot_episode(self, Path(out_dir))
 
     def save(self, out_dir: str | Path) -> Path:
@@ -222,7 +221,7 @@ def episode_metrics(log, outcome, spec: EpisodeSpec, convergence=None) -> dict:
     """The metrics of :data:`METRIC_KEYS` from the logged signals and the loop's outcome.
 
     ``convergence`` is the loop's criterion after the run: a
-    :class:`servo.stop.SettledError` gives the tolerances it ended with
+    :class:`lvs.servo.stop.SettledError` gives the tolerances it ended with
     (``converge_tolerance_px`` of the window's mean, ``settled_image_error_px`` that mean),
     and ``time_to_converge_s`` is then the first period after which the smoothed error
     stays within its one-frame tolerance (``tol_px`` otherwise).
@@ -282,14 +281,14 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
         Where ``run.npz`` (the run log, kept through a kill) goes; default a temporary
         folder that is removed afterwards. :meth:`Episode.save` and :meth:`Episode.plot`
         write the rest.
-    plant : plant.interface.HandEyePlant, optional
+    plant : lvs.plant.interface.HandEyePlant, optional
         The hand-eye system, already at the scenario's start (arm, cameras centring hand
-        and target); default the PyBullet plant :class:`plant.sim.HandEyeSim` of
+        and target); default the PyBullet plant :class:`lvs.plant.sim.HandEyeSim` of
         ``spec.geometry``, put there. Metrics that need ground truth (final error in mm,
-        true image error, paths) are None without :class:`plant.interface.GroundTruth`.
+        true image error, paths) are None without :class:`lvs.plant.interface.GroundTruth`.
     observer : object, optional
-        Called every period (:class:`servo.loop.ServoLoop`'s ``observer``, e.g.
-        :class:`servo.video.VideoObserver`); closed here when the run ends.
+        Called every period (:class:`lvs.servo.loop.ServoLoop`'s ``observer``, e.g.
+        :class:`lvs.studies.video.VideoObserver`); closed here when the run ends.
     """
     g, design = spec.geometry, spec.model or spec.geometry
     # --camera CAM.json: what the vision (tracker, law, gaze, log) believes, instead of both

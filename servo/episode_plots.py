@@ -16,8 +16,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from calibration.log import MARKER_STATES  # noqa: E402
-from servo.loop import image_error_px  # noqa: E402
+from lvs.runtime.log import MARKER_STATES  # noqa: E402
+from lvs.servo.loop import image_error_px  # noqa: E402
 
 #: Width of a paper column [in] and the type sizes of every episode figure.
 COLUMN_IN = 3.4
@@ -89,7 +89,7 @@ def _legend_below(fig, axes, ncol: int = 3) -> None:
                    frameon=False, handlelength=1.6, columnspacing=1.0)
 
 
-#: The markers' colours in the plots, as in the scene (plant.sim.HAND_RGB red, TARGET_RGB green).
+#: The markers' colours in the plots, as in the scene (lvs.plant.sim.HAND_RGB red, TARGET_RGB green).
 HAND_C, TARGET_C = "tab:red", "tab:green"
 
 
@@ -107,7 +107,7 @@ def _path_panel(ax, hand, target, i: int, j: int, names: tuple[str, str], legend
 
 def _planar(spec: dict, log) -> bool:
     """The run stayed in the arm's level plane (j0 = 0, target y = 0), as the scenario says
-    (:attr:`servo.scenarios.Scenario.planar`); from the logged truth without a spec."""
+    (:attr:`lvs.servo.scenarios.Scenario.planar`); from the logged truth without a spec."""
     if "start_joints_deg" in spec and "target_mm" in spec:
         return abs(spec["start_joints_deg"][0]) < 1e-9 and abs(spec["target_mm"][1]) < 1e-6
     return bool(np.allclose(log.truth_joints[:, 0], 0.0, atol=1e-6)

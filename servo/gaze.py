@@ -2,17 +2,17 @@
 
 :class:`GazeControl` turns the cameras so that each fixates the midpoint of hand and target:
 a proportional law on the normalised image midpoint, per camera for pan, common for the
-tilt. It reads only the features of a :class:`servo.task.Measurement`, never the arm law,
+tilt. It reads only the features of a :class:`lvs.servo.task.Measurement`, never the arm law,
 the camera angles or the joints. :class:`GazeOff` holds the cameras still. :class:`NeckGaze`
 adds the neck: the eyes centre hand and target as fast as before, the neck turns slowly to
 bring the mean pan back to the middle of the pans' range (and the eyes counter-turn by the
 neck's rate, as a vestibulo-ocular reflex does), so that hand and target stay in view beyond
 the pans' limits. A gaze block's ``neck_rate(m)`` is the neck's command; the loop sends it to
-a plant with a neck (:class:`plant.interface.NeckPlant`).
+a plant with a neck (:class:`lvs.plant.interface.NeckPlant`).
 :class:`CameraTurn` is a sinusoidal pan disturbance that the loop adds on top and no law
 is told about (the paper's Sec 5.3: cameras turned by hand at about 1 Hz).
 
-Signs (those of :mod:`vision.binocular`): a positive pan turns the optical axis to +x, a
+Signs (those of :mod:`lvs.model.binocular`): a positive pan turns the optical axis to +x, a
 positive tilt to +y (down); a point right of the image centre (x > 0) is fixated by a
 positive pan, one below it (y > 0) by a positive tilt.
 """
@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servo.laws import normalised
-from servo.task import Measurement, saturate
-from vision.camera import CameraParameters
+from lvs.model.camera import CameraParameters
+from lvs.servo.laws import normalised
+from lvs.servo.task import Measurement, saturate
 
 __all__ = ["GazeControl", "GazeOff", "NeckGaze", "CameraTurn"]
 

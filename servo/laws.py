@@ -1,8 +1,8 @@
 """The two control laws: Linear Visual Servoing (eq 7/8) and the conventional scheme (eq 14).
 
-Both are blocks with the same per-period input, a :class:`servo.task.Measurement`, and the
+Both are blocks with the same per-period input, a :class:`lvs.servo.task.Measurement`, and the
 same two methods, ``error(m)`` and ``control(m, lambda_) -> u`` (joint velocities (3,)
-[rad/s], linear in ``lambda_``); :class:`servo.task.ServoTask` adds gain, saturation and
+[rad/s], linear in ``lambda_``); :class:`lvs.servo.task.ServoTask` adds gain, saturation and
 the joint-limit guard.
 
 * :class:`LinearVS` uses the image features alone: ``u = -lambda R e_V`` with
@@ -25,16 +25,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant.geometry import Geometry, GeometryError
-from plant.kinematics import forward, jacobian
-from servo.task import Measurement, ServoInputError
-from vision.binocular import Form, binocular_error
-from vision.camera import CameraParameters, stereo_poses
-from vision.stereo import normalise_features
+from lvs.calibration.online import OnlineForwardMap
+from lvs.model.binocular import Form, binocular_error
+from lvs.model.camera import CameraParameters, stereo_poses
+from lvs.model.geometry import Geometry, GeometryError
+from lvs.model.kinematics import forward, jacobian
+from lvs.servo.task import Measurement, ServoInputError
+from lvs.vision.stereo import normalise_features
 
 __all__ = ["lvs_law", "LinearVS", "cvs_law", "triangulate",
            "stereo_image_jacobian", "Miscalibration", "MiscalibrationError",
-           "parse_miscalibration", "ConventionalVS"]
+           "parse_miscalibration", "ConventionalVS", "OnlineLVS"]
 
 
 def _embed(u_sub: np.ndarray) -> np.ndarray:
@@ -49,7 +50,7 @@ def _embed(u_sub: np.ndarray) -> np.ndarray:
 
 def normalised(m: Measurement, camera: CameraParameters) -> tuple[np.ndarray, np.ndarray]:
     """Hand and target features of ``m`` in ``camera``'s normalised coordinates
-    (:func:`vision.stereo.normalise_features`), shape (4,) each, computed once per
+    (:func:`lvs.vision.stereo.normalise_features`), shape (4,) each, computed once per
     measurement and camera: a period's law and gaze read the same pair (do not modify it)."""
     memo = m._normalised
     if memo is None or memo[0] is not camera:
@@ -86,7 +87,7 @@ class LinearVS:
     Parameters
     ----------
     R : array_like, shape (2, 2) or (3, 3), optional if ``R_px`` is given
-        Binocular -> joint map of eq (5) [rad/rad] (``calibration.design.model_fit(g).R``
+        Binocular -> joint map of eq (5) [rad/rad] (``lvs.calibration.design.model_fit(g).R``
         for the model-based planar map, or a learned one).
     C : array_like, optional
         Intercept of eq (5); kept with the map, not used by the law (it cancels in e_V).
@@ -190,7 +191,7 @@ def triangulate(o_M_l: np.ndarray, o_M_r: np.ndarray, xy_l: np.ndarray,
     Parameters
     ----------
     o_M_l, o_M_r : ndarray, shape (4, 4)
-        Camera poses in Sigma_0 (:func:`vision.camera.stereo_poses`).
+        Camera poses in Sigma_0 (:func:`lvs.model.camera.stereo_poses`).
     xy_l, xy_r : array_like, shape (2,)
         Normalised image coordinates of the point in each camera.
 
@@ -433,3 +434,46 @@ class ConventionalVS:
         if self.planar:
             return _embed(cvs_law(J_R[np.ix_([0, 2], [1, 2])], J_I[:, [0, 2]], e, lambda_))
         return cvs_law(J_R, J_I, e, lambda_)
+
+
+class OnlineLVS:
+    """L-VS, eq (7) ``u = -lambda R e_V``, with R learned online from the loop's increments.
+
+    Parameters
+    ----------
+    learner : OnlineForwardMap
+        Holds the forward map and its guards; its :attr:`~OnlineForwardMap.R` is used.
+    camera : CameraParameters
+        Intrinsics for pixel -> normalised coordinates.
+    form : {"atan", "linear"}
+        Eq (4)'s image part.
+
+    Notes
+    -----
+    Reads only ``m.I_hand_px``, ``m.I_target_px`` and ``m.joints`` (the encoders the
+    learner needs; no camera angle).
+    """
+
+    def __init__(self, learner: OnlineForwardMap, camera: CameraParameters, form: Form = "atan") -> None:
+        self.learner = learner
+        self._lvs = LinearVS(R=self._law_R(), camera=camera, form=form)
+        self.planar, self.error_size = self._lvs.planar, self._lvs.error_size
+
+    def _law_R(self) -> np.ndarray:
+        R = self.learner.R
+        return R[1:, :2] if self.learner.dims == "planar" else R
+
+    def reset(self) -> None:
+        """A new episode: no increment spans two; the learned map stays."""
+        self.learner.reset()
+
+    def error(self, m: Measurement) -> np.ndarray:
+        """``e_V`` of :meth:`lvs.servo.laws.LinearVS.error`."""
+        return self._lvs.error(m)
+
+    def control(self, m: Measurement, lambda_: float, e: np.ndarray | None = None) -> np.ndarray:
+        """Feed ``(m.joints, e_V)`` to the learner, then eq (7) with its current R, shape (3,)."""
+        e = self.error(m) if e is None else e
+        self.learner.observe(m.joints, e)
+        self._lvs.R = self._law_R()
+        return self._lvs.control(m, lambda_, e)

@@ -11,14 +11,14 @@ a small block with named ports::
     task.compute_control_law(m)     -> joint velocities u (3,)   (eq 7/8 or eq 14)
     gaze.control(m) + turn.rates(t) -> camera velocities (3,)
     gaze.neck_rate(m)               -> neck velocity (a plant with a neck and a gaze with one)
-    rules.judge(...)                -> Verdict: go on, hold, coast, or stop (servo.stop)
+    rules.judge(...)                -> Verdict: go on, hold, coast, or stop (lvs.servo.stop)
     plant.set_*_velocities; log.append; plant.step_frame()
 
-The plant is anything that implements :class:`plant.interface.HandEyePlant` (the PyBullet
-simulator, the kinematic plant of :mod:`servo.kinematic`, either paced at wall-clock rate by
-:class:`plant.pacing.Paced`, or a real robot). The loop reads its encoders and cameras;
-ground truth (:class:`plant.interface.GroundTruth`) only to log it for evaluation, when the
-plant has it. The stop rules are :class:`servo.stop.StopRules`; on every stop the joint
+The plant is anything that implements :class:`lvs.plant.interface.HandEyePlant` (the PyBullet
+simulator, the kinematic plant of :mod:`lvs.plant.kinematic`, either paced at wall-clock rate by
+:class:`lvs.plant.pacing.Paced`, or a real robot). The loop reads its encoders and cameras;
+ground truth (:class:`lvs.plant.interface.GroundTruth`) only to log it for evaluation, when the
+plant has it. The stop rules are :class:`lvs.servo.stop.StopRules`; on every stop the joint
 velocities are set to zero in the same period, before the plant steps again, and the plant
 is stepped one more frame at zero command to measure the arm's speed after the stop.
 
@@ -28,9 +28,9 @@ a rejected outlier), the arm and cameras keep the last command that measured fea
 prediction that ignores the arm's response is an open loop whose command drifts (measured:
 20 mm off the path in 10 frames), while the held command keeps the path's direction and
 matches the smoother's constant-velocity prediction. While one marker's track has
-restarted on a jump and the other is still coasting (:attr:`calibration.perception.Percept.hold`,
+restarted on a jump and the other is still coasting (:attr:`lvs.runtime.perception.Percept.hold`,
 e.g. after a camera jerk), the arm and cameras hold still and perception is told so
-(:meth:`~calibration.perception.StereoPerception.hold`): the hand-target difference is not
+(:meth:`~lvs.runtime.perception.StereoPerception.hold`): the hand-target difference is not
 a servo error then.
 
 With ``resume_on_reappear`` a lost marker does not stop the run: the arm and cameras hold
@@ -48,8 +48,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from plant.interface import RENDER_CLOCK, GroundTruth, HandEyePlant, NeckPlant, stereo_px
-from servo.stop import (
+from lvs.plant.interface import RENDER_CLOCK, GroundTruth, HandEyePlant, NeckPlant, stereo_px
+from lvs.servo.stop import (
     SETTLE_FRAMES,
     STOP_REASONS,
     TOL_PX,
@@ -58,12 +58,12 @@ from servo.stop import (
     StopRules,
     image_error_px,
 )
-from servo.task import Measurement, all_finite, joint_limit_guard
+from lvs.servo.task import Measurement, all_finite, joint_limit_guard
 
 if TYPE_CHECKING:  # the perception block (filterpy) is imported by whoever builds the loop
-    from calibration.perception import Perception
+    from lvs.runtime.perception import Perception
 
-__all__ = ["LoopConfig", "LoopOutcome", "ServoLoop", "MemoryLog", "image_error_px", "STOP_REASONS"]
+__all__ = ["LoopConfig", "LoopOutcome", "ServoLoop", "image_error_px", "STOP_REASONS"]
 
 
 @dataclass
@@ -76,21 +76,21 @@ class LoopConfig:
         Timeout [s] of plant time.
     tol_px : float
         Convergence threshold on the settled image error without noise [px] (of the default
-        criterion :class:`servo.stop.SettledError`, which widens it by the features' noise).
+        criterion :class:`lvs.servo.stop.SettledError`, which widens it by the features' noise).
     hold_frames : int
         Periods of the window over which the error must have settled (60 = 2 s).
     latency_frames : int
         The law sees the features of this many periods ago.
     noise_px : float
         Standard deviation of Gaussian noise added to every raw feature [px] (applied by the
-        perception's corruption, :class:`servo.faults.FeatureCorruption`).
+        perception's corruption, :class:`lvs.runtime.faults.FeatureCorruption`).
     diverge_px : float
         ``diverged`` when the measured error exceeds both this and 3x its first value.
     seed : int
         Seed of the episode's random source (noise, faults).
     planar : bool
         The arm stays in its level plane (see :func:`image_error_px`); set from the
-        scenario by :func:`servo.episode.run_episode`.
+        scenario by :func:`lvs.servo.episode.run_episode`.
     resume_on_reappear : bool
         A marker lost beyond coasting holds the arm still instead of stopping the run, and
         the servo resumes when it is measured again (default False: stop).
@@ -110,7 +110,7 @@ class LoopConfig:
     convergence: Convergence | None = None
 
     def stop_rules(self) -> StopRules:
-        """The :class:`servo.stop.StopRules` of this configuration."""
+        """The :class:`lvs.servo.stop.StopRules` of this configuration."""
         return StopRules(self.convergence or SettledError(self.tol_px, self.hold_frames, planar=self.planar),
                          self.diverge_px, self.latency_frames, self.resume_on_reappear)
 
@@ -133,58 +133,35 @@ class LoopOutcome:
     ``wall_time_s`` less their sum is the loop's own bookkeeping."""
 
 
-class MemoryLog:
-    """A run log kept in memory (the kinematic loop's many short runs): the same ``append``
-    as :class:`calibration.log.RunLogWriter`, frames as lists of arrays in :attr:`frames`."""
-
-    def __init__(self) -> None:
-        self.frames: dict[str, list] = {}
-        self.extra: dict = {}
-
-    def append(self, **frame) -> None:
-        for name, value in frame.items():
-            self.frames.setdefault(name, []).append(value)
-
-    def update_extra(self, **items) -> None:
-        self.extra.update(items)
-
-    def flush(self) -> None:
-        """Nothing to write."""
-
-    def array(self, name: str) -> np.ndarray:
-        """One field over all frames, first axis = frame."""
-        return np.array(self.frames[name], dtype=float)
-
-
 class ServoLoop:
     """Close the loop on a plant with its cameras; one instance per episode.
 
     Parameters
     ----------
-    plant : plant.interface.HandEyePlant
+    plant : lvs.plant.interface.HandEyePlant
         Already at the start (joints, camera angles, target). Ground truth is logged when it
-        also implements :class:`plant.interface.GroundTruth`.
-    perception : calibration.perception.Perception
+        also implements :class:`lvs.plant.interface.GroundTruth`.
+    perception : lvs.runtime.perception.Perception
         Capture, tracker and smoothers, with the episode's noise and faults as its
-        corruption (:class:`servo.faults.FeatureCorruption`).
-    task : servo.task.ServoTask
-    gaze : servo.gaze.GazeControl, GazeOff or NeckGaze
-        A gaze with a ``neck_rate`` (:class:`servo.gaze.NeckGaze`) needs a plant with a neck
-        (:class:`plant.interface.NeckPlant`); the neck angle is logged whenever the plant has one.
+        corruption (:class:`lvs.runtime.faults.FeatureCorruption`).
+    task : lvs.servo.task.ServoTask
+    gaze : lvs.servo.gaze.GazeControl, GazeOff or NeckGaze
+        A gaze with a ``neck_rate`` (:class:`lvs.servo.gaze.NeckGaze`) needs a plant with a neck
+        (:class:`lvs.plant.interface.NeckPlant`); the neck angle is logged whenever the plant has one.
     config : LoopConfig
-    log : calibration.log.RunLogWriter or MemoryLog
-    turn : servo.gaze.CameraTurn, optional
+    log : lvs.runtime.log.RunLogWriter or MemoryLog
+    turn : lvs.servo.gaze.CameraTurn, optional
         Pan disturbance no law is told about.
     faults : sequence of fault objects, optional
         Their plant-side ``before_frame(k, plant)`` is called before each period is perceived
-        (scene faults need the simulator's scene methods, :mod:`servo.faults`); their events
+        (scene faults need the simulator's scene methods, :mod:`lvs.runtime.faults`); their events
         are collected at the end.
     head_state : callable, optional
         ``() -> (alpha, head, E)`` for the tracker's ring normal; default none (line of sight).
     observer : object, optional
         ``observe(k, plant, percept, frame, events)`` after each period is logged (``frame``:
         the log's fields of the period; ``events``: every event so far, ``[[t_s, text], ...]``),
-        e.g. :class:`servo.video.VideoObserver`; its owner closes it. Nothing is called
+        e.g. :class:`lvs.studies.video.VideoObserver`; its owner closes it. Nothing is called
         without one.
     """
 
@@ -200,7 +177,7 @@ class ServoLoop:
         self.neck_rate = getattr(gaze, "neck_rate", None)
         if self.neck_rate is not None and self.neck is None:
             raise TypeError(f"{type(gaze).__name__} turns the neck, but the plant "
-                            f"{type(plant).__name__} has none (plant.interface.NeckPlant)")
+                            f"{type(plant).__name__} has none (lvs.plant.interface.NeckPlant)")
 
     def _guard(self, u: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """The task's joint-limit guard on a held command (measured joints)."""

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant.geometry import Geometry
-from plant.kinematics import UnreachableError, forward, inverse
-from servo.kinematic import gaze_angles
-from vision.camera import CameraParameters, project, stereo_poses
+from lvs.model.camera import CameraParameters, project, stereo_poses
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import UnreachableError, forward, inverse
+from lvs.plant.kinematic import gaze_angles
 
 __all__ = ["Scenario", "SCENARIOS", "PLANTS", "scenario_from_args", "parse_triple", "OutOfViewError",
            "check_in_view"]
@@ -66,7 +66,7 @@ def _paper(geometry: Geometry, start: np.ndarray, target: np.ndarray, name: str)
 
 
 #: True plants that differ from the nominal one an L-VS map was computed for, as ``--set``
-#: overrides of the default :class:`~plant.geometry.Geometry`: links +-10 %, head +-20 mm,
+#: overrides of the default :class:`~lvs.model.geometry.Geometry`: links +-10 %, head +-20 mm,
 #: baseline +-10 %, focal length +-10 %, apart and together (the paper's claim that L-VS
 #: needs no calibration; ``tests/test_servo_claims.py`` and claim 5.1 of ``lvs experiment
 #: paper``).
@@ -147,7 +147,7 @@ def scenario_from_args(geometry: Geometry, scenario: str | None = None, start: s
 def check_in_view(g: Geometry, sc: Scenario, margin_px: float = 15.0) -> None:
     """Raise :class:`OutOfViewError` unless hand (at the start) and target are both in front of
     both cameras and ``margin_px`` inside both images when the cameras centre them
-    (:func:`servo.kinematic.gaze_angles`): what an episode needs to start."""
+    (:func:`lvs.plant.kinematic.gaze_angles`): what an episode needs to start."""
     cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     hand = forward(sc.start_joints, g.Lu, g.Lf)
     poses = stereo_poses(gaze_angles(g, hand, sc.target), g.head, g.E)

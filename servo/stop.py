@@ -1,4 +1,4 @@
-"""The stop rules of :class:`servo.loop.ServoLoop`: one small block, one verdict per period.
+"""The stop rules of :class:`lvs.servo.loop.ServoLoop`: one small block, one verdict per period.
 
 Inputs per period: the percept (lost, coasting, hold), the task's validity and flags, the
 measured image error (:func:`image_error_px`). Output: a :class:`Verdict`, the stop reason

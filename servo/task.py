@@ -1,8 +1,8 @@
 """The servo task, in ViSP's manner: error, gain, control law, saturation, joint-limit guard.
 
 One control period (30 Hz): the loop hands a :class:`Measurement` to
-:meth:`ServoTask.compute_control_law`, which asks its law (:class:`servo.laws.LinearVS`
-or :class:`servo.laws.ConventionalVS`) for the error ``e`` and the unit-gain command
+:meth:`ServoTask.compute_control_law`, which asks its law (:class:`lvs.servo.laws.LinearVS`
+or :class:`lvs.servo.laws.ConventionalVS`) for the error ``e`` and the unit-gain command
 ``u1 = law.control(m, 1.0)`` (every law is linear in its gain), evaluates the gain on
 ``||u1||_inf`` (ViSP evaluates it on the infinity norm of the commanded step), forms
 ``u = lambda * u1``, saturates it keeping its direction and clips any joint that would pass
@@ -24,7 +24,7 @@ from typing import Protocol
 
 import numpy as np
 
-from plant.interface import rate_within
+from lvs.plant.interface import rate_within
 
 __all__ = ["all_finite", "Measurement", "ServoError", "ServoInputError", "AdaptiveGain", "adaptive_gain",
            "saturate", "joint_limit_guard", "ServoTask", "Law", "LAMBDA"]
@@ -56,7 +56,7 @@ class Measurement:
     camera_angles : ndarray, shape (3,)
         Camera angle readings ``(alpha_L, alpha_R, alpha_D)`` [rad] as the encoders report
         them (pan left, pan right, common tilt); NaN if not measured. Only C-VS and the
-        neck's gaze (:class:`servo.gaze.NeckGaze`) read them.
+        neck's gaze (:class:`lvs.servo.gaze.NeckGaze`) read them.
     joints : ndarray, shape (3,)
         Joint angle readings ``(j0, j1, j2)`` [rad] as the encoders report them. Only C-VS
         (robot Jacobian) and the task's joint-limit guard read them.
@@ -67,7 +67,7 @@ class Measurement:
     camera_angles: np.ndarray
     joints: np.ndarray
     # what the law and the gaze of one period both derive from it, derived once (this
-    # period's measurement only): features_finite, and servo.laws.normalised's
+    # period's measurement only): features_finite, and lvs.servo.laws.normalised's
     _finite: bool | None = field(default=None, init=False, repr=False, compare=False)
     _normalised: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
@@ -94,7 +94,7 @@ _FLOAT = np.dtype(float)
 
 
 class Law(Protocol):
-    """What a control law offers the task (both laws of :mod:`servo.laws` follow it)."""
+    """What a control law offers the task (both laws of :mod:`lvs.servo.laws` follow it)."""
 
     error_size: int  # entries of e
     def error(self, m: Measurement) -> np.ndarray:
@@ -217,7 +217,7 @@ def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np
 def _guard(u: list[float], j: list[float], lower: list[float], upper: list[float],
            dt: float) -> list[float]:
     """:func:`joint_limit_guard` on lists of numbers, number by number
-    (:func:`plant.interface.rate_within`)."""
+    (:func:`lvs.plant.interface.rate_within`)."""
     return [rate_within(ui, ji, lw, hi, dt) for ui, ji, lw, hi in zip(u, j, lower, upper, strict=True)]
 
 
@@ -227,7 +227,7 @@ class ServoTask:
     Parameters
     ----------
     law : Law
-        :class:`servo.laws.LinearVS` or :class:`servo.laws.ConventionalVS`.
+        :class:`lvs.servo.laws.LinearVS` or :class:`lvs.servo.laws.ConventionalVS`.
     lambda_ : float or AdaptiveGain
         Constant gain lambda [1/s] (default :data:`LAMBDA`), or a gain evaluated on
         ``||u1||_inf`` of the unit-gain command ``u1``.

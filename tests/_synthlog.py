@@ -1,7 +1,7 @@
 """Synthetic run logs from the analytic model, for the calibration tests and benchmarks.
 
 The arm moves at constant joint speed between random waypoints of a region (eq 1 gives the
-hand); the two pan-tilt cameras project it (vision.camera) into pixel features with seeded
+hand); the two pan-tilt cameras project it (lvs.model.camera) into pixel features with seeded
 Gaussian noise; optionally the cameras are re-pointed between segments while the arm holds
 still (``saccade``), and a share of frames gets a tracker outlier.
 """
@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from calibration.log import RunLogWriter
-from plant.geometry import Geometry
-from plant.kinematics import forward
-from vision.binocular import angles_from_binocular, binocular_from_point
-from vision.camera import CameraParameters, project, stereo_poses
+from lvs.model.binocular import angles_from_binocular, binocular_from_point
+from lvs.model.camera import CameraParameters, project, stereo_poses
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
+from lvs.runtime.log import RunLogWriter
 
 
 def pixel_features(P: np.ndarray, alpha: np.ndarray, g: Geometry, cam: CameraParameters) -> np.ndarray:

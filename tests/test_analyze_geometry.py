@@ -6,8 +6,8 @@ import sys
 
 import numpy as np
 
-from calibration.design import model_fit
-from plant.geometry import Geometry
+from lvs.calibration.design import model_fit
+from lvs.model.geometry import Geometry
 
 
 def test_ten_degree_grid_reproduces_eq6_digits():
@@ -20,7 +20,7 @@ def test_ten_degree_grid_reproduces_eq6_digits():
 
 def test_fit_is_exact_on_a_truly_linear_map():
     # independent truth: data generated from a known R, C must give them back
-    from calibration.fit import fit_R
+    from lvs.calibration.fit import fit_R
     rng = np.random.default_rng(1)
     R, C = np.array([[-12.0, -2.0], [23.0, 2.0]]), np.array([3.0, -2.0])
     V = rng.uniform(0, 0.3, (200, 2))
@@ -29,7 +29,7 @@ def test_fit_is_exact_on_a_truly_linear_map():
 
 
 def test_cli_json_and_plots(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "servo.cli", "analyze", "geometry", "--grid-deg", "10",
+    out = subprocess.run([sys.executable, "-m", "lvs.cli", "analyze", "geometry", "--grid-deg", "10",
                           "--json", "--out", str(tmp_path)], capture_output=True, text=True, check=True)
     result = json.loads(out.stdout)
     assert abs(result["W_opt_mm"] - (-160)) <= 10
@@ -43,7 +43,7 @@ def test_cli_json_and_plots(tmp_path):
 
 
 def test_cli_bad_override_is_one_line():
-    out = subprocess.run([sys.executable, "-m", "servo.cli", "analyze", "geometry", "--set", "W_mm=x"],
+    out = subprocess.run([sys.executable, "-m", "lvs.cli", "analyze", "geometry", "--set", "W_mm=x"],
                          capture_output=True, text=True)
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "W_mm" in out.stderr
 
@@ -51,9 +51,9 @@ def test_cli_bad_override_is_one_line():
 def test_cli_map_out_and_the_neck_claim(tmp_path):
     """--map-out writes the believed geometry's model map (default: eq 6's R in the planar
     block); the neck claim is in the JSON."""
-    from calibration.maps import load_map
+    from lvs.calibration.maps import load_map
     m = tmp_path / "believed.json"
-    out = subprocess.run([sys.executable, "-m", "servo.cli", "analyze", "geometry", "--grid-deg", "10",
+    out = subprocess.run([sys.executable, "-m", "lvs.cli", "analyze", "geometry", "--grid-deg", "10",
                           "--set", "Lu_mm=250", "--json", "--map-out", str(m)],
                          capture_output=True, text=True, check=True)
     cal = load_map(str(m))
@@ -63,6 +63,6 @@ def test_cli_map_out_and_the_neck_claim(tmp_path):
     neck = json.loads(out.stdout)["neck"]
     assert [r["zeta_deg"] for r in neck["per_angle"]] == [-20, 0, 20]
     assert neck["worst_gamma_change_deg"] > 0.5
-    bad = subprocess.run([sys.executable, "-m", "servo.cli", "analyze", "geometry", "--map-out",
+    bad = subprocess.run([sys.executable, "-m", "lvs.cli", "analyze", "geometry", "--map-out",
                           str(tmp_path / "no" / "m.json")], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "does not exist" in bad.stderr

@@ -43,8 +43,8 @@ def test_every_bad_input_gets_one_clear_line(answers):
 
 
 def test_internal_errors_are_one_line_and_distinguishable(monkeypatch, capsys):
-    from servo import cli
-    from servo.commands import analyze
+    from lvs.commands import analyze
+    from lvs import cli
 
     def broken(args):
         raise KeyError("a bug")
@@ -62,14 +62,14 @@ def test_internal_errors_are_one_line_and_distinguishable(monkeypatch, capsys):
 def _lvs(*args, **kw):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     env.pop("LVS_DEBUG", None)
-    return subprocess.Popen([sys.executable, "-m", "servo.cli", *map(str, args)], cwd=ROOT, env=env,
+    return subprocess.Popen([sys.executable, "-m", "lvs.cli", *map(str, args)], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 
 def test_a_killed_recording_leaves_a_log_that_calibrate_reads(tmp_path: Path):
     log = tmp_path / "explore.npz"
     rec = _lvs("record", "--out", log, "--samples", "400", "--quiet")
-    from calibration.log import load_log
+    from lvs.runtime.log import load_log
 
     deadline = time.monotonic() + 90
     # kill once a periodic rewrite (about once a second) holds a motion calibrate can fit: 20
@@ -92,7 +92,7 @@ def test_a_killed_recording_leaves_a_log_that_calibrate_reads(tmp_path: Path):
     out, err = cal.communicate(timeout=60)
     assert cal.returncode == 0, err
     assert "frames used" in out and (tmp_path / "MAP.json").exists()
-    from calibration.maps import load_map
+    from lvs.calibration.maps import load_map
 
     assert len(load_log(str(log))) >= 20
     assert load_map(str(tmp_path / "MAP.json")).samples >= 20

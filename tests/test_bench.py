@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 
-from servo.bench import bench_fit, bench_resolution
-from servo.cli import main
-from vision import synthetic as syn
-from vision.simpleblob import SimpleBlobCentres
+from lvs.cli import main
+from lvs.studies.bench import bench_fit, bench_resolution
+from lvs.vision import synthetic as syn
+from lvs.vision.simpleblob import SimpleBlobCentres
 
 KEYS = ("render_pair_ms", "loop_step_ms", "loop_over_render", "realtime_factor", "realtime_factor_windows",
         "realtime_factor_default", "realtime_factor_windows_tiny", "realtime_factor_default_tiny",

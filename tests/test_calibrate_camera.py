@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from _realdata import real
 
-from servo import cli
-from vision import synthetic as syn
-from vision.camera import CameraParameters
-from vision.intrinsics import calibrate_intrinsics, kdu_from_kud
+from lvs.model.camera import CameraParameters
+from lvs import cli
+from lvs.vision import synthetic as syn
+from lvs.vision.intrinsics import calibrate_intrinsics, kdu_from_kud
 
 SIZE = (320, 240)
 

@@ -12,26 +12,26 @@ import numpy as np
 import pytest
 from _synthlog import pixel_features, synthetic_log
 
-from calibration.design import model_dataset, model_map
-from calibration.fit import (
+from lvs.calibration.design import model_dataset, model_map
+from lvs.calibration.fit import (
     CalibrationError,
     calibrate,
     differential_samples,
     fit_mean_forward,
     fit_R,
 )
-from calibration.log import load_log
-from calibration.maps import PAPER_REGION, REGION_3D, MapError, load_map
-from plant.geometry import Geometry
-from plant.kinematics import forward
-from vision.binocular import (
+from lvs.calibration.maps import PAPER_REGION, REGION_3D, MapError, load_map
+from lvs.model.binocular import (
     angles_from_binocular,
     binocular_error,
     binocular_from_image,
     binocular_from_point,
 )
-from vision.camera import CameraParameters
-from vision.stereo import normalise_features
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
+from lvs.runtime.log import load_log
+from lvs.vision.stereo import normalise_features
 
 G = Geometry()
 CAM = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)
@@ -154,7 +154,7 @@ def test_R_px_is_R_T_of_eq8(logs):
 # ----- degenerate data -------------------------------------------------------------------------
 def _variant(log, tmp_path, name, n=None, **arrays):
     """The fixed log, cut to n frames and with some arrays replaced, written and re-loaded."""
-    from calibration.log import RunLogWriter
+    from lvs.runtime.log import RunLogWriter
     n = len(log) if n is None else n
     data = {k: v[:n] for k, v in log.data.items()}
     data.update(arrays)
@@ -231,7 +231,7 @@ def test_map_round_trip_and_bad_maps(logs, tmp_path):
 # ----- the command line ---------------------------------------------------------------------------
 @pytest.fixture
 def lvs(monkeypatch):
-    import servo.cli as cli
+    import lvs.cli as cli
     monkeypatch.setattr(cli, "COMMANDS", {"calibrate": "calibrate"})
     return cli.main
 
@@ -265,8 +265,8 @@ def test_cli_calibrate(logs, tmp_path, lvs, capsys, model):
 KILLED_RECORDING = """
 import sys, time
 sys.path.insert(0, {root!r}); sys.path.insert(0, {tests!r})
-import calibration.log as L
-from calibration.maps import PAPER_REGION
+import lvs.runtime.log as L
+from lvs.calibration.maps import PAPER_REGION
 from _synthlog import synthetic_log
 append = L.RunLogWriter.append
 def slow(self, **frame):  # a recording runs at camera rate, not as fast as numpy
@@ -310,7 +310,7 @@ def test_a_killed_recording_calibrates(tmp_path, lvs, capsys):
 # ----- the defects a new user met (issue 15, part 4) -------------------------------------------------
 def test_coverage_never_exceeds_one():
     """Every cell of the region once, plus samples a hair below the lower edges: still 100 %."""
-    from calibration.fit import coverage
+    from lvs.calibration.fit import coverage
     lo, hi = PAPER_REGION[1:, 0], PAPER_REGION[1:, 1]
     centres = np.radians(np.arange(2.5, 40, 5.0))
     grid = np.stack(np.meshgrid(*(lo[i] + centres for i in range(2)), indexing="ij"), -1).reshape(-1, 2)
@@ -321,7 +321,7 @@ def test_coverage_never_exceeds_one():
 
 
 def test_planar_fit_of_3d_data_is_refused_or_warned(tmp_path):
-    from calibration.fit import CalibrationWarning
+    from lvs.calibration.fit import CalibrationWarning
     synthetic_log(tmp_path / "3d.npz", region=REGION_3D, speed_deg_s=40.0, step_deg=8.0, seed=2)
     log = load_log(tmp_path / "3d.npz")
     with pytest.raises(CalibrationError, match="j0 spans 40.0 deg.*--dims 3d"):
@@ -341,7 +341,7 @@ def _thin(logs, tmp_path):
 
 
 def test_a_single_path_is_refused_or_warned(logs, tmp_path):
-    from calibration.fit import CalibrationWarning
+    from lvs.calibration.fit import CalibrationWarning
     thin = _thin(logs, tmp_path)
     with pytest.raises(CalibrationError, match="only 12 % of the region.*--force"):
         calibrate(thin, "absolute")
@@ -372,7 +372,7 @@ def test_cli_thin_data_condition_numbers_and_C_unit(logs, tmp_path, lvs, capsys,
 
 
 def test_in_region_is_the_papers_region_with_its_bounds():
-    from calibration.maps import in_region
+    from lvs.calibration.maps import in_region
 
     d = np.radians
     assert in_region(d([0.0, 20.0, 60.0])) and in_region(d([0.0, 60.0, 100.0]))

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from _synthlog import synthetic_log
 
-from calibration.maps import PAPER_REGION
-from plant.geometry import Geometry
-from servo import cli
-from vision import synthetic as syn
-from vision.camera import CameraParameters
+from lvs.calibration.maps import PAPER_REGION
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs import cli
+from lvs.vision import synthetic as syn
 
 
 def _cam_file(path, px=300.0, py=290.0, u0=150.0, v0=110.0, resolution=(320, 240)):
@@ -65,7 +65,7 @@ def test_calibrate_uses_the_believed_camera(tmp_path, monkeypatch, capsys):
 
 
 def test_servo_and_record_take_the_camera(tmp_path):
-    from servo.commands import record, servo
+    from lvs.commands import record, servo
     cam = _cam_file(tmp_path / "c.json")
     p = argparse.ArgumentParser()
     record.add_arguments(p)
@@ -80,8 +80,8 @@ def test_servo_and_record_take_the_camera(tmp_path):
 
 
 def test_maps_and_logs_keep_their_camera_readable(tmp_path):
-    from calibration.design import model_map
-    from calibration.maps import load_map
+    from lvs.calibration.design import model_map
+    from lvs.calibration.maps import load_map
     g = Geometry()
     model_map(g).save(str(tmp_path / "m.json"))  # a camera without distortion: the six keys
     assert set(load_map(str(tmp_path / "m.json")).camera) == {"px", "py", "u0", "v0", "width", "height"}
@@ -93,7 +93,7 @@ def test_the_law_features_undistort_with_the_believed_kdu():
     """The features every law, the gaze and the calibration read (normalise_features) map each
     eye's pixel as ViSP's pixel-to-meter conversion with distortion does,
     x = (u - u0)/px (1 + kdu r_d^2): written out here per eye, with and without kdu."""
-    from vision.stereo import normalise_features
+    from lvs.vision.stereo import normalise_features
 
     I_px = np.array([[10.0, 250.0, 20.0, 200.0], [150.0, 160.0, 110.0, 100.0]])  # (X^L, X^R, Y^L, Y^R)
     for kdu in (0.0, -0.2, 0.15):

@@ -1,4 +1,4 @@
-"""servo.stop.SettledError: converged when the error has settled within what noisy features
+"""lvs.servo.stop.SettledError: converged when the error has settled within what noisy features
 resolve, and not before (synthetic error sequences with a known offset)."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from servo.stop import SettledError, image_error_px, servo_error
+from lvs.servo.stop import SettledError, image_error_px, servo_error
 
 
 class _P:

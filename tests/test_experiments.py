@@ -8,10 +8,12 @@ import re
 import numpy as np
 import pytest
 
-from calibration.design import geometry_study
-from plant.geometry import Geometry
-from servo.episode import run_episode
-from servo.experiments import (
+from lvs.calibration.design import geometry_study
+from lvs.model.geometry import Geometry
+from lvs.servo.episode import run_episode
+from lvs.servo.metrics import distance_to_path_mm, hand_path_distance_mm
+from lvs.servo.scenarios import PLANTS, SCENARIOS
+from lvs.studies.experiments import (
     PAPER,
     VERDICTS,
     PaperPlan,
@@ -19,8 +21,6 @@ from servo.experiments import (
     fmt,
     run_paper,
 )
-from servo.metrics import distance_to_path_mm, hand_path_distance_mm
-from servo.scenarios import PLANTS, SCENARIOS
 
 G = Geometry()
 TINY = PaperPlan(name="tiny", fit_step_deg=5.0, study_step_deg=10.0, attraction_step_deg=2.0,
@@ -112,7 +112,7 @@ def test_every_number_a_claim_states_is_one_the_experiment_measured(report):
     rep, _, _ = report
     number = re.compile(r"(?<![\w.=<>^-])-?\d+(?:\.\d+)?(?:e[+-]?\d+)?(?![\w.]|-[A-Za-z])")
     for r in rep.results:
-        module = importlib.import_module(f"servo.experiments.{r.key}")
+        module = importlib.import_module(f"lvs.studies.experiments.{r.key}")
         thresholds = [v for k, v in vars(module).items() if k.isupper() and isinstance(v, int | float)]
         known = {f(v) for v in [*_leaves(r.numbers), *_leaves(PAPER), *thresholds]
                  for f in (fmt, lambda v: fmt(100 * v))}
@@ -144,10 +144,10 @@ def test_a_plant_run_out_of_view_is_not_run():
     narrows the view so that, with the cameras centring both, the target's centre lies within
     15 px of the 320-px image's edge (u = 308 px in the right image; computed independently
     below), the margin lvs servo requires: the ring is cut by the edge there."""
-    from plant.kinematics import forward
-    from servo.experiments.plan import out_of_view, plan_runs
-    from servo.kinematic import gaze_angles
-    from vision.camera import CameraParameters, project, stereo_poses
+    from lvs.model.camera import CameraParameters, project, stereo_poses
+    from lvs.model.kinematics import forward
+    from lvs.plant.kinematic import gaze_angles
+    from lvs.studies.experiments.plan import out_of_view, plan_runs
 
     allp = ",".join(PLANTS["all+"])
     true = G.with_overrides(allp.split(","))

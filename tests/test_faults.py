@@ -7,12 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from plant.geometry import Geometry
-from servo.episode import EpisodeSpec, run_episode
-from servo.faults import FRAME_DT, Drop, FaultError, Jerk, Occluder, Occlusion, Outlier, parse_faults
-from servo.loop import LoopConfig
-from servo.metrics import path_deviation_mm
-from servo.scenarios import SCENARIOS
+from lvs.model.geometry import Geometry
+from lvs.runtime.faults import FRAME_DT, Drop, FaultError, Jerk, Occluder, Occlusion, Outlier, parse_faults
+from lvs.servo.episode import EpisodeSpec, run_episode
+from lvs.servo.loop import LoopConfig
+from lvs.servo.metrics import path_deviation_mm
+from lvs.servo.scenarios import SCENARIOS
 
 G = Geometry()
 MAX_TIME = 3.0
@@ -122,7 +122,7 @@ def test_without_resume_the_same_fault_stops():
 
 
 def test_plant_faults_act_on_the_rendered_scene():
-    from plant.sim import HAND_RGB, HandEyeSim, coverage
+    from lvs.plant.sim import HAND_RGB, HandEyeSim, coverage
 
     with HandEyeSim(G) as sim:
         sc = SCENARIOS["region-back"](G)
@@ -160,7 +160,7 @@ def test_distractor_beside_the_path_is_ignored_and_on_it_stops_safely(clean):
 def test_a_held_command_goes_through_the_joint_limit_guard():
     from types import SimpleNamespace
 
-    from servo.loop import ServoLoop
+    from lvs.servo.loop import ServoLoop
 
     task = SimpleNamespace(joint_lower=np.array(G.joint_lower), joint_upper=np.array(G.joint_upper),
                            dt=FRAME_DT)

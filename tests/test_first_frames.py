@@ -5,10 +5,10 @@ unmeasured there in nearly every windowed run). Truth: the tracker measured the 
 import numpy as np
 import pytest
 
-from plant.geometry import Geometry
-from servo.episode import EpisodeSpec, run_episode
-from servo.loop import LoopConfig
-from servo.scenarios import SCENARIOS
+from lvs.model.geometry import Geometry
+from lvs.servo.episode import EpisodeSpec, run_episode
+from lvs.servo.loop import LoopConfig
+from lvs.servo.scenarios import SCENARIOS
 
 
 @pytest.mark.parametrize("resolution", ["320x240", "640x480"])

@@ -5,9 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from plant.geometry import Geometry, GeometryError
-from plant.kinematics import UnreachableError, forward, inverse, jacobian
-from vision.binocular import (
+from lvs.model.binocular import (
     T_matrix,
     angles_from_binocular,
     binocular_error,
@@ -15,7 +13,9 @@ from vision.binocular import (
     binocular_from_point,
     point_from_binocular,
 )
-from vision.camera import CameraParameters, project, stereo_poses
+from lvs.model.camera import CameraParameters, project, stereo_poses
+from lvs.model.geometry import Geometry, GeometryError
+from lvs.model.kinematics import UnreachableError, forward, inverse, jacobian
 
 G = Geometry()
 rng = np.random.default_rng(0)

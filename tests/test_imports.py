@@ -14,22 +14,40 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("plant", "vision", "calibration", "servo")
-#: Which project packages each package may import (servo -> calibration -> (vision, plant)).
-ALLOWED = {"plant": {"plant"}, "vision": {"vision"}, "calibration": {"calibration", "vision", "plant"},
-           "servo": {"servo", "calibration", "vision", "plant"}}
-#: Third-party libraries only one package may import.
+#: The rooms, bottom to top (docs/architecture.md): each folder installs as ``lvs.<room>``; the
+#: ``lvs/`` folder itself (the package's ``__init__`` and the command line) is the room "cli".
+ROOMS = ("model", "plant", "vision", "runtime", "calibration", "servo", "studies", "cli")
+FOLDERS = {room: ("lvs" if room == "cli" else room) for room in ROOMS}
+#: Which rooms each room may import: dependencies point down only.
+ALLOWED = {"model": {"model"}, "plant": {"model", "plant"}, "vision": {"model", "vision"},
+           "runtime": {"model", "plant", "vision", "runtime"}}
+ALLOWED["calibration"] = ALLOWED["runtime"] | {"calibration"}
+ALLOWED["servo"] = ALLOWED["calibration"] | {"servo"}
+ALLOWED["studies"] = ALLOWED["servo"] | {"studies"}
+ALLOWED["cli"] = set(ROOMS)
+#: Third-party libraries only one room may import.
 OWNER = {"pybullet": "plant", "cv2": "vision", "filterpy": "vision"}
+#: Top-level names that must never be imported: the rooms are reached only through ``lvs``.
+BARE = {"model", "plant", "vision", "runtime", "calibration", "servo", "studies", "commands", "cli"}
 
 
-def _modules(root: Path, packages) -> dict[str, Path]:
+def room(module: str) -> str:
+    """The room of a dotted module name: ``lvs.servo.loop`` -> ``servo``; ``lvs.cli`` -> ``cli``."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] in ROOMS[:-1] else "cli"
+
+
+def _modules(root: Path, rooms=ROOMS) -> dict[str, Path]:
+    """Dotted module name (``lvs.<room>.<module>``) -> file, for every module of the rooms."""
     out = {}
-    for pkg in packages:
-        for path in sorted((root / pkg).rglob("*.py")):
-            parts = list(path.relative_to(root).with_suffix("").parts)
+    for r in rooms:
+        folder = root / FOLDERS[r]
+        for path in sorted(folder.rglob("*.py")):
+            parts = list(path.relative_to(folder).with_suffix("").parts)
             if parts[-1] == "__init__":
                 parts.pop()
-            out[".".join(parts)] = path
+            prefix = ["lvs"] if r == "cli" else ["lvs", r]
+            out[".".join(prefix + parts)] = path
     return out
 
 
@@ -41,9 +59,9 @@ def _type_checking_nodes(tree: ast.AST) -> set[int]:
     return skip
 
 
-def import_graph(root: Path, packages=PACKAGES) -> tuple[dict[str, set[str]], dict[str, set[str]]]:
+def import_graph(root: Path, rooms=ROOMS) -> tuple[dict[str, set[str]], dict[str, set[str]]]:
     """(module -> project modules it imports, module -> top-level names of everything it imports)."""
-    modules = _modules(root, packages)
+    modules = _modules(root, rooms)
     edges: dict[str, set[str]] = {m: set() for m in modules}
     external: dict[str, set[str]] = {m: set() for m in modules}
     for name, path in modules.items():
@@ -128,33 +146,44 @@ def test_no_import_cycle_among_the_projects_modules():
 
 
 def test_dependencies_point_one_way():
-    wrong = [f"{m} imports {t}" for m, ts in EDGES.items() for t in ts
-             if t.split(".")[0] not in ALLOWED[m.split(".")[0]]]
+    wrong = [f"{m} imports {t}" for m, ts in EDGES.items() for t in ts if room(t) not in ALLOWED[room(m)]]
+    assert not wrong, wrong
+
+
+def test_no_room_is_imported_by_a_bare_name():
+    wrong = [f"{m} imports {lib}" for m, libs in EXTERNAL.items() for lib in libs & BARE]
     assert not wrong, wrong
 
 
 def test_only_plant_imports_pybullet_and_only_vision_cv2_and_filterpy():
     wrong = [f"{m} imports {lib}" for m, libs in EXTERNAL.items() for lib in libs & set(OWNER)
-             if m.split(".")[0] != OWNER[lib]]
+             if room(m) != OWNER[lib]]
     assert not wrong, wrong
-    assert any("pybullet" in EXTERNAL[m] for m in EDGES if m.startswith("plant"))  # the walk sees them
+    assert any("pybullet" in EXTERNAL[m] for m in EDGES if room(m) == "plant")  # the walk sees them
 
 
 def test_the_walk_finds_a_cycle_through_a_function_level_import(tmp_path):
     pkg = tmp_path / "plant"
     pkg.mkdir()
     (pkg / "__init__.py").write_text("")
-    (pkg / "a.py").write_text("from plant.b import f\n")
-    (pkg / "b.py").write_text("def f():\n    from plant import c\n")
-    (pkg / "c.py").write_text("import plant.a\nfrom typing import TYPE_CHECKING\n"
-                              "if TYPE_CHECKING:\n    from plant import d\n")
+    (pkg / "a.py").write_text("from lvs.plant.b import f\n")
+    (pkg / "b.py").write_text("def f():\n    from lvs.plant import c\n")
+    (pkg / "c.py").write_text("import lvs.plant.a\nfrom typing import TYPE_CHECKING\n"
+                              "if TYPE_CHECKING:\n    from lvs.plant import d\n")
     (pkg / "d.py").write_text("from . import c\n")
     edges, _ = import_graph(tmp_path, ("plant",))
-    assert edges["plant.b"] == {"plant.c"} and edges["plant.c"] == {"plant.a"}
-    assert edges["plant.d"] == {"plant.c"}  # relative import resolved; TYPE_CHECKING skipped in c
-    assert find_cycles(edges) == [["plant.a", "plant.b", "plant.c", "plant.a"]]
+    assert edges["lvs.plant.b"] == {"lvs.plant.c"} and edges["lvs.plant.c"] == {"lvs.plant.a"}
+    assert edges["lvs.plant.d"] == {"lvs.plant.c"}  # relative import resolved; TYPE_CHECKING skipped
+    assert find_cycles(edges) == [["lvs.plant.a", "lvs.plant.b", "lvs.plant.c", "lvs.plant.a"]]
 
 
-@pytest.mark.parametrize("module", ["servo.experiments", "calibration.design", "calibration.fit"])
-def test_the_modules_of_the_old_cycles_are_walked(module):
+def test_the_rule_catches_an_upward_import():
+    assert room("lvs.model.camera") == "model" and room("lvs.commands.servo") == "cli"
+    assert "servo" not in ALLOWED["plant"] and "vision" not in ALLOWED["plant"]
+    assert "plant" not in ALLOWED["vision"] and ALLOWED["model"] == {"model"}
+
+
+@pytest.mark.parametrize("module", ["lvs.studies.experiments", "lvs.calibration.design", "lvs.servo.loop",
+                                    "lvs.cli"])
+def test_the_walk_sees_every_room(module):
     assert module in EDGES and EDGES[module]

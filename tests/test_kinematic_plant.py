@@ -3,7 +3,7 @@
 Truth: with the head level with the arm plane (K = 0) and the cameras still at zero tilt,
 the hand stays in the epipolar plane, where eq (4)'s arctangent form is exact: the L-VS
 error the loop computes from the plant's reported pixels is ``V(j) - V_d`` of eq (2)
-(:func:`vision.binocular.binocular_from_point` of eq (1)'s hand). The closed loop is then
+(:func:`lvs.model.binocular.binocular_from_point` of eq (1)'s hand). The closed loop is then
 the ODE ``dj/dt = -lambda R (V(j) - V_d)``, integrated here by classical RK4 without the
 loop, the plant, the task or any pixel.
 """
@@ -13,18 +13,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calibration.design import model_fit
-from calibration.perception import PointPerception
-from plant.geometry import Geometry
-from plant.interface import GroundTruth, HandEyePlant
-from plant.kinematics import forward
-from servo.gaze import GazeOff
-from servo.kinematic import AngularCameras, KinematicPlant, PinholeCameras, simulate
-from servo.laws import LinearVS
-from servo.loop import LoopConfig, MemoryLog, ServoLoop
-from servo.task import ServoTask
-from vision.binocular import binocular_from_point
-from vision.camera import CameraParameters
+from lvs.calibration.design import model_fit
+from lvs.model.binocular import binocular_from_point
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
+from lvs.plant.interface import GroundTruth, HandEyePlant
+from lvs.plant.kinematic import AngularCameras, KinematicPlant, PinholeCameras
+from lvs.runtime.log import MemoryLog
+from lvs.runtime.perception import PointPerception
+from lvs.servo.gaze import GazeOff
+from lvs.servo.laws import LinearVS
+from lvs.servo.loop import LoopConfig, ServoLoop
+from lvs.servo.simulate import simulate
+from lvs.servo.task import ServoTask
 
 G = Geometry(K=0.0)
 CAM = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)

@@ -12,13 +12,15 @@ import math
 import numpy as np
 import pytest
 
-from calibration.design import model_fit
-from calibration.fit import R_pixels
-from plant.geometry import Geometry
-from plant.kinematics import forward, inverse
-from servo.gaze import CameraTurn, GazeControl, GazeOff
-from servo.kinematic import fixation_angles, model_features_px, simulate
-from servo.laws import (
+from lvs.calibration.design import model_fit
+from lvs.calibration.fit import R_pixels
+from lvs.model.binocular import binocular_from_point
+from lvs.model.camera import CameraParameters, stereo_poses
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward, inverse
+from lvs.plant.kinematic import fixation_angles, model_features_px
+from lvs.servo.gaze import CameraTurn, GazeControl, GazeOff
+from lvs.servo.laws import (
     ConventionalVS,
     LinearVS,
     Miscalibration,
@@ -28,10 +30,9 @@ from servo.laws import (
     stereo_image_jacobian,
     triangulate,
 )
-from servo.metrics import hand_path_length_mm, joint_path_deviation_deg
-from servo.task import AdaptiveGain, Measurement, ServoTask, joint_limit_guard, saturate
-from vision.binocular import binocular_from_point
-from vision.camera import CameraParameters, stereo_poses
+from lvs.servo.metrics import hand_path_length_mm, joint_path_deviation_deg
+from lvs.servo.simulate import simulate
+from lvs.servo.task import AdaptiveGain, Measurement, ServoTask, joint_limit_guard, saturate
 
 G = Geometry()
 CAM = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)
@@ -389,8 +390,8 @@ def test_feature_lost_stops_with_zero_command():
 def test_3d_target_converges_with_both_laws():
     """j0 != 0: a 3x3 R fitted over a 3-D region (eq 5) and the 3-D C-VS both reach the
     target; the final joints match eq (1)'s joints of the target (ground truth)."""
-    from calibration.design import model_dataset
-    from calibration.fit import fit_R
+    from lvs.calibration.design import model_dataset
+    from lvs.calibration.fit import fit_R
 
     j, _, V = model_dataset(G, np.radians([[-20.0, 20.0], [20.0, 60.0], [60.0, 100.0]]), 5.0)
     R3 = fit_R(V, j).R

@@ -1,4 +1,4 @@
-"""R learned while servoing (servo.learning) on the kinematic model, from a wrong start."""
+"""R learned while servoing (lvs.studies.learning) on the kinematic model, from a wrong start."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from test_online import eq5_R, wrong_start
 
-from calibration.design import model_map
-from calibration.maps import load_map
-from plant.geometry import Geometry
-from servo.learning import LearningRun, fixed_map_episodes, learn_episodes, row_relative_error
+from lvs.calibration.design import model_map
+from lvs.calibration.maps import load_map
+from lvs.model.geometry import Geometry
+from lvs.studies.learning import LearningRun, fixed_map_episodes, learn_episodes, row_relative_error
 
 G = Geometry()
 
@@ -34,7 +34,7 @@ def test_learning_from_a_wrong_start_moves_R_to_the_eq5_fit(learned):
 def test_learned_R_lands_within_8_percent_of_the_recorded_absolute_map(learned, tmp_path):
     """The issue's line: ``lvs record`` + ``lvs calibrate`` (rendered, absolute eq 5) against
     20 RLS episodes from the wrong start; the joint paths of the last 5 against that map's."""
-    import servo.cli as cli
+    import lvs.cli as cli
     start, run, _ = learned
     log, ref = str(tmp_path / "explore.npz"), str(tmp_path / "map.json")
     assert cli.main(["record", "--out", log, "--quiet"]) == 0
@@ -60,8 +60,8 @@ def test_files_round_trip(learned):
 
 
 def test_fixed_map_episodes_are_the_same_pairs():
-    from plant.kinematics import forward
-    from servo.learning import random_pairs
+    from lvs.model.kinematics import forward
+    from lvs.studies.learning import random_pairs
     fixed = fixed_map_episodes(model_map(G, step_deg=2.0), 2, seed=5)
     for f, (a, b) in zip(fixed, random_pairs(2, 5), strict=True):
         assert f.converged and np.array_equal(f.joints[0], a)
@@ -69,7 +69,7 @@ def test_fixed_map_episodes_are_the_same_pairs():
 
 
 def test_cli_learn_bad_input(tmp_path, capsys):
-    import servo.cli as cli
+    import lvs.cli as cli
     for argv, message in [
         (["learn", "--map", str(tmp_path / "nope.json"), "--out", str(tmp_path / "o")], "no such file"),
         (["learn", "--map", "x.json", "--out", str(tmp_path), "--episodes", "0"], "from 1 to 10000"),
@@ -85,13 +85,13 @@ def test_cli_learn_bad_input(tmp_path, capsys):
 
 def test_lvs_servo_learn_online_builds_the_learning_law(capsys):
     """`lvs servo --learn online` puts the spec's learner into the law; C-VS cannot learn."""
-    import servo.cli as cli
-    from calibration.maps import PAPER_REGION
-    from calibration.online import OnlineForwardMap
-    from servo.episode import EpisodeSpec, build_law
-    from servo.learning import OnlineLVS
-    from servo.scenarios import SCENARIOS
-    from vision.camera import CameraParameters
+    import lvs.cli as cli
+    from lvs.calibration.maps import PAPER_REGION
+    from lvs.calibration.online import OnlineForwardMap
+    from lvs.model.camera import CameraParameters
+    from lvs.servo.episode import EpisodeSpec, build_law
+    from lvs.servo.laws import OnlineLVS
+    from lvs.servo.scenarios import SCENARIOS
 
     learner = OnlineForwardMap(wrong_start(), PAPER_REGION)
     spec = EpisodeSpec(geometry=G, scenario=SCENARIOS["region"](G), learner=learner)

@@ -13,9 +13,9 @@ import time
 import numpy as np
 import pytest
 
-from calibration.log import FIELDS, SCHEMA_VERSION, LogError, RunLogWriter, load_log
-from plant.geometry import Geometry
-from vision.camera import CameraParameters
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs.runtime.log import FIELDS, SCHEMA_VERSION, LogError, RunLogWriter, load_log
 
 G = Geometry()
 CAM = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)
@@ -181,9 +181,9 @@ KILLED_WRITER = textwrap.dedent("""
     import sys, time
     import numpy as np
     sys.path.insert(0, {root!r})
-    from calibration.log import RunLogWriter
-    from plant.geometry import Geometry
-    from vision.camera import CameraParameters
+    from lvs.runtime.log import RunLogWriter
+    from lvs.model.geometry import Geometry
+    from lvs.model.camera import CameraParameters
     g = Geometry()
     cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     w = RunLogWriter(sys.argv[1], kind="record", geometry=g, camera=cam, flush_interval_s=0.1)

@@ -6,10 +6,11 @@ import math
 
 import numpy as np
 
-from calibration.design import model_fit
-from calibration.neck import binocular_from_point_neck, fold_neck, neck_study
-from plant.geometry import Geometry
-from vision.binocular import angles_from_binocular
+from lvs.calibration.design import model_fit
+from lvs.model.binocular import angles_from_binocular
+from lvs.model.geometry import Geometry
+from lvs.model.neck import binocular_from_point_neck, fold_neck
+from lvs.studies.neck import neck_study
 
 G = Geometry()
 
@@ -67,7 +68,7 @@ def test_study_reference_is_eq5_and_the_claim_is_measured():
 
 
 def test_neck_claim_verdict_follows_the_measurement():
-    from servo.experiments.neck import NECK_HELD_PCT, neck_result
+    from lvs.studies.experiments.neck import NECK_HELD_PCT, neck_result
     wide = neck_result(neck_study(G, (-20, 0, 20), step_deg=5.0))
     tiny = neck_result(neck_study(G, (-0.2, 0, 0.2), step_deg=5.0))
     assert wide.claims[0].verdict == "DID NOT HOLD" and wide.numbers["worst_R_change_pct"] > NECK_HELD_PCT

@@ -6,17 +6,18 @@ import math
 import numpy as np
 import pytest
 
-from calibration.design import model_map
-from calibration.log import RunLogWriter, load_log
-from calibration.neck import binocular_from_point_neck
-from plant.geometry import Geometry
-from plant.kinematics import inverse
-from servo.gaze import GazeControl, NeckGaze
-from servo.kinematic import KinematicPlant, simulate
-from servo.laws import LinearVS
-from servo.task import ServoTask
-from vision.binocular import angles_from_binocular
-from vision.camera import CameraParameters
+from lvs.calibration.design import model_map
+from lvs.model.binocular import angles_from_binocular
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import inverse
+from lvs.model.neck import binocular_from_point_neck
+from lvs.plant.kinematic import KinematicPlant
+from lvs.runtime.log import RunLogWriter, load_log
+from lvs.servo.gaze import GazeControl, NeckGaze
+from lvs.servo.laws import LinearVS
+from lvs.servo.simulate import simulate
+from lvs.servo.task import ServoTask
 
 G = Geometry(pan_limit=math.radians(30.0))  # the neck demonstration's head (--set pan_limit_deg=30)
 CAM = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)
@@ -37,7 +38,7 @@ def test_neck_turns_the_view_as_the_paper_s_polar_coordinate_says():
 
 
 def test_rendered_plant_turns_its_neck_on_command_within_the_limits():
-    from plant.sim import HandEyeSim
+    from lvs.plant.sim import HandEyeSim
 
     P, zeta = np.array([0.1, -0.1, 0.35]), math.radians(25)  # pans 19, 11 deg: within limits
     alpha = angles_from_binocular(binocular_from_point_neck(P, G.head, G.E, zeta))
@@ -125,7 +126,7 @@ def test_logs_from_before_the_neck_read_back_with_nan(tmp_path):
 
 
 def test_neck_gaze_turns_the_neck_by_the_mean_pan_and_takes_it_off_the_pans():
-    from servo.task import Measurement
+    from lvs.servo.task import Measurement
 
     centre = np.array([(CAM.width - 1) / 2] * 2 + [(CAM.height - 1) / 2] * 2)
     gaze = NeckGaze(GazeControl(CAM), gain=0.8)
@@ -139,8 +140,8 @@ def test_neck_gaze_turns_the_neck_by_the_mean_pan_and_takes_it_off_the_pans():
 def test_rendered_episode_with_the_neck_reaches_a_target_beyond_the_pans(tmp_path):
     """The one rendered episode: a 3-D pair beyond the pans' reach, images in the loop, R at
     zeta = 0; the neck angle is logged and plotted."""
-    from servo.episode import EpisodeSpec, run_episode
-    from servo.scenarios import Scenario
+    from lvs.servo.episode import EpisodeSpec, run_episode
+    from lvs.servo.scenarios import Scenario
 
     start, target = np.array([300, -150, 300]) * 1e-3, np.array([450, -200, 200]) * 1e-3
     sc = Scenario("custom", inverse(start, G.Lu, G.Lf), target)
@@ -150,8 +151,8 @@ def test_rendered_episode_with_the_neck_reaches_a_target_beyond_the_pans(tmp_pat
     assert math.degrees(np.min(ep.log.neck_angle)) > 40
     assert np.all(np.abs(ep.log.camera_angles[:, :2]) <= G.pan_limit + 0.01)
     assert any(p.name.startswith("fig13") for p in ep.plot(tmp_path))
-    from plant.sim import HandEyeSim
-    from servo.video import ReplayScene
+    from lvs.plant.sim import HandEyeSim
+    from lvs.studies.video import ReplayScene
 
     k = len(ep.log.t) // 2  # lvs replay puts the neck where the loop had it
     with HandEyeSim(G) as sim:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calibration.design import model_map
-from calibration.maps import PAPER_REGION
-from calibration.online import (
+from lvs.calibration.design import model_map
+from lvs.calibration.maps import PAPER_REGION
+from lvs.calibration.online import (
     BroydenModel,
     OnlineForwardMap,
     RLSModel,
@@ -15,9 +15,9 @@ from calibration.online import (
     descends,
     rls_update,
 )
-from plant.geometry import Geometry
-from plant.kinematics import forward
-from vision.binocular import binocular_from_point
+from lvs.model.binocular import binocular_from_point
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
 
 G = Geometry()
 BLOCK = np.ix_([1, 2], [0, 1])

@@ -5,17 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calibration.perception import PointPerception
-from plant.geometry import Geometry
-from plant.interface import GroundTruth, HandEyePlant
-from plant.kinematics import forward
-from plant.pacing import Paced
-from servo.gaze import GazeOff
-from servo.kinematic import KinematicPlant
-from servo.laws import LinearVS
-from servo.loop import LoopConfig, MemoryLog, ServoLoop
-from servo.task import ServoTask
-from vision.camera import CameraParameters
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
+from lvs.plant.interface import GroundTruth, HandEyePlant
+from lvs.plant.kinematic import KinematicPlant
+from lvs.plant.pacing import Paced
+from lvs.runtime.log import MemoryLog
+from lvs.runtime.perception import PointPerception
+from lvs.servo.gaze import GazeOff
+from lvs.servo.laws import LinearVS
+from lvs.servo.loop import LoopConfig, ServoLoop
+from lvs.servo.task import ServoTask
 
 G = Geometry()
 CAM = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)
@@ -54,7 +55,7 @@ class Stalling(KinematicPlant):
 def _run(stall_s):
     clock = FakeClock()
     j0, target = np.radians([0.0, 30.0, 95.0]), forward(np.radians([0.0, 45.0, 75.0]), G.Lu, G.Lf)
-    from servo.kinematic import gaze_angles
+    from lvs.plant.kinematic import gaze_angles
     inner = Stalling(clock, 0.004, 20, stall_s, joints=j0, target=target,
                      camera_angles=gaze_angles(G, forward(j0, G.Lu, G.Lf), target))
     plant = Paced(inner, clock=clock, sleep=clock.sleep)

@@ -1,4 +1,4 @@
-"""The PyBullet hand-eye system against independent truths: eq (1), vision.camera.stereo_poses,
+"""The PyBullet hand-eye system against independent truths: eq (1), lvs.model.camera.stereo_poses,
 the ideal pinhole projection, and the analytic image of a sphere."""
 
 from __future__ import annotations
@@ -10,9 +10,11 @@ import sys
 import numpy as np
 import pytest
 
-from plant.geometry import Geometry
-from plant.kinematics import forward, inverse
-from plant.sim import (
+from lvs.model.binocular import angles_from_binocular, binocular_from_point
+from lvs.model.camera import CameraParameters, stereo_poses
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward, inverse
+from lvs.plant.sim import (
     ARM_FORCE_LIMIT,
     ARM_RGB,
     BACKGROUND_RGB,
@@ -25,8 +27,6 @@ from plant.sim import (
     sigma_to_world,
     world_to_sigma,
 )
-from vision.binocular import angles_from_binocular, binocular_from_point
-from vision.camera import CameraParameters, stereo_poses
 
 G320 = Geometry()
 G640 = Geometry(resolution=(640, 480))
@@ -382,7 +382,7 @@ def test_bad_arguments_raise_plant_errors(sim):
 
 
 def test_import_and_render_are_silent():
-    code = ("from plant.sim import HandEyeSim\n"
+    code = ("from lvs.plant.sim import HandEyeSim\n"
             "with HandEyeSim() as s:\n    s.step_frame(); s.render('left')\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
@@ -393,7 +393,7 @@ def test_rate_within_limits_by_numbers_is_the_clip_rule():
     """The pans' and the neck's rate limit (numbers for a few joints) equals its array form,
     clip(w, min((-limit - a)/dt, 0), max((limit - a)/dt, 0)), bit for bit, at and past the
     limits too."""
-    from plant.interface import rate_within_limits
+    from lvs.plant.interface import rate_within_limits
     rng = np.random.default_rng(8)
     limit, dt = 0.8, 1 / 30
     for _ in range(2000):

@@ -14,12 +14,12 @@ import pytest
 
 pytest.importorskip("numba")
 
-from plant.geometry import Geometry  # noqa: E402
-from plant.sim import HAND_RGB, HandEyeSim, PlantError  # noqa: E402
-from servo.episode import EpisodeSpec, run_episode  # noqa: E402
-from servo.faults import OCCLUDER_RGB, parse_faults  # noqa: E402
-from servo.loop import LoopConfig  # noqa: E402
-from servo.scenarios import SCENARIOS  # noqa: E402
+from lvs.model.geometry import Geometry  # noqa: E402
+from lvs.plant.sim import HAND_RGB, HandEyeSim, PlantError  # noqa: E402
+from lvs.runtime.faults import OCCLUDER_RGB, parse_faults  # noqa: E402
+from lvs.servo.episode import EpisodeSpec, run_episode  # noqa: E402
+from lvs.servo.loop import LoopConfig  # noqa: E402
+from lvs.servo.scenarios import SCENARIOS  # noqa: E402
 
 EVERY = 7  # compare every 7th window of an episode (lean)
 

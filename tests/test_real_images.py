@@ -10,8 +10,8 @@ import pytest
 from _realdata import real
 
 from benchmarks.real_images import MIRE2_INIT, otsu_centroid
-from vision.dot import DotTracker, find_dots
-from vision.grid import homography_rms, order_grid
+from lvs.vision.dot import DotTracker, find_dots
+from lvs.vision.grid import homography_rms, order_grid
 
 
 def test_mire2_all_501_frames_five_dots():

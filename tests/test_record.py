@@ -8,11 +8,11 @@ import time
 
 import numpy as np
 
-from calibration.fit import calibrate
-from calibration.log import load_log
-from calibration.record import RecordSpec, record
-from plant.geometry import Geometry
-from plant.kinematics import forward
+from lvs.calibration.fit import calibrate
+from lvs.calibration.record import RecordSpec, record
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
+from lvs.runtime.log import load_log
 
 G = Geometry()
 
@@ -39,7 +39,7 @@ def test_short_recording_tracks_the_hand_to_its_true_projection(tmp_path):
 def test_killed_recording_leaves_a_log_that_calibrates(tmp_path):
     path = str(tmp_path / "killed.npz")
     env = dict(os.environ, PYTHONPATH=os.getcwd())
-    p = subprocess.Popen([sys.executable, "-m", "servo.cli", "record", "--out", path, "--quiet",
+    p = subprocess.Popen([sys.executable, "-m", "lvs.cli", "record", "--out", path, "--quiet",
                           "--motion", "random", "--samples", "400"], env=env, stdout=subprocess.DEVNULL,
                          stderr=subprocess.DEVNULL)
     try:

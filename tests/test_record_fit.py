@@ -10,13 +10,13 @@ import math
 
 import numpy as np
 
-from calibration.design import model_dataset, model_map
-from calibration.fit import fit_mean_forward, fit_region_mean_forward
-from calibration.maps import PAPER_REGION
-from calibration.record import waypoints
-from plant.geometry import Geometry
-from plant.kinematics import forward
-from vision.binocular import binocular_from_point
+from lvs.calibration.design import model_dataset, model_map
+from lvs.calibration.fit import fit_mean_forward, fit_region_mean_forward
+from lvs.calibration.maps import PAPER_REGION
+from lvs.calibration.record import waypoints
+from lvs.model.binocular import binocular_from_point
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
 
 G = Geometry()
 

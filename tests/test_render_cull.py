@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
-from plant.geometry import Geometry
-from plant.kinematics import forward
-from plant.sim import ASSETS, UPPER_ARM_RADIUS, HandEyeSim
-from servo.kinematic import gaze_angles
-from servo.scenarios import SCENARIOS
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
+from lvs.plant.kinematic import gaze_angles
+from lvs.plant.sim import ASSETS, UPPER_ARM_RADIUS, HandEyeSim
+from lvs.servo.scenarios import SCENARIOS
 
 
 def test_culled_windows_equal_unculled_ones_pixel_for_pixel():

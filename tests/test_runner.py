@@ -1,4 +1,4 @@
-"""servo.runner: results stream back as they finish, from any Executor, the same whatever runs them."""
+"""lvs.studies.runner: results stream back as they finish, from any Executor, the same whatever runs them."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from concurrent.futures import Executor, Future, ThreadPoolExecutor
 
 import pytest
 
-from servo.runner import local_pool, run_each
-from servo.sweep import TIMING_COLUMNS, load_table, run_sweep
+from lvs.studies.runner import local_pool, run_each
+from lvs.studies.sweep import TIMING_COLUMNS, load_table, run_sweep
 
 
 def _first_waits_for_the_caller(task: int, released: threading.Event) -> tuple[int, bool]:

@@ -7,10 +7,10 @@ import sys
 import numpy as np
 import pytest
 
-from plant.geometry import Geometry
-from servo.episode import METRIC_KEYS, EpisodeSpec, run_episode
-from servo.loop import LoopConfig, image_error_px
-from servo.scenarios import SCENARIOS, scenario_from_args
+from lvs.model.geometry import Geometry
+from lvs.servo.episode import METRIC_KEYS, EpisodeSpec, run_episode
+from lvs.servo.loop import LoopConfig, image_error_px
+from lvs.servo.scenarios import SCENARIOS, scenario_from_args
 
 G = Geometry()
 
@@ -63,6 +63,6 @@ def test_scenarios_and_bad_requests():
 
 
 def test_cli_rejects_unreachable_target_before_running():
-    out = subprocess.run([sys.executable, "-m", "servo.cli", "servo", "--start", "-300,0,200",
+    out = subprocess.run([sys.executable, "-m", "lvs.cli", "servo", "--start", "-300,0,200",
                           "--target", "0,0,900"], capture_output=True, text=True)
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "reach" in out.stderr

@@ -6,12 +6,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from calibration.design import model_map
-from plant.geometry import Geometry
-from servo.episode import EpisodeSpec, run_episode
-from servo.gaze import CameraTurn
-from servo.loop import LoopConfig
-from servo.scenarios import PLANTS, SCENARIOS
+from lvs.calibration.design import model_map
+from lvs.model.geometry import Geometry
+from lvs.servo.episode import EpisodeSpec, run_episode
+from lvs.servo.gaze import CameraTurn
+from lvs.servo.loop import LoopConfig
+from lvs.servo.scenarios import PLANTS, SCENARIOS
 
 G = Geometry()
 BASE = EpisodeSpec(geometry=G, scenario=SCENARIOS["region-back"](G), loop=LoopConfig(max_time_s=8))

@@ -15,10 +15,10 @@ import sys
 import numpy as np
 import pytest
 
-from calibration.design import model_fit
-from plant.geometry import Geometry
-from plant.kinematics import forward, jacobian
-from servo.stability import (
+from lvs.calibration.design import model_fit
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward, jacobian
+from lvs.studies.stability import (
     BASIN_TOL_PX,
     MovableError,
     _basin_episode,
@@ -178,7 +178,7 @@ def test_planar_target_required():
 
 
 def test_cli_attraction_json(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "servo.cli", "analyze", "attraction", "--json",
+    out = subprocess.run([sys.executable, "-m", "lvs.cli", "analyze", "attraction", "--json",
                           "--grid-deg", "2", "--basin-deg", "20", "--target-joints", "0,35,75",
                           "--out", str(tmp_path)],
                          capture_output=True, text=True, check=True)
@@ -189,7 +189,7 @@ def test_cli_attraction_json(tmp_path):
     assert (tmp_path / "fig9_attraction_xz.png").exists()
     assert (tmp_path / "fig10_attraction_joints.png").exists()
     assert json.loads((tmp_path / "result.json").read_text())["U0"] == d["U0"]
-    bad = subprocess.run([sys.executable, "-m", "servo.cli", "analyze", "attraction",
+    bad = subprocess.run([sys.executable, "-m", "lvs.cli", "analyze", "attraction",
                           "--movable", "j2=>30"], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--movable" in bad.stderr
 

@@ -13,10 +13,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from plant.geometry import Geometry
-from plant.kinematics import forward
-from servo.scenarios import check_in_view
-from servo.sweep import COLUMNS, TIMING_COLUMNS, SweepError, episode_params, load_table, run_sweep, summarise
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
+from lvs.servo.scenarios import check_in_view
+from lvs.studies.sweep import (
+    COLUMNS,
+    TIMING_COLUMNS,
+    SweepError,
+    episode_params,
+    load_table,
+    run_sweep,
+    summarise,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,7 +65,7 @@ def test_same_seed_same_table_whatever_the_workers(tmp_path):
 
 def test_killed_sweep_resumes_without_losing_or_repeating_episodes(tmp_path):
     out = tmp_path / "sw"
-    cmd = [sys.executable, "-m", "servo.cli", "sweep", "--out", str(out), "--episodes", "5",
+    cmd = [sys.executable, "-m", "lvs.cli", "sweep", "--out", str(out), "--episodes", "5",
            "--workers", "1", "--max-time", "0.3", "--seed", "5", "--json"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -101,7 +109,7 @@ def test_faults_go_to_servo_faults_and_stop_the_episode(tmp_path):
 
 
 def test_summary_plots_of_a_sweep_without_success_and_of_one_without_results(tmp_path):
-    from servo.sweep_plots import plot_summary
+    from lvs.studies.sweep_plots import plot_summary
 
     def row(i, **kw):
         return {**dict.fromkeys(COLUMNS, ""), "episode": str(i), "law": "lvs", "converged": "0", **kw}

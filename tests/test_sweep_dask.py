@@ -10,8 +10,8 @@ import sys
 
 import pytest
 
-from servo.runner import EngineError, dask_executor
-from servo.sweep import TIMING_COLUMNS, load_table, run_sweep
+from lvs.studies.runner import EngineError, dask_executor
+from lvs.studies.sweep import TIMING_COLUMNS, load_table, run_sweep
 
 
 def _table(path) -> list[dict]:

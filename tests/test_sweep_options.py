@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calibration.design import model_map
-from plant.geometry import Geometry
-from servo.sweep import SweepError, episode_spec, load_table, run_sweep
+from lvs.calibration.design import model_map
+from lvs.model.geometry import Geometry
+from lvs.studies.sweep import SweepError, episode_spec, load_table, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -87,7 +87,7 @@ def test_a_changed_map_file_is_refused_on_resume(tmp_path):
 
 def test_cli_refuses_a_resume_with_another_gain_in_one_line(tmp_path):
     out = tmp_path / "sw"
-    base = [sys.executable, "-m", "servo.cli", "sweep", "--out", str(out), "--episodes", "1",
+    base = [sys.executable, "-m", "lvs.cli", "sweep", "--out", str(out), "--episodes", "1",
             "--workers", "1", "--max-time", "0.1", "--json"]
     env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
     assert subprocess.run(base, cwd=ROOT, env=env, capture_output=True, timeout=120).returncode == 0
@@ -106,7 +106,7 @@ def test_cli_refuses_a_resume_with_another_gain_in_one_line(tmp_path):
                                         (["--gain", "0"], "--gain"), (["--tol-px", "-1"], "--tol-px"),
                                         (["--map", "nowhere.json"], "nowhere.json")])
 def test_bad_campaign_options_are_one_line_errors(argv, word, tmp_path):
-    r = subprocess.run([sys.executable, "-m", "servo.cli", "sweep", "--out", str(tmp_path / "x"),
+    r = subprocess.run([sys.executable, "-m", "lvs.cli", "sweep", "--out", str(tmp_path / "x"),
                         "--episodes", "1", *argv], cwd=ROOT, env={"PYTHONPATH": str(ROOT)},
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and word in r.stderr, r.stderr

@@ -7,8 +7,8 @@ import cv2
 import numpy as np
 import pytest
 
-from servo import cli
-from vision import synthetic as syn
+from lvs import cli
+from lvs.vision import synthetic as syn
 
 SIZE = (160, 120)
 

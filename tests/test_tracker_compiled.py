@@ -15,17 +15,17 @@ import pytest
 
 pytest.importorskip("numba")
 
-from plant.geometry import Geometry  # noqa: E402
-from plant.kinematics import forward  # noqa: E402
-from plant.sim import HandEyeSim  # noqa: E402
-from servo.bench import _tracker_frames  # noqa: E402
-from servo.episode import EpisodeSpec, run_episode  # noqa: E402
-from servo.kinematic import gaze_angles  # noqa: E402
-from servo.loop import LoopConfig  # noqa: E402
-from servo.scenarios import SCENARIOS  # noqa: E402
-from vision import blob  # noqa: E402
-from vision.camera import CameraParameters  # noqa: E402
-from vision.stereo import StereoTracker  # noqa: E402
+from lvs.model.camera import CameraParameters  # noqa: E402
+from lvs.model.geometry import Geometry  # noqa: E402
+from lvs.model.kinematics import forward  # noqa: E402
+from lvs.plant.kinematic import gaze_angles  # noqa: E402
+from lvs.plant.sim import HandEyeSim  # noqa: E402
+from lvs.servo.episode import EpisodeSpec, run_episode  # noqa: E402
+from lvs.servo.loop import LoopConfig  # noqa: E402
+from lvs.servo.scenarios import SCENARIOS  # noqa: E402
+from lvs.studies.bench import _tracker_frames  # noqa: E402
+from lvs.vision import blob  # noqa: E402
+from lvs.vision.stereo import StereoTracker  # noqa: E402
 
 TOL_PX = 1e-3
 
@@ -107,7 +107,7 @@ def test_compiled_tracker_equals_reference_over_a_paper1_episode(monkeypatch):
     from numba import typeof
     from numba.core.typing.typeof import Purpose
 
-    from vision import _compiled
+    from lvs.vision import _compiled
     calls = {"ring_pole": 0, "cone_axis": 0}  # ring_pole: the calls that took the rays (status 1)
     used: dict[str, set] = {name: set() for name in _compiled.SIGNATURES}  # argument types
 
@@ -144,7 +144,7 @@ def test_compiled_components_number_as_opencv():
     """Labels, stats and centroids equal cv2.connectedComponentsWithStats (8-connected) on
     random masks: the candidates come in the same order in both paths."""
     cv2 = pytest.importorskip("cv2")
-    from vision import _compiled
+    from lvs.vision import _compiled
 
     rng = np.random.default_rng(3)
     for _ in range(400):
@@ -160,9 +160,9 @@ def test_compiled_components_number_as_opencv():
 
 def test_compiled_rays_and_conics_equal_opencv():
     """The rays' samples equal cv2.remap's (float32 rounding), with the same rays kept; the
-    direct ellipse fit equals cv2.fitEllipseDirect's (through vision.blob.fit_conic)."""
+    direct ellipse fit equals cv2.fitEllipseDirect's (through lvs.vision.blob.fit_conic)."""
     cv2 = pytest.importorskip("cv2")
-    from vision import _compiled
+    from lvs.vision import _compiled
 
     rng = np.random.default_rng(4)
     for _ in range(100):

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from calibration.perception import FullFrames, StereoPerception, Windows
-from plant.geometry import Geometry
-from plant.kinematics import forward
-from plant.sim import HandEyeSim
-from servo.kinematic import gaze_angles
-from vision.camera import CameraParameters
-from vision.stereo import StereoTracker
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs.model.kinematics import forward
+from lvs.plant.kinematic import gaze_angles
+from lvs.plant.sim import HandEyeSim
+from lvs.runtime.perception import FullFrames, StereoPerception, Windows
+from lvs.vision.stereo import StereoTracker
 
 G = Geometry()
 CAM = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)

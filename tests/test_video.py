@@ -10,14 +10,14 @@ import cv2
 import numpy as np
 import pytest
 
-from plant.geometry import Geometry
-from plant.sim import HandEyeSim
-from servo.episode import EpisodeSpec, run_episode
-from servo.faults import parse_faults
-from servo.loop import LoopConfig
-from servo.scenarios import SCENARIOS
-from servo.video import ReplayScene, VideoObserver
-from vision.overlay import HEADER_PX, layout
+from lvs.model.geometry import Geometry
+from lvs.plant.sim import HandEyeSim
+from lvs.runtime.faults import parse_faults
+from lvs.servo.episode import EpisodeSpec, run_episode
+from lvs.servo.loop import LoopConfig
+from lvs.servo.scenarios import SCENARIOS
+from lvs.studies.video import ReplayScene, VideoObserver
+from lvs.vision.overlay import HEADER_PX, layout
 
 G = Geometry().with_overrides(["resolution=160x120"])
 SAMPLED = range(2, 40, 3)
@@ -126,19 +126,19 @@ def test_replay_renders_the_windows_the_loop_read(fault, k):
 def test_cli_replay_writes_the_periods_asked_for(video, tmp_path):
     ep, path = video
     run = path.parent / "run" / "run.npz"
-    out = subprocess.run([sys.executable, "-m", "servo.cli", "replay", str(run), "--video",
+    out = subprocess.run([sys.executable, "-m", "lvs.cli", "replay", str(run), "--video",
                           str(tmp_path / "r.mp4"), "--periods", "3:9"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     cap = cv2.VideoCapture(str(tmp_path / "r.mp4"))
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 6
     cap.release()
-    bad = subprocess.run([sys.executable, "-m", "servo.cli", "replay", str(run), "--video",
+    bad = subprocess.run([sys.executable, "-m", "lvs.cli", "replay", str(run), "--video",
                           str(tmp_path / "r.mp4"), "--periods", "50:60"], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--periods" in bad.stderr
-    pngs = subprocess.run([sys.executable, "-m", "servo.cli", "replay", str(run), "--frames",
+    pngs = subprocess.run([sys.executable, "-m", "lvs.cli", "replay", str(run), "--frames",
                            str(tmp_path / "pics"), "--periods", "0:3"], capture_output=True, text=True)
     assert pngs.returncode == 0, pngs.stderr
     assert len(list((tmp_path / "pics").glob("*.png"))) == 3
-    old = subprocess.run([sys.executable, "-m", "servo.cli", "replay", str(run), "--frames", "3:9"],
+    old = subprocess.run([sys.executable, "-m", "lvs.cli", "replay", str(run), "--frames", "3:9"],
                          capture_output=True, text=True)  # the slice of the former --frames
     assert old.returncode == 2 and "--periods 3:9" in old.stderr

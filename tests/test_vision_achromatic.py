@@ -5,11 +5,11 @@ import cv2
 import numpy as np
 import pytest
 
-from servo import cli
-from vision import synthetic as syn
-from vision.blob import BlobTracker, FeatureLostError
-from vision.camera import CameraParameters
-from vision.stereo import StereoTracker
+from lvs.model.camera import CameraParameters
+from lvs import cli
+from lvs.vision import synthetic as syn
+from lvs.vision.blob import BlobTracker, FeatureLostError
+from lvs.vision.stereo import StereoTracker
 
 SIZE = (160, 120)
 WHITE = (255, 255, 255)

@@ -2,13 +2,13 @@
 
 import numpy as np
 
-from vision.binocular import (
+from lvs.model.binocular import (
     angles_from_binocular,
     binocular_error,
     binocular_from_image,
     binocular_from_point,
 )
-from vision.camera import CameraParameters, project, stereo_poses
+from lvs.model.camera import CameraParameters, project, stereo_poses
 
 HEAD = np.array([-0.2, -0.2, 0.0])
 E = 0.035

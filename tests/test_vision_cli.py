@@ -5,8 +5,8 @@ import json
 import cv2
 import numpy as np
 
-from servo import cli
-from vision import synthetic as syn
+from lvs import cli
+from lvs.vision import synthetic as syn
 
 
 def _main(monkeypatch, argv):

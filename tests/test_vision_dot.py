@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from vision import synthetic as syn
-from vision.dot import (
+from lvs.vision import synthetic as syn
+from lvs.vision.dot import (
     DotParameters,
     DotTracker,
     FeatureLostError,

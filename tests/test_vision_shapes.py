@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from vision import synthetic as syn
-from vision.binocular import angles_from_binocular, binocular_from_point
-from vision.blob import BlobTracker, ring_normal_in_camera
-from vision.camera import CameraParameters, stereo_poses
-from vision.stereo import StereoTracker
+from lvs.model.binocular import angles_from_binocular, binocular_from_point
+from lvs.model.camera import CameraParameters, stereo_poses
+from lvs.vision import synthetic as syn
+from lvs.vision.blob import BlobTracker, ring_normal_in_camera
+from lvs.vision.stereo import StereoTracker
 
 CAM = CameraParameters.from_sensor(0.003, (0.0048, 0.0036), (320, 240))
 HEAD = np.array([-0.2, -0.2, 0.0])
@@ -186,9 +186,9 @@ def test_torus_ring_centre_by_pole():
 
 def test_servo_loop_flow_windows_from_smoother_predictions():
     """The per-period calls of a servo loop: windows -> render -> update -> smooth -> e_V."""
-    from vision.binocular import binocular_error, binocular_from_point
-    from vision.smoother import FeatureSmoother
-    from vision.stereo import normalise_features
+    from lvs.model.binocular import binocular_error, binocular_from_point
+    from lvs.vision.smoother import FeatureSmoother
+    from lvs.vision.stereo import normalise_features
 
     Pt = HEAD + np.array([0.02, 0.12, 0.42])
     alpha = angles_from_binocular(binocular_from_point(Pt, HEAD, E))
@@ -223,7 +223,7 @@ def test_ring_conics_whole_and_open():
     hole (None: the rays take over)."""
     import cv2
 
-    from vision.blob import MARKER_COLORS, coverage_map, pole_center, ring_conics
+    from lvs.vision.blob import MARKER_COLORS, coverage_map, pole_center, ring_conics
 
     rng = np.random.default_rng(21)
     errors = []
@@ -246,7 +246,7 @@ def test_ring_conics_whole_and_open():
 
 
 def test_fit_conic_recovers_an_ellipse():
-    from vision.blob import fit_conic
+    from lvs.vision.blob import fit_conic
 
     t = np.linspace(0, 2 * np.pi, 50, endpoint=False)
     a, b, th, c = 9.0, 5.0, 0.6, np.array([120.3, 80.7])

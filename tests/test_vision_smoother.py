@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from vision.blob import FeatureLostError
-from vision.smoother import FeatureSmoother, SmootherLostError, rts_smooth
+from lvs.vision.blob import FeatureLostError
+from lvs.vision.smoother import FeatureSmoother, SmootherLostError, rts_smooth
 
 T = 600
 

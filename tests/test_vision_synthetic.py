@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from vision import synthetic as syn
-from vision.camera import CameraParameters, project, stereo_poses
+from lvs.model.camera import CameraParameters, project, stereo_poses
+from lvs.vision import synthetic as syn
 
 SIZE = (320, 240)
 

@@ -1,17 +1,17 @@
 """The eyes: camera model, blob tracker, stereo features, binocular coordinates, smoother, test frames.
 
-- :mod:`vision.camera`     CameraParameters (px, py, u0, v0), stereo_poses, project
-- :mod:`vision.blob`       BlobTracker (vpDot2-like, colour coverage), Blob, FeatureLostError,
+- :mod:`lvs.model.camera`     CameraParameters (px, py, u0, v0), stereo_poses, project
+- :mod:`lvs.vision.blob`       BlobTracker (vpDot2-like, colour coverage), Blob, FeatureLostError,
                            sphere and ring centres under perspective, read_image
-- :mod:`vision.stereo`     StereoTracker: hand and target in both eyes -> I = (X^L, X^R, Y^L, Y^R)
-- :mod:`vision.binocular`  eqs (2)-(4), T of eq (8)
-- :mod:`vision.smoother`   FeatureSmoother (filterpy constant-velocity Kalman), rts_smooth
-- :mod:`vision.synthetic`  anti-aliased test frames with exactly known centres
-- :mod:`vision.dot`        vpDot2-style grey-level and colour dots for real frames, find_dots,
+- :mod:`lvs.vision.stereo`     StereoTracker: hand and target in both eyes -> I = (X^L, X^R, Y^L, Y^R)
+- :mod:`lvs.model.binocular`  eqs (2)-(4), T of eq (8)
+- :mod:`lvs.vision.smoother`   FeatureSmoother (filterpy constant-velocity Kalman), rts_smooth
+- :mod:`lvs.vision.synthetic`  anti-aliased test frames with exactly known centres
+- :mod:`lvs.vision.dot`        vpDot2-style grey-level and colour dots for real frames, find_dots,
                            search_dots_in_area, DotTracker
-- :mod:`vision.grid`       a dot grid's order and homography
-- :mod:`vision.sequence`   sequences and videos, several dots, CSV and overlay (``lvs track``)
-- :mod:`vision.intrinsics` camera intrinsics from dot-grid images (``lvs calibrate-camera``)
+- :mod:`lvs.vision.grid`       a dot grid's order and homography
+- :mod:`lvs.vision.sequence`   sequences and videos, several dots, CSV and overlay (``lvs track``)
+- :mod:`lvs.vision.intrinsics` camera intrinsics from dot-grid images (``lvs calibrate-camera``)
 """
 
 import cv2 as _cv2

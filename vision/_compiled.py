@@ -1,5 +1,5 @@
 """The tracker's per-blob pass compiled with numba: the same arithmetic as the numpy/OpenCV
-path of :mod:`vision.blob` (its reference in tests), in a few calls a blob instead of ~25.
+path of :mod:`lvs.vision.blob` (its reference in tests), in a few calls a blob instead of ~25.
 
 - :func:`edge_median`: the window's background (median of its outermost pixels).
 - :func:`search`: coverage ``s = (p - b) . w``, squared colour residual
@@ -10,10 +10,10 @@ path of :mod:`vision.blob` (its reference in tests), in a few calls a blob inste
   (the component eroded 3 x 3, outside the array counting as inside, as ``cv2.erode`` does),
   the weights ``clip(s / level, 0, 1)`` on the support, the foreign pixels, the weights'
   moments (``cv2.moments``' definitions) and the bounding box of the weights above 0.02.
-- :func:`track_blob`: one call a blob for :meth:`vision.blob.BlobTracker._search`: the background
+- :func:`track_blob`: one call a blob for :meth:`lvs.vision.blob.BlobTracker._search`: the background
   (:func:`edge_median`, or the given one), :func:`search`, then the weights' centroid and
   moments, the edge tests and the sphere's centre (:func:`sphere_center`) of ``_finish``.
-- :func:`ring_pole`: one call a ring for :meth:`vision.blob.BlobTracker._ring_pole`
+- :func:`ring_pole`: one call a ring for :meth:`lvs.vision.blob.BlobTracker._ring_pole`
   (:func:`ring_conics`, the two poles and their agreement test, else :func:`ray_profiles` and
   :func:`ring_edges`).
 - The centre estimators' inner loops: :func:`sphere_center` (the cone axis of the moments'
@@ -27,7 +27,7 @@ Each returns what the reference computes, or a status where the reference would 
 where a fit is refused (the caller then takes the reference path). Compiled once and cached
 in ``vision/__pycache__`` (``cache=True``). :func:`warm_up` compiles (first run, about 30 s)
 or loads from that cache (about 0.2 s) every kernel for the argument types
-:mod:`vision.blob` passes (:data:`SIGNATURES`), when a :class:`vision.stereo.StereoTracker`
+:mod:`lvs.vision.blob` passes (:data:`SIGNATURES`), when a :class:`lvs.vision.stereo.StereoTracker`
 is built: so no kernel is first loaded inside a servo loop, where a paced run would miss a
 deadline (the ring-edge fit is first called at the first occlusion, seconds into a run).
 
@@ -172,7 +172,7 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
 
 @njit(cache=True, nogil=True)
 def ray_profiles(w, foreign, cu, cv, ray_u, ray_v, step, grid32):  # pragma: no cover (compiled)
-    """:func:`vision.blob._ray_integrals` in one pass.
+    """:func:`lvs.vision.blob._ray_integrals` in one pass.
 
     w (h, wd) float32 weights, foreign (h, wd) float32 (0/1; shape (0, 0): none), (cu, cv)
     float32 ray origin in w's pixels, ray_u/ray_v (n_rays, n_s) float32 offsets, step [px].
@@ -184,7 +184,7 @@ def ray_profiles(w, foreign, cu, cv, ray_u, ray_v, step, grid32):  # pragma: no 
     Returns the samples ws (n_rays, n_s) float32, A0 = sum(ws) step, A1 = sum(ws rho) step,
     ok (A0 above 0.4 of the median positive A0, and no foreign pixel under a sample where
     ws > 0.01) and once (ws starts above 0.95 and never rises by more than 0.05 after
-    falling: the rays of :func:`vision.blob.sphere_center_arcs`).
+    falling: the rays of :func:`lvs.vision.blob.sphere_center_arcs`).
     """
     n_rays, n_s = ray_u.shape
     h, wd = w.shape
@@ -265,7 +265,7 @@ def _median_of(a):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def fit_conic(P, keep):  # pragma: no cover (compiled)
-    """:func:`vision.blob.fit_conic` of ``P[keep]`` (the direct least-squares ellipse, Fitzgibbon;
+    """:func:`lvs.vision.blob.fit_conic` of ``P[keep]`` (the direct least-squares ellipse, Fitzgibbon;
     Halir and Flusser's reduced 3x3 problem, solved as a symmetric one through a Cholesky
     factor). Returns (ok, C 3x3); ok False when the reduced scatter is not positive definite or
     the fit is no ellipse (the caller then takes OpenCV's fit, the reference)."""
@@ -344,7 +344,7 @@ def fit_conic(P, keep):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def robust_conic(P):  # pragma: no cover (compiled)
-    """:func:`vision.blob._robust_conic`: the conic fit with two rounds of rejecting points
+    """:func:`lvs.vision.blob._robust_conic`: the conic fit with two rounds of rejecting points
     beyond 3 robust sigmas of the algebraic-gradient distance (min 0.05 px). Returns (ok, C)."""
     n = len(P)
     keep = np.ones(n, np.bool_)
@@ -372,7 +372,7 @@ def robust_conic(P):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def cone_axis(P, K, Kinv):  # pragma: no cover (compiled)
-    """The robust cone fit of :func:`vision.blob.sphere_center_arcs`: unit rays X_i of the
+    """The robust cone fit of :func:`lvs.vision.blob.sphere_center_arcs`: unit rays X_i of the
     outline points P (n, 2) [px], the plane a . X = cos(phi) fitted with three rounds of
     rejecting beyond 3 robust sigmas (min 1e-5); returns the image of the axis (u, v) and the
     points kept."""
@@ -408,7 +408,7 @@ def cone_axis(P, K, Kinv):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def _conic_from_moments(cu, cv, muu, muv, mvv, box_var):  # pragma: no cover (compiled)
-    """:func:`vision.blob.conic_from_moments`."""
+    """:func:`lvs.vision.blob.conic_from_moments`."""
     suu, suv, svv = muu - box_var, muv, mvv - box_var
     k = 0.25 / (suu * svv - suv * suv)
     a, b, c = k * svv, -k * suv, k * suu
@@ -422,7 +422,7 @@ def _conic_from_moments(cu, cv, muu, muv, mvv, box_var):  # pragma: no cover (co
 
 @njit(cache=True, nogil=True)
 def sphere_center(cu, cv, muu, muv, mvv, box_var, K):  # pragma: no cover (compiled)
-    """:func:`vision.blob.sphere_center`: the axis of the cone ``K^T C K`` of the outline conic
+    """:func:`lvs.vision.blob.sphere_center`: the axis of the cone ``K^T C K`` of the outline conic
     of these moments (its eigenvector of unique-signed eigenvalue), imaged: (u, v), or NaNs
     when the moments give no finite conic (the caller then takes the reference path)."""
     C = _conic_from_moments(cu, cv, muu, muv, mvv, box_var)
@@ -436,7 +436,7 @@ def sphere_center(cu, cv, muu, muv, mvv, box_var, K):  # pragma: no cover (compi
 
 @njit(cache=True, nogil=True)
 def pole_center(C, l0, l1, l2):  # pragma: no cover (compiled)
-    """:func:`vision.blob.pole_center`: ``adj(C) l`` of the vanishing line l, imaged."""
+    """:func:`lvs.vision.blob.pole_center`: ``adj(C) l`` of the vanishing line l, imaged."""
     a, b, d, c, e, f = C[0, 0], C[0, 1], C[0, 2], C[1, 1], C[1, 2], C[2, 2]
     p0 = (c * f - e * e) * l0 + (d * e - b * f) * l1 + (b * e - c * d) * l2
     p1 = (d * e - b * f) * l0 + (a * f - d * d) * l1 + (b * d - a * e) * l2
@@ -446,7 +446,7 @@ def pole_center(C, l0, l1, l2):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def ring_edges(ok, A0, A1, dirs, ou, ov, l0, l1, l2):  # pragma: no cover (compiled)
-    """The end of :func:`vision.blob.ring_center`: from the rays' integrals, the inner and outer
+    """The end of :func:`lvs.vision.blob.ring_center`: from the rays' integrals, the inner and outer
     edge points ``rho = A1/A0 -+ A0/2``, a robust conic through each, and the mean of their
     poles. Returns (status, u, v): status 0 done, 1 a conic fit refused (the caller takes the
     reference path)."""
@@ -475,7 +475,7 @@ def ring_edges(ok, A0, A1, dirs, ou, ov, l0, l1, l2):  # pragma: no cover (compi
 
 @njit(cache=True, nogil=True)
 def ring_conics(w, ring, ou, ov, box_var):  # pragma: no cover (compiled)
-    """:func:`vision.blob.ring_conics`: the hole (non-ring pixels not 4-connected to the corner),
+    """:func:`lvs.vision.blob.ring_conics`: the hole (non-ring pixels not 4-connected to the corner),
     grown 3 x 3, its coverage ``h = 1 - w`` and the moments of ``w + h`` (outer edge) and ``h``
     (inner edge). Returns (status, outer, inner): status 0 two conics, 1 none (no hole, or the
     grown hole reaches the outside), 2 no weight."""
@@ -540,11 +540,11 @@ def ring_conics(w, ring, ou, ov, box_var):  # pragma: no cover (compiled)
 @njit(cache=True, nogil=True)
 def ring_pole(wts, comp, foreign, ou, ov, cu, cv, l0, l1, l2, tol_px, tol_binary_px, ray_u, ray_v, dirs,
               step, grid32, box_var):  # pragma: no cover (compiled)
-    """:meth:`vision.blob.BlobTracker._ring_pole` in one call: :func:`ring_conics`' two edges and
+    """:meth:`lvs.vision.blob.BlobTracker._ring_pole` in one call: :func:`ring_conics`' two edges and
     their poles, kept when they agree within ``tol_px`` (``tol_binary_px`` when no weight lies
     strictly between 0.02 and 0.98), else ``ring_center``: :func:`ray_profiles` from the centroid
     ``(cu, cv)`` (full-image pixels; ``wts`` starts at ``(ou, ov)``) along the rays
-    ``ray_u``/``ray_v``/``dirs`` of :func:`vision.blob._rays`, then :func:`ring_edges`.
+    ``ray_u``/``ray_v``/``dirs`` of :func:`lvs.vision.blob._rays`, then :func:`ring_edges`.
 
     Returns (status, u, v, n_rays_used): status 0 the edges' poles, 1 the rays' (the centre
     (u, v) [px] either way), 2 no weight, 3 fewer than 12 clear rays, 4 a conic fit refused
@@ -591,7 +591,7 @@ def ring_pole(wts, comp, foreign, ou, ov, cu, cv, l0, l1, l2, tol_px, tol_binary
 @njit(cache=True, nogil=True)
 def edge_median(p):  # pragma: no cover (compiled)
     """Per-channel median (``np.partition``'s upper median) of every other pixel of the window's
-    outermost rows and columns: :func:`vision.blob._prepare`'s background estimate. The k-th
+    outermost rows and columns: :func:`lvs.vision.blob._prepare`'s background estimate. The k-th
     smallest value by selection (:func:`_kth_smallest`; ``np.sort`` where a NaN is present,
     which it orders last): the same value as sorting."""
     h, wd = p.shape[0], p.shape[1]
@@ -724,7 +724,7 @@ def components(mask):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def _group_of(i, stats, cand, side_ref, disc):  # pragma: no cover (compiled)
-    """:meth:`vision.blob.BlobTracker._group`: the candidates whose bbox centres lie within
+    """:meth:`lvs.vision.blob.BlobTracker._group`: the candidates whose bbox centres lie within
     0.6 of the blob's side (the last whole blob's, ``side_ref`` >= 0, else this one's) of i's."""
     if disc:
         out = np.empty(1, np.int64)
@@ -755,10 +755,10 @@ def _group_box(group, stats):  # pragma: no cover (compiled)
 @njit(cache=True, nogil=True)
 def search(p, b, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, ref, ps, side_ref, disc,
            pu, pv, has_pred, level, foreign_r2):  # pragma: no cover (compiled)
-    """:meth:`vision.blob.BlobTracker._search` up to the blob's weights, in one call.
+    """:meth:`lvs.vision.blob.BlobTracker._search` up to the blob's weights, in one call.
 
     Score, squared residual and mask (as the reference's ``_score``; with ``reject_grey`` the score of a
-    mostly grey pixel, ``(p - b) . wa < 0.4 s``, zeroed as :func:`vision.blob._reject_achromatic`
+    mostly grey pixel, ``(p - b) . wa < 0.4 s``, zeroed as :func:`lvs.vision.blob._reject_achromatic`
     does), the mask's 8-connected components (:func:`components`, OpenCV's numbering), the
     candidates (at least ``min_pixels``; with ``ref = (area, width, height)`` of the last whole
     blob (area < 0: none) only those whose group does not outgrow it by vpDot2's ``ps``), the
@@ -843,7 +843,7 @@ def track_blob(p, bg, has_bg, b_last, known, w, wa, reject_grey, inv_dd, s_min, 
     """The window's background ``b`` (``bg`` if ``has_bg``, else :func:`edge_median`), then, if the
     score vectors ``w``, ``wa`` and ``inv_dd`` given are those of ``b`` (``known`` and ``b`` equals
     ``b_last``; else status 3: the caller computes them for ``b`` and calls again),
-    :func:`search` (``ref = (r_area, r_width, r_height)``) and what :meth:`vision.blob.BlobTracker._finish`
+    :func:`search` (``ref = (r_area, r_width, r_height)``) and what :meth:`lvs.vision.blob.BlobTracker._finish`
     computes from its result, in one call: the weights' centroid and central second moments
     (full-image pixels), the edge tests of the box of the weights above 0.02 (``border``: on the
     ``W x H`` image's edge; ``cut``: with ``window_edge``, on the edge of the region, whose top-left

@@ -51,14 +51,14 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from vision.camera import CameraParameters
+from lvs.model.camera import CameraParameters
 
 try:  # the compiled per-blob pass (vision/_compiled.py); the numpy/OpenCV path is its reference
-    from vision import _compiled
+    from lvs.vision import _compiled
 except ImportError:  # numba not installed
     _compiled = None
 
-#: Use :mod:`vision._compiled` for each blob's pass (score, mask, components, choice, weights,
+#: Use :mod:`lvs.vision._compiled` for each blob's pass (score, mask, components, choice, weights,
 #: moments) and the centre estimators' inner loops (same results within float32 rounding;
 #: tests/test_tracker_compiled.py compares the two paths). False: numpy and OpenCV.
 COMPILED = _compiled is not None
@@ -648,7 +648,7 @@ def ring_normal_in_camera(ring_position: Sequence[float], head: Sequence[float],
     Parameters
     ----------
     ring_position, head : array_like (3,), Sigma_0 [m]
-    o_M_c : (4, 4) camera pose from :func:`vision.camera.stereo_poses`.
+    o_M_c : (4, 4) camera pose from :func:`lvs.model.camera.stereo_poses`.
     """
     n = np.asarray(head, dtype=float) - np.asarray(ring_position, dtype=float)
     return o_M_c[:3, :3].T @ (n / math.sqrt(n @ n))  # np.linalg.norm's sqrt(n . n), without its checks
@@ -709,7 +709,7 @@ class BlobTracker:
         if max(self.color) - min(self.color) < 30:
             raise ValueError(f"colour {tuple(int(c) for c in self.color)} is a grey: the coloured-marker "
                              "tracker never takes grey, black or white for a marker; for grey-level "
-                             "dots use vision.dot (lvs track --gray)")
+                             "dots use lvs.vision.dot (lvs track --gray)")
         self.image_size = image_size if image_size is not None else (
             (camera.width, camera.height) if camera is not None else None)
         self.background = None if background is None else np.asarray(background, dtype=float)
@@ -942,7 +942,7 @@ class BlobTracker:
     def _search_compiled(self, p, origin, pred, validate, window_edge, normal) -> Blob:
         """:meth:`_search` with the background, score, mask, components, candidates, choice, weights,
         moments, edge tests and the sphere's centre in one compiled call
-        (:func:`vision._compiled.track_blob`); the same blob. The score vectors of the last
+        (:func:`lvs.vision._compiled.track_blob`); the same blob. The score vectors of the last
         background are kept (:func:`_score_vector` of a new one, and the call again)."""
         grey = not self.achromatic  # a mostly grey pixel is never the marker, in either path
         ref = self._ref

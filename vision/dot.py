@@ -19,7 +19,7 @@ Validity, with vpDot2's meanings of the parameters (:class:`DotParameters`):
   them (sampled at ``n`` points each; 0 turns the test off);
 - *bad-points percentage*: the share of those samples allowed to fail.
 
-The sub-pixel centre is not the binary region's centroid: as in :mod:`vision.blob`, each
+The sub-pixel centre is not the binary region's centroid: as in :mod:`lvs.vision.blob`, each
 pixel ``p`` near the dot gets a coverage ``c = (p - B).(L - B) / |L - B|^2`` clipped to
 [0, 1], ``L`` the median of the dot's interior, ``B`` the median of a band around it, and
 the centre is the first moment of ``c`` over the mid-level region ``c > 0.5`` grown by 2 px
@@ -30,7 +30,7 @@ unbiased under a symmetric blur. The moments vpDot2 exposes are those of these w
 our u, its i our v).
 
 Tracking (:class:`DotTracker`): a filterpy constant-velocity smoother
-(:class:`vision.smoother.FeatureSmoother`) predicts the next centre; the window around it is
+(:class:`lvs.vision.smoother.FeatureSmoother`) predicts the next centre; the window around it is
 ``window_factor`` dot sizes wide (grown twice, x2 each, when nothing valid is there); the
 valid candidate nearest the prediction wins. When the region at the prediction has grown
 beyond the size test (a dot touching a brighter background at a low threshold), the precision
@@ -59,8 +59,8 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from vision.blob import FeatureLostError
-from vision.smoother import FeatureSmoother
+from lvs.vision.blob import FeatureLostError
+from lvs.vision.smoother import FeatureSmoother
 
 __all__ = ["GAMMA", "grey_level_bounds", "DotParameters", "Dot", "DotTracker", "measure_dot",
            "search_dots_in_area", "find_dots", "FeatureLostError"]

@@ -1,6 +1,6 @@
 """A planar grid of dots in an image: order the found dots, fit the grid's homography.
 
-:func:`order_grid` takes the centres :func:`vision.dot.find_dots` found (in any order) and
+:func:`order_grid` takes the centres :func:`lvs.vision.dot.find_dots` found (in any order) and
 returns them row by row, as the grid's ``(col, row)`` points: the four corner dots are the
 vertices of the largest quadrilateral on the points' convex hull; the homography those
 corners give from grid to image maps every point to its grid position (rounded, then refined

@@ -1,10 +1,10 @@
 """Camera intrinsics from images of a planar grid of dots (``lvs calibrate-camera``).
 
-Our dot search (:func:`vision.dot.find_dots`) finds the grid's dots in each image,
-:func:`vision.grid.order_grid` orders them row by row, and OpenCV's ``calibrateCamera``
+Our dot search (:func:`lvs.vision.dot.find_dots`) finds the grid's dots in each image,
+:func:`lvs.vision.grid.order_grid` orders them row by row, and OpenCV's ``calibrateCamera``
 fits the intrinsics to the grid's known geometry (no home-made solver).
 
-Model mapping, OpenCV to ViSP (:class:`vision.camera.CameraParameters`):
+Model mapping, OpenCV to ViSP (:class:`lvs.model.camera.CameraParameters`):
 ``px = fx``, ``py = fy``, ``u0 = cx``, ``v0 = cy`` (both put pixel centres at integers).
 Without distortion every OpenCV coefficient is held at 0 (ViSP's model without
 distortion). With ``distortion`` only OpenCV's ``k1`` is fitted (``k2 = k3 = p1 = p2 = 0``):
@@ -23,9 +23,9 @@ from dataclasses import asdict, dataclass
 import cv2
 import numpy as np
 
-from vision.camera import CameraParameters
-from vision.dot import find_dots
-from vision.grid import GridError, grid_points, order_grid
+from lvs.model.camera import CameraParameters
+from lvs.vision.dot import find_dots
+from lvs.vision.grid import GridError, grid_points, order_grid
 
 __all__ = ["IntrinsicCalibration", "calibrate_intrinsics", "kdu_from_kud"]
 

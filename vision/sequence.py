@@ -6,8 +6,8 @@ first), or video files (``.mp4 .avi .mov .mkv .webm .mpg``, read by OpenCV's
 ``VideoCapture``).
 
 Trackers, one per dot and alike to the loop (:class:`SequenceTracker`): grey-level dots
-(:class:`vision.dot.DotTracker`, bounds learned at init) or coloured markers
-(:class:`ColourDotTracker`, a :class:`vision.blob.BlobTracker` started at a pixel). Dots are
+(:class:`lvs.vision.dot.DotTracker`, bounds learned at init) or coloured markers
+(:class:`ColourDotTracker`, a :class:`lvs.vision.blob.BlobTracker` started at a pixel). Dots are
 numbered from 0 in the order given (``--init``) or found (``--search``, raster order).
 
 Outputs, each written frame by frame so that an interrupted run keeps what it tracked:
@@ -28,10 +28,10 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from vision.blob import BlobTracker, FeatureLostError, ImageReadError
-from vision.camera import CameraParameters
-from vision.dot import DotParameters, DotTracker, find_dots
-from vision.overlay import FrameSink
+from lvs.model.camera import CameraParameters
+from lvs.vision.blob import BlobTracker, FeatureLostError, ImageReadError
+from lvs.vision.dot import DotParameters, DotTracker, find_dots
+from lvs.vision.overlay import FrameSink
 
 __all__ = ["VIDEO_EXTENSIONS", "expand_inputs", "read_frames", "ColourDotTracker", "DotRecord",
            "SequenceTracker", "CsvLog", "Overlay", "DotLostError", "CENTRE_BGR"]
@@ -132,8 +132,8 @@ def read_frames(files: Sequence[str], grey: bool) -> Iterator[tuple[str, np.ndar
 
 
 class ColourDotTracker:
-    """A coloured marker (:class:`vision.blob.BlobTracker`) started at a pixel, with the
-    interface of :class:`vision.dot.DotTracker` (``init``, ``track``, ``window``)."""
+    """A coloured marker (:class:`lvs.vision.blob.BlobTracker`) started at a pixel, with the
+    interface of :class:`lvs.vision.dot.DotTracker` (``init``, ``track``, ``window``)."""
 
     def __init__(self, color: str | Sequence[float]) -> None:
         self.tracker = BlobTracker(color)
@@ -190,7 +190,7 @@ class SequenceTracker:
     init : sequence of (u, v), optional
         One dot per point, numbered in that order.
     search : bool
-        Every dot of the first frame (:func:`vision.dot.find_dots`), in ``area`` if given.
+        Every dot of the first frame (:func:`lvs.vision.dot.find_dots`), in ``area`` if given.
     area : (u, v, width, height), optional
     color : colour spec, optional
         Coloured markers (:class:`ColourDotTracker`) instead of grey-level dots.
@@ -302,7 +302,7 @@ class Overlay:
     centre, :data:`CENTRE_BGR`, in a black ring), window (green rectangle) and number
     (yellow); written to a
     video (``OUT.mp4``, ``.avi``, ...; MPEG-4 at ``fps``) or to a folder of PNGs
-    (``OUT/frame_000000.png``...), through :class:`vision.overlay.FrameSink`."""
+    (``OUT/frame_000000.png``...), through :class:`lvs.vision.overlay.FrameSink`."""
 
     def __init__(self, path: str, fps: float = 25.0) -> None:
         video = _is_video(path)

@@ -9,7 +9,7 @@ A measurement whose squared Mahalanobis distance ``y^T S^-1 y`` (``y = z - H x^-
 ``S = H P^- H^T + R + gate_floor^2 I``) exceeds ``gate`` (chi-square, n degrees of freedom, 1 - 1e-4) is an
 outlier and treated like a missed frame (``z=None``): the filter coasts on its prediction.
 More than ``max_coast`` consecutive coasted frames declare the track lost
-(:class:`SmootherLostError`, a :class:`vision.blob.FeatureLostError`); :meth:`reset` starts over.
+(:class:`SmootherLostError`, a :class:`lvs.vision.blob.FeatureLostError`); :meth:`reset` starts over.
 
 Tuning: only the ratio ``sigma_a dt^2 / sigma_z`` matters. Defaults (``dt`` = 1 frame,
 ``sigma_z`` = 0.5 px, ``sigma_a`` = 0.02 px/frame^2): on a 1 px/frame ramp with 0.5 px noise the
@@ -29,7 +29,7 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter, rts_smoother
 from scipy.stats import chi2
 
-from vision.blob import FeatureLostError
+from lvs.vision.blob import FeatureLostError
 
 __all__ = ["FeatureSmoother", "SmootherLostError", "rts_smooth", "cv_filter"]
 

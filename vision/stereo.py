@@ -1,6 +1,6 @@
 """Stereo tracker: hand and target in both eyes -> image features ``I = (X^L, X^R, Y^L, Y^R)`` (eq 8).
 
-Four :class:`vision.blob.BlobTracker` s, one per (marker, eye). One call per control period:
+Four :class:`lvs.vision.blob.BlobTracker` s, one per (marker, eye). One call per control period:
 
 * full frames: ``features = tracker.update(left=img_l, right=img_r)``;
 * windows: ``rects = tracker.windows()`` gives, per (marker, eye), the rectangle
@@ -8,10 +8,10 @@ Four :class:`vision.blob.BlobTracker` s, one per (marker, eye). One call per con
   loss, the full image while there is no track); the plant renders them and the loop passes
   ``tracker.update(windows={("hand", "left"): (win, (u0, v0)), ...})``.
 
-The target ring's centre is the pole of its plane's vanishing line (:func:`vision.blob.ring_center`);
+The target ring's centre is the pole of its plane's vanishing line (:func:`lvs.vision.blob.ring_center`);
 its normal in each camera frame comes from ``head_state = (alpha, head, E)`` (measured camera angles,
 baseline centre and half baseline): the ring's position is triangulated from the centroids by
-eq (4) and eq (3), and the ring faces the head centre (:func:`vision.blob.ring_normal_in_camera`).
+eq (4) and eq (3), and the ring faces the head centre (:func:`lvs.vision.blob.ring_normal_in_camera`).
 Without ``head_state`` the ring is assumed to face each camera along its line of sight (an
 approximation whose error the tests measure).
 """
@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vision.binocular import binocular_from_image, point_from_binocular
-from vision.blob import Blob, BlobTracker, FeatureLostError, ring_normal_in_camera
-from vision.camera import CameraParameters, stereo_poses
+from lvs.model.binocular import binocular_from_image, point_from_binocular
+from lvs.model.camera import CameraParameters, stereo_poses
+from lvs.vision.blob import Blob, BlobTracker, FeatureLostError, ring_normal_in_camera
 
 __all__ = ["StereoTracker", "StereoFeatures", "normalise_features", "MARKERS", "EYES"]
 
@@ -116,7 +116,7 @@ class StereoTracker:
     background : RGB of the background, optional (default: estimated locally).
     window_factor : side of the requested windows in units of the blob's size (doubled per loss).
     achromatic : each marker's coverage ignores greys and the other marker's colour
-        (:class:`vision.blob.BlobTracker`'s ``unmix`` and ``achromatic``): exact for the
+        (:class:`lvs.vision.blob.BlobTracker`'s ``unmix`` and ``achromatic``): exact for the
         plant's flat-coloured markers on a white background with a grey arm.
     """
 
@@ -144,7 +144,7 @@ class StereoTracker:
         """Rectangles ``(u0, v0, width, height)`` [px] to render next, per (marker, eye).
 
         ``predicted_I_px``: {"hand": (X^L, X^R, Y^L, Y^R) [px], "target": ...}, e.g. from
-        :meth:`vision.smoother.FeatureSmoother.predict_next`, overrides the trackers' own
+        :meth:`lvs.vision.smoother.FeatureSmoother.predict_next`, overrides the trackers' own
         constant-velocity prediction. Where there is no track yet the whole image is asked for.
         """
         predicted_I_px = predicted_I_px or {}

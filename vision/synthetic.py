@@ -7,7 +7,7 @@ each sub-sample itself anti-aliased by an analytic ramp over its signed distance
 disc's coverage-weighted centroid equals its true centre to ~1e-3 px. A pixel is then
 ``coverage * colour + (1 - coverage) * under`` (painter's order: later layers on top).
 
-Pixel convention of :mod:`vision.camera`: (u, v), pixel centres at integers; images are
+Pixel convention of :mod:`lvs.model.camera`: (u, v), pixel centres at integers; images are
 float arrays of shape (height, width, 3) in 0..255 RGB (see :func:`to_uint8`).
 
 Usage, e.g. in a user's own test::
@@ -18,7 +18,7 @@ Usage, e.g. in a user's own test::
     # the true centre is (100.3, 80.7)
 
 3-D: :func:`sphere_conic` and :func:`circle_conic` give the exact image conic of a sphere
-and of a planar circle through a pinhole camera posed by :func:`vision.camera.stereo_poses`;
+and of a planar circle through a pinhole camera posed by :func:`lvs.model.camera.stereo_poses`;
 :func:`stereo_scene` renders both eyes and returns the true projections of the centres.
 """
 
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision.camera import CameraParameters, project
+from lvs.model.camera import CameraParameters, project
 
 __all__ = [
     "coverage_from_sdf", "disc", "annulus", "capsule", "ellipse", "conic", "compose", "add_noise",

@@ -1,0 +1,120 @@
+"""The ``lvs`` command line: one parser, one error boundary.
+
+Each subcommand lives in its own module of :mod:`lvs.commands` with a one-line
+``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``. Errors that a user can
+cause (bad arguments, bad files, unreachable targets, lost features) end as one line on
+standard error and exit status 2; any other exception is a bug and also ends as one line,
+``lvs CMD: internal error (...)``, with exit status 3; set ``LVS_DEBUG=1`` to see the
+traceback instead. The contract (commands, exit statuses, ``metrics.json`` keys) is written
+down in docs/architecture.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import re
+import sys
+from importlib.metadata import PackageNotFoundError, version
+
+# Subcommands in the order ``lvs --help`` lists them: name -> module in lvs.commands.
+COMMANDS = {
+    "servo": "servo",
+    "replay": "replay",
+    "record": "record",
+    "calibrate": "calibrate",
+    "track": "track",
+    "calibrate-camera": "calibrate_camera",
+    "analyze": "analyze",
+    "learn": "learn",
+    "sweep": "sweep",
+    "bench": "bench",
+    "experiment": "experiment",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line: ``lvs servo: error: ...``."""
+
+    def error(self, message: str):  # noqa: D102 - argparse API
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full ``lvs`` parser with every subcommand."""
+    parser = _Parser(prog="lvs", description="Linear Visual Servoing on a binocular "
+                     "PyBullet hand-eye system (Mitsuda et al.).")
+    try:
+        v = version("binocular-lvs")
+    except PackageNotFoundError:  # running from a source tree
+        v = "source"
+    parser.add_argument("--version", action="version", version=f"binocular-lvs {v}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name, module_name in COMMANDS.items():
+        module = importlib.import_module(f"lvs.commands.{module_name}")
+        p = sub.add_parser(name, help=module.HELP, description=module.__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.add_arguments(p)
+        p.set_defaults(run=module.run)
+    return parser
+
+
+def _glue_negative_values(argv: list[str]) -> list[str]:
+    """``--start -300,0,200`` -> ``--start=-300,0,200``: argparse would take the value,
+    which starts with a minus sign, for an option."""
+    out: list[str] = []
+    for tok in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and re.match(r"^-[\d.]", tok):
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``lvs`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(_glue_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    try:
+        return int(args.run(args) or 0)
+    except BrokenPipeError:  # e.g. `lvs ... --json | head`
+        return 0
+    except KeyboardInterrupt:
+        print(f"lvs {args.command}: interrupted; what was recorded so far is on disk",
+              file=sys.stderr)
+        return 130
+    except BaseException as exc:  # the one error boundary: one line, never a traceback
+        if isinstance(exc, SystemExit) or os.environ.get("LVS_DEBUG"):
+            raise
+        print(error_line(args.command, exc), file=sys.stderr)
+        return 2 if is_user_error(exc) else 3
+
+
+def is_user_error(exc: BaseException) -> bool:
+    """Errors a user can cause and fix: bad values (``ValueError`` and the package's typed
+    errors deriving from it), files (``OSError``), lost features and refused servo inputs.
+    Anything else (``TypeError``, ``KeyError``, ...) is a bug of the program."""
+    from lvs.servo.task import ServoError  # import cost: see lvs.commands
+    from lvs.vision.blob import FeatureLostError  # import cost: see lvs.commands
+
+    return isinstance(exc, (ValueError, OSError, FeatureLostError, ServoError))
+
+
+def error_line(command: str, exc: BaseException) -> str:
+    """The one stderr line for an exception: ``lvs CMD: error: ...`` for a user error,
+    ``lvs CMD: internal error (Type: ...)`` with the way to the traceback for a bug."""
+    text = " ".join(str(exc).split())
+    if isinstance(exc, OSError) and exc.strerror and exc.filename:  # an OS call failed on a path
+        text = f"{exc.filename}: {exc.strerror}; check the path and that you may write there"
+    if is_user_error(exc):
+        return f"lvs {command}: error: {text or type(exc).__name__}"
+    if isinstance(exc, MemoryError):
+        return f"lvs {command}: error: out of memory; use smaller images, grids or runs"
+    return (f"lvs {command}: internal error ({type(exc).__name__}: {text[:200] or 'no message'}); "
+            "this is a bug, please report it; set LVS_DEBUG=1 for the traceback")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""The ``lvs`` subcommands, one module each (``add_arguments(p)`` and ``run(args)``).
+
+A command module imports what its ``run`` needs inside ``run``, not at its top: building the
+parser imports every command module, and what the commands run (the episode stack with scipy,
+PyBullet, OpenCV, matplotlib) costs about 3 s more to import than the parser alone (measured:
+``lvs --help`` 4.4 s, importing every module the commands use 7.5 s, on 2 shared cores;
+``python -X importtime`` puts the weight in scipy, filterpy and matplotlib.pyplot). Each such
+import is marked ``# at run time: import cost, see lvs.commands``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from lvs.runtime.perception import SUPERSAMPLE
+
+
+def add_camera_options(p) -> None:
+    """``--render`` and ``--supersample``: how the cameras are read, alike for every command
+    that renders (servo, record, sweep)."""
+    p.add_argument("--render", choices=["windows", "full"], default="windows",
+                   help="windows around the markers (default) or full frames")
+    p.add_argument("--supersample", type=_supersample, default=SUPERSAMPLE, metavar="K",
+                   help=f"k x k supersampling of the windows (default {SUPERSAMPLE}; 1 = plain pixels)")
+
+
+def _supersample(text: str) -> int:
+    try:
+        k = int(text)
+    except ValueError:
+        k = 0
+    if not 1 <= k <= 16:
+        raise argparse.ArgumentTypeError(f"{text}: use 1 to 16")
+    return k
+
+
+def add_camera_file_option(p) -> None:
+    """``--camera CAM.json``: the intrinsics the vision believes (``lvs calibrate-camera``'s file)."""
+    p.add_argument("--camera", metavar="CAM.json", default=None,
+                   help="camera intrinsics px, py, u0, v0 (and kud, kdu) the vision believes, "
+                        "from lvs calibrate-camera (default: the simulated camera's own)")
+
+
+def load_camera_file(args, resolution=None):
+    """The :class:`lvs.model.camera.CameraParameters` of ``--camera``, or None; with
+    ``resolution`` (w, h) the file must be of that image size."""
+    if getattr(args, "camera", None) is None:
+        return None
+    from lvs.model.camera import CameraParameters  # import cost: see lvs.commands
+
+    cam = CameraParameters.from_json(args.camera)
+    if resolution is not None and (cam.width, cam.height) != tuple(int(x) for x in resolution):
+        raise ValueError(f"--camera {args.camera}: calibrated at {cam.width}x{cam.height}, the images "
+                         f"are {int(resolution[0])}x{int(resolution[1])}; calibrate at that resolution")
+    return cam

@@ -1,0 +1,78 @@
+"""Record exploration motions with the images in the loop, for 'lvs calibrate'.
+
+The arm visits waypoints covering a joint region (default the paper's fitting region,
+j0 = 0, 20 <= j1 <= 60 deg, 60 <= j2 <= 100 deg); every 1/30 s the tracker's view of the
+hand is logged with the joints. The log is rewritten atomically about once a second, so
+an interrupted recording keeps what it had.
+
+Examples:
+  lvs record --out explore.npz
+  lvs record --out saccades.npz --cameras saccade --no-camera-angles
+  lvs record --out explore3d.npz --region j0=-20:20,j1=20:60,j2=60:100 --samples 300
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+
+from lvs.commands import add_camera_file_option, add_camera_options, load_camera_file
+from lvs.model.geometry import Geometry
+
+HELP = "record exploration motions (images in the loop) for calibration"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, metavar="LOG", help="run log to write (.npz)")
+    p.add_argument("--motion", choices=["grid", "random", "sweep"], default="grid",
+                   help="waypoints: raster sweeps along each joint over a grid of the others "
+                        "(default), uniform random, or a Lissajous sweep")
+    p.add_argument("--samples", type=int, default=44, metavar="N",
+                   help="waypoints (default 44: grid sweeps 4 deg apart on the paper's region)")
+    p.add_argument("--cameras", choices=["fixed", "saccade"], default="fixed",
+                   help="fixed on the region (default) or re-pointed every --segment waypoints")
+    p.add_argument("--segment", type=int, default=8, metavar="N",
+                   help="waypoints between saccades (default 8)")
+    p.add_argument("--no-camera-angles", action="store_true",
+                   help="do not log the camera encoders (the differential calibration needs none)")
+    p.add_argument("--region", metavar="j0=LO:HI,j1=LO:HI,j2=LO:HI",
+                   help="joint region [deg] (default j0=0:0,j1=20:60,j2=60:100)")
+    add_camera_options(p)
+    add_camera_file_option(p)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a geometry parameter, e.g. resolution=640x480")
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args) -> int:
+    if not 2 <= args.samples <= 100000:
+        raise ValueError(f"--samples {args.samples}: use 2 to 100000 waypoints")
+    if not 1 <= args.segment <= 100000:
+        raise ValueError(f"--segment {args.segment}: must be at least 1")
+    out_dir = os.path.dirname(os.path.abspath(args.out))
+    if not os.path.isdir(out_dir):
+        raise ValueError(f"--out {args.out}: directory {out_dir} does not exist")
+    g = Geometry().with_overrides(args.set)
+    from lvs.calibration.record import (  # import cost: see lvs.commands
+        RecordSpec,
+        parse_region,
+        progress_bar,
+        record,
+    )
+    from lvs.runtime.perception import READOUTS  # import cost: see lvs.commands
+
+    region = parse_region(args.region) if args.region else parse_region("j1=20:60")
+    lo, hi = np.array(g.joint_lower), np.array(g.joint_upper)
+    if np.any(region[:, 0] < lo) or np.any(region[:, 1] > hi):
+        raise ValueError(f"--region {args.region}: outside the joint limits "
+                         f"{np.degrees(lo).round().tolist()}..{np.degrees(hi).round().tolist()} deg")
+    spec = RecordSpec(geometry=g, motion=args.motion, samples=args.samples, region=region,
+                      cameras=args.cameras, log_camera_angles=not args.no_camera_angles,
+                      segment=args.segment, readout=READOUTS[args.render](args.supersample),
+                      seed=args.seed, camera=load_camera_file(args, g.resolution))
+    n = record(spec, args.out, None if args.quiet else progress_bar("recording"))
+    print(f"wrote {n} frames to {args.out}")
+    return 0

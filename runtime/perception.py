@@ -1,0 +1,453 @@
+"""The perception block shared by recording and servoing: readout, tracker, smoother.
+
+``StereoPerception.step(plant)`` is one period's vision: capture what the tracker needs
+(full frames or windows, :meth:`lvs.plant.interface.HandEyePlant.capture`), track hand and
+target in both images, pass the raw features through the corruption given at
+construction (noise and faults of a servo experiment), and smooth them. It lives here,
+below ``servo``, because ``lvs record`` needs exactly the same eyes as ``lvs servo``: what
+is logged for calibration is what the servo will see. :class:`PointPerception` is the
+same block for a plant whose cameras report marker centres (no images, no tracker).
+
+Ports of a perception block (:class:`Perception`): input the plant and the head state
+``(alpha, head, E)``; output a :class:`Percept`; three commands from whoever drives the
+plant: :meth:`hold` (arm and cameras hold still from now on), :meth:`expect_motion` (a new
+motion starts: velocities unknown, windows sized for it) and :meth:`restart_lost` (the next
+measurement of a lost marker starts a new track).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from lvs.plant.interface import HandEyePlant
+from lvs.vision.blob import FeatureLostError
+from lvs.vision.smoother import FeatureSmoother
+from lvs.vision.stereo import StereoTracker
+
+__all__ = ["FullFrames", "Windows", "Percept", "Perception", "StereoPerception", "PointPerception",
+           "READOUTS", "servo_smoother", "read_rects", "WINDOW_FACTOR", "SUPERSAMPLE"]
+
+#: Side of the tracker's windows in units of the blob's size, for recording and servoing: a
+#: window's pixels do not depend on its size, so any window that holds the blob gives the
+#: same features, and a smaller one renders in less time. Measured on 60 episodes (random
+#: start-target pairs, turning cameras; ``lvs sweep --vary pair,camera_turn``): 1.5 gave the
+#: same stop reasons and final errors as 2.0 in 12 % less wall time; 1.25 no faster (the ring
+#: is cut by its window more often, which asks for a larger one).
+WINDOW_FACTOR = 1.5
+
+#: Smallest side of a tracking window [px] (that of :meth:`lvs.vision.blob.BlobTracker.window`).
+MIN_WINDOW_PX = 24
+
+#: A window holds the blob and this many standard deviations of the smoother's predicted
+#: position on either side. While the velocity is unknown (the first frame of a track, the
+#: start of a commanded motion, :meth:`StereoPerception.expect_motion`) that is a large window,
+#: 30 px on either side at ``v0_sigma`` = 30 px/frame: the hand moves up to ~15 px/frame in
+#: the first frames of a servo run at 640x480 (measured), and before this rule the window
+#: centred on the zero-velocity prediction lost it in frame 1 of nearly every windowed run.
+#: Otherwise the margin (1.6 px in steady state) stays inside the blob-sized window and
+#: changes nothing. (2 sigma rendered 26 % more samples over a 3 s episode at 320x240, all
+#: of it in frame 1; 1 sigma costs a few %.)
+WINDOW_SIGMAS = 1.0
+
+#: Default ``k`` of the supersampled windows, for recording and servoing. Measured on the same
+#: 60 episodes: k = 2 halves the rendering and keeps final errors within 0.6 mm, but with the
+#: cameras turning only 25 % of them met the 0.02 px convergence test (98 % at k = 4).
+SUPERSAMPLE = 4
+
+
+class Readout(Protocol):
+    """How the cameras are read each period (full frames or windows)."""
+
+    name: str
+
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker,
+                min_sides: Mapping[tuple[str, str], int] | None = None) -> dict:
+        """Capture what the tracker needs; return keyword arguments of ``tracker.update``.
+        ``min_sides``: smallest window side per (marker, eye) [px] (windows only)."""
+
+
+@dataclass(frozen=True)
+class FullFrames:
+    """Read both whole images every period (TinyRenderer's all-or-nothing pixels)."""
+
+    name: str = "full"
+
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None) -> dict:
+        return {"left": plant.capture("left").image, "right": plant.capture("right").image}
+
+
+@dataclass(frozen=True)
+class Windows:
+    """Read only windows around the predicted markers, supersampled ``k x k``.
+
+    The simulator renders each window through an off-axis sub-frustum of the same camera and
+    box-filters it down to pixel size, so that its pixels integrate light like a real
+    camera's (``k = 1``: the plain crop of the full frame). Windows of one eye that overlap
+    (hand and target near convergence) are captured once, as their bounding box. Where
+    the tracker has no track it asks for the whole image, captured once per eye as a window
+    that covers it at ``k = 1``: drawn by the plant's window renderer like every other
+    window (measured: the simulator's compiled renderer draws a 320x240 image in 0.6 ms,
+    TinyRenderer's full frame takes 3.4 ms; the same pixels but for silhouette edges).
+    """
+
+    k: int = SUPERSAMPLE
+    name: str = "windows"
+
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None) -> dict:
+        W, H = plant.image_size
+        full: dict[str, np.ndarray] = {}
+        by_eye: dict[str, list] = {}
+        min_sides = min_sides or {}
+        for key, t in tracker.trackers.items():
+            marker, eye = key
+            rect = t.window(None, min_side=min_sides.get(key, MIN_WINDOW_PX))
+            if rect[2] >= W and rect[3] >= H:  # no track: whole image, once per eye
+                if eye not in full:
+                    full[eye] = plant.capture(eye, (0, 0, W, H), 1).image
+            else:
+                by_eye.setdefault(eye, []).append((marker, rect))
+        windows = {}
+        for eye, items in by_eye.items():
+            for group in _overlapping(items):
+                if len(group) == 1:
+                    u0, v0, w, h = group[0][1]
+                else:  # their bounding box
+                    u0, v0 = min(r[0] for _, r in group), min(r[1] for _, r in group)
+                    w = max(r[0] + r[2] for _, r in group) - u0
+                    h = max(r[1] + r[3] for _, r in group) - v0
+                img = plant.capture(eye, (u0, v0, w, h), self.k).image
+                for marker, _ in group:
+                    windows[(marker, eye)] = (img, (u0, v0))
+        return {"left": full.get("left"), "right": full.get("right"), "windows": windows}
+
+
+def _overlapping(items: list) -> list[list]:
+    """Group (marker, rect) pairs of one eye whose rectangles overlap (at most two here):
+    overlapping windows are rendered once, as their bounding box."""
+    if len(items) == 2:
+        (_, a), (_, b) = items
+        if a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3]:
+            return [items]
+    return [[it] for it in items]
+
+
+#: read_rects's entry where the tracker got no image.
+_NAN_RECT = (np.nan,) * 5
+
+#: (2, 4) features of no marker: what a period's outputs start from.
+_NAN_FEATURES = np.full((2, 4), np.nan)
+
+#: Command-line names of the readouts.
+READOUTS = {"full": lambda k: FullFrames(), "windows": lambda k: Windows(k)}
+
+
+@dataclass
+class Percept:
+    """One period's output of :class:`StereoPerception`.
+
+    Attributes
+    ----------
+    raw : ndarray, shape (2, 4)
+        Rows hand, target; columns (u^L, u^R, v^L, v^R) [px] as tracked (after the
+        corruption hook); NaN where lost or where the tracker flags the centre unreliable
+        in either eye (a partly hidden blob measured by its plain centroid).
+    smooth : ndarray, shape (2, 4)
+        Smoothed features [px]; NaN for a marker that was never acquired or is lost.
+    lost : str
+        "" while both are tracked (or coasted); else the loss message.
+    coasting : str
+        Names of the markers whose output this period is a prediction (missed or rejected
+        measurement), e.g. "hand"; "" when every tracked marker was measured.
+    hold : str
+        "" when hand and target estimates are consistent; else why not: one marker's track
+        restarted on a lasting jump (a camera jerk moves every feature at once) while the
+        other is still coasting on its old prediction, so their difference -- the servo
+        error -- is meaningless until the coasting one is measured again.
+    marker_state : ndarray, shape (2,), int
+        Hand, target: 0 measured, 1 coasting, 2 lost or not acquired
+        (:data:`lvs.runtime.log.MARKER_STATES`).
+    blob_state : ndarray, shape (2, 2), int
+        [marker, eye]: 0 found, 1 partial, 2 ambiguous, 3 not found
+        (:data:`lvs.runtime.log.BLOB_STATES`).
+    window_px : ndarray, shape (2, 2, 5)
+        [marker, eye]: ``(u0, v0, w, h, k)`` of the image the tracker read; NaN if none.
+    predicted : ndarray, shape (2, 4)
+        The smoothers' prediction for this period, made before its measurement [px]; NaN
+        without a track.
+    images : dict, optional
+        What the readout rendered (``tracker.update``'s keyword arguments): for an observer.
+    """
+
+    raw: np.ndarray
+    smooth: np.ndarray
+    lost: str
+    coasting: str = ""
+    hold: str = ""
+    marker_state: np.ndarray = field(default_factory=lambda: np.full(2, -1))
+    blob_state: np.ndarray = field(default_factory=lambda: np.full((2, 2), -1))
+    window_px: np.ndarray = field(default_factory=lambda: np.full((2, 2, 5), np.nan))
+    predicted: np.ndarray = field(default_factory=lambda: np.full((2, 4), np.nan))
+    images: dict = field(default_factory=dict, repr=False)
+
+
+def read_rects(images: dict, k: int, width: int, height: int) -> np.ndarray:
+    """``(u0, v0, w, h, k)`` per [marker, eye] of what the tracker read, shape (2, 2, 5).
+
+    ``images`` are a readout's ``capture`` result: a window entry wins over the eye's full
+    frame (read at k = 1); NaN where the tracker got no image.
+    """
+    windows = images.get("windows") or {}
+    rows = []
+    for marker in ("hand", "target"):
+        for eye in ("left", "right"):
+            if (marker, eye) in windows:
+                img, (u0, v0) = windows[(marker, eye)]
+                rows.append((u0, v0, img.shape[1], img.shape[0], k))
+            else:
+                rows.append(_NAN_RECT if images.get(eye) is None else (0, 0, width, height, 1))
+    return np.array(rows, dtype=float).reshape(2, 2, 5)
+
+
+def servo_smoother() -> FeatureSmoother:
+    """The smoother tuned for the loop's own features (pixels, one frame = 1/30 s).
+
+    Supersampled windows measure a marker to ~0.01-0.05 px (``sigma_z = 0.05``); the servo
+    and the gaze accelerate the image features by up to a few px/frame^2 (``sigma_a = 3``)
+    after starting from rest at up to ~20 px/frame (``v0_sigma = 30``), so the filter lags
+    by well under a frame. A one-frame jump well beyond the gate floor (2 px) is rejected
+    and coasted over; two consecutive rejected measurements that agree restart the track
+    on them (``reacquire = 2``), so a lasting jump never drags the estimate into a loss.
+    It coasts through up to ``max_coast = 10`` frames (1/3 s) without a measurement: the hand
+    passing over the target ring is hidden by the ring's tube for up to 6 frames in clean
+    runs (measured, ``region-back`` and ``paper-1`` at 320x240), and a short fault of up to 5
+    frames must still be bridged if it falls next to that; a longer loss is declared lost.
+    """
+    return FeatureSmoother(sigma_z=0.05, sigma_a=3.0, v0_sigma=30.0, gate_floor=2.0, reacquire=2,
+                           max_coast=10)
+
+
+class Perception(Protocol):
+    """The ports of a perception block, as :class:`lvs.servo.loop.ServoLoop` uses them.
+
+    Attributes
+    ----------
+    time_s : dict of str to float
+        Wall time spent so far per stage (``readout``, ``track``, ``smooth``) [s].
+    """
+
+    time_s: dict[str, float]
+
+    def step(self, plant: HandEyePlant, head_state=None) -> Percept:
+        """Perceive one period."""
+
+    def hold(self) -> None:
+        """Command: arm and cameras hold still from now on (every feature stands still)."""
+
+    def expect_motion(self) -> None:
+        """Command: a new motion starts now; the features' velocities are unknown again."""
+
+    def restart_lost(self) -> None:
+        """Command: the next measurement of a lost marker starts a new track."""
+
+
+#: ``corrupt(k, raw) -> raw`` on the raw (2, 4) features of period ``k``: noise and faults.
+Corruption = Callable[[int, np.ndarray], np.ndarray]
+
+
+class StereoPerception:
+    """Readout, stereo tracker and one smoother per marker, one :meth:`step` per period.
+
+    Parameters
+    ----------
+    readout : FullFrames or Windows
+    tracker : lvs.vision.stereo.StereoTracker
+    smoothers : pair of lvs.vision.smoother.FeatureSmoother, optional
+        Hand and target; default :func:`servo_smoother` each.
+    markers : sequence of str
+        Markers whose loss counts (``("hand",)`` when recording without a target).
+    corrupt : callable, optional
+        ``corrupt(k, raw) -> raw``: noise and faults applied to the raw (2, 4) features
+        (e.g. :class:`lvs.runtime.faults.FeatureCorruption`); default none.
+    """
+
+    def __init__(self, readout: Readout, tracker: StereoTracker,
+                 smoothers: Sequence[FeatureSmoother] | None = None,
+                 markers: Sequence[str] = ("hand", "target"),
+                 corrupt: Corruption | None = None) -> None:
+        self.readout, self.tracker = readout, tracker
+        self.smoothers = list(smoothers) if smoothers is not None else [servo_smoother(), servo_smoother()]
+        self.markers = tuple(markers)
+        self._corrupt = corrupt
+        self.k = 0
+        self._restarts = [sm.reacquired for sm in self.smoothers]
+        self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0}
+        self._restart_k: list[int | None] = [None, None]
+
+    def restart_lost(self) -> None:
+        """Reset the smoother of every marker whose track is lost, so that its next
+        measurement starts a new track (the loop's ``resume_on_reappear``)."""
+        for sm in self.smoothers:
+            if sm.lost:
+                sm.reset()
+
+    def step(self, plant: HandEyePlant, head_state=None) -> Percept:
+        """Perceive one period. ``head_state = (alpha, head, E)`` refines the ring centre.
+
+        Adds the wall time of its three stages to :attr:`time_s` (``readout``, the rendering
+        included; ``track``; ``smooth``: the corruption, the smoothing and the smoothers'
+        prediction, made first because the windows are sized by it) [s].
+        """
+        t0 = time.perf_counter()
+        for sm in self.smoothers:
+            sm.predict()
+        t1 = time.perf_counter()
+        frames = self.readout.capture(plant, self.tracker, self._window_sides())
+        t2 = time.perf_counter()
+        feats = self.tracker.update(**frames, head_state=head_state)
+        t3 = time.perf_counter()
+        self.time_s["readout"] += t2 - t1
+        self.time_s["track"] += t3 - t2
+        self.time_s["smooth"] += t1 - t0
+        raw = feats.I_px.copy()
+        if not feats.reliable.all():  # a centre the tracker flags unreliable (a partly
+            raw[~feats.reliable.all(axis=1)] = np.nan  # hidden blob's plain centroid): none
+        blob_state = [3, 3, 3, 3]  # [marker, eye], flattened
+        for (marker, eye), b in feats.blobs.items():
+            if b is not None:
+                blob_state[2 * (marker == "target") + (eye == "right")] = 2 if b.ambiguous else int(b.partial)
+        return self._smooth(raw, time.perf_counter(), blob_state=np.array(blob_state).reshape(2, 2),
+                            window_px=read_rects(frames, getattr(self.readout, "k", 1), *plant.image_size),
+                            images=frames)
+
+    def _window_sides(self) -> dict[tuple[str, str], int]:
+        """Smallest window side per (marker, eye) [px]: the blob plus :data:`WINDOW_SIGMAS`
+        standard deviations of the smoother's predicted position (the prior ``P^-`` of
+        :meth:`FeatureSmoother.predict`, made before) on either side."""
+        sides = {}
+        for name, sm in zip(("hand", "target"), self.smoothers, strict=True):
+            if not sm.initialised or sm.lost:
+                continue
+            var = sm.kf.P.diagonal()  # (uL, uR, vL, vR, then the velocities) [px^2]
+            for e, eye in enumerate(("left", "right")):
+                last = self.tracker.trackers[(name, eye)].last
+                if last is None:
+                    continue
+                sigma = math.sqrt(max(var[e], var[2 + e]))
+                blob = max(last.bbox[2], last.bbox[3])
+                sides[(name, eye)] = max(MIN_WINDOW_PX, math.ceil(blob + 2 * WINDOW_SIGMAS * sigma))
+        return sides
+
+    def expect_motion(self) -> None:
+        """Command: the arm or the cameras start a new motion now (e.g. from rest), so the
+        features' velocities are unknown again: their uncertainty goes back to the
+        smoothers' initial ``v0_sigma`` and the next windows are sized for it."""
+        for sm in self.smoothers:
+            if sm.initialised and not sm.lost:
+                n = sm.n
+                sm.kf.P[n:, :] = 0.0
+                sm.kf.P[:, n:] = 0.0
+                sm.kf.P[n:, n:] = np.eye(n) * sm.v0_sigma ** 2
+
+    def _smooth(self, raw: np.ndarray, t_start: float, **outputs) -> Percept:
+        """Corrupt and smooth the raw (2, 4) features of this period; ``outputs``: the
+        percept's other fields."""
+        if self._corrupt is not None:
+            raw = self._corrupt(self.k, raw)
+        self.k += 1
+        smooth = _NAN_FEATURES.copy()
+        predicted = _NAN_FEATURES.copy()
+        lost = ""
+        rows = raw.tolist()
+        for i, (name, sm) in enumerate(zip(("hand", "target"), self.smoothers, strict=True)):
+            if name not in self.markers:
+                continue
+            if sm.initialised and not sm.lost:
+                predicted[i] = sm.predict_next()
+            z = raw[i] if all(map(math.isfinite, rows[i])) else None
+            try:
+                smooth[i] = sm.update(z)
+            except FeatureLostError as exc:
+                lost = lost or f"{name}: {exc}"
+            if sm.reacquired != self._restarts[i]:
+                self._restarts[i], self._restart_k[i] = sm.reacquired, self.k
+        states = [2 if not sm.initialised or sm.lost else int(sm.coasting) for sm in self.smoothers]
+        coasting = " and ".join(name for name, state in zip(("hand", "target"), states, strict=True)
+                                if state == 1 and name in self.markers)
+        state = np.array(states)
+        self.time_s["smooth"] += time.perf_counter() - t_start
+        return Percept(raw, smooth, lost, coasting, self._hold_reason(), state, predicted=predicted,
+                       **outputs)
+
+    def hold(self) -> None:
+        """Command: the loop holds arm and cameras still, so every feature stands still in the
+        images from now on and the smoothers coast without velocity
+        (:meth:`FeatureSmoother.hold`)."""
+        for sm in self.smoothers:
+            if sm.initialised and not sm.lost:
+                sm.hold()
+
+    def _hold_reason(self) -> str:
+        """Non-empty while one track restarted on a jump after the other began coasting."""
+        names = ("hand", "target")
+        for i, j in ((0, 1), (1, 0)):
+            other = self.smoothers[j]
+            if names[j] not in self.markers or self._restart_k[i] is None or not other.coasting:
+                continue
+            coasting_since = self.k - other.missed + 1
+            if self._restart_k[i] >= coasting_since:
+                return (f"{names[i]} track restarted on a jump while {names[j]} is coasting: "
+                        "holding still until it is measured again")
+        return ""
+
+
+class PointPerception:
+    """Perception for a plant whose cameras report the marker centres (:attr:`Frame.points`).
+
+    No images, no tracker and no smoother: the raw features are the reported centres,
+    corrupted as given, and also the output; a marker not reported (NaN) is lost at once.
+    Same ports as :class:`StereoPerception`.
+
+    Parameters
+    ----------
+    corrupt : callable, optional
+        ``corrupt(k, raw) -> raw`` (noise, faults).
+    markers : sequence of str
+    """
+
+    def __init__(self, corrupt: Corruption | None = None,
+                 markers: Sequence[str] = ("hand", "target")) -> None:
+        self._corrupt, self.markers = corrupt, tuple(markers)
+        self.k = 0
+        self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0}
+
+    def step(self, plant: HandEyePlant, head_state=None) -> Percept:
+        """The reported centres of this period as (2, 4) raw = smoothed features."""
+        t0 = time.perf_counter()
+        frames = [plant.capture(side).points for side in ("left", "right")]
+        raw = np.full((2, 4), np.nan)
+        for m, name in enumerate(("hand", "target")):
+            for e, pts in enumerate(frames):
+                if pts is not None and name in pts:
+                    raw[m, e], raw[m, 2 + e] = pts[name]
+        if self._corrupt is not None:
+            raw = self._corrupt(self.k, raw)
+        self.k += 1
+        self.time_s["readout"] += time.perf_counter() - t0
+        lost = " and ".join(f"{name}: not seen" for m, name in enumerate(("hand", "target"))
+                            if name in self.markers and not np.isfinite(raw[m]).all())
+        return Percept(raw, raw.copy(), lost)
+
+    def hold(self) -> None:
+        """Nothing to hold: no state is carried between periods."""
+
+    def expect_motion(self) -> None:
+        """Nothing to expect: the centres are reported wherever they are."""
+
+    def restart_lost(self) -> None:
+        """Nothing to restart."""
