@@ -40,9 +40,8 @@ from scipy.optimize import least_squares
 
 from lvs.calibration.maps import PAPER_REGION, REGION_3D, CalibrationMap, now_utc, region_from_deg
 from lvs.model.binocular import Form, T_matrix, binocular_error, binocular_from_image
-from lvs.model.camera import CameraParameters
+from lvs.model.camera import CameraParameters, normalise_features
 from lvs.runtime.log import RunLog, package_version
-from lvs.vision.stereo import normalise_features
 
 __all__ = ["LinearFit", "CalibrationError", "CalibrationWarning", "fit_R", "fit_mean_forward",
            "fit_region_mean_forward",

@@ -21,13 +21,14 @@ A ``CAM.json`` (``lvs calibrate-camera``) holds ``px, py, u0, v0`` [px], ``kud, 
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CameraParameters", "stereo_poses", "project"]
+__all__ = ["CameraParameters", "stereo_poses", "project", "normalise_features"]
 
 
 @dataclass(frozen=True)
@@ -169,3 +170,26 @@ def project(o_M_c: np.ndarray, P: np.ndarray) -> np.ndarray:
     P = np.asarray(P, dtype=float)
     Pc = (P - o_M_c[:3, 3]) @ o_M_c[:3, :3]
     return Pc[..., :2] / Pc[..., 2:3]
+
+
+def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray:
+    """(X^L, X^R, Y^L, Y^R) [px], shape (..., 4) -> normalised (x^L, x^R, y^L, y^R): each eye's
+    (u, v) as :meth:`CameraParameters.pixel_to_meter` maps it, ``x = (u - u0)/px (1 + kdu r_d^2)``,
+    ``y = (v - v0)/py (1 + kdu r_d^2)``, ``r_d^2 = ((u - u0)/px)^2 + ((v - v0)/py)^2``."""
+    offset, scale = _feature_scale(camera)
+    I = (np.asarray(I_px, dtype=float) - offset) / scale
+    if camera.kdu:
+        f = 1.0 + camera.kdu * (I[..., :2] ** 2 + I[..., 2:] ** 2)  # per eye: (L, R)
+        I = I * np.concatenate([f, f], axis=-1)
+    return I
+
+
+@functools.lru_cache(maxsize=16)
+def _feature_scale(camera: CameraParameters) -> tuple[np.ndarray, np.ndarray]:
+    """``(u0, u0, v0, v0)`` and ``(px, px, py, py)`` of a camera (read-only, cached: the
+    camera is immutable) for :func:`normalise_features`."""
+    out = (np.array([camera.u0, camera.u0, camera.v0, camera.v0]),
+           np.array([camera.px, camera.px, camera.py, camera.py]))
+    for a in out:
+        a.flags.writeable = False
+    return out

@@ -17,7 +17,6 @@ space (the Sec 4 basin). :func:`lvs.servo.simulate.simulate` closes the servo lo
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 

@@ -27,11 +27,10 @@ import numpy as np
 
 from lvs.calibration.online import OnlineForwardMap
 from lvs.model.binocular import Form, binocular_error
-from lvs.model.camera import CameraParameters, stereo_poses
+from lvs.model.camera import CameraParameters, normalise_features, stereo_poses
 from lvs.model.geometry import Geometry, GeometryError
 from lvs.model.kinematics import forward, jacobian
 from lvs.servo.task import Measurement, ServoInputError
-from lvs.vision.stereo import normalise_features
 
 __all__ = ["lvs_law", "LinearVS", "cvs_law", "triangulate",
            "stereo_image_jacobian", "Miscalibration", "MiscalibrationError",
@@ -50,7 +49,7 @@ def _embed(u_sub: np.ndarray) -> np.ndarray:
 
 def normalised(m: Measurement, camera: CameraParameters) -> tuple[np.ndarray, np.ndarray]:
     """Hand and target features of ``m`` in ``camera``'s normalised coordinates
-    (:func:`lvs.vision.stereo.normalise_features`), shape (4,) each, computed once per
+    (:func:`lvs.model.camera.normalise_features`), shape (4,) each, computed once per
     measurement and camera: a period's law and gaze read the same pair (do not modify it)."""
     memo = m._normalised
     if memo is None or memo[0] is not camera:

@@ -25,12 +25,11 @@ import numpy as np
 
 from lvs.calibration.maps import PAPER_REGION, CalibrationMap
 from lvs.calibration.online import ESTIMATORS, OnlineForwardMap, learned_map
-from lvs.model.binocular import Form
 from lvs.model.camera import CameraParameters
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
 from lvs.servo.laws import OnlineLVS
-from lvs.servo.task import LAMBDA, Measurement
+from lvs.servo.task import LAMBDA
 
 __all__ = ["random_pairs", "LearningRun", "learn_episodes", "fixed_map_episodes",
            "CSV_COLUMNS", "row_relative_error"]
@@ -151,7 +150,6 @@ def fixed_map_episodes(m: CalibrationMap, episodes: int, *, seed: int = 0,
                        lambda_: float = LAMBDA, vmax: float = 1.0) -> list:
     """The pairs of :func:`learn_episodes` (same ``seed``) servoed with the fixed map ``m``:
     a list of :class:`lvs.servo.simulate.KinematicRun`, for comparing joint paths."""
-    from lvs.model.camera import CameraParameters
     from lvs.servo.laws import LinearVS
     from lvs.servo.task import ServoTask
 
@@ -184,7 +182,6 @@ def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls",
     max_time_s, lambda_, vmax :
         Per episode: time limit [s], lambda [1/s], joint speed limit [rad/s].
     """
-    from lvs.model.camera import CameraParameters
     from lvs.servo.task import ServoTask
 
     if method not in ESTIMATORS:

@@ -29,7 +29,7 @@ from lvs.calibration.design import model_dataset
 from lvs.calibration.fit import LinearFit, fit_R
 from lvs.calibration.maps import PAPER_REGION
 from lvs.model.geometry import Geometry
-from lvs.model.neck import binocular_from_point_neck, fold_neck, neck_rotation
+from lvs.model.neck import binocular_from_point_neck, fold_neck
 
 __all__ = ["row_relative", "NeckStudy", "neck_study", "NECK_ANGLES_DEG"]
 

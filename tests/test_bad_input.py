@@ -43,8 +43,8 @@ def test_every_bad_input_gets_one_clear_line(answers):
 
 
 def test_internal_errors_are_one_line_and_distinguishable(monkeypatch, capsys):
-    from lvs.commands import analyze
     from lvs import cli
+    from lvs.commands import analyze
 
     def broken(args):
         raise KeyError("a bug")

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from _realdata import real
 
-from lvs.model.camera import CameraParameters
 from lvs import cli
+from lvs.model.camera import CameraParameters
 from lvs.vision import synthetic as syn
 from lvs.vision.intrinsics import calibrate_intrinsics, kdu_from_kud
 

@@ -27,11 +27,10 @@ from lvs.model.binocular import (
     binocular_from_image,
     binocular_from_point,
 )
-from lvs.model.camera import CameraParameters
+from lvs.model.camera import CameraParameters, normalise_features
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
 from lvs.runtime.log import load_log
-from lvs.vision.stereo import normalise_features
 
 G = Geometry()
 CAM = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)

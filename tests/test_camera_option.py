@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from _synthlog import synthetic_log
 
+from lvs import cli
 from lvs.calibration.maps import PAPER_REGION
 from lvs.model.camera import CameraParameters
 from lvs.model.geometry import Geometry
-from lvs import cli
 from lvs.vision import synthetic as syn
 
 
@@ -93,7 +93,7 @@ def test_the_law_features_undistort_with_the_believed_kdu():
     """The features every law, the gaze and the calibration read (normalise_features) map each
     eye's pixel as ViSP's pixel-to-meter conversion with distortion does,
     x = (u - u0)/px (1 + kdu r_d^2): written out here per eye, with and without kdu."""
-    from lvs.vision.stereo import normalise_features
+    from lvs.model.camera import normalise_features
 
     I_px = np.array([[10.0, 250.0, 20.0, 200.0], [150.0, 160.0, 110.0, 100.0]])  # (X^L, X^R, Y^L, Y^R)
     for kdu in (0.0, -0.2, 0.15):

@@ -5,8 +5,8 @@ import cv2
 import numpy as np
 import pytest
 
-from lvs.model.camera import CameraParameters
 from lvs import cli
+from lvs.model.camera import CameraParameters
 from lvs.vision import synthetic as syn
 from lvs.vision.blob import BlobTracker, FeatureLostError
 from lvs.vision.stereo import StereoTracker

@@ -187,8 +187,8 @@ def test_torus_ring_centre_by_pole():
 def test_servo_loop_flow_windows_from_smoother_predictions():
     """The per-period calls of a servo loop: windows -> render -> update -> smooth -> e_V."""
     from lvs.model.binocular import binocular_error, binocular_from_point
+    from lvs.model.camera import normalise_features
     from lvs.vision.smoother import FeatureSmoother
-    from lvs.vision.stereo import normalise_features
 
     Pt = HEAD + np.array([0.02, 0.12, 0.42])
     alpha = angles_from_binocular(binocular_from_point(Pt, HEAD, E))

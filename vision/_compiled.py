@@ -843,8 +843,9 @@ def track_blob(p, bg, has_bg, b_last, known, w, wa, reject_grey, inv_dd, s_min, 
     """The window's background ``b`` (``bg`` if ``has_bg``, else :func:`edge_median`), then, if the
     score vectors ``w``, ``wa`` and ``inv_dd`` given are those of ``b`` (``known`` and ``b`` equals
     ``b_last``; else status 3: the caller computes them for ``b`` and calls again),
-    :func:`search` (``ref = (r_area, r_width, r_height)``) and what :meth:`lvs.vision.blob.BlobTracker._finish`
-    computes from its result, in one call: the weights' centroid and central second moments
+    :func:`search` (``ref = (r_area, r_width, r_height)``) and what
+    :meth:`lvs.vision.blob.BlobTracker._finish` computes from its result, in one call: the
+    weights' centroid and central second moments
     (full-image pixels), the edge tests of the box of the weights above 0.02 (``border``: on the
     ``W x H`` image's edge; ``cut``: with ``window_edge``, on the edge of the region, whose top-left
     pixel is at ``(ou, ov)``) and, with ``sphere``, for a whole blob with fewer than two foreign

@@ -19,7 +19,6 @@ approximation whose error the tests measure).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -27,10 +26,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lvs.model.binocular import binocular_from_image, point_from_binocular
-from lvs.model.camera import CameraParameters, stereo_poses
+from lvs.model.camera import CameraParameters, normalise_features, stereo_poses
 from lvs.vision.blob import Blob, BlobTracker, FeatureLostError, ring_normal_in_camera
 
-__all__ = ["StereoTracker", "StereoFeatures", "normalise_features", "MARKERS", "EYES"]
+__all__ = ["StereoTracker", "StereoFeatures", "MARKERS", "EYES"]
 
 MARKERS = ("hand", "target")
 EYES = ("left", "right")
@@ -80,29 +79,6 @@ class StereoFeatures:
     def all_valid(self) -> bool:
         """Every feature measured."""
         return bool(self.valid.all())
-
-
-def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray:
-    """(X^L, X^R, Y^L, Y^R) [px], shape (..., 4) -> normalised (x^L, x^R, y^L, y^R): each eye's
-    (u, v) as :meth:`CameraParameters.pixel_to_meter` maps it, ``x = (u - u0)/px (1 + kdu r_d^2)``,
-    ``y = (v - v0)/py (1 + kdu r_d^2)``, ``r_d^2 = ((u - u0)/px)^2 + ((v - v0)/py)^2``."""
-    offset, scale = _feature_scale(camera)
-    I = (np.asarray(I_px, dtype=float) - offset) / scale
-    if camera.kdu:
-        f = 1.0 + camera.kdu * (I[..., :2] ** 2 + I[..., 2:] ** 2)  # per eye: (L, R)
-        I = I * np.concatenate([f, f], axis=-1)
-    return I
-
-
-@functools.lru_cache(maxsize=16)
-def _feature_scale(camera: CameraParameters) -> tuple[np.ndarray, np.ndarray]:
-    """``(u0, u0, v0, v0)`` and ``(px, px, py, py)`` of a camera (read-only, cached: the
-    camera is immutable) for :func:`normalise_features`."""
-    out = (np.array([camera.u0, camera.u0, camera.v0, camera.v0]),
-           np.array([camera.px, camera.px, camera.py, camera.py]))
-    for a in out:
-        a.flags.writeable = False
-    return out
 
 
 class StereoTracker:

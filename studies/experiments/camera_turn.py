@@ -172,9 +172,9 @@ def camera_turn_result(traces: dict[Run, Trace], plan: PaperPlan,
               f"{n['lvs_turn_final_within']} ended within {fmt(FINAL_MM)} mm in 3-D (largest "
               f"{fmt(n['lvs_turn_max_final_error_mm'])} mm)",
               verdict(bool(lvs_ok) and all(lvs_ok), bool(lvs_close) and all(lvs_close)),
-              "held if every run converges by the loop's criterion (lvs.servo.stop.SettledError: the smoothed "
-              "image error settled below the tolerance and its noise allowance) within 2 mm; partly if "
-              "every run ends within 2 mm in 3-D but some never settle. "
+              "held if every run converges by the loop's criterion (lvs.servo.stop.SettledError: the "
+              "smoothed image error settled below the tolerance and its noise allowance) within 2 mm; "
+              "partly if every run ends within 2 mm in 3-D but some never settle. "
               + (f"The {n['lvs_turn_timeouts']} timed-out run(s) ended with a median measured image "
                  f"error of at most {fmt(n['lvs_turn_timeout_tail_px_max'])} px over their last 2 s "
                  f"(tolerance 0.02 px) and at most {fmt(n['lvs_turn_timeout_final_mm_max'])} mm in "
