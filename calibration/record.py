@@ -30,7 +30,8 @@ from lvs.model.kinematics import forward
 from lvs.plant.interface import GroundTruth, HandEyePlant, stereo_px
 from lvs.plant.sim import HandEyeSim
 from lvs.runtime.log import RunLogWriter
-from lvs.runtime.perception import WINDOW_FACTOR, StereoPerception, Windows
+from lvs.runtime.perception import StereoPerception
+from lvs.runtime.readout import WINDOW_FACTOR, Windows
 from lvs.vision.stereo import StereoTracker
 
 __all__ = ["waypoints", "RecordSpec", "record", "MOTIONS", "parse_region"]
@@ -170,8 +171,13 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
     extra = {"motion": spec.motion, "samples": spec.samples, "cameras": spec.cameras,
              "region_deg": np.degrees(spec.region).round(6).tolist(), "segment": spec.segment,
              "speed_rad_s": spec.speed, "camera_angles_logged": spec.log_camera_angles}
+
+    def head_state():  # refines the ring's centre from the measured camera angles, when logged
+        alpha = plant.camera_angles()
+        return (alpha, g.head, g.E) if spec.log_camera_angles and alpha is not None else None
+
     eyes = StereoPerception(spec.readout or Windows(), StereoTracker(camera, window_factor=WINDOW_FACTOR),
-                            markers=("hand",))
+                            markers=("hand",), head_state=head_state)
     with contextlib.ExitStack() as stack:
         if plant is None:
             plant = stack.enter_context(HandEyeSim(g, seed=spec.seed))
@@ -196,8 +202,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                     done = np.max(np.abs(goal - alpha)) < math.radians(0.05)
                 if done:
                     u, w = np.zeros(3), np.zeros(3)
-                p = eyes.step(plant, head_state=(alpha, g.head, g.E)
-                              if spec.log_camera_angles and alpha is not None else None)
+                p = eyes.step(plant)
                 if starting:  # the command jumps from rest now: the next windows must allow for it
                     eyes.expect_motion()
                     starting = False

@@ -8,41 +8,32 @@ below ``servo``, because ``lvs record`` needs exactly the same eyes as ``lvs ser
 is logged for calibration is what the servo will see. :class:`PointPerception` is the
 same block for a plant whose cameras report marker centres (no images, no tracker).
 
-Ports of a perception block (:class:`Perception`): input the plant and the head state
-``(alpha, head, E)``; output a :class:`Percept`; three commands from whoever drives the
-plant: :meth:`hold` (arm and cameras hold still from now on), :meth:`expect_motion` (a new
-motion starts: velocities unknown, windows sized for it) and :meth:`restart_lost` (the next
-measurement of a lost marker starts a new track).
+Ports of a perception block (:class:`Perception`): input the plant; output a
+:class:`Percept`. What else it reads is given at construction: the corruption (noise and
+faults) and the head state ``(alpha, head, E)`` for the ring's centre. Two commands from
+whoever drives the plant: :meth:`expect_motion` (a new motion starts: velocities unknown,
+windows sized for it) and :meth:`restart_lost` (the next measurement of a lost marker starts
+a new track). When it reports ``hold`` (its estimates are inconsistent and the arm and
+cameras must hold still) it holds its own smoothers too.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
 from lvs.plant.interface import HandEyePlant
+from lvs.runtime.readout import MIN_WINDOW_PX, Readout, read_rects
 from lvs.vision.blob import FeatureLostError
 from lvs.vision.smoother import FeatureSmoother
 from lvs.vision.stereo import StereoTracker
 
-__all__ = ["FullFrames", "Windows", "Percept", "Perception", "StereoPerception", "PointPerception",
-           "READOUTS", "servo_smoother", "read_rects", "WINDOW_FACTOR", "SUPERSAMPLE"]
-
-#: Side of the tracker's windows in units of the blob's size, for recording and servoing: a
-#: window's pixels do not depend on its size, so any window that holds the blob gives the
-#: same features, and a smaller one renders in less time. Measured on 60 episodes (random
-#: start-target pairs, turning cameras; ``lvs sweep --vary pair,camera_turn``): 1.5 gave the
-#: same stop reasons and final errors as 2.0 in 12 % less wall time; 1.25 no faster (the ring
-#: is cut by its window more often, which asks for a larger one).
-WINDOW_FACTOR = 1.5
-
-#: Smallest side of a tracking window [px] (that of :meth:`lvs.vision.blob.BlobTracker.window`).
-MIN_WINDOW_PX = 24
+__all__ = ["Percept", "Perception", "StereoPerception", "PointPerception", "servo_smoother"]
 
 #: A window holds the blob and this many standard deviations of the smoother's predicted
 #: position on either side. While the velocity is unknown (the first frame of a track, the
@@ -55,96 +46,8 @@ MIN_WINDOW_PX = 24
 #: of it in frame 1; 1 sigma costs a few %.)
 WINDOW_SIGMAS = 1.0
 
-#: Default ``k`` of the supersampled windows, for recording and servoing. Measured on the same
-#: 60 episodes: k = 2 halves the rendering and keeps final errors within 0.6 mm, but with the
-#: cameras turning only 25 % of them met the 0.02 px convergence test (98 % at k = 4).
-SUPERSAMPLE = 4
-
-
-class Readout(Protocol):
-    """How the cameras are read each period (full frames or windows)."""
-
-    name: str
-
-    def capture(self, plant: HandEyePlant, tracker: StereoTracker,
-                min_sides: Mapping[tuple[str, str], int] | None = None) -> dict:
-        """Capture what the tracker needs; return keyword arguments of ``tracker.update``.
-        ``min_sides``: smallest window side per (marker, eye) [px] (windows only)."""
-
-
-@dataclass(frozen=True)
-class FullFrames:
-    """Read both whole images every period (TinyRenderer's all-or-nothing pixels)."""
-
-    name: str = "full"
-
-    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None) -> dict:
-        return {"left": plant.capture("left").image, "right": plant.capture("right").image}
-
-
-@dataclass(frozen=True)
-class Windows:
-    """Read only windows around the predicted markers, supersampled ``k x k``.
-
-    The simulator renders each window through an off-axis sub-frustum of the same camera and
-    box-filters it down to pixel size, so that its pixels integrate light like a real
-    camera's (``k = 1``: the plain crop of the full frame). Windows of one eye that overlap
-    (hand and target near convergence) are captured once, as their bounding box. Where
-    the tracker has no track it asks for the whole image, captured once per eye as a window
-    that covers it at ``k = 1``: drawn by the plant's window renderer like every other
-    window (measured: the simulator's compiled renderer draws a 320x240 image in 0.6 ms,
-    TinyRenderer's full frame takes 3.4 ms; the same pixels but for silhouette edges).
-    """
-
-    k: int = SUPERSAMPLE
-    name: str = "windows"
-
-    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None) -> dict:
-        W, H = plant.image_size
-        full: dict[str, np.ndarray] = {}
-        by_eye: dict[str, list] = {}
-        min_sides = min_sides or {}
-        for key, t in tracker.trackers.items():
-            marker, eye = key
-            rect = t.window(None, min_side=min_sides.get(key, MIN_WINDOW_PX))
-            if rect[2] >= W and rect[3] >= H:  # no track: whole image, once per eye
-                if eye not in full:
-                    full[eye] = plant.capture(eye, (0, 0, W, H), 1).image
-            else:
-                by_eye.setdefault(eye, []).append((marker, rect))
-        windows = {}
-        for eye, items in by_eye.items():
-            for group in _overlapping(items):
-                if len(group) == 1:
-                    u0, v0, w, h = group[0][1]
-                else:  # their bounding box
-                    u0, v0 = min(r[0] for _, r in group), min(r[1] for _, r in group)
-                    w = max(r[0] + r[2] for _, r in group) - u0
-                    h = max(r[1] + r[3] for _, r in group) - v0
-                img = plant.capture(eye, (u0, v0, w, h), self.k).image
-                for marker, _ in group:
-                    windows[(marker, eye)] = (img, (u0, v0))
-        return {"left": full.get("left"), "right": full.get("right"), "windows": windows}
-
-
-def _overlapping(items: list) -> list[list]:
-    """Group (marker, rect) pairs of one eye whose rectangles overlap (at most two here):
-    overlapping windows are rendered once, as their bounding box."""
-    if len(items) == 2:
-        (_, a), (_, b) = items
-        if a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3]:
-            return [items]
-    return [[it] for it in items]
-
-
-#: read_rects's entry where the tracker got no image.
-_NAN_RECT = (np.nan,) * 5
-
 #: (2, 4) features of no marker: what a period's outputs start from.
 _NAN_FEATURES = np.full((2, 4), np.nan)
-
-#: Command-line names of the readouts.
-READOUTS = {"full": lambda k: FullFrames(), "windows": lambda k: Windows(k)}
 
 
 @dataclass
@@ -196,24 +99,6 @@ class Percept:
     images: dict = field(default_factory=dict, repr=False)
 
 
-def read_rects(images: dict, k: int, width: int, height: int) -> np.ndarray:
-    """``(u0, v0, w, h, k)`` per [marker, eye] of what the tracker read, shape (2, 2, 5).
-
-    ``images`` are a readout's ``capture`` result: a window entry wins over the eye's full
-    frame (read at k = 1); NaN where the tracker got no image.
-    """
-    windows = images.get("windows") or {}
-    rows = []
-    for marker in ("hand", "target"):
-        for eye in ("left", "right"):
-            if (marker, eye) in windows:
-                img, (u0, v0) = windows[(marker, eye)]
-                rows.append((u0, v0, img.shape[1], img.shape[0], k))
-            else:
-                rows.append(_NAN_RECT if images.get(eye) is None else (0, 0, width, height, 1))
-    return np.array(rows, dtype=float).reshape(2, 2, 5)
-
-
 def servo_smoother() -> FeatureSmoother:
     """The smoother tuned for the loop's own features (pixels, one frame = 1/30 s).
 
@@ -243,11 +128,8 @@ class Perception(Protocol):
 
     time_s: dict[str, float]
 
-    def step(self, plant: HandEyePlant, head_state=None) -> Percept:
+    def step(self, plant: HandEyePlant) -> Percept:
         """Perceive one period."""
-
-    def hold(self) -> None:
-        """Command: arm and cameras hold still from now on (every feature stands still)."""
 
     def expect_motion(self) -> None:
         """Command: a new motion starts now; the features' velocities are unknown again."""
@@ -274,13 +156,18 @@ class StereoPerception:
     corrupt : callable, optional
         ``corrupt(k, raw) -> raw``: noise and faults applied to the raw (2, 4) features
         (e.g. :class:`lvs.runtime.faults.FeatureCorruption`); default none.
+    head_state : callable, optional
+        ``() -> (alpha, head, E)`` or None, read every period: the measured camera angles,
+        baseline centre and half baseline that refine the ring's centre
+        (:class:`lvs.vision.stereo.StereoTracker`); default none (line of sight).
     """
 
     def __init__(self, readout: Readout, tracker: StereoTracker,
                  smoothers: Sequence[FeatureSmoother] | None = None,
                  markers: Sequence[str] = ("hand", "target"),
-                 corrupt: Corruption | None = None) -> None:
-        self.readout, self.tracker = readout, tracker
+                 corrupt: Corruption | None = None,
+                 head_state: Callable[[], tuple | None] | None = None) -> None:
+        self.readout, self.tracker, self.head_state = readout, tracker, head_state
         self.smoothers = list(smoothers) if smoothers is not None else [servo_smoother(), servo_smoother()]
         self.markers = tuple(markers)
         self._corrupt = corrupt
@@ -296,8 +183,8 @@ class StereoPerception:
             if sm.lost:
                 sm.reset()
 
-    def step(self, plant: HandEyePlant, head_state=None) -> Percept:
-        """Perceive one period. ``head_state = (alpha, head, E)`` refines the ring centre.
+    def step(self, plant: HandEyePlant) -> Percept:
+        """Perceive one period.
 
         Adds the wall time of its three stages to :attr:`time_s` (``readout``, the rendering
         included; ``track``; ``smooth``: the corruption, the smoothing and the smoothers'
@@ -309,7 +196,7 @@ class StereoPerception:
         t1 = time.perf_counter()
         frames = self.readout.capture(plant, self.tracker, self._window_sides())
         t2 = time.perf_counter()
-        feats = self.tracker.update(**frames, head_state=head_state)
+        feats = self.tracker.update(**frames, head_state=self.head_state() if self.head_state else None)
         t3 = time.perf_counter()
         self.time_s["readout"] += t2 - t1
         self.time_s["track"] += t3 - t2
@@ -333,7 +220,7 @@ class StereoPerception:
         for name, sm in zip(("hand", "target"), self.smoothers, strict=True):
             if not sm.initialised or sm.lost:
                 continue
-            var = sm.kf.P.diagonal()  # (uL, uR, vL, vR, then the velocities) [px^2]
+            var = sm.position_variance()  # (uL, uR, vL, vR) [px^2]
             for e, eye in enumerate(("left", "right")):
                 last = self.tracker.trackers[(name, eye)].last
                 if last is None:
@@ -349,10 +236,7 @@ class StereoPerception:
         smoothers' initial ``v0_sigma`` and the next windows are sized for it."""
         for sm in self.smoothers:
             if sm.initialised and not sm.lost:
-                n = sm.n
-                sm.kf.P[n:, :] = 0.0
-                sm.kf.P[:, n:] = 0.0
-                sm.kf.P[n:, n:] = np.eye(n) * sm.v0_sigma ** 2
+                sm.forget_velocity()
 
     def _smooth(self, raw: np.ndarray, t_start: float, **outputs) -> Percept:
         """Corrupt and smooth the raw (2, 4) features of this period; ``outputs``: the
@@ -380,14 +264,16 @@ class StereoPerception:
         coasting = " and ".join(name for name, state in zip(("hand", "target"), states, strict=True)
                                 if state == 1 and name in self.markers)
         state = np.array(states)
+        hold = self._hold_reason()
+        if hold:  # the arm and cameras hold still until it clears
+            self._hold()
         self.time_s["smooth"] += time.perf_counter() - t_start
-        return Percept(raw, smooth, lost, coasting, self._hold_reason(), state, predicted=predicted,
-                       **outputs)
+        return Percept(raw, smooth, lost, coasting, hold, state, predicted=predicted, **outputs)
 
-    def hold(self) -> None:
-        """Command: the loop holds arm and cameras still, so every feature stands still in the
-        images from now on and the smoothers coast without velocity
-        (:meth:`FeatureSmoother.hold`)."""
+    def _hold(self) -> None:
+        """The arm and cameras hold still while the estimates are inconsistent (``hold``), so
+        every feature stands still in the images from now on and the smoothers coast without
+        velocity (:meth:`FeatureSmoother.hold`)."""
         for sm in self.smoothers:
             if sm.initialised and not sm.lost:
                 sm.hold()
@@ -426,7 +312,7 @@ class PointPerception:
         self.k = 0
         self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0}
 
-    def step(self, plant: HandEyePlant, head_state=None) -> Percept:
+    def step(self, plant: HandEyePlant) -> Percept:
         """The reported centres of this period as (2, 4) raw = smoothed features."""
         t0 = time.perf_counter()
         frames = [plant.capture(side).points for side in ("left", "right")]
@@ -442,9 +328,6 @@ class PointPerception:
         lost = " and ".join(f"{name}: not seen" for m, name in enumerate(("hand", "target"))
                             if name in self.markers and not np.isfinite(raw[m]).all())
         return Percept(raw, raw.copy(), lost)
-
-    def hold(self) -> None:
-        """Nothing to hold: no state is carried between periods."""
 
     def expect_motion(self) -> None:
         """Nothing to expect: the centres are reported wherever they are."""

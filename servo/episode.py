@@ -35,7 +35,8 @@ from lvs.plant.pacing import Paced
 from lvs.plant.sim import HandEyeSim
 from lvs.runtime.faults import FeatureCorruption
 from lvs.runtime.log import RunLogWriter, load_log
-from lvs.runtime.perception import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, StereoPerception
+from lvs.runtime.perception import StereoPerception
+from lvs.runtime.readout import READOUTS, SUPERSAMPLE, WINDOW_FACTOR
 from lvs.servo.gaze import CameraTurn, GazeControl, GazeOff, NeckGaze
 from lvs.servo.laws import ConventionalVS, LinearVS, Miscalibration, OnlineLVS
 from lvs.servo.loop import LoopConfig, ServoLoop, image_error_px
@@ -317,12 +318,6 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                              joint_upper=g.joint_upper, dt=plant.FRAME_DT)
             with RunLogWriter(str(Path(out_dir) / "run.npz"), kind="servo", geometry=g, camera=camera,
                               seed=spec.loop.seed, extra=spec.describe()) as log:
-                eyes = StereoPerception(READOUTS[spec.render](spec.supersample),
-                                        StereoTracker(camera, window_factor=spec.window_factor),
-                                        corrupt=FeatureCorruption(spec.loop.noise_px, spec.faults,
-                                                                  spec.loop.seed))
-                config = dataclasses.replace(spec.loop, planar=spec.scenario.planar)
-
                 head, E = g.head, g.E  # of a frozen geometry: not rebuilt every period
                 head.flags.writeable = False
 
@@ -330,8 +325,13 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                     alpha = plant.camera_angles()
                     return None if alpha is None else (alpha, head, E)
 
+                eyes = StereoPerception(READOUTS[spec.render](spec.supersample),
+                                        StereoTracker(camera, window_factor=spec.window_factor),
+                                        corrupt=FeatureCorruption(spec.loop.noise_px, spec.faults,
+                                                                  spec.loop.seed), head_state=head_state)
+                config = dataclasses.replace(spec.loop, planar=spec.scenario.planar)
                 loop = ServoLoop(plant, eyes, task, gaze, config, log, turn=spec.camera_turn,
-                                 faults=spec.faults, head_state=head_state, observer=observer)
+                                 faults=spec.faults, observer=observer)
                 # a paced run's schedule starts at its first step_frame: the first period (the
                 # search of the whole images, loading the compiled renderer) is not timed
                 try:

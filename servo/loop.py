@@ -1,45 +1,32 @@
-"""The image-in-the-loop servo: the one loop that owns the clock.
+"""The servo loop: the one loop that owns the clock, one control period as a diagram.
 
-One control period (the plant's ``FRAME_DT``, 1/30 s: the paper's frame rate), each stage
-a small block with named ports::
+One period (the plant's ``FRAME_DT``), each stage a small block with named ports::
 
-    perception.step(plant)          -> capture (full frames or windows), tracker, noise and
-                                       faults (seeded, given to perception at construction),
-                                       smoother: raw and smoothed features
-                                       (2, 4) = hand, target x (u^L, u^R, v^L, v^R) [px]
-    latency line                    -> the features of ``latency_frames`` periods ago
-    task.compute_control_law(m)     -> joint velocities u (3,)   (eq 7/8 or eq 14)
-    gaze.control(m) + turn.rates(t) -> camera velocities (3,)
-    gaze.neck_rate(m)               -> neck velocity (a plant with a neck and a gaze with one)
-    rules.judge(...)                -> Verdict: go on, hold, coast, or stop (lvs.servo.stop)
-    plant.set_*_velocities; log.append; plant.step_frame()
+    perception.step(plant)         -> Percept: raw and smoothed features, shape (2, 4) =
+                                      (hand, target) x (u^L, u^R, v^L, v^R) [px], and its state
+                                      (lost, coasting, hold); noise, faults and the head state
+                                      are perception's own inputs
+    latency line                   -> the smoothed features of ``latency_frames`` periods ago,
+                                      with the encoders: a Measurement
+    task.compute_control_law(m)    -> TaskResult: joint velocities u (3,) [rad/s] (eq 7/8 or 14)
+    gaze.control(m) + turn.rates(t) -> camera velocities w (3,) [rad/s]; gaze.neck_rate(m) the
+                                      neck's [rad/s] (a plant with a neck and a gaze with one)
+    supervisor.decide(...)         -> Command: the stop rules' verdict (servo.stop) turned into
+                                      what is sent, and whether the run halts
+    plant.set_*_velocities(cmd); log.append(...); plant.step_frame()
 
 The plant is anything that implements :class:`lvs.plant.interface.HandEyePlant` (the PyBullet
-simulator, the kinematic plant of :mod:`lvs.plant.kinematic`, either paced at wall-clock rate by
+simulator, the kinematic plant, either paced at wall-clock rate by
 :class:`lvs.plant.pacing.Paced`, or a real robot). The loop reads its encoders and cameras;
 ground truth (:class:`lvs.plant.interface.GroundTruth`) only to log it for evaluation, when the
-plant has it. The stop rules are :class:`lvs.servo.stop.StopRules`; on every stop the joint
-velocities are set to zero in the same period, before the plant steps again, and the plant
-is stepped one more frame at zero command to measure the arm's speed after the stop.
-
-While a marker is unmeasured and its smoother coasts (a short occlusion, a dropped frame,
-a rejected outlier), the arm and cameras keep the last command that measured features gave
-(through the joint-limit guard) instead of servoing on extrapolated features: the law on a
-prediction that ignores the arm's response is an open loop whose command drifts (measured:
-20 mm off the path in 10 frames), while the held command keeps the path's direction and
-matches the smoother's constant-velocity prediction. While one marker's track has
-restarted on a jump and the other is still coasting (:attr:`lvs.runtime.perception.Percept.hold`,
-e.g. after a camera jerk), the arm and cameras hold still and perception is told so
-(:meth:`~lvs.runtime.perception.StereoPerception.hold`): the hand-target difference is not
-a servo error then.
-
-With ``resume_on_reappear`` a lost marker does not stop the run: the arm and cameras hold
-still (zero commands) until the marker is measured again, then the servo resumes; if it
-never reappears the run ends at the timeout with ``feature_lost``.
+plant has it. On every stop the commands are zero in the same period, before the plant steps
+again, and the plant is stepped one more frame at zero command to measure the arm's speed
+after the stop.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections import deque
@@ -56,14 +43,19 @@ from lvs.servo.stop import (
     Convergence,
     SettledError,
     StopRules,
+    Verdict,
     image_error_px,
 )
-from lvs.servo.task import Measurement, all_finite, joint_limit_guard
+from lvs.servo.task import Measurement, ServoTask, TaskResult, all_finite
 
 if TYPE_CHECKING:  # the perception block (filterpy) is imported by whoever builds the loop
-    from lvs.runtime.perception import Perception
+    from lvs.runtime.perception import Percept, Perception
 
-__all__ = ["LoopConfig", "LoopOutcome", "ServoLoop", "image_error_px", "STOP_REASONS"]
+__all__ = ["LoopConfig", "LoopOutcome", "ServoLoop", "Supervisor", "Command", "image_error_px",
+           "STOP_REASONS"]
+
+_ZERO3 = np.zeros(3)
+_NAN3 = np.full(3, np.nan)
 
 
 @dataclass
@@ -112,7 +104,7 @@ class LoopConfig:
     def stop_rules(self) -> StopRules:
         """The :class:`lvs.servo.stop.StopRules` of this configuration."""
         return StopRules(self.convergence or SettledError(self.tol_px, self.hold_frames, planar=self.planar),
-                         self.diverge_px, self.latency_frames, self.resume_on_reappear)
+                         self.diverge_px, self.latency_frames, self.resume_on_reappear, self.planar)
 
 
 @dataclass
@@ -128,9 +120,93 @@ class LoopOutcome:
     joint_speed_after_stop_rad_s: float = 0.0
     time_s: dict[str, float] = field(default_factory=dict)
     """Wall time of the loop's stages over the run [s]: ``render`` (the plant's drawing),
-    ``readout`` (the rest of reading the cameras), ``track``, ``smooth``, ``control`` (law,
-    gaze and the stop rules), ``log``, ``physics`` (the plant's step, pacing included);
-    ``wall_time_s`` less their sum is the loop's own bookkeeping."""
+    ``readout`` (the rest of reading the cameras), ``track``, ``smooth``, ``control`` (latency
+    line, law, gaze and supervisor), ``log``, ``physics`` (the plant's step, pacing included),
+    and ``observe`` with an observer; ``wall_time_s`` less their sum is the loop's own
+    bookkeeping."""
+
+
+@dataclass(frozen=True)
+class Command:
+    """What one period sends to the plant, and why.
+
+    Attributes
+    ----------
+    u : ndarray, shape (3,)
+        Joint velocities [rad/s].
+    w : ndarray, shape (3,)
+        Camera velocities (pan left, pan right, tilt) [rad/s].
+    z : float
+        Neck velocity [rad/s].
+    verdict : Verdict
+        The stop rules' decision for the period.
+    halt : bool
+        The run ends after this period (a stop, or the clock's last period).
+    """
+
+    u: np.ndarray
+    w: np.ndarray
+    z: float
+    verdict: Verdict
+    halt: bool
+
+
+class Supervisor:
+    """The stop rules' verdict and the period's commands in, what is sent out.
+
+    - a stop (or the clock's last period) or a hold: zero commands;
+    - a coasting marker: the last command that measured features gave, through the task's
+      joint-limit guard at the measured joints (the law on a prediction that ignores the
+      arm's response is an open loop whose command drifts, while the held command keeps the
+      path's direction and matches the smoother's constant-velocity prediction);
+    - otherwise the commands as computed, any non-finite one zeroed.
+
+    Parameters
+    ----------
+    rules : lvs.servo.stop.StopRules
+    guard : callable
+        ``guard(u, joints) -> u`` for a held command (:meth:`lvs.servo.task.ServoTask.guard`).
+    """
+
+    def __init__(self, rules: StopRules, guard) -> None:
+        self.rules, self.guard = rules, guard
+        self.reset()
+
+    def reset(self) -> None:
+        """Start of a run: the rules' state, and no command measured yet."""
+        self.rules.reset()
+        self._held = (_ZERO3, _ZERO3, 0.0)
+
+    def decide(self, k: int, last: bool, t: float, p: Percept, result: TaskResult, m: Measurement,
+               w: np.ndarray, z: float) -> Command:
+        """The command of period ``k`` (``last``: the clock's final period)."""
+        v = self.rules.judge(k, last, t, p, result)
+        halt, u = bool(v.stop) or last, result.u
+        if v.coast and not halt:  # hold the last command measured features gave
+            u, w, z = self.guard(self._held[0], m.joints), self._held[1], self._held[2]
+        if halt or v.hold or not (all_finite(u) and all_finite(w)):
+            u = np.zeros(3)
+            w = np.zeros(3) if halt or v.hold else np.where(np.isfinite(w), w, 0.0)
+        if halt or v.hold or not math.isfinite(z):
+            z = 0.0
+        if not v.coast:
+            self._held = (u, w, z)
+        return Command(u, w, z, v, halt)
+
+
+class Stopwatch:
+    """Wall time per named stage [s], accumulated over a run: ``with watch("log"): ...``."""
+
+    def __init__(self) -> None:
+        self.s: dict[str, float] = {}
+
+    @contextlib.contextmanager
+    def __call__(self, stage: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.s[stage] = self.s.get(stage, 0.0) + time.perf_counter() - t0
 
 
 class ServoLoop:
@@ -142,36 +218,33 @@ class ServoLoop:
         Already at the start (joints, camera angles, target). Ground truth is logged when it
         also implements :class:`lvs.plant.interface.GroundTruth`.
     perception : lvs.runtime.perception.Perception
-        Capture, tracker and smoothers, with the episode's noise and faults as its
-        corruption (:class:`lvs.runtime.faults.FeatureCorruption`).
+        Capture, tracker and smoothers, with the episode's noise, faults and head state.
     task : lvs.servo.task.ServoTask
     gaze : lvs.servo.gaze.GazeControl, GazeOff or NeckGaze
-        A gaze with a ``neck_rate`` (:class:`lvs.servo.gaze.NeckGaze`) needs a plant with a neck
-        (:class:`lvs.plant.interface.NeckPlant`); the neck angle is logged whenever the plant has one.
+        A gaze with a ``neck_rate`` (:class:`lvs.servo.gaze.NeckGaze`) needs a plant with a
+        neck (:class:`lvs.plant.interface.NeckPlant`); the neck angle is logged whenever the
+        plant has one.
     config : LoopConfig
-    log : lvs.runtime.log.RunLogWriter or MemoryLog
+    log : lvs.runtime.log.RunLogWriter or lvs.runtime.log.MemoryLog
     turn : lvs.servo.gaze.CameraTurn, optional
         Pan disturbance no law is told about.
     faults : sequence of fault objects, optional
         Their plant-side ``before_frame(k, plant)`` is called before each period is perceived
-        (scene faults need the simulator's scene methods, :mod:`lvs.runtime.faults`); their events
-        are collected at the end.
-    head_state : callable, optional
-        ``() -> (alpha, head, E)`` for the tracker's ring normal; default none (line of sight).
+        (scene faults need the simulator's scene, :mod:`lvs.runtime.faults`); their events
+        are collected with the stop rules'.
     observer : object, optional
         ``observe(k, plant, percept, frame, events)`` after each period is logged (``frame``:
         the log's fields of the period; ``events``: every event so far, ``[[t_s, text], ...]``),
-        e.g. :class:`lvs.studies.video.VideoObserver`; its owner closes it. Nothing is called
-        without one.
+        e.g. :class:`lvs.studies.video.VideoObserver`; its owner closes it.
     """
 
-    def __init__(self, plant: HandEyePlant, perception: Perception, task, gaze, config: LoopConfig,
-                 log, turn=None, faults=(), head_state=None, observer=None) -> None:
+    def __init__(self, plant: HandEyePlant, perception: Perception, task: ServoTask, gaze,
+                 config: LoopConfig, log, turn=None, faults=(), observer=None) -> None:
         self.plant, self.perception, self.task, self.gaze = plant, perception, task, gaze
-        self.config, self.log = config, log
-        self.turn, self.faults, self.head_state = turn, list(faults), head_state
+        self.config, self.log, self.turn, self.faults = config, log, turn, list(faults)
         self.observer = observer
         self.rules = config.stop_rules()
+        self.supervisor = Supervisor(self.rules, task.guard)
         self.truth = plant if isinstance(plant, GroundTruth) else None
         self.neck = plant if isinstance(plant, NeckPlant) else None
         self.neck_rate = getattr(gaze, "neck_rate", None)
@@ -179,12 +252,59 @@ class ServoLoop:
             raise TypeError(f"{type(gaze).__name__} turns the neck, but the plant "
                             f"{type(plant).__name__} has none (lvs.plant.interface.NeckPlant)")
 
-    def _guard(self, u: np.ndarray, joints: np.ndarray) -> np.ndarray:
-        """The task's joint-limit guard on a held command (measured joints)."""
-        lo, hi = getattr(self.task, "joint_lower", None), getattr(self.task, "joint_upper", None)
-        if lo is None or not np.all(np.isfinite(joints)):
-            return u if lo is None else np.zeros(3)
-        return joint_limit_guard(u, joints, lo, hi, self.task.dt)[0]
+    def run(self) -> LoopOutcome:
+        """Run until a stop condition; return the outcome (the log holds every period)."""
+        plant, watch, dt = self.plant, Stopwatch(), self.plant.FRAME_DT
+        n_max = int(round(self.config.max_time_s / dt))
+        delay: deque = deque(maxlen=self.config.latency_frames + 1)
+        self._reset()
+        seen0, render0, wall0 = dict(self.perception.time_s), RENDER_CLOCK["wall_s"], time.perf_counter()
+        for k in range(n_max + 1):
+            t = k * dt
+            for fault in self.faults:
+                fault.before_frame(k, plant)
+            p = self.perception.step(plant)
+            with watch("control"):
+                if self.rules.wait_for(k, t, p.lost):
+                    self.perception.restart_lost()
+                    delay.clear()
+                delay.append(p.smooth)
+                m = self._measurement(delay[0])
+                result = self.task.compute_control_law(m)
+                w = self.gaze.control(m) + (self.turn.rates(t) if self.turn is not None else 0.0)
+                z = self.neck_rate(m) if self.neck_rate is not None else 0.0
+                cmd = self.supervisor.decide(k, k == n_max, t, p, result, m, w, z)
+                self._send(cmd)
+            with watch("log"):
+                frame = self._log(t, m, p, cmd)
+            if self.observer is not None:
+                self._observe(k, p, frame, watch)
+            if cmd.halt:
+                break
+            with watch("physics"):
+                plant.step_frame()
+        return self._finish(k, cmd.verdict, watch, seen0, render0, wall0)
+
+    def _reset(self) -> None:
+        self.task.reset()
+        self.gaze.reset()
+        self.supervisor.reset()
+        for fault in self.faults:
+            if hasattr(fault, "reset"):
+                fault.reset()
+        self._n_logged = 0       # events written to the log so far
+        self._unclocked = 0.0    # render time of the observer, not of the loop
+
+    def _measurement(self, seen: np.ndarray) -> Measurement:
+        """The law's input: features (2, 4) [px] from the latency line, and the encoders."""
+        alpha = self.plant.camera_angles()
+        return Measurement(seen[0], seen[1], _NAN3 if alpha is None else alpha, self.plant.joint_angles())
+
+    def _send(self, cmd: Command) -> None:
+        self.plant.set_joint_velocities(cmd.u)
+        self.plant.set_camera_velocities(cmd.w)
+        if self.neck is not None:
+            self.neck.set_neck_velocity(cmd.z)
 
     def _events(self) -> list[list]:
         """The stop rules' and the faults' events so far, ``[[t_s, text], ...]`` in time order."""
@@ -203,108 +323,48 @@ class ServoLoop:
                     truth_hand=hand, truth_target=target, truth_hand_px=stereo_px(g, hand),
                     truth_target_px=stereo_px(g, target))
 
-    def run(self) -> LoopOutcome:
-        """Run until a stop condition; return the outcome (the log holds every period)."""
-        plant, cfg, rules = self.plant, self.config, self.rules
-        dt = plant.FRAME_DT
-        n_max = int(round(cfg.max_time_s / dt))
-        delay: deque = deque(maxlen=cfg.latency_frames + 1)
-        verdict = None
-        u_last = w_last = np.zeros(3)    # the last command computed from measured features
-        z_last = 0.0
-        n_logged = 0                     # events written to the log so far
-        unclocked = 0.0                  # render time of the observer, not of the loop
-        clock = time.perf_counter
-        spent = dict.fromkeys(("control", "log", "physics"), 0.0)
-        seen0, render0 = dict(self.perception.time_s), RENDER_CLOCK["wall_s"]
-        wall0 = clock()
-        self.task.reset()
-        self.gaze.reset()
-        rules.reset()
+    def _log(self, t: float, m: Measurement, p: Percept, cmd: Command) -> dict:
+        """Append the period to the log; events reach it as they happen (a kill keeps them)."""
+        raw, smooth = p.raw, p.smooth
+        frame = dict(
+            t=t, joints=m.joints, joint_velocity_cmd=cmd.u, camera_angles=m.camera_angles,
+            neck_angle=self.neck.neck_angle() if self.neck is not None else np.nan,
+            hand_raw=raw[0], hand_smooth=smooth[0], target_raw=raw[1], target_smooth=smooth[1],
+            hand_valid=all_finite(raw[0]) and all_finite(smooth[0]),
+            target_valid=all_finite(raw[1]) and all_finite(smooth[1]),
+            cameras_moving=bool(any(cmd.w.tolist()) or cmd.z != 0), marker_state=p.marker_state,
+            blob_state=p.blob_state, window_px=p.window_px, predicted_px=p.predicted, **self._truth_row())
+        n_events = len(self.rules.events)
         for fault in self.faults:
-            if hasattr(fault, "reset"):
-                fault.reset()
-        nan3 = np.full(3, np.nan)
-        for k in range(n_max + 1):
-            t = k * dt
-            for fault in self.faults:
-                fault.before_frame(k, plant)
-            p = self.perception.step(plant, self.head_state() if self.head_state else None)
-            t_control = clock()
-            raw, smooth = p.raw, p.smooth
-            if rules.wait_for(k, t, p.lost):
-                self.perception.restart_lost()
-                delay.clear()
-            delay.append(smooth)
-            seen = delay[0]
-            alpha = plant.camera_angles()
-            m = Measurement(seen[0], seen[1], nan3 if alpha is None else alpha, plant.joint_angles())
-            u = self.task.compute_control_law(m)
-            w = self.gaze.control(m) + (self.turn.rates(t) if self.turn is not None else 0.0)
-            z = self.neck_rate(m) if self.neck_rate is not None else 0.0
-            err = image_error_px(smooth, cfg.planar)
-            verdict = rules.judge(k, k == n_max, t, p, self.task, err)
-            if verdict.hold_perception:
-                self.perception.hold()  # nothing moves until the next command
-            halt = bool(verdict.stop) or k == n_max
-            if verdict.coast and not halt:  # hold the last command measured features gave
-                u, w, z = self._guard(u_last, m.joints), w_last, z_last
-            if halt or verdict.hold or not (all_finite(u) and all_finite(w)):
-                u = np.zeros(3)
-                w = np.zeros(3) if halt or verdict.hold else np.where(np.isfinite(w), w, 0.0)
-            if halt or verdict.hold or not math.isfinite(z):
-                z = 0.0
-            if not verdict.coast:
-                u_last, w_last, z_last = u, w, z
-            plant.set_joint_velocities(u)
-            plant.set_camera_velocities(w)
-            if self.neck is not None:
-                self.neck.set_neck_velocity(z)
-            t_log = clock()
-            spent["control"] += t_log - t_control
-            frame = dict(
-                t=t, joints=m.joints, joint_velocity_cmd=u, camera_angles=alpha,
-                neck_angle=self.neck.neck_angle() if self.neck is not None else np.nan,
-                hand_raw=raw[0], hand_smooth=smooth[0], target_raw=raw[1], target_smooth=smooth[1],
-                hand_valid=all_finite(raw[0]) and all_finite(smooth[0]),
-                target_valid=all_finite(raw[1]) and all_finite(smooth[1]),
-                cameras_moving=bool(any(w.tolist()) or z != 0), marker_state=p.marker_state,
-                blob_state=p.blob_state, window_px=p.window_px, predicted_px=p.predicted,
-                **self._truth_row())
-            n_events = len(rules.events)
-            for fault in self.faults:
-                n_events += len(fault.events)
-                if getattr(fault, "position", None) is not None:  # a sphere in the scene
-                    frame[f"{fault.kind}_position"] = fault.position
-            self.log.append(**frame)
-            if n_events != n_logged:  # events reach the log as they happen (a kill keeps them)
-                n_logged = n_events
-                self.log.update_extra(events=self._events())
-            t_physics = clock()
-            spent["log"] += t_physics - t_log
-            if self.observer is not None:
-                render_before = RENDER_CLOCK["wall_s"]
-                self.observer.observe(k, plant, p, frame, self._events())
-                observed = clock() - t_physics
-                spent["observe"] = spent.get("observe", 0.0) + observed
-                unclocked += RENDER_CLOCK["wall_s"] - render_before  # not the loop's render
-                t_physics += observed
-            if halt:
-                break
-            plant.step_frame()
-            spent["physics"] += clock() - t_physics
-        stop, text = verdict.stop or "timeout", verdict.text
-        wall = clock() - wall0
-        render = RENDER_CLOCK["wall_s"] - render0 - unclocked
+            n_events += len(fault.events)
+            if getattr(fault, "position", None) is not None:  # a sphere in the scene
+                frame[f"{fault.kind}_position"] = fault.position
+        self.log.append(**frame)
+        if n_events != self._n_logged:
+            self._n_logged = n_events
+            self.log.update_extra(events=self._events())
+        return frame
+
+    def _observe(self, k: int, p: Percept, frame: dict, watch: Stopwatch) -> None:
+        render_before = RENDER_CLOCK["wall_s"]
+        with watch("observe"):
+            self.observer.observe(k, self.plant, p, frame, self._events())
+        self._unclocked += RENDER_CLOCK["wall_s"] - render_before  # the observer's, not the loop's
+
+    def _finish(self, k: int, verdict: Verdict, watch: Stopwatch, seen0: dict, render0: float,
+                wall0: float) -> LoopOutcome:
+        """Close the run: the stage times, one frame at zero command (how fast is the arm still
+        moving?), the stop in the log."""
+        dt, wall = self.plant.FRAME_DT, time.perf_counter() - wall0
+        render = RENDER_CLOCK["wall_s"] - render0 - self._unclocked
         seen = {key: v - seen0[key] for key, v in self.perception.time_s.items()}
         spent = {"render": render, "readout": seen["readout"] - render, "track": seen["track"],
-                 "smooth": seen["smooth"], **spent}
-        plant.step_frame()  # one frame at zero command: how fast is the arm still moving?
-        after = float(np.max(np.abs(plant.joint_velocities())))
-        every = self._events()
-        events = [tuple(e) for e in every]
+                 "smooth": seen["smooth"], "control": 0.0, "log": 0.0, "physics": 0.0, **watch.s}
+        self.plant.step_frame()
+        after = float(np.max(np.abs(self.plant.joint_velocities())))
+        stop, every = verdict.stop or "timeout", self._events()
         self.log.update_extra(events=every, stop_reason=stop, stop_frame=k, stop_time_s=round(k * dt, 6))
         self.log.flush()
         return LoopOutcome(stop_reason=stop, frames=k + 1, sim_time_s=k * dt, wall_time_s=wall,
-                           reason_text=text, events=events, joint_speed_after_stop_rad_s=after,
-                           time_s=spent)
+                           reason_text=verdict.text, events=[tuple(e) for e in every],
+                           joint_speed_after_stop_rad_s=after, time_s=spent)

@@ -1,9 +1,9 @@
 """The stop rules of :class:`lvs.servo.loop.ServoLoop`: one small block, one verdict per period.
 
-Inputs per period: the percept (lost, coasting, hold), the task's validity and flags, the
-measured image error (:func:`image_error_px`). Output: a :class:`Verdict`, the stop reason
-(``""`` while the run goes on) and whether the arm and cameras hold still or coast on the
-last command. The reasons, in the order they are tested:
+Inputs per period: the percept (lost, coasting, hold; its smoothed features give the
+measured image error, :func:`image_error_px`) and the task's result (validity, flags).
+Output: a :class:`Verdict`, the stop reason (``""`` while the run goes on) and whether the
+arm and cameras hold still or coast on the last command. The reasons, in the order they are tested:
 
 ``feature_lost``  a marker lost beyond what the smoother coasts (or never measured again
                   while the loop waits for it, ``resume_on_reappear``);
@@ -236,16 +236,12 @@ class Verdict:
         Arm and cameras hold still (zero commands) this period.
     coast : bool
         A marker is coasting: keep the last command measured features gave.
-    hold_perception : bool
-        Holding while the estimates are inconsistent (:attr:`Percept.hold`): the loop
-        commands perception to hold too.
     """
 
     stop: str = ""
     text: str = ""
     hold: bool = False
     coast: bool = False
-    hold_perception: bool = False
 
 
 #: The verdict of a period that goes on (a frozen value, shared).
@@ -265,11 +261,13 @@ class StopRules:
     resume_on_reappear : bool
         A lost marker holds the arm still instead of stopping; the servo resumes when it is
         measured again.
+    planar : bool
+        The measured error of :func:`image_error_px` (divergence, :class:`MeanBelow`).
     """
 
     def __init__(self, convergence: Convergence, diverge_px: float = 60.0, latency_frames: int = 0,
-                 resume_on_reappear: bool = False) -> None:
-        self.convergence, self.diverge_px = convergence, float(diverge_px)
+                 resume_on_reappear: bool = False, planar: bool = True) -> None:
+        self.convergence, self.diverge_px, self.planar = convergence, float(diverge_px), planar
         self.latency_frames, self.resume_on_reappear = int(latency_frames), bool(resume_on_reappear)
         self.reset()
 
@@ -297,15 +295,17 @@ class StopRules:
             self.convergence.reset()  # convergence is judged on frames after the resumption
         return False
 
-    def judge(self, k: int, last: bool, t: float, percept, task, err: float) -> Verdict:
-        """The verdict of period ``k`` (``last``: the final period of the clock)."""
+    def judge(self, k: int, last: bool, t: float, percept, result) -> Verdict:
+        """The verdict of period ``k`` (``last``: the final period of the clock) on its percept
+        and the task's :class:`lvs.servo.task.TaskResult`."""
+        err = image_error_px(percept.smooth, self.planar)
         if self.first_err is None and math.isfinite(err):
             self.first_err = err
-        v = self._judge(k, last, t, percept, task, err)
+        v = self._judge(k, last, t, percept, result, err)
         self._holding = v.hold and bool(percept.hold)
-        return Verdict(v.stop, v.text, v.hold, v.coast, True) if self._holding else v
+        return v
 
-    def _judge(self, k, last, t, p, task, err) -> Verdict:
+    def _judge(self, k, last, t, p, result, err) -> Verdict:
         if p.lost and not self.resume_on_reappear:
             return Verdict("feature_lost", p.lost)
         if self.waiting:
@@ -317,9 +317,9 @@ class StopRules:
             return Verdict(hold=True)
         if p.coasting:
             return Verdict(coast=True)
-        if not task.valid:
-            return Verdict("feature_lost", task.reason) if k >= self.fill_until else Verdict(hold=True)
-        if "joint_limit" in task.flags:
+        if not result.valid:
+            return Verdict("feature_lost", result.reason) if k >= self.fill_until else Verdict(hold=True)
+        if "joint_limit" in result.flags:
             return Verdict("joint_limit", "a joint reached its limit")
         if self.first_err is not None and err > max(self.diverge_px, 3 * self.first_err):
             return Verdict("diverged", f"image error grew to {err:.1f} px")

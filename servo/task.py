@@ -9,11 +9,11 @@ or :class:`lvs.servo.laws.ConventionalVS`) for the error ``e`` and the unit-gain
 its limit within one frame.
 
 Non-finite inputs (a feature lost, an angle reading absent where the law needs it) and
-non-finite or singular law outputs never become a command: the task returns **zero joint
-velocities**, sets :attr:`ServoTask.valid` to False and names the reason in
-:attr:`ServoTask.flags` (``"invalid_input"``). It does not raise, so the loop can keep its
-clock and decide (``feature_lost``) from the flag. Laws themselves raise
-:class:`ServoInputError`; the task is the one place that turns it into a zero command.
+non-finite or singular law outputs never become a command: the task returns a
+:class:`TaskResult` with **zero joint velocities**, ``valid`` False and the reason named
+(flag ``"invalid_input"``). It does not raise, so the loop keeps its clock and the stop rules
+decide (``feature_lost``) from the result. Laws themselves raise :class:`ServoInputError`;
+the task is the one place that turns it into a zero command.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import numpy as np
 from lvs.plant.interface import rate_within
 
 __all__ = ["all_finite", "Measurement", "ServoError", "ServoInputError", "AdaptiveGain", "adaptive_gain",
-           "saturate", "joint_limit_guard", "ServoTask", "Law", "LAMBDA"]
+           "saturate", "joint_limit_guard", "ServoTask", "TaskResult", "Law", "LAMBDA"]
 
 #: The servo gain lambda [1/s] of the laws (eq 7, 8, 14), the one default of ``ServoTask``,
 #: ``EpisodeSpec``, ``lvs servo --gain`` and the Sec 4 basin simulation.
@@ -221,6 +221,36 @@ def _guard(u: list[float], j: list[float], lower: list[float], upper: list[float
     return [rate_within(ui, ji, lw, hi, dt) for ui, ji, lw, hi in zip(u, j, lower, upper, strict=True)]
 
 
+@dataclass(frozen=True)
+class TaskResult:
+    """What :meth:`ServoTask.compute_control_law` gives for one period.
+
+    Attributes
+    ----------
+    u : ndarray, shape (3,)
+        Joint velocities [rad/s]; zero when the input was invalid.
+    error : ndarray
+        The law's error e (L-VS: e_V, 2 or 3 entries [rad], or with ``R_px`` I - I_d, 4
+        entries [px]; C-VS: I - I_d, 4 normalised entries). NaN-filled when the input was
+        invalid.
+    lambda_value : float
+        The gain used (0 when the input was invalid).
+    valid : bool
+        False if the period's input gave no command.
+    flags : frozenset of str
+        Any of ``"saturated"``, ``"joint_limit"``, ``"invalid_input"``.
+    reason : str
+        One-line text of the :class:`ServoInputError`, or "".
+    """
+
+    u: np.ndarray
+    error: np.ndarray
+    lambda_value: float
+    valid: bool
+    flags: frozenset = frozenset()
+    reason: str = ""
+
+
 class ServoTask:
     """One law, a gain, saturation and the joint-limit guard; one call per period.
 
@@ -238,20 +268,6 @@ class ServoTask:
     dt : float
         Control period [s] (1/30, the paper's frame rate).
 
-    Attributes (outputs of the last period)
-    ----------
-    error : ndarray
-        The law's error e (L-VS: e_V, 2 or 3 entries [rad], or with ``R_px`` I - I_d, 4
-        entries [px]; C-VS: I - I_d, 4 normalised entries). NaN-filled when the input was
-        invalid.
-    lambda_value : float
-        lambda used (0 when the input was invalid).
-    valid : bool
-        False if the period's input gave no command (then ``u`` was zero).
-    flags : frozenset of str
-        Any of ``"saturated"``, ``"joint_limit"``, ``"invalid_input"``.
-    reason : str
-        One-line text of the last :class:`ServoInputError`, or "".
     """
 
     def __init__(self, law: Law, lambda_: float | AdaptiveGain = LAMBDA,
@@ -273,19 +289,24 @@ class ServoTask:
         self.reset()
 
     def reset(self) -> None:
-        """Clear the outputs and the law's state (e.g. C-VS's frozen angle reading)."""
-        self.error = np.full(self.law.error_size, np.nan)
-        self.lambda_value = 0.0
-        self.valid = False
-        self.flags: frozenset[str] = frozenset()
-        self.reason = ""
+        """A new episode: clear the law's state (e.g. C-VS's frozen angle reading)."""
         self.law.reset()
+
+    def guard(self, u: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        """The joint-limit guard on a command computed earlier (a held one), at the measured
+        ``joints``: :func:`joint_limit_guard`, or zero when the joints are not finite; ``u``
+        as it is without limits."""
+        if self.joint_lower is None:
+            return u
+        if not all_finite(joints):
+            return np.zeros(3)
+        return joint_limit_guard(u, joints, self.joint_lower, self.joint_upper, self.dt)[0]
 
     def _gain(self, step_inf: float) -> float:
         return float(self.lambda_(step_inf)) if callable(self.lambda_) else float(self.lambda_)
 
-    def compute_control_law(self, m: Measurement) -> np.ndarray:
-        """Joint velocities (3,) [rad/s] for this period; zero if the input is invalid.
+    def compute_control_law(self, m: Measurement) -> TaskResult:
+        """This period's joint velocities (3,) [rad/s], zero if the input is invalid.
 
         ``u = sat(lambda(||u1||_inf) u1)`` with ``u1 = law.control(m, 1)`` (the law's
         equation at unit gain, e.g. ``-R e_V`` for eq 7), then the joint-limit guard.
@@ -300,10 +321,8 @@ class ServoTask:
                 raise ServoInputError("joint readings are not finite: the joint-limit guard "
                                       "cannot act")
         except ServoInputError as exc:
-            self.error = np.full(self.law.error_size, np.nan)
-            self.lambda_value, self.valid = 0.0, False
-            self.flags, self.reason = frozenset({"invalid_input"}), str(exc)
-            return np.zeros(3)
+            return TaskResult(np.zeros(3), np.full(self.law.error_size, np.nan), 0.0, False,
+                              frozenset({"invalid_input"}), str(exc))
         # saturate and guard (the functions above) on the command's numbers: one array at the end
         lam = self._gain(max(map(abs, u1)) if u1 else 0.0)
         u = [lam * x for x in u1]
@@ -317,6 +336,4 @@ class ServoTask:
             if guarded != u:
                 u = guarded
                 flags.append("joint_limit")
-        self.error, self.lambda_value, self.valid = e, lam, True
-        self.flags, self.reason = frozenset(flags), ""
-        return np.array(u)
+        return TaskResult(np.array(u), e, lam, True, frozenset(flags))

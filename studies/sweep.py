@@ -68,7 +68,7 @@ from lvs.calibration.maps import PAPER_REGION_DEG, load_map
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
 from lvs.runtime.faults import parse_faults
-from lvs.runtime.perception import SUPERSAMPLE, WINDOW_FACTOR
+from lvs.runtime.readout import SUPERSAMPLE, WINDOW_FACTOR
 from lvs.servo.episode import EpisodeSpec, run_episode
 from lvs.servo.gaze import CameraTurn
 from lvs.servo.laws import parse_miscalibration

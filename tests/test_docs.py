@@ -20,7 +20,8 @@ def prose(source: str) -> list[tuple[int, str]]:
     """(line, text) of every docstring and comment of a module's source: every bare string
     statement (module, class and function docstrings, and attribute docstrings) and every comment."""
     out = [(n.lineno, n.value.value) for n in ast.walk(ast.parse(source))
-           if isinstance(n, ast.Expr) and isinstance(n.value, ast.Constant) and isinstance(n.value.value, str)]
+           if isinstance(n, ast.Expr) and isinstance(n.value, ast.Constant)
+           and isinstance(n.value.value, str)]
     for tok in tokenize.generate_tokens(io.StringIO(source).readline):
         if tok.type == tokenize.COMMENT:
             out.append((tok.start[0], tok.string))

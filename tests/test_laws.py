@@ -107,21 +107,21 @@ def test_task_gives_zero_not_nan_on_invalid_input():
     task = ServoTask(law, lambda_=AdaptiveGain(4, 0.4, 30), joint_lower=G.joint_lower,
                      joint_upper=G.joint_upper)
     m = _measure(np.radians(A_DEG), _target(B_DEG))
-    assert task.valid is False  # nothing computed yet
-    u = task.compute_control_law(m)
-    assert task.valid and np.all(np.isfinite(u)) and np.any(u != 0)
+    r = task.compute_control_law(m)
+    assert r.valid and np.all(np.isfinite(r.u)) and np.any(r.u != 0) and not r.flags
     rng = np.random.default_rng(0)
     for _ in range(20):
         I = m.I_hand_px.copy()
         I[rng.integers(4)] = rng.choice([np.nan, np.inf, -np.inf])
         bad = Measurement(I, m.I_target_px, m.camera_angles, m.joints)
-        u = task.compute_control_law(bad)
-        assert np.array_equal(u, np.zeros(3))
-        assert not task.valid and "invalid_input" in task.flags
-        assert task.error.shape == (2,) and np.all(np.isnan(task.error))
+        r = task.compute_control_law(bad)
+        assert np.array_equal(r.u, np.zeros(3)) and r.lambda_value == 0.0 and r.reason
+        assert not r.valid and "invalid_input" in r.flags
+        assert r.error.shape == (2,) and np.all(np.isnan(r.error))
     cvs = ServoTask(ConventionalVS(G, CAM))
     nan_angles = Measurement(m.I_hand_px, m.I_target_px, np.full(3, np.nan), m.joints)
-    assert np.array_equal(cvs.compute_control_law(nan_angles), np.zeros(3)) and not cvs.valid
+    r = cvs.compute_control_law(nan_angles)
+    assert np.array_equal(r.u, np.zeros(3)) and not r.valid
 
 
 def test_task_gain_on_infinity_norm_of_step():
@@ -130,9 +130,10 @@ def test_task_gain_on_infinity_norm_of_step():
     task = ServoTask(law, lambda_=gain)
     m = _measure(np.radians(A_DEG), _target(B_DEG))
     u1 = law.control(m, 1.0)
-    u = task.compute_control_law(m)
-    assert task.lambda_value == pytest.approx(gain(np.max(np.abs(u1))))
-    assert u == pytest.approx(task.lambda_value * u1)
+    r = task.compute_control_law(m)
+    assert r.lambda_value == pytest.approx(gain(np.max(np.abs(u1))))
+    assert r.u == pytest.approx(r.lambda_value * u1)
+    assert np.array_equal(r.error, law.error(m))
 
 
 def test_task_command_is_saturate_then_guard_on_arrays_bit_for_bit():
@@ -159,10 +160,10 @@ def test_task_command_is_saturate_then_guard_on_arrays_bit_for_bit():
         v = v * k if sat else v
         want = np.clip(v, np.minimum((lo - joints) / task.dt, 0.0), np.maximum((hi - joints) / task.dt, 0.0))
         acted = not np.array_equal(want, v)
-        got = task.compute_control_law(m)
-        assert np.array_equal(got, want) and got.dtype == want.dtype
-        assert task.flags == {name for name, on in (("saturated", sat), ("joint_limit", acted)) if on}
-        seen.add(task.flags)
+        r = task.compute_control_law(m)
+        assert np.array_equal(r.u, want) and r.u.dtype == want.dtype
+        assert r.flags == {name for name, on in (("saturated", sat), ("joint_limit", acted)) if on}
+        seen.add(r.flags)
     assert len(seen) == 4
 
 
@@ -175,11 +176,11 @@ def test_lvs_ignores_camera_angles_and_joints():
                 LinearVS(np.eye(3) + rng.normal(size=(3, 3)), camera=CAM)):
         u = law.control(m, 1.3)
         task = ServoTask(law)
-        ut = task.compute_control_law(m)
+        ut = task.compute_control_law(m).u
         for scrambled in (rng.normal(size=3), np.full(3, np.nan), np.array([1e9, -1e9, np.inf])):
             m2 = Measurement(m.I_hand_px, m.I_target_px, scrambled, rng.normal(size=3) * 5)
             assert np.array_equal(law.control(m2, 1.3), u)
-            assert np.array_equal(task.compute_control_law(m2), ut)
+            assert np.array_equal(task.compute_control_law(m2).u, ut)
 
 
 def test_lvs_error_is_binocular_difference_in_epipolar_plane():

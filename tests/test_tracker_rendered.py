@@ -8,7 +8,8 @@ from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
 from lvs.plant.kinematic import gaze_angles
 from lvs.plant.sim import HandEyeSim
-from lvs.runtime.perception import FullFrames, StereoPerception, Windows
+from lvs.runtime.perception import StereoPerception
+from lvs.runtime.readout import FullFrames, Windows
 from lvs.vision.stereo import StereoTracker
 
 G = Geometry()

@@ -154,6 +154,20 @@ class FeatureSmoother:
         zero the velocity estimate, keep the covariance, so that coasting predicts no motion."""
         self.kf.x[self.n:] = 0.0
 
+    def forget_velocity(self) -> None:
+        """A new motion starts (e.g. from rest) and the velocity is unknown again: its
+        covariance goes back to the start's ``v0_sigma^2 I``, uncorrelated with the position,
+        whose covariance stays."""
+        n = self.n
+        self.kf.P[n:, :] = 0.0
+        self.kf.P[:, n:] = 0.0
+        self.kf.P[n:, n:] = np.eye(n) * self.v0_sigma ** 2
+
+    def position_variance(self) -> np.ndarray:
+        """The variances of the position estimate, ``diag(P)[:n]`` [px^2] (after
+        :meth:`predict`: of the coming frame's prediction)."""
+        return self.kf.P.diagonal()[: self.n]
+
     def predict(self) -> None:
         """Make the coming frame's prediction now, ``x^- = F x``, ``P^- = F P F^T + Q``
         (filterpy's ``predict``), once: afterwards ``kf.x`` and ``kf.P`` are the prior, and the

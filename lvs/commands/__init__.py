@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from lvs.runtime.perception import SUPERSAMPLE
+from lvs.runtime.readout import SUPERSAMPLE
 
 
 def add_camera_options(p) -> None:

@@ -62,7 +62,7 @@ def run(args) -> int:
         progress_bar,
         record,
     )
-    from lvs.runtime.perception import READOUTS  # import cost: see lvs.commands
+    from lvs.runtime.readout import READOUTS  # import cost: see lvs.commands
 
     region = parse_region(args.region) if args.region else parse_region("j1=20:60")
     lo, hi = np.array(g.joint_lower), np.array(g.joint_upper)

@@ -1,0 +1,140 @@
+"""How the cameras are read each period: full frames, or supersampled windows around the markers.
+
+A readout's ``capture(plant, tracker, min_sides)`` returns the keyword arguments of
+:meth:`lvs.vision.stereo.StereoTracker.update`; :func:`read_rects` says what was read. This
+module imports neither the tracker nor the smoother, so the command line reads its defaults
+(:data:`SUPERSAMPLE`, :data:`WINDOW_FACTOR`) without loading them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+
+from lvs.plant.interface import HandEyePlant
+
+if TYPE_CHECKING:
+    from lvs.vision.stereo import StereoTracker
+
+__all__ = ["Readout", "FullFrames", "Windows", "READOUTS", "read_rects", "WINDOW_FACTOR", "MIN_WINDOW_PX",
+           "SUPERSAMPLE"]
+
+#: Side of the tracker's windows in units of the blob's size, for recording and servoing: a
+#: window's pixels do not depend on its size, so any window that holds the blob gives the
+#: same features, and a smaller one renders in less time. Measured on 60 episodes (random
+#: start-target pairs, turning cameras; ``lvs sweep --vary pair,camera_turn``): 1.5 gave the
+#: same stop reasons and final errors as 2.0 in 12 % less wall time; 1.25 no faster (the ring
+#: is cut by its window more often, which asks for a larger one).
+WINDOW_FACTOR = 1.5
+
+#: Smallest side of a tracking window [px] (that of :meth:`lvs.vision.blob.BlobTracker.window`).
+MIN_WINDOW_PX = 24
+
+#: Default ``k`` of the supersampled windows, for recording and servoing. Measured on the same
+#: 60 episodes: k = 2 halves the rendering and keeps final errors within 0.6 mm, but with the
+#: cameras turning only 25 % of them met the 0.02 px convergence test (98 % at k = 4).
+SUPERSAMPLE = 4
+
+
+class Readout(Protocol):
+    """How the cameras are read each period (full frames or windows)."""
+
+    name: str
+
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker,
+                min_sides: Mapping[tuple[str, str], int] | None = None) -> dict:
+        """Capture what the tracker needs; return keyword arguments of ``tracker.update``.
+        ``min_sides``: smallest window side per (marker, eye) [px] (windows only)."""
+
+
+@dataclass(frozen=True)
+class FullFrames:
+    """Read both whole images every period (TinyRenderer's all-or-nothing pixels)."""
+
+    name: str = "full"
+
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None) -> dict:
+        return {"left": plant.capture("left").image, "right": plant.capture("right").image}
+
+
+@dataclass(frozen=True)
+class Windows:
+    """Read only windows around the predicted markers, supersampled ``k x k``.
+
+    The simulator renders each window through an off-axis sub-frustum of the same camera and
+    box-filters it down to pixel size, so that its pixels integrate light like a real
+    camera's (``k = 1``: the plain crop of the full frame). Windows of one eye that overlap
+    (hand and target near convergence) are captured once, as their bounding box. Where
+    the tracker has no track it asks for the whole image, captured once per eye as a window
+    that covers it at ``k = 1``: drawn by the plant's window renderer like every other
+    window (measured: the simulator's compiled renderer draws a 320x240 image in 0.6 ms,
+    TinyRenderer's full frame takes 3.4 ms; the same pixels but for silhouette edges).
+    """
+
+    k: int = SUPERSAMPLE
+    name: str = "windows"
+
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None) -> dict:
+        W, H = plant.image_size
+        full: dict[str, np.ndarray] = {}
+        by_eye: dict[str, list] = {}
+        min_sides = min_sides or {}
+        for key, t in tracker.trackers.items():
+            marker, eye = key
+            rect = t.window(None, min_side=min_sides.get(key, MIN_WINDOW_PX))
+            if rect[2] >= W and rect[3] >= H:  # no track: whole image, once per eye
+                if eye not in full:
+                    full[eye] = plant.capture(eye, (0, 0, W, H), 1).image
+            else:
+                by_eye.setdefault(eye, []).append((marker, rect))
+        windows = {}
+        for eye, items in by_eye.items():
+            for group in _overlapping(items):
+                if len(group) == 1:
+                    u0, v0, w, h = group[0][1]
+                else:  # their bounding box
+                    u0, v0 = min(r[0] for _, r in group), min(r[1] for _, r in group)
+                    w = max(r[0] + r[2] for _, r in group) - u0
+                    h = max(r[1] + r[3] for _, r in group) - v0
+                img = plant.capture(eye, (u0, v0, w, h), self.k).image
+                for marker, _ in group:
+                    windows[(marker, eye)] = (img, (u0, v0))
+        return {"left": full.get("left"), "right": full.get("right"), "windows": windows}
+
+
+def _overlapping(items: list) -> list[list]:
+    """Group (marker, rect) pairs of one eye whose rectangles overlap (at most two here):
+    overlapping windows are rendered once, as their bounding box."""
+    if len(items) == 2:
+        (_, a), (_, b) = items
+        if a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3]:
+            return [items]
+    return [[it] for it in items]
+
+
+#: read_rects's entry where the tracker got no image.
+_NAN_RECT = (np.nan,) * 5
+
+#: Command-line names of the readouts.
+READOUTS = {"full": lambda k: FullFrames(), "windows": lambda k: Windows(k)}
+
+
+def read_rects(images: dict, k: int, width: int, height: int) -> np.ndarray:
+    """``(u0, v0, w, h, k)`` per [marker, eye] of what the tracker read, shape (2, 2, 5).
+
+    ``images`` are a readout's ``capture`` result: a window entry wins over the eye's full
+    frame (read at k = 1); NaN where the tracker got no image.
+    """
+    windows = images.get("windows") or {}
+    rows = []
+    for marker in ("hand", "target"):
+        for eye in ("left", "right"):
+            if (marker, eye) in windows:
+                img, (u0, v0) = windows[(marker, eye)]
+                rows.append((u0, v0, img.shape[1], img.shape[0], k))
+            else:
+                rows.append(_NAN_RECT if images.get(eye) is None else (0, 0, width, height, 1))
+    return np.array(rows, dtype=float).reshape(2, 2, 5)
