@@ -49,13 +49,23 @@ def figures_in(path: Path) -> list[str]:
     return [m.group(0) for _, text in prose(path.read_text()) for m in FIGURE.finditer(text)]
 
 
+def named_modules(text: str) -> dict[str, set[str]]:
+    """Room folder -> the file names its block of the layout table mentions (a block starts at a
+    line ``room/  ...`` and runs to the next)."""
+    out: dict[str, set[str]] = {}
+    room = None
+    for line in text.splitlines():
+        m = re.match(r"^(\w+)/\s", line)
+        if m:
+            room = m.group(1)
+        if room is not None:
+            out.setdefault(room, set()).update(re.findall(r"\b\w+\.py\b", line))
+    return out
+
+
 def test_architecture_names_every_module():
-    text = (ROOT / "docs" / "architecture.md").read_text()
-    missing = []
-    for name, path in _modules(ROOT).items():
-        if path.name == "__init__.py":
-            continue
-        rel = str(path.relative_to(ROOT))
-        if rel not in text and name not in text and f"{path.parent.name}/{path.name}" not in text:
-            missing.append(rel)
+    named = named_modules((ROOT / "docs" / "architecture.md").read_text())
+    missing = [str(path.relative_to(ROOT)) for path in _modules(ROOT).values()
+               if path.name != "__init__.py" and path.name not in named.get(path.relative_to(ROOT).parts[0], ())]
     assert not missing, f"docs/architecture.md does not name: {missing}"
+    assert "loop.py" in named["servo"] and "loop.py" not in named["vision"]  # the table is read

@@ -158,15 +158,55 @@ def test_distractor_beside_the_path_is_ignored_and_on_it_stops_safely(clean):
 
 
 def test_a_held_command_goes_through_the_joint_limit_guard():
-    from types import SimpleNamespace
+    from lvs.model.camera import CameraParameters
+    from lvs.servo.laws import LinearVS
+    from lvs.servo.task import ServoTask
 
-    from lvs.servo.loop import ServoLoop
-
-    task = SimpleNamespace(joint_lower=np.array(G.joint_lower), joint_upper=np.array(G.joint_upper),
-                           dt=FRAME_DT)
-    me = SimpleNamespace(task=task)
+    cam = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)
+    task = ServoTask(LinearVS(np.eye(2), camera=cam), joint_lower=G.joint_lower, joint_upper=G.joint_upper, dt=FRAME_DT)
     hi = np.array(G.joint_upper)
     at_limit = hi - [0.0, 0.0, 0.001]
-    u = ServoLoop._guard(me, np.array([0.0, -0.5, 0.5]), at_limit)
-    assert u[1] == -0.5 and at_limit[2] + u[2] * FRAME_DT <= hi[2] + 1e-12
-    assert np.all(ServoLoop._guard(me, np.ones(3), np.full(3, np.nan)) == 0)
+    u = task.guard(np.array([0.0, -0.5, 0.5]), at_limit)
+    assert u[1] == -0.5 and at_limit[2] + u[2] * FRAME_DT == pytest.approx(hi[2], abs=1e-12)
+    assert np.all(task.guard(np.ones(3), np.full(3, np.nan)) == 0)
+
+
+def test_the_supervisor_sends_what_the_verdict_says():
+    """Go on: the command as computed; coast: the last go-on command, guarded at the measured
+    joints, and the last camera rates; hold: zero; stop or the last period: zero and halt."""
+    from types import SimpleNamespace
+
+    from lvs.servo.loop import Supervisor
+    from lvs.servo.stop import Verdict
+    from lvs.servo.task import Measurement, TaskResult
+
+    verdicts = iter([Verdict(), Verdict(coast=True), Verdict(hold=True), Verdict(), Verdict("converged")])
+    rules = SimpleNamespace(reset=lambda: None, judge=lambda *a: next(verdicts))
+    hi = np.array(G.joint_upper)
+    guarded = []
+
+    def guard(u, joints):
+        guarded.append((u.copy(), joints.copy()))
+        return np.minimum(u, (hi - joints) / FRAME_DT)
+
+    sup = Supervisor(rules, guard)
+    far = hi - 0.5
+    near = far.copy()
+    near[2] = hi[2] - 0.001
+    m = Measurement(np.zeros(4), np.zeros(4), np.zeros(3), far)
+    m_near = Measurement(np.zeros(4), np.zeros(4), np.zeros(3), near)
+    u1, w1 = np.array([0.1, 0.2, 0.3]), np.array([0.01, 0.02, 0.03])
+    ok = TaskResult(u1, np.zeros(2), 1.5, True)
+    c = sup.decide(0, False, 0.0, None, ok, m, w1, 0.05)
+    assert np.array_equal(c.u, u1) and np.array_equal(c.w, w1) and c.z == 0.05 and not c.halt
+    other = TaskResult(np.array([9.0, 9.0, 9.0]), np.zeros(2), 1.5, True)
+    c = sup.decide(1, False, 0.1, None, other, m_near, np.ones(3), 1.0)  # coast: the held command
+    assert np.array_equal(c.w, w1) and c.z == 0.05 and not guarded == []
+    assert np.array_equal(guarded[-1][0], u1) and np.array_equal(guarded[-1][1], near)
+    assert c.u[2] == pytest.approx(0.001 / FRAME_DT, rel=1e-9) and c.u[:2].tolist() == u1[:2].tolist()
+    c = sup.decide(2, False, 0.2, None, ok, m, w1, 0.05)                   # hold
+    assert not c.u.any() and not c.w.any() and c.z == 0.0 and not c.halt
+    c = sup.decide(3, False, 0.3, None, ok, m, np.array([np.nan, 0.5, 0.5]), np.nan)
+    assert np.array_equal(c.u, np.zeros(3)) and c.w.tolist() == [0.0, 0.5, 0.5] and c.z == 0.0
+    c = sup.decide(4, False, 0.4, None, ok, m, w1, 0.05)                   # a stop
+    assert c.halt and c.verdict.stop == "converged" and not c.u.any() and not c.w.any()
