@@ -65,7 +65,7 @@ def named_modules(text: str) -> dict[str, set[str]]:
 
 def test_architecture_names_every_module():
     named = named_modules((ROOT / "docs" / "architecture.md").read_text())
-    missing = [str(path.relative_to(ROOT)) for path in _modules(ROOT).values()
-               if path.name != "__init__.py" and path.name not in named.get(path.relative_to(ROOT).parts[0], ())]
+    rel = [path.relative_to(ROOT) for path in _modules(ROOT).values() if path.name != "__init__.py"]
+    missing = [str(r) for r in rel if r.name not in named.get(r.parts[0], ())]
     assert not missing, f"docs/architecture.md does not name: {missing}"
     assert "loop.py" in named["servo"] and "loop.py" not in named["vision"]  # the table is read

@@ -163,7 +163,8 @@ def test_a_held_command_goes_through_the_joint_limit_guard():
     from lvs.servo.task import ServoTask
 
     cam = CameraParameters.from_sensor(G.focal, G.sensor, G.resolution)
-    task = ServoTask(LinearVS(np.eye(2), camera=cam), joint_lower=G.joint_lower, joint_upper=G.joint_upper, dt=FRAME_DT)
+    task = ServoTask(LinearVS(np.eye(2), camera=cam), joint_lower=G.joint_lower, joint_upper=G.joint_upper,
+                     dt=FRAME_DT)
     hi = np.array(G.joint_upper)
     at_limit = hi - [0.0, 0.0, 0.001]
     u = task.guard(np.array([0.0, -0.5, 0.5]), at_limit)
@@ -180,7 +181,8 @@ def test_the_supervisor_sends_what_the_verdict_says():
     from lvs.servo.stop import Verdict
     from lvs.servo.task import Measurement, TaskResult
 
-    verdicts = iter([Verdict(), Verdict(coast=True), Verdict(hold=True), Verdict(), Verdict("converged")])
+    verdicts = iter([Verdict(), Verdict(coast=True), Verdict(coast=True), Verdict(hold=True), Verdict(),
+                     Verdict("converged")])
     rules = SimpleNamespace(reset=lambda: None, judge=lambda *a: next(verdicts))
     hi = np.array(G.joint_upper)
     guarded = []
@@ -204,6 +206,8 @@ def test_the_supervisor_sends_what_the_verdict_says():
     assert np.array_equal(c.w, w1) and c.z == 0.05 and not guarded == []
     assert np.array_equal(guarded[-1][0], u1) and np.array_equal(guarded[-1][1], near)
     assert c.u[2] == pytest.approx(0.001 / FRAME_DT, rel=1e-9) and c.u[:2].tolist() == u1[:2].tolist()
+    c = sup.decide(2, False, 0.2, None, other, m, np.ones(3), 1.0)  # still coasting: still u1's
+    assert np.array_equal(c.u, u1) and np.array_equal(c.w, w1)
     c = sup.decide(2, False, 0.2, None, ok, m, w1, 0.05)                   # hold
     assert not c.u.any() and not c.w.any() and c.z == 0.0 and not c.halt
     c = sup.decide(3, False, 0.3, None, ok, m, np.array([np.nan, 0.5, 0.5]), np.nan)
