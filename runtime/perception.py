@@ -38,12 +38,8 @@ __all__ = ["Percept", "Perception", "StereoPerception", "PointPerception", "serv
 #: A window holds the blob and this many standard deviations of the smoother's predicted
 #: position on either side. While the velocity is unknown (the first frame of a track, the
 #: start of a commanded motion, :meth:`StereoPerception.expect_motion`) that is a large window,
-#: 30 px on either side at ``v0_sigma`` = 30 px/frame: the hand moves up to ~15 px/frame in
-#: the first frames of a servo run at 640x480 (measured), and before this rule the window
-#: centred on the zero-velocity prediction lost it in frame 1 of nearly every windowed run.
-#: Otherwise the margin (1.6 px in steady state) stays inside the blob-sized window and
-#: changes nothing. (2 sigma rendered 26 % more samples over a 3 s episode at 320x240, all
-#: of it in frame 1; 1 sigma costs a few %.)
+#: 30 px on either side at ``v0_sigma`` = 30 px/frame, so a hand that starts fast is still in
+#: it; in steady state the margin stays inside the blob-sized window (docs/decisions.md).
 WINDOW_SIGMAS = 1.0
 
 #: (2, 4) features of no marker: what a period's outputs start from.
@@ -109,9 +105,9 @@ def servo_smoother() -> FeatureSmoother:
     and coasted over; two consecutive rejected measurements that agree restart the track
     on them (``reacquire = 2``), so a lasting jump never drags the estimate into a loss.
     It coasts through up to ``max_coast = 10`` frames (1/3 s) without a measurement: the hand
-    passing over the target ring is hidden by the ring's tube for up to 6 frames in clean
-    runs (measured, ``region-back`` and ``paper-1`` at 320x240), and a short fault of up to 5
-    frames must still be bridged if it falls next to that; a longer loss is declared lost.
+    passing over the target ring is hidden by the ring's tube for a few frames in clean runs,
+    and a short fault must still be bridged if it falls next to that (docs/decisions.md); a
+    longer loss is declared lost.
     """
     return FeatureSmoother(sigma_z=0.05, sigma_a=3.0, v0_sigma=30.0, gate_floor=2.0, reacquire=2,
                            max_coast=10)

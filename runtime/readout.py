@@ -24,18 +24,14 @@ __all__ = ["Readout", "FullFrames", "Windows", "READOUTS", "read_rects", "WINDOW
 
 #: Side of the tracker's windows in units of the blob's size, for recording and servoing: a
 #: window's pixels do not depend on its size, so any window that holds the blob gives the
-#: same features, and a smaller one renders in less time. Measured on 60 episodes (random
-#: start-target pairs, turning cameras; ``lvs sweep --vary pair,camera_turn``): 1.5 gave the
-#: same stop reasons and final errors as 2.0 in 12 % less wall time; 1.25 no faster (the ring
-#: is cut by its window more often, which asks for a larger one).
+#: same features, and a smaller one renders in less time (docs/decisions.md).
 WINDOW_FACTOR = 1.5
 
 #: Smallest side of a tracking window [px] (that of :meth:`lvs.vision.blob.BlobTracker.window`).
 MIN_WINDOW_PX = 24
 
-#: Default ``k`` of the supersampled windows, for recording and servoing. Measured on the same
-#: 60 episodes: k = 2 halves the rendering and keeps final errors within 0.6 mm, but with the
-#: cameras turning only 25 % of them met the 0.02 px convergence test (98 % at k = 4).
+#: Default ``k`` of the supersampled windows, for recording and servoing: the smallest that
+#: lets turning cameras meet the convergence test (docs/decisions.md).
 SUPERSAMPLE = 4
 
 
@@ -70,8 +66,8 @@ class Windows:
     (hand and target near convergence) are captured once, as their bounding box. Where
     the tracker has no track it asks for the whole image, captured once per eye as a window
     that covers it at ``k = 1``: drawn by the plant's window renderer like every other
-    window (measured: the simulator's compiled renderer draws a 320x240 image in 0.6 ms,
-    TinyRenderer's full frame takes 3.4 ms; the same pixels but for silhouette edges).
+    window (the simulator's compiled renderer draws it faster than TinyRenderer's full frame,
+    with the same pixels but for silhouette edges).
     """
 
     k: int = SUPERSAMPLE

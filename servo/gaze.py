@@ -94,8 +94,7 @@ class NeckGaze:
         The eyes' fixation law (k = 4/s by default: a time constant of 0.25 s).
     gain : float
         k_n [1/s]; much slower than the eyes (default 0.4/s: 2.5 s, ten times the eyes'
-        0.25 s; at 0.8/s the neck follows a 1 Hz pan disturbance enough that the rendered
-        paper-1 run with ``--camera-turn 5,1`` measured 0.025 px and never converged).
+        0.25 s, so that the neck does not follow a pan disturbance; docs/decisions.md).
     vmax : float
         Largest neck rate [rad/s].
     """

@@ -36,9 +36,8 @@ by ``sqrt(frames)`` it is the standard error of the window's mean. Without noise
 is the tracker's ~0.01 px jitter and the test is the old 0.02 px test held over the window;
 with noise it widens by exactly as much as the window's mean is uncertain.
 
-Measured (``benchmarks/convergence.py``, the episodes of ``lvs sweep --vary pair,law,noise``
-run to their timeout and each test replayed on the logged features): see the README,
-"Convergence under noise".
+How the test and its window were chosen (``benchmarks/convergence.py`` replays each test on
+the logged features of noisy episodes): docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -156,7 +155,7 @@ class SettledError:
     tol_px : float
         Threshold on the settled error without noise [px].
     frames : int
-        Window length [periods] (60 = 2 s at 30 Hz, the measured choice).
+        Window length [periods] (60 = 2 s at 30 Hz; docs/decisions.md).
     z : float
         Standard errors of allowance for the noise.
     planar : bool
