@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from lvs.calibration.design import model_fit
 from lvs.model.geometry import Geometry
@@ -28,6 +29,7 @@ def test_fit_is_exact_on_a_truly_linear_map():
     assert np.allclose(fit.R, R) and np.allclose(fit.C, C) and fit.rms.max() < 1e-12
 
 
+@pytest.mark.slow
 def test_cli_json_and_plots(tmp_path):
     out = subprocess.run([sys.executable, "-m", "lvs.cli", "analyze", "geometry", "--grid-deg", "10",
                           "--json", "--out", str(tmp_path)], capture_output=True, text=True, check=True)
@@ -48,6 +50,7 @@ def test_cli_bad_override_is_one_line():
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "W_mm" in out.stderr
 
 
+@pytest.mark.slow
 def test_cli_map_out_and_the_neck_claim(tmp_path):
     """--map-out writes the believed geometry's model map (default: eq 6's R in the planar
     block); the neck claim is in the JSON."""

@@ -31,6 +31,7 @@ def test_at_least_forty_cases_across_every_subcommand():
                                      "replay", "calibrate-camera", "sweep", "experiment", "bench"}
 
 
+@pytest.mark.slow
 def test_every_bad_input_gets_one_clear_line(answers):
     for command, args, word, rc, err in answers:
         lines = err.strip().splitlines()
@@ -66,6 +67,7 @@ def _lvs(*args, **kw):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 
+@pytest.mark.slow
 def test_a_killed_recording_leaves_a_log_that_calibrate_reads(tmp_path: Path):
     log = tmp_path / "explore.npz"
     rec = _lvs("record", "--out", log, "--samples", "400", "--quiet")
@@ -98,6 +100,7 @@ def test_a_killed_recording_leaves_a_log_that_calibrate_reads(tmp_path: Path):
     assert load_map(str(tmp_path / "MAP.json")).samples >= 20
 
 
+@pytest.mark.slow
 def test_a_recording_killed_at_once_leaves_nothing_or_a_readable_log(tmp_path: Path):
     log = tmp_path / "early.npz"
     rec = _lvs("record", "--out", log, "--samples", "50", "--quiet")

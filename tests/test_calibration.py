@@ -72,6 +72,7 @@ def test_model_map_reproduces_the_papers_eq6(model):
     assert not model.R[0].any() and not model.R[:, 2].any()
 
 
+@pytest.mark.slow
 def test_absolute_atan_matches_model(logs, model):
     m = calibrate(logs["fixed"], "absolute", "atan")
     assert m.dims == "planar" and m.samples == len(logs["fixed"]) and m.coverage == 1.0
@@ -276,6 +277,7 @@ synthetic_log(sys.argv[1], region=PAPER_REGION, speed_deg_s=10.0, seed=4)
 """
 
 
+@pytest.mark.slow
 def test_a_killed_recording_calibrates(tmp_path, lvs, capsys):
     import os
     import signal

@@ -31,6 +31,7 @@ def test_learning_from_a_wrong_start_moves_R_to_the_eq5_fit(learned):
     assert sum(r["updates"] for r in run.rows) > 100
 
 
+@pytest.mark.slow
 def test_learned_R_lands_within_8_percent_of_the_recorded_absolute_map(learned, tmp_path):
     """The issue's line: ``lvs record`` + ``lvs calibrate`` (rendered, absolute eq 5) against
     20 RLS episodes from the wrong start; the joint paths of the last 5 against that map's."""

@@ -7,6 +7,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 from lvs.calibration.fit import calibrate
 from lvs.calibration.record import RecordSpec, record
@@ -36,6 +37,7 @@ def test_short_recording_tracks_the_hand_to_its_true_projection(tmp_path):
     assert log.meta["extra"]["camera_angles_logged"] is False
 
 
+@pytest.mark.slow
 def test_killed_recording_leaves_a_log_that_calibrates(tmp_path):
     path = str(tmp_path / "killed.npz")
     env = dict(os.environ, PYTHONPATH=os.getcwd())

@@ -127,6 +127,7 @@ def analysis():
                                basin_step_deg=10.0, image_step_deg=40.0)
 
 
+@pytest.mark.slow
 def test_attraction_domains_are_consistent(analysis):
     a = analysis
     d = a.to_dict()
@@ -177,6 +178,7 @@ def test_planar_target_required():
         attraction_analysis(G, R2, np.radians([0.0, 40.0, 20.0]), parse_movable("j2>=30"))
 
 
+@pytest.mark.slow
 def test_cli_attraction_json(tmp_path):
     out = subprocess.run([sys.executable, "-m", "lvs.cli", "analyze", "attraction", "--json",
                           "--grid-deg", "2", "--basin-deg", "20", "--target-joints", "0,35,75",

@@ -49,6 +49,7 @@ def test_episode_params_depend_on_seed_and_id_only_and_are_in_view():
     assert episode_params(0, 8, ["pair"], g)["seed"] != a[0]["seed"]
 
 
+@pytest.mark.slow
 def test_same_seed_same_table_whatever_the_workers(tmp_path):
     kw = dict(episodes=3, seed=3, vary=["pair", "noise"], max_time_s=0.3)
     run_sweep(tmp_path / "one", workers=1, **kw)
@@ -63,6 +64,7 @@ def test_same_seed_same_table_whatever_the_workers(tmp_path):
         run_sweep(tmp_path / "one", workers=1, **{**kw, "seed": 4})
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes_without_losing_or_repeating_episodes(tmp_path):
     out = tmp_path / "sw"
     cmd = [sys.executable, "-m", "lvs.cli", "sweep", "--out", str(out), "--episodes", "5",

@@ -30,6 +30,7 @@ def test_dask_not_installed_is_one_clear_error_before_any_work(monkeypatch, tmp_
         run_sweep(tmp_path / "sw", episodes=1, scheduler="tcp://x:1")
 
 
+@pytest.mark.slow
 def test_local_dask_cluster_gives_the_pool_table(tmp_path):
     pytest.importorskip("distributed")
     kw = dict(episodes=3, seed=4, vary=["pair", "law", "noise"], max_time_s=0.3, workers=2)
@@ -39,6 +40,7 @@ def test_local_dask_cluster_gives_the_pool_table(tmp_path):
     assert _table(tmp_path / "dask" / "episodes.csv") == _table(tmp_path / "pool" / "episodes.csv")
 
 
+@pytest.mark.slow
 def test_a_killed_worker_loses_nothing_and_repeats_nothing(tmp_path):
     distributed = pytest.importorskip("distributed")
     kw = dict(episodes=5, seed=6, vary=["pair", "noise"], max_time_s=0.6)

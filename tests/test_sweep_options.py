@@ -85,6 +85,7 @@ def test_a_changed_map_file_is_refused_on_resume(tmp_path):
         run_sweep(tmp_path / "sw", episodes=1, workers=1, max_time_s=0.1, map_path=path)
 
 
+@pytest.mark.slow
 def test_cli_refuses_a_resume_with_another_gain_in_one_line(tmp_path):
     out = tmp_path / "sw"
     base = [sys.executable, "-m", "lvs.cli", "sweep", "--out", str(out), "--episodes", "1",
@@ -105,6 +106,7 @@ def test_cli_refuses_a_resume_with_another_gain_in_one_line(tmp_path):
                                         (["--resolution", "big"], "--resolution"),
                                         (["--gain", "0"], "--gain"), (["--tol-px", "-1"], "--tol-px"),
                                         (["--map", "nowhere.json"], "nowhere.json")])
+@pytest.mark.slow
 def test_bad_campaign_options_are_one_line_errors(argv, word, tmp_path):
     r = subprocess.run([sys.executable, "-m", "lvs.cli", "sweep", "--out", str(tmp_path / "x"),
                         "--episodes", "1", *argv], cwd=ROOT, env={"PYTHONPATH": str(ROOT)},

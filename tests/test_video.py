@@ -123,6 +123,7 @@ def test_replay_renders_the_windows_the_loop_read(fault, k):
                                               err_msg=f"frame {f} {key}")
 
 
+@pytest.mark.slow
 def test_cli_replay_writes_the_periods_asked_for(video, tmp_path):
     ep, path = video
     run = path.parent / "run" / "run.npz"
