@@ -15,7 +15,8 @@ import numpy as np
 from lvs.model.binocular import angles_from_binocular, binocular_from_image, binocular_from_point
 from lvs.model.camera import CameraParameters, project, stereo_poses
 from lvs.vision import synthetic as syn
-from lvs.vision.blob import BlobTracker, ring_normal_in_camera
+from lvs.vision.blob import BlobTracker
+from lvs.vision.centres import ring_normal_in_camera
 from lvs.vision.smoother import FeatureSmoother, rts_smooth
 
 CAM = CameraParameters.from_sensor(0.003, (0.0048, 0.0036), (320, 240))

@@ -27,9 +27,6 @@ Per resolution, in one run on this machine (compare the numbers as ratios):
     it asks for (crops of the same frames), and :class:`lvs.vision.simpleblob.SimpleBlobCentres`
     (cv2.SimpleBlobDetector) on the full frames, four detections. Five interleaved passes;
     each frame counts with its least time (all three are deterministic).
-``tracker_window_reference_ms``
-    The window mode again with the tracker's numpy/OpenCV path instead of its compiled
-    per-blob pass (:data:`lvs.vision.blob.COMPILED`), interleaved with the others.
 ``tracker_rms_px`` (window mode), ``tracker_full_rms_px``, ``simpleblob_rms_px``
     RMS over both coordinates of all four blobs against the projection of the true marker
     centres (:meth:`lvs.plant.sim.HandEyeSim.project`); SimpleBlobDetector's keypoint nearest
@@ -83,7 +80,6 @@ from lvs.servo.episode import EpisodeSpec, build_law, run_episode
 from lvs.servo.loop import LoopConfig
 from lvs.servo.scenarios import SCENARIOS
 from lvs.servo.task import Measurement, ServoTask
-from lvs.vision import blob
 from lvs.vision.simpleblob import SimpleBlobCentres
 from lvs.vision.stereo import StereoTracker
 
@@ -145,10 +141,7 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float, repeats: 
     its least over the repeats (the same deterministic work each time: the least is the one
     a shared machine disturbed least), summed over the frames.
     """
-    compiled = blob.COMPILED
-
     def tracker_run(mode):
-        blob.COMPILED = mode != "window_reference" and compiled
         tr = StereoTracker(camera, window_factor=window_factor)
         left, right, _, hs = frames[0]
         tr.update(left, right, head_state=hs)  # acquisition, not timed
@@ -189,15 +182,10 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float, repeats: 
         return ts, cs, np.array(err)
 
     modes = {"full": tracker_run, "window": tracker_run, "simpleblob": simpleblob_run}
-    if compiled:
-        modes["window_reference"] = tracker_run
     runs: dict = {m: [] for m in modes}
-    try:
-        for _ in range(repeats):
-            for m, fn in modes.items():
-                runs[m].append(fn(m))
-    finally:
-        blob.COMPILED = compiled
+    for _ in range(repeats):
+        for m, fn in modes.items():
+            runs[m].append(fn(m))
     out = {}
     for m, rs in runs.items():
         e = rs[0][2]
@@ -255,8 +243,6 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
      row["tracker_window_cpu_ms"]) = tr["window"]
     (row["simpleblob_ms"], row["simpleblob_rms_px"], row["simpleblob_found"],
      row["simpleblob_cpu_ms"]) = tr["simpleblob"]
-    if "window_reference" in tr:
-        row["tracker_window_reference_ms"] = tr["window_reference"][0]
     sm = servo_smoother()
     rng = np.random.default_rng(0)
     z = [np.array([100.0, 90.0, 120.0, 121.0]) + 0.5 * k + rng.normal(0, 0.05, 4) for k in range(repeats + 2)]

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from lvs.vision import synthetic as syn
-from lvs.vision.blob import BlobTracker, FeatureLostError, coverage_map, parse_color
+from lvs.vision.blob import BlobTracker, FeatureLostError, parse_color
+from lvs.vision.segment import coverage_map
 
 SIZE = (320, 240)
 RED, GREEN, GREY = (255, 0, 0), (0, 255, 0), (128, 128, 128)

@@ -6,7 +6,8 @@ import pytest
 from lvs.model.binocular import angles_from_binocular, binocular_from_point
 from lvs.model.camera import CameraParameters, stereo_poses
 from lvs.vision import synthetic as syn
-from lvs.vision.blob import BlobTracker, ring_normal_in_camera
+from lvs.vision.blob import BlobTracker
+from lvs.vision.centres import ring_normal_in_camera
 from lvs.vision.stereo import StereoTracker
 
 CAM = CameraParameters.from_sensor(0.003, (0.0048, 0.0036), (320, 240))
@@ -223,7 +224,9 @@ def test_ring_conics_whole_and_open():
     hole (None: the rays take over)."""
     import cv2
 
-    from lvs.vision.blob import MARKER_COLORS, coverage_map, pole_center, ring_conics
+    from lvs.vision.blob import MARKER_COLORS
+    from lvs.vision.centres import pole_center, ring_conics
+    from lvs.vision.segment import coverage_map
 
     rng = np.random.default_rng(21)
     errors = []
@@ -246,7 +249,7 @@ def test_ring_conics_whole_and_open():
 
 
 def test_fit_conic_recovers_an_ellipse():
-    from lvs.vision.blob import fit_conic
+    from lvs.vision.centres import fit_conic
 
     t = np.linspace(0, 2 * np.pi, 50, endpoint=False)
     a, b, th, c = 9.0, 5.0, 0.6, np.array([120.3, 80.7])

@@ -8,10 +8,10 @@ Four :class:`lvs.vision.blob.BlobTracker` s, one per (marker, eye). One call per
   loss, the full image while there is no track); the plant renders them and the loop passes
   ``tracker.update(windows={("hand", "left"): (win, (u0, v0)), ...})``.
 
-The target ring's centre is the pole of its plane's vanishing line (:func:`lvs.vision.blob.ring_center`);
+The target ring's centre is the pole of its plane's vanishing line (:func:`lvs.vision.centres.ring_center`);
 its normal in each camera frame comes from ``head_state = (alpha, head, E)`` (measured camera angles,
 baseline centre and half baseline): the ring's position is triangulated from the centroids by
-eq (4) and eq (3), and the ring faces the head centre (:func:`lvs.vision.blob.ring_normal_in_camera`).
+eq (4) and eq (3), and the ring faces the head centre (:func:`lvs.vision.centres.ring_normal_in_camera`).
 Without ``head_state`` the ring is assumed to face each camera along its line of sight (an
 approximation whose error the tests measure).
 """
@@ -27,7 +27,8 @@ import numpy as np
 
 from lvs.model.binocular import binocular_from_image, point_from_binocular
 from lvs.model.camera import CameraParameters, normalise_features, stereo_poses
-from lvs.vision.blob import Blob, BlobTracker, FeatureLostError, ring_normal_in_camera
+from lvs.vision.blob import Blob, BlobTracker, FeatureLostError
+from lvs.vision.centres import ring_normal_in_camera
 
 __all__ = ["StereoTracker", "StereoFeatures", "MARKERS", "EYES"]
 

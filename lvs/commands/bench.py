@@ -26,7 +26,6 @@ _ROWS = (("render_pair_ms", "render stereo pair [ms]"), ("loop_step_ms", "full-f
          ("realtime_factor_windows_tiny", "real time x, windows k=1, tiny"),
          ("realtime_factor_default_tiny", "real time x, default, tiny"),
          ("tracker_full_ms", "tracker, full frames [ms]"), ("tracker_window_ms", "tracker, windows [ms]"),
-         ("tracker_window_reference_ms", "tracker, windows, numpy path [ms]"),
          ("simpleblob_ms", "SimpleBlobDetector [ms]"), ("tracker_rms_px", "tracker rms, windows [px]"),
          ("tracker_full_rms_px", "tracker rms, full [px]"), ("simpleblob_rms_px", "SimpleBlob rms [px]"),
          ("simpleblob_found", "SimpleBlob found"), ("smoother_update_ms", "smoother update [ms]"),
