@@ -18,7 +18,7 @@ Per resolution, in one run on this machine (compare the numbers as ratios):
     Simulated seconds per wall second of the standard episode -- paper-1's first
     ``episode_time_s`` seconds (default 3 s, the transit; the loop's own clock) -- with full
     frames, plain windows (k = 1) and the servo's default camera (supersampled windows), the
-    windows drawn by ``window_renderer`` (:data:`plant.DEFAULT_RENDERER`).
+    windows drawn by ``window_renderer`` (:data:`lvs.plant.DEFAULT_RENDERER`).
     ``realtime_factor_windows_tiny``, ``realtime_factor_default_tiny``: the same two with
     TinyRenderer drawing the windows (``--renderer tiny``), in the same run.
 ``tracker_full_ms``, ``tracker_window_ms``, ``simpleblob_ms``
@@ -40,7 +40,7 @@ CPU time (PyBullet's DIRECT mode renders in-process): on a shared, loaded machin
 times include waiting for a core, the CPU times do not. The episode's CPU per frame is that
 of the standard episode less a 4-frame one (the setting up), over the extra frames.
 
-``raster`` (not per resolution; absent without numba)
+``raster`` (not per resolution; with the compiled window renderer)
     The compiled code's one-off costs, measured in a child process whose numba cache goes to a
     temporary directory: ``compile_s``, the extra time of a ``HandEyeSim`` with the compiled
     renderer over one with TinyRenderer in a process with an empty cache (compiling
@@ -196,6 +196,27 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float, repeats: 
     return out
 
 
+def _loop_numbers(full: tuple, windows: tuple, default: tuple, windows_tiny: tuple, default_tiny: tuple,
+                  frame_dt_s: float) -> dict:
+    """The loop's entries of a row (module docstring) from :func:`_episode` of the standard
+    episode with full frames, plain windows, default windows and those two drawn by TinyRenderer:
+    the period is the episode's wall time over its steps, the real-time factors in CPU time the
+    control period ``frame_dt_s`` over the CPU time a frame."""
+    (m_full, c_full, rc_full), (m_win, c_win, _), (m_def, c_def, _) = full, windows, default
+    dt_ms = 1e3 * frame_dt_s
+    render = m_full["time_ms_per_frame"]["render"]
+    loop = 1e3 * m_full["wall_time_s"] / m_full["steps"]
+    return {"render_pair_ms": render, "render_pair_cpu_ms": rc_full, "loop_step_ms": loop,
+            "loop_over_render": loop / render, "loop_breakdown_ms": m_full["time_ms_per_frame"],
+            "realtime_factor": m_full["realtime_factor"], "realtime_factor_windows": m_win["realtime_factor"],
+            "realtime_factor_default": m_def["realtime_factor"], "window_renderer": DEFAULT_RENDERER,
+            "realtime_factor_windows_tiny": windows_tiny[0]["realtime_factor"],
+            "realtime_factor_default_tiny": default_tiny[0]["realtime_factor"],
+            "loop_step_cpu_ms": c_full, "loop_over_render_cpu": c_full / rc_full,
+            "realtime_factor_cpu": dt_ms / c_full, "realtime_factor_windows_cpu": dt_ms / c_win,
+            "realtime_factor_default_cpu": dt_ms / c_def}
+
+
 def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats: int = 20,
                      track_frames: int = 30) -> dict:
     """The per-resolution numbers of the module docstring, as a dict (ms, px)."""
@@ -213,29 +234,12 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
         row["step_frame_ms"], _ = _median_ms(sim.step_frame, repeats)
         sim.reset(sc.start_joints, camera_angles=alpha, target=sc.target)
         frames = _tracker_frames(sim, track_frames)
-    dt_ms = 1e3 * HandEyeSim.FRAME_DT
     _episode(g, sc, "windows", spec.supersample, episode_time_s)  # loads (or compiles) the tracker's kernels
-    (m_full, c_full, rc_full), (m_win, c_win, _), (m_def, c_def, _) = (
+    row.update(_loop_numbers(
         _episode(g, sc, "full", 1, episode_time_s), _episode(g, sc, "windows", 1, episode_time_s),
-        _episode(g, sc, "windows", spec.supersample, episode_time_s))
-    (m_wt, _, _), (m_dt, _, _) = (_episode(g, sc, "windows", 1, episode_time_s, "tiny"),
-                                  _episode(g, sc, "windows", spec.supersample, episode_time_s, "tiny"))
-    rw_full = m_full["time_ms_per_frame"]["render"]
-    row["render_pair_ms"], row["render_pair_cpu_ms"] = rw_full, rc_full
-    row["loop_step_ms"] = 1e3 * m_full["wall_time_s"] / m_full["steps"]
-    row["loop_over_render"] = row["loop_step_ms"] / rw_full
-    row["loop_breakdown_ms"] = m_full["time_ms_per_frame"]
-    row["realtime_factor"] = m_full["realtime_factor"]
-    row["realtime_factor_windows"] = m_win["realtime_factor"]
-    row["realtime_factor_default"] = m_def["realtime_factor"]
-    row["window_renderer"] = DEFAULT_RENDERER
-    row["realtime_factor_windows_tiny"] = m_wt["realtime_factor"]
-    row["realtime_factor_default_tiny"] = m_dt["realtime_factor"]
-    row["loop_step_cpu_ms"] = c_full
-    row["loop_over_render_cpu"] = c_full / rc_full
-    row["realtime_factor_cpu"] = dt_ms / c_full
-    row["realtime_factor_windows_cpu"] = dt_ms / c_win
-    row["realtime_factor_default_cpu"] = dt_ms / c_def
+        _episode(g, sc, "windows", spec.supersample, episode_time_s),
+        _episode(g, sc, "windows", 1, episode_time_s, "tiny"),
+        _episode(g, sc, "windows", spec.supersample, episode_time_s, "tiny"), HandEyeSim.FRAME_DT))
     row["default_supersample"] = spec.supersample
     tr = _bench_trackers(camera, frames, spec.window_factor)
     row["tracker_full_ms"], row["tracker_full_rms_px"], _, row["tracker_full_cpu_ms"] = tr["full"]

@@ -1,13 +1,15 @@
-"""lvs bench: the keys the issue names, consistent ratios, accuracies against ground truth."""
+"""lvs bench: the keys the issue names, its ratios on stage times set by hand, accuracies against
+ground truth."""
 
 from __future__ import annotations
 
 import json
 
 import numpy as np
+import pytest
 
 from lvs.cli import main
-from lvs.studies.bench import bench_fit, bench_resolution
+from lvs.studies.bench import _loop_numbers, bench_fit, bench_resolution
 from lvs.vision import synthetic as syn
 from lvs.vision.simpleblob import SimpleBlobCentres
 
@@ -34,9 +36,26 @@ def test_bench_resolution_keys_and_accuracy():
     row = bench_resolution((160, 120), episode_time_s=0.3, repeats=2, track_frames=4)
     for k in KEYS:
         assert np.isfinite(row[k]) and row[k] > 0, k
-    assert abs(row["loop_over_render"] - row["loop_step_ms"] / row["render_pair_ms"]) < 1e-3
     assert row["tracker_rms_px"] < 0.3 and row["tracker_full_rms_px"] < 0.3  # vs true projections
     assert row["simpleblob_found"] > 0.9
+
+
+def test_loop_numbers_from_stage_times_set_by_hand():
+    """A full-frame episode of 400 periods in 2 s of wall time, 4 ms of them rendering, 6 ms of CPU
+    a period of which 3 ms render, at a 30 ms control period; windows at 10 and 15 ms of CPU."""
+    full = ({"time_ms_per_frame": {"render": 4.0, "track": 0.5}, "wall_time_s": 2.0, "steps": 400,
+             "realtime_factor": 6.0}, 6.0, 3.0)
+    windows, default = ({"realtime_factor": 20.0}, 10.0, 1.0), ({"realtime_factor": 12.0}, 15.0, 1.0)
+    tiny = ({"realtime_factor": 8.0}, 99.0, 1.0), ({"realtime_factor": 4.0}, 99.0, 1.0)
+    row = _loop_numbers(full, windows, default, *tiny, frame_dt_s=0.03)
+    assert row["loop_step_ms"] == 5.0 and row["loop_over_render"] == 1.25
+    assert row["render_pair_ms"] == 4.0 and row["loop_breakdown_ms"] == {"render": 4.0, "track": 0.5}
+    assert row["loop_step_cpu_ms"] == 6.0 and row["render_pair_cpu_ms"] == 3.0
+    assert row["loop_over_render_cpu"] == 2.0
+    cpu = [row[f"realtime_factor{k}_cpu"] for k in ("", "_windows", "_default")]
+    assert cpu == pytest.approx([5.0, 3.0, 2.0], rel=1e-12)
+    keys = ("", "_windows", "_default", "_windows_tiny", "_default_tiny")
+    assert [row["realtime_factor" + k] for k in keys] == [6.0, 20.0, 12.0, 8.0, 4.0]
 
 
 def test_fit_timing_keyed_by_sample_count(capsys):
