@@ -1,42 +1,41 @@
-"""The tracker's per-blob pass compiled with numba: the same arithmetic as the numpy/OpenCV
-path of :mod:`lvs.vision.blob` (its reference in tests), in a few calls a blob instead of ~25.
+"""The tracker's per-blob pass and its centre estimators' inner loops, compiled with numba.
 
 - :func:`edge_median`: the window's background (median of its outermost pixels).
 - :func:`search`: coverage ``s = (p - b) . w``, squared colour residual
-  ``r2 = |p - b|^2 / |d|^2 - s^2``, the mask ``s > s_min and r2 < r2_max``, its components
-  (:func:`components`, numbered as OpenCV numbers them), the candidates, vpDot2's size test,
-  the one nearest the prediction and its pieces, then :func:`blob_weights`: the support (the
-  component dilated 5 x 5, kept off other components), the median coverage of its interior
-  (the component eroded 3 x 3, outside the array counting as inside, as ``cv2.erode`` does),
-  the weights ``clip(s / level, 0, 1)`` on the support, the foreign pixels, the weights'
-  moments (``cv2.moments``' definitions) and the bounding box of the weights above 0.02.
-- :func:`track_blob`: one call a blob for :meth:`lvs.vision.blob.BlobTracker._search`: the background
-  (:func:`edge_median`, or the given one), :func:`search`, then the weights' centroid and
-  moments, the edge tests and the sphere's centre (:func:`sphere_center`) of ``_finish``.
+  ``r2 = |p - b|^2 / |d|^2 - s^2`` (:mod:`lvs.vision.segment`), the mask ``s > s_min and
+  r2 < r2_max``, its components (:func:`components`, numbered as OpenCV numbers them), the
+  candidates, vpDot2's size test, the one nearest the prediction and its pieces, then
+  :func:`blob_weights`: the support (the component dilated 5 x 5, kept off other components),
+  the median coverage of its interior (the component eroded 3 x 3, outside the array counting
+  as inside, as ``cv2.erode`` does), the weights ``clip(s / level, 0, 1)`` on the support, the
+  foreign pixels, the weights' moments (``cv2.moments``' definitions) and the bounding box of
+  the weights above 0.02.
+- :func:`track_blob`: one call a blob for :meth:`lvs.vision.blob.BlobTracker._search`: the
+  background (:func:`edge_median`, or the given one), :func:`search`, then the weights'
+  centroid and moments, the edge tests and the sphere's centre (:func:`sphere_center`).
 - :func:`ring_pole`: one call a ring for :meth:`lvs.vision.blob.BlobTracker._ring_pole`
   (:func:`ring_conics`, the two poles and their agreement test, else :func:`ray_profiles` and
   :func:`ring_edges`).
-- The centre estimators' inner loops: :func:`sphere_center` (the cone axis of the moments'
-  conic), :func:`ring_conics` (hole, grown hole, both edges' moments), :func:`ray_profiles`
-  (the rays of ``ring_center`` and ``sphere_center_arcs``, sampled as ``cv2.remap`` samples),
-  :func:`fit_conic` / :func:`robust_conic` (the direct least-squares ellipse and its outlier
-  rounds), :func:`ring_edges` (both edges' conics and poles) and :func:`cone_axis` (the
-  sphere's outline cone).
+- The centre estimators' inner loops (:mod:`lvs.vision.centres`): :func:`sphere_center` (the
+  cone axis of the moments' conic), :func:`ring_conics` (hole, grown hole, both edges'
+  moments), :func:`ray_profiles` (the rays of ``ring_center`` and ``sphere_center_arcs``,
+  sampled as ``cv2.remap`` samples), :func:`fit_conic` / :func:`robust_conic` (the direct
+  least-squares ellipse and its outlier rounds), :func:`ring_edges` (both edges' conics and
+  poles) and :func:`cone_axis` (the sphere's outline cone).
 
-Each returns what the reference computes, or a status where the reference would raise or
-where a fit is refused (the caller then takes the reference path). Compiled once and cached
-in ``vision/__pycache__`` (``cache=True``). :func:`warm_up` compiles (first run, about 30 s)
-or loads from that cache (about 0.2 s) every kernel for the argument types
-:mod:`lvs.vision.blob` passes (:data:`SIGNATURES`), when a :class:`lvs.vision.stereo.StereoTracker`
-is built: so no kernel is first loaded inside a servo loop, where a paced run would miss a
-deadline (the ring-edge fit is first called at the first occlusion, seconds into a run).
-
-Size: over 500 lines because each kernel is the compiled twin of one step of vision/blob.py
-(which is the reference that tests/test_tracker_compiled.py compares it with) and is written out
-loop by loop. The rays' bilinear sampling is written out where it is used (as a called helper
-it ran 2.5x slower); the two small helpers the pixel loops call, :func:`_moments_add` and
-:func:`_within_2`, cost nothing measurable (the track stage A/B, three rounds).
+Each returns the value its numpy and OpenCV reference (tests/_blob_reference.py) computes, or a
+status where the reference would raise or where a fit is refused (the caller in
+:mod:`lvs.vision.centres` then takes OpenCV's fit). Compiled once and cached in
+``vision/__pycache__`` (``cache=True``). :func:`warm_up` compiles (first run) or loads from that
+cache every kernel for the argument types the tracker passes (:data:`SIGNATURES`), when a
+:class:`lvs.vision.blob.BlobTracker` is built: so no kernel is first loaded inside a servo
+loop, where a paced run would miss a deadline (the ring-edge fit is first called at the first
+occlusion, seconds into a run). The rays' bilinear sampling is written out where it is used,
+not called as a helper (docs/decisions.md, Vision).
 """
+# lvs: long module -- numba kernels that call each other compiled, kept in one module: numba's
+# cache (cache=True) is invalidated only by a change to the kernel's own file, so a kernel calling
+# one of another module would go on running a stale compiled copy of it.
 
 from __future__ import annotations
 
@@ -172,19 +171,19 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
 
 @njit(cache=True, nogil=True)
 def ray_profiles(w, foreign, cu, cv, ray_u, ray_v, step, grid32):  # pragma: no cover (compiled)
-    """:func:`lvs.vision.blob._ray_integrals` in one pass.
+    """:func:`lvs.vision.centres._ray_integrals` in one pass.
 
     w (h, wd) float32 weights, foreign (h, wd) float32 (0/1; shape (0, 0): none), (cu, cv)
     float32 ray origin in w's pixels, ray_u/ray_v (n_rays, n_s) float32 offsets, step [px].
     The samples are ``cv2.remap(w, ray_u + cu, ray_v + cv, INTER_LINEAR, BORDER_CONSTANT)``:
-    bilinear in float32, pixels outside the image 0, at the exact position (OpenCV 5.1, measured)
-    or, with ``grid32``, at the position rounded to 1/32 px as OpenCV 4's fixed-point maps do
-    (``INTER_TAB_SIZE``); written out here, as a called helper runs 2.5x slower; taken only
-    inside the box of w's nonzero pixels grown by one (the samples elsewhere are 0).
+    bilinear in float32, pixels outside the image 0, at the exact position (OpenCV 5.1) or,
+    with ``grid32``, at the position rounded to 1/32 px as OpenCV 4's fixed-point maps do
+    (``INTER_TAB_SIZE``); taken only inside the box of w's nonzero pixels grown by one (the
+    samples elsewhere are 0).
     Returns the samples ws (n_rays, n_s) float32, A0 = sum(ws) step, A1 = sum(ws rho) step,
     ok (A0 above 0.4 of the median positive A0, and no foreign pixel under a sample where
     ws > 0.01) and once (ws starts above 0.95 and never rises by more than 0.05 after
-    falling: the rays of :func:`lvs.vision.blob.sphere_center_arcs`).
+    falling: the rays of :func:`lvs.vision.centres.sphere_center_arcs`).
     """
     n_rays, n_s = ray_u.shape
     h, wd = w.shape
@@ -265,10 +264,10 @@ def _median_of(a):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def fit_conic(P, keep):  # pragma: no cover (compiled)
-    """:func:`lvs.vision.blob.fit_conic` of ``P[keep]`` (the direct least-squares ellipse, Fitzgibbon;
+    """:func:`lvs.vision.centres.fit_conic` of ``P[keep]`` (the direct least-squares ellipse, Fitzgibbon;
     Halir and Flusser's reduced 3x3 problem, solved as a symmetric one through a Cholesky
     factor). Returns (ok, C 3x3); ok False when the reduced scatter is not positive definite or
-    the fit is no ellipse (the caller then takes OpenCV's fit, the reference)."""
+    the fit is no ellipse (the caller then takes OpenCV's fit)."""
     n = 0
     mu = mv = 0.0
     for i in range(len(P)):
@@ -283,7 +282,7 @@ def fit_conic(P, keep):  # pragma: no cover (compiled)
     q = np.empty((n, 2))
     j = 0
     for i in range(len(P)):
-        if keep[i]:  # the reference hands OpenCV float32 points, centred on their mean
+        if keep[i]:  # lvs.vision.centres.fit_conic hands OpenCV float32 points, centred on their mean
             q[j, 0] = np.float64(np.float32(P[i, 0] - mu))
             q[j, 1] = np.float64(np.float32(P[i, 1] - mv))
             j += 1
@@ -344,7 +343,7 @@ def fit_conic(P, keep):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def robust_conic(P):  # pragma: no cover (compiled)
-    """:func:`lvs.vision.blob._robust_conic`: the conic fit with two rounds of rejecting points
+    """:func:`lvs.vision.centres._robust_conic`: the conic fit with two rounds of rejecting points
     beyond 3 robust sigmas of the algebraic-gradient distance (min 0.05 px). Returns (ok, C)."""
     n = len(P)
     keep = np.ones(n, np.bool_)
@@ -372,7 +371,7 @@ def robust_conic(P):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def cone_axis(P, K, Kinv):  # pragma: no cover (compiled)
-    """The robust cone fit of :func:`lvs.vision.blob.sphere_center_arcs`: unit rays X_i of the
+    """The robust cone fit of :func:`lvs.vision.centres.sphere_center_arcs`: unit rays X_i of the
     outline points P (n, 2) [px], the plane a . X = cos(phi) fitted with three rounds of
     rejecting beyond 3 robust sigmas (min 1e-5); returns the image of the axis (u, v) and the
     points kept."""
@@ -408,7 +407,7 @@ def cone_axis(P, K, Kinv):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def _conic_from_moments(cu, cv, muu, muv, mvv, box_var):  # pragma: no cover (compiled)
-    """:func:`lvs.vision.blob.conic_from_moments`."""
+    """:func:`lvs.vision.centres.conic_from_moments`."""
     suu, suv, svv = muu - box_var, muv, mvv - box_var
     k = 0.25 / (suu * svv - suv * suv)
     a, b, c = k * svv, -k * suv, k * suu
@@ -422,9 +421,9 @@ def _conic_from_moments(cu, cv, muu, muv, mvv, box_var):  # pragma: no cover (co
 
 @njit(cache=True, nogil=True)
 def sphere_center(cu, cv, muu, muv, mvv, box_var, K):  # pragma: no cover (compiled)
-    """:func:`lvs.vision.blob.sphere_center`: the axis of the cone ``K^T C K`` of the outline conic
+    """:func:`lvs.vision.centres.sphere_center`: the axis of the cone ``K^T C K`` of the outline conic
     of these moments (its eigenvector of unique-signed eigenvalue), imaged: (u, v), or NaNs
-    when the moments give no finite conic (the caller then takes the reference path)."""
+    when the moments give no finite conic (the caller then takes numpy's eigenvectors)."""
     C = _conic_from_moments(cu, cv, muu, muv, mvv, box_var)
     if not np.all(np.isfinite(C)):
         return np.nan, np.nan
@@ -436,7 +435,7 @@ def sphere_center(cu, cv, muu, muv, mvv, box_var, K):  # pragma: no cover (compi
 
 @njit(cache=True, nogil=True)
 def pole_center(C, l0, l1, l2):  # pragma: no cover (compiled)
-    """:func:`lvs.vision.blob.pole_center`: ``adj(C) l`` of the vanishing line l, imaged."""
+    """:func:`lvs.vision.centres.pole_center`: ``adj(C) l`` of the vanishing line l, imaged."""
     a, b, d, c, e, f = C[0, 0], C[0, 1], C[0, 2], C[1, 1], C[1, 2], C[2, 2]
     p0 = (c * f - e * e) * l0 + (d * e - b * f) * l1 + (b * e - c * d) * l2
     p1 = (d * e - b * f) * l0 + (a * f - d * d) * l1 + (b * d - a * e) * l2
@@ -446,10 +445,10 @@ def pole_center(C, l0, l1, l2):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def ring_edges(ok, A0, A1, dirs, ou, ov, l0, l1, l2):  # pragma: no cover (compiled)
-    """The end of :func:`lvs.vision.blob.ring_center`: from the rays' integrals, the inner and outer
+    """The end of :func:`lvs.vision.centres.ring_center`: from the rays' integrals, the inner and outer
     edge points ``rho = A1/A0 -+ A0/2``, a robust conic through each, and the mean of their
-    poles. Returns (status, u, v): status 0 done, 1 a conic fit refused (the caller takes the
-    reference path)."""
+    poles. Returns (status, u, v): status 0 done, 1 a conic fit refused (the caller takes
+    OpenCV's fit)."""
     n = 0
     for r in range(len(ok)):
         if ok[r]:
@@ -475,7 +474,7 @@ def ring_edges(ok, A0, A1, dirs, ou, ov, l0, l1, l2):  # pragma: no cover (compi
 
 @njit(cache=True, nogil=True)
 def ring_conics(w, ring, ou, ov, box_var):  # pragma: no cover (compiled)
-    """:func:`lvs.vision.blob.ring_conics`: the hole (non-ring pixels not 4-connected to the corner),
+    """:func:`lvs.vision.centres.ring_conics`: the hole (non-ring pixels not 4-connected to the corner),
     grown 3 x 3, its coverage ``h = 1 - w`` and the moments of ``w + h`` (outer edge) and ``h``
     (inner edge). Returns (status, outer, inner): status 0 two conics, 1 none (no hole, or the
     grown hole reaches the outside), 2 no weight."""
@@ -544,11 +543,11 @@ def ring_pole(wts, comp, foreign, ou, ov, cu, cv, l0, l1, l2, tol_px, tol_binary
     their poles, kept when they agree within ``tol_px`` (``tol_binary_px`` when no weight lies
     strictly between 0.02 and 0.98), else ``ring_center``: :func:`ray_profiles` from the centroid
     ``(cu, cv)`` (full-image pixels; ``wts`` starts at ``(ou, ov)``) along the rays
-    ``ray_u``/``ray_v``/``dirs`` of :func:`lvs.vision.blob._rays`, then :func:`ring_edges`.
+    ``ray_u``/``ray_v``/``dirs`` of :func:`lvs.vision.centres._rays`, then :func:`ring_edges`.
 
     Returns (status, u, v, n_rays_used): status 0 the edges' poles, 1 the rays' (the centre
     (u, v) [px] either way), 2 no weight, 3 fewer than 12 clear rays, 4 a conic fit refused
-    (the caller takes the reference ``ring_center``).
+    (the caller takes :func:`lvs.vision.centres.ring_center`).
     """
     status, outer, inner = ring_conics(wts, comp, ou, ov, box_var)
     if status == 2:
@@ -591,7 +590,7 @@ def ring_pole(wts, comp, foreign, ou, ov, cu, cv, l0, l1, l2, tol_px, tol_binary
 @njit(cache=True, nogil=True)
 def edge_median(p):  # pragma: no cover (compiled)
     """Per-channel median (``np.partition``'s upper median) of every other pixel of the window's
-    outermost rows and columns: :func:`lvs.vision.blob._prepare`'s background estimate. The k-th
+    outermost rows and columns: the background estimate of :mod:`lvs.vision.segment`. The k-th
     smallest value by selection (:func:`_kth_smallest`; ``np.sort`` where a NaN is present,
     which it orders last): the same value as sorting."""
     h, wd = p.shape[0], p.shape[1]
@@ -724,8 +723,9 @@ def components(mask):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def _group_of(i, stats, cand, side_ref, disc):  # pragma: no cover (compiled)
-    """:meth:`lvs.vision.blob.BlobTracker._group`: the candidates whose bbox centres lie within
-    0.6 of the blob's side (the last whole blob's, ``side_ref`` >= 0, else this one's) of i's."""
+    """A ring hidden across a sector, or a sphere behind it, falls apart: the candidates whose
+    bbox centres lie within 0.6 of the blob's side (the last whole blob's, ``side_ref`` >= 0,
+    else this one's) of i's, the pieces of one blob."""
     if disc:
         out = np.empty(1, np.int64)
         out[0] = i
@@ -755,15 +755,15 @@ def _group_box(group, stats):  # pragma: no cover (compiled)
 @njit(cache=True, nogil=True)
 def search(p, b, w, wa, reject_grey, inv_dd, s_min, r2_max, min_pixels, ref, ps, side_ref, disc,
            pu, pv, has_pred, level, foreign_r2):  # pragma: no cover (compiled)
-    """:meth:`lvs.vision.blob.BlobTracker._search` up to the blob's weights, in one call.
+    """The search for a blob in a window up to the blob's weights, in one call.
 
-    Score, squared residual and mask (as the reference's ``_score``; with ``reject_grey`` the score of a
-    mostly grey pixel, ``(p - b) . wa < 0.4 s``, zeroed as :func:`lvs.vision.blob._reject_achromatic`
-    does), the mask's 8-connected components (:func:`components`, OpenCV's numbering), the
-    candidates (at least ``min_pixels``; with ``ref = (area, width, height)`` of the last whole
-    blob (area < 0: none) only those whose group does not outgrow it by vpDot2's ``ps``), the
-    one nearest the prediction ``(pu, pv)`` (window pixels; without one the largest), its group
-    and whether another candidate lies within twice the reference side of the prediction
+    Score, squared residual and mask (as :func:`lvs.vision.segment._score`; with ``reject_grey``
+    the score of a mostly grey pixel, ``(p - b) . wa < 0.4 s``, zeroed: the grey rejection of
+    :mod:`lvs.vision.segment`), the mask's 8-connected components (:func:`components`, OpenCV's
+    numbering), the candidates (at least ``min_pixels``; with ``ref = (area, width, height)`` of
+    the last whole blob (area < 0: none) only those whose group does not outgrow it by vpDot2's
+    ``ps``), the one nearest the prediction ``(pu, pv)`` (window pixels; without one the largest),
+    its group and whether another candidate lies within twice the reference side of the prediction
     (ambiguous), then :func:`blob_weights` of the group's box grown by 2 px.
 
     Returns (status, n_labels, lab crop, group, (area, width, height, left, top), (xa, ya, xb,
@@ -843,10 +843,9 @@ def track_blob(p, bg, has_bg, b_last, known, w, wa, reject_grey, inv_dd, s_min, 
     """The window's background ``b`` (``bg`` if ``has_bg``, else :func:`edge_median`), then, if the
     score vectors ``w``, ``wa`` and ``inv_dd`` given are those of ``b`` (``known`` and ``b`` equals
     ``b_last``; else status 3: the caller computes them for ``b`` and calls again),
-    :func:`search` (``ref = (r_area, r_width, r_height)``) and what
-    :meth:`lvs.vision.blob.BlobTracker._finish` computes from its result, in one call: the
-    weights' centroid and central second moments
-    (full-image pixels), the edge tests of the box of the weights above 0.02 (``border``: on the
+    :func:`search` (``ref = (r_area, r_width, r_height)``) and what the tracker needs from its
+    result, in one call: the weights' centroid and central second moments (full-image pixels),
+    the edge tests of the box of the weights above 0.02 (``border``: on the
     ``W x H`` image's edge; ``cut``: with ``window_edge``, on the edge of the region, whose top-left
     pixel is at ``(ou, ov)``) and, with ``sphere``, for a whole blob with fewer than two foreign
     pixels, :func:`sphere_center` (NaN where its conic is not finite).
@@ -900,7 +899,7 @@ def _A(dtype, ndim: int, layout: str = "C", readonly: bool = False):
 
 
 _f4, _f8, _i8, _b = nt.float32, nt.float64, nt.int64, nt.boolean
-#: The argument types vision/blob.py calls each kernel with (tests/test_tracker_compiled.py
+#: The argument types the tracker calls each kernel with (tests/test_tracker_compiled.py
 #: checks that a paper-1 episode compiles no other).
 SIGNATURES = {
     "edge_median": [(_A(_f4, 3),)],
