@@ -16,7 +16,8 @@ pixels, u right, v down, pixel centres at integers) and returns (u, v) [px]:
 
 The moment estimators are the fast ones; the ray estimators read the outline point by point and
 stand an occluder. Their inner loops are compiled (:mod:`lvs.vision._compiled`); where a compiled
-fit refuses (no finite conic, an ellipse fit that fails), OpenCV's fit here takes over.
+fit refuses (no finite conic, an ellipse fit that fails), numpy's eigenvectors or OpenCV's ellipse
+fit here take over.
 """
 
 from __future__ import annotations
