@@ -18,7 +18,7 @@ Per resolution, in one run on this machine (compare the numbers as ratios):
     Simulated seconds per wall second of the standard episode -- paper-1's first
     ``episode_time_s`` seconds (default 3 s, the transit; the loop's own clock) -- with full
     frames, plain windows (k = 1) and the servo's default camera (supersampled windows), the
-    windows drawn by ``window_renderer`` (:data:`plant.DEFAULT_RENDERER`).
+    windows drawn by ``window_renderer`` (:data:`lvs.plant.DEFAULT_RENDERER`).
     ``realtime_factor_windows_tiny``, ``realtime_factor_default_tiny``: the same two with
     TinyRenderer drawing the windows (``--renderer tiny``), in the same run.
 ``tracker_full_ms``, ``tracker_window_ms``, ``simpleblob_ms``
@@ -27,9 +27,6 @@ Per resolution, in one run on this machine (compare the numbers as ratios):
     it asks for (crops of the same frames), and :class:`lvs.vision.simpleblob.SimpleBlobCentres`
     (cv2.SimpleBlobDetector) on the full frames, four detections. Five interleaved passes;
     each frame counts with its least time (all three are deterministic).
-``tracker_window_reference_ms``
-    The window mode again with the tracker's numpy/OpenCV path instead of its compiled
-    per-blob pass (:data:`lvs.vision.blob.COMPILED`), interleaved with the others.
 ``tracker_rms_px`` (window mode), ``tracker_full_rms_px``, ``simpleblob_rms_px``
     RMS over both coordinates of all four blobs against the projection of the true marker
     centres (:meth:`lvs.plant.sim.HandEyeSim.project`); SimpleBlobDetector's keypoint nearest
@@ -43,7 +40,7 @@ CPU time (PyBullet's DIRECT mode renders in-process): on a shared, loaded machin
 times include waiting for a core, the CPU times do not. The episode's CPU per frame is that
 of the standard episode less a 4-frame one (the setting up), over the extra frames.
 
-``raster`` (not per resolution; absent without numba)
+``raster`` (not per resolution; with the compiled window renderer)
     The compiled code's one-off costs, measured in a child process whose numba cache goes to a
     temporary directory: ``compile_s``, the extra time of a ``HandEyeSim`` with the compiled
     renderer over one with TinyRenderer in a process with an empty cache (compiling
@@ -83,7 +80,6 @@ from lvs.servo.episode import EpisodeSpec, build_law, run_episode
 from lvs.servo.loop import LoopConfig
 from lvs.servo.scenarios import SCENARIOS
 from lvs.servo.task import Measurement, ServoTask
-from lvs.vision import blob
 from lvs.vision.simpleblob import SimpleBlobCentres
 from lvs.vision.stereo import StereoTracker
 
@@ -145,10 +141,7 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float, repeats: 
     its least over the repeats (the same deterministic work each time: the least is the one
     a shared machine disturbed least), summed over the frames.
     """
-    compiled = blob.COMPILED
-
     def tracker_run(mode):
-        blob.COMPILED = mode != "window_reference" and compiled
         tr = StereoTracker(camera, window_factor=window_factor)
         left, right, _, hs = frames[0]
         tr.update(left, right, head_state=hs)  # acquisition, not timed
@@ -189,15 +182,10 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float, repeats: 
         return ts, cs, np.array(err)
 
     modes = {"full": tracker_run, "window": tracker_run, "simpleblob": simpleblob_run}
-    if compiled:
-        modes["window_reference"] = tracker_run
     runs: dict = {m: [] for m in modes}
-    try:
-        for _ in range(repeats):
-            for m, fn in modes.items():
-                runs[m].append(fn(m))
-    finally:
-        blob.COMPILED = compiled
+    for _ in range(repeats):
+        for m, fn in modes.items():
+            runs[m].append(fn(m))
     out = {}
     for m, rs in runs.items():
         e = rs[0][2]
@@ -206,6 +194,27 @@ def _bench_trackers(camera, frames: list[tuple], window_factor: float, repeats: 
         n = len(frames) - 1
         out[m] = (1e3 * t / n, float(np.sqrt(np.nanmean(e ** 2))), float(np.isfinite(e).mean()), 1e3 * c / n)
     return out
+
+
+def _loop_numbers(full: tuple, windows: tuple, default: tuple, windows_tiny: tuple, default_tiny: tuple,
+                  frame_dt_s: float) -> dict:
+    """The loop's entries of a row (module docstring) from :func:`_episode` of the standard
+    episode with full frames, plain windows, default windows and those two drawn by TinyRenderer:
+    the period is the episode's wall time over its steps, the real-time factors in CPU time the
+    control period ``frame_dt_s`` over the CPU time a frame."""
+    (m_full, c_full, rc_full), (m_win, c_win, _), (m_def, c_def, _) = full, windows, default
+    dt_ms = 1e3 * frame_dt_s
+    render = m_full["time_ms_per_frame"]["render"]
+    loop = 1e3 * m_full["wall_time_s"] / m_full["steps"]
+    return {"render_pair_ms": render, "render_pair_cpu_ms": rc_full, "loop_step_ms": loop,
+            "loop_over_render": loop / render, "loop_breakdown_ms": m_full["time_ms_per_frame"],
+            "realtime_factor": m_full["realtime_factor"], "realtime_factor_windows": m_win["realtime_factor"],
+            "realtime_factor_default": m_def["realtime_factor"], "window_renderer": DEFAULT_RENDERER,
+            "realtime_factor_windows_tiny": windows_tiny[0]["realtime_factor"],
+            "realtime_factor_default_tiny": default_tiny[0]["realtime_factor"],
+            "loop_step_cpu_ms": c_full, "loop_over_render_cpu": c_full / rc_full,
+            "realtime_factor_cpu": dt_ms / c_full, "realtime_factor_windows_cpu": dt_ms / c_win,
+            "realtime_factor_default_cpu": dt_ms / c_def}
 
 
 def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats: int = 20,
@@ -225,29 +234,12 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
         row["step_frame_ms"], _ = _median_ms(sim.step_frame, repeats)
         sim.reset(sc.start_joints, camera_angles=alpha, target=sc.target)
         frames = _tracker_frames(sim, track_frames)
-    dt_ms = 1e3 * HandEyeSim.FRAME_DT
     _episode(g, sc, "windows", spec.supersample, episode_time_s)  # loads (or compiles) the tracker's kernels
-    (m_full, c_full, rc_full), (m_win, c_win, _), (m_def, c_def, _) = (
+    row.update(_loop_numbers(
         _episode(g, sc, "full", 1, episode_time_s), _episode(g, sc, "windows", 1, episode_time_s),
-        _episode(g, sc, "windows", spec.supersample, episode_time_s))
-    (m_wt, _, _), (m_dt, _, _) = (_episode(g, sc, "windows", 1, episode_time_s, "tiny"),
-                                  _episode(g, sc, "windows", spec.supersample, episode_time_s, "tiny"))
-    rw_full = m_full["time_ms_per_frame"]["render"]
-    row["render_pair_ms"], row["render_pair_cpu_ms"] = rw_full, rc_full
-    row["loop_step_ms"] = 1e3 * m_full["wall_time_s"] / m_full["steps"]
-    row["loop_over_render"] = row["loop_step_ms"] / rw_full
-    row["loop_breakdown_ms"] = m_full["time_ms_per_frame"]
-    row["realtime_factor"] = m_full["realtime_factor"]
-    row["realtime_factor_windows"] = m_win["realtime_factor"]
-    row["realtime_factor_default"] = m_def["realtime_factor"]
-    row["window_renderer"] = DEFAULT_RENDERER
-    row["realtime_factor_windows_tiny"] = m_wt["realtime_factor"]
-    row["realtime_factor_default_tiny"] = m_dt["realtime_factor"]
-    row["loop_step_cpu_ms"] = c_full
-    row["loop_over_render_cpu"] = c_full / rc_full
-    row["realtime_factor_cpu"] = dt_ms / c_full
-    row["realtime_factor_windows_cpu"] = dt_ms / c_win
-    row["realtime_factor_default_cpu"] = dt_ms / c_def
+        _episode(g, sc, "windows", spec.supersample, episode_time_s),
+        _episode(g, sc, "windows", 1, episode_time_s, "tiny"),
+        _episode(g, sc, "windows", spec.supersample, episode_time_s, "tiny"), HandEyeSim.FRAME_DT))
     row["default_supersample"] = spec.supersample
     tr = _bench_trackers(camera, frames, spec.window_factor)
     row["tracker_full_ms"], row["tracker_full_rms_px"], _, row["tracker_full_cpu_ms"] = tr["full"]
@@ -255,8 +247,6 @@ def bench_resolution(res: tuple[int, int], episode_time_s: float = 3.0, repeats:
      row["tracker_window_cpu_ms"]) = tr["window"]
     (row["simpleblob_ms"], row["simpleblob_rms_px"], row["simpleblob_found"],
      row["simpleblob_cpu_ms"]) = tr["simpleblob"]
-    if "window_reference" in tr:
-        row["tracker_window_reference_ms"] = tr["window_reference"][0]
     sm = servo_smoother()
     rng = np.random.default_rng(0)
     z = [np.array([100.0, 90.0, 120.0, 121.0]) + 0.5 * k + rng.normal(0, 0.05, 4) for k in range(repeats + 2)]
