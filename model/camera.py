@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CameraParameters", "stereo_poses", "project", "normalise_features"]
+__all__ = ["CameraParameters", "stereo_poses", "to_camera", "project", "normalise_features"]
 
 
 @dataclass(frozen=True)
@@ -165,10 +165,17 @@ def stereo_poses(alpha: np.ndarray, head: np.ndarray, E: float) -> tuple[np.ndar
     return poses[0], poses[1]
 
 
+def to_camera(o_M_c: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Sigma_0 points P, shape (..., 3), in the frame of a camera posed at ``o_M_c`` (4, 4):
+    ``c_P = o_R_c^T (P - o_t_c)``, shape (..., 3) [m] (x right, y down, z the depth)."""
+    return (np.asarray(P, dtype=float) - o_M_c[:3, 3]) @ o_M_c[:3, :3]
+
+
 def project(o_M_c: np.ndarray, P: np.ndarray) -> np.ndarray:
-    """Normalised image coordinates (x, y) of Sigma_0 points P, shape (..., 3) -> (..., 2)."""
-    P = np.asarray(P, dtype=float)
-    Pc = (P - o_M_c[:3, 3]) @ o_M_c[:3, :3]
+    """Normalised image coordinates ``(x, y) = (X/Z, Y/Z)`` of Sigma_0 points P, shape (..., 3)
+    -> (..., 2), where ``(X, Y, Z)`` is P in the camera frame (:func:`to_camera`); pixels are
+    :meth:`CameraParameters.meter_to_pixel` of them."""
+    Pc = to_camera(o_M_c, P)
     return Pc[..., :2] / Pc[..., 2:3]
 
 

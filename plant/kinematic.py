@@ -21,7 +21,7 @@ from collections import deque
 import numpy as np
 
 from lvs.model.binocular import angles_from_binocular, binocular_from_point
-from lvs.model.camera import CameraParameters, project, stereo_poses
+from lvs.model.camera import CameraParameters, project, stereo_poses, to_camera
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
 from lvs.model.neck import binocular_from_point_neck, neck_rotation
@@ -42,9 +42,9 @@ def _features_px(camera: CameraParameters, poses, P: np.ndarray) -> np.ndarray:
     """:func:`model_features_px` for given camera poses ``(o_M_l, o_M_r)``."""
     I = np.empty(4)
     for k, o_M_c in enumerate(poses):
-        depth = (np.asarray(P) - o_M_c[:3, 3]) @ o_M_c[:3, 2]
         u, v = camera.meter_to_pixel(project(o_M_c, P))
-        inside = depth > 0 and -0.5 <= u <= camera.width - 0.5 and -0.5 <= v <= camera.height - 0.5
+        inside = (to_camera(o_M_c, P)[2] > 0 and -0.5 <= u <= camera.width - 0.5
+                  and -0.5 <= v <= camera.height - 0.5)
         I[k], I[2 + k] = (u, v) if inside else (np.nan, np.nan)
     return I
 
@@ -121,8 +121,8 @@ class AngularCameras:
         a = angles_from_binocular(binocular_from_point_neck(P, g.head, g.E, plant.neck_angle()))
         d = a - plant.camera_angles()
         x = np.where(np.abs(d) < np.pi / 2, np.tan(d), np.nan)
-        return np.array([cam.u0 + cam.px * x[0], cam.u0 + cam.px * x[1],
-                         cam.v0 + cam.py * x[2], cam.v0 + cam.py * x[2]])
+        (uL, vL), (uR, vR) = cam.meter_to_pixel([[x[0], x[2]], [x[1], x[2]]])
+        return np.array([uL, uR, vL, vR])
 
     def project(self, plant: KinematicPlant, side: str, P: np.ndarray) -> np.ndarray:
         """Pixel (u, v) of Sigma_0 points P (..., 3) in the ``side`` image, (..., 2)."""

@@ -104,11 +104,11 @@ import os
 import sys
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from lvs.model.camera import CameraParameters, to_camera
 from lvs.model.frames import FAR, NEAR, SIGMA_TO_WORLD, sigma_to_world, world_to_sigma
 from lvs.model.geometry import Geometry
 from lvs.plant import DEFAULT_RENDERER
@@ -139,7 +139,7 @@ with _quiet_fds():  # pybullet prints "pybullet build time: ..." on stderr when 
     from pybullet_utils import bullet_client
 
 __all__ = [
-    "HandEyeSim", "Intrinsics", "PlantError", "SIGMA_TO_WORLD", "sigma_to_world", "world_to_sigma",
+    "HandEyeSim", "PlantError", "SIGMA_TO_WORLD", "sigma_to_world", "world_to_sigma",
     "coverage", "BACKGROUND_RGB", "BACKGROUND_RGB_BY_RENDERER", "HAND_RGB", "TARGET_RGB", "ARM_RGB",
     "HEAD_RGB", "HAND_RADIUS",
     "RING_RADIUS", "RING_TUBE_RADIUS", "FOREARM_GAP", "ARM_FORCE_LIMIT", "RENDERER_OFFSET_PX",
@@ -195,25 +195,6 @@ class _Client(bullet_client.BulletClient):
         for name, f in vars(pybullet).items():
             if name != "disconnect" and inspect.isbuiltin(f):
                 self.__dict__[name] = functools.partial(f, physicsClientId=self._client)
-
-
-@dataclass(frozen=True)
-class Intrinsics:
-    """Pinhole intrinsics [px]: ``u = px X/Z + u0``, ``v = py Y/Z + v0`` (pixel centres at integers)."""
-
-    px: float
-    py: float
-    u0: float
-    v0: float
-    width: int
-    height: int
-
-    @classmethod
-    def from_geometry(cls, g: Geometry) -> Intrinsics:
-        """``px = focal W / sensor_w``, ``py = focal H / sensor_h``, ``u0 = (W-1)/2``, ``v0 = (H-1)/2``."""
-        w, h = g.resolution
-        return cls(px=g.focal * w / g.sensor[0], py=g.focal * h / g.sensor[1],
-                   u0=(w - 1) / 2, v0=(h - 1) / 2, width=int(w), height=int(h))
 
 
 def coverage(window: np.ndarray, marker: str) -> np.ndarray:
@@ -291,7 +272,7 @@ class HandEyeSim:
 
     Attributes
     ----------
-    camera : Intrinsics
+    camera : lvs.model.camera.CameraParameters
     background_rgb : tuple of int
         Colour of empty pixels for this renderer (:data:`BACKGROUND_RGB` for TinyRenderer).
     FRAME_DT, PHYSICS_DT : float
@@ -319,7 +300,7 @@ class HandEyeSim:
             raise PlantError(f"renderer 'compiled' draws the lean scene in flat light, not scene {scene!r} "
                              f"with lighting {lighting!r}; use renderer='tiny'")
         self.geometry = geometry
-        self.camera = Intrinsics.from_geometry(geometry)
+        self.camera = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
         self._focal_px = np.array([self.camera.px, self.camera.py])  # (px, py) and (u0, v0) of project
         self._centre_px = np.array([self.camera.u0, self.camera.v0])
         self.renderer = renderer
@@ -447,7 +428,7 @@ class HandEyeSim:
             return
         M = self._link_pose(self._head, self._camera_link(side))
         centres, r, keys, colours = self._cached("spheres", self._sphere_centres)
-        X, Y, Z = ((centres - M[:3, 3]) @ M[:3, :3]).T
+        X, Y, Z = to_camera(M, centres).T
         inside = ((Z > NEAR - r) & (Z < FAR + r)
                   & ((X - x0 * Z) / math.hypot(1, x0) > -r) & ((x1 * Z - X) / math.hypot(1, x1) > -r)
                   & ((Y - y0 * Z) / math.hypot(1, y0) > -r) & ((y1 * Z - Y) / math.hypot(1, y1) > -r))
@@ -790,7 +771,7 @@ class HandEyeSim:
     def project(self, side: str, P) -> np.ndarray:
         """Pixel (u, v) where Sigma_0 points ``P`` (..., 3) appear in the ``side`` image, (..., 2)."""
         M = self._link_pose(self._head, self._camera_link(side))
-        Pc = (np.asarray(P, dtype=float) - M[:3, 3]) @ M[:3, :3]
+        Pc = to_camera(M, P)
         return self._focal_px * Pc[..., :2] / Pc[..., 2:] + self._centre_px  # u = px X/Z + u0, ...
 
     # ----- rendering -------------------------------------------------------------------------
@@ -818,10 +799,8 @@ class HandEyeSim:
         ox, oy = RENDERER_OFFSET_PX[self.renderer]
         # frustum edges in normalised image coordinates (x right, y down), shifted against the
         # renderer's own offset (ox, oy) measured in rendered pixels (1/k of a camera pixel)
-        x0 = (u_first - 0.5 + ox / k - c.u0) / c.px
-        x1 = (u_first + w - 0.5 + ox / k - c.u0) / c.px
-        y0 = (v_first - 0.5 + oy / k - c.v0) / c.py
-        y1 = (v_first + h - 0.5 + oy / k - c.v0) / c.py
+        (x0, y0), (x1, y1) = c.pixel_to_meter([[u_first - 0.5 + ox / k, v_first - 0.5 + oy / k],
+                                               [u_first + w - 0.5 + ox / k, v_first + h - 0.5 + oy / k]])
         proj = pybullet.computeProjectionMatrix(x0 * NEAR, x1 * NEAR, -y1 * NEAR, -y0 * NEAR, NEAR, FAR)
         self._cull(side, x0, x1, y0, y1)
         if self.lighting == "flat":

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lvs.model.camera import CameraParameters, project
+from lvs.model.camera import CameraParameters, project, to_camera
 
 __all__ = [
     "coverage_from_sdf", "disc", "annulus", "capsule", "ellipse", "conic", "compose", "add_noise",
@@ -232,16 +232,12 @@ def random_disc_frame(rng: np.random.Generator, size: Size = (320, 240),
 
 # ----- 3-D: exact image conics through the camera model ---------------------------------------
 
-def _to_camera(o_M_c: np.ndarray, P: np.ndarray) -> np.ndarray:
-    return (np.asarray(P, dtype=float) - o_M_c[:3, 3]) @ o_M_c[:3, :3]
-
-
 def _plane_frame(o_M_c: np.ndarray, center: Sequence[float], normal: Sequence[float]):
     """A planar circle's frame in camera coordinates: unit normal n, centre c and two unit
     in-plane axes e1, e2 (n, e1, e2 right-handed)."""
     n = o_M_c[:3, :3].T @ np.asarray(normal, dtype=float)
     n /= np.linalg.norm(n)
-    c = _to_camera(o_M_c, center)
+    c = to_camera(o_M_c, center)
     e1 = np.cross(n, [0.0, 1.0, 0.0] if abs(n[1]) < 0.9 else [1.0, 0.0, 0.0])
     e1 /= np.linalg.norm(e1)
     return n, c, e1, np.cross(n, e1)
@@ -255,7 +251,7 @@ def sphere_conic(camera: CameraParameters, o_M_c: np.ndarray, center: Sequence[f
     the cone ``(d . S)^2 = (|S|^2 - rho^2) |d|^2``; in normalised coordinates
     ``C_n = S S^T - (|S|^2 - rho^2) I``, in pixels ``C = K^-T C_n K^-1``.
     """
-    S = _to_camera(o_M_c, center)
+    S = to_camera(o_M_c, center)
     Cn = np.outer(S, S) - (S @ S - radius ** 2) * np.eye(3)
     Ki = np.linalg.inv(camera.K)
     return Ki.T @ Cn @ Ki
