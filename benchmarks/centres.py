@@ -21,7 +21,8 @@ import numpy as np
 
 from lvs.model.binocular import angles_from_binocular, binocular_from_point
 from lvs.model.geometry import Geometry
-from lvs.plant.sim import HAND_RADIUS, HAND_RGB, HandEyeSim, coverage
+from lvs.plant.scene import HAND_RADIUS, HAND_RGB, coverage
+from lvs.plant.sim import HandEyeSim
 
 
 def sphere_image_centre(sim: HandEyeSim, side: str, P: np.ndarray, r: float) -> np.ndarray:

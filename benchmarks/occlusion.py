@@ -3,7 +3,7 @@
     PYTHONPATH=. python benchmarks/occlusion.py [--resolution 320x240] [--step-deg 5] [--k 4]
 
 For each pose the cameras fixate the hand (the servo regime). Marker areas are measured in k x k
-supersampled windows from colour (lvs.plant.sim.coverage), with and without the arm drawn
+supersampled windows from colour (lvs.plant.scene.coverage), with and without the arm drawn
 (HandEyeSim(draw_arm=False)); hidden fraction = 1 - area_with / area_without.
 
 1. Hand marker over the fitting region of Sec 2.4 (j0 = 0, j1 20..60 deg, j2 60..100 deg) ("fit"),
@@ -22,19 +22,15 @@ import math
 
 import numpy as np
 
-import lvs.plant.sim
-from lvs.model.binocular import angles_from_binocular, binocular_from_point
+import lvs.plant.scene
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward, inverse
-from lvs.plant.sim import HandEyeSim, coverage
+from lvs.plant.kinematic import fixation_angles
+from lvs.plant.scene import coverage
+from lvs.plant.sim import HandEyeSim
 
 SCENARIO_POINTS_MM = [(-300.0, 0.0, 200.0), (100.0, 0.0, 300.0)]
 FAR_AWAY_JOINTS = np.radians([0.0, 20.0, 5.0])  # hand out of the way (x ~ 0.6 m lateral)
-
-
-def fixation_angles(g: Geometry, P: np.ndarray) -> np.ndarray:
-    """(alpha_L, alpha_R, alpha_D) whose optical axes meet at P (vision's eq (2) and its inverse)."""
-    return angles_from_binocular(binocular_from_point(P, g.head, g.E))
 
 
 def areas(sim: HandEyeSim, P: np.ndarray, half: int, k: int) -> dict[str, float]:
@@ -55,10 +51,10 @@ def main() -> None:
     ap.add_argument("--k", type=int, default=4)
     ap.add_argument("--random", type=int, default=100, help="random poses over the joint range")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--gap-mm", type=float, default=None, help="override lvs.plant.sim.FOREARM_GAP")
+    ap.add_argument("--gap-mm", type=float, default=None, help="override lvs.plant.scene.FOREARM_GAP")
     args = ap.parse_args()
     if args.gap_mm is not None:
-        lvs.plant.sim.FOREARM_GAP = args.gap_mm * 1e-3
+        lvs.plant.scene.FOREARM_GAP = args.gap_mm * 1e-3
     g = Geometry().with_overrides([f"resolution={args.resolution}"])
     half = int(math.ceil(0.06 * g.px / 0.25)) // 2 + 4   # ring (47 mm) at 250 mm, with margin
     with HandEyeSim(g) as sim, HandEyeSim(g, draw_arm=False) as ref:
@@ -117,7 +113,7 @@ def main() -> None:
             return out
 
         print(json.dumps({
-            "resolution": args.resolution, "k": args.k, "forearm_gap_mm": lvs.plant.sim.FOREARM_GAP * 1e3,
+            "resolution": args.resolution, "k": args.k, "forearm_gap_mm": lvs.plant.scene.FOREARM_GAP * 1e3,
             "hand_hidden_by_arm": stats(hand_hidden), "ring_hidden_by_arm": stats(ring_by_arm),
             "ring_hidden_by_hand": stats(ring_by_hand), "hand_hidden_by_ring": stats(hand_by_ring),
             "scenario_points": scen}, indent=1))

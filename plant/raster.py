@@ -10,7 +10,7 @@ The rules are TinyRenderer's (``our_gl.cpp``, ``triangle``), checked pixel by pi
 it (``tests/test_raster.py``):
 
 - a sample is taken at each sample's centre (TinyRenderer takes it at integer viewport
-  coordinates; the frustum shift :data:`lvs.plant.sim.RENDERER_OFFSET_PX` makes those the centres);
+  coordinates; the frustum shift :data:`lvs.plant.render.RENDERER_OFFSET_PX` makes those the centres);
 - a sample is inside a triangle when all three barycentric coordinates are >= 0 (edges and
   vertices are inside: no top-left rule, a sample on an edge shared by two triangles is drawn
   by both);

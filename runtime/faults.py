@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lvs.plant.sim import HAND_RADIUS, HAND_RGB
+from lvs.plant.scene import HAND_RADIUS, HAND_RGB
 
 __all__ = ["FaultError", "FeatureCorruption", "Fault", "Occlusion", "Drop", "Outlier", "Jerk",
            "Occluder", "Distractor", "parse_fault", "parse_faults", "FAULT_KINDS", "FRAME_DT", "CAMPAIGN"]
@@ -262,7 +262,7 @@ class Distractor(Fault):
         sim.move_body(self._body, self._position)
 
 
-#: Colour of the occluder: achromatic, so no marker's coverage (lvs.plant.sim.coverage) sees it.
+#: Colour of the occluder: achromatic, so no marker's coverage (lvs.plant.scene.coverage) sees it.
 OCCLUDER_RGB = (160, 160, 160)
 
 FAULT_KINDS = {"occlusion": Occlusion, "drop": Drop, "outlier": Outlier, "jerk": Jerk,

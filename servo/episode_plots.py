@@ -89,7 +89,7 @@ def _legend_below(fig, axes, ncol: int = 3) -> None:
                    frameon=False, handlelength=1.6, columnspacing=1.0)
 
 
-#: The markers' colours in the plots, as in the scene (lvs.plant.sim.HAND_RGB red, TARGET_RGB green).
+#: The markers' colours in the plots, as in the scene (lvs.plant.scene.HAND_RGB red, TARGET_RGB green).
 HAND_C, TARGET_C = "tab:red", "tab:green"
 
 

@@ -76,8 +76,9 @@ from lvs.model.camera import CameraParameters
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
 from lvs.plant import DEFAULT_RENDERER
+from lvs.plant.interface import RENDER_CLOCK
 from lvs.plant.kinematic import gaze_angles
-from lvs.plant.sim import RENDER_CLOCK, HandEyeSim
+from lvs.plant.sim import HandEyeSim
 from lvs.runtime.perception import servo_smoother
 from lvs.servo.episode import EpisodeSpec, build_law, run_episode
 from lvs.servo.loop import LoopConfig
@@ -109,7 +110,7 @@ def _episode(g, sc, render: str, k: int, t_s: float, renderer: str = DEFAULT_REN
     """Metrics of the standard episode (its wall time per stage in ``time_ms_per_frame``);
     its CPU ms per frame (the CPU time of the episode less that of a 4-frame one, the setting
     up, over the extra frames); and the CPU ms per frame spent rendering in it
-    (:data:`lvs.plant.sim.RENDER_CLOCK`)."""
+    (:data:`lvs.plant.interface.RENDER_CLOCK`)."""
     out = []
     for t in (0.1, t_s):
         spec = EpisodeSpec(geometry=g, scenario=sc, render=render, supersample=k, renderer=renderer,

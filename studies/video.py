@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lvs.plant.sim import HAND_RADIUS, HAND_RGB
+from lvs.plant.scene import HAND_RADIUS, HAND_RGB
 from lvs.runtime.faults import OCCLUDER_RGB
 from lvs.runtime.log import MARKER_STATES
 from lvs.servo.loop import image_error_px

@@ -122,7 +122,8 @@ def test_without_resume_the_same_fault_stops():
 
 
 def test_plant_faults_act_on_the_rendered_scene():
-    from lvs.plant.sim import HAND_RGB, HandEyeSim, coverage
+    from lvs.plant.scene import HAND_RGB, coverage
+    from lvs.plant.sim import HandEyeSim
 
     with HandEyeSim(G) as sim:
         sc = SCENARIOS["region-back"](G)

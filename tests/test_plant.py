@@ -12,21 +12,12 @@ import pytest
 
 from lvs.model.binocular import angles_from_binocular, binocular_from_point
 from lvs.model.camera import CameraParameters, stereo_poses
+from lvs.model.frames import sigma_to_world, world_to_sigma
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward, inverse
-from lvs.plant.sim import (
-    ARM_FORCE_LIMIT,
-    ARM_RGB,
-    BACKGROUND_RGB,
-    HAND_RADIUS,
-    HAND_RGB,
-    TARGET_RGB,
-    HandEyeSim,
-    PlantError,
-    coverage,
-    sigma_to_world,
-    world_to_sigma,
-)
+from lvs.plant.render import BACKGROUND_RGB
+from lvs.plant.scene import ARM_RGB, HAND_RADIUS, HAND_RGB, TARGET_RGB, PlantError, coverage
+from lvs.plant.sim import ARM_FORCE_LIMIT, HandEyeSim
 
 G320 = Geometry()
 G640 = Geometry(resolution=(640, 480))

@@ -1,6 +1,6 @@
 """The compiled window renderer (plant/raster.py) draws what TinyRenderer draws.
 
-Reference: TinyRenderer's own window of the same state (``HandEyeSim._tiny_window``), taken
+Reference: TinyRenderer's own window of the same state (``HandEyeSim.bullet.window``), taken
 inside real episodes, on the windows the servo asked for. Pixels may differ only on a
 silhouette edge, i.e. within one pixel of a pixel whose TinyRenderer samples change colour
 (every body has one flat colour, so a colour change between samples is a change of the
@@ -12,21 +12,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("numba")
-
-from lvs.model.geometry import Geometry  # noqa: E402
-from lvs.plant.sim import HAND_RGB, HandEyeSim, PlantError  # noqa: E402
-from lvs.runtime.faults import OCCLUDER_RGB, parse_faults  # noqa: E402
-from lvs.servo.episode import EpisodeSpec, run_episode  # noqa: E402
-from lvs.servo.loop import LoopConfig  # noqa: E402
-from lvs.servo.scenarios import SCENARIOS  # noqa: E402
+from lvs.model.geometry import Geometry
+from lvs.plant.scene import HAND_RGB, PlantError
+from lvs.plant.sim import HandEyeSim
+from lvs.runtime.faults import OCCLUDER_RGB, parse_faults
+from lvs.servo.episode import EpisodeSpec, run_episode
+from lvs.servo.loop import LoopConfig
+from lvs.servo.scenarios import SCENARIOS
 
 EVERY = 7  # compare every 7th window of an episode (lean)
 
 
 def _edge_pixels(sim: HandEyeSim, side: str, u0: int, v0: int, w: int, h: int, k: int) -> np.ndarray:
     """(h, w) bool: pixels within one pixel of a pixel whose TinyRenderer samples change colour."""
-    pad = sim._draw(side, u0 - 2, v0 - 2, w + 4, h + 4, k)[..., :3].astype(np.int16)  # (k(h+4), k(w+4), 3)
+    # (k(h+4), k(w+4), 3)
+    pad = sim.bullet.draw(side, u0 - 2, v0 - 2, w + 4, h + 4, k)[..., :3].astype(np.int16)
     change = np.zeros(pad.shape[:2], dtype=bool)
     dv = (pad[1:] != pad[:-1]).any(axis=2)
     du = (pad[:, 1:] != pad[:, :-1]).any(axis=2)
@@ -52,7 +52,7 @@ def _compare_in_episode(monkeypatch, scenario: str, k: int, max_time_s: float, f
         out = original(self, side, u0, v0, w, h, k_)
         calls[0] += 1
         if calls[0] % EVERY == 0:
-            ref = self._tiny_window(side, u0, v0, w, h, k_)
+            ref = self.bullet.window(side, u0, v0, w, h, k_)
             differ = (out != ref).any(axis=2)
             stats["windows"] += 1
             stats["pixels"] += differ.size
@@ -108,7 +108,7 @@ def test_compiled_window_of_a_known_sphere():
         centre = np.array([np.sum(uu * cov), np.sum(vv * cov)]) / cov.sum() + [u0, v0]
         assert np.linalg.norm(centre - uv) < 0.15  # perspective bias of a sphere is below this here
         assert win[int(uv[1]) - v0, int(uv[0]) - u0].tolist() == [40.0, 40.0, 40.0]
-        np.testing.assert_array_equal(win, sim._tiny_window("left", u0, v0, 24, 24, 4))
+        np.testing.assert_array_equal(win, sim.bullet.window("left", u0, v0, 24, 24, 4))
         assert HAND_RGB == (255, 0, 0)
 
 
@@ -120,12 +120,12 @@ def test_compiled_window_follows_a_body_that_reuses_a_removed_ones_id():
         u0, v0 = int(uv[0]) - 10, int(uv[1]) - 10
         a = sim.add_sphere(P, 0.012, OCCLUDER_RGB)
         np.testing.assert_array_equal(sim.render_window("left", u0, v0, 20, 20, 2),
-                                      sim._tiny_window("left", u0, v0, 20, 20, 2))
+                                      sim.bullet.window("left", u0, v0, 20, 20, 2))
         sim.remove_body(a)
         b = sim.add_sphere(P, 0.006, HAND_RGB)
         assert b == a  # PyBullet gave the new body the old one's id
         win = sim.render_window("left", u0, v0, 20, 20, 2)
-        np.testing.assert_array_equal(win, sim._tiny_window("left", u0, v0, 20, 20, 2))
+        np.testing.assert_array_equal(win, sim.bullet.window("left", u0, v0, 20, 20, 2))
         assert win[10, 10].tolist() == [255.0, 0.0, 0.0]
 
 

@@ -9,7 +9,8 @@ import numpy as np
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
 from lvs.plant.kinematic import gaze_angles
-from lvs.plant.sim import ASSETS, UPPER_ARM_RADIUS, HandEyeSim
+from lvs.plant.scene import ASSETS, UPPER_ARM_RADIUS
+from lvs.plant.sim import HandEyeSim
 from lvs.servo.scenarios import SCENARIOS
 
 
@@ -29,16 +30,16 @@ def test_culled_windows_equal_unculled_ones_pixel_for_pixel():
                         w, h, k = int(rng.integers(6, 40)), int(rng.integers(6, 40)), int(rng.choice([1, 3]))
                         u0 = int(uv[0] + rng.normal(0, 15) - w / 2)
                         v0 = int(uv[1] + rng.normal(0, 15) - h / 2)
-                        sim.cull = True
+                        sim.bullet.cull = True
                         a = sim.render_window(side, u0, v0, w, h, k)
-                        n_hidden += len(sim._hidden)
-                        sim.cull = False
+                        n_hidden += len(sim.bullet.hidden)
+                        sim.bullet.cull = False
                         b = sim.render_window(side, u0, v0, w, h, k)
-                        assert not sim._hidden
+                        assert not sim.bullet.hidden
                         np.testing.assert_array_equal(a, b)
-            sim.cull = True
+            sim.bullet.cull = True
             full = sim.render("left")
-            sim.cull = False
+            sim.bullet.cull = False
             np.testing.assert_array_equal(full, sim.render("left"))
     assert n_hidden > 0  # the culling did hide something
 

@@ -2,7 +2,7 @@
 
 ``SimpleBlobCentres(color)(image)`` returns the centres (N, 2) [px] of the blobs that
 OpenCV's SimpleBlobDetector finds in the marker's colour-difference image: for the red
-hand ``R - B``, for the green ring ``G - B`` (the plant's :func:`lvs.plant.sim.coverage`
+hand ``R - B``, for the green ring ``G - B`` (the plant's :func:`lvs.plant.scene.coverage`
 numerators): the marker is bright on a dark background, thresholded from 60 to 200 in
 steps of 20. A blob's centre is the mean of its contour centres over the thresholds
 (OpenCV's rule); no shape model is applied. For the ring the colour filter is off (it tests

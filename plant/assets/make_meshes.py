@@ -38,7 +38,7 @@ HERE = Path(__file__).resolve().parent
 TORUS_RING_RADIUS = 0.020
 TORUS_TUBE_RADIUS = 0.0035
 TAPER_RADII = (0.014, 0.004)
-ROD_RADIUS = 0.018          # must match lvs.plant.sim.UPPER_ARM_RADIUS
+ROD_RADIUS = 0.018          # must match lvs.plant.scene.UPPER_ARM_RADIUS
 SEGMENTS = 12               # rings along the taper and the rod
 
 
