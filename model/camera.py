@@ -152,8 +152,8 @@ def stereo_poses(alpha: np.ndarray, head: np.ndarray, E: float) -> tuple[np.ndar
     for a, sign in ((aL, -1.0), (aR, 1.0)):
         ca, sa = math.cos(a), math.sin(a)
         # 0_R_c = Rx @ Ry with Rx = [[1, 0, 0], [0, cd, sd], [0, -sd, cd]] and Ry = [[ca, 0, sa],
-        # [0, 1, 0], [-sa, 0, ca]], each entry the product's sum of three terms (the same numbers,
-        # signed zeros included, as numpy's product, in a fraction of its time)
+        # [0, 1, 0], [-sa, 0, ca]], each entry the product's sum of three terms: the same numbers
+        # as numpy's product, signed zeros included, without its call (docs/decisions.md, Model)
         poses.append(np.array([
             [ca + 0.0 * 0.0 + 0.0 * -sa, 0.0 + 0.0 + 0.0, sa + 0.0 * 0.0 + 0.0 * ca,
              hx + sign * E],

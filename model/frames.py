@@ -1,6 +1,7 @@
 """The one transform between the paper's frame Sigma_0 and PyBullet's z-up world, and the
-cameras' clipping planes: shared by the simulator (:mod:`lvs.plant.sim`) and the compiled
-rasteriser (:mod:`lvs.plant.raster`), which must agree on both to draw the same pixels.
+cameras' clipping planes: shared by the simulator (:mod:`lvs.plant.sim`, :mod:`lvs.plant.scene`,
+:mod:`lvs.plant.render`) and the compiled rasteriser (:mod:`lvs.plant.raster`), which must agree
+on both to draw the same pixels.
 
 Sigma_0 (the paper's): origin at the shoulder, x lateral, y vertical pointing down, z forward.
 PyBullet's world: z up. ``world = SIGMA_TO_WORLD @ sigma``: world X = x0, world Y = z0,

@@ -85,36 +85,58 @@ class HandEyePlant(Protocol):
     time: float
 
     @property
-    def image_size(self) -> tuple[int, int]: ...
+    def image_size(self) -> tuple[int, int]:
+        """``(width, height)`` of each camera's full image [px], the same for both cameras."""
 
     def step_frame(self) -> None:
-        """Apply the commands held until the next period and return at its start."""
+        """Apply the held commands for one period and return at the start of the next: a
+        simulator advances :attr:`time` by :attr:`FRAME_DT`, a real robot waits for its
+        cameras' next frame. Returns nothing."""
 
     # ----- encoders ----------------------------------------------------------------------
     def joint_angles(self) -> np.ndarray:
-        """Joint encoder readings ``(j0, j1, j2)`` [rad], shape (3,)."""
+        """Joint encoder readings ``(j0, j1, j2)`` [rad] of eq (1), float array of shape (3,)."""
 
     def joint_velocities(self) -> np.ndarray:
-        """Measured joint velocities [rad/s], shape (3,)."""
+        """Measured joint velocities ``(j0', j1', j2')`` [rad/s], float array of shape (3,)."""
 
     def camera_angles(self) -> np.ndarray | None:
-        """Camera encoder readings ``(alpha_L, alpha_R, alpha_D)`` [rad], shape (3,); None
-        when the head has no encoders (the readings may also be wrong: only C-VS uses them)."""
+        """Camera encoder readings ``(alpha_L, alpha_R, alpha_D)`` [rad], float array of shape
+        (3,); None when the head has no encoders (the readings may also be wrong: only C-VS
+        uses them)."""
 
     # ----- commands ----------------------------------------------------------------------
     def set_joint_velocities(self, u) -> None:
-        """Joint velocity command ``u`` (3,) [rad/s], held until changed."""
+        """Joint velocity command ``u = (j0', j1', j2')`` [rad/s], array_like of shape (3,),
+        held until the next call. The plant stops a joint at its limit."""
 
     def set_camera_velocities(self, w) -> None:
-        """Camera velocity command ``(alpha_L', alpha_R', alpha_D')`` (3,) [rad/s], held."""
+        """Camera velocity command ``(alpha_L', alpha_R', alpha_D')`` [rad/s], array_like of
+        shape (3,), held until the next call; the plant holds the pans within its pan limit
+        (:func:`rate_within_limits`)."""
 
     # ----- cameras -----------------------------------------------------------------------
     def capture(self, side: str, window: tuple[int, int, int, int] | None = None,
                 k: int = 1) -> Frame:
-        """Read the ``side`` camera now: the full image, or only ``window = (u0, v0, w, h)``
-        [px] (a region of interest, as real cameras read one). ``k``: samples per pixel side
-        a simulated camera may integrate over (a real camera's pixels integrate light
-        anyway and ignore it)."""
+        """Read the ``side`` camera (``"left"`` or ``"right"``) now.
+
+        Parameters
+        ----------
+        side : {"left", "right"}
+        window : (u0, v0, w, h) of int [px], optional
+            Read only the pixels ``u0..u0+w-1``, ``v0..v0+h-1`` (a region of interest, as real
+            cameras read one); None reads the full image.
+        k : int
+            Samples per pixel side a simulated camera may integrate over (a real camera's
+            pixels integrate light anyway and ignore it).
+
+        Returns
+        -------
+        Frame
+            ``t`` the capture time [s]; ``image`` the RGB pixels, shape (h, w, 3) (the full
+            image's (height, width, 3) without a window) and ``origin`` ``(u0, v0)``; or
+            ``points``, the marker centres, for a camera that reports no image.
+        """
 
 
 @runtime_checkable
@@ -123,10 +145,11 @@ class NeckPlant(Protocol):
     zeta turns both optical axes to +x, as a positive pan does). Optional: see module."""
 
     def neck_angle(self) -> float:
-        """Neck encoder reading zeta [rad]."""
+        """Neck encoder reading zeta [rad], a float."""
 
     def set_neck_velocity(self, w: float) -> None:
-        """Neck velocity command zeta' [rad/s], held until changed (within the neck's limits)."""
+        """Neck velocity command zeta' [rad/s], a float held until the next call; the plant
+        holds zeta within its neck limit (:func:`rate_within_limits`)."""
 
 
 def rate_within_limits(w, angle, limit: float, dt: float) -> np.ndarray:
@@ -174,16 +197,18 @@ class GroundTruth(Protocol):
     """What only evaluation may read: the true state of a simulated (or measured) plant."""
 
     def hand_position(self) -> np.ndarray:
-        """Centre of the hand marker in Sigma_0 [m], shape (3,)."""
+        """Centre of the hand marker (the hand point of eq (1)) in Sigma_0 [m], shape (3,)."""
 
     def target_position(self) -> np.ndarray | None:
         """Centre of the target in Sigma_0 [m], shape (3,); None when there is none."""
 
     def project(self, side: str, P) -> np.ndarray:
-        """Exact pixel (u, v) of Sigma_0 points ``P`` (..., 3) in the ``side`` image, (..., 2)."""
+        """Exact pixel ``(u, v)`` [px] of Sigma_0 points ``P`` [m], shape (..., 3), in the
+        ``side`` image: shape (..., 2), also outside the image."""
 
     def true_joint_angles(self) -> np.ndarray:
-        """True joint angles [rad], shape (3,)."""
+        """True joint angles ``(j0, j1, j2)`` [rad], shape (3,) (what the encoders would read
+        without error)."""
 
     def true_camera_angles(self) -> np.ndarray:
         """True camera angles ``(alpha_L, alpha_R, alpha_D)`` [rad], shape (3,)."""

@@ -13,8 +13,8 @@ miss and the loop keeps its period afterwards, instead of rushing through the pe
 stall swallowed. Everything else is passed through to the wrapped plant.
 
 Python's cyclic garbage collector is the other stall: a full (generation 2) pass scans every
-object the process holds, 50-65 ms measured in frame 176 of a 320x240 paced run, twice the
-period. When the schedule starts, :class:`Paced` collects once and freezes what exists then
+object the process holds, and can take longer than a period (docs/decisions.md, Plant). When
+the schedule starts, :class:`Paced` collects once and freezes what exists then
 (:func:`gc.freeze`: the modules, the simulator, the compiled code), so that later passes scan
 only what the loop itself allocates.
 

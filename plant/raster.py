@@ -27,7 +27,7 @@ it (``tests/test_raster.py``):
   test. The two tests could disagree only where ``|uz|`` is within rounding of 0, and such a
   triangle is dropped as degenerate either way;
 - nothing is lit: in flat lighting (ambient 1, diffuse and specular 0) TinyRenderer gives every
-  pixel of a body exactly its ``rgbaColor`` times 255 (measured on all 256 levels), so a sample
+  pixel of a body exactly its ``rgbaColor`` times 255 (on all 256 levels), so a sample
   here is the body's colour or the background.
 
 Drawn are the bodies that can appear in a window of the lean scene: the arm's links (upper
@@ -37,8 +37,8 @@ frames and colours are read from PyBullet's own visual shape data, so what is dr
 TinyRenderer was given. Triangles with a vertex closer than the near plane are skipped
 (TinyRenderer clips them); no body of the lean scene comes that close to a camera in view.
 
-The first call compiles the kernel (a few seconds) and caches it in ``plant/__pycache__``;
-later processes load it.
+The first call in a checkout compiles the kernel and caches it in ``plant/__pycache__``; later
+processes load it (``lvs bench`` reports both times).
 """
 
 from __future__ import annotations
@@ -242,7 +242,7 @@ class CompiledWindows:
         self._key = None
         self._scene = None
         # read the meshes and load the compiled kernel now, not in the first period a paced
-        # loop times (measured: 30 ms of OBJ parsing and 10 ms of cache load in period 1)
+        # loop times (docs/decisions.md, Plant)
         self._render("left", 0, 0, 1, 1, 1)
 
     def _bodies(self) -> tuple:

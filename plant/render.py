@@ -17,7 +17,8 @@ equals the crop of the full frame pixel for pixel.
 Lighting ``"flat"`` (ambient 1, diffuse 0, specular 0, no shadow) gives every pixel of a body
 exactly its colour (:mod:`lvs.plant.scene`); ``"lit"`` shades with a directional light (for
 robustness tests). TinyRenderer processes every triangle of every drawn body on each call, so
-the bodies that cannot reach the frustum are hidden for that call (:meth:`BulletRenderer.cull`).
+the bodies that cannot reach the frustum are hidden for that call (:attr:`BulletRenderer.cull`;
+docs/decisions.md, Plant).
 The compiled renderer of the marker windows, :mod:`lvs.plant.raster`, follows the same rules.
 """
 

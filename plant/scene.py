@@ -6,7 +6,7 @@ joint axis here is written in Sigma_0 axes. No body has a collision shape.
 
 Arm
 ---
-Links: a massive base plane turned by j0 about the lateral x axis, the upper arm ``Lu`` and
+Links: the arm plane turned by j0 about the lateral x axis, the upper arm ``Lu`` and the
 forearm ``Lf`` turned by j1 and j2 (:class:`lvs.model.geometry.Geometry`), and a fixed "hand"
 link at the forearm tip: its origin is the hand point of eq (1) and the centre of the hand
 marker. Masses 0.2, 1.5, 1.0 and 0.05 kg, each link a solid rod (its inertia). The upper arm

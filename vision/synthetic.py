@@ -4,7 +4,8 @@ Every shape is drawn by its *coverage*: the fraction of each pixel's square that
 covers, which is what a real camera (and the plant's supersampled, box-filtered windows)
 integrate. Coverage is computed by ``k x k`` supersampling of the pixels an edge crosses,
 each sub-sample itself anti-aliased by an analytic ramp over its signed distance, so a
-disc's coverage-weighted centroid equals its true centre to ~1e-3 px. A pixel is then
+disc's coverage-weighted centroid equals its true centre within 0.005 px
+(``tests/test_vision_synthetic.py``). A pixel is then
 ``coverage * colour + (1 - coverage) * under`` (painter's order: later layers on top).
 
 Pixel convention of :mod:`lvs.model.camera`: (u, v), pixel centres at integers; images are

@@ -18,11 +18,9 @@ Deterministic: running it again rewrites byte-identical files.
 The sides of ``taper.obj`` and ``rod.obj`` are cut into :data:`SEGMENTS` rings along x (the
 surface is the same: the cut rings lie on the straight sides). TinyRenderer tests every pixel of
 a triangle's bounding box, and a side triangle spanning the whole arm has the bounding box of the
-arm on the image: the long triangles of an uncut rod (or of PyBullet's GEOM_CYLINDER) cost ~5 ms
-a 320x240 frame, the cut ones a tenth of that (measured by ``benchmarks/render.py``). Faces are
+arm on the image; a cut one has the box of one segment (docs/decisions.md, Plant). Faces are
 wound counter-clockwise seen from outside: TinyRenderer culls back faces, and a side wound
-inwards shows the far wall, so that the open-looking end of a rod seen from behind its cap
-vanished.
+inwards would show the far wall, so that a rod seen from behind its cap would vanish.
 
 Each vertex carries its outward normal (``vn``) so the lit option shades smoothly.
 """
