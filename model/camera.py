@@ -21,7 +21,6 @@ A ``CAM.json`` (``lvs calibrate-camera``) holds ``px, py, u0, v0`` [px], ``kud, 
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 from dataclasses import dataclass
@@ -180,23 +179,9 @@ def project(o_M_c: np.ndarray, P: np.ndarray) -> np.ndarray:
 
 
 def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray:
-    """(X^L, X^R, Y^L, Y^R) [px], shape (..., 4) -> normalised (x^L, x^R, y^L, y^R): each eye's
-    (u, v) as :meth:`CameraParameters.pixel_to_meter` maps it, ``x = (u - u0)/px (1 + kdu r_d^2)``,
-    ``y = (v - v0)/py (1 + kdu r_d^2)``, ``r_d^2 = ((u - u0)/px)^2 + ((v - v0)/py)^2``."""
-    offset, scale = _feature_scale(camera)
-    I = (np.asarray(I_px, dtype=float) - offset) / scale
-    if camera.kdu:
-        f = 1.0 + camera.kdu * (I[..., :2] ** 2 + I[..., 2:] ** 2)  # per eye: (L, R)
-        I = I * np.concatenate([f, f], axis=-1)
-    return I
-
-
-@functools.lru_cache(maxsize=16)
-def _feature_scale(camera: CameraParameters) -> tuple[np.ndarray, np.ndarray]:
-    """``(u0, u0, v0, v0)`` and ``(px, px, py, py)`` of a camera (read-only, cached: the
-    camera is immutable) for :func:`normalise_features`."""
-    out = (np.array([camera.u0, camera.u0, camera.v0, camera.v0]),
-           np.array([camera.px, camera.px, camera.py, camera.py]))
-    for a in out:
-        a.flags.writeable = False
-    return out
+    """(X^L, X^R, Y^L, Y^R) [px], shape (..., 4) -> normalised (x^L, x^R, y^L, y^R) of eq (8):
+    each eye's (u, v) through :meth:`CameraParameters.pixel_to_meter`,
+    ``x = (u - u0)/px (1 + kdu r_d^2)``, ``y = (v - v0)/py (1 + kdu r_d^2)``."""
+    I = np.asarray(I_px, dtype=float)
+    xy = camera.pixel_to_meter(np.stack([I[..., :2], I[..., 2:]], axis=-1))  # (..., eye, (x, y))
+    return np.concatenate([xy[..., 0], xy[..., 1]], axis=-1)
