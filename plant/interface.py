@@ -29,18 +29,33 @@ camera angles ``(alpha_L, alpha_R, alpha_D)`` [rad]; sides ``"left"``, ``"right"
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import functools
+import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Frame", "HandEyePlant", "NeckPlant", "GroundTruth", "RENDER_CLOCK", "stereo_px", "rate_within",
-           "rate_within_limits", "clip_number"]
+__all__ = ["Frame", "HandEyePlant", "NeckPlant", "GroundTruth", "RENDER_CLOCK", "clocked", "stereo_px",
+           "rate_within", "rate_within_limits", "clip_number"]
 
 #: Rendering done in this process so far by simulated cameras: calls, wall and CPU seconds
 #: (read by the loop and ``lvs bench`` to split a period into drawing and the rest).
 RENDER_CLOCK = {"calls": 0, "wall_s": 0.0, "cpu_s": 0.0}
+
+
+def clocked(render: Callable) -> Callable:
+    """``render`` with each call, its wall and its CPU seconds added to :data:`RENDER_CLOCK`."""
+    @functools.wraps(render)
+    def timed(*args):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = render(*args)
+        RENDER_CLOCK["calls"] += 1
+        RENDER_CLOCK["wall_s"] += time.perf_counter() - t0
+        RENDER_CLOCK["cpu_s"] += time.process_time() - c0
+        return out
+    return timed
 
 
 @dataclass(frozen=True)

@@ -44,14 +44,13 @@ processes load it (``lvs bench`` reports both times).
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
 from numba import njit
 
 from lvs.model.frames import NEAR, SIGMA_TO_WORLD, world_to_sigma
-from lvs.plant.interface import RENDER_CLOCK
+from lvs.plant.interface import clocked
 
 __all__ = ["CompiledWindows", "load_obj", "box_mesh", "rasterise_window"]
 
@@ -298,14 +297,6 @@ class CompiledWindows:
             ts.append(M[:3, 3])
         return np.array(Rs), np.array(ts)
 
-    def __call__(self, side: str, u_first: int, v_first: int, w: int, h: int, k: int) -> np.ndarray:
-        t0, c0 = time.perf_counter(), time.process_time()
-        out = self._render(side, u_first, v_first, w, h, k)
-        RENDER_CLOCK["calls"] += 1
-        RENDER_CLOCK["wall_s"] += time.perf_counter() - t0
-        RENDER_CLOCK["cpu_s"] += time.process_time() - c0
-        return out
-
     def _render(self, side: str, u_first: int, v_first: int, w: int, h: int, k: int) -> np.ndarray:
         bodies = self._bodies()
         if bodies != self._key:
@@ -326,3 +317,6 @@ class CompiledWindows:
         return rasterise_window(sc["verts"], sc["tris"], sc["item_v"], sc["item_t"], sc["centre"],
                                 sc["radius"], sc["colour"], R, t, fx, fy, cx, cy, k * w, k * h, k,
                                 np.array(s.background_rgb, dtype=np.uint8), NEAR)
+
+    #: ``(side, u0, v0, w, h, k)`` -> the window, counted in :data:`lvs.plant.interface.RENDER_CLOCK`
+    __call__ = clocked(_render)

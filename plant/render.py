@@ -26,14 +26,13 @@ from __future__ import annotations
 
 import importlib.util
 import math
-import time
 
 import numpy as np
 
 from lvs.model.camera import to_camera
 from lvs.model.frames import FAR, NEAR, SIGMA_TO_WORLD, sigma_to_world
 from lvs.plant.bullet import pybullet, quiet_fds
-from lvs.plant.interface import RENDER_CLOCK
+from lvs.plant.interface import clocked
 from lvs.plant.scene import RING_RADIUS, RING_TUBE_RADIUS, TARGET_RGB, rgba
 
 __all__ = ["BulletRenderer", "BACKGROUND_RGB", "BACKGROUND_RGB_BY_RENDERER", "RENDERER_OFFSET_PX",
@@ -112,11 +111,11 @@ class BulletRenderer:
             s += rows[:, :, i, :3]
         return s.astype(np.float32) / np.float32(k * k)
 
+    @clocked
     def draw(self, side: str, u_first: float, v_first: float, w: int, h: int, k: int) -> np.ndarray:
         """Render pixels u_first.., v_first.. (w x h of the full image) at k x k samples each:
-        the renderer's uint8 RGBA buffer, (k h, k w, 4). Adds the call and its wall and CPU
-        time to :data:`lvs.plant.interface.RENDER_CLOCK`."""
-        t0, c0 = time.perf_counter(), time.process_time()
+        the renderer's uint8 RGBA buffer, (k h, k w, 4), counted in
+        :data:`lvs.plant.interface.RENDER_CLOCK`."""
         s = self.sim
         c = s.camera
         ox, oy = RENDERER_OFFSET_PX[s.renderer]
@@ -134,11 +133,7 @@ class BulletRenderer:
                 img = s._p.getCameraImage(*args, **kwargs)[2]
         else:
             img = s._p.getCameraImage(*args, **kwargs)[2]
-        out = np.asarray(img, dtype=np.uint8).reshape(k * h, k * w, 4)
-        RENDER_CLOCK["calls"] += 1
-        RENDER_CLOCK["wall_s"] += time.perf_counter() - t0
-        RENDER_CLOCK["cpu_s"] += time.process_time() - c0
-        return out
+        return np.asarray(img, dtype=np.uint8).reshape(k * h, k * w, 4)
 
     def _view_matrix(self, side: str) -> list[float]:
         """OpenGL view matrix (column-major 16 floats) of a camera: eye axes (x, -y, -z) of the camera."""
