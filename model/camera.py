@@ -21,14 +21,13 @@ A ``CAM.json`` (``lvs calibrate-camera``) holds ``px, py, u0, v0`` [px], ``kud, 
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CameraParameters", "stereo_poses", "project", "normalise_features"]
+__all__ = ["CameraParameters", "stereo_poses", "to_camera", "project", "normalise_features"]
 
 
 @dataclass(frozen=True)
@@ -152,8 +151,8 @@ def stereo_poses(alpha: np.ndarray, head: np.ndarray, E: float) -> tuple[np.ndar
     for a, sign in ((aL, -1.0), (aR, 1.0)):
         ca, sa = math.cos(a), math.sin(a)
         # 0_R_c = Rx @ Ry with Rx = [[1, 0, 0], [0, cd, sd], [0, -sd, cd]] and Ry = [[ca, 0, sa],
-        # [0, 1, 0], [-sa, 0, ca]], each entry the product's sum of three terms (the same numbers,
-        # signed zeros included, as numpy's product, in a fraction of its time)
+        # [0, 1, 0], [-sa, 0, ca]], each entry the product's sum of three terms: the same numbers
+        # as numpy's product, signed zeros included, without its call (docs/decisions.md, Model)
         poses.append(np.array([
             [ca + 0.0 * 0.0 + 0.0 * -sa, 0.0 + 0.0 + 0.0, sa + 0.0 * 0.0 + 0.0 * ca,
              hx + sign * E],
@@ -165,31 +164,24 @@ def stereo_poses(alpha: np.ndarray, head: np.ndarray, E: float) -> tuple[np.ndar
     return poses[0], poses[1]
 
 
+def to_camera(o_M_c: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Sigma_0 points P, shape (..., 3), in the frame of a camera posed at ``o_M_c`` (4, 4):
+    ``c_P = o_R_c^T (P - o_t_c)``, shape (..., 3) [m] (x right, y down, z the depth)."""
+    return (np.asarray(P, dtype=float) - o_M_c[:3, 3]) @ o_M_c[:3, :3]
+
+
 def project(o_M_c: np.ndarray, P: np.ndarray) -> np.ndarray:
-    """Normalised image coordinates (x, y) of Sigma_0 points P, shape (..., 3) -> (..., 2)."""
-    P = np.asarray(P, dtype=float)
-    Pc = (P - o_M_c[:3, 3]) @ o_M_c[:3, :3]
+    """Normalised image coordinates ``(x, y) = (X/Z, Y/Z)`` of Sigma_0 points P, shape (..., 3)
+    -> (..., 2), where ``(X, Y, Z)`` is P in the camera frame (:func:`to_camera`); pixels are
+    :meth:`CameraParameters.meter_to_pixel` of them."""
+    Pc = to_camera(o_M_c, P)
     return Pc[..., :2] / Pc[..., 2:3]
 
 
 def normalise_features(I_px: np.ndarray, camera: CameraParameters) -> np.ndarray:
-    """(X^L, X^R, Y^L, Y^R) [px], shape (..., 4) -> normalised (x^L, x^R, y^L, y^R): each eye's
-    (u, v) as :meth:`CameraParameters.pixel_to_meter` maps it, ``x = (u - u0)/px (1 + kdu r_d^2)``,
-    ``y = (v - v0)/py (1 + kdu r_d^2)``, ``r_d^2 = ((u - u0)/px)^2 + ((v - v0)/py)^2``."""
-    offset, scale = _feature_scale(camera)
-    I = (np.asarray(I_px, dtype=float) - offset) / scale
-    if camera.kdu:
-        f = 1.0 + camera.kdu * (I[..., :2] ** 2 + I[..., 2:] ** 2)  # per eye: (L, R)
-        I = I * np.concatenate([f, f], axis=-1)
-    return I
-
-
-@functools.lru_cache(maxsize=16)
-def _feature_scale(camera: CameraParameters) -> tuple[np.ndarray, np.ndarray]:
-    """``(u0, u0, v0, v0)`` and ``(px, px, py, py)`` of a camera (read-only, cached: the
-    camera is immutable) for :func:`normalise_features`."""
-    out = (np.array([camera.u0, camera.u0, camera.v0, camera.v0]),
-           np.array([camera.px, camera.px, camera.py, camera.py]))
-    for a in out:
-        a.flags.writeable = False
-    return out
+    """(X^L, X^R, Y^L, Y^R) [px], shape (..., 4) -> normalised (x^L, x^R, y^L, y^R) of eq (8):
+    each eye's (u, v) through :meth:`CameraParameters.pixel_to_meter`,
+    ``x = (u - u0)/px (1 + kdu r_d^2)``, ``y = (v - v0)/py (1 + kdu r_d^2)``."""
+    I = np.asarray(I_px, dtype=float)
+    xy = camera.pixel_to_meter(np.stack([I[..., :2], I[..., 2:]], axis=-1))  # (..., eye, (x, y))
+    return np.concatenate([xy[..., 0], xy[..., 1]], axis=-1)

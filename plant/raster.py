@@ -10,7 +10,7 @@ The rules are TinyRenderer's (``our_gl.cpp``, ``triangle``), checked pixel by pi
 it (``tests/test_raster.py``):
 
 - a sample is taken at each sample's centre (TinyRenderer takes it at integer viewport
-  coordinates; the frustum shift :data:`lvs.plant.sim.RENDERER_OFFSET_PX` makes those the centres);
+  coordinates; the frustum shift :data:`lvs.plant.render.RENDERER_OFFSET_PX` makes those the centres);
 - a sample is inside a triangle when all three barycentric coordinates are >= 0 (edges and
   vertices are inside: no top-left rule, a sample on an edge shared by two triangles is drawn
   by both);
@@ -27,7 +27,7 @@ it (``tests/test_raster.py``):
   test. The two tests could disagree only where ``|uz|`` is within rounding of 0, and such a
   triangle is dropped as degenerate either way;
 - nothing is lit: in flat lighting (ambient 1, diffuse and specular 0) TinyRenderer gives every
-  pixel of a body exactly its ``rgbaColor`` times 255 (measured on all 256 levels), so a sample
+  pixel of a body exactly its ``rgbaColor`` times 255 (on all 256 levels), so a sample
   here is the body's colour or the background.
 
 Drawn are the bodies that can appear in a window of the lean scene: the arm's links (upper
@@ -37,21 +37,20 @@ frames and colours are read from PyBullet's own visual shape data, so what is dr
 TinyRenderer was given. Triangles with a vertex closer than the near plane are skipped
 (TinyRenderer clips them); no body of the lean scene comes that close to a camera in view.
 
-The first call compiles the kernel (a few seconds) and caches it in ``plant/__pycache__``;
-later processes load it.
+The first call in a checkout compiles the kernel and caches it in ``plant/__pycache__``; later
+processes load it (``lvs bench`` reports both times).
 """
 
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
 from numba import njit
 
 from lvs.model.frames import NEAR, SIGMA_TO_WORLD, world_to_sigma
-from lvs.plant.interface import RENDER_CLOCK
+from lvs.plant.interface import clocked
 
 __all__ = ["CompiledWindows", "load_obj", "box_mesh", "rasterise_window"]
 
@@ -242,7 +241,7 @@ class CompiledWindows:
         self._key = None
         self._scene = None
         # read the meshes and load the compiled kernel now, not in the first period a paced
-        # loop times (measured: 30 ms of OBJ parsing and 10 ms of cache load in period 1)
+        # loop times (docs/decisions.md, Plant)
         self._render("left", 0, 0, 1, 1, 1)
 
     def _bodies(self) -> tuple:
@@ -298,14 +297,6 @@ class CompiledWindows:
             ts.append(M[:3, 3])
         return np.array(Rs), np.array(ts)
 
-    def __call__(self, side: str, u_first: int, v_first: int, w: int, h: int, k: int) -> np.ndarray:
-        t0, c0 = time.perf_counter(), time.process_time()
-        out = self._render(side, u_first, v_first, w, h, k)
-        RENDER_CLOCK["calls"] += 1
-        RENDER_CLOCK["wall_s"] += time.perf_counter() - t0
-        RENDER_CLOCK["cpu_s"] += time.process_time() - c0
-        return out
-
     def _render(self, side: str, u_first: int, v_first: int, w: int, h: int, k: int) -> np.ndarray:
         bodies = self._bodies()
         if bodies != self._key:
@@ -326,3 +317,6 @@ class CompiledWindows:
         return rasterise_window(sc["verts"], sc["tris"], sc["item_v"], sc["item_t"], sc["centre"],
                                 sc["radius"], sc["colour"], R, t, fx, fy, cx, cy, k * w, k * h, k,
                                 np.array(s.background_rgb, dtype=np.uint8), NEAR)
+
+    #: ``(side, u0, v0, w, h, k)`` -> the window, counted in :data:`lvs.plant.interface.RENDER_CLOCK`
+    __call__ = clocked(_render)

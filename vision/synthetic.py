@@ -4,7 +4,8 @@ Every shape is drawn by its *coverage*: the fraction of each pixel's square that
 covers, which is what a real camera (and the plant's supersampled, box-filtered windows)
 integrate. Coverage is computed by ``k x k`` supersampling of the pixels an edge crosses,
 each sub-sample itself anti-aliased by an analytic ramp over its signed distance, so a
-disc's coverage-weighted centroid equals its true centre to ~1e-3 px. A pixel is then
+disc's coverage-weighted centroid equals its true centre within 0.005 px
+(``tests/test_vision_synthetic.py``). A pixel is then
 ``coverage * colour + (1 - coverage) * under`` (painter's order: later layers on top).
 
 Pixel convention of :mod:`lvs.model.camera`: (u, v), pixel centres at integers; images are
@@ -29,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lvs.model.camera import CameraParameters, project
+from lvs.model.camera import CameraParameters, project, to_camera
 
 __all__ = [
     "coverage_from_sdf", "disc", "annulus", "capsule", "ellipse", "conic", "compose", "add_noise",
@@ -232,16 +233,12 @@ def random_disc_frame(rng: np.random.Generator, size: Size = (320, 240),
 
 # ----- 3-D: exact image conics through the camera model ---------------------------------------
 
-def _to_camera(o_M_c: np.ndarray, P: np.ndarray) -> np.ndarray:
-    return (np.asarray(P, dtype=float) - o_M_c[:3, 3]) @ o_M_c[:3, :3]
-
-
 def _plane_frame(o_M_c: np.ndarray, center: Sequence[float], normal: Sequence[float]):
     """A planar circle's frame in camera coordinates: unit normal n, centre c and two unit
     in-plane axes e1, e2 (n, e1, e2 right-handed)."""
     n = o_M_c[:3, :3].T @ np.asarray(normal, dtype=float)
     n /= np.linalg.norm(n)
-    c = _to_camera(o_M_c, center)
+    c = to_camera(o_M_c, center)
     e1 = np.cross(n, [0.0, 1.0, 0.0] if abs(n[1]) < 0.9 else [1.0, 0.0, 0.0])
     e1 /= np.linalg.norm(e1)
     return n, c, e1, np.cross(n, e1)
@@ -255,7 +252,7 @@ def sphere_conic(camera: CameraParameters, o_M_c: np.ndarray, center: Sequence[f
     the cone ``(d . S)^2 = (|S|^2 - rho^2) |d|^2``; in normalised coordinates
     ``C_n = S S^T - (|S|^2 - rho^2) I``, in pixels ``C = K^-T C_n K^-1``.
     """
-    S = _to_camera(o_M_c, center)
+    S = to_camera(o_M_c, center)
     Cn = np.outer(S, S) - (S @ S - radius ** 2) * np.eye(3)
     Ki = np.linalg.inv(camera.K)
     return Ki.T @ Cn @ Ki
