@@ -27,7 +27,7 @@ import numpy as np
 
 from lvs.calibration.online import OnlineForwardMap
 from lvs.model.binocular import Form, binocular_error
-from lvs.model.camera import CameraParameters, normalise_features, stereo_poses
+from lvs.model.camera import CameraParameters, normalise_features, stereo_poses, to_camera
 from lvs.model.geometry import Geometry, GeometryError
 from lvs.model.kinematics import forward, jacobian
 from lvs.servo.task import Measurement, ServoInputError
@@ -230,7 +230,7 @@ def stereo_image_jacobian(o_M_l: np.ndarray, o_M_r: np.ndarray, I: np.ndarray,
     J = np.empty((4, 3))
     for k, o_M_c in enumerate((o_M_l, o_M_r)):
         c_R_o = o_M_c[:3, :3].T
-        Z = float((c_R_o @ (np.asarray(P) - o_M_c[:3, 3]))[2])
+        Z = float(to_camera(o_M_c, P)[2])
         x, y = I[k], I[2 + k]
         J[k] = -np.array([-1 / Z, 0.0, x / Z]) @ c_R_o
         J[2 + k] = -np.array([0.0, -1 / Z, y / Z]) @ c_R_o

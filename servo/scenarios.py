@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lvs.model.camera import CameraParameters, project, stereo_poses
+from lvs.model.camera import CameraParameters, project, stereo_poses, to_camera
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import UnreachableError, forward, inverse
 from lvs.plant.kinematic import gaze_angles
@@ -153,7 +153,7 @@ def check_in_view(g: Geometry, sc: Scenario, margin_px: float = 15.0) -> None:
     poses = stereo_poses(gaze_angles(g, hand, sc.target), g.head, g.E)
     for label, P in (("target", sc.target), ("hand at the start", hand)):
         for o_M_c in poses:
-            if (P - o_M_c[:3, 3]) @ o_M_c[:3, 2] <= 0.05:
+            if to_camera(o_M_c, P)[2] <= 0.05:
                 raise OutOfViewError(f"the {label} {np.round(P * 1e3).tolist()} mm is behind or too "
                                      "close to the cameras; choose a point in front of the head")
             u, v = cam.meter_to_pixel(project(o_M_c, P))
