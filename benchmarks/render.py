@@ -17,15 +17,10 @@ import time
 
 import numpy as np
 
-from lvs.model.binocular import angles_from_binocular, binocular_from_point
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import inverse
+from lvs.plant.kinematic import fixation_angles
 from lvs.plant.sim import HandEyeSim
-
-
-def fixation_angles(g: Geometry, P: np.ndarray) -> np.ndarray:
-    """(alpha_L, alpha_R, alpha_D) whose optical axes meet at P (vision's eq (2) and its inverse)."""
-    return angles_from_binocular(binocular_from_point(P, g.head, g.E))
 
 
 def median_ms(fn, repeats: int) -> float:

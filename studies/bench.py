@@ -327,7 +327,6 @@ def bench(resolutions: Sequence[tuple[int, int]] = RESOLUTIONS, episode_time_s: 
           repeats: int = 20, fit_sizes: Sequence[int] = (10**3, 10**4, 10**5, 10**6)) -> dict:
     """Everything: ``{"WxH": bench_resolution(...), ..., "fit_ms": bench_fit(...)}``."""
     out: dict = {f"{w}x{h}": bench_resolution((w, h), episode_time_s, repeats) for w, h in resolutions}
-    if DEFAULT_RENDERER == "compiled":
-        out["raster"] = bench_raster()
+    out["raster"] = bench_raster()
     out["fit_ms"] = bench_fit(fit_sizes)
     return out
