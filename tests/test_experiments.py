@@ -1,5 +1,6 @@
 """`lvs experiment paper` on a tiny plan: one section per experiment with a verdict, and the
-numbers in report.md equal to those the experiment functions return."""
+numbers in report.md against truths made without the code that produced them (the paper's
+printed eq (6), the definitions of Sec 2.5 and of the metrics written out here)."""
 
 import importlib
 import json
@@ -8,9 +9,7 @@ import re
 import numpy as np
 import pytest
 
-from lvs.calibration.design import geometry_study
 from lvs.model.geometry import Geometry
-from lvs.servo.episode import run_episode
 from lvs.servo.metrics import distance_to_path_mm, hand_path_distance_mm
 from lvs.servo.scenarios import PLANTS, SCENARIOS
 from lvs.studies.experiments import (
@@ -62,23 +61,35 @@ def test_a_section_per_experiment_each_with_verdicts(report):
     assert json.loads((out / "results.json").read_text())["episodes"] == len(rep.traces) == 5
 
 
-def test_numbers_in_the_report_are_those_the_functions_return(report):
+def test_numbers_in_the_report_against_independent_truths(report):
     rep, _, text = report
     sections = dict(zip(KEYS, _sections(text).values(), strict=True))
-    # the design study, recomputed independently on the same grids
-    study = geometry_study(G, step_deg=TINY.fit_step_deg, study_step_deg=TINY.study_step_deg)
+    # eq (6) as the paper prints it: the 10-degree grid's R and C agree to those digits
+    R10, C10 = rep.result("geometry").numbers["R_10deg"], rep.result("geometry").numbers["C_10deg"]
+    assert np.allclose(R10, [[-12.1, -2.26], [22.9, 1.94]], rtol=0, atol=[[0.05, 0.005], [0.05, 0.005]])
+    assert np.allclose(C10, [2.93, -1.98], rtol=0, atol=0.005)
+    assert fmt(R10) in sections["geometry"]
+    # Fig 7's optimum from the definition of Sec 2.5, written out here: for each W (K = -200 mm,
+    # G = 0) the least-squares residual of (j1, j2) on (gamma, theta, 1) over the 10-degree
+    # grid of the region, hand by eq (1), (gamma, theta) by eq (2)
     d = rep.result("design").numbers
-    assert d["W_opt_mm"] == study.W_opt_mm
-    assert f"W_opt = {fmt(study.W_opt_mm)} mm" in sections["design"]
-    assert fmt(np.round(study.fit_paper_grid.R, 3).tolist()) in sections["geometry"]
+    assert d["W_opt_mm"] == _w_opt_by_definition(TINY.study_step_deg)
+    assert f"W_opt = {fmt(d['W_opt_mm'])} mm" in sections["design"]
     a = rep.result("attraction").numbers
     assert _pct_text(a["region_fraction_movable"]) in sections["attraction"]
-    # one episode rerun here: the PyBullet loop is deterministic, so the table must match it
-    m = run_episode(Run("region", "lvs-atan").spec(G, TINY)).metrics
+    # the trajectory table against the episode's own logged truth: final error is the hand's
+    # distance from the target at the last period, the joint path's deviation the largest
+    # distance of its joints from the segment joining its ends
+    tr = rep.traces[Run("region", "lvs-atan")]
+    error_mm = 1e3 * np.linalg.norm(tr.hand[-1] - tr.target)
+    a0, b0 = tr.joints[0], tr.joints[-1]
+    s = np.clip((tr.joints - a0) @ (b0 - a0) / np.dot(b0 - a0, b0 - a0), 0.0, 1.0)
+    deviation_deg = np.degrees(np.linalg.norm(tr.joints - a0 - s[:, None] * (b0 - a0), axis=1).max())
     ep = rep.result("trajectory").numbers["episodes"]["region lvs-atan"]
-    assert ep["final_error_mm"] == m["final_error_mm"]
+    assert ep["final_error_mm"] == pytest.approx(error_mm, abs=1e-6)
+    assert ep["joint_path_deviation_deg"] == pytest.approx(deviation_deg, abs=1e-6)
     row = next(ln for ln in sections["trajectory"].splitlines() if ln.startswith("| region | yes | lvs-atan"))
-    assert f"| {fmt(m['final_error_mm'])} |" in row and f"| {fmt(m['joint_path_deviation_deg'])} |" in row
+    assert f"| {fmt(ep['final_error_mm'])} |" in row and f"| {fmt(ep['joint_path_deviation_deg'])} |" in row
     # L-VS's calibration run: the simulated plant is the perturbed one (its ground-truth target
     # is the region's end point under the longer links), the controller the nominal one's
     p = Run("region", "lvs-atan", plant=TINY.plants[0])
@@ -124,6 +135,23 @@ def test_every_number_a_claim_states_is_one_the_experiment_measured(report):
 
 def _pct_text(x: float) -> str:
     return f"{fmt(100 * x)} %"
+
+
+def _w_opt_by_definition(step_deg: float) -> float:
+    """Fig 7's W [mm] of least SSD over W = -300, -295, .. -60 mm, without lvs.calibration."""
+    from lvs.model.binocular import binocular_from_point
+    from lvs.model.kinematics import forward
+
+    j1, j2 = np.meshgrid(np.arange(20.0, 60.0 + 1e-9, step_deg), np.arange(60.0, 100.0 + 1e-9, step_deg))
+    j = np.radians(np.c_[np.zeros(j1.size), j1.ravel(), j2.ravel()])
+    P = forward(j, G.Lu, G.Lf)
+    ssd = {}
+    for W_mm in np.arange(-300.0, -59.0, 5.0):
+        V = binocular_from_point(P, np.array([W_mm * 1e-3, -0.2, 0.0]), G.E)
+        A = np.c_[V[:, :2], np.ones(len(V))]
+        residual = j[:, 1:] - A @ np.linalg.lstsq(A, j[:, 1:], rcond=None)[0]
+        ssd[float(W_mm)] = float(np.sum(residual**2))
+    return min(ssd, key=ssd.get)
 
 
 def test_path_distances_against_geometry():
