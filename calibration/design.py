@@ -206,7 +206,7 @@ class GeometryStudy:
 
     def plot(self, out_dir: str | Path) -> list[Path]:
         """Write PNG analogues of the paper's Figs 2, 4, 6, 7 and 8; return their paths."""
-        from lvs.calibration import design_plots  # matplotlib.pyplot: 0.6-1.5 s to import (-X importtime)
+        from lvs.calibration import design_plots  # matplotlib.pyplot only to draw: see lvs.commands
 
         paths = design_plots.plot_all(self, Path(out_dir))
         self.figures = [p.name for p in paths]

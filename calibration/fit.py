@@ -13,9 +13,9 @@ Why the differential mode regresses dV on dj and not dj on dV: the noise sits in
 measurements (dV), not in the encoders (dj). Least squares is unbiased for noise in the
 regressand only; noise in the regressor (dV) attenuates the fitted slope. And the local
 Jacobian ``dV/dj`` varies several-fold across the paper's region, so even without noise the
-mean of the local inverses (what dj-on-dV estimates) is not the inverse of the mean map:
-on the paper's region it is ~25 % off the eq (5) fit, while the inverse of the mean forward
-Jacobian is within ~3 % (see ``tests/test_calibration.py``).
+mean of the local inverses (what dj-on-dV estimates) is not the inverse of the mean map: it
+lands far from the eq (5) fit, the inverse of the mean forward Jacobian close to it
+(``tests/test_calibration.py::test_regressing_dj_on_dV_is_biased``; docs/decisions.md).
 
 :func:`calibrate` turns a :class:`lvs.runtime.log.RunLog` into a
 :class:`lvs.calibration.maps.CalibrationMap`; :func:`lvs.calibration.design.model_map` builds the
@@ -205,13 +205,12 @@ def fit_region_mean_forward(dj: np.ndarray, dV: np.ndarray, j_mid: np.ndarray, *
     spread, condition number below ``max_cell_condition``), then the plain mean over those
     cells. A pooled fit weights each place by the time the exploration spent there and by
     the directions it moved in there (an arm that always leaves a corner diagonally couples
-    the columns), and since R = M^-1 amplifies an error of M by R's condition number (~20 on
-    the paper's region) that is several % of R. On ``lvs record``'s default raster
-    (``tests/test_record_fit.py``) the cell mean is within 0.3 % of the region-mean
-    Jacobian (pooled 0.9 %) and its inverse 3.5 % from the eq (5) fit (pooled 5.7 %); on
-    random waypoints both depend on the draw (2 to 10 % of R), because a cell crossed in
-    few directions determines its map poorly. Falls back to the pooled fit when fewer than
-    four cells qualify.
+    the columns), and R = M^-1 amplifies an error of M by R's condition number (~20 on
+    the paper's region). The cell mean is the closer of the two to the region-mean Jacobian
+    on ``lvs record``'s default raster (``tests/test_record_fit.py``; docs/decisions.md); on
+    random waypoints both depend on the draw, because a cell crossed in few directions
+    determines its map poorly. Falls back to the pooled fit when fewer than four cells
+    qualify.
 
     Returns
     -------
@@ -418,10 +417,9 @@ def calibrate(log: RunLog, mode: Mode = "absolute", form: Form = "atan", *, robu
         Robust loss; default cauchy for ``absolute`` and soft_l1 for ``differential``. The
         absolute mode needs a redescending loss because a tracker outlier sits in its
         regressor V (a 20 px jump is ~0.1 rad of V, ~100 deg of joint residual) and the
-        linearly growing soft_l1 / huber losses still let such high-leverage samples pull R
-        (synthetic test, 5 % outliers of 20 px: ~30 % off for soft_l1, ~3 % for cauchy). In
-        the differential mode the outliers sit in dV, and soft_l1 at a wide scale disturbs
-        the ordinary pairs least (~4 % against ~7 % for cauchy).
+        linearly growing soft_l1 / huber losses still let such high-leverage samples pull R.
+        In the differential mode the outliers sit in dV, and soft_l1 at a wide scale disturbs
+        the ordinary pairs least (docs/decisions.md has the comparison).
     dims : {"auto", "planar", "3d"}
     features : {"raw", "smooth"}
         Which hand features of the log to use (raw: the smoother lags while the arm moves).

@@ -22,19 +22,10 @@ grid of the region, ``R = cov(j, V) cov(V)^-1`` -- the least-squares inverse of 
 map over the region, which is what ``lvs calibrate`` estimates from a recording.
 
 Why not ``R = (mean_c M_c)^-1`` over 3 x 3 cells of local maps, the inverse of the
-region-mean Jacobian (this module's first form): it is a different quantity from what
-``lvs calibrate`` fits. Noise-free, on the paper's region (1-degree grid; each entry
-relative to its row's largest), it is 2.7 % from the eq (5) fit and 6.1 % from the
-``lvs record`` + ``lvs calibrate`` map; the mean of the local inverses ``mean_j M(j)^-1``
-is 25 % off, the inverted forward secant fit (V on j) 7.8 %. Eq (5) fitted to a model of V
-whose cell-mean Jacobians are the exact ones is 3.7 % from the eq (5) fit for a quadratic V,
-0.14 % for a cubic one, 0.9 % for a quartic (14 coefficients from 18 cell equations). Learned
-over 20 episodes from a start 34 % off the batch map (``lvs learn``, seeds 0/1/2), the cells
-ended 7.3/10.8/9.1 % from it, this model 3.3/3.4/3.5 % (README, "Learn R while servoing");
-3.3 % is the floor: the eq (5) fit of the exact model is 3.3 % from the recording's.
-A per-episode demeaned least-squares fit over whole paths (weighted by path length) depends
-on where the paths go: on the batch map's own 20 paths of seeds 0/1/2, 0.4/5.6/17.7 % off
-(forward fit, inverted) and 9.0/0.7/7.6 % (j on V).
+region-mean Jacobian: it is a different quantity from what ``lvs calibrate`` fits, and the
+mean of the local inverses, the inverted forward secant fit and a per-episode demeaned fit
+over whole paths are further off still; of the degrees 2 to 4, a cubic model's eq (5) fit
+comes closest to the exact model's. docs/decisions.md has the comparison.
 
 Two estimators of Theta, both pure functions with a small state object:
 
@@ -187,11 +178,9 @@ class OnlineForwardMap:
         Increments with every ``|dj|`` below this are skipped (they carry noise, not M).
     prior_weight : float
         RLS: information of the start map, ``P_0 = I / prior_weight`` (the regressors are
-        differences of monomials of x in [-1, 1]; 20 ``lvs learn`` episodes gather
-        0.05-0.1 in their weakest direction, 2.4-4.6 in their strongest). With 1e-5 the
-        tracker's noise drove the coefficients the first path leaves undetermined, and the
-        guards refused 29 of 40 updates of a rendered ``--scenario region`` episode; with
-        1e-3 none, and R after 20 kinematic episodes moved 0.01-0.04 % (seeds 0/1/2).
+        differences of monomials of x in [-1, 1]). Large enough that the tracker's noise
+        does not drive the coefficients the first path leaves undetermined, small beside
+        the information the episodes gather (docs/decisions.md).
     max_condition : float
         Largest accepted condition number of R's block.
     max_information_condition : float

@@ -285,7 +285,7 @@ _HINT = ("e.g. occlusion:marker=hand,start=2,frames=10 | drop:start=2,frames=3 |
          "outlier:start=1.5,px=30 | jerk:start=2,deg=5 | occluder:start=3 | distractor:start=1")
 
 
-#: The fault campaign of issue 8 item 5 (for ``lvs sweep``): name -> (extra ``lvs servo``
+#: The fault campaign of docs/fault-campaign.md (for ``lvs sweep``): name -> (extra ``lvs servo``
 #: arguments, expected outcome). "converged": the smoother bridges it; "feature_lost": the
 #: arm must stop safely. Vary ``--seed`` and the scenario (and shift ``start``) per episode.
 CAMPAIGN: dict[str, tuple[list[str], str]] = {

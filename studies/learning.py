@@ -9,7 +9,7 @@ episode to the next by keeping the same object.
 :func:`learn_episodes` runs successive episodes between random start and target joints of
 the paper's region on the kinematic model (:func:`lvs.servo.simulate.simulate`: ideal joint
 velocity tracking, exact features of the model cameras, gaze on), so that what it measures
-is the learner, not the tracker; a rendered episode costs ~100 times more. It returns a
+is the learner, not the tracker, at a small part of a rendered episode's cost. It returns a
 :class:`LearningRun` (``learning.csv``, its plot) and writes ``map.json`` after every episode.
 """
 

@@ -16,7 +16,7 @@ simulated basin: the share of a grid of starts that converge in the servo loop
 (:class:`lvs.servo.loop.ServoLoop` on :class:`lvs.plant.kinematic.KinematicPlant` with
 :class:`lvs.plant.kinematic.AngularCameras`, whose features give exact binocular coordinates, so
 that the loop's L-VS is eq (7) in joint space: 30 Hz Euler steps, joints clipped at their
-limits, the loop's stop rules and convergence test; about 0.06 s a start), and, beside it,
+limits, the loop's stop rules and convergence test), and, beside it,
 the same share with the model's pinhole cameras (:func:`lvs.servo.simulate.simulate`: gaze on,
 features that leave a view end a run).
 Planar throughout (the paper's Figs 9 and 10): ``V = (gamma, theta)``,
@@ -242,7 +242,7 @@ class AttractionAnalysis:
 
     def plot(self, out_dir: str | Path) -> list[Path]:
         """Write analogues of the paper's Fig 9 (x-z) and Fig 10 (joint space)."""
-        from lvs.studies import stability_plots  # matplotlib.pyplot: 0.6-1.5 s to import (-X importtime)
+        from lvs.studies import stability_plots  # matplotlib.pyplot only to draw: see lvs.commands
         paths = stability_plots.plot_all(self, Path(out_dir))
         self.figures = [p.name for p in paths]
         return paths

@@ -323,9 +323,9 @@ def batch_size(episodes: int, workers: int, task_overhead_s: float = 0.03, episo
                share: float = 0.02, max_tasks: int = 10_000) -> int:
     """Episodes per task: the fewest that keep the engine's overhead below ``share`` of the work.
 
-    ``task_overhead_s / (b * episode_s) <= share`` (measured on loopback with the 2 cores
-    shared by other jobs: 29 ms a no-op task through a local Dask cluster, 0.7 ms through the
-    process pool; an episode costs 2 s or more), and no more than ``max_tasks`` tasks in all
+    ``task_overhead_s / (b * episode_s) <= share``; the defaults are a no-op task's round trip
+    through a local Dask cluster (the dearer engine) and the least an episode costs
+    (docs/decisions.md), and no more than ``max_tasks`` tasks in all
     (a scheduler's memory and bookkeeping grow with the number of tasks), but no more than
     ``episodes / (4 workers)`` so that every worker gets several tasks.
     """

@@ -1,11 +1,10 @@
-"""The ``lvs`` subcommands, one module each (``add_arguments(p)`` and ``run(args)``).
+"""The ``lvs`` subcommands, one module each (``HELP``, ``add_arguments(p)`` and ``run(args)``).
 
 A command module imports what its ``run`` needs inside ``run``, not at its top: building the
-parser imports every command module, and what the commands run (the episode stack with scipy,
-PyBullet, OpenCV, matplotlib) costs about 3 s more to import than the parser alone (measured:
-``lvs --help`` 4.4 s, importing every module the commands use 7.5 s, on 2 shared cores;
-``python -X importtime`` puts the weight in scipy, filterpy and matplotlib.pyplot). Each such
-import is marked ``# at run time: import cost, see lvs.commands``.
+parser imports every command module, so an import at the top would load what the commands
+run (the episode stack with scipy, PyBullet, OpenCV, matplotlib) for ``lvs --help`` and for
+every usage error too. Each such import is marked ``# import cost: see lvs.commands``; the
+import times behind the rule are in docs/decisions.md.
 """
 
 from __future__ import annotations

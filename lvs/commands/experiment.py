@@ -6,9 +6,8 @@
           13-15) in the PyBullet loop. Writes DIR/report.md (each claim of the paper, our
           number beside it, a verdict HELD / PARTLY / DID NOT HOLD and the likely reason),
           the figures, results.json and episodes/*.json. A progress bar on stderr.
-          About 2 min on 2 cores (90 s measured at load ~1, longer when they are shared;
-          the simulated basin's 1,088 loop runs take most of it); --quick (coarser grids,
-          fewer episodes) 26 s.
+          The simulated basin's 1,088 loop runs take most of the time; --quick (coarser
+          grids, fewer episodes) a fraction of it (docs/performance.md).
 
 Examples:
   lvs experiment paper --out out/paper
