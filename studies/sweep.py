@@ -324,7 +324,7 @@ def batch_size(episodes: int, workers: int, task_overhead_s: float = 0.03, episo
     """Episodes per task: the fewest that keep the engine's overhead below ``share`` of the work.
 
     ``task_overhead_s / (b * episode_s) <= share``; the defaults are a no-op task's round trip
-    through a local Dask cluster (the dearer engine) and the least an episode costs
+    through a local Dask cluster (the dearer engine) and an episode's cost, as measured once
     (docs/decisions.md), and no more than ``max_tasks`` tasks in all
     (a scheduler's memory and bookkeeping grow with the number of tasks), but no more than
     ``episodes / (4 workers)`` so that every worker gets several tasks.
