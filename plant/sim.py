@@ -57,7 +57,7 @@ import math
 
 import numpy as np
 
-from lvs.model.camera import CameraParameters, to_camera
+from lvs.model.camera import CameraParameters, project
 from lvs.model.frames import SIGMA_TO_WORLD, sigma_to_world, world_to_sigma
 from lvs.model.geometry import Geometry
 from lvs.plant import DEFAULT_RENDERER
@@ -160,8 +160,6 @@ class HandEyeSim:
                              f"with lighting {lighting!r}; use renderer='tiny'")
         self.geometry = geometry
         self.camera = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
-        self._focal_px = np.array([self.camera.px, self.camera.py])  # (px, py) and (u0, v0) of project
-        self._centre_px = np.array([self.camera.u0, self.camera.v0])
         self.renderer = renderer
         self.background_rgb = BACKGROUND_RGB_BY_RENDERER[renderer]
         self.scene = scene
@@ -458,14 +456,9 @@ class HandEyeSim:
 
     def project(self, side: str, P) -> np.ndarray:
         """Pixel (u, v) where Sigma_0 points ``P`` (..., 3) appear in the ``side`` image, (..., 2):
-        ``u = px X/Z + u0``, ``v = py Y/Z + v0`` of the point in the camera frame.
-
-        Written out, in the order ``(px X)/Z``, where ``meter_to_pixel(project(...))`` of
-        :mod:`lvs.model.camera` computes ``(X/Z) px``: the two differ in the last bit, and the
-        run logs' true projections are this order's.
-        """
-        Pc = to_camera(self._link_pose(self._head, self._camera_link(side)), P)
-        return self._focal_px * Pc[..., :2] / Pc[..., 2:] + self._centre_px
+        the model's pinhole, :meth:`CameraParameters.meter_to_pixel` of
+        :func:`lvs.model.camera.project` from the camera's pose."""
+        return self.camera.meter_to_pixel(project(self._link_pose(self._head, self._camera_link(side)), P))
 
     # ----- images ----------------------------------------------------------------------------
     @staticmethod
