@@ -14,7 +14,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from lvs.calibration.maps import PAPER_REGION_DEG  # noqa: E402
-from lvs.model.binocular import binocular_from_point, point_from_binocular  # noqa: E402
+from lvs.model.binocular import (  # noqa: E402
+    angles_from_binocular,
+    binocular_from_angles,
+    binocular_from_point,
+    point_from_binocular,
+)
 from lvs.model.geometry import Geometry  # noqa: E402
 from lvs.model.kinematics import forward  # noqa: E402
 
@@ -134,11 +139,9 @@ def binocular_grid_lines(geometry: Geometry, fix_V: np.ndarray | None = None, n:
             V[:, which] = v
             V[:, 1 - which] = t
             if fix_V is not None:  # retina space: V_lin = fix + x, true angle = fix + atan(x)
-                a_fix = np.array([fix_V[1] + fix_V[0] / 2, fix_V[1] - fix_V[0] / 2])
-                aL = V[:, 1] + V[:, 0] / 2
-                aR = V[:, 1] - V[:, 0] / 2
-                aL = a_fix[0] + np.arctan(aL - a_fix[0])
-                aR = a_fix[1] + np.arctan(aR - a_fix[1])
-                V[:, 0], V[:, 1] = aL - aR, (aL + aR) / 2
+                a_fix = angles_from_binocular(np.asarray(fix_V, dtype=float))
+                a = angles_from_binocular(V)
+                a[:, :2] = a_fix[:2] + np.arctan(a[:, :2] - a_fix[:2])
+                V = binocular_from_angles(a)
             lines.append(point_from_binocular(V, geometry.head, geometry.E))
     return lines
