@@ -68,7 +68,7 @@ class OldTest:
         self.planar, self.tol, self.recent = planar, tol_px, deque(maxlen=frames)
 
     def update(self, err_px, percept) -> bool:
-        from lvs.servo.loop import image_error_px
+        from lvs.servo.stop import image_error_px
         err = image_error_px(percept.smooth, self.planar)
         self.recent.append(err)
         return len(self.recent) == self.recent.maxlen and np.mean(self.recent) < self.tol and err < self.tol

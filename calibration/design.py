@@ -77,7 +77,7 @@ def model_map(geometry, form: str = "atan", step_deg: float = 1.0, region: np.nd
               dims: str = "auto") -> CalibrationMap:
     """The model-based map of the paper's Sec 2.4, as a :class:`CalibrationMap`.
 
-    :func:`model_dataset` over ``region``, then :func:`calibration.fit_R` of the exact
+    :func:`model_dataset` over ``region``, then :func:`lvs.calibration.fit.fit_R` of the exact
     binocular coordinates (what eq (4) gives in the atan form for points in the epipolar
     plane). ``form`` only records which image-to-V conversion a servo using this map should
     apply; R does not depend on it.

@@ -31,7 +31,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["MAP_SCHEMA_VERSION", "MapError", "CalibrationMap", "load_map", "PAPER_REGION",
-           "PAPER_REGION_DEG", "REGION_3D", "in_region", "region_to_deg", "region_from_deg", "now_utc"]
+           "PAPER_REGION_DEG", "REGION_3D", "in_region", "region_to_deg", "region_from_deg", "now_utc",
+           "row_relative"]
 
 MAP_SCHEMA_VERSION = 1
 
@@ -101,6 +102,12 @@ def region_from_deg(d: dict[str, Any]) -> np.ndarray:
     if not np.isfinite(r).all() or np.any(r[:, 1] < r[:, 0]):
         raise ValueError("region bounds must be finite with lo <= hi")
     return np.radians(r)
+
+
+def row_relative(R: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
+    """``|R - R_ref|`` per entry over the largest ``|entry|`` of that row of ``R_ref``."""
+    R, R_ref = np.atleast_2d(R), np.atleast_2d(R_ref)
+    return np.abs(R - R_ref) / np.max(np.abs(R_ref), axis=1, keepdims=True)
 
 
 @dataclass(frozen=True)

@@ -172,8 +172,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
              "region_deg": np.degrees(spec.region).round(6).tolist(), "segment": spec.segment,
              "speed_rad_s": spec.speed, "camera_angles_logged": spec.log_camera_angles}
 
-    def head_state():  # refines the ring's centre from the measured camera angles, when logged
-        alpha = plant.camera_angles()
+    def head_state():  # the period's camera angles (read below, and logged) refine the ring's centre
         return (alpha, g.head, g.E) if spec.log_camera_angles and alpha is not None else None
 
     eyes = StereoPerception(spec.readout or Windows(), StereoTracker(camera, window_factor=WINDOW_FACTOR),

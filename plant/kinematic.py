@@ -64,7 +64,7 @@ def gaze_angles(geometry: Geometry, P1: np.ndarray, P2: np.ndarray) -> np.ndarra
 def neck_poses(poses, head: np.ndarray, zeta: float) -> tuple[np.ndarray, np.ndarray]:
     """Camera poses ``(o_M_l, o_M_r)`` of a head whose base the neck turns by ``zeta`` [rad]
     about the vertical (Sigma_0's y) through the baseline's centre ``head``: each pose
-    premultiplied by ``Ry(zeta)`` about ``head`` (:mod:`lvs.studies.neck`'s convention)."""
+    premultiplied by ``Ry(zeta)`` about ``head`` (:func:`lvs.model.neck.neck_rotation`)."""
     M = np.eye(4)
     M[:3, :3] = neck_rotation(zeta)
     M[:3, 3] = head - M[:3, :3] @ head

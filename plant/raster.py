@@ -37,8 +37,8 @@ frames and colours are read from PyBullet's own visual shape data, so what is dr
 TinyRenderer was given. Triangles with a vertex closer than the near plane are skipped
 (TinyRenderer clips them); no body of the lean scene comes that close to a camera in view.
 
-The first call in a checkout compiles the kernel and caches it in ``plant/__pycache__``; later
-processes load it (``lvs bench`` reports both times).
+The first call compiles the kernel and caches it in the ``__pycache__`` beside this module;
+later processes load it (``lvs bench`` reports both times).
 """
 
 from __future__ import annotations

@@ -186,13 +186,14 @@ class StereoPerception:
         included; ``track``; ``smooth``: the corruption, the smoothing and the smoothers'
         prediction, made first because the windows are sized by it) [s].
         """
+        head_state = self.head_state() if self.head_state else None  # the encoders, before the capture
         t0 = time.perf_counter()
         for sm in self.smoothers:
             sm.predict()
         t1 = time.perf_counter()
         frames = self.readout.capture(plant, self.tracker, self._window_sides())
         t2 = time.perf_counter()
-        feats = self.tracker.update(**frames, head_state=self.head_state() if self.head_state else None)
+        feats = self.tracker.update(**frames, head_state=head_state)
         t3 = time.perf_counter()
         self.time_s["readout"] += t2 - t1
         self.time_s["track"] += t3 - t2

@@ -39,9 +39,10 @@ from lvs.runtime.perception import StereoPerception
 from lvs.runtime.readout import READOUTS, SUPERSAMPLE, WINDOW_FACTOR
 from lvs.servo.gaze import CameraTurn, GazeControl, GazeOff, NeckGaze
 from lvs.servo.laws import ConventionalVS, LinearVS, Miscalibration, OnlineLVS
-from lvs.servo.loop import LoopConfig, ServoLoop, image_error_px
+from lvs.servo.loop import LoopConfig, ServoLoop
 from lvs.servo.metrics import hand_path_length_mm, joint_path_deviation_deg
 from lvs.servo.scenarios import Scenario
+from lvs.servo.stop import image_error_px
 from lvs.servo.task import LAMBDA, ServoTask
 from lvs.vision.stereo import StereoTracker
 
@@ -97,7 +98,7 @@ class EpisodeSpec:
     faults : list
         Fault objects of :mod:`lvs.runtime.faults`.
     renderer : {"compiled", "tiny", "egl"}
-        Of :class:`lvs.plant.sim.HandEyeSim`; default :data:`plant.DEFAULT_RENDERER`.
+        Of :class:`lvs.plant.sim.HandEyeSim`; default :data:`lvs.plant.DEFAULT_RENDERER`.
     realtime : bool
         Pace the plant at wall-clock rate (:class:`lvs.plant.pacing.Paced`); metrics then report
         ``deadline_misses`` and ``worst_overrun_ms``.

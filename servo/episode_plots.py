@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from lvs.runtime.log import MARKER_STATES  # noqa: E402
-from lvs.servo.loop import image_error_px  # noqa: E402
+from lvs.servo.stop import image_error_px  # noqa: E402
 
 #: Width of a paper column [in] and the type sizes of every episode figure.
 COLUMN_IN = 3.4

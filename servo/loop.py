@@ -38,24 +38,22 @@ import numpy as np
 from lvs.plant.interface import RENDER_CLOCK, GroundTruth, HandEyePlant, NeckPlant, stereo_px
 from lvs.servo.stop import (
     SETTLE_FRAMES,
-    STOP_REASONS,
     TOL_PX,
     Convergence,
     SettledError,
     StopRules,
     Verdict,
-    image_error_px,
 )
 from lvs.servo.task import Measurement, ServoTask, TaskResult, all_finite
 
 if TYPE_CHECKING:  # the perception block (filterpy) is imported by whoever builds the loop
     from lvs.runtime.perception import Percept, Perception
 
-__all__ = ["LoopConfig", "LoopOutcome", "ServoLoop", "Supervisor", "Command", "image_error_px",
-           "STOP_REASONS"]
+__all__ = ["LoopConfig", "LoopOutcome", "ServoLoop", "Supervisor", "Command"]
 
-_ZERO3 = np.zeros(3)
+#: The camera angles of a plant without camera encoders, in the law's Measurement.
 _NAN3 = np.full(3, np.nan)
+_NAN3.flags.writeable = False
 
 
 @dataclass
@@ -175,7 +173,7 @@ class Supervisor:
     def reset(self) -> None:
         """Start of a run: the rules' state, and no command measured yet."""
         self.rules.reset()
-        self._held = (_ZERO3, _ZERO3, 0.0)
+        self._held = (np.zeros(3), np.zeros(3), 0.0)
 
     def decide(self, k: int, last: bool, t: float, p: Percept, result: TaskResult, m: Measurement,
                w: np.ndarray, z: float) -> Command:
@@ -327,7 +325,8 @@ class ServoLoop:
         """Append the period to the log; events reach it as they happen (a kill keeps them)."""
         raw, smooth = p.raw, p.smooth
         frame = dict(
-            t=t, joints=m.joints, joint_velocity_cmd=cmd.u, camera_angles=m.camera_angles,
+            t=t, joints=m.joints, joint_velocity_cmd=cmd.u,
+            camera_angles=None if m.camera_angles is _NAN3 else m.camera_angles,  # no encoders: none
             neck_angle=self.neck.neck_angle() if self.neck is not None else np.nan,
             hand_raw=raw[0], hand_smooth=smooth[0], target_raw=raw[1], target_smooth=smooth[1],
             hand_valid=all_finite(raw[0]) and all_finite(smooth[0]),

@@ -1,6 +1,6 @@
 """Start and target of a servo episode: the paper's scenarios and user-given ones.
 
-The paper's Sec 5.2 situations, as the issue states them: ``paper-1`` moves the hand from
+The paper's Sec 5.2 situations: ``paper-1`` moves the hand from
 (x, z) = (-300, 200) mm to (100, 300) mm in the level plane y = 0; ``paper-2`` is the
 reverse. ``region`` is the pair inside the fitting region used for the joint-path
 comparison: (j1, j2) = (55, 95) deg to (25, 65) deg; ``region-back`` the reverse.

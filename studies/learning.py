@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lvs.calibration.maps import PAPER_REGION, CalibrationMap
+from lvs.calibration.maps import PAPER_REGION, CalibrationMap, row_relative
 from lvs.calibration.online import ESTIMATORS, OnlineForwardMap, learned_map
 from lvs.model.camera import CameraParameters
 from lvs.model.geometry import Geometry
@@ -46,8 +46,7 @@ def row_relative_error(R: np.ndarray, R_ref: np.ndarray) -> float:
     R, R_ref = np.asarray(R, dtype=float), np.asarray(R_ref, dtype=float)
     rows = np.flatnonzero(np.abs(R_ref).max(axis=1) > 0)
     cols = np.flatnonzero(np.abs(R_ref).max(axis=0) > 0)
-    a, b = R[np.ix_(rows, cols)], R_ref[np.ix_(rows, cols)]
-    return float(np.max(np.abs(a - b) / np.max(np.abs(b), axis=1, keepdims=True)))
+    return float(row_relative(R[np.ix_(rows, cols)], R_ref[np.ix_(rows, cols)]).max())
 
 
 def random_pairs(n: int, seed: int, region: np.ndarray = PAPER_REGION,

@@ -27,20 +27,14 @@ import numpy as np
 
 from lvs.calibration.design import model_dataset
 from lvs.calibration.fit import LinearFit, fit_R
-from lvs.calibration.maps import PAPER_REGION
+from lvs.calibration.maps import PAPER_REGION, row_relative
 from lvs.model.geometry import Geometry
 from lvs.model.neck import binocular_from_point_neck, fold_neck
 
-__all__ = ["row_relative", "NeckStudy", "neck_study", "NECK_ANGLES_DEG"]
+__all__ = ["NeckStudy", "neck_study", "NECK_ANGLES_DEG"]
 
 NECK_ANGLES_DEG = (-20.0, 0.0, 20.0)
-"""The neck angles of the study (the issue's example) [deg]."""
-
-
-def row_relative(R: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
-    """``|R - R_ref|`` per entry over the largest ``|entry|`` of that row of ``R_ref``."""
-    R, R_ref = np.atleast_2d(R), np.atleast_2d(R_ref)
-    return np.abs(R - R_ref) / np.max(np.abs(R_ref), axis=1, keepdims=True)
+"""The neck angles of the study  [deg]."""
 
 
 @dataclass

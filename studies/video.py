@@ -17,7 +17,7 @@ import numpy as np
 from lvs.plant.scene import HAND_RADIUS, HAND_RGB
 from lvs.runtime.faults import OCCLUDER_RGB
 from lvs.runtime.log import MARKER_STATES
-from lvs.servo.loop import image_error_px
+from lvs.servo.stop import image_error_px
 from lvs.vision.overlay import FrameSink, OverlayFrame, draw
 
 __all__ = ["VideoObserver", "overlay_frame", "ReplayScene", "replay"]

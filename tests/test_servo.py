@@ -9,8 +9,9 @@ import pytest
 
 from lvs.model.geometry import Geometry
 from lvs.servo.episode import METRIC_KEYS, EpisodeSpec, run_episode
-from lvs.servo.loop import LoopConfig, image_error_px
+from lvs.servo.loop import LoopConfig
 from lvs.servo.scenarios import SCENARIOS, scenario_from_args
+from lvs.servo.stop import image_error_px
 
 G = Geometry()
 

@@ -26,8 +26,8 @@
 Each returns the value its numpy and OpenCV reference (tests/_blob_reference.py) computes, or a
 status where the reference would raise or where a fit is refused (the caller in
 :mod:`lvs.vision.centres` then takes OpenCV's fit). Compiled once and cached in
-``vision/__pycache__`` (``cache=True``). :func:`warm_up` compiles (first run) or loads from that
-cache every kernel for the argument types the tracker passes (:data:`SIGNATURES`), when a
+the ``__pycache__`` beside this module (``cache=True``). :func:`warm_up` compiles (first run)
+or loads from that cache every kernel for the argument types the tracker passes (:data:`SIGNATURES`), when a
 :class:`lvs.vision.blob.BlobTracker` is built: so no kernel is first loaded inside a servo
 loop, where a paced run would miss a deadline (the ring-edge fit is first called at the first
 occlusion, seconds into a run). The rays' bilinear sampling is written out where it is used,

@@ -32,7 +32,6 @@ import cv2
 import numpy as np
 
 from lvs.vision.dotmeasure import (
-    GAMMA,
     Dot,
     DotParameters,
     as_channels,
@@ -46,7 +45,7 @@ from lvs.vision.dotmeasure import (
 from lvs.vision.segment import FeatureLostError
 from lvs.vision.smoother import FeatureSmoother
 
-__all__ = ["GAMMA", "grey_level_bounds", "DotParameters", "Dot", "DotTracker", "measure_dot",
+__all__ = ["grey_level_bounds", "DotParameters", "Dot", "DotTracker", "measure_dot",
            "search_dots_in_area", "find_dots", "FeatureLostError"]
 
 _DEFAULTS = DotParameters()  # vpDot2's defaults (frozen: one instance serves every call)

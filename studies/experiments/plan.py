@@ -13,8 +13,9 @@ from lvs.model.geometry import Geometry
 from lvs.servo.episode import EpisodeSpec, run_episode
 from lvs.servo.gaze import CameraTurn
 from lvs.servo.laws import parse_miscalibration
-from lvs.servo.loop import LoopConfig, image_error_px
+from lvs.servo.loop import LoopConfig
 from lvs.servo.scenarios import PLANTS, SCENARIOS, OutOfViewError, check_in_view
+from lvs.servo.stop import image_error_px
 from lvs.studies.runner import local_pool, run_each
 
 #: Law keys of the report -> (EpisodeSpec.law, EpisodeSpec.form).
@@ -24,7 +25,7 @@ LAWS = {"lvs-atan": ("lvs", "atan"), "lvs-linear": ("lvs", "linear"), "cvs": ("c
 PLANT_OVERRIDES = tuple(",".join(v) for v in PLANTS.values())
 
 #: Thresholds shared by the episode experiments (stated in the report beside each claim).
-FINAL_MM = 2.0                                # final_error_mm bound at 320x240 (issue 5)
+FINAL_MM = 2.0                                # final_error_mm bound at 320x240
 PATH_CHANGED_MM = 5.0                         # a C-VS hand path "differs" beyond this
 
 

@@ -23,7 +23,7 @@ from lvs.studies.experiments.plotting import STYLE, draw_xz, figure_legend, mark
 from lvs.studies.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
 
 #: Thresholds of the verdicts (stated in the report beside each claim).
-STRAIGHT_RATIO = 1 / 3                        # L-VS jdev <= this x C-VS jdev (issue 5)
+STRAIGHT_RATIO = 1 / 3                        # L-VS jdev <= this x C-VS jdev
 
 
 def _kinematic_run(run: Run, geometry: Geometry, plan: PaperPlan):
@@ -85,8 +85,8 @@ def trajectory_result(traces: dict[Run, Trace], plan: PaperPlan, geometry: Geome
             "qualitative (figure of joint motions not printed)",
             f"joint_path_deviation_deg L-VS / C-VS: {ratio_text(region_s)}",
             verdict(held, partly),
-            f"held if L-VS's deviation is at most {fmt(STRAIGHT_RATIO)} of C-VS's on every pair "
-            "(issue 5). Inside the region the map of eq (6) is accurate, so eq (7) moves the "
+            f"held if L-VS's deviation is at most {fmt(STRAIGHT_RATIO)} of C-VS's on every pair. "
+            "Inside the region the map of eq (6) is accurate, so eq (7) moves the "
             "joints nearly along a line; C-VS moves the hand nearly along a line in space, "
             "which bows in joint space."))
     if paper_s:
@@ -110,7 +110,7 @@ def trajectory_result(traces: dict[Run, Trace], plan: PaperPlan, geometry: Geome
         verdict(all(conv), any(conv)),
         f"converged = the loop's criterion (lvs.servo.stop.SettledError: the smoothed image error "
         f"settled below the tolerance and its noise allowance) and the true "
-        f"3-D error <= {fmt(FINAL_MM)} mm (issue 5's bound at 320x240)."))
+        f"3-D error <= {fmt(FINAL_MM)} mm (the bound at 320x240)."))
     if kinematic:
         lv = [n["episodes"][r.name]["loop_vs_kinematic_mm"] for r in kinematic if r.law != "cvs"]
         cv = [n["episodes"][r.name]["loop_vs_kinematic_mm"] for r in kinematic if r.law == "cvs"]
