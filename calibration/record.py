@@ -143,7 +143,7 @@ def _fixation(g: Geometry, P: np.ndarray) -> np.ndarray:
 
 
 def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None = None,
-           plant: HandEyePlant | None = None) -> int:
+           plant: HandEyePlant | None = None, observer=None) -> int:
     """Drive the exploration and write the run log ``out``; return the frames written.
 
     The log is rewritten atomically about once a second, so an interrupted recording
@@ -160,6 +160,10 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
         The hand-eye system, with the arm at the first waypoint and the cameras on the
         region's centre; default a :class:`lvs.plant.sim.HandEyeSim` of ``spec.geometry`` put
         there. Ground truth is logged when it implements :class:`lvs.plant.interface.GroundTruth`.
+    observer : object, optional
+        ``observe(k, plant, percept, frame, events)`` after each period is logged, as the servo
+        loop's (e.g. :class:`lvs.runtime.bag.BagObserver`); its ``start(meta)``, when it has
+        one, gets the log's metadata first, and its ``close()`` runs at the end.
     """
     g = spec.geometry
     rng = np.random.default_rng(spec.seed)
@@ -184,6 +188,10 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
         log = stack.enter_context(RunLogWriter(out, kind="record", geometry=g, camera=camera,
                                                seed=spec.seed, extra=extra))
         truth = plant if isinstance(plant, GroundTruth) else None
+        if observer is not None:
+            stack.callback(observer.close)
+            if hasattr(observer, "start"):
+                observer.start(log.meta)
         plan = _plan(spec, wps, g, centre, rng)
         k = 0
         for i, (kind, goal) in enumerate(plan):
@@ -208,7 +216,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                 plant.set_joint_velocities(u)
                 plant.set_camera_velocities(w)
                 hand = truth.hand_position() if truth is not None else None
-                log.append(
+                frame = dict(
                     t=k * dt, joints=j, joint_velocity_cmd=u,
                     camera_angles=alpha if spec.log_camera_angles else None,
                     hand_raw=p.raw[0], hand_smooth=p.smooth[0],
@@ -219,6 +227,9 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                         truth_joints=truth.true_joint_angles(),
                         truth_camera_angles=truth.true_camera_angles(), truth_hand=hand,
                         truth_hand_px=stereo_px(truth, hand))))
+                log.append(**frame)
+                if observer is not None:
+                    observer.observe(k, plant, p, frame, [])
                 plant.step_frame()
                 k += 1
                 if done:

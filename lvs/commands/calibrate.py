@@ -12,6 +12,19 @@ Prints the residual RMS (deg), the condition numbers of the data and of R, the s
 cover and the samples used. Degenerate data is refused with one line naming the cause;
 data too thin to trust (under 25 % of the region, a planar fit of 3-D data) is refused too,
 or fitted with a warning under --force.
+
+From a ROS 2 bag (.mcap, .db3 or a rosbag2 directory; needs the extra .[ros]): --left and
+--right name the image topics (Image rgb8/bgr8/rgba8/bgra8/mono8 or CompressedImage JPEG/PNG),
+--joints the JointState topic. Left and right are paired by header stamp (pairs more than
+--max-skew-ms apart are dropped and counted), the joints are interpolated by name at each
+pair's time, the tracker runs on every pair, and the fit is the run log's. Without
+--camera-joints no camera angle is known: the default mode is then differential. The
+intrinsics are the left camera's CameraInfo unless --camera says otherwise.
+
+Examples:
+  lvs calibrate explore.npz --out map.json
+  lvs calibrate explore.mcap --left /lvs/left/image/compressed --right /lvs/right/image/compressed \
+      --joints /lvs/joint_states --camera-joints alpha_L,alpha_R,alpha_D --out map.json
 """
 
 from __future__ import annotations
@@ -40,11 +53,13 @@ def _positive_int(text: str) -> int:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", metavar="LOG", help="run log (.npz) written by lvs record or lvs servo")
+    p.add_argument("log", metavar="LOG|BAG",
+                   help="run log (.npz) written by lvs record or lvs servo, or a ROS 2 bag")
     p.add_argument("--out", required=True, metavar="MAP.json", help="where to write the map")
-    p.add_argument("--mode", choices=("absolute", "differential"), default="absolute",
+    p.add_argument("--mode", choices=("absolute", "differential"), default=None,
                    help="absolute: eq (5) with camera angles or fixed cameras; differential: "
-                        "still stretches only, no camera angle (default: absolute)")
+                        "still stretches only, no camera angle (default: absolute; differential "
+                        "for a bag without --camera-joints)")
     p.add_argument("--form", choices=("atan", "linear"), default="atan",
                    help="image part of eq (4): arctangent (default) or the paper's linear form")
     p.add_argument("--robust", action="store_true",
@@ -63,6 +78,48 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "servo path; a planar fit of data whose j0 moves), with a warning")
     p.add_argument("--json", action="store_true", help="print the map as JSON on standard output")
     add_camera_file_option(p)
+    b = p.add_argument_group("from a ROS 2 bag")
+    b.add_argument("--left", metavar="TOPIC", help="left camera's Image or CompressedImage topic")
+    b.add_argument("--right", metavar="TOPIC", help="right camera's Image or CompressedImage topic")
+    b.add_argument("--joints", metavar="TOPIC", help="the JointState topic")
+    b.add_argument("--arm-joints", metavar="NAME,NAME,NAME", default="j0,j1,j2",
+                   help="names of j0, j1, j2 in the joint states (default j0,j1,j2)")
+    b.add_argument("--camera-joints", metavar="NAME,NAME,NAME", default=None,
+                   help="names of alpha_L, alpha_R, alpha_D (lvs writes alpha_L,alpha_R,alpha_D); "
+                        "default none: camera-angle-free")
+    b.add_argument("--max-skew-ms", type=float, default=10.0, metavar="MS",
+                   help="largest stamp difference of a left-right pair (default 10)")
+    b.add_argument("--markers", metavar="M.json", default=None,
+                   help='marker colours and shapes: {"hand": {"shape": "sphere", "color": [R, G, B]}, '
+                        '"target": {...}, "background": [R, G, B]}')
+
+
+_BAG_ONLY = ("left", "right", "joints", "camera_joints", "markers")
+
+
+def _log_from_bag(args: argparse.Namespace):
+    """The bag's pairs as a run log; prints what was used and dropped."""
+    from lvs.calibration.bag import log_from_bag, read_markers  # import cost: see lvs.commands
+    from lvs.runtime.bag import Bag  # import cost: see lvs.commands
+
+    missing = [f"--{o}" for o in ("left", "right", "joints") if getattr(args, o) is None]
+    if missing:
+        with Bag(args.log) as bag:
+            have = ", ".join(f"{t} ({m.rsplit('/', 1)[-1]})" for t, m in sorted(bag.topics.items()))
+        raise ValueError(f"{args.log}: a bag needs {', '.join(missing)} TOPIC; it has {have or 'no topics'}")
+    if not (np.isfinite(args.max_skew_ms) and args.max_skew_ms >= 0):
+        raise ValueError(f"--max-skew-ms {args.max_skew_ms}: must be 0 or more")
+    names = {o: None if getattr(args, o) is None else [n.strip() for n in getattr(args, o).split(",")]
+             for o in ("arm_joints", "camera_joints")}
+    cam = load_camera_file(args)
+    log, stats = log_from_bag(args.log, args.left, args.right, args.joints,
+                              arm_joints=names["arm_joints"], camera_joints=names["camera_joints"],
+                              max_skew_s=args.max_skew_ms * 1e-3, camera=cam,
+                              markers=read_markers(args.markers) if args.markers else None)
+    print(f"bag: {stats.used} pairs used, {stats.dropped_skew} dropped for skew (> {args.max_skew_ms:g} ms), "
+          f"{stats.dropped_marker} for a missing marker, {stats.dropped_joints} outside the joint states; "
+          f"intrinsics from {stats.camera_source}")
+    return log
 
 
 def run(args: argparse.Namespace) -> int:
@@ -76,12 +133,23 @@ def run(args: argparse.Namespace) -> int:
         raise MapError(f"--out {args.out}: is a directory; give a file name such as MAP.json")
     if os.path.exists(args.out) and os.path.exists(args.log) and os.path.samefile(args.out, args.log):
         raise MapError(f"--out {args.out}: is the input log; choose another file name")
-    if args.lag is not None and args.mode != "differential":
+    if args.lag is not None and args.mode == "absolute":
         raise ValueError("--lag applies to --mode differential only")
-    log = load_log(args.log)
-    cam = load_camera_file(args, (log.camera.width, log.camera.height))
-    if cam is not None:  # the features are normalised with the believed intrinsics
-        log.meta["camera"] = cam.to_dict()
+    from lvs.runtime.bag import is_bag  # import cost: see lvs.commands
+
+    if is_bag(args.log):
+        log = _log_from_bag(args)
+        if args.mode is None:
+            args.mode = "absolute" if args.camera_joints else "differential"
+    else:
+        given = [f"--{o.replace('_', '-')}" for o in _BAG_ONLY if getattr(args, o) is not None]
+        if given:
+            raise ValueError(f"{', '.join(given)}: for a ROS 2 bag only; {args.log} is a run log")
+        log = load_log(args.log)
+        cam = load_camera_file(args, (log.camera.width, log.camera.height))
+        if cam is not None:  # the features are normalised with the believed intrinsics
+            log.meta["camera"] = cam.to_dict()
+    args.mode = args.mode or "absolute"
     from lvs.calibration.fit import (  # import cost: see lvs.commands
         DEFAULT_LAG,
         CalibrationWarning,

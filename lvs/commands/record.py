@@ -9,6 +9,7 @@ Examples:
   lvs record --out explore.npz
   lvs record --out saccades.npz --cameras saccade --no-camera-angles
   lvs record --out explore3d.npz --region j0=-20:20,j1=20:60,j2=60:100 --samples 300
+  lvs record --out explore.npz --bag explore.mcap
 """
 
 from __future__ import annotations
@@ -26,6 +27,9 @@ HELP = "record exploration motions (images in the loop) for calibration"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, metavar="LOG", help="run log to write (.npz)")
+    p.add_argument("--bag", metavar="OUT.mcap",
+                   help="also write the run as a ROS 2 bag (MCAP): images, camera info, joint "
+                        "states, features, commands, truth (topics: README; needs .[ros])")
     p.add_argument("--motion", choices=["grid", "random", "sweep"], default="grid",
                    help="waypoints: raster sweeps along each joint over a grid of the others "
                         "(default), uniform random, or a Lissajous sweep")
@@ -73,6 +77,13 @@ def run(args) -> int:
                       cameras=args.cameras, log_camera_angles=not args.no_camera_angles,
                       segment=args.segment, readout=READOUTS[args.render](args.supersample),
                       seed=args.seed, camera=load_camera_file(args, g.resolution))
-    n = record(spec, args.out, None if args.quiet else progress_bar("recording"))
-    print(f"wrote {n} frames to {args.out}")
+    observer = None
+    if args.bag:
+        from lvs.model.camera import CameraParameters  # import cost: see lvs.commands
+        from lvs.runtime.bag import BagObserver, BagWriter  # import cost: see lvs.commands
+
+        camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+        observer = BagObserver(BagWriter(args.bag, camera))
+    n = record(spec, args.out, None if args.quiet else progress_bar("recording"), observer=observer)
+    print(f"wrote {n} frames to {args.out}" + (f" and {args.bag}" if args.bag else ""))
     return 0

@@ -1,0 +1,242 @@
+"""A run log from a ROS 2 bag: stereo pairs by stamp, joints by name, the tracker per pair.
+
+:func:`log_from_bag` reads the two image topics (``Image`` or ``CompressedImage``), pairs each
+left image with the right image nearest in header stamp (mutually nearest, at most
+``max_skew_s`` apart; the others are dropped and counted), interpolates the joint states
+linearly at each pair's time (the mean of its two stamps) by joint name, and runs the stereo
+tracker on each pair. The result is a :class:`lvs.runtime.log.RunLog` of kind ``record`` that
+:func:`lvs.calibration.fit.calibrate` fits as any other: with camera joints the absolute fit
+can use the logged camera angles; without them the log has none and the camera-angle-free
+differential fit applies (the cameras are taken as still, ``cameras_moving`` False).
+
+The intrinsics come from the first ``CameraInfo`` of the left camera when the bag has one,
+unless a camera is given; the markers from a ``--markers`` description (:func:`read_markers`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs.runtime.bag import ARM_JOINTS, IMAGE_TYPES, JOINTS, Bag, BagError, camera_of, image_of
+from lvs.runtime.log import FIELDS, SCHEMA_VERSION, RunLog, _unknown, package_version
+from lvs.runtime.readout import WINDOW_FACTOR
+from lvs.vision.stereo import StereoTracker
+
+__all__ = ["BagPairs", "pair_stamps", "interpolate_joints", "log_from_bag", "read_markers"]
+
+INFO = "sensor_msgs/msg/CameraInfo"
+#: A camera joint that moved more than this between two pairs was moving [rad].
+STILL_RAD = 1e-4
+
+
+@dataclass
+class BagPairs:
+    """What :func:`log_from_bag` used and dropped."""
+
+    used: int = 0
+    dropped_skew: int = 0
+    dropped_marker: int = 0
+    dropped_joints: int = 0
+    camera_source: str = ""
+    notes: list[str] = field(default_factory=list)
+
+
+def pair_stamps(left_ns: np.ndarray, right_ns: np.ndarray, max_skew_ns: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Indices (i_left, i_right) of the mutually nearest stamps at most ``max_skew_ns`` apart,
+    and how many left images got none (dropped for skew).
+
+    Parameters
+    ----------
+    left_ns, right_ns : ndarray (n,), (m,) int
+        Header stamps [ns], each sorted.
+    """
+    left_ns, right_ns = np.asarray(left_ns, dtype=np.int64), np.asarray(right_ns, dtype=np.int64)
+    if len(left_ns) == 0 or len(right_ns) == 0:
+        return np.zeros(0, int), np.zeros(0, int), len(left_ns)
+
+    def nearest(a, b):
+        j = np.clip(np.searchsorted(b, a), 1, len(b) - 1) if len(b) > 1 else np.zeros(len(a), int)
+        if len(b) > 1:
+            j = np.where(np.abs(b[j - 1] - a) <= np.abs(b[j] - a), j - 1, j)
+        return j
+
+    jr = nearest(left_ns, right_ns)
+    jl = nearest(right_ns, left_ns)
+    mutual = jl[jr] == np.arange(len(left_ns))
+    close = np.abs(right_ns[jr] - left_ns) <= max_skew_ns
+    ok = mutual & close
+    return np.flatnonzero(ok), jr[ok], int(np.sum(~ok))
+
+
+def interpolate_joints(t_ns: np.ndarray, samples: dict[str, tuple[list, list]],
+                       names: Sequence[str]) -> np.ndarray:
+    """Joint positions (len(t_ns), len(names)) at ``t_ns`` by linear interpolation of each
+    named joint's own samples ``name -> (stamps [ns], positions)``; NaN outside them."""
+    out = np.full((len(t_ns), len(names)), np.nan)
+    for c, name in enumerate(names):
+        ts, xs = samples[name]
+        order = np.argsort(ts, kind="stable")
+        ts, xs = np.asarray(ts, dtype=np.int64)[order], np.asarray(xs, dtype=float)[order]
+        inside = (t_ns >= ts[0]) & (t_ns <= ts[-1])
+        out[inside, c] = np.interp((t_ns[inside] - ts[0]).astype(float), (ts - ts[0]).astype(float), xs)
+    return out
+
+
+def read_markers(path: str) -> dict:
+    """Keyword arguments of :class:`lvs.vision.stereo.StereoTracker` from a marker description
+    ``{"hand": {"shape", "color"}, "target": {...}, "background": [R, G, B]}`` (the JSON form of
+    issue 25's ``--markers``; a local reader until the shared one lands)."""
+    try:
+        with open(path) as f:
+            d = json.load(f)
+    except OSError as exc:
+        raise ValueError(f"--markers {path}: cannot read ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--markers {path}: not JSON ({exc.msg})") from None
+    kw: dict = {}
+    try:
+        for marker in ("hand", "target"):
+            m = d.get(marker) or {}
+            if "color" in m:
+                kw[marker] = tuple(float(x) for x in m["color"])
+            if "shape" in m:
+                kw[f"{marker}_shape"] = str(m["shape"])
+        if d.get("background") is not None:
+            kw["background"] = tuple(float(x) for x in d["background"])
+    except (TypeError, ValueError, AttributeError):
+        raise ValueError(f"--markers {path}: expected {{\"hand\": {{\"shape\": ..., \"color\": [R, G, B]}}, "
+                         "\"target\": {...}, \"background\": [R, G, B]}") from None
+    return kw
+
+
+def _names(option: str, names: Sequence[str], have: set[str], topic: str) -> None:
+    missing = [n for n in names if n not in have]
+    if missing:
+        raise BagError(f"{option}: joint(s) {', '.join(missing)} not in {topic}; it names "
+                       f"{', '.join(sorted(have)) or 'none'}")
+
+
+def log_from_bag(path: str, left: str, right: str, joints: str, *,
+                 arm_joints: Sequence[str] = ARM_JOINTS, camera_joints: Sequence[str] | None = None,
+                 max_skew_s: float = 0.010, camera: CameraParameters | None = None,
+                 markers: dict | None = None, geometry: Geometry | None = None) -> tuple[RunLog, BagPairs]:
+    """The run log of a bag's stereo pairs, and the counts of what was used and dropped.
+
+    Parameters
+    ----------
+    path : str
+        The bag (``.mcap``, ``.db3`` or a rosbag2 directory).
+    left, right, joints : str
+        Topics of the left and right images and of the ``JointState`` messages.
+    arm_joints : sequence of 3 str
+        Names of j0, j1, j2 in the joint states.
+    camera_joints : sequence of 3 str, optional
+        Names of alpha_L, alpha_R, alpha_D; without them no camera angle is logged.
+    max_skew_s : float
+        Largest stamp difference of a left-right pair [s].
+    camera : CameraParameters, optional
+        The intrinsics; default the left ``camera_info`` beside the image topic, if any.
+    markers : dict, optional
+        :func:`read_markers`'s keyword arguments of the tracker.
+    """
+    g = geometry or Geometry()
+    stats = BagPairs()
+    arm_joints = list(arm_joints)
+    if len(arm_joints) != 3 or (camera_joints is not None and len(camera_joints) != 3):
+        raise ValueError("--arm-joints and --camera-joints name three joints each, e.g. j0,j1,j2")
+    with Bag(path) as bag:
+        bag.require("--left", left, IMAGE_TYPES)
+        bag.require("--right", right, IMAGE_TYPES)
+        bag.require("--joints", joints, (JOINTS,))
+        info = [t for t in (left.rsplit("/", 2)[0] + "/camera_info", left.rsplit("/", 1)[0] + "/camera_info")
+                if bag.topics.get(t) == INFO]
+        images: dict[str, list] = {left: [], right: []}
+        samples: dict[str, tuple[list, list]] = {}
+        meta_lvs: dict = {}
+        wanted = [left, right, joints] + info[:1] + (["/lvs/meta"] if "/lvs/meta" in bag.topics else [])
+        for topic, ns, msg in bag.messages(wanted):
+            if topic == joints:
+                for name, x in zip(msg.name, msg.position, strict=False):
+                    s = samples.setdefault(name, ([], []))
+                    s[0].append(ns)
+                    s[1].append(float(x))
+            elif topic in images:
+                images[topic].append((ns, msg))
+            elif topic == "/lvs/meta":
+                meta_lvs = json.loads(msg.data)
+            elif camera is None and info and topic == info[0]:
+                camera = camera_of(msg)
+                stats.camera_source = f"{info[0]} (CameraInfo)"
+    _names("--arm-joints", arm_joints, set(samples), joints)
+    if camera_joints is not None:
+        _names("--camera-joints", camera_joints, set(samples), joints)
+    for topic in (left, right):
+        if not images[topic]:
+            raise BagError(f"{topic}: no image messages in {path}")
+        images[topic].sort(key=lambda e: e[0])
+    first = image_of(images[left][0][1], left)
+    if camera is None:
+        camera = CameraParameters.from_sensor(g.focal, g.sensor, (first.shape[1], first.shape[0]))
+        stats.camera_source = "the default camera model (no CameraInfo, no --camera)"
+    elif not stats.camera_source:
+        stats.camera_source = "--camera"
+    if (camera.width, camera.height) != (first.shape[1], first.shape[0]):
+        raise BagError(f"{left}: images are {first.shape[1]}x{first.shape[0]}, the camera "
+                       f"{camera.width}x{camera.height}; give a --camera of that size")
+    ln = np.array([e[0] for e in images[left]], dtype=np.int64)
+    rn = np.array([e[0] for e in images[right]], dtype=np.int64)
+    il, ir, stats.dropped_skew = pair_stamps(ln, rn, int(round(max_skew_s * 1e9)))
+    t_ns = (ln[il] + rn[ir]) // 2
+    names = arm_joints + list(camera_joints or [])
+    q = interpolate_joints(t_ns, samples, names)
+    have_joints = np.all(np.isfinite(q), axis=1)
+    stats.dropped_joints = int(np.sum(~have_joints))
+    tracker = StereoTracker(camera, window_factor=WINDOW_FACTOR, **(markers or {}))
+    rows = []
+    for a, b, tn, qk in zip(il[have_joints], ir[have_joints], t_ns[have_joints], q[have_joints], strict=True):
+        tracker.reset()
+        feats = tracker.update(left=image_of(images[left][a][1], left),
+                               right=image_of(images[right][b][1], right))
+        I = np.asarray(feats.I_px[0], dtype=float)
+        if not (np.all(np.isfinite(I)) and np.all(feats.reliable[0])):
+            stats.dropped_marker += 1
+            continue
+        rows.append((tn, qk, I))
+    stats.used = len(rows)
+    return _as_log(rows, camera, g, camera_joints is not None, meta_lvs, path), stats
+
+
+def _as_log(rows: list, camera: CameraParameters, g: Geometry, with_cameras: bool, meta_lvs: dict,
+            path: str) -> RunLog:
+    """The pairs as a run log of kind ``record`` (the hand only; truth unknown)."""
+    n = len(rows)
+    data = {name: _unknown(spec, (n,)) for name, spec in FIELDS.items()}
+    t0 = rows[0][0] if rows else 0
+    data["t"] = np.array([(r[0] - t0) * 1e-9 for r in rows], dtype=float)
+    q = np.array([r[1] for r in rows], dtype=float).reshape(n, -1)
+    data["joints"] = q[:, :3].copy()
+    if with_cameras:
+        data["camera_angles"] = q[:, 3:6].copy()
+    data["joint_velocity_cmd"] = np.zeros((n, 3))
+    data["hand_raw"] = np.array([r[2] for r in rows], dtype=float).reshape(n, 4)
+    data["hand_smooth"] = data["hand_raw"].copy()
+    data["hand_valid"] = np.ones(n, dtype=bool)
+    data["target_valid"] = np.zeros(n, dtype=bool)
+    data["cameras_moving"] = np.zeros(n, dtype=bool)
+    if with_cameras and n > 1:  # a camera that turned between two pairs: moving in that interval
+        data["cameras_moving"][:-1] = np.any(np.abs(np.diff(data["camera_angles"], axis=0)) > STILL_RAD, axis=1)
+    extra = {"source": "bag", "bag": os.path.abspath(path)}
+    region = (meta_lvs.get("extra") or {}).get("region_deg") if isinstance(meta_lvs, dict) else None
+    if region is not None:
+        extra["region_deg"] = region
+    meta = {"schema_version": SCHEMA_VERSION, "kind": "record", "geometry": g.to_cli_dict(),
+            "camera": camera.to_dict(), "seed": None, "package_version": package_version(),
+            "created_utc": "", "extra": extra}
+    return RunLog(meta=meta, data=data, path=path if os.path.isfile(path) else "")
