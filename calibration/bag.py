@@ -27,6 +27,7 @@ from lvs.model.geometry import Geometry
 from lvs.runtime.bag import ARM_JOINTS, IMAGE_TYPES, JOINTS, Bag, BagError, camera_of, image_of
 from lvs.runtime.log import FIELDS, SCHEMA_VERSION, RunLog, _unknown, package_version
 from lvs.runtime.readout import WINDOW_FACTOR
+from lvs.vision.centres import conic_from_moments, sphere_center_from_conic
 from lvs.vision.stereo import StereoTracker
 
 __all__ = ["BagPairs", "pair_stamps", "interpolate_joints", "log_from_bag", "read_markers"]
@@ -116,6 +117,24 @@ def read_markers(path: str) -> dict:
     return kw
 
 
+def _lossy(msg) -> bool:
+    """A JPEG-compressed image: its chroma ringing reads as an occluder to the tracker's
+    occlusion test, so a blob it flags partial (but not on the border) is measured as whole
+    (:func:`_whole_centre`)."""
+    fmt = getattr(msg, "format", None)
+    return fmt is not None and ("jpeg" in fmt.lower() or "jpg" in fmt.lower()
+                                or bytes(msg.data[:2]) == b"\xff\xd8")
+
+
+def _whole_centre(blob, camera: CameraParameters, shape: str) -> np.ndarray:
+    """(u, v) [px] of a blob measured as whole from its moments: the sphere's centre by its
+    conic (:func:`lvs.vision.centres.sphere_center_from_conic`), else the centroid."""
+    if shape != "sphere":
+        return np.array(blob.centroid)
+    C = conic_from_moments(blob.centroid, blob.mu)
+    return np.asarray(sphere_center_from_conic(C, camera), dtype=float)
+
+
 def _names(option: str, names: Sequence[str], have: set[str], topic: str) -> None:
     missing = [n for n in names if n not in have]
     if missing:
@@ -199,13 +218,20 @@ def log_from_bag(path: str, left: str, right: str, joints: str, *,
     have_joints = np.all(np.isfinite(q), axis=1)
     stats.dropped_joints = int(np.sum(~have_joints))
     tracker = StereoTracker(camera, window_factor=WINDOW_FACTOR, **(markers or {}))
+    lossy = [_lossy(images[topic][0][1]) for topic in (left, right)]
     rows = []
     for a, b, tn, qk in zip(il[have_joints], ir[have_joints], t_ns[have_joints], q[have_joints], strict=True):
         tracker.reset()
         feats = tracker.update(left=image_of(images[left][a][1], left),
                                right=image_of(images[right][b][1], right))
-        I = np.asarray(feats.I_px[0], dtype=float)
-        if not (np.all(np.isfinite(I)) and np.all(feats.reliable[0])):
+        I = np.asarray(feats.I_px[0], dtype=float).copy()
+        usable = []
+        for e, eye in enumerate(("left", "right")):
+            blob = feats.blobs[("hand", eye)]
+            if blob is not None and not feats.reliable[0, e] and lossy[e] and not blob.border:
+                I[[e, 2 + e]] = _whole_centre(blob, camera, tracker.trackers[("hand", eye)].shape)
+            usable.append(blob is not None and np.all(np.isfinite(I[[e, 2 + e]])))
+        if not all(usable):
             stats.dropped_marker += 1
             continue
         rows.append((tn, qk, I))
@@ -220,7 +246,7 @@ def _as_log(rows: list, camera: CameraParameters, g: Geometry, with_cameras: boo
     data = {name: _unknown(spec, (n,)) for name, spec in FIELDS.items()}
     t0 = rows[0][0] if rows else 0
     data["t"] = np.array([(r[0] - t0) * 1e-9 for r in rows], dtype=float)
-    q = np.array([r[1] for r in rows], dtype=float).reshape(n, -1)
+    q = np.array([r[1] for r in rows], dtype=float).reshape(n, 6 if with_cameras else 3)
     data["joints"] = q[:, :3].copy()
     if with_cameras:
         data["camera_angles"] = q[:, 3:6].copy()

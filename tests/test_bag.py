@@ -1,0 +1,166 @@
+"""ROS 2 bags: a recording written as a bag gives the run log's R; a bag of another writer too.
+
+The truth for R is ``lvs calibrate`` on the same recording's ``run.npz`` (the same frames,
+joints and tracker); the third-party bag is written here with rosbags' own ``Writer`` and
+typestore (a sqlite3 rosbag2 directory): other topic names, ``bgr8`` and JPEG-90 images,
+joint states at 100 Hz with +-2 ms jitter and shuffled names, 3 ms between the eyes.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+
+import numpy as np
+import pytest
+
+from lvs.cli import main
+from lvs.runtime.log import load_log
+
+needs_ros = pytest.mark.skipif(importlib.util.find_spec("rosbags") is None,
+                               reason="rosbags not installed (pip install '.[ros]')")
+
+TOPICS = ["--left", "/lvs/left/image/compressed", "--right", "/lvs/right/image/compressed",
+          "--joints", "/lvs/joint_states"]
+CAMS = ["--camera-joints", "alpha_L,alpha_R,alpha_D"]
+
+
+def _row_error(R, ref):
+    """Largest entry difference relative to its row's largest entry (rows of ref not zero)."""
+    R, ref = np.asarray(R), np.asarray(ref)
+    rows = np.abs(ref).max(axis=1) > 0
+    return float(np.max(np.abs(R - ref)[rows] / np.abs(ref[rows]).max(axis=1, keepdims=True)))
+
+
+def _R(path):
+    with open(path) as f:
+        return np.array(json.load(f)["R"])
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """The default recording (44 waypoints, 874 periods) as run.npz and rec.mcap, and the
+    R that lvs calibrate finds from the run log."""
+    d = tmp_path_factory.mktemp("bag")
+    assert main(["record", "--out", str(d / "rec.npz"), "--bag", str(d / "rec.mcap"),
+                 "--quiet"]) == 0
+    assert main(["calibrate", str(d / "rec.npz"), "--out", str(d / "npz.json")]) == 0
+    return d, _R(d / "npz.json")
+
+
+@pytest.mark.slow
+@needs_ros
+def test_recorded_bag_gives_the_run_logs_R(recording, capsys):
+    d, R_log = recording
+    assert main(["calibrate", str(d / "rec.mcap"), *TOPICS, *CAMS, "--out", str(d / "bag.json")]) == 0
+    out = capsys.readouterr().out
+    n = len(load_log(str(d / "rec.npz")))
+    assert f"bag: {n} pairs used, 0 dropped for skew" in out
+    assert "intrinsics from /lvs/left/camera_info" in out
+    assert _row_error(_R(d / "bag.json"), R_log) < 0.005
+
+
+def _third_party(d, rec_npz, rec_mcap, out):
+    """The recording rewritten by rosbags' own Writer as another robot's bag would be."""
+    import cv2
+    from rosbags.rosbag2 import Reader, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    log = load_log(str(rec_npz))
+    images = {"left": [], "right": []}
+    with Reader(rec_mcap) as r:
+        conns = [c for c in r.connections if c.topic.endswith("image/compressed")]
+        for c, _, raw in r.messages(connections=conns):
+            msg = ts.deserialize_cdr(raw, c.msgtype)
+            images["left" if "/left/" in c.topic else "right"].append(cv2.imdecode(msg.data, cv2.IMREAD_COLOR))
+    info = None
+    with Reader(rec_mcap) as r:
+        c = [c for c in r.connections if c.topic == "/lvs/left/camera_info"]
+        for c, _, raw in r.messages(connections=c):
+            info = ts.deserialize_cdr(raw, c.msgtype)
+            break
+    t0 = 1_700_000_000 * 10**9  # an epoch stamp, as a robot's clock gives
+
+    def header(ns, frame):
+        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+                                        frame_id=frame)
+
+    rng = np.random.default_rng(7)
+    with Writer(out, version=8) as w:
+        cl = w.add_connection("/stereo/left/image_raw", "sensor_msgs/msg/Image", typestore=ts)
+        cr = w.add_connection("/stereo/right/image_raw/compressed", "sensor_msgs/msg/CompressedImage", typestore=ts)
+        ci = w.add_connection("/stereo/left/camera_info", "sensor_msgs/msg/CameraInfo", typestore=ts)
+        cj = w.add_connection("/robot/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+        for k, t in enumerate(log.t):
+            ns = t0 + int(round(t * 1e9))
+            bgr = images["left"][k]
+            left = T["sensor_msgs/msg/Image"](header=header(ns, "left"), height=bgr.shape[0], width=bgr.shape[1],
+                                              encoding="bgr8", is_bigendian=0, step=3 * bgr.shape[1],
+                                              data=bgr.reshape(-1))
+            w.write(cl, ns, ts.serialize_cdr(left, "sensor_msgs/msg/Image"))
+            info.header = header(ns, "left")
+            w.write(ci, ns, ts.serialize_cdr(info, "sensor_msgs/msg/CameraInfo"))
+            ok, jpg = cv2.imencode(".jpg", images["right"][k], [cv2.IMWRITE_JPEG_QUALITY, 90])
+            nr = ns + 3_000_000  # 3 ms after the left
+            right = T["sensor_msgs/msg/CompressedImage"](header=header(nr, "right"), format="jpeg", data=jpg.reshape(-1))
+            w.write(cr, nr, ts.serialize_cdr(right, "sensor_msgs/msg/CompressedImage"))
+        names = ["shoulder_yaw", "shoulder_pitch", "elbow", "pan_left", "pan_right", "tilt", "gripper"]
+        q = np.column_stack([log.joints, log.camera_angles, np.zeros(len(log))])
+        for i in range(int(log.t[-1] * 100) + 1):
+            t = i * 0.01 + rng.uniform(-0.002, 0.002)
+            pos = [float(np.interp(t, log.t, q[:, c])) for c in range(len(names))]
+            order = rng.permutation(len(names))
+            ns = t0 + int(round(t * 1e9))
+            js = T["sensor_msgs/msg/JointState"](header=header(ns, ""), name=[names[o] for o in order],
+                                                 position=np.array([pos[o] for o in order]),
+                                                 velocity=np.zeros(0), effort=np.zeros(0))
+            w.write(cj, ns, ts.serialize_cdr(js, "sensor_msgs/msg/JointState"))
+    return out
+
+
+THIRD = ["--left", "/stereo/left/image_raw", "--right", "/stereo/right/image_raw/compressed",
+         "--joints", "/robot/joint_states", "--arm-joints", "shoulder_yaw,shoulder_pitch,elbow",
+         "--camera-joints", "pan_left,pan_right,tilt"]
+
+
+@pytest.mark.slow
+@needs_ros
+def test_third_party_bag_gives_R_within_2_percent_and_skew_is_counted(recording, capsys):
+    d, R_log = recording
+    bag = _third_party(d, d / "rec.npz", d / "rec.mcap", d / "other_bag")
+    n = len(load_log(str(d / "rec.npz")))
+    assert main(["calibrate", str(bag), *THIRD, "--out", str(d / "other.json")]) == 0
+    out = capsys.readouterr().out
+    assert "intrinsics from /stereo/left/camera_info" in out
+    used = int(out.split("bag: ")[1].split(" pairs")[0])
+    assert used >= n - 1  # the last pair may fall after the last joint state
+    assert _row_error(_R(d / "other.json"), R_log) < 0.02
+    # a tighter skew bound: every pair is 3 ms apart, each is dropped and counted
+    assert main(["calibrate", str(bag), *THIRD, "--max-skew-ms", "1", "--out", str(d / "tight.json")]) == 2
+    captured = capsys.readouterr()
+    assert f"bag: 0 pairs used, {n} dropped for skew (> 1 ms)" in captured.out
+    assert len(captured.err.strip().splitlines()) == 1
+    assert not (d / "tight.json").exists()
+
+
+@pytest.mark.slow
+@needs_ros
+def test_a_missing_topic_names_the_topics_the_bag_has(recording, capsys):
+    d, _ = recording
+    code = main(["calibrate", str(d / "rec.mcap"), "--left", "/camera/left", "--right",
+                 "/lvs/right/image/compressed", "--joints", "/lvs/joint_states", "--out", str(d / "x.json")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert "--left /camera/left: no such topic" in err[0]
+    assert "/lvs/left/image/compressed (CompressedImage)" in err[0] and "/lvs/joint_states (JointState)" in err[0]
+
+
+def test_without_rosbags_one_line_says_how_to_install(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "rosbags", None)  # import rosbags raises ImportError
+    (tmp_path / "x.mcap").write_bytes(b"")
+    code = main(["calibrate", str(tmp_path / "x.mcap"), *TOPICS, "--out", str(tmp_path / "m.json")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "install with pip install '.[ros]'" in err[0]
