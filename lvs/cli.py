@@ -24,6 +24,7 @@ COMMANDS = {
     "replay": "replay",
     "record": "record",
     "calibrate": "calibrate",
+    "convert": "convert",
     "track": "track",
     "calibrate-camera": "calibrate_camera",
     "analyze": "analyze",

@@ -118,13 +118,7 @@ class BagWriter:
 
     def __init__(self, path: str, camera: CameraParameters, meta: dict | None = None) -> None:
         rosbag2, self._ts = _rosbags()
-        self.path = os.fspath(path)
-        if not self.path.endswith(".mcap"):
-            raise BagError(f"--bag {self.path}: give a file name ending in .mcap")
-        if os.path.exists(self.path):
-            raise BagError(f"--bag {self.path}: exists already; choose another name or remove it")
-        if not os.path.isdir(os.path.dirname(os.path.abspath(self.path))):
-            raise BagError(f"--bag {self.path}: its directory does not exist")
+        self.path = self.check_path(path)
         self._dir = Path(self.path + ".partial")
         if self._dir.exists():
             shutil.rmtree(self._dir)
@@ -138,6 +132,19 @@ class BagWriter:
         self._meta_written = False
         if meta is not None:
             self.write_meta(meta)
+
+    @staticmethod
+    def check_path(path: str) -> str:
+        """``path`` if a bag may be written there (an ``.mcap`` name, new, in a directory that
+        exists), else BagError."""
+        path = os.fspath(path)
+        if not path.endswith(".mcap"):
+            raise BagError(f"{path}: give a bag file name ending in .mcap")
+        if os.path.exists(path):
+            raise BagError(f"{path}: exists already; choose another name or remove it")
+        if not os.path.isdir(os.path.dirname(os.path.abspath(path))):
+            raise BagError(f"{path}: its directory does not exist")
+        return path
 
     def write_meta(self, meta: dict) -> None:
         """The run log's metadata on ``/lvs/meta`` (once)."""

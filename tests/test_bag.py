@@ -164,3 +164,95 @@ def test_without_rosbags_one_line_says_how_to_install(tmp_path, monkeypatch, cap
     code = main(["calibrate", str(tmp_path / "x.mcap"), *TOPICS, "--out", str(tmp_path / "m.json")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "install with pip install '.[ros]'" in err[0]
+
+
+def _read_back(path):
+    """topic -> (msgtype, [messages]) by rosbags' own reader, every message deserialised;
+    and topic -> (message definition text, hash) as stored."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    out, defs = {}, {}
+    with Reader(path) as r:
+        for c in r.connections:
+            out[c.topic] = (c.msgtype, [])
+            defs[c.topic] = (c.msgdef.data, c.digest)
+        for c, _, raw in r.messages():
+            out[c.topic][1].append(ts.deserialize_cdr(raw, c.msgtype))
+    return out, defs, ts
+
+
+@needs_ros
+def test_servo_bag_reads_back_with_standard_schemas_and_the_run_logs_values(tmp_path, capsys):
+    from lvs.runtime.bag import TOPICS
+
+    plain = ["servo", "--max-time", "1", "--json"]
+    assert main([*plain, "--out", str(tmp_path / "a")]) in (0, 1)
+    assert main([*plain, "--out", str(tmp_path / "b"), "--bag", str(tmp_path / "run.mcap")]) in (0, 1)
+    capsys.readouterr()
+    a, b = load_log(str(tmp_path / "a" / "run.npz")), load_log(str(tmp_path / "b" / "run.npz"))
+    for name in a.data:  # writing the bag does not change the run
+        np.testing.assert_array_equal(a.data[name], b.data[name], err_msg=name)
+    got, defs, ts = _read_back(tmp_path / "run.mcap")
+    n = len(b)
+    assert {t: m for t, (m, _) in got.items()} == TOPICS
+    for topic, (msgtype, _) in got.items():  # the standard ROS 2 definitions, as rosbags knows them
+        assert defs[topic][0] == ts.generate_msgdef(msgtype, ros_version=2)[0], topic
+    for topic, (msgtype, msgs) in got.items():
+        if topic != "/lvs/meta":
+            assert len(msgs) == n, topic
+    js = got["/lvs/joint_states"][1]
+    assert list(js[0].name) == ["j0", "j1", "j2", "alpha_L", "alpha_R", "alpha_D"]
+    np.testing.assert_array_equal(np.array([m.position[:3] for m in js]), b.joints)
+    np.testing.assert_array_equal(np.array([m.position[3:] for m in js]), b.camera_angles)
+    np.testing.assert_array_equal(np.array([m.velocity for m in got["/lvs/joint_command"][1]]),
+                                  b.joint_velocity_cmd)
+    uv = np.array([[m.point.x, m.point.y] for m in got["/lvs/features/target/right/smoothed"][1]])
+    np.testing.assert_array_equal(uv, b.target_smooth[:, [1, 3]])
+    P = np.array([[m.point.x, m.point.y, m.point.z] for m in got["/lvs/truth/hand"][1]])
+    np.testing.assert_array_equal(P, b.truth_hand)
+    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in js]
+    np.testing.assert_allclose(stamps, b.t, atol=1e-9)
+    import cv2
+    img = cv2.imdecode(got["/lvs/left/image/compressed"][1][0].data, cv2.IMREAD_COLOR)
+    info = got["/lvs/left/camera_info"][1][0]
+    assert img.shape == (info.height, info.width, 3) == (240, 320, 3)
+    np.testing.assert_allclose(info.k[[0, 2, 4, 5]], [b.camera.px, b.camera.u0, b.camera.py, b.camera.v0])
+
+
+def _version_1(src, dst):
+    """The run log as the previous release wrote it: schema version 1, without the fields
+    version 2 added and without the neck (lvs.runtime.log.ADDED, LATER)."""
+    from lvs.runtime.log import ADDED, LATER
+
+    with np.load(src, allow_pickle=False) as d:
+        content = {k: d[k] for k in d.files if k not in ADDED + LATER}
+    meta = json.loads(str(content["meta"]))
+    content["meta"] = np.array(json.dumps({**meta, "schema_version": 1}))
+    np.savez(dst, **content)
+
+
+@needs_ros
+def test_convert_writes_a_version_1_log_as_a_bag(tmp_path, capsys):
+    from lvs.calibration.record import RecordSpec, record
+    from lvs.model.geometry import Geometry
+    from lvs.runtime.bag import TOPICS
+
+    spec = RecordSpec(geometry=Geometry(), samples=3, region=np.radians([[0, 0], [30, 40], [70, 80]]))
+    record(spec, str(tmp_path / "rec.npz"))
+    _version_1(tmp_path / "rec.npz", tmp_path / "v1.npz")
+    log = load_log(str(tmp_path / "v1.npz"))
+    assert log.meta["schema_version"] == 1
+    assert main(["convert", str(tmp_path / "v1.npz"), str(tmp_path / "v1.mcap")]) == 0
+    assert "schema version 1" in capsys.readouterr().out
+    got, _, _ = _read_back(tmp_path / "v1.mcap")
+    assert set(got) == set(TOPICS)
+    assert not got["/lvs/left/image/compressed"][1]  # a run log holds no image
+    js = got["/lvs/joint_states"][1]
+    assert len(js) == len(log) and list(js[0].name) == ["j0", "j1", "j2", "alpha_L", "alpha_R", "alpha_D"]
+    np.testing.assert_array_equal(np.array([m.position for m in js]),
+                                  np.column_stack([log.joints, log.camera_angles]))
+    uv = np.array([[m.point.x, m.point.y] for m in got["/lvs/features/hand/left/measured"][1]])
+    np.testing.assert_array_equal(uv, log.hand_raw[:, [0, 2]])
+    assert json.loads(got["/lvs/meta"][1][0].data)["schema_version"] == 1

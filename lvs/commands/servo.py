@@ -10,6 +10,7 @@ Examples:
   lvs servo --start -250,0,350 --target 0,40,420 --camera-turn 5,1 --json
   lvs servo --faults occluder:start=1 --out out/occluded --video out/occluded/run.mp4
   lvs servo --scenario region --learn online --map out/start.json --out out/learned
+  lvs servo --bag out/run.mcap
 """
 
 from __future__ import annotations
@@ -95,6 +96,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o.add_argument("--video", metavar="OUT.mp4",
                    help="draw every period (both eyes, windows, marks, states, faults) into an MP4")
     o.add_argument("--frames", metavar="DIR", help="the same pictures as PNG files, one per period")
+    o.add_argument("--bag", metavar="OUT.mcap",
+                   help="write the run as a ROS 2 bag (MCAP): images, camera info, joint states, "
+                        "features, commands, truth (topics: README; needs .[ros])")
 
 
 def spec_from_args(args):
@@ -176,6 +180,13 @@ def run(args) -> int:
         _check_outputs(args.video, args.frames)
         from lvs.studies.video import VideoObserver  # import cost: see lvs.commands
         observer = VideoObserver(args.video, args.frames, planar=spec.scenario.planar)
+    if args.bag:
+        from lvs.model.camera import CameraParameters  # import cost: see lvs.commands
+        from lvs.runtime.bag import BagObserver, BagWriter  # import cost: see lvs.commands
+
+        g = spec.geometry
+        camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+        observer = BagObserver(BagWriter(args.bag, camera), then=observer)
     ep = run_episode(spec, args.out, observer=observer)
     if args.out:
         ep.save(args.out)
@@ -221,7 +232,7 @@ def run(args) -> int:
         if args.out:
             print(f"  wrote {args.out}/metrics.json, run.npz and fig12-15 plots (PNG and PDF)"
                   + (", map.json" if learned is not None else ""))
-        for what, where in (("video", args.video), ("frames", args.frames)):
+        for what, where in (("video", args.video), ("frames", args.frames), ("bag", args.bag)):
             if where:
                 print(f"  wrote the {what} {where}")
     return 0 if m["stop_reason"] in ("converged",) else 1
