@@ -203,9 +203,9 @@ def test_servo_bag_reads_back_with_standard_schemas_and_the_run_logs_values(tmp_
         if topic != "/lvs/meta":
             assert len(msgs) == n, topic
     js = got["/lvs/joint_states"][1]
-    assert list(js[0].name) == ["j0", "j1", "j2", "alpha_L", "alpha_R", "alpha_D"]
-    np.testing.assert_array_equal(np.array([m.position[:3] for m in js]), b.joints)
-    np.testing.assert_array_equal(np.array([m.position[3:] for m in js]), b.camera_angles)
+    assert list(js[0].name) == ["j0", "j1", "j2", "alpha_L", "alpha_R", "alpha_D", "zeta"]
+    np.testing.assert_array_equal(np.array([m.position for m in js]),
+                                  np.column_stack([b.joints, b.camera_angles, b.neck_angle]))
     np.testing.assert_array_equal(np.array([m.velocity for m in got["/lvs/joint_command"][1]]),
                                   b.joint_velocity_cmd)
     uv = np.array([[m.point.x, m.point.y] for m in got["/lvs/features/target/right/smoothed"][1]])
