@@ -49,7 +49,8 @@ class BagPairs:
     notes: list[str] = field(default_factory=list)
 
 
-def pair_stamps(left_ns: np.ndarray, right_ns: np.ndarray, max_skew_ns: int) -> tuple[np.ndarray, np.ndarray, int]:
+def pair_stamps(left_ns: np.ndarray, right_ns: np.ndarray,
+                max_skew_ns: int) -> tuple[np.ndarray, np.ndarray, int]:
     """Indices (i_left, i_right) of the mutually nearest stamps at most ``max_skew_ns`` apart,
     and how many left images got none (dropped for skew).
 
@@ -228,9 +229,11 @@ def log_from_bag(path: str, left: str, right: str, joints: str, *,
         usable = []
         for e, eye in enumerate(("left", "right")):
             blob = feats.blobs[("hand", eye)]
-            if blob is not None and not feats.reliable[0, e] and lossy[e] and not blob.border:
+            ok = blob is not None and bool(feats.reliable[0, e])
+            if blob is not None and not ok and lossy[e] and not blob.border:
                 I[[e, 2 + e]] = _whole_centre(blob, camera, tracker.trackers[("hand", eye)].shape)
-            usable.append(blob is not None and np.all(np.isfinite(I[[e, 2 + e]])))
+                ok = True
+            usable.append(ok and bool(np.all(np.isfinite(I[[e, 2 + e]]))))
         if not all(usable):
             stats.dropped_marker += 1
             continue
@@ -257,7 +260,8 @@ def _as_log(rows: list, camera: CameraParameters, g: Geometry, with_cameras: boo
     data["target_valid"] = np.zeros(n, dtype=bool)
     data["cameras_moving"] = np.zeros(n, dtype=bool)
     if with_cameras and n > 1:  # a camera that turned between two pairs: moving in that interval
-        data["cameras_moving"][:-1] = np.any(np.abs(np.diff(data["camera_angles"], axis=0)) > STILL_RAD, axis=1)
+        turned = np.abs(np.diff(data["camera_angles"], axis=0)) > STILL_RAD
+        data["cameras_moving"][:-1] = np.any(turned, axis=1)
     extra = {"source": "bag", "bag": os.path.abspath(path)}
     region = (meta_lvs.get("extra") or {}).get("region_deg") if isinstance(meta_lvs, dict) else None
     if region is not None:

@@ -18,7 +18,8 @@ topic                                    type                                con
 ``/lvs/{left,right}/camera_info``        ``sensor_msgs/msg/CameraInfo``      K, P of the intrinsics
 ``/lvs/joint_states``                    ``sensor_msgs/msg/JointState``      j0 j1 j2 [, alpha_L alpha_R
                                                                              alpha_D] [, zeta] positions [rad]
-``/lvs/joint_command``                   ``sensor_msgs/msg/JointState``      j0 j1 j2 velocity commanded [rad/s]
+``/lvs/joint_command``                   ``sensor_msgs/msg/JointState``      j0 j1 j2 velocity commanded
+                                                                             [rad/s]
 ``/lvs/features/{hand,target}/``         ``geometry_msgs/msg/PointStamped``  (u, v, 0) [px]; NaN when invalid
 ``{left,right}/{measured,smoothed}``
 ``/lvs/truth/joint_states``              ``sensor_msgs/msg/JointState``      simulated truth, arm and cameras
@@ -45,11 +46,11 @@ from typing import Any
 import numpy as np
 
 from lvs.model.camera import CameraParameters
-from lvs.vision.codec import CodecError, decode_compressed, decode_raw, encode_png
+from lvs.vision.codec import CodecError, decode_compressed, decode_raw, encode_png, to_grey
 
 __all__ = ["BagError", "INSTALL", "TOPICS", "ARM_JOINTS", "CAMERA_JOINTS", "NECK_JOINT", "BagWriter",
            "BagObserver", "Bag", "open_bag", "is_bag", "convert_log", "stamp_ns", "image_of", "camera_of",
-           "IMAGE_TYPES"]
+           "image_frames", "IMAGE_TYPES"]
 
 INSTALL = "install with pip install '.[ros]'"
 EYES = ("left", "right")
@@ -57,9 +58,12 @@ MARKERS = ("hand", "target")
 ARM_JOINTS = ("j0", "j1", "j2")
 CAMERA_JOINTS = ("alpha_L", "alpha_R", "alpha_D")
 NECK_JOINT = "zeta"
-STRING, IMAGE, COMPRESSED = "std_msgs/msg/String", "sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"
-INFO, JOINTS, POINT = "sensor_msgs/msg/CameraInfo", "sensor_msgs/msg/JointState", "geometry_msgs/msg/PointStamped"
+STRING, IMAGE = "std_msgs/msg/String", "sensor_msgs/msg/Image"
+COMPRESSED, INFO = "sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/CameraInfo"
+JOINTS, POINT = "sensor_msgs/msg/JointState", "geometry_msgs/msg/PointStamped"
 
+#: The image messages read.
+IMAGE_TYPES = (IMAGE, COMPRESSED)
 #: Topic -> message type of what :class:`BagWriter` writes.
 TOPICS: dict[str, str] = {"/lvs/meta": STRING}
 for _eye in EYES:
@@ -176,7 +180,8 @@ class BagWriter:
         T, c = self._types, self.camera
         K = np.array([c.px, 0, c.u0, 0, c.py, c.v0, 0, 0, 1], dtype=float)
         P = np.array([c.px, 0, c.u0, 0, 0, c.py, c.v0, 0, 0, 0, 1, 0], dtype=float)
-        roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+        roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
+                                                    do_rectify=False)
         return T[INFO](header=self._header(ns, f"lvs_{eye}_camera"), height=c.height, width=c.width,
                        distortion_model="plumb_bob", d=np.zeros(5), k=K, r=np.eye(3).reshape(-1), p=P,
                        binning_x=0, binning_y=0, roi=roi)
@@ -304,7 +309,8 @@ class Bag:
             self._reader = rosbag2.Reader(self.path)
             self._reader.open()
         except (rosbag2.ReaderError, OSError, ValueError) as exc:
-            raise BagError(f"bag {self.path}: not a readable ROS 2 bag ({' '.join(str(exc).split())})") from None
+            text = " ".join(str(exc).split())
+            raise BagError(f"bag {self.path}: not a readable ROS 2 bag ({text})") from None
         self.topics = {c.topic: c.msgtype for c in self._reader.connections}
 
     def require(self, option: str, topic: str, types: Sequence[str]) -> str:
@@ -341,6 +347,16 @@ def open_bag(path: str) -> Bag:
     return Bag(path)
 
 
+def image_frames(path: str, topic: str, grey: bool = False) -> Iterator[tuple[str, np.ndarray]]:
+    """``(name, image)`` per message of an image topic, in log-time order, named
+    ``TOPIC@SEC.NANOSEC`` by its header stamp: RGB (h, w, 3) uint8, or grey (h, w) uint8."""
+    with Bag(path) as bag:
+        bag.require("--topic", topic, IMAGE_TYPES)
+        for _, ns, msg in bag.messages([topic]):
+            img = image_of(msg, topic)
+            yield f"{topic}@{ns // 10**9}.{ns % 10**9:09d}", to_grey(img) if grey else img
+
+
 def image_of(msg: Any, where: str) -> np.ndarray:
     """RGB uint8 (h, w, 3) of an ``Image`` or ``CompressedImage`` message."""
     try:
@@ -358,4 +374,3 @@ def camera_of(msg: Any) -> CameraParameters:
                             width=int(msg.width), height=int(msg.height))
 
 
-IMAGE_TYPES = (IMAGE, COMPRESSED)

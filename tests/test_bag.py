@@ -75,37 +75,40 @@ def _third_party(d, rec_npz, rec_mcap, out):
         conns = [c for c in r.connections if c.topic.endswith("image/compressed")]
         for c, _, raw in r.messages(connections=conns):
             msg = ts.deserialize_cdr(raw, c.msgtype)
-            images["left" if "/left/" in c.topic else "right"].append(cv2.imdecode(msg.data, cv2.IMREAD_COLOR))
+            eye = "left" if "/left/" in c.topic else "right"
+            images[eye].append(cv2.imdecode(msg.data, cv2.IMREAD_COLOR))
     info = None
     with Reader(rec_mcap) as r:
-        c = [c for c in r.connections if c.topic == "/lvs/left/camera_info"]
-        for c, _, raw in r.messages(connections=c):
+        conns = [c for c in r.connections if c.topic == "/lvs/left/camera_info"]
+        for c, _, raw in r.messages(connections=conns):
             info = ts.deserialize_cdr(raw, c.msgtype)
             break
     t0 = 1_700_000_000 * 10**9  # an epoch stamp, as a robot's clock gives
 
     def header(ns, frame):
-        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
-                                        frame_id=frame)
+        stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+        return T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame)
 
     rng = np.random.default_rng(7)
     with Writer(out, version=8) as w:
         cl = w.add_connection("/stereo/left/image_raw", "sensor_msgs/msg/Image", typestore=ts)
-        cr = w.add_connection("/stereo/right/image_raw/compressed", "sensor_msgs/msg/CompressedImage", typestore=ts)
+        cr = w.add_connection("/stereo/right/image_raw/compressed", "sensor_msgs/msg/CompressedImage",
+                              typestore=ts)
         ci = w.add_connection("/stereo/left/camera_info", "sensor_msgs/msg/CameraInfo", typestore=ts)
         cj = w.add_connection("/robot/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
         for k, t in enumerate(log.t):
             ns = t0 + int(round(t * 1e9))
             bgr = images["left"][k]
-            left = T["sensor_msgs/msg/Image"](header=header(ns, "left"), height=bgr.shape[0], width=bgr.shape[1],
-                                              encoding="bgr8", is_bigendian=0, step=3 * bgr.shape[1],
-                                              data=bgr.reshape(-1))
+            left = T["sensor_msgs/msg/Image"](header=header(ns, "left"), height=bgr.shape[0],
+                                              width=bgr.shape[1], encoding="bgr8", is_bigendian=0,
+                                              step=3 * bgr.shape[1], data=bgr.reshape(-1))
             w.write(cl, ns, ts.serialize_cdr(left, "sensor_msgs/msg/Image"))
             info.header = header(ns, "left")
             w.write(ci, ns, ts.serialize_cdr(info, "sensor_msgs/msg/CameraInfo"))
             ok, jpg = cv2.imencode(".jpg", images["right"][k], [cv2.IMWRITE_JPEG_QUALITY, 90])
             nr = ns + 3_000_000  # 3 ms after the left
-            right = T["sensor_msgs/msg/CompressedImage"](header=header(nr, "right"), format="jpeg", data=jpg.reshape(-1))
+            right = T["sensor_msgs/msg/CompressedImage"](header=header(nr, "right"), format="jpeg",
+                                                         data=jpg.reshape(-1))
             w.write(cr, nr, ts.serialize_cdr(right, "sensor_msgs/msg/CompressedImage"))
         names = ["shoulder_yaw", "shoulder_pitch", "elbow", "pan_left", "pan_right", "tilt", "gripper"]
         q = np.column_stack([log.joints, log.camera_angles, np.zeros(len(log))])
@@ -155,7 +158,8 @@ def test_a_missing_topic_names_the_topics_the_bag_has(recording, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1
     assert "--left /camera/left: no such topic" in err[0]
-    assert "/lvs/left/image/compressed (CompressedImage)" in err[0] and "/lvs/joint_states (JointState)" in err[0]
+    assert "/lvs/left/image/compressed (CompressedImage)" in err[0]
+    assert "/lvs/joint_states (JointState)" in err[0]
 
 
 def test_without_rosbags_one_line_says_how_to_install(tmp_path, monkeypatch, capsys):
@@ -199,7 +203,7 @@ def test_servo_bag_reads_back_with_standard_schemas_and_the_run_logs_values(tmp_
     assert {t: m for t, (m, _) in got.items()} == TOPICS
     for topic, (msgtype, _) in got.items():  # the standard ROS 2 definitions, as rosbags knows them
         assert defs[topic][0] == ts.generate_msgdef(msgtype, ros_version=2)[0], topic
-    for topic, (msgtype, msgs) in got.items():
+    for topic, (_, msgs) in got.items():
         if topic != "/lvs/meta":
             assert len(msgs) == n, topic
     js = got["/lvs/joint_states"][1]
@@ -256,3 +260,16 @@ def test_convert_writes_a_version_1_log_as_a_bag(tmp_path, capsys):
     uv = np.array([[m.point.x, m.point.y] for m in got["/lvs/features/hand/left/measured"][1]])
     np.testing.assert_array_equal(uv, log.hand_raw[:, [0, 2]])
     assert json.loads(got["/lvs/meta"][1][0].data)["schema_version"] == 1
+
+
+@pytest.mark.slow
+@needs_ros
+def test_track_reads_a_bags_image_topic(recording, capsys):
+    d, _ = recording
+    log = load_log(str(d / "rec.npz"))
+    assert main(["track", str(d / "rec.mcap"), "--topic", "/lvs/right/image/compressed", "--json"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert len(rows) == len(log) and rows[1]["image"] == "/lvs/right/image/compressed@0.033333333"
+    uv = np.array([[r["u"], r["v"]] for r in rows])
+    truth = log.truth_hand_px[:, [1, 3]]  # the simulator's exact projection of the hand's centre
+    assert np.max(np.abs(uv - truth)) < 1.0

@@ -26,7 +26,7 @@ ALLOWED["servo"] = ALLOWED["calibration"] | {"servo"}
 ALLOWED["studies"] = ALLOWED["servo"] | {"studies"}
 ALLOWED["cli"] = set(ROOMS)
 #: Third-party libraries only one room may import.
-OWNER = {"pybullet": "plant", "cv2": "vision", "filterpy": "vision"}
+OWNER = {"pybullet": "plant", "cv2": "vision", "filterpy": "vision", "rosbags": "runtime"}
 #: Top-level names that must never be imported: the rooms are reached only through ``lvs``.
 BARE = {"model", "plant", "vision", "runtime", "calibration", "servo", "studies", "commands", "cli"}
 
@@ -160,6 +160,11 @@ def test_only_plant_imports_pybullet_and_only_vision_cv2_and_filterpy():
              if room(m) != OWNER[lib]]
     assert not wrong, wrong
     assert any("pybullet" in EXTERNAL[m] for m in EDGES if room(m) == "plant")  # the walk sees them
+
+
+def test_only_runtime_bag_imports_rosbags():
+    """The optional extra .[ros] is imported in one module, which says how to install it."""
+    assert [m for m, libs in EXTERNAL.items() if "rosbags" in libs] == ["lvs.runtime.bag"]
 
 
 def test_the_walk_finds_a_cycle_through_a_function_level_import(tmp_path):

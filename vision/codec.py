@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["RAW_ENCODINGS", "decode_raw", "decode_compressed", "encode_png", "CodecError"]
+__all__ = ["RAW_ENCODINGS", "decode_raw", "decode_compressed", "encode_png", "to_grey", "CodecError"]
 
 #: Raw encodings read: channels per pixel and the permutation to R, G, B.
 RAW_ENCODINGS = {"rgb8": (3, (0, 1, 2)), "bgr8": (3, (2, 1, 0)), "rgba8": (4, (0, 1, 2)),
@@ -57,7 +57,8 @@ def decode_compressed(data: np.ndarray, fmt: str = "") -> np.ndarray:
         return np.ascontiguousarray(np.repeat(img[:, :, None], 3, axis=2))
     if img.dtype != np.uint8:
         raise CodecError(f"compressed image ({fmt}) has {img.dtype} pixels; 8-bit images only")
-    return np.ascontiguousarray(img[:, :, 2::-1] if img.shape[2] >= 3 else np.repeat(img[:, :, :1], 3, axis=2))
+    rgb = img[:, :, 2::-1] if img.shape[2] >= 3 else np.repeat(img[:, :, :1], 3, axis=2)
+    return np.ascontiguousarray(rgb)
 
 
 def encode_png(rgb: np.ndarray) -> np.ndarray:
@@ -67,3 +68,8 @@ def encode_png(rgb: np.ndarray) -> np.ndarray:
     if not ok:
         raise CodecError("PNG encoding failed")
     return buf.reshape(-1)
+
+
+def to_grey(rgb: np.ndarray) -> np.ndarray:
+    """Grey (h, w) uint8 of an RGB uint8 image (OpenCV's luma weights, as it reads grey files)."""
+    return cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)

@@ -2,8 +2,8 @@
 
 Every topic of ``lvs servo --bag`` but the images and their camera info (a run log holds no
 image): joint states, the commands, the measured and smoothed features, the truth of a
-simulated run, and the run log's metadata on ``/lvs/meta``. Logs of every schema version lvs reads convert (version 1 included). The topic
-list is in the README. Needs the extra ``.[ros]``.
+simulated run, and the run log's metadata on ``/lvs/meta``. Logs of every schema version lvs
+reads convert (version 1 included). The topic list is in the README. Needs the extra ``.[ros]``.
 
 Examples:
   lvs convert out/run/run.npz out/run.mcap

@@ -17,6 +17,15 @@ Per frame one line, or with --json one object ``{"frame", "image", "dots": [{"do
 (``frame,dot,u,v,area,flags``, empty u, v for a lost dot; with --camera also x, y);
 --overlay OUT.mp4 (or a folder) draws each dot's centre, window and number. A lost dot is
 named on standard error with its frame, the others go on, and the exit status is 1.
+
+A ROS 2 bag (.mcap, .db3 or a rosbag2 directory; needs the extra .[ros]) is read as a sequence
+with --topic TOPIC, an Image (rgb8, bgr8, rgba8, bgra8, mono8) or CompressedImage (JPEG, PNG)
+topic; its frames are named TOPIC@SEC.NANOSEC by their header stamps. The options are those
+of a video.
+
+Examples:
+  lvs track run.mcap --topic /lvs/left/image/compressed --color hand
+  lvs track run.mcap --topic /lvs/left/image/compressed --init 244,123 --color hand --csv left.csv
 """
 
 from __future__ import annotations
@@ -51,6 +60,8 @@ def _area(text: str) -> tuple[int, int, int, int]:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("images", nargs="+", metavar="IMAGE",
                    help="image files (PNG, JPEG, PGM), a glob, a pattern such as image.%%04d.png, or a video")
+    p.add_argument("--topic", metavar="TOPIC", default=None,
+                   help="with a ROS 2 bag as input: its Image or CompressedImage topic to read")
     p.add_argument("--color", default=None, metavar="R,G,B|hand|target",
                    help="coloured markers: R,G,B in 0..255, or 'hand' (255,0,0) / 'target' (0,255,0)"
                         " (default without --init/--search: hand)")
@@ -68,12 +79,44 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_camera_file_option(p)
 
 
+def _bag_input(args: argparse.Namespace) -> str | None:
+    """The bag of the inputs, or None; a bag is the only input and needs --topic."""
+    from lvs.runtime.bag import is_bag  # import cost: see lvs.commands
+
+    bags = [p for p in args.images if is_bag(p)]
+    if not bags:
+        if args.topic is not None:
+            raise ValueError("--topic reads a ROS 2 bag (.mcap, .db3 or a bag directory); none is given")
+        return None
+    if len(args.images) > 1:
+        raise ValueError(f"{bags[0]}: a bag is read alone; give it as the only input")
+    if args.topic is None:
+        from lvs.runtime.bag import IMAGE_TYPES, Bag  # import cost: see lvs.commands
+
+        with Bag(bags[0]) as bag:
+            have = ", ".join(t for t, m in sorted(bag.topics.items()) if m in IMAGE_TYPES)
+        raise ValueError(f"{bags[0]}: a bag needs --topic TOPIC; its image topics: {have or 'none'}")
+    return bags[0]
+
+
+def _frames(args: argparse.Namespace, bag: str | None, grey: bool):
+    """(name, image) of the inputs: the bag's topic, or the files."""
+    if bag is not None:
+        from lvs.runtime.bag import image_frames  # import cost: see lvs.commands
+
+        return image_frames(bag, args.topic, grey)
+    from lvs.vision.sequence import expand_inputs, read_frames  # import cost: see lvs.commands
+
+    return read_frames(expand_inputs(args.images), grey=grey)
+
+
 def run(args: argparse.Namespace) -> int:
+    args.bag = _bag_input(args)
     if not args.init and not args.search:
         for opt in ("gray", "area", "csv", "overlay"):
             if getattr(args, opt):
                 raise ValueError(f"--{opt} needs --init U,V or --search")
-        return _run_images(args)
+        return _run_images(args) if args.bag is None else _run_bag_images(args)
     if args.init and args.search:
         raise ValueError("give --init U,V or --search, not both")
     if args.gray and args.color is not None:
@@ -114,26 +157,48 @@ def _run_images(args: argparse.Namespace) -> int:
     return 2 if unreadable else 1 if failed else 0
 
 
+def _run_bag_images(args: argparse.Namespace) -> int:
+    """One blob per image of the bag's topic, as for image files."""
+    from lvs.vision.blob import BlobTracker, FeatureLostError, parse_color  # import cost: see lvs.commands
+
+    color = parse_color(args.color or "hand")
+    failed = 0
+    for name, img in _frames(args, args.bag, grey=False):
+        try:
+            blob = BlobTracker(color).track(img)
+        except FeatureLostError as exc:
+            failed += 1
+            if args.json:
+                print(json.dumps({"image": name, "error": str(exc)}))
+            else:
+                print(f"lvs track: {name}: {exc}", file=sys.stderr)
+            continue
+        if args.json:
+            print(json.dumps({"image": name, **blob.to_dict()}))
+        else:
+            print(f"{name} u={blob.u:.4f} v={blob.v:.4f} area={blob.area:.2f} "
+                  f"flags={','.join(blob.flags) or '-'}")
+    return 1 if failed else 0
+
+
 def _run_sequence(args: argparse.Namespace) -> int:
     from lvs.vision.blob import parse_color  # import cost: see lvs.commands
     from lvs.vision.sequence import (  # import cost: see lvs.commands
         CsvLog,
         Overlay,
         SequenceTracker,
-        expand_inputs,
-        read_frames,
     )
 
     color = None if args.color is None else parse_color(args.color)
     camera = load_camera_file(args)
-    files = expand_inputs(args.images)
+    frames = _frames(args, args.bag, grey=color is None)
     tracker = SequenceTracker(init=args.init, search=args.search, area=args.area, color=color,
                               camera=camera)
     csv_log = CsvLog(args.csv, camera is not None) if args.csv else None
     overlay = Overlay(args.overlay) if args.overlay else None
     lost = 0
     try:
-        for k, (name, img) in enumerate(read_frames(files, grey=color is None)):
+        for k, (name, img) in enumerate(frames):
             if k == 0:
                 recs = tracker.start(img, name)
             else:
