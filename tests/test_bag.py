@@ -273,3 +273,29 @@ def test_track_reads_a_bags_image_topic(recording, capsys):
     uv = np.array([[r["u"], r["v"]] for r in rows])
     truth = log.truth_hand_px[:, [1, 3]]  # the simulator's exact projection of the hand's centre
     assert np.max(np.abs(uv - truth)) < 1.0
+
+
+def test_pairs_are_mutually_nearest_stamps_within_the_skew():
+    from lvs.calibration.bag import pair_stamps
+
+    ms = 1_000_000
+    left = np.array([0, 33, 67, 100, 133]) * ms
+    right = np.array([2, 36, 68, 150]) * ms  # skews 2, 3, 1 ms; the 4th right is 17 ms off
+    il, ir, dropped = pair_stamps(left, right, 2 * ms)
+    assert il.tolist() == [0, 2] and ir.tolist() == [0, 2] and dropped == 3
+    il, ir, dropped = pair_stamps(left, right, 3 * ms)
+    assert il.tolist() == [0, 1, 2] and ir.tolist() == [0, 1, 2] and dropped == 2
+
+
+def test_the_marker_file_configures_the_tracker(tmp_path):
+    from lvs.calibration.bag import read_markers
+
+    f = tmp_path / "m.json"
+    f.write_text(json.dumps({"hand": {"shape": "sphere", "color": [200, 0, 0], "diameter_mm": 16},
+                             "target": {"shape": "ring", "color": [40, 190, 60]}, "background": [225] * 3}))
+    assert read_markers(str(f)) == {"hand": (200.0, 0.0, 0.0), "hand_shape": "sphere",
+                                    "target": (40.0, 190.0, 60.0), "target_shape": "ring",
+                                    "background": (225.0, 225.0, 225.0)}
+    f.write_text('{"hand": {"color": "red"}}')
+    with pytest.raises(ValueError, match="--markers"):
+        read_markers(str(f))
