@@ -194,6 +194,8 @@ def log_from_bag(path: str, left: str, right: str, joints: str, *,
             elif camera is None and info and topic == info[0]:
                 camera = camera_of(msg)
                 stats.camera_source = f"{info[0]} (CameraInfo)"
+                if np.any(np.asarray(msg.d, dtype=float) != 0):
+                    stats.camera_source += ", its distortion ignored (give --camera CAM.json)"
     _names("--arm-joints", arm_joints, set(samples), joints)
     if camera_joints is not None:
         _names("--camera-joints", camera_joints, set(samples), joints)

@@ -15,7 +15,8 @@ topic                                    type                                con
 ``/lvs/{left,right}/image/compressed``   ``sensor_msgs/msg/CompressedImage`` PNG: the full frame with the
                                                                              windows the tracker read pasted
                                                                              in (the pixels it saw)
-``/lvs/{left,right}/camera_info``        ``sensor_msgs/msg/CameraInfo``      K, P of the intrinsics
+``/lvs/{left,right}/camera_info``        ``sensor_msgs/msg/CameraInfo``      K, P of the intrinsics; ViSP's
+                                                                             kud as plumb_bob's k1
 ``/lvs/joint_states``                    ``sensor_msgs/msg/JointState``      j0 j1 j2 [, alpha_L alpha_R
                                                                              alpha_D] [, zeta] positions [rad]
 ``/lvs/joint_command``                   ``sensor_msgs/msg/JointState``      j0 j1 j2 velocity commanded
@@ -183,7 +184,7 @@ class BagWriter:
         roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
                                                     do_rectify=False)
         return T[INFO](header=self._header(ns, f"lvs_{eye}_camera"), height=c.height, width=c.width,
-                       distortion_model="plumb_bob", d=np.zeros(5), k=K, r=np.eye(3).reshape(-1), p=P,
+                       distortion_model="plumb_bob", d=np.array([c.kud, 0, 0, 0, 0.0]), k=K, r=np.eye(3).reshape(-1), p=P,
                        binning_x=0, binning_y=0, roi=roi)
 
     def write(self, frame: dict[str, Any], images: dict[str, np.ndarray] | None = None) -> None:
@@ -368,7 +369,8 @@ def image_of(msg: Any, where: str) -> np.ndarray:
 
 
 def camera_of(msg: Any) -> CameraParameters:
-    """The intrinsics of a ``CameraInfo`` (K's px, py, u0, v0 and the image size)."""
+    """The intrinsics of a ``CameraInfo`` (K's px, py, u0, v0 and the image size); its
+    distortion is not read (:func:`lvs.calibration.bag.log_from_bag` says so when it is not 0)."""
     K = np.asarray(msg.k, dtype=float)
     return CameraParameters(px=float(K[0]), py=float(K[4]), u0=float(K[2]), v0=float(K[5]),
                             width=int(msg.width), height=int(msg.height))
