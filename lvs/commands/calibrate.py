@@ -133,14 +133,15 @@ def run(args: argparse.Namespace) -> int:
         raise MapError(f"--out {args.out}: is a directory; give a file name such as MAP.json")
     if os.path.exists(args.out) and os.path.exists(args.log) and os.path.samefile(args.out, args.log):
         raise MapError(f"--out {args.out}: is the input log; choose another file name")
-    if args.lag is not None and args.mode == "absolute":
-        raise ValueError("--lag applies to --mode differential only")
     from lvs.runtime.bag import is_bag  # import cost: see lvs.commands
 
-    if is_bag(args.log):
+    bag = is_bag(args.log)
+    if args.mode is None:  # a bag without camera joints knows no camera angle
+        args.mode = "differential" if bag and not args.camera_joints else "absolute"
+    if args.lag is not None and args.mode != "differential":
+        raise ValueError("--lag applies to --mode differential only")
+    if bag:
         log = _log_from_bag(args)
-        if args.mode is None:
-            args.mode = "absolute" if args.camera_joints else "differential"
     else:
         given = [f"--{o.replace('_', '-')}" for o in _BAG_ONLY if getattr(args, o) is not None]
         if given:
@@ -149,7 +150,6 @@ def run(args: argparse.Namespace) -> int:
         cam = load_camera_file(args, (log.camera.width, log.camera.height))
         if cam is not None:  # the features are normalised with the believed intrinsics
             log.meta["camera"] = cam.to_dict()
-    args.mode = args.mode or "absolute"
     from lvs.calibration.fit import (  # import cost: see lvs.commands
         DEFAULT_LAG,
         CalibrationWarning,
