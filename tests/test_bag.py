@@ -299,3 +299,57 @@ def test_the_marker_file_configures_the_tracker(tmp_path):
     f.write_text('{"hand": {"color": "red"}}')
     with pytest.raises(ValueError, match="--markers"):
         read_markers(str(f))
+
+
+class _Interrupt:
+    """An observer behind the bag's that presses Ctrl-C at period ``at``."""
+
+    def __init__(self, at):
+        self.at = at
+
+    def observe(self, k, plant, percept, frame, events):
+        if k == self.at:
+            raise KeyboardInterrupt
+
+    def close(self):
+        pass
+
+
+@needs_ros
+def test_an_interrupted_recording_keeps_its_bag(tmp_path):
+    from lvs.calibration.record import RecordSpec, record
+    from lvs.model.camera import CameraParameters
+    from lvs.model.geometry import Geometry
+    from lvs.runtime.bag import BagObserver, BagWriter
+
+    g = Geometry()
+    spec = RecordSpec(geometry=g, samples=3, region=np.radians([[0, 0], [30, 40], [70, 80]]))
+    camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+    writer = BagWriter(str(tmp_path / "cut.mcap"), camera)
+    with pytest.raises(KeyboardInterrupt):
+        record(spec, str(tmp_path / "cut.npz"), observer=BagObserver(writer, then=_Interrupt(20)))
+    got, _, _ = _read_back(tmp_path / "cut.mcap")
+    assert not (tmp_path / "cut.mcap.partial").exists()
+    js = got["/lvs/joint_states"][1]
+    assert len(js) == 21 and len(got["/lvs/left/image/compressed"][1]) == 21  # periods 0..20
+    log = load_log(str(tmp_path / "cut.npz"))
+    np.testing.assert_array_equal(np.array([m.position[:3] for m in js]), log.joints[:21])
+    assert json.loads(got["/lvs/meta"][1][0].data)["kind"] == "record"
+
+
+def test_the_readme_lists_every_topic_written():
+    import itertools
+    import re
+    from pathlib import Path
+
+    from lvs.runtime.bag import TOPICS
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = text.split("## ROS 2 bags", 1)[1].split("\n## ", 1)[0]
+    listed = set()
+    for line in section.splitlines():
+        if line.startswith("| `/"):
+            for name in re.findall(r"`(/[^`]+)`", line.split("|")[1]):
+                parts = [p.split(",") for p in re.split(r"[{}]", name)]  # /a/{b,c}/d -> /a/b/d, /a/c/d
+                listed |= {"".join(p) for p in itertools.product(*parts)}
+    assert listed == set(TOPICS)
