@@ -4,7 +4,9 @@
 left image with the right image nearest in header stamp (mutually nearest, at most
 ``max_skew_s`` apart; the others are dropped and counted), interpolates the joint states
 linearly at each pair's time (the mean of its two stamps) by joint name, and runs the stereo
-tracker on each pair. The result is a :class:`lvs.runtime.log.RunLog` of kind ``record`` that
+tracker on each pair. It reads the bag twice: the stamps, joints and intrinsics first, then
+the images of the pairs, each pair tracked as soon as both its images have come (a long
+bag's images are never all in memory). The result is a :class:`lvs.runtime.log.RunLog` of kind ``record`` that
 :func:`lvs.calibration.fit.calibrate` fits as any other: with camera joints the absolute fit
 can use the logged camera angles; without them the log has none and the camera-angle-free
 differential fit applies (the cameras are taken as still, ``cameras_moving`` False).
@@ -127,6 +129,24 @@ def _lossy(msg) -> bool:
                                 or bytes(msg.data[:2]) == b"\xff\xd8")
 
 
+def _measure(tracker: StereoTracker, camera: CameraParameters, lossy: tuple[bool, bool],
+             left: np.ndarray, right: np.ndarray) -> np.ndarray | None:
+    """The hand's (u^L, u^R, v^L, v^R) [px] in one stereo pair, or None when an eye misses it
+    or the tracker flags it unreliable (for JPEG images: see :func:`_lossy`)."""
+    tracker.reset()
+    feats = tracker.update(left=left, right=right)
+    I = np.asarray(feats.I_px[0], dtype=float).copy()
+    for e, eye in enumerate(("left", "right")):
+        blob = feats.blobs[("hand", eye)]
+        ok = blob is not None and bool(feats.reliable[0, e])
+        if blob is not None and not ok and lossy[e] and not blob.border:
+            I[[e, 2 + e]] = _whole_centre(blob, camera, tracker.trackers[("hand", eye)].shape)
+            ok = True
+        if not (ok and np.all(np.isfinite(I[[e, 2 + e]]))):
+            return None
+    return I
+
+
 def _whole_centre(blob, camera: CameraParameters, shape: str) -> np.ndarray:
     """(u, v) [px] of a blob measured as whole from its moments: the sphere's centre by its
     conic (:func:`lvs.vision.centres.sphere_center_from_conic`), else the centroid."""
@@ -177,18 +197,20 @@ def log_from_bag(path: str, left: str, right: str, joints: str, *,
         bag.require("--joints", joints, (JOINTS,))
         info = [t for t in (left.rsplit("/", 2)[0] + "/camera_info", left.rsplit("/", 1)[0] + "/camera_info")
                 if bag.topics.get(t) == INFO]
-        images: dict[str, list] = {left: [], right: []}
+        stamps: dict[str, list] = {left: [], right: []}
+        firsts: dict[str, object] = {}
         samples: dict[str, tuple[list, list]] = {}
         meta_lvs: dict = {}
         wanted = [left, right, joints] + info[:1] + (["/lvs/meta"] if "/lvs/meta" in bag.topics else [])
-        for topic, ns, msg in bag.messages(wanted):
+        for topic, ns, msg in bag.messages(wanted):  # first pass: stamps, joints, intrinsics
             if topic == joints:
                 for name, x in zip(msg.name, msg.position, strict=False):
                     s = samples.setdefault(name, ([], []))
                     s[0].append(ns)
                     s[1].append(float(x))
-            elif topic in images:
-                images[topic].append((ns, msg))
+            elif topic in stamps:
+                stamps[topic].append(ns)
+                firsts.setdefault(topic, msg)
             elif topic == "/lvs/meta":
                 meta_lvs = json.loads(msg.data)
             elif camera is None and info and topic == info[0]:
@@ -196,50 +218,50 @@ def log_from_bag(path: str, left: str, right: str, joints: str, *,
                 stats.camera_source = f"{info[0]} (CameraInfo)"
                 if np.any(np.asarray(msg.d, dtype=float) != 0):
                     stats.camera_source += ", its distortion ignored (give --camera CAM.json)"
-    _names("--arm-joints", arm_joints, set(samples), joints)
-    if camera_joints is not None:
-        _names("--camera-joints", camera_joints, set(samples), joints)
-    for topic in (left, right):
-        if not images[topic]:
-            raise BagError(f"{topic}: no image messages in {path}")
-        images[topic].sort(key=lambda e: e[0])
-    first = image_of(images[left][0][1], left)
-    if camera is None:
-        camera = CameraParameters.from_sensor(g.focal, g.sensor, (first.shape[1], first.shape[0]))
-        stats.camera_source = "the default camera model (no CameraInfo, no --camera)"
-    elif not stats.camera_source:
-        stats.camera_source = "--camera"
-    if (camera.width, camera.height) != (first.shape[1], first.shape[0]):
-        raise BagError(f"{left}: images are {first.shape[1]}x{first.shape[0]}, the camera "
-                       f"{camera.width}x{camera.height}; give a --camera of that size")
-    ln = np.array([e[0] for e in images[left]], dtype=np.int64)
-    rn = np.array([e[0] for e in images[right]], dtype=np.int64)
-    il, ir, stats.dropped_skew = pair_stamps(ln, rn, int(round(max_skew_s * 1e9)))
-    t_ns = (ln[il] + rn[ir]) // 2
-    names = arm_joints + list(camera_joints or [])
-    q = interpolate_joints(t_ns, samples, names)
-    have_joints = np.all(np.isfinite(q), axis=1)
-    stats.dropped_joints = int(np.sum(~have_joints))
-    tracker = StereoTracker(camera, window_factor=WINDOW_FACTOR, **(markers or {}))
-    lossy = [_lossy(images[topic][0][1]) for topic in (left, right)]
-    rows = []
-    for a, b, tn, qk in zip(il[have_joints], ir[have_joints], t_ns[have_joints], q[have_joints], strict=True):
-        tracker.reset()
-        feats = tracker.update(left=image_of(images[left][a][1], left),
-                               right=image_of(images[right][b][1], right))
-        I = np.asarray(feats.I_px[0], dtype=float).copy()
-        usable = []
-        for e, eye in enumerate(("left", "right")):
-            blob = feats.blobs[("hand", eye)]
-            ok = blob is not None and bool(feats.reliable[0, e])
-            if blob is not None and not ok and lossy[e] and not blob.border:
-                I[[e, 2 + e]] = _whole_centre(blob, camera, tracker.trackers[("hand", eye)].shape)
-                ok = True
-            usable.append(ok and bool(np.all(np.isfinite(I[[e, 2 + e]]))))
-        if not all(usable):
-            stats.dropped_marker += 1
-            continue
-        rows.append((tn, qk, I))
+        _names("--arm-joints", arm_joints, set(samples), joints)
+        if camera_joints is not None:
+            _names("--camera-joints", camera_joints, set(samples), joints)
+        for topic in (left, right):
+            if not stamps[topic]:
+                raise BagError(f"{topic}: no image messages in {path}")
+        first = image_of(firsts[left], left)
+        if camera is None:
+            camera = CameraParameters.from_sensor(g.focal, g.sensor, (first.shape[1], first.shape[0]))
+            stats.camera_source = "the default camera model (no CameraInfo, no --camera)"
+        elif not stats.camera_source:
+            stats.camera_source = "--camera"
+        if (camera.width, camera.height) != (first.shape[1], first.shape[0]):
+            raise BagError(f"{left}: images are {first.shape[1]}x{first.shape[0]}, the camera "
+                           f"{camera.width}x{camera.height}; give a --camera of that size")
+        ln = np.sort(np.array(stamps[left], dtype=np.int64))
+        rn = np.sort(np.array(stamps[right], dtype=np.int64))
+        il, ir, stats.dropped_skew = pair_stamps(ln, rn, int(round(max_skew_s * 1e9)))
+        t_ns = (ln[il] + rn[ir]) // 2
+        q = interpolate_joints(t_ns, samples, arm_joints + list(camera_joints or []))
+        have_joints = np.all(np.isfinite(q), axis=1)
+        stats.dropped_joints = int(np.sum(~have_joints))
+        keep = np.flatnonzero(have_joints)
+        # second pass: each pair's images, decoded when both have come, then let go
+        want = {left: {int(ln[il[k]]): k for k in keep}, right: {int(rn[ir[k]]): k for k in keep}}
+        tracker = StereoTracker(camera, window_factor=WINDOW_FACTOR, **(markers or {}))
+        lossy = (_lossy(firsts[left]), _lossy(firsts[right]))
+        pending: dict[int, dict] = {}
+        rows = []
+        for topic, ns, msg in bag.messages([left, right]):
+            k = want[topic].get(ns)
+            if k is None:
+                continue
+            got = pending.setdefault(k, {})
+            got[topic] = image_of(msg, topic)
+            if len(got) < 2:
+                continue
+            del pending[k]
+            I = _measure(tracker, camera, lossy, got[left], got[right])
+            if I is None:
+                stats.dropped_marker += 1
+            else:
+                rows.append((int(t_ns[k]), q[k], I))
+    rows.sort(key=lambda r: r[0])
     stats.used = len(rows)
     return _as_log(rows, camera, g, camera_joints is not None, meta_lvs, path), stats
 

@@ -184,8 +184,8 @@ class BagWriter:
         roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
                                                     do_rectify=False)
         return T[INFO](header=self._header(ns, f"lvs_{eye}_camera"), height=c.height, width=c.width,
-                       distortion_model="plumb_bob", d=np.array([c.kud, 0, 0, 0, 0.0]), k=K, r=np.eye(3).reshape(-1), p=P,
-                       binning_x=0, binning_y=0, roi=roi)
+                       distortion_model="plumb_bob", d=np.array([c.kud, 0, 0, 0, 0.0]), k=K,
+                       r=np.eye(3).reshape(-1), p=P, binning_x=0, binning_y=0, roi=roi)
 
     def write(self, frame: dict[str, Any], images: dict[str, np.ndarray] | None = None) -> None:
         """One period: ``frame`` is the run log's row (:data:`lvs.runtime.log.FIELDS` names),
