@@ -353,3 +353,28 @@ def test_the_readme_lists_every_topic_written():
                 parts = [p.split(",") for p in re.split(r"[{}]", name)]  # /a/{b,c}/d -> /a/b/d, /a/c/d
                 listed |= {"".join(p) for p in itertools.product(*parts)}
     assert listed == set(TOPICS)
+
+
+def test_every_image_encoding_decodes_to_the_same_rgb():
+    import cv2
+
+    from lvs.vision.codec import CodecError, decode_compressed, decode_raw
+
+    rgb = np.random.default_rng(3).integers(0, 256, (5, 7, 3), dtype=np.uint8)
+    grey = rgb[:, :, 1]
+    pad = 3  # bytes of padding after every row
+    for enc, pix in (("rgb8", rgb), ("bgr8", rgb[:, :, ::-1]), ("rgba8", np.dstack([rgb, grey])),
+                     ("bgra8", np.dstack([rgb[:, :, ::-1], grey])), ("mono8", grey[:, :, None])):
+        rows = pix.reshape(5, -1)
+        data = np.hstack([rows, np.zeros((5, pad), np.uint8)]).reshape(-1)
+        want = np.repeat(grey[:, :, None], 3, axis=2) if enc == "mono8" else rgb
+        np.testing.assert_array_equal(decode_raw(data, enc, 5, 7, rows.shape[1] + pad), want, err_msg=enc)
+    ok, png = cv2.imencode(".png", rgb[:, :, ::-1])
+    np.testing.assert_array_equal(decode_compressed(png.reshape(-1), "png"), rgb)
+    flat = np.full((16, 16, 3), (200, 30, 90), np.uint8)  # JPEG: lossy, a flat colour survives
+    ok, jpg = cv2.imencode(".jpg", flat[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 90])
+    assert np.abs(decode_compressed(jpg.reshape(-1), "jpeg").astype(int) - flat).max() <= 3
+    with pytest.raises(CodecError, match="16UC1"):
+        decode_raw(np.zeros(10, np.uint8), "16UC1", 1, 5, 10)
+    with pytest.raises(CodecError, match="not readable"):
+        decode_compressed(np.zeros(10, np.uint8), "jpeg")
