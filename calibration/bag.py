@@ -12,7 +12,9 @@ can use the logged camera angles; without them the log has none and the camera-a
 differential fit applies (the cameras are taken as still, ``cameras_moving`` False).
 
 The intrinsics come from the first ``CameraInfo`` of the left camera when the bag has one,
-unless a camera is given; the markers from a ``--markers`` description (:func:`read_markers`).
+unless a camera is given (both eyes are taken to share them, as the tracker does); the
+markers from a ``--markers`` description (:func:`read_markers`). The pairs are not smoothed:
+the log's smoothed features are its raw ones.
 """
 
 from __future__ import annotations
