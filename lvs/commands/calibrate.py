@@ -118,7 +118,7 @@ def _log_from_bag(args: argparse.Namespace):
                               markers=read_markers(args.markers) if args.markers else None)
     print(f"bag: {stats.used} pairs used, {stats.dropped_skew} dropped for skew (> {args.max_skew_ms:g} ms), "
           f"{stats.dropped_marker} for a missing marker, {stats.dropped_joints} outside the joint states; "
-          f"intrinsics from {stats.camera_source}")
+          f"intrinsics from {stats.camera_source}", file=sys.stderr if args.json else sys.stdout)
     return log
 
 
