@@ -144,6 +144,8 @@ def stereo_poses(alpha: np.ndarray, head: np.ndarray, E: float) -> tuple[np.ndar
     o_M_l, o_M_r : ndarray, shape (4, 4)
         Homogeneous poses (camera frame in Sigma_0), ViSP's ``aMb`` naming.
     """
+    if np.ndim(alpha) > 1:  # a batch of heads, (..., 3): the same entries, (..., 4, 4) each
+        return _stereo_poses_batch(np.asarray(alpha, dtype=float), head, E)
     aL, aR, aD = (float(a) for a in alpha)
     hx, hy, hz = (float(h) for h in head)
     cd, sd = math.cos(aD), math.sin(aD)
@@ -164,9 +166,34 @@ def stereo_poses(alpha: np.ndarray, head: np.ndarray, E: float) -> tuple[np.ndar
     return poses[0], poses[1]
 
 
+def _stereo_poses_batch(alpha: np.ndarray, head: np.ndarray, E: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`stereo_poses` of a batch of camera angles (..., 3): poses (..., 4, 4), each entry
+    the same sum of products as the single head's (np.cos and np.sin give math's numbers)."""
+    hx, hy, hz = (float(h) for h in head)
+    aD = alpha[..., 2]
+    cd, sd = np.cos(aD), np.sin(aD)
+    poses = []
+    for a, sign in ((alpha[..., 0], -1.0), (alpha[..., 1], 1.0)):
+        ca, sa = np.cos(a), np.sin(a)
+        M = np.zeros(alpha.shape[:-1] + (4, 4))
+        M[..., 0, 0], M[..., 0, 1] = ca + 0.0 * 0.0 + 0.0 * -sa, 0.0 + 0.0 + 0.0
+        M[..., 0, 2], M[..., 0, 3] = sa + 0.0 * 0.0 + 0.0 * ca, hx + sign * E
+        M[..., 1, 0], M[..., 1, 1] = 0.0 * ca + cd * 0.0 + sd * -sa, 0.0 * 0.0 + cd + sd * 0.0
+        M[..., 1, 2], M[..., 1, 3] = 0.0 * sa + cd * 0.0 + sd * ca, hy + 0.0
+        M[..., 2, 0], M[..., 2, 1] = 0.0 * ca + -sd * 0.0 + cd * -sa, 0.0 * 0.0 - sd + cd * 0.0
+        M[..., 2, 2], M[..., 2, 3] = 0.0 * sa + -sd * 0.0 + cd * ca, hz + 0.0
+        M[..., 3, 3] = 1.0
+        poses.append(M)
+    return poses[0], poses[1]
+
+
 def to_camera(o_M_c: np.ndarray, P: np.ndarray) -> np.ndarray:
     """Sigma_0 points P, shape (..., 3), in the frame of a camera posed at ``o_M_c`` (4, 4):
-    ``c_P = o_R_c^T (P - o_t_c)``, shape (..., 3) [m] (x right, y down, z the depth)."""
+    ``c_P = o_R_c^T (P - o_t_c)``, shape (..., 3) [m] (x right, y down, z the depth). A batch
+    of poses (..., 4, 4) takes a batch of points (..., 3), one each."""
+    if o_M_c.ndim > 2:  # stacked products: each one the single product's numbers
+        d = np.asarray(P, dtype=float) - o_M_c[..., :3, 3]
+        return np.matmul(d[..., None, :], o_M_c[..., :3, :3])[..., 0, :]
     return (np.asarray(P, dtype=float) - o_M_c[:3, 3]) @ o_M_c[:3, :3]
 
 

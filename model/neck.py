@@ -17,6 +17,11 @@ __all__ = ["neck_rotation", "binocular_from_point_neck", "fold_neck"]
 def neck_rotation(zeta: float) -> np.ndarray:
     """``Ry(zeta) = [[cos, 0, sin], [0, 1, 0], [-sin, 0, cos]]``, shape (3, 3): the neck's turn of
     the head's base by ``zeta`` [rad] about Sigma_0's vertical (y, down)."""
+    if np.ndim(zeta):  # a batch of angles (...,): rotations (..., 3, 3)
+        c, s = np.cos(zeta), np.sin(zeta)
+        Ry = np.zeros(np.shape(zeta) + (3, 3))
+        Ry[..., 0, 0], Ry[..., 0, 2], Ry[..., 1, 1], Ry[..., 2, 0], Ry[..., 2, 2] = c, s, 1.0, -s, c
+        return Ry
     c, s = np.cos(zeta), np.sin(zeta)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
@@ -42,7 +47,11 @@ def binocular_from_point_neck(P: np.ndarray, head: np.ndarray, E: float, zeta: f
     ndarray, shape (..., 3)
         (gamma, theta, delta) measured by the camera angles, relative to the base [rad].
     """
-    base = (np.asarray(P, dtype=float) - np.asarray(head, dtype=float)) @ neck_rotation(zeta)
+    d = np.asarray(P, dtype=float) - np.asarray(head, dtype=float)
+    if np.ndim(zeta):  # one angle per point of a batch: stacked products (the same numbers)
+        base = np.matmul(d[..., None, :], neck_rotation(zeta))[..., 0, :]
+    else:
+        base = d @ neck_rotation(zeta)
     return binocular_from_point(base, np.zeros(3), E)
 
 

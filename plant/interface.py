@@ -38,7 +38,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 __all__ = ["Frame", "HandEyePlant", "NeckPlant", "GroundTruth", "RENDER_CLOCK", "clocked", "stereo_px",
-           "rate_within", "rate_within_limits", "clip_number"]
+           "rate_within", "rate_within_limits", "rate_within_array", "clip_number"]
 
 #: Rendering done in this process so far by simulated cameras: calls, wall and CPU seconds
 #: (read by the loop and ``lvs bench`` to split a period into drawing and the rest).
@@ -200,6 +200,16 @@ def rate_within(w: float, q: float, lower: float, upper: float, dt: float) -> fl
     return clip_number(w, min((lower - q) / dt, 0.0), max((upper - q) / dt, 0.0))
 
 
+def rate_within_array(w: np.ndarray, q: np.ndarray, lower, upper, dt: float) -> np.ndarray:
+    """:func:`rate_within` on arrays (broadcast), entry by entry the same numbers: python's
+    ``min(a, 0.0)`` and ``max(b, 0.0)`` and :func:`clip_number`'s NaN and tie rules, written
+    with ``np.where`` (a batch of episodes' pans, or joints for the task's guard)."""
+    a, b = (lower - q) / dt, (upper - q) / dt
+    lo, hi = np.where(0.0 < a, 0.0, a), np.where(0.0 > b, 0.0, b)
+    w = np.where((w != w) | (w > lo), w, lo)
+    return np.where((w != w) | (w < hi), w, hi)
+
+
 def clip_number(x: float, lo: float, hi: float) -> float:
     """``np.clip(x, lo, hi)`` of one number, by np.clip's own rule (NaN stays NaN; at a tie
     the bound): ``min(max(x, lo), hi)`` without an array call."""
@@ -230,9 +240,10 @@ class GroundTruth(Protocol):
 
 
 def stereo_px(truth: GroundTruth, P) -> np.ndarray:
-    """Exact stereo features ``(u^L, u^R, v^L, v^R)`` [px] of a Sigma_0 point (4,), NaN if None."""
+    """Exact stereo features ``(u^L, u^R, v^L, v^R)`` [px] of a Sigma_0 point (4,), NaN if None;
+    of a batch of points (..., 3), (..., 4)."""
     if P is None:
         return np.full(4, np.nan)
-    I = np.empty(4)
-    I[0::2], I[1::2] = truth.project("left", P), truth.project("right", P)  # (uL, vL), (uR, vR)
+    I = np.empty(np.shape(P)[:-1] + (4,))
+    I[..., 0::2], I[..., 1::2] = truth.project("left", P), truth.project("right", P)  # (uL, vL), (uR, vR)
     return I
