@@ -294,9 +294,14 @@ class KinematicPlant:
                      {name: (I[..., m, e], I[..., m, 2 + e]) for m, name in enumerate(("hand", "target"))})
 
     def features_px(self, P: np.ndarray) -> np.ndarray:
-        """The cameras' exact features of the points P (B, 3) this period, (B, 4) [px]
-        (computed once)."""
+        """The cameras' exact features of point P (3,) this period, (4,) [px]; of a batch, of
+        the points P (B, 3), one per head, (B, 4) (computed once)."""
         P = np.asarray(P, dtype=float)
+        if self.batch is None:
+            return self._features_rows(P.reshape(1, 3))[0]
+        return self._features_rows(P)
+
+    def _features_rows(self, P: np.ndarray) -> np.ndarray:
         key = P.tobytes()
         if key not in self._features:
             self._features[key] = self.cameras.features_px(self, P)
@@ -305,8 +310,8 @@ class KinematicPlant:
     def _centres(self) -> np.ndarray:
         """Centres seen now, (B, 2, 4) [px] (hand, target), with this period's noise (each
         episode's from its own generator)."""
-        hand = self.features_px(forward(self._j, self.geometry.Lu, self.geometry.Lf))
-        target = (self.features_px(self._target) if self._target is not None
+        hand = self._features_rows(forward(self._j, self.geometry.Lu, self.geometry.Lf))
+        target = (self._features_rows(self._target) if self._target is not None
                   else np.full(hand.shape, np.nan))
         I = np.stack([hand, target], axis=1)
         if self.noise_px > 0:

@@ -502,18 +502,27 @@ def _version_of(meta_arr: np.ndarray):
 
 class MemoryLog:
     """A run log kept in memory (the kinematic loop's many short runs): the same ``append``
-    as :class:`lvs.runtime.log.RunLogWriter`, frames as lists of arrays in :attr:`frames`."""
+    as :class:`lvs.runtime.log.RunLogWriter`, frames as lists of arrays in :attr:`frames`.
+
+    A batch of episodes appends with ``row``, the (R,) episodes whose rows the period's fields
+    hold (a field without that leading axis, such as ``t``, is every row's): :meth:`episodes`
+    gives one field per episode, its periods in order, and :attr:`extras` one dict each.
+    """
 
     def __init__(self) -> None:
         self.frames: dict[str, list] = {}
         self.extra: dict = {}
+        self.rows: list[np.ndarray] = []
+        self.extras: dict[int, dict] = {}
 
-    def append(self, **frame) -> None:
+    def append(self, row: np.ndarray | None = None, **frame) -> None:
+        if row is not None:
+            self.rows.append(np.asarray(row))
         for name, value in frame.items():
             self.frames.setdefault(name, []).append(value)
 
-    def update_extra(self, **items) -> None:
-        self.extra.update(items)
+    def update_extra(self, row: int | None = None, **items) -> None:
+        (self.extra if row is None else self.extras.setdefault(row, {})).update(items)
 
     def flush(self) -> None:
         """Nothing to write."""
@@ -521,3 +530,15 @@ class MemoryLog:
     def array(self, name: str) -> np.ndarray:
         """One field over all frames, first axis = frame."""
         return np.array(self.frames[name], dtype=float)
+
+    def episodes(self, name: str, n: int | None = None) -> list[np.ndarray]:
+        """A batch's field per episode: ``[episode 0's (frames_0, ...), ...]`` (``n``: the
+        number of episodes, default one past the largest row)."""
+        rows = np.concatenate(self.rows)
+        values = [np.broadcast_to(np.asarray(v, dtype=float), (len(r),) + np.shape(v)[1:])
+                  if np.ndim(v) == 0 or np.shape(v)[0] != len(r) else np.asarray(v, dtype=float)
+                  for v, r in zip(self.frames[name], self.rows, strict=True)]
+        values = np.concatenate(values)
+        order = np.argsort(rows, kind="stable")
+        n = int(rows.max()) + 1 if n is None else n
+        return np.split(values[order], np.cumsum(np.bincount(rows, minlength=n))[:-1])

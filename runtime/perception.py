@@ -310,21 +310,35 @@ class PointPerception:
         self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0}
 
     def step(self, plant: HandEyePlant) -> Percept:
-        """The reported centres of this period as (2, 4) raw = smoothed features."""
+        """The reported centres of this period as (2, 4) raw = smoothed features; of a batched
+        plant (``plant.batch`` = B, each centre (B,)), (B, 2, 4) and ``lost`` a (B,) text array."""
         t0 = time.perf_counter()
         frames = [plant.capture(side).points for side in ("left", "right")]
-        raw = np.full((2, 4), np.nan)
+        batch = getattr(plant, "batch", None)
+        shape = () if batch is None else (batch,)
+        raw = np.full(shape + (2, 4), np.nan)
         for m, name in enumerate(("hand", "target")):
             for e, pts in enumerate(frames):
                 if pts is not None and name in pts:
-                    raw[m, e], raw[m, 2 + e] = pts[name]
+                    raw[..., m, e], raw[..., m, 2 + e] = pts[name]
         if self._corrupt is not None:
             raw = self._corrupt(self.k, raw)
         self.k += 1
         self.time_s["readout"] += time.perf_counter() - t0
+        if batch is not None:
+            return Percept(raw, raw.copy(), self._lost_rows(raw))
         lost = " and ".join(f"{name}: not seen" for m, name in enumerate(("hand", "target"))
                             if name in self.markers and not np.isfinite(raw[m]).all())
         return Percept(raw, raw.copy(), lost)
+
+    def _lost_rows(self, raw: np.ndarray) -> np.ndarray:
+        """Per episode of a batch, the text of :meth:`step`'s ``lost``, (B,)."""
+        lost = np.full(len(raw), "", dtype=object)
+        for m, name in enumerate(("hand", "target")):
+            gone = ~np.isfinite(raw[:, m]).all(-1) if name in self.markers else np.zeros(len(raw), bool)
+            if gone.any():
+                lost[gone] = [f"{x} and {name}: not seen" if x else f"{name}: not seen" for x in lost[gone]]
+        return lost
 
     def expect_motion(self) -> None:
         """Nothing to expect: the centres are reported wherever they are."""

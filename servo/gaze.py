@@ -26,7 +26,7 @@ import numpy as np
 
 from lvs.model.camera import CameraParameters
 from lvs.servo.laws import normalised
-from lvs.servo.task import Measurement, saturate
+from lvs.servo.task import Measurement, saturate, saturate_rows
 
 __all__ = ["GazeControl", "GazeOff", "NeckGaze", "CameraTurn"]
 
@@ -59,6 +59,8 @@ class GazeControl:
     def control(self, m: Measurement) -> np.ndarray:
         """Camera rates ``(alpha_L', alpha_R', alpha_D')`` [rad/s], shape (3,); zero if a
         feature is not finite."""
+        if m.batch is not None:
+            return self._control_batch(m)
         if not m.features_finite:
             return np.zeros(3)
         hand, target = normalised(m, self.camera)
@@ -66,6 +68,14 @@ class GazeControl:
         x_l, x_r, y_l, y_r = (0.5 * (h + t) for h, t in zip(hand.tolist(), target.tolist(), strict=True))
         w = [self.gain * x_l, self.gain * x_r, self.gain * (0.5 * (y_l + y_r))]
         return saturate(np.array(w), self.vmax)[0]
+
+    def _control_batch(self, m: Measurement) -> np.ndarray:
+        """:meth:`control` of a batch, (B, 3): row by row the same numbers."""
+        hand, target = normalised(m, self.camera)
+        x_l, x_r, y_l, y_r = (0.5 * (hand[:, i] + target[:, i]) for i in range(4))
+        w = np.stack([self.gain * x_l, self.gain * x_r, self.gain * (0.5 * (y_l + y_r))], axis=-1)
+        w = saturate_rows(w, self.vmax)[0]
+        return np.where(m.features_finite[:, None], w, 0.0)
 
 
 class GazeOff:
@@ -75,8 +85,8 @@ class GazeOff:
         """No state."""
 
     def control(self, m: Measurement) -> np.ndarray:
-        """Zero rates, shape (3,)."""
-        return np.zeros(3)
+        """Zero rates, shape (3,) (a batch: (B, 3))."""
+        return np.zeros(3) if m.batch is None else np.zeros((m.batch, 3))
 
 
 class NeckGaze:
@@ -111,6 +121,9 @@ class NeckGaze:
     def neck_rate(self, m: Measurement) -> float:
         """Neck rate zeta' [rad/s] from the pans of ``m.camera_angles``."""
         a = np.asarray(m.camera_angles, dtype=float)
+        if m.batch is not None:  # (B,)
+            ok = m.features_finite & np.isfinite(a[:, :2]).all(-1)
+            return np.where(ok, np.clip(self.gain * 0.5 * (a[:, 0] + a[:, 1]), -self.vmax, self.vmax), 0.0)
         if not (m.features_finite and np.isfinite(a[:2]).all()):
             return 0.0
         return float(np.clip(self.gain * 0.5 * (a[0] + a[1]), -self.vmax, self.vmax))
@@ -118,6 +131,8 @@ class NeckGaze:
     def control(self, m: Measurement) -> np.ndarray:
         """Camera rates ``(alpha_L', alpha_R', alpha_D')`` [rad/s], shape (3,)."""
         z = self.neck_rate(m)
+        if m.batch is not None:
+            return self.eyes.control(m) - np.stack([z, z, np.zeros_like(z)], axis=-1)
         return self.eyes.control(m) - np.array([z, z, 0.0])
 
 

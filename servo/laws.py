@@ -40,6 +40,8 @@ __all__ = ["lvs_law", "LinearVS", "cvs_law", "triangulate",
 def _embed(u_sub: np.ndarray) -> np.ndarray:
     """(j1, j2) velocities -> (0, j1, j2); a 3-vector is returned as it is."""
     u_sub = np.asarray(u_sub, dtype=float)
+    if u_sub.ndim == 2:  # a batch (B, 2) or (B, 3)
+        return u_sub if u_sub.shape[1] == 3 else np.concatenate([np.zeros((len(u_sub), 1)), u_sub], 1)
     if u_sub.shape != (2,):
         return u_sub
     u = np.empty(3)
@@ -75,9 +77,13 @@ def lvs_law(R: np.ndarray, e_V: np.ndarray, lambda_: float) -> np.ndarray:
     Returns
     -------
     ndarray, shape (n,)
-        Joint velocities [rad/s].
+        Joint velocities [rad/s]; a batch of errors (B, m) gives (B, n), each row the single
+        product's numbers (stacked products).
     """
-    return -lambda_ * (np.asarray(R, dtype=float) @ np.asarray(e_V, dtype=float))
+    e_V = np.asarray(e_V, dtype=float)
+    if e_V.ndim == 2:
+        return -lambda_ * np.matmul(np.asarray(R, dtype=float), e_V[..., None])[..., 0]
+    return -lambda_ * (np.asarray(R, dtype=float) @ e_V)
 
 
 class LinearVS:
@@ -100,8 +106,12 @@ class LinearVS:
 
     Notes
     -----
-    ``error`` and ``control`` read only ``m.I_hand_px`` and ``m.I_target_px``.
+    ``error`` and ``control`` read only ``m.I_hand_px`` and ``m.I_target_px``. Both take a batch
+    of measurements (``batched``): a row whose features are not finite gets a NaN error.
     """
+
+    batched = True
+    lost_reason = "L-VS: a hand or target feature is not finite (feature lost)"
 
     def __init__(self, R: np.ndarray | None = None, C: np.ndarray | None = None,
                  form: Form = "atan", R_px: np.ndarray | None = None,
@@ -138,12 +148,12 @@ class LinearVS:
     def error(self, m: Measurement) -> np.ndarray:
         """``e_V = V_hand - V_target`` from eq (4) without camera angles [rad], shape (2,)
         planar or (3,); with ``R_px``, ``I_hand_px - I_target_px`` (4,) [px]."""
-        if not m.features_finite:
-            raise ServoInputError("L-VS: a hand or target feature is not finite (feature lost)")
+        if m.batch is None and not m.features_finite:
+            raise ServoInputError(self.lost_reason)
         if self.R_px is not None:
             return m.I_hand_px - m.I_target_px
         e_V = binocular_error(*normalised(m, self.camera), self.form)
-        return e_V[:2] if self.planar else e_V
+        return e_V[..., :2] if self.planar else e_V
 
     def control(self, m: Measurement, lambda_: float, e: np.ndarray | None = None) -> np.ndarray:
         """Eq (7)/(8): ``u = -lambda R e_V`` (or ``-lambda R_px (I - I_d)``), shape (3,);

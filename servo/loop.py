@@ -170,14 +170,25 @@ class Supervisor:
         self.rules, self.guard = rules, guard
         self.reset()
 
-    def reset(self) -> None:
-        """Start of a run: the rules' state, and no command measured yet."""
-        self.rules.reset()
-        self._held = (np.zeros(3), np.zeros(3), 0.0)
+    def reset(self, batch: int | None = None) -> None:
+        """Start of a run (``batch``: of B episodes): the rules' state, and no command measured
+        yet."""
+        self.rules.reset(batch)
+        self.batch = batch
+        self._held = ((np.zeros(3), np.zeros(3), 0.0) if batch is None
+                      else (np.zeros((batch, 3)), np.zeros((batch, 3)), np.zeros(batch)))
+
+    def keep(self, rows) -> None:
+        """Keep only the episodes ``rows`` of a batch."""
+        self.rules.keep(rows)
+        self._held = tuple(h[rows] for h in self._held)
 
     def decide(self, k: int, last: bool, t: float, p: Percept, result: TaskResult, m: Measurement,
                w: np.ndarray, z: float) -> Command:
-        """The command of period ``k`` (``last``: the clock's final period)."""
+        """The command of period ``k`` (``last``: the clock's final period); of a batch, every
+        field with the leading axis (:meth:`_decide_batch`)."""
+        if self.batch is not None:
+            return self._decide_batch(k, last, t, p, result, m, w, z)
         v = self.rules.judge(k, last, t, p, result)
         halt, u = bool(v.stop) or last, result.u
         if v.coast and not halt:  # hold the last command measured features gave
@@ -189,6 +200,26 @@ class Supervisor:
             z = 0.0
         if not v.coast:
             self._held = (u, w, z)
+        return Command(u, w, z, v, halt)
+
+    def _decide_batch(self, k, last, t, p, result, m, w, z) -> Command:
+        """:meth:`decide` row by row, the same rules: ``halt`` (B,) bool, u and w (B, 3), z (B,)."""
+        v = self.rules.judge(k, last, t, p, result)
+        halt, u = (v.stop != "") | last, result.u
+        w, z = np.broadcast_to(w, u.shape), np.broadcast_to(np.asarray(z, dtype=float), halt.shape)
+        coast = v.coast & ~halt
+        if coast.any():
+            c = coast[:, None]
+            u = np.where(c, self.guard(self._held[0], m.joints), u)
+            w, z = np.where(c, self._held[1], w), np.where(coast, self._held[2], z)
+        still = halt | v.hold
+        bad = still | ~(np.isfinite(u).all(-1) & np.isfinite(w).all(-1))
+        u = np.where(bad[:, None], 0.0, u)
+        w = np.where(still[:, None], 0.0, np.where(bad[:, None] & ~np.isfinite(w), 0.0, w))
+        z = np.where(still | ~np.isfinite(z), 0.0, z)
+        keep = ~v.coast
+        self._held = tuple(np.where(keep.reshape((-1,) + (1,) * (h.ndim - 1)), x, h)
+                           for x, h in zip((u, w, z), self._held, strict=True))
         return Command(u, w, z, v, halt)
 
 
@@ -250,8 +281,14 @@ class ServoLoop:
             raise TypeError(f"{type(gaze).__name__} turns the neck, but the plant "
                             f"{type(plant).__name__} has none (lvs.plant.interface.NeckPlant)")
 
-    def run(self) -> LoopOutcome:
-        """Run until a stop condition; return the outcome (the log holds every period)."""
+    def run(self) -> LoopOutcome | list[LoopOutcome]:
+        """Run until a stop condition; return the outcome (the log holds every period).
+
+        A batched plant (``plant.batch`` = B, :class:`lvs.plant.kinematic.KinematicPlant`) runs
+        B episodes through the same periods, every signal with a leading axis: each episode
+        stops on its own rules, is then dropped from the batch (frozen: its rows are no longer
+        computed, its log ends there) and the run returns one outcome per episode.
+        """
         plant, watch, dt = self.plant, Stopwatch(), self.plant.FRAME_DT
         n_max = int(round(self.config.max_time_s / dt))
         delay: deque = deque(maxlen=self.config.latency_frames + 1)
@@ -277,16 +314,60 @@ class ServoLoop:
                 frame = self._log(t, m, p, cmd)
             if self.observer is not None:
                 self._observe(k, p, frame, watch)
-            if cmd.halt:
+            if np.all(cmd.halt):
                 break
             with watch("physics"):
                 plant.step_frame()
+            if self.batch is not None and cmd.halt.any():  # these rows stepped at zero command
+                self._retire(k, cmd.verdict, cmd.halt, delay)
+        if self.batch is not None:
+            return self._finish_batch(k, cmd.verdict, watch, wall0)
         return self._finish(k, cmd.verdict, watch, seen0, render0, wall0)
 
+    def _retire(self, k: int, verdict: Verdict, halt: np.ndarray, delay: deque) -> None:
+        """Drop the batch's episodes that stopped in period ``k`` (stepped once more at zero
+        command: their speed after the stop); the others go on."""
+        speed = np.abs(self.plant.joint_velocities()[halt]).max(axis=-1).tolist()
+        ids = self._ids[halt].tolist()
+        stops, texts = verdict.stop[halt].tolist(), verdict.text[halt].tolist()
+        dt = self.plant.FRAME_DT
+        for i, stop, text, after in zip(ids, stops, texts, speed, strict=True):
+            stop = stop or "timeout"
+            events = [tuple(e) for e in sorted(self.rules.events[i], key=lambda e: e[0])]
+            self._outcomes[i] = LoopOutcome(stop_reason=stop, frames=k + 1, sim_time_s=k * dt,
+                                            wall_time_s=0.0, reason_text=text, events=events,
+                                            joint_speed_after_stop_rad_s=after)
+            self.log.update_extra(row=i, events=[list(e) for e in events], stop_reason=stop,
+                                  stop_frame=k, stop_time_s=round(k * dt, 6))
+        rows = ~halt
+        self._ids = self._ids[rows]
+        for block in (self.plant, self.supervisor, self.task.law, self.perception):
+            if hasattr(block, "keep"):
+                block.keep(rows)
+        for i, d in enumerate(delay):
+            delay[i] = d[rows]
+
+    def _finish_batch(self, k: int, verdict: Verdict, watch: Stopwatch, wall0: float) -> list[LoopOutcome]:
+        """Close a batch: the episodes still running stopped in period ``k``; every outcome
+        carries the batch's wall time and stage times."""
+        self.plant.step_frame()
+        self._retire(k, verdict, np.ones(len(self._ids), dtype=bool), deque())
+        wall = time.perf_counter() - wall0
+        for out in self._outcomes:
+            out.wall_time_s, out.time_s = wall, dict(watch.s)
+        self.log.flush()
+        return self._outcomes
+
     def _reset(self) -> None:
+        self.batch = getattr(self.plant, "batch", None)
+        if self.batch is not None:
+            if self.faults or self.observer is not None:
+                raise ValueError("ServoLoop: faults and observers are for one episode, not a batch")
+            self._ids = np.arange(self.batch)  # the episodes the batch's rows are
+            self._outcomes: list = [None] * self.batch
         self.task.reset()
         self.gaze.reset()
-        self.supervisor.reset()
+        self.supervisor.reset(self.batch)
         for fault in self.faults:
             if hasattr(fault, "reset"):
                 fault.reset()
@@ -296,6 +377,9 @@ class ServoLoop:
     def _measurement(self, seen: np.ndarray) -> Measurement:
         """The law's input: features (2, 4) [px] from the latency line, and the encoders."""
         alpha = self.plant.camera_angles()
+        if self.batch is not None:
+            return Measurement(seen[:, 0], seen[:, 1], np.full((len(seen), 3), np.nan) if alpha is None
+                               else alpha, self.plant.joint_angles())
         return Measurement(seen[0], seen[1], _NAN3 if alpha is None else alpha, self.plant.joint_angles())
 
     def _send(self, cmd: Command) -> None:
@@ -321,8 +405,22 @@ class ServoLoop:
                     truth_hand=hand, truth_target=target, truth_hand_px=stereo_px(g, hand),
                     truth_target_px=stereo_px(g, target))
 
+    def _log_batch(self, t: float, m: Measurement, p: Percept, cmd: Command) -> dict:
+        """Append the period of a batch to the log, one row per running episode (``row``)."""
+        raw, smooth = p.raw, p.smooth
+        hand_ok, target_ok = (np.isfinite(raw[:, i]).all(-1) & np.isfinite(smooth[:, i]).all(-1) for i in (0, 1))
+        frame = dict(t=t, joints=m.joints, joint_velocity_cmd=cmd.u, camera_angles=m.camera_angles,
+                     neck_angle=self.neck.neck_angle() if self.neck is not None else np.nan,
+                     hand_raw=raw[:, 0], hand_smooth=smooth[:, 0], target_raw=raw[:, 1],
+                     target_smooth=smooth[:, 1], hand_valid=hand_ok, target_valid=target_ok,
+                     cameras_moving=(cmd.w != 0).any(-1) | (cmd.z != 0), **self._truth_row())
+        self.log.append(row=self._ids, **frame)
+        return frame
+
     def _log(self, t: float, m: Measurement, p: Percept, cmd: Command) -> dict:
         """Append the period to the log; events reach it as they happen (a kill keeps them)."""
+        if self.batch is not None:
+            return self._log_batch(t, m, p, cmd)
         raw, smooth = p.raw, p.smooth
         frame = dict(
             t=t, joints=m.joints, joint_velocity_cmd=cmd.u,

@@ -69,8 +69,13 @@ def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: n
              alpha_start: np.ndarray | None = None, neck: bool = False, max_time: float = 20.0,
              tol_px: float = 0.01, hold_frames: int = 10, planar: bool = False,
              noise_px: float = 0.0, latency_frames: int = 0, seed: int = 0,
-             cameras: PinholeCameras | AngularCameras | None = None) -> KinematicRun:
+             cameras: PinholeCameras | AngularCameras | None = None
+             ) -> KinematicRun | list[KinematicRun]:
     """Close :class:`lvs.servo.loop.ServoLoop` on a :class:`KinematicPlant`, at ``task.dt``.
+
+    A batch of starts ``j_start`` (B, 3) (with ``target`` (3,) or (B, 3), ``seed`` one or B)
+    runs the B episodes at once through the same loop and returns one run each: episode i's
+    run is, to the last digit, the single run of its start, target and seed.
 
     Parameters
     ----------
@@ -108,11 +113,18 @@ def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: n
     """
     camera = camera or CameraParameters.from_sensor(geometry.focal, geometry.sensor,
                                                     geometry.resolution)
-    target = np.asarray(target, dtype=float)
     j = np.asarray(j_start, dtype=float)
-    alpha, zeta = head_start(geometry, forward(j, geometry.Lu, geometry.Lf), target, neck)
+    batch = None if j.ndim == 1 else len(j)
+    target = np.asarray(target, dtype=float)
+    if batch is not None:
+        target = np.array(np.broadcast_to(target, (batch, 3)))
+    starts = [head_start(geometry, forward(a, geometry.Lu, geometry.Lf), b, neck)
+              for a, b in zip(np.reshape(j, (-1, 3)), np.reshape(target, (-1, 3)), strict=True)]
+    alpha, zeta = np.array([a for a, _ in starts]), np.array([z for _, z in starts])
     if alpha_start is not None:
         alpha = np.asarray(alpha_start, dtype=float)
+    if batch is None:
+        alpha, zeta = np.reshape(alpha, 3), float(zeta[0])
     plant = KinematicPlant(geometry, camera, joints=j, camera_angles=alpha, neck=zeta, target=target,
                            noise_px=noise_px, latency_frames=latency_frames, seed=seed, dt=task.dt,
                            cameras=cameras)
@@ -120,9 +132,24 @@ def simulate(task: ServoTask, geometry: Geometry, j_start: np.ndarray, target: n
     config = LoopConfig(max_time_s=max_time, tol_px=tol_px, hold_frames=hold_frames, planar=planar,
                         convergence=MeanBelow(tol_px, hold_frames))
     out = ServoLoop(plant, PointPerception(), task, gaze or GazeOff(), config, log, turn=turn).run()
-    I = np.stack([log.array("hand_smooth"), log.array("target_smooth")], axis=1)
-    return KinematicRun(t=log.array("t"), joints=log.array("truth_joints"), hand=log.array("truth_hand"),
-                        camera_angles=log.array("truth_camera_angles"), neck=log.array("neck_angle"),
-                        u=log.array("joint_velocity_cmd"),
-                        image_error_px=image_error_px(I, planar), target=target,
-                        converged=out.stop_reason == "converged", stop_reason=out.stop_reason)
+    if batch is None:
+        fields = {name: [log.array(name)] for name in _FIELDS}
+        out = [out]
+    else:
+        fields = {name: log.episodes(name, batch) for name in _FIELDS}
+    runs = []
+    for i, o in enumerate(out):
+        I = np.stack([fields["hand_smooth"][i], fields["target_smooth"][i]], axis=1)
+        runs.append(KinematicRun(t=fields["t"][i], joints=fields["truth_joints"][i],
+                                 hand=fields["truth_hand"][i],
+                                 camera_angles=fields["truth_camera_angles"][i],
+                                 neck=fields["neck_angle"][i], u=fields["joint_velocity_cmd"][i],
+                                 image_error_px=image_error_px(I, planar),
+                                 target=target if batch is None else target[i],
+                                 converged=o.stop_reason == "converged", stop_reason=o.stop_reason))
+    return runs[0] if batch is None else runs
+
+
+#: The log's fields a :class:`KinematicRun` is made of.
+_FIELDS = ("t", "truth_joints", "truth_hand", "truth_camera_angles", "neck_angle",
+           "joint_velocity_cmd", "hand_smooth", "target_smooth")

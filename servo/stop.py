@@ -113,13 +113,36 @@ class MeanBelow:
     def __post_init__(self) -> None:
         self._recent = deque(maxlen=self.hold_frames)
 
-    def reset(self) -> None:
+    def reset(self, batch: int | None = None) -> None:
+        """Forget the errors; ``batch``: B episodes, each its own window."""
         self._recent.clear()
+        if batch is not None:  # each row's errors twice (columns i and i + hold): the window in
+            n = self.hold_frames  # time order is one slice, summed as np.mean sums the deque
+            self._buf, self._n = np.zeros((batch, 2 * n)), np.zeros(batch, dtype=int)
+
+    def keep(self, rows) -> None:
+        """Keep only the episodes ``rows`` of a batch."""
+        self._buf, self._n = self._buf[rows], self._n[rows]
 
     def update(self, err_px: float, percept=None) -> bool:
         self._recent.append(err_px)
         return (len(self._recent) == self.hold_frames and float(np.mean(self._recent)) < self.tol_px
                 and err_px < self.tol_px)
+
+    def update_rows(self, err_px: np.ndarray, rows: np.ndarray, percept=None) -> np.ndarray:
+        """:meth:`update` of the batch's episodes ``rows`` ((B,) bool) with their errors (B,);
+        (B,) bool, False for the other rows (whose windows do not move)."""
+        n, idx = self.hold_frames, np.flatnonzero(rows)
+        i = self._n[idx] % n
+        self._buf[idx, i] = self._buf[idx, i + n] = err_px[idx]
+        self._n[idx] += 1
+        full = idx[self._n[idx] >= n]
+        out = np.zeros(len(rows), dtype=bool)
+        if len(full):
+            first = self._n[full] % n
+            window = self._buf[full[:, None], first[:, None] + np.arange(n)]
+            out[full] = (window.mean(axis=1) < self.tol_px) & (err_px[full] < self.tol_px)
+        return out
 
 
 def servo_error(I_px: np.ndarray, planar: bool = True) -> np.ndarray:
@@ -270,8 +293,20 @@ class StopRules:
         self.latency_frames, self.resume_on_reappear = int(latency_frames), bool(resume_on_reappear)
         self.reset()
 
-    def reset(self) -> None:
-        """Start of a run."""
+    def reset(self, batch: int | None = None) -> None:
+        """Start of a run (``batch``: of B episodes at once, each with its own state; events
+        per episode in :attr:`events`)."""
+        self.batch = batch
+        if batch is not None:
+            if self.resume_on_reappear:
+                raise ValueError("StopRules: resume_on_reappear is for one episode, not a batch")
+            self.convergence.reset(batch)
+            self._first = np.full(batch, np.nan)
+            self._holding_rows = np.zeros(batch, dtype=bool)
+            self.events = [[] for _ in range(batch)]
+            self._ids = np.arange(batch)  # the episodes the rows are, as rows are dropped
+            self.fill_until, self.waiting = self.latency_frames, ""
+            return
         self.convergence.reset()
         self.first_err: float | None = None
         self.fill_until = self.latency_frames  # the delay line holds real features from here on
@@ -282,7 +317,9 @@ class StopRules:
     def wait_for(self, k: int, t: float, lost: str) -> bool:
         """Before the law: with ``resume_on_reappear``, a loss starts (or continues) a wait and
         a measurement ends it. True while waiting: the loop restarts the lost tracks and
-        empties its latency line."""
+        empties its latency line. (A batch never waits: :meth:`reset` refuses it.)"""
+        if self.batch is not None:
+            return False
         if lost and self.resume_on_reappear:
             if not self.waiting:
                 self.events.append((round(t, 6), f"loop: {lost}; holding still until it reappears"))
@@ -294,9 +331,17 @@ class StopRules:
             self.convergence.reset()  # convergence is judged on frames after the resumption
         return False
 
+    def keep(self, rows) -> None:
+        """Keep only the episodes ``rows`` of a batch (the others have stopped)."""
+        self.convergence.keep(rows)
+        self._first, self._holding_rows, self._ids = self._first[rows], self._holding_rows[rows], self._ids[rows]
+
     def judge(self, k: int, last: bool, t: float, percept, result) -> Verdict:
         """The verdict of period ``k`` (``last``: the final period of the clock) on its percept
-        and the task's :class:`lvs.servo.task.TaskResult`."""
+        and the task's :class:`lvs.servo.task.TaskResult`; a batch's verdict has (B,) fields
+        (:meth:`_judge_batch`)."""
+        if self.batch is not None:
+            return self._judge_batch(k, last, t, percept, result)
         err = image_error_px(percept.smooth, self.planar)
         if self.first_err is None and math.isfinite(err):
             self.first_err = err
@@ -323,3 +368,44 @@ class StopRules:
         if self.first_err is not None and err > max(self.diverge_px, 3 * self.first_err):
             return Verdict("diverged", f"image error grew to {err:.1f} px")
         return Verdict("converged") if self.convergence.update(err, p) else _GO_ON
+
+    def _judge_batch(self, k: int, last: bool, t: float, p, result) -> Verdict:
+        """:meth:`judge` of a batch, row by row the same tests in the same order; the verdict's
+        ``stop`` and ``text`` are (B,) text arrays, ``hold`` and ``coast`` (B,) bool."""
+        err = image_error_px(p.smooth, self.planar)
+        B = len(err)
+        start = np.isnan(self._first) & np.isfinite(err)
+        self._first[start] = err[start]
+        stop, text = np.full(B, "", dtype=object), np.full(B, "", dtype=object)
+        hold, coast = np.zeros(B, dtype=bool), np.zeros(B, dtype=bool)
+        open_ = np.ones(B, dtype=bool)  # rows no test has decided yet
+
+        def decide(mask, reason="", why="", holds=False, coasts=False):
+            mask = mask & open_
+            stop[mask], text[mask] = reason, why if isinstance(why, str) else why[mask]
+            hold[mask], coast[mask] = holds, coasts
+            open_[mask] = False
+
+        decide(_rows(p.lost, B) != "", "feature_lost", _rows(p.lost, B))
+        held = (_rows(p.hold, B) != "") & open_
+        for i in np.flatnonzero(held & ~self._holding_rows).tolist():
+            self.events[self._ids[i]].append((round(t, 6), f"loop: {_rows(p.hold, B)[i]}"))
+        decide(held, holds=True)
+        decide(_rows(p.coasting, B) != "", coasts=True)
+        if k >= self.fill_until:
+            decide(~result.valid, "feature_lost", result.reason)
+        else:
+            decide(~result.valid, holds=True)
+        decide(result.flags["joint_limit"], "joint_limit", "a joint reached its limit")
+        with np.errstate(invalid="ignore"):
+            grew = np.isfinite(self._first) & (err > np.maximum(self.diverge_px, 3 * self._first))
+        decide(grew, "diverged", np.array([f"image error grew to {x:.1f} px" for x in err.tolist()],
+                                          dtype=object) if (grew & open_).any() else "")
+        decide(self.convergence.update_rows(err, open_.copy(), p), "converged")
+        self._holding_rows = hold & (_rows(p.hold, B) != "")
+        return Verdict(stop, text, hold, coast)
+
+
+def _rows(text, B: int) -> np.ndarray:
+    """A percept's text field as (B,) text: one string for every row, or one per row."""
+    return np.full(B, text, dtype=object) if isinstance(text, str) else np.asarray(text, dtype=object)

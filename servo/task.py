@@ -24,10 +24,10 @@ from typing import Protocol
 
 import numpy as np
 
-from lvs.plant.interface import rate_within
+from lvs.plant.interface import rate_within, rate_within_array
 
 __all__ = ["all_finite", "Measurement", "ServoError", "ServoInputError", "AdaptiveGain", "adaptive_gain",
-           "saturate", "joint_limit_guard", "ServoTask", "TaskResult", "Law", "LAMBDA"]
+           "saturate", "saturate_rows", "joint_limit_guard", "ServoTask", "TaskResult", "Law", "LAMBDA"]
 
 #: The servo gain lambda [1/s] of the laws (eq 7, 8, 14), the one default of ``ServoTask``,
 #: ``EpisodeSpec``, ``lvs servo --gain`` and the Sec 4 basin simulation.
@@ -74,6 +74,8 @@ class Measurement:
     def __post_init__(self) -> None:
         for name, n in _SIZES:
             a = getattr(self, name)
+            if type(a) is np.ndarray and a.ndim == 2 and a.shape[1] == n and a.dtype == _FLOAT:
+                continue  # a batch of B episodes' readings, (B, n)
             if type(a) is not np.ndarray or a.shape != (n,) or a.dtype != _FLOAT:  # else as it is
                 a = np.asarray(a, dtype=float).reshape(-1)
                 if a.shape != (n,):
@@ -81,11 +83,24 @@ class Measurement:
                 object.__setattr__(self, name, a)
 
     @property
-    def features_finite(self) -> bool:
-        """True if both hand and target features are finite numbers."""
+    def batch(self) -> int | None:
+        """B for a batch of episodes' readings (every field with a leading axis), else None."""
+        return None if self.I_hand_px.ndim == 1 else len(self.I_hand_px)
+
+    def row(self, i: int) -> Measurement:
+        """Episode ``i``'s readings of a batch, as a single measurement."""
+        return Measurement(self.I_hand_px[i], self.I_target_px[i], self.camera_angles[i], self.joints[i])
+
+    @property
+    def features_finite(self):
+        """True if both hand and target features are finite numbers (a batch: (B,) bool)."""
         if self._finite is None:
-            object.__setattr__(self, "_finite", all(map(math.isfinite, self.I_hand_px.tolist()))
-                               and all(map(math.isfinite, self.I_target_px.tolist())))
+            if self.batch is not None:
+                ok = np.isfinite(self.I_hand_px).all(-1) & np.isfinite(self.I_target_px).all(-1)
+                object.__setattr__(self, "_finite", ok)
+            else:
+                object.__setattr__(self, "_finite", all(map(math.isfinite, self.I_hand_px.tolist()))
+                                   and all(map(math.isfinite, self.I_target_px.tolist())))
         return self._finite
 
 
@@ -181,6 +196,19 @@ def _saturated(v: list[float], vmax: np.ndarray | float) -> tuple[list[float], b
         limits = np.broadcast_to(np.asarray(vmax, dtype=float), (len(v),)).tolist()
     k = min((m / abs(x) for x, m in zip(v, limits, strict=True) if abs(x) > 0), default=math.inf)
     return ([x * k for x in v], True) if k < 1.0 else (v, False)
+
+
+def saturate_rows(v: np.ndarray, vmax) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`saturate` of a batch of vectors (B, n), row by row the same numbers: each row
+    times ``k = min_i vmax_i / |v_i|`` (over its non-zero entries) when ``k < 1``. Returns the
+    rows and which were scaled, (B,) bool."""
+    if vmax is None:
+        return v, np.zeros(len(v), dtype=bool)
+    a = np.abs(v)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(a > 0, np.asarray(vmax, dtype=float) / a, math.inf).min(axis=-1)
+        scaled = k < 1.0
+        return np.where(scaled[:, None], v * k[:, None], v), scaled
 
 
 def joint_limit_guard(u: np.ndarray, j: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -298,6 +326,10 @@ class ServoTask:
         as it is without limits."""
         if self.joint_lower is None:
             return u
+        if np.ndim(joints) == 2:  # a batch: rows without finite joints stop
+            ok = np.isfinite(joints).all(-1)[:, None]
+            g = rate_within_array(u, joints, self.joint_lower, self.joint_upper, self.dt)
+            return np.where(ok, g, 0.0)
         if not all_finite(joints):
             return np.zeros(3)
         return joint_limit_guard(u, joints, self.joint_lower, self.joint_upper, self.dt)[0]
@@ -309,8 +341,12 @@ class ServoTask:
         """This period's joint velocities (3,) [rad/s], zero if the input is invalid.
 
         ``u = sat(lambda(||u1||_inf) u1)`` with ``u1 = law.control(m, 1)`` (the law's
-        equation at unit gain, e.g. ``-R e_V`` for eq 7), then the joint-limit guard.
+        equation at unit gain, e.g. ``-R e_V`` for eq 7), then the joint-limit guard. A batch
+        of measurements (:attr:`Measurement.batch`) gives a batch of results
+        (:meth:`_compute_batch`).
         """
+        if m.batch is not None:
+            return self._compute_batch(m)
         try:
             e = np.asarray(self.law.error(m), dtype=float)
             u1 = np.asarray(self.law.control(m, 1.0, e), dtype=float).ravel().tolist()
@@ -337,3 +373,48 @@ class ServoTask:
                 u = guarded
                 flags.append("joint_limit")
         return TaskResult(np.array(u), e, lam, True, frozenset(flags))
+
+    def _compute_batch(self, m: Measurement) -> TaskResult:
+        """:meth:`compute_control_law` of a batch of B measurements, row by row the same
+        numbers: a law with ``batched = True`` (its ``error`` and ``control`` take the batch,
+        NaN rows where a row's input gives no command) at once, any other law row by row.
+        The result's fields get the leading axis; ``flags`` is a dict of (B,) masks and
+        ``reason`` a (B,) array of text."""
+        law, B = self.law, m.batch
+        if not getattr(law, "batched", False):
+            rows = [self.compute_control_law(m.row(i)) for i in range(B)]
+            flags = {f: np.array([f in r.flags for r in rows]) for f in _FLAGS}
+            return TaskResult(np.stack([r.u for r in rows]), np.stack([r.error for r in rows]),
+                              np.array([r.lambda_value for r in rows]), np.array([r.valid for r in rows]),
+                              flags, np.array([r.reason for r in rows], dtype=object))
+        with np.errstate(invalid="ignore"):
+            e = np.asarray(law.error(m), dtype=float)
+            u1 = np.asarray(law.control(m, 1.0, e), dtype=float)
+        seen = m.features_finite
+        finite = np.isfinite(e).all(-1) & np.isfinite(u1).all(-1) & seen
+        joints_ok = np.ones(B, dtype=bool) if self.joint_lower is None else np.isfinite(m.joints).all(-1)
+        valid = finite & joints_ok
+        reason = np.full(B, "", dtype=object)
+        reason[~joints_ok] = ("joint readings are not finite: the joint-limit guard cannot act")
+        reason[~finite] = "the law gave a non-finite error or command"
+        reason[~seen] = law.lost_reason
+        u1 = np.where(valid[:, None], u1, 0.0)
+        step = np.abs(u1).max(axis=-1)
+        lam = (np.array([float(self.lambda_(x)) for x in step.tolist()]) if callable(self.lambda_)
+               else np.full(B, float(self.lambda_)))
+        u = lam[:, None] * u1
+        saturated = np.zeros(B, dtype=bool)
+        if self.vmax is not None:
+            u, saturated = saturate_rows(u, self.vmax)
+        limited = np.zeros(B, dtype=bool)
+        if self.joint_lower is not None:
+            guarded = rate_within_array(u, m.joints, self.joint_lower, self.joint_upper, self.dt)
+            limited = (guarded != u).any(-1) & valid
+            u = np.where(limited[:, None], guarded, u)
+        u = np.where(valid[:, None], u, 0.0)
+        return TaskResult(u, np.where(valid[:, None], e, np.nan), np.where(valid, lam, 0.0), valid,
+                          {"saturated": saturated & valid, "joint_limit": limited,
+                           "invalid_input": ~valid}, reason)
+
+
+_FLAGS = ("saturated", "joint_limit", "invalid_input")
