@@ -507,19 +507,22 @@ class MemoryLog:
     A batch of episodes appends with ``row``, the (R,) episodes whose rows the period's fields
     hold (a field without that leading axis, such as ``t``, is every row's): :meth:`episodes`
     gives one field per episode, its periods in order, and :attr:`extras` one dict each.
+    ``fields`` keeps only the fields named (a basin of a thousand episodes needs its joints).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, fields: tuple[str, ...] | None = None) -> None:
         self.frames: dict[str, list] = {}
         self.extra: dict = {}
         self.rows: list[np.ndarray] = []
         self.extras: dict[int, dict] = {}
+        self.fields = None if fields is None else frozenset(fields)  # None: every field
 
     def append(self, row: np.ndarray | None = None, **frame) -> None:
         if row is not None:
             self.rows.append(np.asarray(row))
         for name, value in frame.items():
-            self.frames.setdefault(name, []).append(value)
+            if self.fields is None or name in self.fields:
+                self.frames.setdefault(name, []).append(value)
 
     def update_extra(self, row: int | None = None, **items) -> None:
         (self.extra if row is None else self.extras.setdefault(row, {})).update(items)

@@ -286,59 +286,65 @@ def _limiting_cell(U: np.ndarray, allowed: np.ndarray, reasons: dict[str, np.nda
             "reason": best[1]}
 
 
-def _basin_episode(start: np.ndarray, geometry: Geometry, R: np.ndarray, target: np.ndarray,
-                   lambda_: float, dt: float, max_time: float, tol_px: float) -> tuple[bool, np.ndarray]:
-    """One start of the simulated basin: :class:`lvs.servo.loop.ServoLoop` closing planar L-VS
-    (eq 7, atan form) on a :class:`lvs.plant.kinematic.KinematicPlant` with
-    :class:`lvs.plant.kinematic.AngularCameras`, gaze on (which moves the cameras, not e_V).
+def _basin_episodes(starts: np.ndarray, geometry: Geometry, R: np.ndarray, target: np.ndarray,
+                    lambda_: float, dt: float, max_time: float, tol_px: float
+                    ) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Starts (B, 3) of the simulated basin, as one batch: :class:`lvs.servo.loop.ServoLoop`
+    closing planar L-VS (eq 7, atan form) on a batched :class:`lvs.plant.kinematic.KinematicPlant`
+    with :class:`lvs.plant.kinematic.AngularCameras`, gaze on (which moves the cameras, not e_V).
 
     The loop's stop rules with :class:`lvs.servo.stop.MeanBelow` ``(tol_px, 10)`` as convergence
     and no divergence test (eq 7 may first move away from the target; only the clock ends such
-    a run), the joints clipped at their limits by the plant, not stopped by a guard.
-    Returns (converged, the joint path (N, 3) [rad])."""
+    a run), the joints clipped at their limits by the plant, not stopped by a guard. Each start's
+    episode is the one it runs alone, to the last digit (a batch of one is the single run).
+    Returns (converged (B,) bool, the joint paths, (N_i, 3) each [rad])."""
     cam = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
-    alpha, _ = head_start(geometry, forward(start, geometry.Lu, geometry.Lf), target)
-    plant = KinematicPlant(geometry, cam, joints=start, camera_angles=alpha, target=target,
+    alpha = np.array([head_start(geometry, forward(s, geometry.Lu, geometry.Lf), target)[0] for s in starts])
+    plant = KinematicPlant(geometry, cam, joints=starts, camera_angles=alpha, target=target,
                            dt=dt, cameras=AngularCameras())
     task = ServoTask(LinearVS(R, camera=cam), lambda_=lambda_, dt=dt)
     config = LoopConfig(max_time_s=max_time, tol_px=tol_px, hold_frames=10, planar=True,
                         diverge_px=math.inf, convergence=MeanBelow(tol_px, 10))
-    log = MemoryLog()
+    log = MemoryLog(fields=("truth_joints",))
     out = ServoLoop(plant, PointPerception(), task, GazeControl(cam), config, log).run()
-    return out.stop_reason == "converged", log.array("truth_joints")
+    return np.array([o.stop_reason == "converged" for o in out]), log.episodes("truth_joints", len(starts))
 
 
 def _simulate_basin(starts: np.ndarray, geometry: Geometry, R: np.ndarray, j_d: np.ndarray,
                     movable: list[Constraint], lambda_: float, dt: float, max_time: float,
-                    tol_px: float = BASIN_TOL_PX) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_basin_episode` from every start. Returns (converged, converged without
-    leaving the movable area), each (N,) bool."""
+                    tol_px: float = BASIN_TOL_PX, batch: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_basin_episodes` from every start, all at once (``batch``) or one by one (a batch
+    of one each: the same numbers). Returns (converged, converged without leaving the movable
+    area), each (N,) bool."""
     target = forward(j_d, geometry.Lu, geometry.Lf)
-    conv, stayed = np.zeros(len(starts), dtype=bool), np.ones(len(starts), dtype=bool)
-    for i, start in enumerate(starts):
-        conv[i], path = _basin_episode(start, geometry, R, target, lambda_, dt, max_time, tol_px)
-        for c in movable:
-            stayed[i] &= bool(np.all(c.holds(path)))
+    groups = [starts] if batch else [s[None] for s in starts]
+    conv, paths = [], []
+    for group in groups:
+        c, p = _basin_episodes(group, geometry, R, target, lambda_, dt, max_time, tol_px)
+        conv.append(c)
+        paths.extend(p)
+    conv = np.concatenate(conv)
+    stayed = np.array([all(bool(np.all(c.holds(path))) for c in movable) for path in paths], dtype=bool)
     return conv, conv & stayed
 
 
 def _image_loop_basin(geometry: Geometry, R: np.ndarray, j_d: np.ndarray, step_deg: float,
-                      lambda_: float, max_time: float) -> dict:
-    """Share of a start grid that converges in the image-feature kinematic loop."""
+                      lambda_: float, max_time: float, batch: bool = True) -> dict:
+    """Share of a start grid that converges in the image-feature kinematic loop (the starts
+    as one batch, or one by one)."""
     cam = CameraParameters.from_sensor(geometry.focal, geometry.sensor, geometry.resolution)
     lower, upper = np.array(geometry.joint_lower), np.array(geometry.joint_upper)
     target = forward(j_d, geometry.Lu, geometry.Lf)
     step = math.radians(step_deg)
-    ok, in_region = [], []
-    for a in np.arange(lower[1], upper[1] + 1e-9, step):
-        for b in np.arange(lower[2], upper[2] + 1e-9, step):
-            task = ServoTask(LinearVS(R, camera=cam), lambda_=lambda_, joint_lower=lower,
-                             joint_upper=upper)
-            run = simulate(task, geometry, np.array([0.0, a, b]), target, camera=cam,
-                           gaze=GazeControl(cam), max_time=max_time, tol_px=0.05)
-            ok.append(run.converged and run.final_error_mm < 1.0)
-            in_region.append(maps.in_region([0.0, a, b], tol=0.0, joints=(1, 2)))
-    ok, in_region = np.array(ok), np.array(in_region)
+    starts = np.array([[0.0, a, b] for a in np.arange(lower[1], upper[1] + 1e-9, step)
+                       for b in np.arange(lower[2], upper[2] + 1e-9, step)])
+    task = ServoTask(LinearVS(R, camera=cam), lambda_=lambda_, joint_lower=lower, joint_upper=upper)
+    runs = []
+    for group in ([starts] if batch else [s[None] for s in starts]):
+        runs.extend(simulate(task, geometry, group, target, camera=cam, gaze=GazeControl(cam),
+                             max_time=max_time, tol_px=0.05))
+    ok = np.array([run.converged and run.final_error_mm < 1.0 for run in runs])
+    in_region = np.array([maps.in_region(s, tol=0.0, joints=(1, 2)) for s in starts])
     return {"start_step_deg": step_deg, "starts": int(len(ok)), "fraction": float(np.mean(ok)),
             "fraction_in_region": float(np.mean(ok[in_region])) if in_region.any() else None}
 
@@ -346,8 +352,8 @@ def _image_loop_basin(geometry: Geometry, R: np.ndarray, j_d: np.ndarray, step_d
 def attraction_analysis(geometry: Geometry, R: np.ndarray, target_joints: np.ndarray,
                         movable: list[Constraint] | None = None, step_deg: float = 0.5,
                         basin_step_deg: float = 5.0, lambda_: float = LAMBDA, dt: float = 1 / 30,
-                        basin_time: float = 20.0, image_step_deg: float | None = 15.0
-                        ) -> AttractionAnalysis:
+                        basin_time: float = 20.0, image_step_deg: float | None = 15.0,
+                        batch: bool = True) -> AttractionAnalysis:
     """Sec 4 domain of attraction of planar L-VS around ``target_joints``.
 
     Parameters
@@ -367,6 +373,9 @@ def attraction_analysis(geometry: Geometry, R: np.ndarray, target_joints: np.nda
         Gain [1/s], period [s] and duration [s] of the simulated closed loop.
     image_step_deg : float or None
         Start grid step of the basin in the image-feature kinematic loop (None: skip it).
+    batch : bool
+        The basins' starts run as one batch of the loop (default), or one by one (the same
+        numbers, the time of one loop per start).
     """
     R = np.asarray(R, dtype=float)
     j_d = np.asarray(target_joints, dtype=float)
@@ -425,8 +434,9 @@ def attraction_analysis(geometry: Geometry, R: np.ndarray, target_joints: np.nda
     b1 = np.arange(lower[1], upper[1] + 1e-9, bstep)
     b2 = np.arange(lower[2], upper[2] + 1e-9, bstep)
     starts = np.stack(np.meshgrid(np.zeros(1), b1, b2, indexing="ij"), axis=-1).reshape(-1, 3)
-    conv, conv_m = _simulate_basin(starts, geometry, R, j_d, movable, lambda_, dt, basin_time)
-    image_loop = (_image_loop_basin(geometry, R, j_d, image_step_deg, lambda_, basin_time)
+    conv, conv_m = _simulate_basin(starts, geometry, R, j_d, movable, lambda_, dt, basin_time,
+                                   batch=batch)
+    image_loop = (_image_loop_basin(geometry, R, j_d, image_step_deg, lambda_, basin_time, batch)
                   if image_step_deg else None)
     return AttractionAnalysis(
         geometry=geometry, R=R, target_joints=j_d, movable=movable, j1_grid=j1, j2_grid=j2,

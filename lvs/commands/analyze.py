@@ -47,8 +47,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="attraction: the movable area besides the joint limits, e.g. j2>=30 or "
                    "'j2>=30,j1<=120' (deg); '' for the joint limits alone (default j2>=30)")
     p.add_argument("--basin-deg", type=float, default=5.0, metavar="STEP",
-                   help="attraction: start grid step of the simulated basin, one servo-loop run "
-                   "per start (default 5: 1,088 starts, 1-2 min) [deg]")
+                   help="attraction: start grid step of the simulated basin, one servo-loop "
+                   "episode per start, run as one batch (default 5: 1,088 starts) [deg]")
+    p.add_argument("--batch", choices=("on", "off"), default="on",
+                   help="attraction: run the basins' starts as one batch of the servo loop (on, "
+                   "default) or one by one (off: the same numbers, one loop per start)")
     p.add_argument("--neck-deg", default="-20,0,20", metavar="Z1,Z2,...",
                    help="geometry: neck angles at which Sec 2.4's folding of zeta into theta is "
                    "measured [deg] (default -20,0,20)")
@@ -143,7 +146,7 @@ def _attraction(args) -> dict:
     g = Geometry().with_overrides(args.set)
     fit = model_fit(g, args.grid_deg)
     a = attraction_analysis(g, fit.R, target, parse_movable(args.movable), step_deg=args.grid_deg,
-                            basin_step_deg=args.basin_deg)
+                            basin_step_deg=args.basin_deg, batch=args.batch == "on")
     if args.out:
         a.plot(args.out)
     result = a.to_dict()
