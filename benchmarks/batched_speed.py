@@ -50,7 +50,7 @@ def sweep(episodes: int, workers: int, single: int) -> None:
         _, wall = _run(["sweep", "--plant", "kinematic", "--episodes", str(episodes), "--workers",
                         str(workers), "--out", big])
         _, wall1 = _run(["sweep", "--plant", "kinematic", "--episodes", str(single), "--workers", "1",
-                         "--batch", "off", "--out", small])
+                         "--one-by-one", "--out", small])
         from lvs.studies.sweep import TIMING_COLUMNS, load_table
         a = {r["episode"]: r for r in load_table(os.path.join(big, "episodes.csv"))}
         b = load_table(os.path.join(small, "episodes.csv"))
@@ -58,7 +58,7 @@ def sweep(episodes: int, workers: int, single: int) -> None:
                    == {k: v for k, v in a[r["episode"]].items() if k not in TIMING_COLUMNS} for r in b)
     fast, slow = episodes / wall, single / wall1
     print(f"sweep --plant kinematic --episodes {episodes} --workers {workers}: {wall:.1f} s, "
-          f"{fast:.0f} episodes/s; one by one (--batch off, 1 worker, {single} episodes): {wall1:.1f} s, "
+          f"{fast:.0f} episodes/s; one by one (--one-by-one, 1 worker, {single} episodes): {wall1:.1f} s, "
           f"{slow:.1f} episodes/s; ratio {fast / slow:.0f}x; the {single} rows equal: {same} "
           f"(load average {os.getloadavg()[0]:.2f})")
 

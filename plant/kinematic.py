@@ -175,7 +175,7 @@ class KinematicPlant:
         Start neck angle zeta [rad] (:class:`lvs.plant.interface.NeckPlant`).
     target : array_like (3,) or (B, 3), optional
         Target point in Sigma_0 [m] (None: no target is seen).
-    noise_px : float
+    noise_px : float or array_like (B,)
         Standard deviation of Gaussian noise on every reported centre [px] (0: exact).
     latency_frames : int
         The cameras report the centres of this many periods ago.
@@ -198,10 +198,11 @@ class KinematicPlant:
         self.camera = camera or CameraParameters.from_sensor(geometry.focal, geometry.sensor,
                                                              geometry.resolution)
         self.FRAME_DT = float(dt)
-        self.noise_px, self.latency_frames = float(noise_px), int(latency_frames)
+        self.latency_frames = int(latency_frames)
         j = np.asarray(joints, dtype=float)
         self.batch = None if j.ndim == 1 else len(j)
         B = 1 if self.batch is None else self.batch
+        self._noise = np.array(np.broadcast_to(np.asarray(noise_px, dtype=float), (B,)))
         seeds = np.broadcast_to(np.asarray(seed), (B,)).tolist()
         self._rngs = [np.random.default_rng(s) for s in seeds]
         self._lo, self._hi = np.array(geometry.joint_lower), np.array(geometry.joint_upper)
@@ -229,7 +230,7 @@ class KinematicPlant:
     def keep(self, rows: np.ndarray) -> None:
         """Keep only the heads ``rows`` (bool (B,) or indices) of a batch: the others' episodes
         have stopped and are no longer stepped or read."""
-        for name in ("_j", "_alpha", "_zeta", "_w_neck", "_target", "_u", "_w", "_v"):
+        for name in ("_j", "_alpha", "_zeta", "_w_neck", "_target", "_u", "_w", "_v", "_noise"):
             if getattr(self, name) is not None:
                 setattr(self, name, getattr(self, name)[rows])
         self._rngs = [self._rngs[i] for i in np.arange(len(self._rngs))[rows].tolist()]
@@ -314,9 +315,17 @@ class KinematicPlant:
         target = (self._features_rows(self._target) if self._target is not None
                   else np.full(hand.shape, np.nan))
         I = np.stack([hand, target], axis=1)
-        if self.noise_px > 0:
-            I = I + np.stack([r.normal(0.0, self.noise_px, (2, 4)) for r in self._rngs])
+        noisy = self._noise > 0
+        if noisy.any():
+            drawn = np.stack([r.normal(0.0, s, (2, 4)) if s > 0 else np.zeros((2, 4))
+                              for r, s in zip(self._rngs, self._noise.tolist(), strict=True)])
+            I = np.where(noisy[:, None, None], I + drawn, I)
         return I
+
+    @property
+    def noise_px(self):
+        """The noise's standard deviation [px]: a float, or (B,) for a batch."""
+        return float(self._noise[0]) if self.batch is None else self._noise.copy()
 
     # ----- GroundTruth -------------------------------------------------------------------
     def hand_position(self) -> np.ndarray:

@@ -105,6 +105,10 @@ class LoopConfig:
                          self.diverge_px, self.latency_frames, self.resume_on_reappear, self.planar)
 
 
+#: The attributes of a batch's convergence criterion kept in each episode's outcome.
+_CONVERGENCE_STATE = ("settled_px", "tolerance_px", "frame_tolerance_px")
+
+
 @dataclass
 class LoopOutcome:
     """What :meth:`ServoLoop.run` returns besides the log: how and when it stopped."""
@@ -116,6 +120,9 @@ class LoopOutcome:
     reason_text: str = ""
     events: list[tuple[float, str]] = field(default_factory=list)
     joint_speed_after_stop_rad_s: float = 0.0
+    convergence: dict[str, float] = field(default_factory=dict)
+    """A batch's episode: the convergence criterion's attributes at its stop (e.g.
+    :class:`lvs.servo.stop.SettledError`'s ``settled_px``, ``tolerance_px``)."""
     time_s: dict[str, float] = field(default_factory=dict)
     """Wall time of the loop's stages over the run [s]: ``render`` (the plant's drawing),
     ``readout`` (the rest of reading the cameras), ``track``, ``smooth``, ``control`` (latency
@@ -331,12 +338,16 @@ class ServoLoop:
         ids = self._ids[halt].tolist()
         stops, texts = verdict.stop[halt].tolist(), verdict.text[halt].tolist()
         dt = self.plant.FRAME_DT
-        for i, stop, text, after in zip(ids, stops, texts, speed, strict=True):
+        crit = self.rules.convergence
+        state = {name: getattr(crit, name)[halt].tolist() for name in _CONVERGENCE_STATE
+                 if isinstance(getattr(crit, name, None), np.ndarray)}
+        for r, (i, stop, text, after) in enumerate(zip(ids, stops, texts, speed, strict=True)):
             stop = stop or "timeout"
             events = [tuple(e) for e in sorted(self.rules.events[i], key=lambda e: e[0])]
             self._outcomes[i] = LoopOutcome(stop_reason=stop, frames=k + 1, sim_time_s=k * dt,
                                             wall_time_s=0.0, reason_text=text, events=events,
-                                            joint_speed_after_stop_rad_s=after)
+                                            joint_speed_after_stop_rad_s=after,
+                                            convergence={n: v[r] for n, v in state.items()})
             self.log.update_extra(row=i, events=[list(e) for e in events], stop_reason=stop,
                                   stop_frame=k, stop_time_s=round(k * dt, 6))
         rows = ~halt

@@ -202,8 +202,10 @@ class SettledError:
         self.tol_px, self.frames, self.z, self.planar = float(tol_px), int(frames), float(z), planar
         self.reset()
 
-    def reset(self) -> None:
-        """Forget the window (after a restart, a resumption)."""
+    def reset(self, batch: int | None = None) -> None:
+        """Forget the window (after a restart, a resumption); ``batch``: :meth:`reset_batch`."""
+        if batch is not None:
+            return self.reset_batch(batch)
         # the errors of the last ``frames`` periods, raw and smoothed, each kept twice (rows i
         # and i + frames): the window in time order is always one contiguous slice
         width = 2 if self.planar else 3
@@ -211,6 +213,64 @@ class SettledError:
         self._smooth = np.zeros((2 * self.frames, width))
         self._n = 0  # periods added
         self.tolerance_px = self.settled_px = self.frame_tolerance_px = float("nan")
+
+    def reset_batch(self, batch: int) -> None:
+        """Forget the windows of a batch of ``batch`` episodes (:meth:`update_rows`); the
+        attributes become (B,) arrays."""
+        width, n = (2 if self.planar else 3), self.frames
+        self._braw, self._bsmooth = np.zeros((batch, 2 * n, width)), np.zeros((batch, 2 * n, width))
+        self._bn = np.zeros(batch, dtype=int)
+        self.tolerance_px, self.settled_px, self.frame_tolerance_px = (np.full(batch, np.nan) for _ in range(3))
+
+    def keep(self, rows) -> None:
+        """Keep only the episodes ``rows`` of a batch."""
+        self._braw, self._bsmooth, self._bn = self._braw[rows], self._bsmooth[rows], self._bn[rows]
+        self.tolerance_px, self.settled_px, self.frame_tolerance_px = (
+            a[rows] for a in (self.tolerance_px, self.settled_px, self.frame_tolerance_px))
+
+    def update_rows(self, err_px: np.ndarray, rows: np.ndarray, percept) -> np.ndarray:
+        """:meth:`update` of a batch's episodes ``rows`` ((B,) bool), ``percept.raw`` and
+        ``.smooth`` (B, 2, 4): row by row the same numbers; (B,) bool, False off ``rows``."""
+        n, idx = self.frames, np.flatnonzero(rows)
+        out = np.zeros(len(rows), dtype=bool)
+        if not len(idx):
+            return out
+        i = self._bn[idx] % n
+        r = np.stack(_differences(*np.moveaxis(percept.raw[idx], 1, 0).swapaxes(1, 2), self.planar), -1)
+        sm = np.stack(_differences(*np.moveaxis(percept.smooth[idx], 1, 0).swapaxes(1, 2), self.planar), -1)
+        self._braw[idx, i] = self._braw[idx, i + n] = r
+        self._bsmooth[idx, i] = self._bsmooth[idx, i + n] = sm
+        self._bn[idx] += 1
+        full = idx[self._bn[idx] >= n]
+        if not len(full):
+            return out
+        first = self._bn[full] % n
+        if len(full) == len(rows) and (first == first[0]).all():  # in step: views of one slice
+            f0 = int(first[0])
+            s, r = self._bsmooth[:, f0:f0 + n], self._braw[:, f0:f0 + n]
+        else:
+            cols = first[:, None] + np.arange(n)
+            s = self._bsmooth[full[:, None], cols]  # (F, n, width), each row's window in time order
+            r = self._braw[full[:, None], cols]
+        ok = np.isfinite(s).all(axis=(1, 2))
+        steps = r[:, 1:] - r[:, :-1]
+        clean = np.isfinite(steps).all(axis=(1, 2))
+        with np.errstate(invalid="ignore"):
+            sigma = np.std(steps, axis=1) / _SQRT2  # (F, width)
+        for j in np.flatnonzero(ok & ~clean).tolist():  # a window with gaps: the rows it has
+            st = steps[j][np.isfinite(steps[j]).all(axis=1)]
+            sigma[j] = np.std(st, axis=0) / _SQRT2 if len(st) >= 2 else np.nan
+        ok &= np.isfinite(sigma).all(-1)
+        root_n = math.sqrt(self.frames)
+        tol_mean = self.tol_px + self.z * sigma / root_n
+        mean = np.abs(s.mean(axis=1))
+        f, k = full[ok], np.flatnonzero(ok)
+        self.tolerance_px[f], self.settled_px[f] = tol_mean[k].max(-1), mean[k].max(-1)
+        self.frame_tolerance_px[f] = self.tol_px + self.z * sigma[k].max(-1)
+        last = s[k, -1]
+        out[f] = ((mean[k] < tol_mean[k]).all(-1)
+                  & (np.abs(last) < self.tol_px + self.z * sigma[k]).all(-1))
+        return out
 
     def update(self, err_px: float, percept) -> bool:
         """Add one period's percept (``raw`` and ``smooth``, each shape (2, 4) [px]; ``err_px``

@@ -201,14 +201,10 @@ def episode_spec(i: int, settings: dict):
     return spec, p
 
 
-def _run_one(i: int, settings: dict) -> dict:
-    """Worker: episode ``i`` of the sweep; returns its CSV row (strings)."""
-
-    row = {"episode": i, "error": ""}
-    try:
-        spec, p = episode_spec(i, settings)
-        sc, turn = spec.scenario, spec.camera_turn
-        row.update({
+def _row_head(spec, p: dict, settings: dict) -> dict:
+    """The columns of a row that the episode's spec and draws give (before it runs)."""
+    sc, turn = spec.scenario, spec.camera_turn
+    return {
             "seed": spec.loop.seed, "law": spec.law,
             **{f"start_j{k}_deg": round(math.degrees(v), 6) for k, v in enumerate(sc.start_joints)},
             **{f"target_{a}_mm": round(v * 1e3, 6) for a, v in zip("xyz", sc.target, strict=True)},
@@ -220,7 +216,16 @@ def _run_one(i: int, settings: dict) -> dict:
             "map": settings.get("map") or "", "gain": spec.lambda_, "tol_px": spec.loop.tol_px,
             "resolution": "x".join(str(n) for n in spec.geometry.resolution),
             "render": spec.render, "supersample": spec.supersample,
-            "max_time_s": spec.loop.max_time_s, "latency_frames": spec.loop.latency_frames})
+            "max_time_s": spec.loop.max_time_s, "latency_frames": spec.loop.latency_frames}
+
+
+def _run_one(i: int, settings: dict) -> dict:
+    """Worker: episode ``i`` of the sweep; returns its CSV row (strings)."""
+
+    row = {"episode": i, "error": ""}
+    try:
+        spec, p = episode_spec(i, settings)
+        row.update(_row_head(spec, p, settings))
         m = run_episode(spec).metrics
         row.update({k: m.get(k) for k in COLUMNS if k in m})
     except Exception as exc:  # one bad episode is a row, not the end of the sweep
@@ -230,8 +235,22 @@ def _run_one(i: int, settings: dict) -> dict:
 
 
 def _run_batch(ids: Sequence[int], settings: dict) -> list[dict]:
-    """Worker: the episodes ``ids`` one after the other; their CSV rows."""
-    return [_run_one(i, settings) for i in ids]
+    """Worker: the episodes ``ids`` one after the other (on the kinematic plant: as batches of
+    the loop, :mod:`lvs.studies.sweep_kinematic`); their CSV rows."""
+    if settings.get("plant", "sim") != "kinematic":
+        return [_run_one(i, settings) for i in ids]
+    from lvs.studies.sweep_kinematic import run_kinematic_episodes  # a worker's import
+
+    rows = []
+    for i, m in zip(ids, run_kinematic_episodes(ids, settings, settings.get("batch_loop", True)), strict=True):
+        row = {"episode": i, "error": ""}
+        if "error" in m:
+            row.update(converged=False, stop_reason="error", error=m["error"])
+        else:
+            row.update(_row_head(m["spec"], m["params"], settings), render="kinematic", supersample=None)
+            row.update({k: m.get(k) for k in COLUMNS if k in m})
+        rows.append({k: _fmt(row.get(k)) for k in COLUMNS})
+    return rows
 
 
 def load_table(path: str | Path) -> list[dict]:
@@ -333,6 +352,12 @@ def batch_size(episodes: int, workers: int, task_overhead_s: float = 0.03, episo
     return max(1, min(need, episodes // (4 * max(1, workers)) or 1))
 
 
+def _kinematic_batch(episodes: int, workers: int, most: int = 500) -> int:
+    """Episodes per task on the kinematic plant: each task one batch of the loop, several tasks
+    per worker, at most ``most`` episodes (the batch's log in memory)."""
+    return max(1, min(most, math.ceil(episodes / (4 * max(1, workers)))))
+
+
 def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, seed: int = 0,
               vary: Sequence[str] = ("pair",), faults: Sequence[str] = (), max_time_s: float = 20.0,
               render: str = "windows", supersample: int = SUPERSAMPLE, window_factor: float = WINDOW_FACTOR,
@@ -341,7 +366,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
               law: str | None = None, tol_px: float = TOL_PX, resolution: str | None = None,
               camera_turn: str | None = None, engine: str = "pool", scheduler: str | None = None,
               batch: int | None = None, executor: Executor | None = None,
-              progress: Callable[[int, int, dict], None] | None = None) -> dict:
+              progress: Callable[[int, int, dict], None] | None = None, plant: str = "sim",
+              batch_loop: bool = True) -> dict:
     """Run (or resume) a sweep in ``out``; return :func:`summarise` of the full table.
 
     Parameters
@@ -367,6 +393,9 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
         of the caller's); see :func:`lvs.studies.runner.run_each`.
     start_method : "spawn" or "fork".
     progress : called ``(done, total, row)`` after each finished episode.
+    plant : "sim" (PyBullet, images) or "kinematic" (:mod:`lvs.studies.sweep_kinematic`: a
+        task's episodes as batches of the loop; ``batch_loop`` False runs them one by one, the
+        same rows).
     """
     out = Path(out)
     settings = {"seed": int(seed), "vary": sorted(set(vary)), "faults": list(faults),
@@ -376,6 +405,13 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
                 "map": os.fspath(map_path) if map_path else None, "map_sha256": None,
                 "gain": float(gain), "law": law or "lvs", "tol_px": float(tol_px),
                 "resolution": resolution, "camera_turn": camera_turn}
+    if plant != "sim":
+        if plant != "kinematic":
+            raise SweepError(f"--plant {plant}: choose sim or kinematic")
+        if faults:
+            raise SweepError("--faults: scene and feature faults need the simulator; drop them or "
+                             "use --plant sim")
+        settings["plant"] = plant
     _check_settings(settings, vary, episodes, workers, batch)
     if executor is None:
         check_engine(engine, scheduler)
@@ -392,7 +428,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     done = {int(r["episode"]) for r in rows}
     todo = [i for i in range(episodes) if i not in done]
     workers = workers or os.cpu_count() or 1
-    b = batch or batch_size(len(todo), workers)
+    sizer = _kinematic_batch if plant == "kinematic" else batch_size
+    b = batch or sizer(len(todo), workers)
     tasks = [tuple(todo[j:j + b]) for j in range(0, len(todo), b)]
     t0 = time.perf_counter()
     with open(table, "a", newline="") as fh:
@@ -411,9 +448,10 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
         with nullcontext(executor) if executor is not None or not tasks else \
                 open_executor(engine, min(workers, len(tasks)), scheduler, start_method) as ex:
             if ex is not None and not batch:  # size the batches for the cluster's workers
-                b = batch_size(len(todo), getattr(ex, "workers", workers))
+                b = sizer(len(todo), getattr(ex, "workers", workers))
                 tasks = [tuple(todo[j:j + b]) for j in range(0, len(todo), b)]
-            for _, batch_rows in run_each(_run_batch, tasks, settings, executor=ex):
+            task_settings = settings if batch_loop else {**settings, "batch_loop": False}
+            for _, batch_rows in run_each(_run_batch, tasks, task_settings, executor=ex):
                 for row in batch_rows:
                     keep(row)
     wall = time.perf_counter() - t0

@@ -60,6 +60,12 @@ def add_arguments(p) -> None:
                         "(default: a local cluster of --workers processes on 127.0.0.1)")
     p.add_argument("--batch", type=int, metavar="B",
                    help="episodes per task (default: sized so the engine costs < 2 %% of the work)")
+    p.add_argument("--plant", choices=["sim", "kinematic"], default="sim",
+                   help="sim: PyBullet with images (default); kinematic: the model's cameras, "
+                   "each task's episodes one batch of the servo loop")
+    p.add_argument("--one-by-one", action="store_true",
+                   help="--plant kinematic: run each episode alone through the loop (the same "
+                   "rows; to compare speed)")
     p.add_argument("--start-method", choices=["spawn", "fork"], default="spawn",
                    help="how worker processes start (default spawn)")
     p.add_argument("--json", action="store_true", help="print summary.json on stdout, nothing else")
@@ -83,7 +89,8 @@ def run(args) -> int:
                   latency_frames=args.latency_frames, resume_on_reappear=args.resume_on_reappear,
                   map_path=args.map, gain=args.gain, law=args.law, tol_px=args.tol_px,
                   resolution=args.resolution, camera_turn=args.camera_turn, engine=args.engine,
-                  scheduler=args.scheduler, batch=args.batch, progress=progress)
+                  scheduler=args.scheduler, batch=args.batch, progress=progress, plant=args.plant,
+                  batch_loop=not args.one_by_one)
     if args.json:
         json.dump(s, sys.stdout)
         sys.stdout.write("\n")
