@@ -339,7 +339,11 @@ class KinematicPlant:
         """The heads' camera poses ``(o_M_l, o_M_r)``, (B, 4, 4) each."""
         if self._poses is None:
             g = self.geometry
-            self._poses = neck_poses(stereo_poses(self._alpha, g.head, g.E), g.head, self._zeta)
+            if self.batch is None:  # one head: the single products (a batch's numbers, faster)
+                one = neck_poses(stereo_poses(self._alpha[0], g.head, g.E), g.head, float(self._zeta[0]))
+                self._poses = tuple(M[None] for M in one)
+            else:
+                self._poses = neck_poses(stereo_poses(self._alpha, g.head, g.E), g.head, self._zeta)
         return self._poses
 
     def project(self, side: str, P) -> np.ndarray:
