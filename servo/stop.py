@@ -218,13 +218,15 @@ class SettledError:
         """Forget the windows of a batch of ``batch`` episodes (:meth:`update_rows`); the
         attributes become (B,) arrays."""
         width, n = (2 if self.planar else 3), self.frames
-        self._braw, self._bsmooth = np.zeros((batch, 2 * n, width)), np.zeros((batch, 2 * n, width))
+        # time first, (2 frames, B, width): a window is one block whose sums over time run row
+        # after row, as the single window's (frames, width) sums do
+        self._braw, self._bsmooth = np.zeros((2 * n, batch, width)), np.zeros((2 * n, batch, width))
         self._bn = np.zeros(batch, dtype=int)
         self.tolerance_px, self.settled_px, self.frame_tolerance_px = (np.full(batch, np.nan) for _ in range(3))
 
     def keep(self, rows) -> None:
         """Keep only the episodes ``rows`` of a batch."""
-        self._braw, self._bsmooth, self._bn = self._braw[rows], self._bsmooth[rows], self._bn[rows]
+        self._braw, self._bsmooth, self._bn = self._braw[:, rows], self._bsmooth[:, rows], self._bn[rows]
         self.tolerance_px, self.settled_px, self.frame_tolerance_px = (
             a[rows] for a in (self.tolerance_px, self.settled_px, self.frame_tolerance_px))
 
@@ -238,36 +240,36 @@ class SettledError:
         i = self._bn[idx] % n
         r = np.stack(_differences(*np.moveaxis(percept.raw[idx], 1, 0).swapaxes(1, 2), self.planar), -1)
         sm = np.stack(_differences(*np.moveaxis(percept.smooth[idx], 1, 0).swapaxes(1, 2), self.planar), -1)
-        self._braw[idx, i] = self._braw[idx, i + n] = r
-        self._bsmooth[idx, i] = self._bsmooth[idx, i + n] = sm
+        self._braw[i, idx] = self._braw[i + n, idx] = r
+        self._bsmooth[i, idx] = self._bsmooth[i + n, idx] = sm
         self._bn[idx] += 1
         full = idx[self._bn[idx] >= n]
         if not len(full):
             return out
         first = self._bn[full] % n
-        if len(full) == len(rows) and (first == first[0]).all():  # in step: views of one slice
+        if len(full) == len(rows) and (first == first[0]).all():  # in step: one block
             f0 = int(first[0])
-            s, r = self._bsmooth[:, f0:f0 + n], self._braw[:, f0:f0 + n]
-        else:
-            cols = first[:, None] + np.arange(n)
-            s = self._bsmooth[full[:, None], cols]  # (F, n, width), each row's window in time order
-            r = self._braw[full[:, None], cols]
-        ok = np.isfinite(s).all(axis=(1, 2))
-        steps = r[:, 1:] - r[:, :-1]
-        clean = np.isfinite(steps).all(axis=(1, 2))
+            s, r = self._bsmooth[f0:f0 + n], self._braw[f0:f0 + n]
+        else:  # each row's window, time first and contiguous
+            t = first[None, :] + np.arange(n)[:, None]
+            s = np.ascontiguousarray(self._bsmooth[t, full[None, :]])
+            r = np.ascontiguousarray(self._braw[t, full[None, :]])
+        ok = np.isfinite(s).all(axis=(0, 2))
+        steps = r[1:] - r[:-1]  # (n - 1, F, width)
+        clean = np.isfinite(steps).all(axis=(0, 2))
         with np.errstate(invalid="ignore"):
-            sigma = np.std(steps, axis=1) / _SQRT2  # (F, width)
-        for j in np.flatnonzero(ok & ~clean).tolist():  # a window with gaps: the rows it has
-            st = steps[j][np.isfinite(steps[j]).all(axis=1)]
+            sigma = np.std(steps, axis=0) / _SQRT2  # (F, width)
+        for j in np.flatnonzero(ok & ~clean).tolist():  # a window with gaps: the periods it has
+            st = steps[:, j][np.isfinite(steps[:, j]).all(axis=1)]
             sigma[j] = np.std(st, axis=0) / _SQRT2 if len(st) >= 2 else np.nan
         ok &= np.isfinite(sigma).all(-1)
         root_n = math.sqrt(self.frames)
         tol_mean = self.tol_px + self.z * sigma / root_n
-        mean = np.abs(s.mean(axis=1))
+        mean = np.abs(s.mean(axis=0))
         f, k = full[ok], np.flatnonzero(ok)
         self.tolerance_px[f], self.settled_px[f] = tol_mean[k].max(-1), mean[k].max(-1)
         self.frame_tolerance_px[f] = self.tol_px + self.z * sigma[k].max(-1)
-        last = s[k, -1]
+        last = s[-1, k]
         out[f] = ((mean[k] < tol_mean[k]).all(-1)
                   & (np.abs(last) < self.tol_px + self.z * sigma[k]).all(-1))
         return out
