@@ -254,18 +254,19 @@ class SettledError:
             t = first[None, :] + np.arange(n)[:, None]
             s = np.ascontiguousarray(self._bsmooth[t, full[None, :]])
             r = np.ascontiguousarray(self._braw[t, full[None, :]])
-        ok = np.isfinite(s).all(axis=(0, 2))
+        mean = s.mean(axis=0)  # (F, width); NaN where the window has a NaN (features are finite or NaN)
+        ok = np.isfinite(mean).all(-1)
         steps = r[1:] - r[:-1]  # (n - 1, F, width)
-        clean = np.isfinite(steps).all(axis=(0, 2))
         with np.errstate(invalid="ignore"):
-            sigma = np.std(steps, axis=0) / _SQRT2  # (F, width)
+            sigma = np.std(steps, axis=0) / _SQRT2  # (F, width); NaN where a step is
+        clean = np.isfinite(sigma).all(-1)
         for j in np.flatnonzero(ok & ~clean).tolist():  # a window with gaps: the periods it has
             st = steps[:, j][np.isfinite(steps[:, j]).all(axis=1)]
             sigma[j] = np.std(st, axis=0) / _SQRT2 if len(st) >= 2 else np.nan
         ok &= np.isfinite(sigma).all(-1)
         root_n = math.sqrt(self.frames)
         tol_mean = self.tol_px + self.z * sigma / root_n
-        mean = np.abs(s.mean(axis=0))
+        mean = np.abs(mean)
         f, k = full[ok], np.flatnonzero(ok)
         self.tolerance_px[f], self.settled_px[f] = tol_mean[k].max(-1), mean[k].max(-1)
         self.frame_tolerance_px[f] = self.tol_px + self.z * sigma[k].max(-1)
