@@ -419,7 +419,8 @@ class ServoLoop:
     def _log_batch(self, t: float, m: Measurement, p: Percept, cmd: Command) -> dict:
         """Append the period of a batch to the log, one row per running episode (``row``)."""
         raw, smooth = p.raw, p.smooth
-        hand_ok, target_ok = (np.isfinite(raw[:, i]).all(-1) & np.isfinite(smooth[:, i]).all(-1) for i in (0, 1))
+        hand_ok, target_ok = (np.isfinite(raw[:, i]).all(-1) & np.isfinite(smooth[:, i]).all(-1)
+                              for i in (0, 1))
         frame = dict(t=t, joints=m.joints, joint_velocity_cmd=cmd.u, camera_angles=m.camera_angles,
                      neck_angle=self.neck.neck_angle() if self.neck is not None else np.nan,
                      hand_raw=raw[:, 0], hand_smooth=smooth[:, 0], target_raw=raw[:, 1],

@@ -222,7 +222,8 @@ class SettledError:
         # after row, as the single window's (frames, width) sums do
         self._braw, self._bsmooth = np.zeros((2 * n, batch, width)), np.zeros((2 * n, batch, width))
         self._bn = np.zeros(batch, dtype=int)
-        self.tolerance_px, self.settled_px, self.frame_tolerance_px = (np.full(batch, np.nan) for _ in range(3))
+        self.tolerance_px, self.settled_px, self.frame_tolerance_px = (np.full(batch, np.nan)
+                                                                      for _ in range(3))
 
     def keep(self, rows) -> None:
         """Keep only the episodes ``rows`` of a batch."""
@@ -397,7 +398,8 @@ class StopRules:
     def keep(self, rows) -> None:
         """Keep only the episodes ``rows`` of a batch (the others have stopped)."""
         self.convergence.keep(rows)
-        self._first, self._holding_rows, self._ids = self._first[rows], self._holding_rows[rows], self._ids[rows]
+        self._first, self._holding_rows = self._first[rows], self._holding_rows[rows]
+        self._ids = self._ids[rows]
 
     def judge(self, k: int, last: bool, t: float, percept, result) -> Verdict:
         """The verdict of period ``k`` (``last``: the final period of the clock) on its percept

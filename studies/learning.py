@@ -148,7 +148,9 @@ def fixed_map_episodes(m: CalibrationMap, episodes: int, *, seed: int = 0,
                        geometry: Geometry | None = None, max_time_s: float = 20.0,
                        lambda_: float = LAMBDA, vmax: float = 1.0) -> list:
     """The pairs of :func:`learn_episodes` (same ``seed``) servoed with the fixed map ``m``:
-    a list of :class:`lvs.servo.simulate.KinematicRun`, for comparing joint paths."""
+    a list of :class:`lvs.servo.simulate.KinematicRun`, for comparing joint paths. The episodes
+    run as one batch of the loop (each one's run is the one it runs alone); the learning
+    episodes cannot, as each starts from the R the one before it learned."""
     from lvs.servo.laws import LinearVS
     from lvs.servo.task import ServoTask
 
@@ -156,7 +158,14 @@ def fixed_map_episodes(m: CalibrationMap, episodes: int, *, seed: int = 0,
     camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     task = ServoTask(LinearVS(R=m.R[1:, :2], camera=camera, form=m.form), lambda_=lambda_, vmax=vmax,
                      joint_lower=g.joint_lower, joint_upper=g.joint_upper)
-    return [_episode(task, g, camera, a, b, max_time_s) for a, b in random_pairs(episodes, seed)]
+    pairs = random_pairs(episodes, seed)
+    if not len(pairs):
+        return []
+    from lvs.servo.gaze import GazeControl
+    from lvs.servo.simulate import simulate
+    starts, ends = np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
+    return simulate(task, g, starts, forward(ends, g.Lu, g.Lf), camera, gaze=GazeControl(camera),
+                    max_time=max_time_s)
 
 
 def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls", seed: int = 0,

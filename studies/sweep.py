@@ -242,7 +242,8 @@ def _run_batch(ids: Sequence[int], settings: dict) -> list[dict]:
     from lvs.studies.sweep_kinematic import run_kinematic_episodes  # a worker's import
 
     rows = []
-    for i, m in zip(ids, run_kinematic_episodes(ids, settings, settings.get("batch_loop", True)), strict=True):
+    metrics = run_kinematic_episodes(ids, settings, settings.get("batch_loop", True))
+    for i, m in zip(ids, metrics, strict=True):
         row = {"episode": i, "error": ""}
         if "error" in m:
             row.update(converged=False, stop_reason="error", error=m["error"])

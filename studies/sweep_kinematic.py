@@ -13,7 +13,6 @@ episode's part of the batch's log.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Sequence
 from types import SimpleNamespace
@@ -69,7 +68,8 @@ def _run_group(members: list, batched: bool) -> list[dict]:
     camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     starts = np.array([m[1].scenario.start_joints for m in members], dtype=float)
     targets = np.array([m[1].scenario.target for m in members], dtype=float)
-    heads = [head_start(g, forward(s, g.Lu, g.Lf), t, spec.neck) for s, t in zip(starts, targets, strict=True)]
+    heads = [head_start(g, forward(s, g.Lu, g.Lf), t, spec.neck)
+             for s, t in zip(starts, targets, strict=True)]
     alpha, zeta = np.array([a for a, _ in heads]), np.array([z for _, z in heads])
     noise = np.array([m[1].loop.noise_px for m in members])
     seeds = [m[1].loop.seed for m in members]

@@ -27,8 +27,8 @@ REF = np.load(Path(__file__).parent / "data" / "kinematic_reference.npz")
 
 def _same(run, fields: dict, reason: str) -> list[str]:
     """Names of the fields (and the stop reason) where ``run`` differs from ``fields``."""
-    out = [f for f, want in fields.items()
-           if getattr(run, f).shape != want.shape or not np.array_equal(getattr(run, f), want, equal_nan=True)]
+    out = [f for f, want in fields.items() if getattr(run, f).shape != want.shape
+           or not np.array_equal(getattr(run, f), want, equal_nan=True)]
     return out + (["stop_reason"] if run.stop_reason != reason else [])
 
 
@@ -78,3 +78,38 @@ def test_batch_of_64_is_64_single_runs(variant):
         reasons.add(single.stop_reason)
     if not variant:
         assert reasons == {"converged", "timeout"}  # episodes stop at different periods
+
+
+def test_attraction_basin_batched_equals_one_by_one():
+    """The simulated basin of Sec 4 from a coarse start grid: every start's convergence, and
+    whether it stayed in the movable area, the same as a batch and one by one."""
+    from lvs.calibration.design import model_fit
+    from lvs.studies.stability import _simulate_basin, parse_movable
+
+    R = model_fit(G, 2.0).R
+    lower, upper = np.array(G.joint_lower), np.array(G.joint_upper)
+    b1, b2 = np.arange(lower[1], upper[1] + 1e-9, np.radians(20)), np.arange(lower[2], upper[2] + 1e-9,
+                                                                             np.radians(20))
+    starts = np.stack(np.meshgrid([0.0], b1, b2, indexing="ij"), axis=-1).reshape(-1, 3)
+    args = (starts, G, R, np.radians([0.0, 40.0, 80.0]), parse_movable("j2>=30"), 1.5, 1 / 30, 6.0)
+    batched, single = _simulate_basin(*args, batch=True), _simulate_basin(*args, batch=False)
+    assert np.array_equal(batched[0], single[0]) and np.array_equal(batched[1], single[1])
+    assert 0 < batched[0].sum() < len(starts)  # some starts converge within 6 s, some do not
+
+
+def test_kinematic_sweep_batched_rows_equal_one_by_one(tmp_path):
+    """lvs sweep --plant kinematic: the rows of a batch (pairs and noise drawn per episode)
+    equal those of each episode run alone but for the timing columns, and converged episodes
+    end near the target (the plant's ground truth): within 1 mm plus 10 mm per pixel of the
+    episode's feature noise (no smoother between the noisy centres and the law)."""
+    from lvs.studies.sweep import TIMING_COLUMNS, load_table, run_sweep
+
+    kw = dict(episodes=12, workers=1, vary=("pair", "noise"), plant="kinematic", max_time_s=8.0)
+    run_sweep(tmp_path / "a", **kw)
+    run_sweep(tmp_path / "b", batch_loop=False, **kw)
+    a, b = (load_table(tmp_path / x / "episodes.csv") for x in "ab")
+    strip = [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in a + b]
+    assert strip[:12] == strip[12:]
+    assert all(float(r["final_error_mm"]) < 1.0 + 10 * float(r["noise_px"])
+               for r in a if r["converged"] == "1")
+    assert sum(r["converged"] == "1" for r in a) >= 6
