@@ -241,17 +241,20 @@ def _run_batch(ids: Sequence[int], settings: dict) -> list[dict]:
         return [_run_one(i, settings) for i in ids]
     from lvs.studies.sweep_kinematic import run_kinematic_episodes  # a worker's import
 
-    rows = []
-    metrics = run_kinematic_episodes(ids, settings, settings.get("batch_loop", True))
-    for i, m in zip(ids, metrics, strict=True):
-        row = {"episode": i, "error": ""}
-        if "error" in m:
-            row.update(converged=False, stop_reason="error", error=m["error"])
-        else:
-            row.update(_row_head(m["spec"], m["params"], settings), render="kinematic", supersample=None)
-            row.update({k: m.get(k) for k in COLUMNS if k in m})
-        rows.append({k: _fmt(row.get(k)) for k in COLUMNS})
-    return rows
+    rows, ready = {}, []
+    for i in ids:
+        rows[i] = {"episode": i, "error": ""}
+        try:
+            spec, p = episode_spec(i, settings)
+            rows[i].update(_row_head(spec, p, settings), render="kinematic", supersample=None)
+            ready.append((i, spec, p))
+        except Exception as exc:  # one bad episode is a row, not the end of the sweep
+            rows[i].update(converged=False, stop_reason="error",
+                           error=" ".join(str(exc).split())[:300] or type(exc).__name__)
+    for (i, _, _), m in zip(ready, run_kinematic_episodes(ready, settings.get("batch_loop", True)),
+                            strict=True):
+        rows[i].update({k: m.get(k) for k in COLUMNS if k in m})
+    return [{k: _fmt(rows[i].get(k)) for k in COLUMNS} for i in ids]
 
 
 def load_table(path: str | Path) -> list[dict]:

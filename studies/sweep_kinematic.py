@@ -36,28 +36,20 @@ _FIELDS = ("t", "joint_velocity_cmd", "hand_raw", "hand_smooth", "target_raw", "
            "truth_joints", "truth_hand", "truth_target", "truth_hand_px", "truth_target_px")
 
 
-def run_kinematic_episodes(ids: Sequence[int], settings: dict, batch: bool = True) -> list[dict]:
-    """Metrics of the sweep's episodes ``ids`` on the kinematic plant, one dict each (in the
-    order of ``ids``): the keys of :func:`lvs.servo.episode.episode_metrics` and ``spec``,
-    ``params`` (:func:`lvs.studies.sweep.episode_spec`'s), or ``error`` for an episode that
-    could not run."""
-    from lvs.studies.sweep import episode_spec  # the sweep imports this module for its tasks
-
+def run_kinematic_episodes(episodes: Sequence[tuple], batch: bool = True) -> list[dict]:
+    """Metrics of a sweep's episodes on the kinematic plant: ``episodes`` are ``(id, spec,
+    params)`` (:func:`lvs.studies.sweep.episode_spec`'s); one dict each, in their order, the
+    keys of :func:`lvs.servo.episode.episode_metrics`."""
     out: dict[int, dict] = {}
     groups: dict[tuple, list] = {}
-    for i in ids:
-        try:
-            spec, p = episode_spec(i, settings)
-        except Exception as exc:  # one bad episode is a row, not the end of the task
-            out[i] = {"error": " ".join(str(exc).split())[:300] or type(exc).__name__}
-            continue
+    for i, spec, p in episodes:
         key = (spec.law, tuple(p["miscalibrate"]), p["camera_turn"], spec.scenario.planar)
         groups.setdefault(key, []).append((i, spec, p))
     for members in groups.values():
         for part in ([members] if batch else [[m] for m in members]):
-            for (i, spec, p), metrics in zip(part, _run_group(part, batched=batch), strict=True):
-                out[i] = {**metrics, "spec": spec, "params": p}
-    return [out[i] for i in ids]
+            for (i, _, _), metrics in zip(part, _run_group(part, batched=batch), strict=True):
+                out[i] = metrics
+    return [out[i] for i, _, _ in episodes]
 
 
 def _run_group(members: list, batched: bool) -> list[dict]:
