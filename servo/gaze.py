@@ -28,7 +28,7 @@ from lvs.model.camera import CameraParameters
 from lvs.servo.laws import normalised
 from lvs.servo.task import Measurement, saturate, saturate_rows
 
-__all__ = ["GazeControl", "GazeOff", "NeckGaze", "CameraTurn"]
+__all__ = ["GazeControl", "GazeOff", "NeckGaze", "CameraTurn", "CameraTurns"]
 
 
 class GazeControl:
@@ -189,3 +189,23 @@ class CameraTurn:
         """Time derivative of :meth:`angles` [rad/s], shape (3,)."""
         w = 2 * math.pi * self.freq_hz
         return math.radians(self.amp_deg) * w * math.cos(w * t) * self._signs
+
+
+class CameraTurns:
+    """A batch's pan disturbances, one :class:`CameraTurn` or None (no turn) per episode:
+    :meth:`rates` (B, 3), each row the single turn's numbers (math's ``radians``, np.cos equal
+    to math's)."""
+
+    def __init__(self, turns) -> None:
+        self._k = np.array([math.radians(c.amp_deg) * (2 * math.pi * c.freq_hz) if c else 0.0
+                            for c in turns])
+        self._w = np.array([2 * math.pi * c.freq_hz if c else 0.0 for c in turns])
+        self._signs = np.array([c._signs if c else np.zeros(3) for c in turns])
+
+    def rates(self, t: float) -> np.ndarray:
+        """:meth:`CameraTurn.rates` of every episode at time t [rad/s], (B, 3)."""
+        return (self._k * np.cos(self._w * t))[:, None] * self._signs
+
+    def keep(self, rows) -> None:
+        """Keep only the episodes ``rows`` of the batch."""
+        self._k, self._w, self._signs = self._k[rows], self._w[rows], self._signs[rows]

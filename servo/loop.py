@@ -352,7 +352,7 @@ class ServoLoop:
                                   stop_frame=k, stop_time_s=round(k * dt, 6))
         rows = ~halt
         self._ids = self._ids[rows]
-        for block in (self.plant, self.supervisor, self.task.law, self.perception):
+        for block in (self.plant, self.supervisor, self.task.law, self.perception, self.turn):
             if hasattr(block, "keep"):
                 block.keep(rows)
         for i, d in enumerate(delay):

@@ -25,7 +25,7 @@ from lvs.plant.kinematic import KinematicPlant, head_start
 from lvs.runtime.log import MemoryLog
 from lvs.runtime.perception import PointPerception
 from lvs.servo.episode import build_law, episode_metrics
-from lvs.servo.gaze import GazeControl, GazeOff, NeckGaze
+from lvs.servo.gaze import CameraTurns, GazeControl, GazeOff, NeckGaze
 from lvs.servo.loop import ServoLoop
 from lvs.servo.task import ServoTask
 
@@ -43,7 +43,7 @@ def run_kinematic_episodes(episodes: Sequence[tuple], batch: bool = True) -> lis
     out: dict[int, dict] = {}
     groups: dict[tuple, list] = {}
     for i, spec, p in episodes:
-        key = (spec.law, tuple(p["miscalibrate"]), p["camera_turn"], spec.scenario.planar)
+        key = (spec.law, tuple(p["miscalibrate"]), spec.scenario.planar)
         groups.setdefault(key, []).append((i, spec, p))
     for members in groups.values():
         for part in ([members] if batch else [[m] for m in members]):
@@ -78,7 +78,9 @@ def _run_group(members: list, batched: bool) -> list[dict]:
     config = dataclasses.replace(spec.loop, planar=spec.scenario.planar, noise_px=0.0)
     log = MemoryLog(fields=_FIELDS)
     t0 = time.perf_counter()
-    loop = ServoLoop(plant, PointPerception(), task, gaze, config, log, turn=spec.camera_turn)
+    turns = [m[1].camera_turn for m in members]
+    turn = turns[0] if not batched else CameraTurns(turns) if any(turns) else None
+    loop = ServoLoop(plant, PointPerception(), task, gaze, config, log, turn=turn)
     outcomes = loop.run()
     wall = time.perf_counter() - t0
     if not batched:
