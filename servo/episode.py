@@ -33,7 +33,6 @@ from lvs.plant.interface import HandEyePlant
 from lvs.plant.kinematic import head_start
 from lvs.plant.pacing import Paced
 from lvs.plant.sim import HandEyeSim
-from lvs.runtime import compiles
 from lvs.runtime.faults import FeatureCorruption
 from lvs.runtime.log import RunLogWriter, load_log
 from lvs.runtime.perception import StereoPerception
@@ -306,7 +305,6 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
         tmp = tempfile.TemporaryDirectory(prefix="lvs-")
         out_dir = tmp.name
     Path(out_dir).mkdir(parents=True, exist_ok=True)
-    compiling = compiles.start()  # a first run: the tracker's kernels while PyBullet loads
     try:
         with contextlib.ExitStack() as stack:
             if plant is None:
@@ -328,7 +326,6 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                     alpha = plant.camera_angles()
                     return None if alpha is None else (alpha, head, E)
 
-                compiling.wait()
                 eyes = StereoPerception(READOUTS[spec.render](spec.supersample),
                                         StereoTracker(camera, window_factor=spec.window_factor),
                                         corrupt=FeatureCorruption(spec.loop.noise_px, spec.faults,
@@ -345,7 +342,6 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                         observer.close()
             run_log = load_log(str(Path(out_dir) / "run.npz"))
     finally:
-        compiling.wait()
         if tmp is not None:
             tmp.cleanup()
     metrics = episode_metrics(run_log, outcome, spec, loop.rules.convergence)

@@ -39,8 +39,6 @@ not called as a helper (docs/decisions.md, Vision).
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 from numba import njit
 from numba import types as nt
@@ -927,21 +925,11 @@ _KERNELS = {name: globals()[name] for name in SIGNATURES}
 _warm = False
 
 
-def warm_up(names=None) -> None:
-    """Compile or load every kernel of :data:`SIGNATURES` now (once a process); ``names``: only
-    those (a child process of :mod:`lvs.runtime.compiles` filling the cache)."""
+def warm_up() -> None:
+    """Compile or load every kernel of :data:`SIGNATURES` now (once a process)."""
     global _warm
     if not _warm:
         for name, sigs in SIGNATURES.items():
-            if names is None or name in names:
-                for sig in sigs:
-                    _KERNELS[name].compile(sig)
-        _warm = names is None
-
-
-def cached() -> bool:
-    """Every kernel of :data:`SIGNATURES` has an index in numba's cache (wherever numba keeps
-    it: ``NUMBA_CACHE_DIR``, the ``__pycache__`` beside this module, or the user's cache when
-    that is read-only), so :func:`warm_up` will load rather than compile (unless the index is
-    stale)."""
-    return all(os.path.exists(_KERNELS[name]._cache._cache_file._index_path) for name in SIGNATURES)
+            for sig in sigs:
+                _KERNELS[name].compile(sig)
+        _warm = True
