@@ -180,7 +180,7 @@ class Supervisor:
     def reset(self, batch: int | None = None) -> None:
         """Start of a run (``batch``: of B episodes): the rules' state, and no command measured
         yet."""
-        self.rules.reset(batch)
+        self.rules.reset() if batch is None else self.rules.reset(batch)
         self.batch = batch
         self._held = ((np.zeros(3), np.zeros(3), 0.0) if batch is None
                       else (np.zeros((batch, 3)), np.zeros((batch, 3)), np.zeros(batch)))

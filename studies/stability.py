@@ -310,6 +310,15 @@ def _basin_episodes(starts: np.ndarray, geometry: Geometry, R: np.ndarray, targe
     return np.array([o.stop_reason == "converged" for o in out]), log.episodes("truth_joints", len(starts))
 
 
+def _basin_episode(start: np.ndarray, geometry: Geometry, R: np.ndarray, target: np.ndarray,
+                   lambda_: float, dt: float, max_time: float, tol_px: float) -> tuple[bool, np.ndarray]:
+    """One start (3,) of the simulated basin, a batch of one of :func:`_basin_episodes`:
+    (converged, the joint path (N, 3) [rad])."""
+    conv, paths = _basin_episodes(np.asarray(start, dtype=float)[None], geometry, R, target, lambda_,
+                                  dt, max_time, tol_px)
+    return bool(conv[0]), paths[0]
+
+
 def _simulate_basin(starts: np.ndarray, geometry: Geometry, R: np.ndarray, j_d: np.ndarray,
                     movable: list[Constraint], lambda_: float, dt: float, max_time: float,
                     tol_px: float = BASIN_TOL_PX, batch: bool = True) -> tuple[np.ndarray, np.ndarray]:
