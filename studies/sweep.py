@@ -356,7 +356,7 @@ def batch_size(episodes: int, workers: int, task_overhead_s: float = 0.03, episo
     return max(1, min(need, episodes // (4 * max(1, workers)) or 1))
 
 
-def _kinematic_batch(episodes: int, workers: int, most: int = 500) -> int:
+def _kinematic_batch(episodes: int, workers: int, most: int = 2500) -> int:
     """Episodes per task on the kinematic plant: each task one batch of the loop, several tasks
     per worker, at most ``most`` episodes (the batch's log in memory)."""
     return max(1, min(most, math.ceil(episodes / (4 * max(1, workers)))))
