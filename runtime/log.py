@@ -537,11 +537,13 @@ class MemoryLog:
     def episodes(self, name: str, n: int | None = None) -> list[np.ndarray]:
         """A batch's field per episode: ``[episode 0's (frames_0, ...), ...]`` (``n``: the
         number of episodes, default one past the largest row)."""
-        rows = np.concatenate(self.rows)
+        if getattr(self, "_order", (None,))[0] != (len(self.rows), n):  # one sort for every field
+            rows = np.concatenate(self.rows)
+            m = int(rows.max()) + 1 if n is None else n
+            self._order = ((len(self.rows), n), np.argsort(rows, kind="stable"),
+                           np.cumsum(np.bincount(rows, minlength=m))[:-1])
+        _, order, splits = self._order
         values = [np.broadcast_to(np.asarray(v, dtype=float), (len(r),) + np.shape(v)[1:])
                   if np.ndim(v) == 0 or np.shape(v)[0] != len(r) else np.asarray(v, dtype=float)
                   for v, r in zip(self.frames[name], self.rows, strict=True)]
-        values = np.concatenate(values)
-        order = np.argsort(rows, kind="stable")
-        n = int(rows.max()) + 1 if n is None else n
-        return np.split(values[order], np.cumsum(np.bincount(rows, minlength=n))[:-1])
+        return np.split(np.concatenate(values)[order], splits)
