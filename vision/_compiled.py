@@ -42,6 +42,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 from numba import types as nt
+from numba.np.linalg import F_INT_nptype, _LAPACK
 
 __all__ = ["SIGNATURES", "warm_up", "edge_median", "search", "components", "blob_weights", "ray_profiles",
            "fit_conic", "robust_conic", "cone_axis", "sphere_center", "pole_center", "ring_edges",
@@ -126,7 +127,7 @@ def blob_weights(s, r2, lab, group, others, level, foreign_r2):  # pragma: no co
                 vals[n] = s[i, j]
                 n += 1
     if n >= 5:
-        med = np.float64(np.sort(vals[:n])[n // 2])
+        med = np.float64(_sorted_at(vals[:n], n // 2))
         if med > 0.2:
             level = med
     scale = np.float32(1.0 / level)
@@ -257,9 +258,48 @@ def ray_profiles(w, foreign, cu, cv, ray_u, ray_v, step, grid32):  # pragma: no 
 
 @njit(cache=True, nogil=True)
 def _median_of(a):  # pragma: no cover (compiled)
-    s = np.sort(a)
-    n = len(s)
-    return 0.5 * (s[(n - 1) // 2] + s[n // 2])
+    """``np.median`` of ``a`` as ``0.5 * (s[(n - 1) // 2] + s[n // 2])`` of ``s = np.sort(a)``, by
+    selection (:func:`_sorted_at`, which reorders ``a``)."""
+    n = len(a)
+    return 0.5 * (_sorted_at(a, (n - 1) // 2) + _sorted_at(a, n // 2))
+
+
+@njit(cache=True, nogil=True)
+def _same(a, b):  # pragma: no cover (compiled)
+    """``np.all(a == b)`` of two masks of one length, as a loop (no broadcasting to compile)."""
+    for i in range(len(a)):
+        if a[i] != b[i]:
+            return False
+    return True
+
+
+_xgesv = _LAPACK().numba_xgesv(nt.float64)  # the LAPACK dgesv numba's np.linalg.solve calls
+_KIND_D = ord("d")
+
+
+@njit(cache=True, nogil=True)
+def _solve(A, B):  # pragma: no cover (compiled)
+    """``np.linalg.solve(A, B)`` of float64 A (n, n) and B (n, k): the same dgesv call on the same
+    Fortran-ordered copies as numba's, so the same numbers, without compiling numba's shape
+    messages. Raises LinAlgError where numba's would (non-finite or singular A)."""
+    n, nrhs = A.shape[0], B.shape[1]
+    for i in range(n):
+        for j in range(n):
+            if not np.isfinite(A[i, j]):
+                raise np.linalg.LinAlgError("Array must not contain infs or NaNs.")
+        for j in range(nrhs):
+            if not np.isfinite(B[i, j]):
+                raise np.linalg.LinAlgError("Array must not contain infs or NaNs.")
+    acpy = np.asfortranarray(A)
+    bcpy = np.empty((nrhs, n)).T
+    for i in range(n):
+        for j in range(nrhs):
+            bcpy[i, j] = B[i, j]
+    ipiv = np.empty(n, F_INT_nptype)
+    r = _xgesv(_KIND_D, n, nrhs, acpy.ctypes, n, ipiv.ctypes, bcpy.ctypes, n)
+    if r != 0:
+        raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
+    return bcpy
 
 
 @njit(cache=True, nogil=True)
@@ -299,7 +339,7 @@ def fit_conic(P, keep):  # pragma: no cover (compiled)
             for b in range(6):
                 S[a, b] += d[a] * d[b]
     S1, S2, S3 = S[:3, :3].copy(), S[:3, 3:].copy(), S[3:, 3:].copy()
-    T = -np.linalg.solve(S3, S2.T)  # linear terms = T @ quadratic terms
+    T = -_solve(S3, S2.T)  # linear terms = T @ quadratic terms
     M = S1 + np.ascontiguousarray(S2) @ np.ascontiguousarray(T)  # reduced scatter: positive definite
     # for points off any one conic
     L = np.zeros((3, 3))
@@ -360,7 +400,7 @@ def robust_conic(P):  # pragma: no cover (compiled)
             r[i] = abs((g0 * x + g1 * y + g2) / max(2 * np.hypot(g0, g1), 1e-12))
         tol = max(3 * 1.4826 * _median_of(r[keep]), 0.05)
         new = r < tol
-        if new.sum() < 6 or np.all(new == keep):
+        if new.sum() < 6 or _same(new, keep):
             break
         keep = new
         ok, C = fit_conic(P, keep)
@@ -380,7 +420,9 @@ def cone_axis(P, K, Kinv):  # pragma: no cover (compiled)
     for i in range(n):
         for a in range(3):
             X[i, a] = P[i, 0] * Kinv[a, 0] + P[i, 1] * Kinv[a, 1] + Kinv[a, 2]
-        X[i] /= np.sqrt(X[i, 0] ** 2 + X[i, 1] ** 2 + X[i, 2] ** 2)
+        norm = np.sqrt(X[i, 0] ** 2 + X[i, 1] ** 2 + X[i, 2] ** 2)
+        for a in range(3):  # X[i] /= norm, without an in-place array expression's shape check
+            X[i, a] /= norm
     keep = np.ones(n, np.bool_)
     ax = np.zeros(3)
     r = np.empty(n)
@@ -396,7 +438,7 @@ def cone_axis(P, K, Kinv):  # pragma: no cover (compiled)
             r[i] = abs((X[i, 0] - m[0]) * ax[0] + (X[i, 1] - m[1]) * ax[1] + (X[i, 2] - m[2]) * ax[2])
         tol = max(3 * 1.4826 * _median_of(r[keep]), 1e-5)
         new = r < tol
-        if new.sum() < 8 or np.all(new == keep):
+        if new.sum() < 8 or _same(new, keep):
             break
         keep = new
     if not ax[2] > 0:
@@ -483,7 +525,10 @@ def ring_conics(w, ring, ou, ov, box_var):  # pragma: no cover (compiled)
     inner = np.zeros((3, 3))
     if ring[0, 0]:
         return 1, outer, inner
-    region = np.where(ring, np.uint8(0), np.uint8(2))
+    region = np.empty((hh, wd), np.uint8)  # np.where(ring, 0, 2), as a loop (no broadcasting)
+    for i in range(hh):
+        for j in range(wd):
+            region[i, j] = 0 if ring[i, j] else 2
     stack = np.empty((hh * wd, 2), np.int64)  # flood fill from the corner, 4-connected
     region[0, 0] = 1
     stack[0, 0], stack[0, 1] = 0, 0
@@ -591,8 +636,7 @@ def ring_pole(wts, comp, foreign, ou, ov, cu, cv, l0, l1, l2, tol_px, tol_binary
 def edge_median(p):  # pragma: no cover (compiled)
     """Per-channel median (``np.partition``'s upper median) of every other pixel of the window's
     outermost rows and columns: the background estimate of :mod:`lvs.vision.segment`. The k-th
-    smallest value by selection (:func:`_kth_smallest`; ``np.sort`` where a NaN is present,
-    which it orders last): the same value as sorting."""
+    smallest value by selection (:func:`_sorted_at`): the same value as sorting."""
     h, wd = p.shape[0], p.shape[1]
     n = 2 * ((wd + 1) // 2) + 2 * ((h + 1) // 2)
     b = np.empty(3, np.float32)
@@ -607,12 +651,23 @@ def edge_median(p):  # pragma: no cover (compiled)
             e[k] = p[i, 0, ch]
             e[k + 1] = p[i, wd - 1, ch]
             k += 2
-        nan = False
-        for q in range(n):
-            if np.isnan(e[q]):
-                nan = True
-        b[ch] = np.sort(e)[n // 2] if nan else _kth_smallest(e, n // 2)
+        b[ch] = _sorted_at(e, n // 2)
     return b
+
+
+@njit(cache=True, nogil=True)
+def _sorted_at(e, k):  # pragma: no cover (compiled)
+    """``np.sort(e)[k]`` (NaNs ordered last, as numpy orders them) by selection: the non-NaN
+    values moved to the front of ``e``, which it reorders, then :func:`_kth_smallest` of them.
+    The same value as sorting, without compiling a sort."""
+    m = 0
+    for q in range(len(e)):
+        if not np.isnan(e[q]):
+            e[m] = e[q]
+            m += 1
+    if k >= m:
+        return np.nan
+    return _kth_smallest(e[:m], k)
 
 
 @njit(cache=True, nogil=True)
@@ -693,7 +748,14 @@ def components(mask):  # pragma: no cover (compiled)
             if lab[i, j] > 0:
                 r = root[lab[i, j]]
                 key[r] = min(key[r], (i // 2) * (wd + 1) + j // 2)
-    order = roots[:m][np.argsort(key[roots[:m]], kind="mergesort")]
+    order = roots[:m].copy()  # roots by key, stably (np.argsort's mergesort order): insertion
+    for a in range(1, m):  # sort, nearly sorted already (labels are given in raster order)
+        x = order[a]
+        c = a - 1
+        while c >= 0 and key[order[c]] > key[x]:
+            order[c + 1] = order[c]
+            c -= 1
+        order[c + 1] = x
     final = np.zeros(n + 1, np.int32)
     for k in range(m):
         final[order[k]] = k + 1
