@@ -44,6 +44,7 @@ from lvs.servo.metrics import hand_path_length_mm, joint_path_deviation_deg
 from lvs.servo.scenarios import Scenario
 from lvs.servo.stop import image_error_px
 from lvs.servo.task import LAMBDA, ServoTask
+from lvs.vision._compiled import compile_ahead
 from lvs.vision.stereo import StereoTracker
 
 __all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS"]
@@ -308,6 +309,7 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
     try:
         with contextlib.ExitStack() as stack:
             if plant is None:
+                compile_ahead()  # a first run: half the tracker's kernels compiled beside the simulator
                 plant = stack.enter_context(HandEyeSim(g, renderer=spec.renderer, seed=spec.loop.seed))
                 start_hand = forward(spec.scenario.start_joints, g.Lu, g.Lf)
                 alpha0, zeta0 = head_start(g, start_hand, spec.scenario.target, spec.neck)

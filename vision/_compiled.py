@@ -39,14 +39,18 @@ not called as a helper (docs/decisions.md, Vision).
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 from numba import njit
 from numba import types as nt
-from numba.np.linalg import F_INT_nptype, _LAPACK
+from numba.np.linalg import _LAPACK, F_INT_nptype
 
-__all__ = ["SIGNATURES", "warm_up", "edge_median", "search", "components", "blob_weights", "ray_profiles",
-           "fit_conic", "robust_conic", "cone_axis", "sphere_center", "pole_center", "ring_edges",
-           "ring_conics", "ring_pole", "track_blob"]
+__all__ = ["SIGNATURES", "AHEAD", "warm_up", "compile_ahead", "edge_median", "search", "components",
+           "blob_weights", "ray_profiles", "fit_conic", "robust_conic", "cone_axis", "sphere_center",
+           "pole_center", "ring_edges", "ring_conics", "ring_pole", "track_blob"]
 
 
 @njit(cache=True, nogil=True)
@@ -665,6 +669,8 @@ def _sorted_at(e, k):  # pragma: no cover (compiled)
         if not np.isnan(e[q]):
             e[m] = e[q]
             m += 1
+    for q in range(m, len(e)):  # the NaNs after them: e stays a reordering of its values
+        e[q] = np.nan
     if k >= m:
         return np.nan
     return _kth_smallest(e[:m], k)
@@ -984,14 +990,60 @@ SIGNATURES = {
 }
 
 _KERNELS = {name: globals()[name] for name in SIGNATURES}
+#: The ring's kernels, which share no compiled callee with the others but the medians: what
+#: :func:`compile_ahead` hands to a second process (about half of the compile).
+AHEAD = ("robust_conic", "ray_profiles", "ring_edges", "ring_conics", "ring_pole")
 _warm = False
+_ahead: subprocess.Popen | None = None
+
+
+def _compile(names) -> None:
+    """Compile or load the kernels ``names`` for their :data:`SIGNATURES`."""
+    for name in names:
+        for sig in SIGNATURES[name]:
+            _KERNELS[name].compile(sig)
+
+
+def _cached(name: str) -> bool:
+    """Whether numba's cache holds an index for kernel ``name`` (a stale one counts: it is then
+    compiled here, as without :func:`compile_ahead`)."""
+    try:
+        return os.path.exists(_KERNELS[name]._cache._cache_file._index_path)
+    except AttributeError:  # another numba's cache layout: say cached, compile here
+        return True
+
+
+def compile_ahead() -> None:
+    """On a first run (no cached :data:`AHEAD` kernel), start a child process that compiles the
+    :data:`AHEAD` kernels into numba's cache while this one goes on (loading the simulator,
+    compiling the others); :func:`warm_up` waits for it and then loads them. Nothing when they
+    are cached. The child compiles the same module (this package's folder first on its path,
+    numba's cache settings inherited)."""
+    global _ahead
+    if _ahead is not None or _warm or all(_cached(n) for n in AHEAD):
+        return
+    root = os.path.dirname(os.path.abspath(sys.modules["lvs"].__path__[0]))  # the folder holding lvs/
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])])}
+    code = f"from lvs.vision import _compiled; _compiled._compile({AHEAD!r})"
+    try:
+        _ahead = subprocess.Popen([sys.executable, "-c", code], env=env, stdin=subprocess.DEVNULL,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:  # no child: warm_up compiles everything here
+        _ahead = None
 
 
 def warm_up() -> None:
-    """Compile or load every kernel of :data:`SIGNATURES` now (once a process)."""
-    global _warm
+    """Compile or load every kernel of :data:`SIGNATURES` now (once a process): the others
+    first, then (after :func:`compile_ahead`'s child, if one runs, has filled the cache) the
+    :data:`AHEAD` ones."""
+    global _warm, _ahead
     if not _warm:
-        for name, sigs in SIGNATURES.items():
-            for sig in sigs:
-                _KERNELS[name].compile(sig)
+        _compile([n for n in SIGNATURES if n not in AHEAD])
+        if _ahead is not None:
+            try:
+                _ahead.wait(timeout=600)
+            except subprocess.TimeoutExpired:
+                _ahead.kill()
+            _ahead = None
+        _compile(AHEAD)
         _warm = True
