@@ -32,6 +32,14 @@ or loads from that cache every kernel for the argument types the tracker passes 
 loop, where a paced run would miss a deadline (the ring-edge fit is first called at the first
 occlusion, seconds into a run). The rays' bilinear sampling is written out where it is used,
 not called as a helper (docs/decisions.md, Vision).
+
+A first run compiles them all; what numba would compile beyond the kernels' own loops is kept
+out (docs/decisions.md, Issue 30, second engineer): medians by selection (:func:`_sorted_at`)
+instead of ``np.sort``, the components ordered by an insertion sort instead of
+``np.argsort``, loops instead of ``np.where`` and of array expressions whose shape checks
+compile error messages, and :func:`_solve`, numba's own dgesv call without its messages; the
+numbers stay the same. :func:`compile_ahead` (called before the simulator loads) compiles the
+ring's kernels (:data:`AHEAD`) in a child process meanwhile.
 """
 # lvs: long module -- numba kernels that call each other compiled, kept in one module: numba's
 # cache (cache=True) is invalidated only by a change to the kernel's own file, so a kernel calling
