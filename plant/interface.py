@@ -11,10 +11,19 @@ calls :meth:`HandEyePlant.step_frame`, which returns at the start of the next pe
 positions, their exact projections and the true angles. The loop logs them for evaluation
 when ``isinstance(plant, GroundTruth)``, and runs without them otherwise (NaN in the log).
 
-Implementations here: :class:`lvs.plant.sim.HandEyeSim` (PyBullet, rendered images) and
-:class:`lvs.plant.kinematic.KinematicPlant` (no rendering: its cameras report the marker
+Implementations in the package: :class:`lvs.plant.sim.HandEyeSim` (PyBullet, rendered images)
+and :class:`lvs.plant.kinematic.KinematicPlant` (no rendering: its cameras report the marker
 centres, eq (1)-(4)); :class:`lvs.plant.pacing.Paced` wraps any plant to run at wall-clock rate.
-Both protocols are ``runtime_checkable``: ``isinstance`` checks that the methods exist.
+``examples/opencv_plant.py`` is one written outside the package (OpenCV drawings). The
+protocols are ``runtime_checkable``: ``isinstance`` checks that the methods exist.
+
+What a plant may declare about itself (read with :func:`capabilities_of`; absent means the
+default): ``camera_capabilities`` (:class:`CameraCapabilities`: windows or full frames only,
+supersampled or plain pixels, images or marker centres, channels), ``geometry`` (its
+:class:`lvs.model.geometry.Geometry`: arm, head, joint limits, image size) and ``markers``
+(:class:`lvs.model.markers.Markers`, what its cameras see). Whatever it declares is what a run
+uses; a run whose options contradict it is refused before its first period
+(:func:`lvs.servo.episode.run_episode`).
 
 :class:`NeckPlant` is optional too: a head whose base turns about the vertical axis through
 the baseline's centre (the paper's Fig 1, neck angle zeta) adds a neck encoder and a neck
@@ -37,7 +46,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Frame", "HandEyePlant", "NeckPlant", "GroundTruth", "RENDER_CLOCK", "clocked", "stereo_px",
+__all__ = ["Frame", "CameraCapabilities", "DEFAULT_CAPABILITIES", "capabilities_of",
+           "HandEyePlant", "NeckPlant", "GroundTruth", "RENDER_CLOCK", "clocked", "stereo_px",
            "rate_within", "rate_within_limits", "clip_number"]
 
 #: Rendering done in this process so far by simulated cameras: calls, wall and CPU seconds
@@ -66,11 +76,15 @@ class Frame:
     ----------
     t : float
         Capture time on the plant's clock [s] (:attr:`HandEyePlant.time` when exposed).
-    image : ndarray, shape (h, w, 3), or None
-        RGB 0..255 (uint8, or float32 for a supersampled window); None for a camera that
-        reports marker centres only (``points``).
+    image : ndarray, shape (h, w, 3) or (h, w), or None
+        RGB 0..255 as uint8 or float32 (a supersampled window), shape (h, w, 3); one channel
+        (h, w) for grey-level markers; None for a camera that reports marker centres only
+        (``points``).
     origin : (int, int)
         ``(u0, v0)`` of the image's top-left pixel in the full image ((0, 0) for a full frame).
+        A camera may return another window than the one asked for (its windows start on an
+        8-px boundary; a window clipped at the image border): ``origin`` and the image's shape
+        say which pixels it holds, and that is what perception uses.
     points : mapping marker -> (u, v) [px], or None
         Marker centres as a smart camera (an LED tracker, the kinematic model) reports them:
         ``{"hand": (u, v), "target": (u, v)}``, NaN where the marker is not seen.
@@ -80,6 +94,40 @@ class Frame:
     image: np.ndarray | None = None
     origin: tuple[int, int] = (0, 0)
     points: Mapping[str, tuple[float, float]] | None = None
+
+
+@dataclass(frozen=True)
+class CameraCapabilities:
+    """What a plant's cameras can do (a plant's optional ``camera_capabilities``).
+
+    Attributes
+    ----------
+    windows : bool
+        The camera reads a window ``(u0, v0, w, h)`` (a region of interest); False: full frames
+        only, and perception reads full frames.
+    supersample : bool
+        The camera honours ``k`` (a simulated camera integrating ``k x k`` samples a pixel);
+        False: plain pixels (``k`` ignored), and perception asks for ``k = 1``.
+    images : bool
+        False for a smart camera that reports marker centres only (:attr:`Frame.points`).
+    channels : {3, 1}
+        RGB, or one grey channel (grey-level markers).
+    """
+
+    windows: bool = True
+    supersample: bool = True
+    images: bool = True
+    channels: int = 3
+
+
+#: What a plant that declares nothing is assumed to have (the simulator's cameras).
+DEFAULT_CAPABILITIES = CameraCapabilities()
+
+
+def capabilities_of(plant) -> CameraCapabilities:
+    """The plant's :class:`CameraCapabilities` (``plant.camera_capabilities``, else the default)."""
+    caps = getattr(plant, "camera_capabilities", None)
+    return caps if isinstance(caps, CameraCapabilities) else DEFAULT_CAPABILITIES
 
 
 @runtime_checkable
@@ -94,6 +142,9 @@ class HandEyePlant(Protocol):
         Plant clock at the current period [s] (0 at the start of an episode).
     image_size : (int, int)
         ``(width, height)`` of each camera's full image [px].
+
+    Optional (see module): ``camera_capabilities`` (:class:`CameraCapabilities`), ``geometry``
+    (:class:`lvs.model.geometry.Geometry`), ``markers`` (:class:`lvs.model.markers.Markers`).
     """
 
     FRAME_DT: float

@@ -25,7 +25,7 @@ from lvs.model.camera import CameraParameters, project, stereo_poses, to_camera
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
 from lvs.model.neck import binocular_from_point_neck, neck_rotation
-from lvs.plant.interface import Frame, rate_within_limits
+from lvs.plant.interface import CameraCapabilities, Frame, rate_within_limits
 
 __all__ = ["model_features_px", "fixation_angles", "gaze_angles", "head_start", "neck_poses",
            "PinholeCameras", "AngularCameras", "KinematicPlant"]
@@ -157,6 +157,9 @@ class KinematicPlant:
     cameras : PinholeCameras or AngularCameras
         What the cameras report (default :class:`PinholeCameras`).
     """
+
+    #: Its cameras report marker centres, no images.
+    camera_capabilities = CameraCapabilities(windows=False, supersample=False, images=False)
 
     def __init__(self, geometry: Geometry, camera: CameraParameters | None = None, *,
                  joints=(0.0, 0.0, 0.0), camera_angles=(0.0, 0.0, 0.0), neck: float = 0.0, target=None,

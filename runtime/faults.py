@@ -47,13 +47,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
 from lvs.plant.scene import HAND_RADIUS, HAND_RGB
 
 __all__ = ["FaultError", "FeatureCorruption", "Fault", "Occlusion", "Drop", "Outlier", "Jerk",
-           "Occluder", "Distractor", "parse_fault", "parse_faults", "FAULT_KINDS", "FRAME_DT", "CAMPAIGN"]
+           "Occluder", "Distractor", "parse_fault", "parse_faults", "check_faults",
+           "FAULT_KINDS", "FRAME_DT", "CAMPAIGN"]
 
 FRAME_DT = 1.0 / 30.0  # the loop's period [s] (lvs.plant.sim.HandEyeSim.FRAME_DT)
 _MARKERS = {"hand": 0, "target": 1}
@@ -80,13 +82,26 @@ class Fault:
 
     kind = "fault"
 
+    #: What the fault needs of the plant beyond :class:`lvs.plant.interface.HandEyePlant`
+    #: (the simulator's scene methods), checked before the run by :func:`check_faults`.
+    needs: ClassVar[tuple[str, ...]] = ()
+
+    @property
+    def dt(self) -> float:
+        """The plant's period [s] (:meth:`use_period`; default the paper's 1/30 s)."""
+        return getattr(self, "_period_s", FRAME_DT)
+
+    def use_period(self, dt: float) -> None:
+        """Count frames in periods of ``dt`` [s], the plant's ``FRAME_DT``."""
+        self._period_s = float(dt)
+
     @property
     def k0(self) -> int:
         """Index of the first faulty frame."""
-        return int(round(self.start_s / FRAME_DT))
+        return int(round(self.start_s / self.dt))
 
     def _event(self, k: int, text: str) -> None:
-        self.events.append((round(k * FRAME_DT, 6), f"{self.kind}: {text}"))
+        self.events.append((round(k * self.dt, 6), f"{self.kind}: {text}"))
 
     @property
     def position(self) -> np.ndarray | None:
@@ -180,6 +195,7 @@ class Jerk(Fault):
     deg: float = 5.0
     eye: str = "both"
     kind = "jerk"
+    needs = ("set_camera_angles",)
 
     def before_frame(self, k, sim):
         if k != self.k0:
@@ -205,6 +221,7 @@ class Occluder(Fault):
     radius_mm: float = 25.0
     gap_mm: float = 60.0
     kind = "occluder"
+    needs = ("add_sphere", "move_body", "remove_body", "target_position", "hand_position", "geometry")
     _body: int | None = field(default=None, init=False, repr=False, compare=False)
 
     def _place(self, sim) -> np.ndarray:
@@ -237,6 +254,7 @@ class Distractor(Fault):
     travel_s: float = 1.0
     frames: int = 0
     kind = "distractor"
+    needs = ("add_sphere", "move_body", "remove_body", "target_position")
     _body: int | None = field(default=None, init=False, repr=False, compare=False)
     _path: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
@@ -256,7 +274,7 @@ class Distractor(Fault):
             self._path = (start, end)
             self._body = sim.add_sphere(start, HAND_RADIUS, HAND_RGB)
             self._event(k, f"red distractor enters, stopping {self.offset_mm:g} mm left of the target")
-        s = min(1.0, (k - self.k0) * FRAME_DT / max(self.travel_s, FRAME_DT))
+        s = min(1.0, (k - self.k0) * self.dt / max(self.travel_s, self.dt))
         a, b = self._path
         self._position = a + s * (b - a)
         sim.move_body(self._body, self._position)
@@ -313,6 +331,21 @@ CAMPAIGN: dict[str, tuple[list[str], str]] = {
     "occluder-target": (["--faults", "occluder:start=1.0,marker=target"], "feature_lost"),
     "distractor-on-target": (["--faults", "distractor:start=0.5,offset_mm=0"], "feature_lost"),
 }
+
+
+def check_faults(plant, faults) -> None:
+    """Refuse, before the run, a fault that needs what the plant lacks (:attr:`Fault.needs`).
+
+    Raises
+    ------
+    FaultError
+        ``--faults jerk: needs a plant with set_camera_angles (the simulator's scene); <plant> has none``.
+    """
+    for fault in faults:
+        missing = [name for name in fault.needs if not hasattr(plant, name)]
+        if missing:
+            raise FaultError(f"--faults {fault.kind}: needs a plant with {', '.join(missing)} (the "
+                             f"simulator's scene); {type(plant).__name__} has none")
 
 
 class FeatureCorruption:

@@ -28,12 +28,13 @@ from typing import Protocol
 import numpy as np
 
 from lvs.plant.interface import HandEyePlant
-from lvs.runtime.readout import MIN_WINDOW_PX, Readout, read_rects
+from lvs.runtime.readout import MIN_WINDOW_PX, Readout, read_rects, timed_capture
 from lvs.vision.blob import FeatureLostError
 from lvs.vision.smoother import FeatureSmoother
 from lvs.vision.stereo import StereoTracker
 
-__all__ = ["Percept", "Perception", "StereoPerception", "PointPerception", "servo_smoother"]
+__all__ = ["Percept", "Perception", "StereoPerception", "PointPerception", "servo_smoother", "tracker_for",
+           "TUNED_DT"]
 
 #: A window holds the blob and this many standard deviations of the smoother's predicted
 #: position on either side. While the velocity is unknown (the first frame of a track, the
@@ -95,8 +96,17 @@ class Percept:
     images: dict = field(default_factory=dict, repr=False)
 
 
-def servo_smoother() -> FeatureSmoother:
-    """The smoother tuned for the loop's own features (pixels, one frame = 1/30 s).
+#: The period the smoother's tuning is stated in [s] (the paper's 30 Hz cameras).
+TUNED_DT = 1.0 / 30.0
+
+
+def servo_smoother(period: float = TUNED_DT) -> FeatureSmoother:
+    """The smoother tuned for the loop's own features (pixels), for a plant of ``period`` [s].
+
+    The tuning below is stated per frame of the paper's 30 Hz cameras (:data:`TUNED_DT`); for
+    another period the smoother's time unit stays that frame (``dt = period / TUNED_DT``) and
+    the coasting allowance stays 1/3 s (``max_coast = round(1/3 s / period)``), so a 15 Hz and a
+    60 Hz plant get the same smoothing in seconds (at 30 Hz: exactly the numbers below).
 
     Supersampled windows measure a marker to ~0.01-0.05 px (``sigma_z = 0.05``); the servo
     and the gaze accelerate the image features by up to a few px/frame^2 (``sigma_a = 3``)
@@ -109,8 +119,21 @@ def servo_smoother() -> FeatureSmoother:
     and a short fault must still be bridged if it falls next to that (docs/decisions.md); a
     longer loss is declared lost.
     """
-    return FeatureSmoother(sigma_z=0.05, sigma_a=3.0, v0_sigma=30.0, gate_floor=2.0, reacquire=2,
-                           max_coast=10)
+    if period == TUNED_DT:
+        return FeatureSmoother(sigma_z=0.05, sigma_a=3.0, v0_sigma=30.0, gate_floor=2.0, reacquire=2,
+                               max_coast=10)
+    return FeatureSmoother(dt=period / TUNED_DT, sigma_z=0.05, sigma_a=3.0, v0_sigma=30.0, gate_floor=2.0,
+                           reacquire=2, max_coast=max(1, round(10 * TUNED_DT / period)))
+
+
+def tracker_for(camera, markers=None, window_factor: float = 3.0) -> StereoTracker:
+    """The stereo tracker that looks for ``markers`` (:class:`lvs.model.markers.Markers`; default
+    the simulator's): each marker's colour and shape, and the background when it is given."""
+    if markers is None:
+        return StereoTracker(camera, window_factor=window_factor)
+    return StereoTracker(camera, hand=markers.hand.color, target=markers.target.color,
+                         hand_shape=markers.hand.shape, target_shape=markers.target.shape,
+                         background=markers.background, window_factor=window_factor)
 
 
 class Perception(Protocol):
@@ -169,7 +192,7 @@ class StereoPerception:
         self._corrupt = corrupt
         self.k = 0
         self._restarts = [sm.reacquired for sm in self.smoothers]
-        self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0}
+        self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0, "capture": 0.0}
         self._restart_k: list[int | None] = [None, None]
 
     def restart_lost(self) -> None:
@@ -191,7 +214,7 @@ class StereoPerception:
         for sm in self.smoothers:
             sm.predict()
         t1 = time.perf_counter()
-        frames = self.readout.capture(plant, self.tracker, self._window_sides())
+        frames = self.readout.capture(plant, self.tracker, self._window_sides(), self.markers, self.time_s)
         t2 = time.perf_counter()
         feats = self.tracker.update(**frames, head_state=head_state)
         t3 = time.perf_counter()
@@ -205,9 +228,16 @@ class StereoPerception:
         for (marker, eye), b in feats.blobs.items():
             if b is not None:
                 blob_state[2 * (marker == "target") + (eye == "right")] = 2 if b.ambiguous else int(b.partial)
+        self._errors = feats.errors
         return self._smooth(raw, time.perf_counter(), blob_state=np.array(blob_state).reshape(2, 2),
                             window_px=read_rects(frames, getattr(self.readout, "k", 1), *plant.image_size),
                             images=frames)
+
+    def _why(self, name: str) -> str:
+        """Why ``name`` has no first measurement: the tracker's own reasons, naming the eye."""
+        errors = getattr(self, "_errors", {})
+        why = [f"{eye} eye: {errors[(name, eye)]}" for eye in ("left", "right") if (name, eye) in errors]
+        return "; ".join(why) or "smoother: no measurement to start the track from"
 
     def _window_sides(self) -> dict[tuple[str, str], int]:
         """Smallest window side per (marker, eye) [px]: the blob plus :data:`WINDOW_SIGMAS`
@@ -251,10 +281,11 @@ class StereoPerception:
             if sm.initialised and not sm.lost:
                 predicted[i] = sm.predict_next()
             z = raw[i] if all(map(math.isfinite, rows[i])) else None
+            started = sm.initialised
             try:
                 smooth[i] = sm.update(z)
             except FeatureLostError as exc:
-                lost = lost or f"{name}: {exc}"
+                lost = lost or f"{name}: {self._why(name) if not started else exc}"
             if sm.reacquired != self._restarts[i]:
                 self._restarts[i], self._restart_k[i] = sm.reacquired, self.k
         states = [2 if not sm.initialised or sm.lost else int(sm.coasting) for sm in self.smoothers]
@@ -307,12 +338,12 @@ class PointPerception:
                  markers: Sequence[str] = ("hand", "target")) -> None:
         self._corrupt, self.markers = corrupt, tuple(markers)
         self.k = 0
-        self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0}
+        self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0, "capture": 0.0}
 
     def step(self, plant: HandEyePlant) -> Percept:
         """The reported centres of this period as (2, 4) raw = smoothed features."""
         t0 = time.perf_counter()
-        frames = [plant.capture(side).points for side in ("left", "right")]
+        frames = [timed_capture(plant, self.time_s, side).points for side in ("left", "right")]
         raw = np.full((2, 4), np.nan)
         for m, name in enumerate(("hand", "target")):
             for e, pts in enumerate(frames):

@@ -1,14 +1,21 @@
 """How the cameras are read each period: full frames, or supersampled windows around the markers.
 
-A readout's ``capture(plant, tracker, min_sides)`` returns the keyword arguments of
-:meth:`lvs.vision.stereo.StereoTracker.update`; :func:`read_rects` says what was read. This
+A readout's ``capture(plant, tracker, min_sides, markers, clock)`` returns the keyword arguments
+of :meth:`lvs.vision.stereo.StereoTracker.update`; :func:`read_rects` says what was read. Every
+frame is checked against what the plant declares (:func:`checked_image`: size, dtype, channels)
+and a window is used where the camera says it is (:attr:`lvs.plant.interface.Frame.origin`,
+which may differ from the one asked for: a camera whose windows start on 8-px boundaries, a
+window clipped at the border). Only the markers asked for are looked for (a recording without
+a target captures nothing for it). The wall time inside ``plant.capture`` is added to
+``clock["capture"]`` (the stage timing of any plant). This
 module imports neither the tracker nor the smoother, so the command line reads its defaults
 (:data:`SUPERSAMPLE`, :data:`WINDOW_FACTOR`) without loading them.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
@@ -20,7 +27,7 @@ if TYPE_CHECKING:
     from lvs.vision.stereo import StereoTracker
 
 __all__ = ["Readout", "FullFrames", "Windows", "READOUTS", "read_rects", "WINDOW_FACTOR", "MIN_WINDOW_PX",
-           "SUPERSAMPLE"]
+           "SUPERSAMPLE", "CaptureError", "checked_image", "timed_capture"]
 
 #: Side of the tracker's windows in units of the blob's size, for recording and servoing: a
 #: window's pixels do not depend on its size, so any window that holds the blob gives the
@@ -35,15 +42,62 @@ MIN_WINDOW_PX = 24
 SUPERSAMPLE = 4
 
 
+class CaptureError(ValueError):
+    """A camera returned an image that is not what its plant declares (one line, names the eye)."""
+
+
+def checked_image(frame, side: str, size: tuple[int, int], window=None, channels: int = 3):
+    """``frame.image`` and its origin, checked: an image (RGB (h, w, 3) or (h, w) for one
+    channel, uint8 or float32), the full ``size`` (width, height) [px] without a window, within
+    the image with one.
+
+    Raises
+    ------
+    CaptureError
+        With a line that names the eye and what is wrong.
+    """
+    img = frame.image
+    if img is None:
+        raise CaptureError(f"{side} camera: no image (a camera that reports marker centres declares "
+                           "camera_capabilities images=False)")
+    img = np.asarray(img)
+    shape_ok = img.ndim == 3 and img.shape[2] == 3 if channels == 3 else img.ndim == 2
+    if not shape_ok:
+        raise CaptureError(f"{side} camera: image of shape {img.shape}; expected "
+                           + ("(h, w, 3) RGB" if channels == 3 else "(h, w) grey"))
+    if img.dtype not in (np.uint8, np.float32):
+        raise CaptureError(f"{side} camera: image of dtype {img.dtype}; expected uint8 or float32")
+    W, H = size
+    u0, v0 = (int(frame.origin[0]), int(frame.origin[1]))
+    h, w = img.shape[:2]
+    if window is None and (u0, v0, w, h) != (0, 0, W, H):
+        raise CaptureError(f"{side} camera: a {w}x{h} image at {(u0, v0)}; the plant declares "
+                           f"image_size {W}x{H}")
+    if u0 < 0 or v0 < 0 or u0 + w > W or v0 + h > H or w < 1 or h < 1:
+        raise CaptureError(f"{side} camera: a {w}x{h} window at {(u0, v0)} outside its {W}x{H} image")
+    return img, (u0, v0)
+
+
+def timed_capture(plant: HandEyePlant, clock: dict | None, side: str, window=None, k: int = 1):
+    """``plant.capture(side, window, k)``, its wall time added to ``clock["capture"]`` [s]."""
+    t0 = time.perf_counter()
+    frame = plant.capture(side) if window is None else plant.capture(side, window, k)
+    if clock is not None:
+        clock["capture"] = clock.get("capture", 0.0) + time.perf_counter() - t0
+    return frame
+
+
 class Readout(Protocol):
     """How the cameras are read each period (full frames or windows)."""
 
     name: str
 
     def capture(self, plant: HandEyePlant, tracker: StereoTracker,
-                min_sides: Mapping[tuple[str, str], int] | None = None) -> dict:
-        """Capture what the tracker needs; return keyword arguments of ``tracker.update``.
-        ``min_sides``: smallest window side per (marker, eye) [px] (windows only)."""
+                min_sides: Mapping[tuple[str, str], int] | None = None,
+                markers: Sequence[str] = ("hand", "target"), clock: dict | None = None) -> dict:
+        """Capture what the tracker needs for ``markers``; return keyword arguments of
+        ``tracker.update``. ``min_sides``: smallest window side per (marker, eye) [px]
+        (windows only); ``clock``: gets the capture time."""
 
 
 @dataclass(frozen=True)
@@ -52,8 +106,11 @@ class FullFrames:
 
     name: str = "full"
 
-    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None) -> dict:
-        return {"left": plant.capture("left").image, "right": plant.capture("right").image}
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None,
+                markers=("hand", "target"), clock=None) -> dict:
+        size, ch = plant.image_size, getattr(tracker, "channels", 3)
+        return {eye: checked_image(timed_capture(plant, clock, eye), eye, size, channels=ch)[0]
+                for eye in ("left", "right")}
 
 
 @dataclass(frozen=True)
@@ -73,20 +130,30 @@ class Windows:
     k: int = SUPERSAMPLE
     name: str = "windows"
 
-    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None) -> dict:
-        W, H = plant.image_size
+    def capture(self, plant: HandEyePlant, tracker: StereoTracker, min_sides=None,
+                markers=("hand", "target"), clock=None) -> dict:
+        size = W, H = plant.image_size
+        ch = getattr(tracker, "channels", 3)
         full: dict[str, np.ndarray] = {}
         by_eye: dict[str, list] = {}
+        windows: dict = {}
         min_sides = min_sides or {}
         for key, t in tracker.trackers.items():
             marker, eye = key
+            if marker not in markers:
+                continue
             rect = t.window(None, min_side=min_sides.get(key, MIN_WINDOW_PX))
             if rect[2] >= W and rect[3] >= H:  # no track: whole image, once per eye
                 if eye not in full:
-                    full[eye] = plant.capture(eye, (0, 0, W, H), 1).image
+                    frame = timed_capture(plant, clock, eye, (0, 0, W, H), 1)
+                    img, origin = checked_image(frame, eye, size, (0, 0, W, H), ch)
+                    if origin == (0, 0) and img.shape[:2] == (H, W):
+                        full[eye] = img
+                    else:
+                        for m in markers:
+                            windows[(m, eye)] = (img, origin)
             else:
                 by_eye.setdefault(eye, []).append((marker, rect))
-        windows = {}
         for eye, items in by_eye.items():
             for group in _overlapping(items):
                 if len(group) == 1:
@@ -95,9 +162,10 @@ class Windows:
                     u0, v0 = min(r[0] for _, r in group), min(r[1] for _, r in group)
                     w = max(r[0] + r[2] for _, r in group) - u0
                     h = max(r[1] + r[3] for _, r in group) - v0
-                img = plant.capture(eye, (u0, v0, w, h), self.k).image
+                frame = timed_capture(plant, clock, eye, (u0, v0, w, h), self.k)
+                img, origin = checked_image(frame, eye, size, (u0, v0, w, h), ch)
                 for marker, _ in group:
-                    windows[(marker, eye)] = (img, (u0, v0))
+                    windows[(marker, eye)] = (img, origin)
         return {"left": full.get("left"), "right": full.get("right"), "windows": windows}
 
 

@@ -28,25 +28,30 @@ from lvs.calibration.online import OnlineForwardMap
 from lvs.model.camera import CameraParameters
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
+from lvs.model.markers import DEFAULT_MARKERS, Markers
 from lvs.plant import DEFAULT_RENDERER
-from lvs.plant.interface import HandEyePlant
+from lvs.plant.factory import PlantSpec
+from lvs.plant.interface import HandEyePlant, capabilities_of
 from lvs.plant.kinematic import head_start
 from lvs.plant.pacing import Paced
 from lvs.plant.sim import HandEyeSim
-from lvs.runtime.faults import FeatureCorruption
+from lvs.runtime.faults import FeatureCorruption, check_faults
 from lvs.runtime.log import RunLogWriter, load_log
-from lvs.runtime.perception import StereoPerception
-from lvs.runtime.readout import READOUTS, SUPERSAMPLE, WINDOW_FACTOR
+from lvs.runtime.perception import TUNED_DT, PointPerception, StereoPerception, servo_smoother, tracker_for
+from lvs.runtime.readout import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, FullFrames, Windows
 from lvs.servo.gaze import CameraTurn, GazeControl, GazeOff, NeckGaze
 from lvs.servo.laws import ConventionalVS, LinearVS, Miscalibration, OnlineLVS
 from lvs.servo.loop import LoopConfig, ServoLoop
-from lvs.servo.metrics import hand_path_length_mm, joint_path_deviation_deg
+from lvs.servo.metrics import hand_path_length_mm, joint_path_deviation_deg, joints_or_truth
 from lvs.servo.scenarios import Scenario
 from lvs.servo.stop import image_error_px
 from lvs.servo.task import LAMBDA, ServoTask
-from lvs.vision.stereo import StereoTracker
 
-__all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS"]
+__all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS", "EpisodeError", "check_plant"]
+
+
+class EpisodeError(ValueError):
+    """A spec that contradicts its plant (one line: what the plant says, what the spec says)."""
 
 #: Keys every metrics.json has.
 METRIC_KEYS = ("converged", "stop_reason", "final_error_mm", "final_image_error_px",
@@ -108,6 +113,12 @@ class EpisodeSpec:
     camera : CameraParameters, optional
         The intrinsics the vision believes (``--camera CAM.json``); default the simulated
         camera's own.
+    markers : lvs.model.markers.Markers, optional
+        What the trackers look for (``--markers FILE.json``); default the plant's own
+        ``markers`` when it offers them, else :data:`lvs.model.markers.DEFAULT_MARKERS`.
+    plant : lvs.plant.factory.PlantSpec, optional
+        Which plant :func:`run_episode` builds when it is given none (``--plant``); default
+        the PyBullet simulator.
     """
 
     geometry: Geometry
@@ -131,9 +142,19 @@ class EpisodeSpec:
     realtime: bool = False
     learner: OnlineForwardMap | None = None
     camera: CameraParameters | None = None
+    markers: Markers | None = None
+    plant: PlantSpec | None = None
 
     def describe(self) -> dict:
         """JSON-ready description (mm, deg) for the log and metrics."""
+        d = self._describe()
+        if self.markers is not None:
+            d["markers"] = self.markers.to_dict()
+        if self.plant is not None and not self.plant.builtin_sim:
+            d["plant"] = self.plant.describe()
+        return d
+
+    def _describe(self) -> dict:
         return {
             "scenario": self.scenario.name,
             "start_joints_deg": np.round(np.degrees(self.scenario.start_joints), 6).tolist(),
@@ -260,16 +281,59 @@ def episode_metrics(log, outcome, spec: EpisodeSpec, convergence=None) -> dict:
         "time_ms_per_frame": {k: round(1e3 * v / outcome.frames, 4) for k, v in outcome.time_s.items()},
         "law": spec.law,
         "scenario": spec.scenario.name,
-        "joint_path_deviation_deg": _finite_or_none(joint_path_deviation_deg(log.truth_joints)),
+        "joint_path_deviation_deg": _finite_or_none(joint_path_deviation_deg(joints_or_truth(log))),
         "hand_path_length_mm": _finite_or_none(hand_path_length_mm(log.truth_hand)),
         "max_abs_joint_velocity_rad_s": round(float(np.max(np.abs(log.joint_velocity_cmd))), 6),
         "command_finite": bool(np.all(np.isfinite(log.joint_velocity_cmd))),
         "command_within_limit": bool(np.max(np.abs(log.joint_velocity_cmd)) <= spec.vmax * (1 + 1e-9)),
-        "joints_within_limits": _within_limits(log.truth_joints, spec.geometry),
+        "joints_within_limits": _within_limits(joints_or_truth(log), spec.geometry),
         "joint_speed_after_stop_rad_s": round(outcome.joint_speed_after_stop_rad_s, 6),
         "fault_events": [[t_s, what] for t_s, what in outcome.events],
         "spec": spec.describe(),
     }
+
+
+def in_periods(frames: int, period: float) -> int:
+    """A window of ``frames`` frames of the paper's 30 Hz cameras (:data:`TUNED_DT`) in periods of
+    ``period`` [s]: the same time, ``max(3, round(frames TUNED_DT / period))`` (``frames`` at 30 Hz)."""
+    return frames if period == TUNED_DT else max(3, round(frames * TUNED_DT / period))
+
+
+def check_plant(spec: EpisodeSpec, plant) -> Markers:
+    """What the plant says about itself against the spec; the markers the run uses.
+
+    The plant's ``image_size`` must be the spec geometry's resolution, its ``geometry`` (when it
+    offers one) the spec's, its ``markers`` (when it offers them) those of ``spec.markers``
+    (when given), and every fault must find what it needs (:func:`lvs.runtime.faults.check_faults`).
+
+    Raises
+    ------
+    EpisodeError
+        One line naming the contradiction, before the first period.
+    """
+    g = spec.geometry
+    size = tuple(int(x) for x in plant.image_size)
+    if size != tuple(g.resolution):
+        raise EpisodeError(f"the plant's cameras are {size[0]}x{size[1]}, the options say "
+                           f"{g.resolution[0]}x{g.resolution[1]}: give --resolution {size[0]}x{size[1]}")
+    pg = getattr(plant, "geometry", None)
+    if isinstance(pg, Geometry) and pg != g:
+        diff = [k for k in pg.to_cli_dict() if pg.to_cli_dict()[k] != g.to_cli_dict().get(k)]
+        raise EpisodeError(f"the plant's geometry differs from the options' in "
+                           f"{', '.join(diff) or 'its fields'}: give them with --set (or leave them out)")
+    if not (math.isfinite(plant.FRAME_DT) and 1e-3 <= plant.FRAME_DT <= 1.0):
+        raise EpisodeError(f"the plant's period FRAME_DT = {plant.FRAME_DT} s: expected 0.001 to 1 s")
+    own = getattr(plant, "markers", None)
+    if own is not None and spec.markers is not None and own != spec.markers:
+        raise EpisodeError(f"--markers: {spec.markers.to_dict()} contradicts the plant's own markers "
+                           f"{own.to_dict()}; leave --markers out to use the plant's")
+    markers = spec.markers or own or DEFAULT_MARKERS
+    caps = capabilities_of(plant)
+    if caps.images and markers.gray:
+        raise EpisodeError("grey-level markers: the loop's tracker follows coloured markers only; "
+                           "give colours in --markers (lvs track --gray measures grey dots in an image)")
+    check_faults(plant, spec.faults)
+    return markers
 
 
 def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
@@ -308,15 +372,24 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
     try:
         with contextlib.ExitStack() as stack:
             if plant is None:
-                plant = stack.enter_context(HandEyeSim(g, renderer=spec.renderer, seed=spec.loop.seed))
                 start_hand = forward(spec.scenario.start_joints, g.Lu, g.Lf)
                 alpha0, zeta0 = head_start(g, start_hand, spec.scenario.target, spec.neck)
-                plant.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target,
-                            neck=zeta0)
+                if spec.plant is None or spec.plant.builtin_sim:
+                    plant = stack.enter_context(HandEyeSim(g, renderer=spec.renderer, seed=spec.loop.seed))
+                    plant.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target,
+                                neck=zeta0)
+                else:
+                    plant = spec.plant.build(g, joints=spec.scenario.start_joints, camera_angles=alpha0,
+                                             target=spec.scenario.target, markers=spec.markers)
+                    if hasattr(plant, "close"):
+                        stack.callback(plant.close)
+            markers = check_plant(spec, plant)
             paced = Paced(plant) if spec.realtime else None
             plant = paced or plant
             task = ServoTask(law, lambda_=spec.lambda_, vmax=spec.vmax, joint_lower=g.joint_lower,
                              joint_upper=g.joint_upper, dt=plant.FRAME_DT)
+            for fault in spec.faults:
+                fault.use_period(plant.FRAME_DT)
             with RunLogWriter(str(Path(out_dir) / "run.npz"), kind="servo", geometry=g, camera=camera,
                               seed=spec.loop.seed, extra=spec.describe()) as log:
                 head, E = g.head, g.E  # of a frozen geometry: not rebuilt every period
@@ -326,11 +399,22 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                     alpha = plant.camera_angles()
                     return None if alpha is None else (alpha, head, E)
 
-                eyes = StereoPerception(READOUTS[spec.render](spec.supersample),
-                                        StereoTracker(camera, window_factor=spec.window_factor),
-                                        corrupt=FeatureCorruption(spec.loop.noise_px, spec.faults,
-                                                                  spec.loop.seed), head_state=head_state)
-                config = dataclasses.replace(spec.loop, planar=spec.scenario.planar)
+                corrupt = FeatureCorruption(spec.loop.noise_px, spec.faults, spec.loop.seed)
+                caps = capabilities_of(plant)
+                if not caps.images:  # a smart camera: the centres it reports
+                    eyes = PointPerception(corrupt)
+                else:
+                    readout = READOUTS[spec.render](spec.supersample)
+                    if not caps.windows:
+                        readout = FullFrames()
+                    elif not caps.supersample and isinstance(readout, Windows):
+                        readout = Windows(1)
+                    smoothers = None if plant.FRAME_DT == TUNED_DT else [servo_smoother(plant.FRAME_DT)
+                                                                         for _ in range(2)]
+                    eyes = StereoPerception(readout, tracker_for(camera, markers, spec.window_factor),
+                                            smoothers, corrupt=corrupt, head_state=head_state)
+                config = dataclasses.replace(spec.loop, planar=spec.scenario.planar,
+                                             hold_frames=in_periods(spec.loop.hold_frames, plant.FRAME_DT))
                 loop = ServoLoop(plant, eyes, task, gaze, config, log, turn=spec.camera_turn,
                                  faults=spec.faults, observer=observer)
                 # a paced run's schedule starts at its first step_frame: the first period (the

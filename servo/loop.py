@@ -357,6 +357,7 @@ class ServoLoop:
         dt, wall = self.plant.FRAME_DT, time.perf_counter() - wall0
         render = RENDER_CLOCK["wall_s"] - render0 - self._unclocked
         seen = {key: v - seen0[key] for key, v in self.perception.time_s.items()}
+        render = seen.get("capture", render)  # the time inside plant.capture, for any plant
         spent = {"render": render, "readout": seen["readout"] - render, "track": seen["track"],
                  "smooth": seen["smooth"], "control": 0.0, "log": 0.0, "physics": 0.0, **watch.s}
         self.plant.step_frame()

@@ -7,8 +7,17 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["joint_path_deviation_deg", "hand_path_length_mm", "distance_to_path_mm", "path_deviation_mm",
+__all__ = ["joints_or_truth", "joint_path_deviation_deg", "hand_path_length_mm",
+           "distance_to_path_mm", "path_deviation_mm",
            "hand_path_distance_mm"]
+
+
+def joints_or_truth(log) -> np.ndarray:
+    """The run's joint trajectory (N, 3) [rad]: the ground truth where the plant had it (every
+    logged ``truth_joints`` finite), else the encoders (``joints``), so that a plant without
+    ground truth still gets its joint metrics (joint path deviation, joints within limits)."""
+    truth = np.asarray(log.truth_joints, dtype=float)
+    return truth if truth.size and np.isfinite(truth).all() else np.asarray(log.joints, dtype=float)
 
 
 def joint_path_deviation_deg(joints: np.ndarray) -> float:

@@ -433,8 +433,10 @@ class BlobTracker:
             self._scores, known = (b, 1.0 / dd, w, wa), True
         if status == 1:
             what = "matching the previous blob" if validate else "of colour"
+            where = ("image" if tuple(origin) == (0, 0) and (p.shape[1], p.shape[0]) == (W, H)
+                     else f"region at {origin}")
             raise FeatureLostError(f"no blob {what} {tuple(int(c) for c in self.color)} in the "
-                                   f"{p.shape[1]}x{p.shape[0]} region at {origin}")
+                                   f"{p.shape[1]}x{p.shape[0]} {where}")
         self.level = level
         if status == 2:
             raise FeatureLostError("blob has no weight")

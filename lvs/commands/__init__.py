@@ -52,3 +52,30 @@ def load_camera_file(args, resolution=None):
         raise ValueError(f"--camera {args.camera}: calibrated at {cam.width}x{cam.height}, the images "
                          f"are {int(resolution[0])}x{int(resolution[1])}; calibrate at that resolution")
     return cam
+
+
+def add_plant_options(p) -> None:
+    """``--plant``, ``--plant-arg`` and ``--markers``: which plant a command runs on, alike for
+    servo, record, learn and sweep (parsed by :func:`plant_from_args`)."""
+    p.add_argument("--plant", metavar="sim|kinematic|MODULE:FACTORY", default="sim",
+                   help="the plant: sim (PyBullet, default), kinematic (model cameras reporting "
+                        "marker centres) or your own factory, called as FACTORY(*, joints, "
+                        "camera_angles, target, **plant_args), e.g. examples.opencv_plant:make")
+    p.add_argument("--plant-arg", action="append", default=[], metavar="KEY=VALUE",
+                   help="keyword argument of the plant's factory, a string (repeatable)")
+    p.add_argument("--markers", metavar="FILE.json",
+                   help='what the trackers look for: {"hand": {"shape": "sphere", "color": [R, G, B], '
+                        '"diameter_mm": 16}, "target": {"shape": "ring", "color": [R, G, B], '
+                        '"inner_mm": 33, "outer_mm": 47}, "background": [R, G, B]} '
+                        "(default: the plant's own, else red sphere and green ring)")
+
+
+def plant_from_args(args):
+    """``(PlantSpec, Markers or None)`` of ``--plant``, ``--plant-arg`` and ``--markers``, checked
+    now (the module imports, the file parses): one line and exit 2 otherwise."""
+    from lvs.model.markers import Markers  # import cost: see lvs.commands
+    from lvs.plant.factory import parse_plant  # import cost: see lvs.commands
+
+    plant = parse_plant(getattr(args, "plant", None), getattr(args, "plant_arg", ()))
+    path = getattr(args, "markers", None)
+    return plant, (Markers.load(path) if path else None)

@@ -21,7 +21,13 @@ import sys
 
 import numpy as np
 
-from lvs.commands import add_camera_file_option, add_camera_options, load_camera_file
+from lvs.commands import (
+    add_camera_file_option,
+    add_camera_options,
+    add_plant_options,
+    load_camera_file,
+    plant_from_args,
+)
 from lvs.model.geometry import Geometry
 from lvs.plant import DEFAULT_RENDERER
 from lvs.servo.stop import TOL_PX
@@ -61,6 +67,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
                    help="sinusoidal pan disturbance no law is told about, e.g. 5,1")
     v = p.add_argument_group("cameras and loop")
+    add_plant_options(v)
     v.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
     add_camera_options(v)
     add_camera_file_option(v)
@@ -128,6 +135,7 @@ def spec_from_args(args):
                          "record and calibrate with j0 in use")
     check_in_view(g, sc)
     faults = parse_faults(args.faults)
+    plant, markers = plant_from_args(args)
     if args.neck == "on" and (args.gaze == "off" or args.law != "lvs"):
         raise ValueError("--neck on turns the neck with the gaze for L-VS: use it with --gaze on "
                          "and --law lvs (C-VS's model has no neck)")
@@ -148,7 +156,7 @@ def spec_from_args(args):
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
         render=args.render, supersample=args.supersample, lambda_=args.lambda_, renderer=args.renderer,
         faults=faults, realtime=args.realtime, learner=learner,
-        camera=load_camera_file(args, g.resolution),
+        camera=load_camera_file(args, g.resolution), markers=markers, plant=plant,
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
@@ -201,8 +209,8 @@ def run(args) -> int:
         print(f"  final error {num(m['final_error_mm'], '.3f')} mm in 3-D; image error "
               f"{num(m['final_image_error_px'], '.4f')} px measured, "
               f"{num(m['final_image_error_true_px'], '.4f')} px true")
-        print(f"  joint path deviation {m['joint_path_deviation_deg']:.2f} deg, hand path "
-              f"{m['hand_path_length_mm']:.1f} mm")
+        print(f"  joint path deviation {num(m['joint_path_deviation_deg'], '.2f')} deg, hand path "
+              f"{num(m['hand_path_length_mm'], '.1f')} mm")
         if m["deadline_misses"] is not None:
             print(f"  real time (30 Hz): {m['deadline_misses']} deadline misses, worst "
                   f"overrun {m['worst_overrun_ms']:.1f} ms")
