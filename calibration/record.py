@@ -1,8 +1,9 @@
 """Exploration motions with the images in the loop: the data ``lvs calibrate`` learns from.
 
 The arm visits waypoints that cover a joint region (default the paper's fitting region,
-j0 = 0, 20 <= j1 <= 60 deg, 60 <= j2 <= 100 deg) under joint-velocity control; every
-1/30 s period the same eyes as the servo's (:class:`lvs.runtime.perception.StereoPerception`)
+j0 = 0, 20 <= j1 <= 60 deg, 60 <= j2 <= 100 deg) under joint-velocity control, from
+:func:`start_pose` (the arm at the first waypoint, the cameras on the region's centre); every
+period of the plant the same eyes as the servo's (:class:`lvs.runtime.perception.StereoPerception`)
 track the hand, and the frame is logged: joints, commands, camera angles, raw and
 smoothed hand features, and apart from them the simulator's ground truth.
 
@@ -10,6 +11,9 @@ Cameras ``fixed`` look at the region's centre throughout. ``saccade`` re-points 
 new fixation near the region's centre every ``segment`` waypoints while the arm holds
 still (``cameras_moving`` is True in those frames), which the differential calibration
 needs no camera angle for.
+
+A motion that stalls (a plant with stiction) or times out ends the recording with
+:class:`RecordStopped`, naming the waypoint; the frames recorded before stay in the log.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ import contextlib
 import math
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,14 +31,21 @@ from lvs.model.binocular import angles_from_binocular, binocular_from_point
 from lvs.model.camera import CameraParameters
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
-from lvs.plant.interface import GroundTruth, HandEyePlant, stereo_px
+from lvs.model.markers import Markers
+from lvs.plant.interface import GroundTruth, HandEyePlant, capabilities_of, stereo_px
 from lvs.plant.sim import HandEyeSim
 from lvs.runtime.log import RunLogWriter
-from lvs.runtime.perception import StereoPerception
+from lvs.runtime.perception import (
+    TUNED_DT,
+    PointPerception,
+    StereoPerception,
+    readout_for,
+    servo_smoother,
+    tracker_for,
+)
 from lvs.runtime.readout import WINDOW_FACTOR, Windows
-from lvs.vision.stereo import StereoTracker
 
-__all__ = ["waypoints", "RecordSpec", "record", "MOTIONS", "parse_region"]
+__all__ = ["waypoints", "RecordSpec", "RecordStopped", "record", "start_pose", "MOTIONS", "parse_region"]
 
 MOTIONS = ("grid", "random", "sweep")
 
@@ -107,7 +118,8 @@ class RecordSpec:
     samples : int
         Number of waypoints.
     region : ndarray, shape (3, 2)
-        Joint ranges [rad].
+        Joint ranges [rad]; default the paper's fitting region
+        (:data:`lvs.calibration.maps.PAPER_REGION`).
     cameras : {"fixed", "saccade"}
     log_camera_angles : bool
         Whether the camera encoders' readings are logged (else NaN).
@@ -119,12 +131,22 @@ class RecordSpec:
     seed : int
     camera : CameraParameters, optional
         The intrinsics the vision believes (``--camera CAM.json``); default the simulated camera's.
+    markers : lvs.model.markers.Markers, optional
+        What the tracker looks for (``--markers``); default the plant's own, else the simulator's.
+    waypoint_timeout_s : float
+        Plant time one motion may take before the recording stops [s].
+    stall_s : float
+        The recording stops when the joints (or, for a saccade, the cameras) have moved less
+        than ``stall_deg`` in this much plant time short of their goal [s] (a plant with stiction
+        that never reaches a waypoint).
+    stall_deg : float
+        See ``stall_s`` [deg].
     """
 
     geometry: Geometry
     motion: str = "grid"
     samples: int = 44
-    region: np.ndarray = None
+    region: np.ndarray = field(default_factory=lambda: PAPER_REGION.copy())
     cameras: str = "fixed"
     log_camera_angles: bool = True
     segment: int = 8
@@ -132,6 +154,23 @@ class RecordSpec:
     readout: object = None
     seed: int = 0
     camera: CameraParameters | None = None
+    markers: Markers | None = None
+    waypoint_timeout_s: float = 10.0
+    stall_s: float = 1.0
+    stall_deg: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.region is None:
+            self.region = PAPER_REGION.copy()
+
+
+class RecordStopped(RuntimeError):
+    """A motion of the plan did not finish (stalled or timed out); the frames recorded so far
+    are in the log. ``frames``: how many."""
+
+    def __init__(self, message: str, frames: int) -> None:
+        super().__init__(message)
+        self.frames = frames
 
 
 def _fixation(g: Geometry, P: np.ndarray) -> np.ndarray:
@@ -140,6 +179,15 @@ def _fixation(g: Geometry, P: np.ndarray) -> np.ndarray:
     alpha = angles_from_binocular(binocular_from_point(P, g.head, g.E))
     alpha[:2] = np.clip(alpha[:2], -g.pan_limit, g.pan_limit)
     return alpha
+
+
+def start_pose(spec: RecordSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Where a recording starts: ``(joints, camera_angles)`` [rad], (3,) each: the arm at the
+    plan's first waypoint and both cameras fixating the hand at the region's centre joints.
+    ``lvs record --plant`` builds its plant there; a plant given to :func:`record` must be there."""
+    g = spec.geometry
+    wps = waypoints(spec.motion, spec.samples, spec.region, np.random.default_rng(spec.seed))
+    return wps[0].copy(), _fixation(g, forward(spec.region.mean(axis=1), g.Lu, g.Lf))
 
 
 def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None = None,
@@ -157,9 +205,16 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
     progress : callable, optional
         Called with the fraction of the plan done.
     plant : lvs.plant.interface.HandEyePlant, optional
-        The hand-eye system, with the arm at the first waypoint and the cameras on the
-        region's centre; default a :class:`lvs.plant.sim.HandEyeSim` of ``spec.geometry`` put
-        there. Ground truth is logged when it implements :class:`lvs.plant.interface.GroundTruth`.
+        The hand-eye system at :func:`start_pose` (the arm at the first waypoint, the cameras
+        on the region's centre); default a :class:`lvs.plant.sim.HandEyeSim` of
+        ``spec.geometry`` put there. Ground truth is logged when it implements
+        :class:`lvs.plant.interface.GroundTruth`. Its period is the log's clock.
+
+    Raises
+    ------
+    RecordStopped
+        A motion stalled or took longer than ``spec.waypoint_timeout_s``: the message names the
+        waypoint; the log holds every frame recorded before.
     """
     g = spec.geometry
     rng = np.random.default_rng(spec.seed)
@@ -167,7 +222,6 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
     camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     centre_j = spec.region.mean(axis=1)
     centre = forward(centre_j, g.Lu, g.Lf)
-    dt = HandEyeSim.FRAME_DT if plant is None else plant.FRAME_DT
     extra = {"motion": spec.motion, "samples": spec.samples, "cameras": spec.cameras,
              "region_deg": np.degrees(spec.region).round(6).tolist(), "segment": spec.segment,
              "speed_rad_s": spec.speed, "camera_angles_logged": spec.log_camera_angles}
@@ -175,19 +229,34 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
     def head_state():  # the period's camera angles (read below, and logged) refine the ring's centre
         return (alpha, g.head, g.E) if spec.log_camera_angles and alpha is not None else None
 
-    eyes = StereoPerception(spec.readout or Windows(), StereoTracker(camera, window_factor=WINDOW_FACTOR),
-                            markers=("hand",), head_state=head_state)
+    stopped = ""
     with contextlib.ExitStack() as stack:
         if plant is None:
             plant = stack.enter_context(HandEyeSim(g, seed=spec.seed))
             plant.reset(wps[0], camera_angles=_fixation(g, centre), target=None)
+        dt = plant.FRAME_DT
+        size = tuple(int(x) for x in plant.image_size)
+        if size != tuple(g.resolution):
+            raise ValueError(f"the plant's cameras are {size[0]}x{size[1]}, the options say "
+                             f"{g.resolution[0]}x{g.resolution[1]}: give --set "
+                             f"resolution={size[0]}x{size[1]}")
+        markers = spec.markers or getattr(plant, "markers", None)
+        if capabilities_of(plant).images:
+            eyes = StereoPerception(readout_for(plant, spec.readout or Windows()),
+                                    tracker_for(camera, markers, WINDOW_FACTOR),
+                                    None if dt == TUNED_DT else [servo_smoother(dt) for _ in range(2)],
+                                    markers=("hand",), head_state=head_state)
+        else:
+            eyes = PointPerception(markers=("hand",))
         log = stack.enter_context(RunLogWriter(out, kind="record", geometry=g, camera=camera,
                                                seed=spec.seed, extra=extra))
         truth = plant if isinstance(plant, GroundTruth) else None
         plan = _plan(spec, wps, g, centre, rng)
         k = 0
+        n_stall = max(2, int(round(spec.stall_s / dt)))
         for i, (kind, goal) in enumerate(plan):
             starting = True  # the first period of a new motion (from rest)
+            k_start, recent = k, []
             while True:
                 j = plant.joint_angles()
                 alpha = plant.camera_angles()
@@ -195,11 +264,14 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                     u = np.clip(10.0 * (goal - j), -spec.speed, spec.speed)
                     w = np.zeros(3)
                     done = np.max(np.abs(goal - j)) < math.radians(0.3)
+                    recent.append(j)
                 else:
                     u = np.zeros(3)
                     w = np.clip(6.0 * (goal - alpha), -2.0, 2.0)
                     done = np.max(np.abs(goal - alpha)) < math.radians(0.05)
-                if done:
+                    recent.append(alpha)
+                stopped = "" if done else _stalled(recent, n_stall, spec, (k - k_start) * dt)
+                if done or stopped:
                     u, w = np.zeros(3), np.zeros(3)
                 p = eyes.step(plant)
                 if starting:  # the command jumps from rest now: the next windows must allow for it
@@ -221,11 +293,35 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                         truth_hand_px=stereo_px(truth, hand))))
                 plant.step_frame()
                 k += 1
-                if done:
+                if done or stopped:
                     break
+            if stopped:
+                what = "waypoint" if kind == "arm" else "saccade"
+                n_wp = sum(1 for kd, _ in plan[:i + 1] if kd == "arm")
+                stopped = (f"{what} {n_wp if kind == 'arm' else i + 1} of {len(wps)} "
+                           f"({np.degrees(goal).round(1).tolist()} deg) {stopped}; kept the {k} frames "
+                           "recorded before")
+                log.update_extra(stopped=stopped)
+                break
             if progress is not None:
                 progress((i + 1) / len(plan))
+    if stopped:
+        raise RecordStopped(stopped, k)
     return k
+
+
+def _stalled(recent: list, n: int, spec: RecordSpec, elapsed_s: float) -> str:
+    """Why the motion under way is given up ("" while it goes on): the angles moved less than
+    ``spec.stall_deg`` over the last ``n`` periods, or it took ``spec.waypoint_timeout_s``."""
+    if elapsed_s >= spec.waypoint_timeout_s:
+        return f"not reached within {spec.waypoint_timeout_s:g} s of plant time"
+    if len(recent) > n:
+        window = np.array(recent[-n - 1:])
+        moved = float(np.degrees(np.max(np.abs(window - window[-1]))))
+        if moved < spec.stall_deg:
+            return (f"stalled: the joints moved {moved:.3f} deg in the last {spec.stall_s:g} s, short "
+                    "of it (stiction?)")
+    return ""
 
 
 def _plan(spec: RecordSpec, wps: np.ndarray, g: Geometry, centre: np.ndarray,

@@ -27,13 +27,21 @@ from typing import Protocol
 
 import numpy as np
 
-from lvs.plant.interface import HandEyePlant
-from lvs.runtime.readout import MIN_WINDOW_PX, Readout, read_rects, timed_capture
+from lvs.plant.interface import HandEyePlant, capabilities_of
+from lvs.runtime.readout import (
+    MIN_WINDOW_PX,
+    FullFrames,
+    Readout,
+    Windows,
+    read_rects,
+    timed_capture,
+)
 from lvs.vision.blob import FeatureLostError
 from lvs.vision.smoother import FeatureSmoother
 from lvs.vision.stereo import StereoTracker
 
 __all__ = ["Percept", "Perception", "StereoPerception", "PointPerception", "servo_smoother", "tracker_for",
+           "readout_for",
            "TUNED_DT"]
 
 #: A window holds the blob and this many standard deviations of the smoother's predicted
@@ -134,6 +142,17 @@ def tracker_for(camera, markers=None, window_factor: float = 3.0) -> StereoTrack
     return StereoTracker(camera, hand=markers.hand.color, target=markers.target.color,
                          hand_shape=markers.hand.shape, target_shape=markers.target.shape,
                          background=markers.background, window_factor=window_factor)
+
+
+def readout_for(plant: HandEyePlant, readout: Readout) -> Readout:
+    """``readout`` as the plant's cameras can do it (:func:`lvs.plant.interface.capabilities_of`):
+    full frames for a camera without windows, ``k = 1`` for one without supersampling."""
+    caps = capabilities_of(plant)
+    if not caps.windows:
+        return FullFrames()
+    if not caps.supersample and isinstance(readout, Windows) and readout.k != 1:
+        return Windows(1)
+    return readout
 
 
 class Perception(Protocol):

@@ -37,8 +37,15 @@ from lvs.plant.pacing import Paced
 from lvs.plant.sim import HandEyeSim
 from lvs.runtime.faults import FeatureCorruption, check_faults
 from lvs.runtime.log import RunLogWriter, load_log
-from lvs.runtime.perception import TUNED_DT, PointPerception, StereoPerception, servo_smoother, tracker_for
-from lvs.runtime.readout import READOUTS, SUPERSAMPLE, WINDOW_FACTOR, FullFrames, Windows
+from lvs.runtime.perception import (
+    TUNED_DT,
+    PointPerception,
+    StereoPerception,
+    readout_for,
+    servo_smoother,
+    tracker_for,
+)
+from lvs.runtime.readout import READOUTS, SUPERSAMPLE, WINDOW_FACTOR
 from lvs.servo.gaze import CameraTurn, GazeControl, GazeOff, NeckGaze
 from lvs.servo.laws import ConventionalVS, LinearVS, Miscalibration, OnlineLVS
 from lvs.servo.loop import LoopConfig, ServoLoop
@@ -404,11 +411,7 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                 if not caps.images:  # a smart camera: the centres it reports
                     eyes = PointPerception(corrupt)
                 else:
-                    readout = READOUTS[spec.render](spec.supersample)
-                    if not caps.windows:
-                        readout = FullFrames()
-                    elif not caps.supersample and isinstance(readout, Windows):
-                        readout = Windows(1)
+                    readout = readout_for(plant, READOUTS[spec.render](spec.supersample))
                     smoothers = None if plant.FRAME_DT == TUNED_DT else [servo_smoother(plant.FRAME_DT)
                                                                          for _ in range(2)]
                     eyes = StereoPerception(readout, tracker_for(camera, markers, spec.window_factor),

@@ -67,6 +67,8 @@ import numpy as np
 from lvs.calibration.maps import PAPER_REGION_DEG, load_map
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
+from lvs.model.markers import Markers
+from lvs.plant.factory import PlantSpec
 from lvs.runtime.faults import parse_faults
 from lvs.runtime.readout import SUPERSAMPLE, WINDOW_FACTOR
 from lvs.servo.episode import EpisodeSpec, run_episode
@@ -197,7 +199,9 @@ def episode_spec(i: int, settings: dict):
                         noise_px=p["noise_px"], seed=p["seed"],
                         latency_frames=settings["latency_frames"],
                         resume_on_reappear=settings["resume_on_reappear"]),
-        faults=_faults(settings["faults"]))
+        faults=_faults(settings["faults"]),
+        plant=PlantSpec(**settings["plant"]) if settings.get("plant") else None,
+        markers=Markers.from_dict(settings["markers"]) if settings.get("markers") else None)
     return spec, p
 
 
@@ -341,7 +345,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
               law: str | None = None, tol_px: float = TOL_PX, resolution: str | None = None,
               camera_turn: str | None = None, engine: str = "pool", scheduler: str | None = None,
               batch: int | None = None, executor: Executor | None = None,
-              progress: Callable[[int, int, dict], None] | None = None) -> dict:
+              progress: Callable[[int, int, dict], None] | None = None,
+              plant=None, markers=None) -> dict:
     """Run (or resume) a sweep in ``out``; return :func:`summarise` of the full table.
 
     Parameters
@@ -367,6 +372,9 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
         of the caller's); see :func:`lvs.studies.runner.run_each`.
     start_method : "spawn" or "fork".
     progress : called ``(done, total, row)`` after each finished episode.
+    plant : lvs.plant.factory.PlantSpec, optional; markers : lvs.model.markers.Markers, optional
+        The plant every episode runs on (``--plant``) and what its trackers look for
+        (``--markers``); default the simulator and its markers.
     """
     out = Path(out)
     settings = {"seed": int(seed), "vary": sorted(set(vary)), "faults": list(faults),
@@ -376,6 +384,10 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
                 "map": os.fspath(map_path) if map_path else None, "map_sha256": None,
                 "gain": float(gain), "law": law or "lvs", "tol_px": float(tol_px),
                 "resolution": resolution, "camera_turn": camera_turn}
+    if plant is not None and not plant.builtin_sim:  # absent for the simulator: old sweeps resume
+        settings["plant"] = plant.describe()
+    if markers is not None:
+        settings["markers"] = markers.to_dict()
     _check_settings(settings, vary, episodes, workers, batch)
     if executor is None:
         check_engine(engine, scheduler)

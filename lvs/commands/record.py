@@ -1,9 +1,12 @@
 """Record exploration motions with the images in the loop, for 'lvs calibrate'.
 
 The arm visits waypoints covering a joint region (default the paper's fitting region,
-j0 = 0, 20 <= j1 <= 60 deg, 60 <= j2 <= 100 deg); every 1/30 s the tracker's view of the
-hand is logged with the joints. The log is rewritten atomically about once a second, so
-an interrupted recording keeps what it had.
+j0 = 0, 20 <= j1 <= 60 deg, 60 <= j2 <= 100 deg); every period the tracker's view of the
+hand is logged with the joints. ``--plant`` records on any plant (built at the plan's start:
+the arm at the first waypoint, the cameras on the region's centre); a waypoint the arm does
+not reach (a stall, or 10 s) stops the recording with one line, keeping what was recorded.
+The log is rewritten atomically about once a second, so an interrupted recording keeps what
+it had.
 
 Examples:
   lvs record --out explore.npz
@@ -18,7 +21,13 @@ import os
 
 import numpy as np
 
-from lvs.commands import add_camera_file_option, add_camera_options, load_camera_file
+from lvs.commands import (
+    add_camera_file_option,
+    add_camera_options,
+    add_plant_options,
+    load_camera_file,
+    plant_from_args,
+)
 from lvs.model.geometry import Geometry
 
 HELP = "record exploration motions (images in the loop) for calibration"
@@ -41,6 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="joint region [deg] (default j0=0:0,j1=20:60,j2=60:100)")
     add_camera_options(p)
     add_camera_file_option(p)
+    add_plant_options(p)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter, e.g. resolution=640x480")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
@@ -58,9 +68,11 @@ def run(args) -> int:
     g = Geometry().with_overrides(args.set)
     from lvs.calibration.record import (  # import cost: see lvs.commands
         RecordSpec,
+        RecordStopped,
         parse_region,
         progress_bar,
         record,
+        start_pose,
     )
     from lvs.runtime.readout import READOUTS  # import cost: see lvs.commands
 
@@ -73,6 +85,17 @@ def run(args) -> int:
                       cameras=args.cameras, log_camera_angles=not args.no_camera_angles,
                       segment=args.segment, readout=READOUTS[args.render](args.supersample),
                       seed=args.seed, camera=load_camera_file(args, g.resolution))
-    n = record(spec, args.out, None if args.quiet else progress_bar("recording"))
+    plant_spec, markers = plant_from_args(args)
+    spec.markers = markers
+    joints, alpha = start_pose(spec)
+    plant = plant_spec.build(g, joints=joints, camera_angles=alpha, target=None, markers=markers)
+    try:
+        n = record(spec, args.out, None if args.quiet else progress_bar("recording"), plant=plant)
+    except RecordStopped as stop:
+        print(f"\nlvs record: stopped: {stop} in {args.out}")
+        return 1
+    finally:
+        if plant is not None and hasattr(plant, "close"):
+            plant.close()
     print(f"wrote {n} frames to {args.out}")
     return 0

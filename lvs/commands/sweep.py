@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import sys
 
-from lvs.commands import add_camera_options
+from lvs.commands import add_camera_options, add_plant_options, plant_from_args
 from lvs.servo.stop import TOL_PX
 from lvs.servo.task import LAMBDA
 
@@ -50,6 +50,7 @@ def add_arguments(p) -> None:
     p.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
                    help="the same pan disturbance in every episode (--vary camera_turn draws it)")
     add_camera_options(p)
+    add_plant_options(p)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter of the true system")
     p.add_argument("--engine", choices=["pool", "dask"], default="pool",
@@ -69,6 +70,7 @@ def run(args) -> int:
     from lvs.studies.sweep import run_sweep  # import cost: see lvs.commands
 
     vary = [v.strip() for v in args.vary.split(",") if v.strip()]
+    plant, markers = plant_from_args(args)
     if not (0 <= args.latency_frames <= 30):
         raise ValueError(f"--latency-frames {args.latency_frames}: must be between 0 and 30")
 
@@ -83,7 +85,8 @@ def run(args) -> int:
                   latency_frames=args.latency_frames, resume_on_reappear=args.resume_on_reappear,
                   map_path=args.map, gain=args.gain, law=args.law, tol_px=args.tol_px,
                   resolution=args.resolution, camera_turn=args.camera_turn, engine=args.engine,
-                  scheduler=args.scheduler, batch=args.batch, progress=progress)
+                  scheduler=args.scheduler, batch=args.batch, progress=progress, plant=plant,
+                  markers=markers)
     if args.json:
         json.dump(s, sys.stdout)
         sys.stdout.write("\n")
