@@ -250,7 +250,7 @@ def make(*, joints, camera_angles=None, target=None, period=1.0 / 30.0, align="1
          plain="0", smart="0", stiction="0", truth="1", hand="255,0,0", target_color="0,255,0",
          background="255,255,255", width="320", declare="1", markers: Markers | None = None) -> OpenCVPlant:
     """The factory of ``--plant examples.opencv_plant:make`` (options: module docstring; each a
-    string as ``--plant-arg`` gives it, or a number). ``markers`` (``--markers``), when given,
+    string as ``--plant-arg`` gives it, or a number). ``markers`` (from Python), when given,
     overrides ``hand``, ``target_color`` and ``background``."""
     if markers is None:
         markers = Markers(Marker("sphere", _rgb(hand), diameter_mm=16.0),

@@ -8,8 +8,8 @@ called as::
     FACTORY(*, joints, camera_angles, target, **plant_args) -> HandEyePlant
 
 with ``joints`` (3,) [rad], ``camera_angles`` (3,) [rad] or None and ``target`` (3,) [m] or
-None; ``plant_args`` are the ``--plant-arg`` strings (and ``markers=`` a
-:class:`lvs.model.markers.Markers` when ``--markers`` gave one). Built-in names: ``sim`` (the
+None; ``plant_args`` are the ``--plant-arg`` strings (``--markers`` configures the trackers,
+not the plant). Built-in names: ``sim`` (the
 PyBullet simulator, built by the episode itself) and ``kinematic``
 (:class:`lvs.plant.kinematic.KinematicPlant`, whose cameras report the marker centres).
 """
@@ -59,7 +59,7 @@ class PlantSpec:
             return None
         return _load(self.name)
 
-    def build(self, geometry, *, joints, camera_angles=None, target=None, markers=None):
+    def build(self, geometry, *, joints, camera_angles=None, target=None):
         """The plant at this start state (``sim``: None, the caller builds it)."""
         if self.name == "sim":
             return None
@@ -75,8 +75,6 @@ class PlantSpec:
                                   camera_angles=np.zeros(3) if camera_angles is None else camera_angles,
                                   target=target, **extra)
         kwargs = dict(self.args)
-        if markers is not None:
-            kwargs["markers"] = markers
         try:
             return self.factory()(joints=np.asarray(joints, dtype=float), camera_angles=camera_angles,
                                   target=target, **kwargs)

@@ -375,7 +375,6 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
     if out_dir is None:
         tmp = tempfile.TemporaryDirectory(prefix="lvs-")
         out_dir = tmp.name
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
     try:
         with contextlib.ExitStack() as stack:
             if plant is None:
@@ -387,7 +386,7 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                                 neck=zeta0)
                 else:
                     plant = spec.plant.build(g, joints=spec.scenario.start_joints, camera_angles=alpha0,
-                                             target=spec.scenario.target, markers=spec.markers)
+                                             target=spec.scenario.target)
                     if hasattr(plant, "close"):
                         stack.callback(plant.close)
             markers = check_plant(spec, plant)
@@ -397,6 +396,7 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                              joint_upper=g.joint_upper, dt=plant.FRAME_DT)
             for fault in spec.faults:
                 fault.use_period(plant.FRAME_DT)
+            Path(out_dir).mkdir(parents=True, exist_ok=True)  # after the checks: nothing half-written
             with RunLogWriter(str(Path(out_dir) / "run.npz"), kind="servo", geometry=g, camera=camera,
                               seed=spec.loop.seed, extra=spec.describe()) as log:
                 head, E = g.head, g.E  # of a frozen geometry: not rebuilt every period

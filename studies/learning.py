@@ -159,9 +159,29 @@ def fixed_map_episodes(m: CalibrationMap, episodes: int, *, seed: int = 0,
     return [_episode(task, g, camera, a, b, max_time_s) for a, b in random_pairs(episodes, seed)]
 
 
+def _plant_episode(plant, markers, learner, lambda_, vmax, g: Geometry, a, b, max_time_s: float):
+    """One learning episode on the plant ``plant`` (a :class:`lvs.plant.factory.PlantSpec`) through
+    :func:`lvs.servo.episode.run_episode`: its trajectory as :func:`_episode`'s result has it."""
+    from types import SimpleNamespace
+
+    from lvs.servo.episode import EpisodeSpec, run_episode
+    from lvs.servo.loop import LoopConfig
+    from lvs.servo.scenarios import Scenario
+
+    sc = Scenario("learn", np.asarray(a, dtype=float), forward(b, g.Lu, g.Lf))
+    ep = run_episode(EpisodeSpec(geometry=g, scenario=sc, learner=learner, lambda_=lambda_, vmax=vmax,
+                                 plant=plant, markers=markers, loop=LoopConfig(max_time_s=max_time_s)))
+    m = ep.metrics
+    final = m["final_error_mm"]
+    return SimpleNamespace(converged=m["converged"], stop_reason=m["stop_reason"],
+                           final_error_mm=final if final is not None else math.nan,
+                           joint_path_deviation_deg=m["joint_path_deviation_deg"], joints=ep.log.joints)
+
+
 def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls", seed: int = 0,
                    geometry: Geometry | None = None, out_dir: str | Path | None = None,
-                   max_time_s: float = 20.0, lambda_: float = LAMBDA, vmax: float = 1.0) -> LearningRun:
+                   max_time_s: float = 20.0, lambda_: float = LAMBDA, vmax: float = 1.0,
+                   plant=None, markers=None) -> LearningRun:
     """Learn R over ``episodes`` successive L-VS episodes between :func:`random_pairs`.
 
     Parameters
@@ -180,6 +200,9 @@ def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls",
         (rewritten atomically after each episode), so an interrupted run keeps what it did.
     max_time_s, lambda_, vmax :
         Per episode: time limit [s], lambda [1/s], joint speed limit [rad/s].
+    plant : lvs.plant.factory.PlantSpec, optional
+        The plant of the episodes (``--plant``); default the kinematic plant
+        (:func:`lvs.servo.simulate.simulate`). ``markers``: what its trackers look for.
     """
     from lvs.servo.task import ServoTask
 
@@ -205,7 +228,10 @@ def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls",
     try:
         for k, (a, b) in enumerate(random_pairs(episodes, seed), start=1):
             updates, refused = learner.updates, learner.refused
-            r = _episode(task, g, camera, a, b, max_time_s)
+            if plant is None or plant.name == "kinematic" and not plant.args:
+                r = _episode(task, g, camera, a, b, max_time_s)
+            else:
+                r = _plant_episode(plant, markers, learner, lambda_, vmax, g, a, b, max_time_s)
             row = {"episode": k, "converged": bool(r.converged), "stop_reason": r.stop_reason,
                    "final_error_mm": round(r.final_error_mm, 6),
                    "joint_path_deviation_deg": round(r.joint_path_deviation_deg, 6),

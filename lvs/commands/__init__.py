@@ -54,11 +54,12 @@ def load_camera_file(args, resolution=None):
     return cam
 
 
-def add_plant_options(p) -> None:
+def add_plant_options(p, default: str = "sim") -> None:
     """``--plant``, ``--plant-arg`` and ``--markers``: which plant a command runs on, alike for
-    servo, record, learn and sweep (parsed by :func:`plant_from_args`)."""
-    p.add_argument("--plant", metavar="sim|kinematic|MODULE:FACTORY", default="sim",
-                   help="the plant: sim (PyBullet, default), kinematic (model cameras reporting "
+    servo, record, learn and sweep (parsed by :func:`plant_from_args`); ``default`` the plant
+    without ``--plant``."""
+    p.add_argument("--plant", metavar="sim|kinematic|MODULE:FACTORY", default=default,
+                   help=f"the plant (default {default}): sim (PyBullet), kinematic (model cameras reporting "
                         "marker centres) or your own factory, called as FACTORY(*, joints, "
                         "camera_angles, target, **plant_args), e.g. examples.opencv_plant:make")
     p.add_argument("--plant-arg", action="append", default=[], metavar="KEY=VALUE",

@@ -30,6 +30,8 @@ import os
 
 import numpy as np
 
+from lvs.commands import add_plant_options, plant_from_args
+
 HELP = "learn R online over L-VS episodes between random pairs of the region (RLS or Broyden)"
 
 
@@ -53,17 +55,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the start/target pairs (default 0)")
     p.add_argument("--reference", metavar="MAP.json",
                    help="a map to measure the learned R against (e.g. lvs record + lvs calibrate)")
+    add_plant_options(p, default="kinematic")
 
 
 def run(args: argparse.Namespace) -> int:
     from lvs.calibration.maps import load_map
     from lvs.studies.learning import fixed_map_episodes, learn_episodes, row_relative_error
 
+    plant, markers = plant_from_args(args)
     start = load_map(args.map)
     reference = load_map(args.reference) if args.reference else None
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise ValueError(f"--out {args.out}: is a file; give a directory")
-    run = learn_episodes(start, args.episodes, method=args.method, seed=args.seed, out_dir=args.out)
+    run = learn_episodes(start, args.episodes, method=args.method, seed=args.seed, out_dir=args.out,
+                         plant=plant, markers=markers)
     R_ref = reference.R if reference is not None else None
     run.plot(args.out, R_ref)
     print(f"{args.method}: {len(run.rows)} episodes from {args.map}, seed {args.seed}")

@@ -88,7 +88,7 @@ def run(args) -> int:
     plant_spec, markers = plant_from_args(args)
     spec.markers = markers
     joints, alpha = start_pose(spec)
-    plant = plant_spec.build(g, joints=joints, camera_angles=alpha, target=None, markers=markers)
+    plant = plant_spec.build(g, joints=joints, camera_angles=alpha, target=None)
     try:
         n = record(spec, args.out, None if args.quiet else progress_bar("recording"), plant=plant)
     except RecordStopped as stop:

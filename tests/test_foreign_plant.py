@@ -1,0 +1,249 @@
+"""A plant written outside the package (examples/opencv_plant.py: OpenCV drawings, not HandEyeSim)
+through the public interface: every item of the plant interface against its own ground truth.
+
+The truth here is the plant's: its exact hand and target positions (final error in mm), its
+encoders (the joint metrics of a run without ground truth), its pixel geometry (what a camera
+whose windows start on 8-px boundaries returns) and its image size.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from lvs import cli
+from lvs.model.geometry import Geometry
+from lvs.model.markers import DEFAULT_MARKERS, Marker, MarkerError, Markers
+from lvs.plant.factory import PlantOptionError, parse_plant
+from lvs.plant.interface import GroundTruth, HandEyePlant, capabilities_of
+from lvs.runtime.faults import parse_faults
+from lvs.runtime.readout import CaptureError, Windows
+from lvs.servo.episode import EpisodeError, EpisodeSpec, run_episode
+from lvs.servo.loop import LoopConfig
+from lvs.servo.scenarios import SCENARIOS
+
+PLANT = "examples.opencv_plant:make"
+G = Geometry()
+SC = SCENARIOS["paper-1"](G)
+
+
+def _episode(*plant_args, markers=None, geometry=G, max_time=20.0, faults=()):
+    spec = EpisodeSpec(geometry=geometry, scenario=SCENARIOS["paper-1"](geometry),
+                       plant=parse_plant(PLANT, plant_args), markers=markers,
+                       loop=LoopConfig(max_time_s=max_time), faults=list(faults))
+    return run_episode(spec)
+
+
+def _coasting(ep) -> int:
+    return int((np.asarray(ep.log.marker_state) == 1).sum())
+
+
+@pytest.fixture(scope="module")
+def default_run():
+    return _episode()
+
+
+def test_the_example_plant_is_a_plant_with_ground_truth():
+    plant = parse_plant(PLANT).build(G, joints=SC.start_joints, target=SC.target)
+    assert isinstance(plant, HandEyePlant) and isinstance(plant, GroundTruth)
+    assert not isinstance(parse_plant(PLANT, ["truth=0"]).build(G, joints=SC.start_joints), GroundTruth)
+    assert type(plant).__mro__[-2].__name__ == "OpenCVPlant"  # nothing of HandEyeSim's
+
+
+def test_default_converges_within_half_a_millimetre(default_run):
+    m = default_run.metrics
+    assert m["converged"] and m["final_error_mm"] < 0.5
+    assert m["time_ms_per_frame"]["render"] > 0  # the capture timed around plant.capture
+
+
+def test_windows_on_8_px_boundaries_coast_no_more_than_free_windows(default_run):
+    ep = _episode("align=8")
+    assert ep.metrics["converged"] and ep.metrics["final_error_mm"] < 0.5
+    assert _coasting(ep) <= _coasting(default_run)
+    u0 = np.asarray(ep.log.window_px)[..., 0]
+    read = u0[np.isfinite(u0)]
+    assert len(read) and np.all(read % 8 == 0)  # the origins the camera reported, not those asked
+
+
+def test_a_window_is_used_where_the_camera_says_it_is():
+    """The tracked centre in an 8-px-aligned window against the plant's exact projection."""
+    from lvs.model.camera import CameraParameters
+    from lvs.runtime.perception import tracker_for
+
+    plant = parse_plant(PLANT, ["align=8"]).build(G, joints=SC.start_joints, target=SC.target,
+                                                  camera_angles=np.radians([-10.0, -16.0, 20.0]))
+    tracker = tracker_for(CameraParameters.from_sensor(G.focal, G.sensor, G.resolution), DEFAULT_MARKERS)
+    tracker.update(plant.capture("left").image, plant.capture("right").image)
+    frames = Windows(4).capture(plant, tracker, markers=("hand",))
+    img, origin = frames["windows"][("hand", "left")]
+    assert origin[0] % 8 == 0 and origin[1] % 8 == 0
+    blob = tracker.trackers[("hand", "left")].track(img, origin)
+    assert np.allclose(blob.center, plant.project("left", plant.hand_position()), atol=0.05)
+
+
+def test_markers_from_a_json_file_on_grey(tmp_path):
+    path = tmp_path / "markers.json"
+    path.write_text(json.dumps({
+        "hand": {"shape": "sphere", "color": [200, 30, 30], "diameter_mm": 16},
+        "target": {"shape": "ring", "color": [40, 190, 60], "inner_mm": 33, "outer_mm": 47},
+        "background": [225, 225, 225]}))
+    markers = Markers.load(path)
+    ep = _episode("hand=200,30,30", "target_color=40,190,60", "background=225,225,225", "declare=0",
+                  markers=markers)
+    assert ep.metrics["converged"] and ep.metrics["final_error_mm"] < 0.5
+    assert ep.metrics["spec"]["markers"]["hand"]["color"] == [200.0, 30.0, 30.0]
+
+
+def test_plain_pixels_at_320x240_converge():
+    ep = _episode("plain=1")
+    assert capabilities_of(parse_plant(PLANT, ["plain=1"]).build(G, joints=SC.start_joints)).windows is False
+    assert ep.metrics["converged"] and ep.metrics["final_error_mm"] < 0.5
+    assert np.all(np.asarray(ep.log.window_px)[..., 4][np.isfinite(ep.log.window_px[..., 4])] == 1)
+
+
+@pytest.mark.parametrize("period", [1 / 15, 1 / 60])
+def test_15_and_60_hz_converge_with_the_same_options(period):
+    ep = _episode(f"period={period!r}")
+    m = ep.metrics
+    assert m["converged"] and m["final_error_mm"] < 0.5
+    assert np.allclose(np.diff(ep.log.t), period)  # the loop's clock is the plant's period
+
+
+def test_a_smart_camera_through_run_episode():
+    ep = _episode("smart=1")
+    assert ep.metrics["converged"] and ep.metrics["final_error_mm"] < 0.5
+
+
+def test_a_colour_not_found_stops_at_period_1_naming_eye_and_colour():
+    ep = _episode("hand=30,30,200", "declare=0")
+    m = ep.metrics
+    assert m["stop_reason"] == "feature_lost" and m["steps"] == 1
+    assert "left eye: no blob of colour (255, 0, 0) in the 320x240 image" in m["stop_detail"]
+    assert "right eye" in m["stop_detail"]
+
+
+def test_without_ground_truth_the_joint_metrics_come_from_the_encoders(default_run):
+    ep = _episode("truth=0")
+    m = ep.metrics
+    assert m["converged"] and m["final_error_mm"] is None  # a truth-only metric
+    assert m["joints_within_limits"] is True
+    # this plant's encoders are exact: the same number as the run with its ground truth
+    assert m["joint_path_deviation_deg"] == pytest.approx(default_run.metrics["joint_path_deviation_deg"],
+                                                          abs=1e-6)
+
+
+def test_faults_needing_the_scene_are_refused_before_the_run(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main(["servo", "--plant", PLANT, "--faults", "jerk:start=1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "jerk" in err and "set_camera_angles" in err
+    assert not out.exists()  # nothing written: refused before the first period
+    with pytest.raises(ValueError, match="occluder"):
+        _episode(faults=parse_faults(["occluder:start=1"]))
+
+
+def test_faults_count_in_the_plant_period():
+    ep = _episode("period=0.0666666666666667", faults=parse_faults(["drop:start=1,frames=3"]), max_time=3)
+    assert ep.metrics["fault_events"][0][0] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_the_plant_is_the_truth_about_itself():
+    with pytest.raises(EpisodeError, match="640x480"):  # before period 1
+        _episode("width=640")
+    g = G.with_overrides(["resolution=640x480"])
+    assert _episode("width=640", geometry=g, max_time=0.2).metrics["steps"] >= 1
+    with pytest.raises(EpisodeError, match="contradicts the plant's own markers"):
+        _episode("hand=200,30,30", markers=DEFAULT_MARKERS)
+    with pytest.raises(EpisodeError, match="geometry differs"):
+        _episode(geometry=G.with_overrides(["baseline_mm=65"]))
+
+
+def test_captures_are_checked():
+    class WrongSize:
+        def __init__(self, plant):
+            self._p = plant
+
+        def __getattr__(self, name):
+            return getattr(self._p, name)
+
+        def capture(self, side, window=None, k=1):
+            from lvs.plant.interface import Frame
+            f = self._p.capture(side, window, k)
+            return Frame(f.t, f.image[::2, ::2], f.origin)
+
+    plant = parse_plant(PLANT).build(G, joints=SC.start_joints, target=SC.target)
+    from lvs.model.camera import CameraParameters
+    from lvs.runtime.perception import tracker_for
+    from lvs.runtime.readout import FullFrames
+    tracker = tracker_for(CameraParameters.from_sensor(G.focal, G.sensor, G.resolution))
+    with pytest.raises(CaptureError, match="left camera: a 160x120 image"):
+        FullFrames().capture(WrongSize(plant), tracker)
+
+
+def test_kinematic_plant_by_name():
+    spec = EpisodeSpec(geometry=G, scenario=SC, plant=parse_plant("kinematic"),
+                       loop=LoopConfig(max_time_s=20))
+    m = run_episode(spec).metrics
+    assert m["converged"] and m["final_error_mm"] < 0.5
+
+
+def test_plant_and_marker_options_refuse_bad_input(tmp_path):
+    for text, args, match in (("nosuchmodule:make", (), "cannot import"),
+                              ("examples.opencv_plant:nope", (), "no callable"),
+                              ("justaname", (), "MODULE:FACTORY"), (PLANT, ["x"], "KEY=VALUE"),
+                              ("sim", ["a=1"], "takes none")):
+        with pytest.raises(PlantOptionError, match=match):
+            parse_plant(text, args)
+    bad = tmp_path / "m.json"
+    bad.write_text('{"hand": {"shape": "cube", "color": [1, 2, 3]}, '
+                   '"target": {"shape": "ring", "gray": "dark"}}')
+    with pytest.raises(MarkerError, match="cube"):
+        Markers.load(bad)
+    with pytest.raises(MarkerError, match="no such file"):
+        Markers.load(tmp_path / "none.json")
+    assert Marker("disc", gray="bright").to_dict() == {"shape": "disc", "gray": "bright", "diameter_mm": 16.0}
+    assert Markers.from_dict(DEFAULT_MARKERS.to_dict()) == DEFAULT_MARKERS
+
+
+def test_record_stops_on_a_stalled_waypoint_and_keeps_the_frames(tmp_path, capsys):
+    out = tmp_path / "st.npz"
+    assert cli.main(["record", "--plant", PLANT, "--plant-arg", "stiction=0.2", "--out", str(out),
+                     "--quiet"]) == 1
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "waypoint 2 of 44" in lines[0] and "stalled" in lines[0]
+    with np.load(out) as z:
+        n = len(z["t"])
+    assert 0 < n <= 2 * 30 + 5  # two waypoints' worth: the start and one stall of 1 s (plant time)
+
+
+def test_record_start_pose_is_the_first_waypoint():
+    from lvs.calibration.maps import PAPER_REGION
+    from lvs.calibration.record import RecordSpec, start_pose, waypoints
+
+    spec = RecordSpec(geometry=G)
+    assert np.array_equal(spec.region, PAPER_REGION)
+    joints, alpha = start_pose(spec)
+    assert np.array_equal(joints, waypoints("grid", 44, PAPER_REGION, np.random.default_rng(0))[0])
+    assert np.all(np.abs(alpha[:2]) < G.pan_limit)
+
+
+@pytest.mark.slow
+def test_record_and_calibrate_on_the_foreign_plant(tmp_path):
+    from lvs.calibration.design import model_map
+    from lvs.calibration.maps import load_map, row_relative
+
+    log, R = tmp_path / "rec.npz", tmp_path / "R.json"
+    assert cli.main(["record", "--plant", PLANT, "--out", str(log), "--quiet"]) == 0
+    with np.load(log) as z:  # the absent target was never looked for: no target window read
+        assert "target_raw" in z.files
+    assert cli.main(["calibrate", str(log), "--out", str(R)]) == 0
+    fitted, model = load_map(str(R)), model_map(G, form="atan", dims="planar")
+    err = row_relative(fitted.R, model.R)[1:, :2]
+    assert np.max(err) < 0.05
+    ep = run_episode(EpisodeSpec(geometry=G, scenario=SC, map=fitted, plant=parse_plant(PLANT),
+                                 loop=LoopConfig(max_time_s=20)))
+    assert ep.metrics["converged"] and ep.metrics["final_error_mm"] < 0.5
+    assert math.isfinite(ep.metrics["joint_path_deviation_deg"])
