@@ -148,6 +148,19 @@ def test_faults_needing_the_scene_are_refused_before_the_run(tmp_path, capsys):
 def test_faults_count_in_the_plant_period():
     ep = _episode("period=0.0666666666666667", faults=parse_faults(["drop:start=1,frames=3"]), max_time=3)
     assert ep.metrics["fault_events"][0][0] == pytest.approx(1.0, abs=1e-6)
+    dropped = np.flatnonzero(~np.isfinite(np.asarray(ep.log.hand_raw)[:, 0]))
+    assert ep.log.t[dropped[0]] == pytest.approx(1.0, abs=1e-6)  # 1 s of the plant's clock
+
+
+def test_settle_window_and_smoother_in_seconds():
+    from lvs.runtime.perception import servo_smoother
+    from lvs.servo.episode import in_periods
+
+    assert in_periods(60, 1 / 30) == 60 and in_periods(60, 1 / 60) == 120 and in_periods(60, 1 / 15) == 30
+    a, b = servo_smoother(), servo_smoother(1 / 60)
+    assert (a.dt, a.max_coast) == (1.0, 10)
+    assert b.dt == pytest.approx(0.5) and b.max_coast == 20  # the same 1/3 s of coasting
+    assert b.sigma_a == a.sigma_a and b.v0_sigma == a.v0_sigma  # in units of the 30 Hz frame
 
 
 def test_the_plant_is_the_truth_about_itself():
