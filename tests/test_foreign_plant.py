@@ -243,7 +243,21 @@ def test_record_start_pose_is_the_first_waypoint():
     assert np.all(np.abs(alpha[:2]) < G.pan_limit)
 
 
-@pytest.mark.slow
+def test_sweep_and_learn_take_the_plant_option(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert cli.main(["sweep", "--out", str(out), "--episodes", "2", "--workers", "1", "--plant", "kinematic",
+                     "--max-time", "10", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["all"]["success_rate"] == 1.0
+    assert json.loads((out / "sweep.json").read_text())["settings"]["plant"]["name"] == "kinematic"
+    start = tmp_path / "start.json"
+    from lvs.calibration.design import model_map
+    model_map(G, form="atan", dims="planar").save(str(start))
+    assert cli.main(["learn", "--map", str(start), "--episodes", "1", "--out", str(tmp_path / "learn"),
+                     "--plant", PLANT]) == 0
+    assert "converged 1 of 1" in capsys.readouterr().out
+
+
 def test_record_and_calibrate_on_the_foreign_plant(tmp_path):
     from lvs.calibration.design import model_map
     from lvs.calibration.maps import load_map, row_relative
@@ -254,7 +268,8 @@ def test_record_and_calibrate_on_the_foreign_plant(tmp_path):
         assert "target_raw" in z.files
     assert cli.main(["calibrate", str(log), "--out", str(R)]) == 0
     fitted, model = load_map(str(R)), model_map(G, form="atan", dims="planar")
-    err = row_relative(fitted.R, model.R)[1:, :2]
+    with np.errstate(invalid="ignore"):  # row j0 of a planar map is zero
+        err = row_relative(fitted.R, model.R)[1:, :2]
     assert np.max(err) < 0.05
     ep = run_episode(EpisodeSpec(geometry=G, scenario=SC, map=fitted, plant=parse_plant(PLANT),
                                  loop=LoopConfig(max_time_s=20)))
