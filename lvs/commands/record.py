@@ -92,7 +92,7 @@ def run(args) -> int:
     try:
         n = record(spec, args.out, None if args.quiet else progress_bar("recording"), plant=plant)
     except RecordStopped as stop:
-        print(f"\nlvs record: stopped: {stop} in {args.out}")
+        print(("" if args.quiet else "\n") + f"lvs record: stopped: {stop} in {args.out}")
         return 1
     finally:
         if plant is not None and hasattr(plant, "close"):
