@@ -2,8 +2,8 @@
 
 It uses nothing of ``HandEyeSim`` or ``KinematicPlant``: only the public model (eq (1)'s arm,
 the head's camera poses and the pinhole camera) and :mod:`lvs.plant.interface`. The arm's
-joints follow the velocity command through a first-order lag of ``lag_s`` (20 ms), integrated
-in 1 ms steps; the cameras' angles follow theirs exactly. Each camera draws, with OpenCV's
+joints follow the velocity command through a first-order lag of ``lag_s`` (0.02 s), integrated
+in steps of 0.001 s; the cameras' angles follow theirs exactly. Each camera draws, with OpenCV's
 anti-aliased polygons, the hand sphere's outline and the target ring (an annulus facing the
 head centre), nearer over farther, on a flat background.
 
