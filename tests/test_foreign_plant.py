@@ -232,6 +232,19 @@ def test_record_stops_on_a_stalled_waypoint_and_keeps_the_frames(tmp_path, capsy
     assert 0 < n <= 2 * 30 + 5  # two waypoints' worth: the start and one stall of 1 s (plant time)
 
 
+def test_record_looks_for_no_absent_target(tmp_path):
+    from lvs.calibration.record import RecordSpec, record, start_pose
+
+    spec = RecordSpec(geometry=G, samples=2, motion="random")
+    joints, alpha = start_pose(spec)
+    plant = parse_plant(PLANT).build(G, joints=joints, camera_angles=alpha)
+    calls = []
+    capture = plant.capture
+    plant.capture = lambda side, window=None, k=1: calls.append((side, window)) or capture(side, window, k)
+    n = record(spec, str(tmp_path / "r.npz"), plant=plant)
+    assert n > 10 and len(calls) == 2 * n  # one window per eye a period: the hand's, never a target's
+
+
 def test_record_start_pose_is_the_first_waypoint():
     from lvs.calibration.maps import PAPER_REGION
     from lvs.calibration.record import RecordSpec, start_pose, waypoints
