@@ -26,6 +26,7 @@ Run it::
 ``hand=R,G,B``      hand colour (default 255,0,0); ``target_color=R,G,B`` (default 0,255,0);
 ``background=R,G,B`` (default 255,255,255)
 ``truth=0``         no ground truth (a real robot's case)
+``gray=1``          a monochrome camera (one channel): a bright hand and a dark ring on grey 128
 ``declare=0``       the plant does not declare its ``markers`` (the trackers use ``--markers``
                     or the default)
 ``width=W``         image width (height ``3 W / 4``; default 320)
@@ -50,6 +51,15 @@ __all__ = ["OpenCVPlant", "OpenCVPlantWithTruth", "make"]
 _SHIFT = 6  # fixed-point bits of cv2.fillPoly's coordinates (1/64 px)
 _N_OUTLINE = 96  # points of a drawn circle
 _SENSOR_SAMPLES = 4  # a plain-pixel camera's pixel integrates its light: drawn 4 x 4, averaged, rounded
+
+
+#: Grey levels a monochrome camera sees of a bright and a dark marker.
+_GREY_LEVELS = {"bright": 235.0, "dark": 25.0}
+
+
+def _level(marker: Marker) -> tuple[float, float, float]:
+    """The RGB a marker is drawn in (a grey-level marker as its grey)."""
+    return marker.color if marker.color is not None else (_GREY_LEVELS[marker.gray],) * 3
 
 
 def _rgb(text) -> tuple[float, float, float]:
@@ -89,7 +99,8 @@ class OpenCVPlant:
         self._declare = True
         self.FRAME_DT = float(period)
         self.camera_capabilities = CameraCapabilities(windows=not plain, supersample=not plain,
-                                                      images=not smart)
+                                                      images=not smart,
+                                                      channels=1 if self._markers.gray else 3)
         self.align, self.stiction, self.lag_s = max(1, int(align)), float(stiction), float(lag_s)
         g = self.geometry
         self._camera = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
@@ -195,6 +206,10 @@ class OpenCVPlant:
         return self._camera.meter_to_pixel(Pc[:, :2] / Pc[:, 2:3])
 
     def _draw(self, pose, u0: int, v0: int, w: int, h: int, k: int) -> np.ndarray:
+        img = self._draw_rgb(pose, u0, v0, w, h, k)
+        return img[..., 0].copy() if self._markers.gray else img  # a monochrome camera: one channel
+
+    def _draw_rgb(self, pose, u0: int, v0: int, w: int, h: int, k: int) -> np.ndarray:
         m = self._markers
         bg = m.background or (255.0, 255.0, 255.0)
         img = np.empty((h * k, w * k, 3), np.uint8)
@@ -208,13 +223,13 @@ class OpenCVPlant:
         if dist > r:  # the sphere's outline: its tangent circle seen from the camera
             c = H - d * (r * r / dist ** 2)
             rho = r * math.sqrt(1 - r * r / dist ** 2)
-            items.append((to_camera(pose, H)[2], [self._outline(pose, c, rho, d)], m.hand.color))
+            items.append((to_camera(pose, H)[2], [self._outline(pose, c, rho, d)], _level(m.hand)))
         if self._target is not None:
             T = self._target
             n = self.geometry.head - T
             items.append((to_camera(pose, T)[2],
                           [self._outline(pose, T, 0.5e-3 * m.target.outer_mm, n),
-                           self._outline(pose, T, 0.5e-3 * m.target.inner_mm, n)], m.target.color))
+                           self._outline(pose, T, 0.5e-3 * m.target.inner_mm, n)], _level(m.target)))
         for depth, polys, color in sorted(items, key=lambda it: -it[0]):  # far first
             if depth <= 0:
                 continue
@@ -248,10 +263,13 @@ class OpenCVPlantWithTruth(OpenCVPlant):
 
 def make(*, joints, camera_angles=None, target=None, period=1.0 / 30.0, align="1",
          plain="0", smart="0", stiction="0", truth="1", hand="255,0,0", target_color="0,255,0",
-         background="255,255,255", width="320", declare="1", markers: Markers | None = None) -> OpenCVPlant:
+         background="255,255,255", width="320", declare="1", gray="0",
+         markers: Markers | None = None) -> OpenCVPlant:
     """The factory of ``--plant examples.opencv_plant:make`` (options: module docstring; each a
     string as ``--plant-arg`` gives it, or a number). ``markers`` (from Python), when given,
     overrides ``hand``, ``target_color`` and ``background``."""
+    if markers is None and str(gray) in ("1", "true", "yes"):
+        markers = Markers(Marker("sphere", gray="bright"), Marker("ring", gray="dark"), (128.0, 128.0, 128.0))
     if markers is None:
         markers = Markers(Marker("sphere", _rgb(hand), diameter_mm=16.0),
                           Marker("ring", _rgb(target_color), inner_mm=33.0, outer_mm=47.0), _rgb(background))

@@ -33,6 +33,7 @@ from lvs.runtime.readout import (
     FullFrames,
     Readout,
     Windows,
+    grey_to_rgb,
     read_rects,
     timed_capture,
 )
@@ -136,9 +137,26 @@ def servo_smoother(period: float = TUNED_DT) -> FeatureSmoother:
 
 def tracker_for(camera, markers=None, window_factor: float = 3.0) -> StereoTracker:
     """The stereo tracker that looks for ``markers`` (:class:`lvs.model.markers.Markers`; default
-    the simulator's): each marker's colour and shape, and the background when it is given."""
+    the simulator's): each marker's colour and shape, and the background when it is given.
+
+    Grey-level markers (one bright, one dark: a monochrome camera) are tracked in the
+    pseudo-colour image of :func:`lvs.runtime.readout.grey_to_rgb` (grey g -> (g, 255 - g, 0)):
+    a bright marker is its red end, a dark one its green end; the tracker's ``channels`` is 1,
+    which the readout converts for. Two bright (or two dark) markers cannot be told apart.
+    """
     if markers is None:
         return StereoTracker(camera, window_factor=window_factor)
+    if markers.gray:
+        if markers.hand.gray == markers.target.gray:
+            raise ValueError(f"grey-level markers: hand and target are both {markers.hand.gray}; the "
+                             "tracker tells them apart by brightness: make one bright, one dark")
+        ends = {"bright": (255.0, 0.0, 0.0), "dark": (0.0, 255.0, 0.0)}
+        bg = None if markers.background is None else grey_to_rgb(np.array([[markers.background[0]]]))[0, 0]
+        tracker = StereoTracker(camera, hand=ends[markers.hand.gray], target=ends[markers.target.gray],
+                                hand_shape=markers.hand.shape, target_shape=markers.target.shape,
+                                background=bg, window_factor=window_factor, unmix=False)
+        tracker.channels = 1
+        return tracker
     return StereoTracker(camera, hand=markers.hand.color, target=markers.target.color,
                          hand_shape=markers.hand.shape, target_shape=markers.target.shape,
                          background=markers.background, window_factor=window_factor)

@@ -336,9 +336,10 @@ def check_plant(spec: EpisodeSpec, plant) -> Markers:
                            f"{own.to_dict()}; leave --markers out to use the plant's")
     markers = spec.markers or own or DEFAULT_MARKERS
     caps = capabilities_of(plant)
-    if caps.images and markers.gray:
-        raise EpisodeError("grey-level markers: the loop's tracker follows coloured markers only; "
-                           "give colours in --markers (lvs track --gray measures grey dots in an image)")
+    if caps.images and markers.gray != (caps.channels == 1):
+        raise EpisodeError("grey-level markers need a one-channel camera and coloured markers an RGB "
+                           f"one: the plant's cameras have {caps.channels} channel(s), the markers are "
+                           + ("grey levels" if markers.gray else "coloured"))
     check_faults(plant, spec.faults)
     return markers
 

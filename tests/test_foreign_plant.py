@@ -97,6 +97,19 @@ def test_markers_from_a_json_file_on_grey(tmp_path):
     assert ep.metrics["spec"]["markers"]["hand"]["color"] == [200.0, 30.0, 30.0]
 
 
+def test_grey_level_markers_on_a_monochrome_camera(tmp_path):
+    path = tmp_path / "gray.json"
+    path.write_text(json.dumps({"hand": {"shape": "sphere", "gray": "bright", "diameter_mm": 16},
+                                "target": {"shape": "ring", "gray": "dark", "inner_mm": 33, "outer_mm": 47},
+                                "background": [128, 128, 128]}))
+    plant = parse_plant(PLANT, ["gray=1"]).build(G, joints=SC.start_joints, target=SC.target)
+    assert plant.capture("left").image.shape == (240, 320)  # one channel
+    ep = _episode("gray=1", "declare=0", markers=Markers.load(path))
+    assert ep.metrics["converged"] and ep.metrics["final_error_mm"] < 0.5
+    with pytest.raises(EpisodeError, match="one-channel camera"):  # grey markers, an RGB camera
+        _episode("declare=0", markers=Markers.load(path))
+
+
 def test_plain_pixels_at_320x240_converge():
     ep = _episode("plain=1")
     assert capabilities_of(parse_plant(PLANT, ["plain=1"]).build(G, joints=SC.start_joints)).windows is False

@@ -95,12 +95,14 @@ class StereoTracker:
     achromatic : each marker's coverage ignores greys and the other marker's colour
         (:class:`lvs.vision.blob.BlobTracker`'s ``unmix`` and ``achromatic``): exact for the
         plant's flat-coloured markers on a white background with a grey arm.
+    unmix : each marker's coverage ignores the other marker's colour (default); False for
+        markers whose colours lie on one line through the background (grey levels).
     """
 
     def __init__(self, camera: CameraParameters, *, hand: str | Sequence[float] = "hand",
                  target: str | Sequence[float] = "target", hand_shape: str = "sphere",
                  target_shape: str = "ring", background: Sequence[float] | None = None,
-                 window_factor: float = 3.0, achromatic: bool = True) -> None:
+                 window_factor: float = 3.0, achromatic: bool = True, unmix: bool = True) -> None:
         self.camera = camera
         size = (camera.width, camera.height)
         self.trackers: dict[Key, BlobTracker] = {}
@@ -109,7 +111,7 @@ class StereoTracker:
             for eye in EYES:
                 self.trackers[(marker, eye)] = BlobTracker(
                     color, image_size=size, background=background, shape=shape, camera=camera,
-                    window_factor=window_factor, unmix=(other,), achromatic=achromatic)
+                    window_factor=window_factor, unmix=(other,) if unmix else (), achromatic=achromatic)
 
     def reset(self) -> None:
         """Forget all four tracks."""
