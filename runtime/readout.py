@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from lvs.vision.stereo import StereoTracker
 
 __all__ = ["Readout", "FullFrames", "Windows", "READOUTS", "read_rects", "WINDOW_FACTOR", "MIN_WINDOW_PX",
-           "SUPERSAMPLE", "CaptureError", "checked_image", "timed_capture"]
+           "SUPERSAMPLE", "CaptureError", "checked_image", "timed_capture", "grey_to_rgb"]
 
 #: Side of the tracker's windows in units of the blob's size, for recording and servoing: a
 #: window's pixels do not depend on its size, so any window that holds the blob gives the
@@ -49,7 +49,7 @@ class CaptureError(ValueError):
 def checked_image(frame, side: str, size: tuple[int, int], window=None, channels: int = 3):
     """``frame.image`` and its origin, checked: an image (RGB (h, w, 3) or (h, w) for one
     channel, uint8 or float32), the full ``size`` (width, height) [px] without a window, within
-    the image with one.
+    the image with one. One channel is returned as :func:`grey_to_rgb`'s pseudo-colour.
 
     Raises
     ------
@@ -75,7 +75,16 @@ def checked_image(frame, side: str, size: tuple[int, int], window=None, channels
                            f"image_size {W}x{H}")
     if u0 < 0 or v0 < 0 or u0 + w > W or v0 + h > H or w < 1 or h < 1:
         raise CaptureError(f"{side} camera: a {w}x{h} window at {(u0, v0)} outside its {W}x{H} image")
-    return img, (u0, v0)
+    return (grey_to_rgb(img) if channels == 1 else img), (u0, v0)
+
+
+def grey_to_rgb(img: np.ndarray) -> np.ndarray:
+    """One grey channel (h, w) -> the pseudo-colour image (h, w, 3) float32 the colour tracker
+    reads grey-level markers in: ``(g, 255 - g, 0)`` (bright towards red, dark towards green)."""
+    g = np.asarray(img, dtype=np.float32)
+    out = np.zeros(g.shape + (3,), np.float32)
+    out[..., 0], out[..., 1] = g, 255.0 - g
+    return out
 
 
 def timed_capture(plant: HandEyePlant, clock: dict | None, side: str, window=None, k: int = 1):
