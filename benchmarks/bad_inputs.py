@@ -151,6 +151,13 @@ CASES: list[tuple[str, list[str], str]] = [
                           "--out", "{d}/c.json"], "at least 2 images"),
     ("track", ["track", "{d}/good.png", "--init", "5"], "U,V"),
     ("track", ["track", "{d}/good.png", "--search", "--area", "1,2"], "X,Y,W,H"),
+    # --plant, --plant-arg, --markers (servo, record, learn, sweep alike)
+    ("servo", ["servo", "--plant", "nosuch.module:make"], "--plant"),
+    ("servo", ["servo", "--plant", "examples.opencv_plant:make", "--faults", "jerk:start=1"],
+     "set_camera_angles"),
+    ("servo", ["servo", "--plant", "examples.opencv_plant:make", "--plant-arg", "width=640"], "--resolution"),
+    ("servo", ["servo", "--markers", "{d}/nope.json"], "--markers"),
+    ("record", ["record", "--out", "{d}/r.npz", "--plant-arg", "x"], "KEY=VALUE"),
     # lvs sweep, experiment, bench
     ("sweep", ["sweep", "--out", "{d}/sw", "--episodes", "0"], "--episodes"),
     ("sweep", ["sweep", "--out", "{d}/sw", "--workers", "0"], "--workers"),
