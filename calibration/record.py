@@ -252,7 +252,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                                                seed=spec.seed, extra=extra))
         truth = plant if isinstance(plant, GroundTruth) else None
         plan = _plan(spec, wps, g, centre, rng)
-        k = 0
+        k, t0 = 0, plant.time  # the log's clock is the plant's
         n_stall = max(2, int(round(spec.stall_s / dt)))
         for i, (kind, goal) in enumerate(plan):
             starting = True  # the first period of a new motion (from rest)
@@ -281,7 +281,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                 plant.set_camera_velocities(w)
                 hand = truth.hand_position() if truth is not None else None
                 log.append(
-                    t=k * dt, joints=j, joint_velocity_cmd=u,
+                    t=plant.time - t0, joints=j, joint_velocity_cmd=u,
                     camera_angles=alpha if spec.log_camera_angles else None,
                     hand_raw=p.raw[0], hand_smooth=p.smooth[0],
                     hand_valid=bool(np.all(np.isfinite(p.raw[0])) and np.all(np.isfinite(p.smooth[0]))),

@@ -179,7 +179,7 @@ class KinematicPlant:
         self._zeta, self._w_neck = float(neck), 0.0
         self._target = None if target is None else np.asarray(target, dtype=float).copy()
         self._u, self._w, self._v = np.zeros(3), np.zeros(3), np.zeros(3)
-        self.time = 0.0
+        self.time, self._steps = 0.0, 0
         self._poses = None  # camera poses of the current camera angles, computed once
         self._features: dict = {}  # this period's features of a point (centres and truth alike)
         self._seen: deque = deque(maxlen=self.latency_frames + 1)  # the last periods' centres
@@ -201,7 +201,8 @@ class KinematicPlant:
         w[:2] = rate_within_limits(w[:2], self._alpha[:2], g.pan_limit, dt)
         self._alpha = self._alpha + w * dt
         self._zeta += float(rate_within_limits(self._w_neck, self._zeta, g.neck_limit, dt)) * dt
-        self.time += self.FRAME_DT
+        self._steps += 1
+        self.time = self._steps * self.FRAME_DT  # the clock of period k is k FRAME_DT exactly
         self._poses, self._features = None, {}
         self._seen.append(self._centres())
 

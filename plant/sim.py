@@ -222,7 +222,7 @@ class HandEyeSim:
         self._camera_mode = "velocity"
         self._alpha_cmd = a.copy()
         self._sent_arm = self._sent_head = self._sent_neck = None
-        self.time = 0.0
+        self.time, self._steps = 0.0, 0
         if target is None:
             if self._target_body is not None:
                 self._p.removeBody(self._target_body)
@@ -374,7 +374,8 @@ class HandEyeSim:
                                             targetVelocities=u, forces=[ARM_FORCE_LIMIT] * 3)
                 self._sent_arm = u
             step()
-        self.time += self.FRAME_DT
+        self._steps += 1
+        self.time = self._steps * self.FRAME_DT  # the clock of period k is k FRAME_DT exactly
         self._changed()
 
     # ----- ground truth ----------------------------------------------------------------------

@@ -1,6 +1,7 @@
-"""The servo loop: the one loop that owns the clock, one control period as a diagram.
+"""The servo loop: the one loop that runs the periods, one control period as a diagram.
 
-One period (the plant's ``FRAME_DT``), each stage a small block with named ports::
+One period (the plant's ``FRAME_DT``; the loop's time ``t`` is the plant's clock ``plant.time``
+since the run began), each stage a small block with named ports::
 
     perception.step(plant)         -> Percept: raw and smoothed features, shape (2, 4) =
                                       (hand, target) x (u^L, u^R, v^L, v^R) [px], and its state
@@ -257,8 +258,9 @@ class ServoLoop:
         delay: deque = deque(maxlen=self.config.latency_frames + 1)
         self._reset()
         seen0, render0, wall0 = dict(self.perception.time_s), RENDER_CLOCK["wall_s"], time.perf_counter()
+        t0 = plant.time  # the loop's clock is the plant's (its periods' timestamps)
         for k in range(n_max + 1):
-            t = k * dt
+            t = plant.time - t0
             for fault in self.faults:
                 fault.before_frame(k, plant)
             p = self.perception.step(plant)

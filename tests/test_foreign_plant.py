@@ -125,6 +125,28 @@ def test_15_and_60_hz_converge_with_the_same_options(period):
     assert np.allclose(np.diff(ep.log.t), period)  # the loop's clock is the plant's period
 
 
+def test_the_loop_clock_is_the_plant_clock():
+    """A plant whose clock starts at 7 s and skips one period (a dropped frame): the log's time
+    is the plant's clock since the start, not a count of periods."""
+    from lvs.model.kinematics import forward
+    from lvs.plant.kinematic import head_start
+
+    alpha = head_start(G, forward(SC.start_joints, G.Lu, G.Lf), SC.target)[0]
+    plant = parse_plant(PLANT, ["smart=1"]).build(G, joints=SC.start_joints, target=SC.target,
+                                                  camera_angles=alpha)
+    plant.time = 7.0
+    step = plant.step_frame
+
+    def step_frame():
+        step()
+        if abs(plant.time - (7.0 + 10 * plant.FRAME_DT)) < 1e-9:
+            plant.time += plant.FRAME_DT  # the camera's next frame comes one period late
+    plant.step_frame = step_frame
+    ep = run_episode(EpisodeSpec(geometry=G, scenario=SC, loop=LoopConfig(max_time_s=1.0)), plant=plant)
+    t, dt = np.asarray(ep.log.t), plant.FRAME_DT
+    assert t[0] == 0.0 and t[11] - t[10] == pytest.approx(2 * dt) and t[5] == pytest.approx(5 * dt)
+
+
 def test_a_smart_camera_through_run_episode():
     ep = _episode("smart=1")
     assert ep.metrics["converged"] and ep.metrics["final_error_mm"] < 0.5
