@@ -144,7 +144,7 @@ def test_the_loop_clock_is_the_plant_clock():
     plant.step_frame = step_frame
     ep = run_episode(EpisodeSpec(geometry=G, scenario=SC, loop=LoopConfig(max_time_s=1.0)), plant=plant)
     t, dt = np.asarray(ep.log.t), plant.FRAME_DT
-    assert t[0] == 0.0 and t[11] - t[10] == pytest.approx(2 * dt) and t[5] == pytest.approx(5 * dt)
+    assert t[0] == 0.0 and t[10] - t[9] == pytest.approx(2 * dt) and t[5] == pytest.approx(5 * dt)
 
 
 def test_a_smart_camera_through_run_episode():
