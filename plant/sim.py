@@ -60,6 +60,7 @@ import numpy as np
 from lvs.model.camera import CameraParameters, project
 from lvs.model.frames import SIGMA_TO_WORLD, sigma_to_world, world_to_sigma
 from lvs.model.geometry import Geometry
+from lvs.model.markers import DEFAULT_MARKERS
 from lvs.plant import DEFAULT_RENDERER
 from lvs.plant.bullet import Client, pybullet, quiet_fds
 from lvs.plant.interface import Frame, rate_within_limits
@@ -141,6 +142,8 @@ class HandEyeSim:
     """
 
     FRAME_DT = 1.0 / 30.0
+    #: What its cameras see (lvs.plant.scene's red sphere and green ring).
+    markers = DEFAULT_MARKERS
     PHYSICS_DT = 1.0 / 240.0
     STEPS_PER_FRAME = 8
 

@@ -205,6 +205,9 @@ def test_the_plant_is_the_truth_about_itself():
     assert _episode("width=640", geometry=g, max_time=0.2).metrics["steps"] >= 1
     with pytest.raises(EpisodeError, match="contradicts the plant's own markers"):
         _episode("hand=200,30,30", markers=DEFAULT_MARKERS)
+    other = Markers(Marker("sphere", (0.0, 0.0, 255.0)), DEFAULT_MARKERS.target)
+    with pytest.raises(EpisodeError, match="contradicts the plant's own markers"):  # the simulator too
+        run_episode(EpisodeSpec(geometry=G, scenario=SC, markers=other, loop=LoopConfig(max_time_s=1)))
     with pytest.raises(EpisodeError, match="geometry differs"):
         _episode(geometry=G.with_overrides(["baseline_mm=65"]))
 
