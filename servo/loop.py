@@ -118,7 +118,7 @@ class LoopOutcome:
     events: list[tuple[float, str]] = field(default_factory=list)
     joint_speed_after_stop_rad_s: float = 0.0
     time_s: dict[str, float] = field(default_factory=dict)
-    """Wall time of the loop's stages over the run [s]: ``render`` (the plant's drawing),
+    """Wall time of the loop's stages over the run [s]: ``render`` (inside ``plant.capture``),
     ``readout`` (the rest of reading the cameras), ``track``, ``smooth``, ``control`` (latency
     line, law, gaze and supervisor), ``log``, ``physics`` (the plant's step, pacing included),
     and ``observe`` with an observer; ``wall_time_s`` less their sum is the loop's own
