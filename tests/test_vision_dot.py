@@ -92,7 +92,8 @@ def test_search_dots_in_area_finds_every_similar_dot():
     got = sorted((round(d.u, 1), round(d.v, 1)) for d in dots)
     assert np.allclose(got, sorted(centres), atol=0.05)
     assert len(search_dots_in_area(img, ref, area=(0, 0, 110, 60))) == 2
-    assert len(find_dots(img)) == 5
+    assert len(find_dots(img, same_kind=True)) == 5
+    assert len(find_dots(img)) == 6  # every dot that passes, the large one too
 
 
 def test_tracking_follows_fast_motion_gates_a_neighbour_and_raises_when_lost():
@@ -104,11 +105,14 @@ def test_tracking_follows_fast_motion_gates_a_neighbour_and_raises_when_lost():
     for k, p in enumerate(path):
         img = _grey(syn.compose(SIZE, (40,) * 3, [(syn.disc(SIZE, p, 7.0), (230,) * 3)]))
         d = tr.init(img, np.rint(p)) if k == 0 else tr.track(img)
-        assert "coasted" not in d.flags and np.hypot(*(d.center - p)) < 0.05, k
-    # the dot vanishes, a similar one appears 3 dot sizes away: coasted over, never taken
+        if k == 8:  # outside the gate: flagged, not taken; the centre is the prediction
+            assert d.flags == ("jump",) and np.hypot(*(d.center - (path[7] + [2.0, 0.0]))) < 0.6
+            continue
+        assert not d.flags and np.hypot(*(d.center - p)) < 0.05, k
+    # the dot vanishes, a similar one appears 3 dot sizes away: flagged, never taken
     last = path[-1] + [2.0, 0.0]
     img = _grey(syn.compose(SIZE, (40,) * 3, [(syn.disc(SIZE, last + [0, 45.0], 7.0), (230,) * 3)]))
     for _ in range(tr.max_coast):
-        assert "coasted" in tr.track(img).flags
+        assert tr.track(img).flags in (("jump",), ("coasted",))
     with pytest.raises(FeatureLostError):
         tr.track(img)

@@ -37,10 +37,11 @@ from lvs.vision.dotmeasure import (
     as_channels,
     candidates,
     clip_area,
-    ellipse_ok,
+    ellipse_bad_share,
     grey_level_bounds,
     in_bounds,
     measure_dot,
+    refusal,
 )
 from lvs.vision.segment import FeatureLostError
 from lvs.vision.smoother import FeatureSmoother
@@ -84,14 +85,23 @@ def search_dots_in_area(image: np.ndarray, reference: Dot, area: Sequence[int] |
 
 
 def find_dots(image: np.ndarray, area: Sequence[int] | None = None,
-              params: DotParameters = _DEFAULTS) -> list[Dot]:
-    """Every dot of the most common kind in ``area``, with no reference given.
+              params: DotParameters = _DEFAULTS, *, expect: int | None = None,
+              same_kind: bool = False, dropped: list | None = None) -> list[Dot]:
+    """Every dot in ``area``, with no reference given.
 
-    Candidates are the regions darker and lighter than Otsu's threshold of the area that pass
-    the ellipsoid-shape test and do not touch the area's edge; the kind is the candidate with
-    the most others of its polarity within the size precision of its area; each of those is
-    then measured with the grey-level bounds learned from its own interior (vpDot2's formula),
-    as an init at it would.
+    Candidates are the regions darker and lighter than Otsu's threshold of the area, of at
+    least ``min_search_pixels``, that do not touch the area's edge (a region cut by it is not
+    whole). Each is started as :meth:`DotTracker.init` at its deepest pixel would be: the same
+    acceptance test (:func:`lvs.vision.dotmeasure.refusal`) keeps it or drops it, with its
+    reason. With ``same_kind`` only the most common kind of the accepted dots is kept (per
+    polarity, runs of areas whose consecutive ratio stays within ``1 / s``; the run with the
+    most dots), as a grid's dots are; otherwise every accepted dot. With ``expect`` the
+    ``expect`` best are kept (fewest bad shape-test samples, then strongest contrast).
+
+    Parameters
+    ----------
+    dropped : list, optional
+        Filled with ``((u, v), reason)`` per dropped candidate (its deepest pixel).
 
     Returns
     -------
@@ -104,39 +114,57 @@ def find_dots(image: np.ndarray, area: Sequence[int] | None = None,
     grey = win.mean(axis=2)
     g8 = np.clip(np.rint(grey), 0, 255).astype(np.uint8)
     t, _ = cv2.threshold(g8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    found = []  # (polarity, stats, seed (x, y))
+    drop = dropped if dropped is not None else []
+    loose = replace(params, ellipsoid_shape_precision=0.0)  # the shape is judged once, at init
+    whole = (u0, v0, aw, ah) == (0, 0, W, H)
+    found = []  # (polarity, dot, bad shape-test share)
+    seen: set = set()
     for pol, lo, hi in ((0, -1.0, t), (1, t + 0.5, 256.0)):
         bounds = (np.array([lo]), np.array([hi]))
-        cands, lab, _ = candidates(grey[:, :, None], bounds, params, None)
+        cands, lab, _ = candidates(grey[:, :, None], bounds, loose, None)
         for i, (x, y, w, h, a), _ in cands:
-            if x <= 0 or y <= 0 or x + w >= aw or y + h >= ah or a < params.min_search_pixels:
+            if a < params.min_search_pixels:
                 continue
             comp = np.pad((lab[y:y + h, x:x + w] == i).view(np.uint8), 1)
             dist = cv2.distanceTransform(comp, cv2.DIST_L2, 3)[1:-1, 1:-1]
             yi, xi = np.unravel_index(int(np.argmax(dist)), dist.shape)  # the deepest pixel
-            found.append((pol, (x, y, w, h, a), (x + int(xi), y + int(yi))))
-    if not found:
-        return []
-    # the kinds: per polarity, runs of areas whose consecutive ratio stays within 1 / s (a
-    # grid seen in perspective spans more than one size precision from end to end)
-    gap = 1.0 / params.size_precision if params.size_precision > 0 else math.inf
-    kinds = []
-    for pol in (0, 1):
-        run = []
-        for f in sorted((f for f in found if f[0] == pol), key=lambda f: f[1][4]):
-            if run and f[1][4] > gap * run[-1][1][4]:
+            seed = (u0 + x + int(xi), v0 + y + int(yi))
+            if not whole and (x <= 0 or y <= 0 or x + w >= aw or y + h >= ah):
+                drop.append((seed, "touches the search area's edge (not whole)"))
+                continue
+            tr = DotTracker(params, smooth=False)
+            try:
+                dot = tr.init(image, seed)
+            except FeatureLostError as exc:
+                drop.append((seed, str(exc).split(": ", 1)[-1]))
+                continue
+            if dot.bbox in seen:  # two seeds of one dot
+                continue
+            seen.add(dot.bbox)
+            found.append((pol, dot, tr.shape_bad))
+    if same_kind and found:
+        gap = 1.0 / params.size_precision if params.size_precision > 0 else math.inf
+        kinds = []
+        for pol in (0, 1):
+            run: list = []
+            for f in sorted((f for f in found if f[0] == pol), key=lambda f: f[1].n_pixels):
+                if run and f[1].n_pixels > gap * run[-1][1].n_pixels:
+                    kinds.append(run)
+                    run = []
+                run.append(f)
+            if run:
                 kinds.append(run)
-                run = []
-            run.append(f)
-        if run:
-            kinds.append(run)
-    kind = max(kinds, key=lambda k: (len(k), sum(f[1][4] for f in k)))
-    dots = []
-    for f in kind:
-        try:
-            dots.append(DotTracker(params, smooth=False).init(image, (u0 + f[2][0], v0 + f[2][1])))
-        except FeatureLostError:
-            continue
+        kind = max(kinds, key=lambda k: (len(k), sum(f[1].n_pixels for f in k)))
+        for f in found:
+            if not any(f is g for g in kind):
+                drop.append(((round(f[1].u), round(f[1].v)), "a dot of another kind (size or polarity)"))
+        found = kind
+    if expect is not None and len(found) > expect:
+        ranked = sorted(found, key=lambda f: (f[2], -float(np.abs(f[1].level - f[1].background).max())))
+        for f in ranked[expect:]:
+            drop.append(((round(f[1].u), round(f[1].v)), f"not among the {expect} best (--expect)"))
+        found = ranked[:expect]
+    dots = [f[1] for f in found]
     dots.sort(key=lambda d: (d.bbox[1], d.bbox[0]))
     return dots
 
@@ -149,23 +177,37 @@ class DotTracker:
     params : DotParameters
     smooth : bool
         Predict and gate with a filterpy constant-velocity smoother (default); otherwise the
-        window is centred on the last centre.
+        window is centred on the last centre and every valid candidate is taken.
     sigma_a : float
         The smoother's acceleration noise [px/frame^2] (a hand-held board: a few px/frame^2).
+    gate_px : float
+        The gate's floor [px]: added to the prediction's standard deviation in the gate, so
+        the gate's radius is at least ``sqrt(chi2) gate_px`` (about 4.3 ``gate_px``). In pixels
+        of motion, not of the dot's size: a large blob moves no faster than a small one.
     max_coast : int
-        Frames coasted through (gated measurements) before the dot is declared lost.
+        Frames flagged ``jump`` or ``coasted`` in a row before the dot is declared lost.
+    reacquire_px : float
+        Two rejected measurements in a row whose step agrees with the predicted step within
+        this [px] are the dot itself, shifted at once (a dropped video frame, a jerk): the
+        track restarts on the second, flagged ``reacquired``. A blob that stands still where
+        a moving dot was does not agree.
 
     State: ``last`` (the last measured :class:`Dot`), the bounds, the reference size, the smoother.
     """
 
     def __init__(self, params: DotParameters = _DEFAULTS, *, smooth: bool = True,
-                 sigma_a: float = 1.0, max_coast: int = 3) -> None:
+                 sigma_a: float = 1.0, gate_px: float = 1.5, max_coast: int = 3,
+                 reacquire_px: float = 1.0) -> None:
         self.params = params
         self.smooth = smooth
         self.sigma_a = sigma_a
+        self.gate_px = gate_px
         self.max_coast = max_coast
+        self.reacquire_px = reacquire_px
         self.last: Dot | None = None
         self.smoother: FeatureSmoother | None = None
+        self.shape_bad = 0.0
+        self._rejected: list[np.ndarray] = []
 
     # ----- init ---------------------------------------------------------------------------
     def init(self, image: np.ndarray, uv: Sequence[float]) -> Dot:
@@ -192,15 +234,10 @@ class DotTracker:
                 break
             n, lab = cv2.connectedComponents(mask.view(np.uint8), connectivity=8)
             comp = lab == lab[v, u]
-            ys, xs = np.nonzero(comp)
-            if len(xs) < self.params.min_pixels:
-                raise FeatureLostError(f"init at ({u}, {v}): region of {len(xs)} px, too small for a dot")
-            if len(xs) > 0.25 * W * H:
-                raise FeatureLostError(f"init at ({u}, {v}): the region within grey levels "
-                                       f"{bounds[0].round(0).tolist()}..{bounds[1].round(0).tolist()} "
-                                       f"covers {len(xs)} px, not a dot")
-            if not ellipse_ok(mask, comp, self.params):
-                raise FeatureLostError(f"init at ({u}, {v}): the region is not an ellipse (shape test)")
+            why = refusal(mask, comp, self.params, (W, H))
+            if why is not None:
+                raise FeatureLostError(f"init at ({u}, {v}): {why}")
+            self.shape_bad = ellipse_bad_share(mask, comp, self.params)
             dot = measure_dot(p, comp, (0, 0), bounds, mask & ~comp, (W, H))
             bounds = grey_level_bounds(dot.level, self.params.grey_level_precision)
         if dot is None:
@@ -215,7 +252,7 @@ class DotTracker:
         if self.smooth:
             size = max(dot.width, dot.height)
             self.smoother = FeatureSmoother(n=2, sigma_z=0.2, sigma_a=self.sigma_a,
-                                            gate_floor=size / 3.0, max_coast=self.max_coast,
+                                            gate_floor=self.gate_px, max_coast=self.max_coast,
                                             v0_sigma=float(size))
             self.smoother.update(dot.center)
 
@@ -246,13 +283,16 @@ class DotTracker:
 
         Returns
         -------
-        Dot; flagged ``coasted`` (centre = the prediction) when nothing plausible was found
-        (up to ``max_coast`` frames in a row).
+        Dot; flagged ``jump`` (the valid candidate nearest the prediction lies outside the
+        gate: it is not taken, the centre is the prediction) or ``coasted`` (no valid
+        candidate; the centre is the prediction), up to ``max_coast`` frames in a row;
+        ``reacquired`` (see ``reacquire_px``); ``border`` (touches the image edge).
 
         Raises
         ------
         FeatureLostError
-            No valid dot in the window grown to 4x, or coasting beyond ``max_coast`` frames.
+            More than ``max_coast`` frames in a row flagged ``jump`` or ``coasted`` (the dot is
+            lost; :class:`lvs.vision.sequence.DotLostError` says so).
         """
         if self.last is None:
             raise FeatureLostError("dot tracker not initialised: call init() first")
@@ -266,29 +306,59 @@ class DotTracker:
             found = self._find(win, (u0, v0), pred, (W, H))
             if found is not None:
                 break
+        flag = ""
         if found is None:
-            why = (f"no dot like the last one ({self._ref[2]} px) within the gate, in "
+            flag = "coasted"
+            why = (f"no dot like the last one ({self._ref[2]} px) in "
                    f"{4 * self.params.window_factor:.0f} dot sizes of ({pred[0]:.1f}, {pred[1]:.1f})")
+        elif not self._plausible(found[0].center):
+            z = found[0].center
+            if self._rejected and self._consistent(self._rejected[-1], z, pred):
+                self.smoother.reset()
+                self.smoother.update(self._rejected[-1])
+                self.smoother.update(z)  # restarts with the run's velocity
+                self._rejected = []
+                return self._take(found, ("reacquired",))
+            self._rejected.append(z)
+            flag = "jump"
+            why = (f"the nearest dot, at ({z[0]:.1f}, {z[1]:.1f}), is {np.hypot(*(z - pred)):.1f} px from "
+                   f"the prediction ({pred[0]:.1f}, {pred[1]:.1f}), outside the gate (jump)")
+        if flag:
+            if found is None:
+                self._rejected = []
             if self.smoother is None or self.smoother.missed >= self.max_coast:
-                raise FeatureLostError(why)
+                n = 1 if self.smoother is None else self.smoother.missed + 1
+                raise FeatureLostError(f"{n} frame(s) in a row flagged jump or coasted, more than "
+                                       f"max_coast={self.max_coast}; the last: {why}")
             c = self.smoother.update(None)  # coast on the prediction
-            return replace(self.last, u=float(c[0]), v=float(c[1]), flags=self.last.flags + ("coasted",))
-        dot, tightened = found
+            return replace(self.last, u=float(c[0]), v=float(c[1]), flags=(flag,))
+        self._rejected = []
         if self.smoother is not None:
-            if self.smoother.gate_distance(dot.center) > self.smoother.gate:
+            if self.smoother.gate_distance(found[0].center) > self.smoother.gate:
                 self.smoother.reset()  # a stop or a jerk back: restart from rest at the dot
-            self.smoother.update(dot.center)
+            self.smoother.update(found[0].center)
+        return self._take(found, ())
+
+    def _take(self, found, extra: tuple[str, ...]) -> Dot:
+        dot, tightened = found
+        if extra:
+            dot = replace(dot, flags=dot.flags + extra)
         self.last = dot
         if not tightened:  # the reference size stays that at the dot's own precision
             self._ref = (dot.width, dot.height, dot.n_pixels)
         self.bounds = grey_level_bounds(dot.level, self.params.grey_level_precision)
         return dot
 
+    def _consistent(self, z_prev: np.ndarray, z: np.ndarray, pred: np.ndarray) -> bool:
+        """The step between two rejected measurements agrees with the predicted step (the
+        smoother's velocity) within ``reacquire_px``."""
+        v = self.smoother.kf.x[2:, 0] if self.smoother is not None else np.zeros(2)
+        return bool(np.hypot(*((z - z_prev) - v)) <= self.reacquire_px)
+
     def _plausible(self, z: np.ndarray) -> bool:
         """Within the smoother's gate of the prediction, or within the gate's radius without
-        the prediction's uncertainty (``sqrt(gate) * gate_floor``, about 1.4 dot sizes) of the
-        last centre: a hand-held board also stops dead or jerks back, which no constant velocity
-        predicts."""
+        the prediction's uncertainty (``sqrt(gate) * gate_floor``) of the last centre: a
+        hand-held board also stops dead or jerks back, which no constant velocity predicts."""
         if self.smoother is None:
             return True
         sm = self.smoother
@@ -298,8 +368,10 @@ class DotTracker:
 
     def _find(self, win: np.ndarray, origin, pred, size):
         """The valid dot nearest ``pred`` in ``win``, tightening the precision when the region at
-        the prediction has merged with something larger; None if there is none."""
+        the prediction has merged with something larger: the first within the gate, else the
+        nearest found (outside it; the caller flags it), else None."""
         prec = self.params.grey_level_precision
+        outside = None
         for tightened in (False, True, True, True):
             bounds = grey_level_bounds(self.last.level, prec)
             cands, lab, mask = candidates(win, bounds, self.params, self._ref, shrink=tightened)
@@ -310,8 +382,12 @@ class DotTracker:
                     dot = measure_dot(win, comp, origin, bounds, mask & ~comp, size)
                 except FeatureLostError:
                     continue
+                if self.params.refuse_border and "border" in dot.flags:
+                    continue
                 if self._plausible(dot.center):
                     return dot, tightened
-                break  # the nearest valid region is beyond the gate: a neighbour, not this dot
+                if outside is None:
+                    outside = (dot, tightened)
+                break  # the nearest valid region is beyond the gate: try a higher threshold
             prec = 0.5 * (1.0 + prec)  # narrower bounds: a higher threshold for a light dot
-        return None
+        return outside

@@ -44,7 +44,7 @@ import numpy as np
 from lvs.vision.segment import FeatureLostError
 
 __all__ = ["GAMMA", "grey_level_bounds", "DotParameters", "Dot", "measure_dot", "as_channels", "in_bounds",
-           "ellipse_ok", "size_ok", "candidates", "clip_area"]
+           "ellipse_ok", "ellipse_bad_share", "refusal", "size_ok", "candidates", "clip_area"]
 
 GAMMA = 1.5
 """vpDot2's gamma in the grey-level bounds."""
@@ -95,6 +95,12 @@ class DotParameters:
         Smallest region :func:`find_dots` takes for a dot [px] (noise specks are smaller).
     shape_samples : int
         Samples on each of the shape test's two ellipses.
+    max_area_fraction : float in ]0, 1]
+        Largest region taken for a dot, as a share of the image's pixels (``lvs track
+        --max-area-fraction``); a larger region is refused, naming this limit.
+    refuse_border : bool
+        Refuse a region that touches the image border (its centre is biased) instead of
+        taking it flagged ``border``.
     """
 
     grey_level_precision: float = 0.80
@@ -105,6 +111,8 @@ class DotParameters:
     min_pixels: int = 6
     min_search_pixels: int = 20
     shape_samples: int = 32
+    max_area_fraction: float = 0.25
+    refuse_border: bool = False
 
     def __post_init__(self) -> None:
         for name in ("grey_level_precision", "size_precision", "ellipsoid_shape_precision",
@@ -114,6 +122,8 @@ class DotParameters:
                 raise ValueError(f"{name} must be within 0..1, got {x}")
         if self.grey_level_precision <= 0:
             raise ValueError("grey_level_precision must be > 0")
+        if not 0.0 < self.max_area_fraction <= 1.0:
+            raise ValueError(f"max_area_fraction must be within ]0, 1], got {self.max_area_fraction}")
         if self.window_factor < 1.5:
             raise ValueError(f"window_factor must be >= 1.5, got {self.window_factor}")
 
@@ -202,16 +212,21 @@ def in_bounds(p: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]) -> np.ndarra
 
 
 def ellipse_ok(mask: np.ndarray, comp: np.ndarray, params: DotParameters) -> bool:
-    """vpDot2's ellipsoid-shape test of a region ``comp`` (bool) against the in-bounds ``mask``
-    of the same window: samples on the moment ellipse scaled by ``e`` (but at least a pixel
-    inside its edge) must be in the mask, on the one scaled by ``2 - e`` (at least a pixel
-    outside) out of it, up to the bad-points percentage; samples off the window count as out."""
+    """vpDot2's ellipsoid-shape test: :func:`ellipse_bad_share` within the bad-points percentage."""
+    return ellipse_bad_share(mask, comp, params) <= params.bad_points_percentage
+
+
+def ellipse_bad_share(mask: np.ndarray, comp: np.ndarray, params: DotParameters) -> float:
+    """The share of samples failing vpDot2's ellipsoid-shape test of a region ``comp`` (bool)
+    against the in-bounds ``mask`` of the same window: samples on the moment ellipse scaled by
+    ``e`` (but at least a pixel inside its edge) must be in the mask, on the one scaled by
+    ``2 - e`` (at least a pixel outside) out of it; samples off the window count as out."""
     e = params.ellipsoid_shape_precision
     if e <= 0:
-        return True
+        return 0.0
     m = cv2.moments(comp.view(np.uint8), binaryImage=True)
     if m["m00"] < 3:
-        return False
+        return 1.0
     cu, cv = m["m10"] / m["m00"], m["m01"] / m["m00"]
     cov = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / m["m00"] + np.eye(2) / 12.0
     lam, vec = np.linalg.eigh(cov)
@@ -229,7 +244,32 @@ def ellipse_ok(mask: np.ndarray, comp: np.ndarray, params: DotParameters) -> boo
         val = np.zeros(len(k), bool)
         val[on] = mask[vi[on], ui[on]]
         bad += int(np.count_nonzero(val != want))
-    return bad <= params.bad_points_percentage * 2 * params.shape_samples
+    return bad / (2 * params.shape_samples)
+
+
+def refusal(mask: np.ndarray, comp: np.ndarray, params: DotParameters,
+            image_size: tuple[int, int]) -> str | None:
+    """The acceptance test of a region, one for ``--init`` and ``--search``: None when the
+    region ``comp`` (bool, full image) of the in-bounds ``mask`` is a dot, else why it is not.
+
+    In order: at least ``min_pixels``; at most ``max_area_fraction`` of the image; not touching
+    the border when ``refuse_border``; the ellipsoid-shape test (:func:`ellipse_ok`)."""
+    W, H = image_size
+    n = int(np.count_nonzero(comp))
+    if n < params.min_pixels:
+        return f"region of {n} px, smaller than a dot (min_pixels={params.min_pixels})"
+    if n > params.max_area_fraction * W * H:
+        return (f"the region covers {n} px, {100.0 * n / (W * H):.0f} % of the {W}x{H} image: not a dot "
+                f"under the limit max_area_fraction={params.max_area_fraction:g} "
+                f"(raise it with --max-area-fraction)")
+    if params.refuse_border:
+        ys, xs = np.nonzero(comp)
+        if xs.min() <= 0 or ys.min() <= 0 or xs.max() >= W - 1 or ys.max() >= H - 1:
+            return "the region touches the image border (refused: --refuse-border)"
+    if not ellipse_ok(mask, comp, params):
+        return (f"the region is not an ellipse (shape test, ellipsoid_shape_precision="
+                f"{params.ellipsoid_shape_precision:g})")
+    return None
 
 
 def _median_channels(p: np.ndarray, sel: np.ndarray) -> np.ndarray:
