@@ -61,26 +61,28 @@ def test_init_csv_json_and_overlay_video(tmp_path, monkeypatch, capsys):
     uv = np.array([[float(r["u"]), float(r["v"])] for r in rows]).reshape(20, 3, 2)
     assert np.abs(uv - truth).max() < 0.05
     assert np.allclose(uv[:, :, 0], [[d["u"] for d in x["dots"]] for x in lines], atol=1e-3)
-    # the overlay decodes, one frame per input frame, the drawn red centre where the CSV says
+    # the overlay video decodes, one frame per input frame (and the insets' strip below)
     cap = cv2.VideoCapture(str(tmp_path / "out.mp4"))
-    frames = []
-    while True:
-        ok, f = cap.read()
-        if not ok:
-            break
-        frames.append(f.astype(float))
-    assert len(frames) == 20
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    assert n == 20
+    # lossless PNGs: the red 1-px cross centred where the CSV says (a 9 x 9 patch: the cross,
+    # inside the circle; the video's 4:2:0 chroma smears 1-px lines)
+    argv[argv.index("--overlay") + 1] = str(tmp_path / "png")
+    assert _main(monkeypatch, argv) == 0
+    frames = [cv2.imread(str(tmp_path / "png" / f"frame_{k:06d}.png")).astype(float) for k in range(20)]
     worst = 0.0
     for k, f in enumerate(frames):
         red = np.clip(f[:, :, 2] - np.maximum(f[:, :, 0], f[:, :, 1]), 0, None)
         for j in range(3):
             u, v = uv[k, j]
-            u0, v0 = int(u) - 6, int(v) - 6
-            patch = red[v0:v0 + 13, u0:u0 + 13]
+            u0, v0 = int(round(u)) - 4, int(round(v)) - 4
+            patch = red[v0:v0 + 9, u0:u0 + 9]
             patch = np.where(patch > 0.3 * patch.max(), patch, 0)
             m = cv2.moments(patch.astype(np.float32))
             worst = max(worst, np.hypot(m["m10"] / m["m00"] + u0 - u, m["m01"] / m["m00"] + v0 - v))
-    assert worst < 1.0, worst
+    assert worst < 0.3, worst
 
 
 def test_search_glob_png_overlay_and_a_lost_dot(tmp_path, monkeypatch, capsys):

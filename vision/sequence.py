@@ -10,10 +10,17 @@ Trackers, one per dot and alike to the loop (:class:`SequenceTracker`): grey-lev
 (:class:`ColourDotTracker`, a :class:`lvs.vision.blob.BlobTracker` started at a pixel). Dots are
 numbered from 0 in the order given (``--init``) or found (``--search``, raster order).
 
+A rigid pattern (``pattern="rigid"``): with four or more dots measured in a frame, each dot's
+centre is compared with where the others put it, through a homography (five or more dots;
+an affine map for four) from the first frame's centres fitted by RANSAC; a dot more than
+``pattern_tol_px`` off it is flagged ``pattern``.
+
 Outputs, each written frame by frame so that an interrupted run keeps what it tracked:
-:class:`CsvLog` (``frame,dot,u,v,area,flags``, empty ``u, v`` for a lost dot; with a camera
-also ``x,y``, normalised), and :class:`Overlay` (each frame with each dot's centre as a red
-disc, its search window in green and its number; a video or a folder of PNGs).
+:class:`CsvLog` (``frame,dot,u,v,area,flags``, flags ``;``-joined, empty ``u, v`` for a lost
+dot; with a camera also ``x,y``, normalised; the file is created with its first row, so a
+run that fails before any leaves none), and :class:`Overlay` (each frame with each dot's
+centre as a thin circle and a 1-px cross, its window thin, its number offset with a leader
+line, and a magnified inset per dot below the frame; a video or a folder of PNGs).
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ import numpy as np
 
 from lvs.model.camera import CameraParameters
 from lvs.vision.blob import BlobTracker, FeatureLostError, ImageReadError
-from lvs.vision.dot import DotParameters, DotTracker, find_dots
+from lvs.vision.dot import DotParameters, DotTracker, find_dots, grey_level_bounds
 from lvs.vision.overlay import FrameSink
 
 __all__ = ["VIDEO_EXTENSIONS", "expand_inputs", "read_frames", "ColourDotTracker", "DotRecord",
@@ -197,22 +204,42 @@ class SequenceTracker:
     params : DotParameters, optional (default ``DotParameters()``)
     camera : CameraParameters, optional
         Adds the normalised ``(x, y)`` of every centre (:meth:`CameraParameters.pixel_to_meter`).
+    expect : int, optional
+        With ``search``: keep the ``expect`` best dots (:func:`lvs.vision.dot.find_dots`).
+    pattern : None or "rigid"
+        The dots move as one rigid plane: flag ``pattern`` on a dot that leaves it (see module).
+    pattern_tol_px : float
+        Largest distance [px] of a centre from the pattern's map of it.
+
+    Attributes
+    ----------
+    dropped : list of ((u, v), reason)
+        The search's candidates that were no dots, and why.
     """
 
     def __init__(self, init: Sequence[Sequence[float]] = (), search: bool = False,
                  area: Sequence[int] | None = None, color: str | Sequence[float] | None = None,
-                 params: DotParameters | None = None, camera: CameraParameters | None = None) -> None:
+                 params: DotParameters | None = None, camera: CameraParameters | None = None,
+                 expect: int | None = None, pattern: str | None = None,
+                 pattern_tol_px: float = 1.0) -> None:
         if bool(init) == bool(search):
             raise ValueError("give either init points or search")
+        if pattern not in (None, "rigid"):
+            raise ValueError(f"pattern {pattern!r}: the only pattern is 'rigid'")
+        if pattern == "rigid" and len(init) + 4 * bool(search) < 4:
+            raise ValueError("--pattern rigid needs four or more dots")
         if search and color is not None:
             raise ValueError("--search finds grey-level dots: use it with --gray, or give the "
                              "coloured markers' positions with --init U,V")
         self.init_points = [tuple(float(x) for x in p) for p in init]
         self.search, self.area, self.color, self.camera = search, area, color, camera
         self.params = params if params is not None else DotParameters()
+        self.expect, self.pattern, self.pattern_tol_px = expect, pattern, float(pattern_tol_px)
         self.trackers: list = []
         self.lost: dict[int, str] = {}
+        self.dropped: list = []
         self.frame = -1
+        self._ref_centres: np.ndarray | None = None
 
     def _record(self, j: int, obj, window) -> DotRecord:
         xy = None
@@ -230,13 +257,15 @@ class SequenceTracker:
         """
         self.frame = 0
         if self.search:
-            dots = find_dots(image, self.area, self.params)
+            self.dropped = []
+            dots = find_dots(image, self.area, self.params, expect=self.expect, dropped=self.dropped)
             if not dots:
-                raise FeatureLostError(f"{name}: --search found no dot")
+                raise FeatureLostError(f"{name}: --search found no dot ({len(self.dropped)} candidates "
+                                       "dropped; --verbose lists them)")
             self.trackers = []
-            for d in dots:
+            for d in dots:  # started from the search's own dot: no second init that could differ
                 tr = DotTracker(self.params)
-                tr.init(image, (round(d.u), round(d.v)))
+                tr._start(d, grey_level_bounds(d.level, self.params.grey_level_precision))
                 self.trackers.append(tr)
             firsts = [tr.last for tr in self.trackers]
         else:
@@ -248,7 +277,29 @@ class SequenceTracker:
                 except FeatureLostError as exc:
                     raise FeatureLostError(f"dot {j}: --init {p[0]:g},{p[1]:g} in {name}: {exc}") from None
                 self.trackers.append(tr)
+        self._ref_centres = np.array([[d.u, d.v] for d in firsts])
         return [self._record(j, d, None) for j, d in enumerate(firsts)]
+
+    def _pattern_flags(self, recs: list[DotRecord]) -> None:
+        """Flag ``pattern`` on each measured dot more than ``pattern_tol_px`` from where the
+        rigid map of the first frame's centres onto this frame's puts it."""
+        ok = [i for i, r in enumerate(recs) if r.u is not None and not {"jump", "coasted"} & set(r.flags)]
+        if len(ok) < 4:
+            return
+        src = self._ref_centres[ok].astype(np.float64)
+        dst = np.array([[recs[i].u, recs[i].v] for i in ok])
+        tol = self.pattern_tol_px
+        if len(ok) >= 5:
+            M, _ = cv2.findHomography(src, dst, cv2.RANSAC, tol)
+            mapped = None if M is None else cv2.perspectiveTransform(src[:, None], M)[:, 0]
+        else:
+            A, _ = cv2.estimateAffine2D(src, dst, method=cv2.RANSAC, ransacReprojThreshold=tol)
+            mapped = None if A is None else src @ A[:, :2].T + A[:, 2]
+        if mapped is None:
+            return
+        for i, d in zip(ok, np.hypot(*(dst - mapped).T), strict=True):
+            if d > tol:
+                recs[i].flags = recs[i].flags + ("pattern",)
 
     def step(self, image: np.ndarray, name: str) -> tuple[list[DotRecord], list[DotLostError]]:
         """Track every live dot in the next frame; a dot lost now is reported once and then
@@ -271,60 +322,132 @@ class SequenceTracker:
                 self.lost[j] = str(err)
                 newly.append(err)
                 recs.append(DotRecord(j, None, None, None, ("lost",), win))
+        if self.pattern == "rigid":
+            self._pattern_flags(recs)
         return recs, newly
 
 
 class CsvLog:
     """``frame,dot,u,v,area,flags`` (and ``x,y`` with a camera), one row per frame and dot,
-    flushed per frame; flags joined by ``|``."""
+    flushed per frame; flags joined by ``;``. The file is created with the first rows: a run
+    that fails before any leaves no file."""
 
     def __init__(self, path: str, camera: bool = False) -> None:
-        self.f = open(path, "w", newline="")
-        self.w = csv.writer(self.f)
-        self.camera = camera
-        self.w.writerow(["frame", "dot", "u", "v", "area", "flags"] + (["x", "y"] if camera else []))
+        self.path, self.camera = path, camera
+        self.f = self.w = None
 
     def write(self, frame: int, recs: Sequence[DotRecord]) -> None:
+        if self.f is None:
+            self.f = open(self.path, "w", newline="")
+            self.w = csv.writer(self.f)
+            self.w.writerow(["frame", "dot", "u", "v", "area", "flags"] + (["x", "y"] if self.camera else []))
         for r in recs:
             row = [frame, r.dot, "" if r.u is None else f"{r.u:.4f}", "" if r.v is None else f"{r.v:.4f}",
-                   "" if r.area is None else f"{r.area:.2f}", "|".join(r.flags)]
+                   "" if r.area is None else f"{r.area:.2f}", ";".join(r.flags)]
             if self.camera:
                 row += ["", ""] if r.xy is None else [f"{r.xy[0]:.7f}", f"{r.xy[1]:.7f}"]
             self.w.writerow(row)
         self.f.flush()
 
     def close(self) -> None:
-        self.f.close()
+        if self.f is not None:
+            self.f.close()
 
 
 class Overlay:
-    """Frames with each dot drawn: centre (a red disc of radius 3.5 px at the sub-pixel
-    centre, :data:`CENTRE_BGR`, in a black ring), window (green rectangle) and number
-    (yellow); written to a
-    video (``OUT.mp4``, ``.avi``, ...; MPEG-4 at ``fps``) or to a folder of PNGs
+    """Frames with each dot drawn so that its centre can be judged: a thin hollow circle
+    (the dot's equivalent radius + 2 px) and a 1-px cross at the sub-pixel centre in
+    :data:`CENTRE_BGR`, the window as a thin dim rectangle, the number in a white box beside
+    the circle, where it hides no dot and no other number, with a leader line to the circle;
+    below the frame, one inset per dot, magnified :data:`INSET_PX` / side times, with the same
+    circle and cross. Written to a video (``OUT.mp4``, ``.avi``, ...; MPEG-4 at ``fps``) or to
+    a folder of PNGs
     (``OUT/frame_000000.png``...), through :class:`lvs.vision.overlay.FrameSink`."""
+
+    INSET_PX = 96
 
     def __init__(self, path: str, fps: float = 25.0) -> None:
         video = _is_video(path)
         self.sink = FrameSink(video=path if video else None, frames_dir=None if video else path, fps=fps)
 
+    @staticmethod
+    def _mark(img: np.ndarray, u: float, v: float, r: float, scale: float = 1.0) -> None:
+        s = 16  # 4 fractional bits: drawn at the sub-pixel centre
+        cu, cv = u * scale, v * scale
+        c = (int(round(cu * s)), int(round(cv * s)))
+        cv2.circle(img, c, int(round(r * scale * s)), CENTRE_BGR, 1, cv2.LINE_AA, 4)
+        arm = max(3.0, 0.5 * r * scale)
+        for d in ((arm, 0.0), (0.0, arm)):
+            a = (int(round((cu - d[0]) * s)), int(round((cv - d[1]) * s)))
+            b = (int(round((cu + d[0]) * s)), int(round((cv + d[1]) * s)))
+            cv2.line(img, a, b, CENTRE_BGR, 1, cv2.LINE_AA, 4)
+
     def write(self, image: np.ndarray, recs: Sequence[DotRecord]) -> None:
         img = np.asarray(image)
         bgr = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
-        for r in recs:  # every window first: no line crosses a centre drawn after
+        src = bgr.copy()
+        H, W = bgr.shape[:2]
+        for r in recs:  # every window first and thin: no line crosses a centre drawn after
             if r.window is not None:
                 u0, v0, w, h = r.window
-                cv2.rectangle(bgr, (u0, v0), (u0 + w - 1, v0 + h - 1), (0, 255, 0), 1)
+                cv2.rectangle(bgr, (u0, v0), (u0 + w - 1, v0 + h - 1), (0, 140, 0), 1)
+        radius = {}
         for r in recs:
-            if r.u is None:
+            if r.u is not None:
+                radius[r.dot] = float(np.sqrt(max(r.area or 0.0, 1.0) / np.pi)) + 2.0
+                self._mark(bgr, r.u, r.v, radius[r.dot])
+        placed: list[tuple[int, int, int, int]] = []  # label boxes (x0, y0, x1, y1)
+        marks = [(r.u, r.v, radius[r.dot]) for r in recs if r.u is not None]
+        for r in recs:  # labels last, offset from their circle with a leader line, where they hide
+            if r.u is None:  # no dot's circle and no other label (the first free of 8 directions)
                 continue
-            s = 16  # 4 fractional bits: the disc is drawn at the sub-pixel centre
-            centre = (int(round(r.u * s)), int(round(r.v * s)))
-            cv2.circle(bgr, centre, int(5.5 * s), (0, 0, 0), -1, cv2.LINE_AA, 4)  # a plain surround
-            cv2.circle(bgr, centre, int(3.5 * s), CENTRE_BGR, -1, cv2.LINE_AA, 4)
-            cv2.putText(bgr, str(r.dot), (int(r.u) + 9, int(r.v) - 9), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
-                        (0, 255, 255), 1, cv2.LINE_AA)
-        self.sink.write(bgr)
+            rr = radius[r.dot]
+            (tw, th), _ = cv2.getTextSize(str(r.dot), cv2.FONT_HERSHEY_SIMPLEX, 0.4, 1)
+            best = None
+            for ang in (-45, -135, 45, 135, -90, 90, 0, 180):
+                dx, dy = np.cos(np.radians(ang)), np.sin(np.radians(ang))
+                a = (int(round(r.u + rr * dx)), int(round(r.v + rr * dy)))
+                cx, cy = r.u + (rr + 10) * dx, r.v + (rr + 10) * dy  # the box's centre
+                x = int(np.clip(round(cx - tw / 2), 1, W - tw - 2))
+                y = int(np.clip(round(cy + th / 2), th + 2, H - 3))
+                box = (x - 1, y - th - 2, x + tw + 1, y + 2)
+                hit = any(box[0] - mr <= mu <= box[2] + mr and box[1] - mr <= mv <= box[3] + mr
+                          for mu, mv, mr in marks) or any(
+                    box[0] <= q[2] and q[0] <= box[2] and box[1] <= q[3] and q[1] <= box[3] for q in placed)
+                if best is None or not hit:
+                    best = (a, x, y, box)
+                if not hit:
+                    break
+            a, x, y, box = best
+            placed.append(box)
+            cv2.line(bgr, a, (int(np.clip(a[0], box[0], box[2])), int(np.clip(a[1], box[1], box[3]))),
+                     (255, 255, 255), 1, cv2.LINE_AA)
+            cv2.rectangle(bgr, box[:2], box[2:], (255, 255, 255), -1)
+            cv2.putText(bgr, str(r.dot), (x, y), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        n = self.INSET_PX
+        per_row = max(1, W // (n + 4))
+        rows = -(-len(recs) // per_row)
+        strip = np.full((rows * (n + 4), W, 3), 255, np.uint8)
+        for k, r in enumerate(recs):
+            y0, x0 = (k // per_row) * (n + 4) + 2, (k % per_row) * (n + 4) + 2
+            if r.u is None:
+                cv2.putText(strip, f"{r.dot}: lost", (x0 + 4, y0 + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                            (0, 0, 0), 1, cv2.LINE_AA)
+                continue
+            side = int(np.clip(2 * round(1.6 * radius[r.dot]), 12, n))  # the crop, px
+            mag = n / side
+            cu0, cv0 = int(round(r.u)) - side // 2, int(round(r.v)) - side // 2
+            crop = np.zeros((side, side, 3), np.uint8)
+            ua, va, ub, vb = max(cu0, 0), max(cv0, 0), min(cu0 + side, W), min(cv0 + side, H)
+            if ub > ua and vb > va:
+                crop[va - cv0:vb - cv0, ua - cu0:ub - cu0] = src[va:vb, ua:ub]
+            big = cv2.resize(crop, (n, n), interpolation=cv2.INTER_NEAREST)
+            # pixel centres at integers: crop pixel i covers [i - 0.5, i + 0.5) -> big [i mag, (i + 1) mag)
+            self._mark(big, (r.u - cu0 + 0.5) - 0.5 / mag, (r.v - cv0 + 0.5) - 0.5 / mag, radius[r.dot], mag)
+            strip[y0:y0 + n, x0:x0 + n] = big
+            cv2.putText(strip, f"{r.dot} x{mag:.0f}", (x0 + 3, y0 + 12), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
+                        (255, 255, 255), 1, cv2.LINE_AA)
+        self.sink.write(np.vstack([bgr, strip]))
 
     def close(self) -> None:
         self.sink.close()

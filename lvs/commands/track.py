@@ -7,16 +7,24 @@ one JSON object per line: ``{"image", "u", "v", "area", "bbox", "flags", "method
 ``{"image", "error"}``. The exit status is 2 if any file was no readable image, else 1 if a
 blob was not found.
 
+A one-channel (grey) image without --init or --search is searched for grey-level dots
+instead (one line per dot), and the tool says so on standard error.
+
 With --init U,V (repeatable; dots numbered from 0 in that order) or --search [--area X,Y,W,H]
-(every dot of the first frame, in raster order of each dot's top-left pixel), the inputs
-are one sequence: image files, a glob ('img/*.png'), a ViSP-style pattern (image.%04d.png)
-or a video. --gray tracks
-grey-level dots (vpDot2-like, bounds learned at init; the default), --color coloured markers.
-Per frame one line, or with --json one object ``{"frame", "image", "dots": [{"dot", "u",
-"v", "area", "flags"}]}``; --csv OUT.csv has one row per frame and dot
-(``frame,dot,u,v,area,flags``, empty u, v for a lost dot; with --camera also x, y);
---overlay OUT.mp4 (or a folder) draws each dot's centre, window and number. A lost dot is
-named on standard error with its frame, the others go on, and the exit status is 1.
+[--expect N] (every dot of the first frame that passes the same acceptance test as an init,
+in raster order of each dot's top-left pixel; --verbose lists the dropped candidates and why),
+the inputs are one sequence: image files, a glob ('img/*.png'), a ViSP-style pattern
+(image.%04d.png) or a video. --gray tracks grey-level dots (vpDot2-like, bounds learned at
+init; the default), --color coloured markers. Per frame one line ``IMAGE DOT:U,V,AREA[,FLAG;FLAG]
+...``, or with --json one object ``{"frame", "image", "dots": [{"dot", "u", "v", "area",
+"flags"}]}`` (flags a list); --csv OUT.csv has one row per frame and dot
+(``frame,dot,u,v,area,flags``, flags ``;``-joined, empty u, v for a lost dot; with --camera also
+x, y); --overlay OUT.mp4 (or a folder) draws each dot's centre, window and number. Flags:
+``border`` (touches the image edge: its centre is biased; --refuse-border refuses it),
+``jump`` (the nearest dot lies outside the motion gate: not taken, the centre is the
+prediction), ``coasted`` (no dot: the prediction), ``reacquired``, ``pattern`` (off the rigid
+pattern, --pattern rigid), ``lost``. A lost dot is named on standard error with its frame, the
+others go on, and the exit status is 1.
 """
 
 from __future__ import annotations
@@ -48,6 +56,26 @@ def _area(text: str) -> tuple[int, int, int, int]:
     return x, y, w, h
 
 
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a positive whole number")
+    return n
+
+
+def _fraction(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        x = -1.0
+    if not 0.0 < x <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a share of the image in ]0, 1], e.g. 0.6")
+    return x
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("images", nargs="+", metavar="IMAGE",
                    help="image files (PNG, JPEG, PGM), a glob, a pattern such as image.%%04d.png, or a video")
@@ -61,6 +89,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="start a dot at this pixel of the first frame (repeatable; dots numbered from 0)")
     p.add_argument("--search", action="store_true", help="track every dot of the first frame")
     p.add_argument("--area", type=_area, metavar="X,Y,W,H", help="with --search: only in this rectangle")
+    p.add_argument("--expect", type=_positive_int, metavar="N",
+                   help="with --search: keep the N best dots (fewest shape-test misses, then contrast)")
+    p.add_argument("--verbose", action="store_true",
+                   help="with --search: list the dropped candidates and why on standard error")
+    p.add_argument("--max-area-fraction", type=_fraction, default=0.25, metavar="F",
+                   help="largest dot, as a share of the image (default 0.25)")
+    p.add_argument("--refuse-border", action="store_true",
+                   help="refuse a dot that touches the image border (default: track it, flagged border)")
+    p.add_argument("--pattern", choices=("rigid",), default=None,
+                   help="rigid: the dots move as one plane; flag a dot that leaves it (4 or more dots)")
+    p.add_argument("--pattern-tol", type=float, default=1.0, metavar="PX",
+                   help="with --pattern rigid: largest distance from the pattern's map [px] (default 1)")
     p.add_argument("--csv", metavar="OUT.csv", help="one row per frame and dot: frame,dot,u,v,area,flags")
     p.add_argument("--overlay", metavar="OUT.mp4|DIR",
                    help="write every frame with each dot's centre, window and number drawn")
@@ -69,8 +109,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    for opt in ("area", "expect", "verbose"):
+        if getattr(args, opt) not in (None, False) and not args.search:
+            raise ValueError(f"--{opt} goes with --search")
     if not args.init and not args.search:
-        for opt in ("gray", "area", "csv", "overlay"):
+        for opt in ("gray", "csv", "overlay", "pattern"):
             if getattr(args, opt):
                 raise ValueError(f"--{opt} needs --init U,V or --search")
         return _run_images(args)
@@ -78,8 +121,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("give --init U,V or --search, not both")
     if args.gray and args.color is not None:
         raise ValueError("give --gray or --color, not both")
-    if args.area is not None and not args.search:
-        raise ValueError("--area goes with --search")
+    if args.pattern and args.init and len(args.init) < 4:
+        raise ValueError(f"--pattern rigid needs four or more dots, got {len(args.init)} --init")
     return _run_sequence(args)
 
 
@@ -94,6 +137,9 @@ def _run_images(args: argparse.Namespace) -> int:
     color = parse_color(args.color or "hand")
     failed = unreadable = 0  # exit 2 if any file was no image (bad input), else 1 if a blob was missed
     for path in args.images:
+        if args.color is None and _one_channel(path):
+            failed += _grey_image(path, args.json)
+            continue
         try:
             blob = track_image(path, color)
         except (FeatureLostError, ImageReadError) as exc:
@@ -114,8 +160,44 @@ def _run_images(args: argparse.Namespace) -> int:
     return 2 if unreadable else 1 if failed else 0
 
 
+def _one_channel(path: str) -> bool:
+    import os
+
+    import cv2  # import cost: see lvs.commands
+
+    img = cv2.imread(path, cv2.IMREAD_UNCHANGED) if os.path.isfile(path) else None
+    return img is not None and img.ndim == 2
+
+
+def _grey_image(path: str, as_json: bool) -> int:
+    """A one-channel image: its grey-level dots, one line each; 1 if none."""
+    import cv2  # import cost: see lvs.commands
+
+    from lvs.vision.dot import find_dots  # import cost: see lvs.commands
+
+    print(f"lvs track: {path}: one channel, treated as grey: searching grey-level dots "
+          "(give --color to look for a coloured marker)", file=sys.stderr)
+    dots = find_dots(cv2.imread(path, cv2.IMREAD_GRAYSCALE))
+    if not dots:
+        print(f"lvs track: {path}: no grey-level dot found", file=sys.stderr)
+    for d in dots:
+        if as_json:
+            print(json.dumps({"image": path, **d.to_dict(), "method": "grey-dot"}))
+        else:
+            print(f"{path} u={d.u:.4f} v={d.v:.4f} area={d.area:.2f} flags={';'.join(d.flags) or '-'}")
+    return int(not dots)
+
+
+def _cell(r) -> str:
+    if r.u is None:
+        return f"{r.dot}:lost"
+    flags = ",".join([";".join(r.flags)] if r.flags else [])
+    return f"{r.dot}:{r.u:.3f},{r.v:.3f},{r.area:.1f}" + (f",{flags}" if flags else "")
+
+
 def _run_sequence(args: argparse.Namespace) -> int:
     from lvs.vision.blob import parse_color  # import cost: see lvs.commands
+    from lvs.vision.dot import DotParameters  # import cost: see lvs.commands
     from lvs.vision.sequence import (  # import cost: see lvs.commands
         CsvLog,
         Overlay,
@@ -127,15 +209,28 @@ def _run_sequence(args: argparse.Namespace) -> int:
     color = None if args.color is None else parse_color(args.color)
     camera = load_camera_file(args)
     files = expand_inputs(args.images)
+    params = DotParameters(max_area_fraction=args.max_area_fraction, refuse_border=args.refuse_border)
     tracker = SequenceTracker(init=args.init, search=args.search, area=args.area, color=color,
-                              camera=camera)
+                              camera=camera, params=params, expect=args.expect, pattern=args.pattern,
+                              pattern_tol_px=args.pattern_tol)
     csv_log = CsvLog(args.csv, camera is not None) if args.csv else None
     overlay = Overlay(args.overlay) if args.overlay else None
     lost = 0
     try:
         for k, (name, img) in enumerate(read_frames(files, grey=color is None)):
             if k == 0:
-                recs = tracker.start(img, name)
+                if camera is not None and (camera.width, camera.height) != (img.shape[1], img.shape[0]):
+                    raise ValueError(f"--camera {args.camera}: calibrated at {camera.width}x{camera.height}, "
+                                     f"the images are {img.shape[1]}x{img.shape[0]}; calibrate at that size")
+                try:
+                    recs = tracker.start(img, name)
+                finally:
+                    if args.verbose:
+                        for (u, v), why in tracker.dropped:
+                            print(f"lvs track: dropped the candidate at ({u}, {v}): {why}", file=sys.stderr)
+                        if args.search:
+                            print(f"lvs track: {len(tracker.trackers)} dots kept, {len(tracker.dropped)} "
+                                  "candidates dropped", file=sys.stderr)
             else:
                 recs, newly = tracker.step(img, name)
                 for err in newly:
@@ -148,9 +243,7 @@ def _run_sequence(args: argparse.Namespace) -> int:
             if args.json:
                 print(json.dumps({"frame": k, "image": name, "dots": [r.to_dict() for r in recs]}))
             else:
-                cells = " ".join(f"{r.dot}:lost" if r.u is None else f"{r.dot}:{r.u:.3f},{r.v:.3f}"
-                                 for r in recs)
-                print(f"{name} {cells}")
+                print(f"{name} {' '.join(_cell(r) for r in recs)}")
     finally:
         if csv_log:
             csv_log.close()
