@@ -181,9 +181,12 @@ class DotTracker:
     sigma_a : float
         The smoother's acceleration noise [px/frame^2] (a hand-held board: a few px/frame^2).
     gate_px : float
-        The gate's floor [px]: added to the prediction's standard deviation in the gate, so
-        the gate's radius is at least ``sqrt(chi2) gate_px`` (about 4.3 ``gate_px``). In pixels
-        of motion, not of the dot's size: a large blob moves no faster than a small one.
+        The gate's least floor [px]: the floor ``max(gate_px, size / 10)`` (``size`` the dot's
+        larger bbox side) is added to the prediction's standard deviation in the gate, so the
+        gate's radius is at least about 4.3 floors. Mostly pixels of motion: a small dot's
+        gate does not grow with it (15 px dots: 1.5 px, a radius of ~7 px, where the old floor
+        of a third of the size gave ~21 px); a blob of hundreds of pixels, whose centre
+        wanders with its cut and its shape, gets a tenth of its size.
     max_coast : int
         Frames flagged ``jump`` or ``coasted`` in a row before the dot is declared lost.
     reacquire_px : float
@@ -208,6 +211,7 @@ class DotTracker:
         self.smoother: FeatureSmoother | None = None
         self.shape_bad = 0.0
         self._rejected: list[np.ndarray] = []
+        self._jump_S: np.ndarray | None = None  # the gate's S frozen at a jump's first frame
 
     # ----- init ---------------------------------------------------------------------------
     def init(self, image: np.ndarray, uv: Sequence[float]) -> Dot:
@@ -252,8 +256,8 @@ class DotTracker:
         if self.smooth:
             size = max(dot.width, dot.height)
             self.smoother = FeatureSmoother(n=2, sigma_z=0.2, sigma_a=self.sigma_a,
-                                            gate_floor=self.gate_px, max_coast=self.max_coast,
-                                            v0_sigma=float(size))
+                                            gate_floor=max(self.gate_px, size / 10.0),
+                                            max_coast=self.max_coast, v0_sigma=float(size))
             self.smoother.update(dot.center)
 
     # ----- one frame ----------------------------------------------------------------------
@@ -317,15 +321,17 @@ class DotTracker:
                 self.smoother.reset()
                 self.smoother.update(self._rejected[-1])
                 self.smoother.update(z)  # restarts with the run's velocity
-                self._rejected = []
+                self._rejected, self._jump_S = [], None
                 return self._take(found, ("reacquired",))
             self._rejected.append(z)
+            if self._jump_S is None:  # the gate stays this frame's while the jump lasts
+                self._jump_S = self._gate_S()
             flag = "jump"
             why = (f"the nearest dot, at ({z[0]:.1f}, {z[1]:.1f}), is {np.hypot(*(z - pred)):.1f} px from "
                    f"the prediction ({pred[0]:.1f}, {pred[1]:.1f}), outside the gate (jump)")
         if flag:
             if found is None:
-                self._rejected = []
+                self._rejected = []  # (the frozen gate stays: the jump has not ended)
             if self.smoother is None or self.smoother.missed >= self.max_coast:
                 n = 1 if self.smoother is None else self.smoother.missed + 1
                 raise FeatureLostError(f"{n} frame(s) in a row flagged jump or coasted, more than "
@@ -339,7 +345,15 @@ class DotTracker:
             self.smoother.update(found[0].center)
         return self._take(found, ())
 
+    def _gate_S(self) -> np.ndarray:
+        """The gate's ``S`` of the coming frame: the predicted position's covariance, plus
+        ``R`` and the floor (see :meth:`lvs.vision.smoother.FeatureSmoother.gate_distance`)."""
+        sm = self.smoother
+        P = sm.kf.P if sm._predicted else sm.kf.F @ sm.kf.P @ sm.kf.F.T + sm.kf.Q
+        return P[:2, :2] + sm.kf.R + sm.gate_floor ** 2 * np.eye(2)
+
     def _take(self, found, extra: tuple[str, ...]) -> Dot:
+        self._jump_S = None
         dot, tightened = found
         if extra:
             dot = replace(dot, flags=dot.flags + extra)
@@ -358,11 +372,17 @@ class DotTracker:
     def _plausible(self, z: np.ndarray) -> bool:
         """Within the smoother's gate of the prediction, or within the gate's radius without
         the prediction's uncertainty (``sqrt(gate) * gate_floor``) of the last centre: a
-        hand-held board also stops dead or jerks back, which no constant velocity predicts."""
+        hand-held board also stops dead or jerks back, which no constant velocity predicts.
+        While a jump lasts the gate keeps the size it had at its first frame: coasting widens
+        the prediction's uncertainty, which must not let the blob that caused the jump in."""
         if self.smoother is None:
             return True
         sm = self.smoother
-        if sm.gate_distance(z) <= sm.gate:
+        if self._jump_S is not None:
+            y = np.asarray(z, dtype=float) - self.predict()
+            if float(y @ np.linalg.solve(self._jump_S, y)) <= sm.gate:
+                return True
+        elif sm.gate_distance(z) <= sm.gate:
             return True
         return bool(np.hypot(*(np.asarray(z) - self.last.center)) <= math.sqrt(sm.gate) * sm.gate_floor)
 
