@@ -95,22 +95,29 @@ class Percept:
     images: dict = field(default_factory=dict, repr=False)
 
 
-def servo_smoother() -> FeatureSmoother:
-    """The smoother tuned for the loop's own features (pixels, one frame = 1/30 s).
+def servo_smoother(period_s: float = 1 / 30, width_px: int = 320) -> FeatureSmoother:
+    """The smoother tuned for the loop's own features, in seconds and in image widths.
 
+    ``period_s`` is the plant's period, ``width_px`` the image width: the features' motion in
+    pixels scales with it, so every pixel figure below is per 320 px of width (at 4096 px,
+    12.8 times as many; at 320 px and 1/30 s the numbers are those the smoother always had).
     Supersampled windows measure a marker to ~0.01-0.05 px (``sigma_z = 0.05``); the servo
-    and the gaze accelerate the image features by up to a few px/frame^2 (``sigma_a = 3``)
-    after starting from rest at up to ~20 px/frame (``v0_sigma = 30``), so the filter lags
-    by well under a frame. A one-frame jump well beyond the gate floor (2 px) is rejected
-    and coasted over; two consecutive rejected measurements that agree restart the track
-    on them (``reacquire = 2``), so a lasting jump never drags the estimate into a loss.
-    It coasts through up to ``max_coast = 10`` frames (1/3 s) without a measurement: the hand
-    passing over the target ring is hidden by the ring's tube for a few frames in clean runs,
-    and a short fault must still be bridged if it falls next to that (docs/decisions.md); a
-    longer loss is declared lost.
+    and the gaze accelerate the image features by up to a few px/frame^2 (2700 px/s^2: 3 px
+    per frame^2 at 30 Hz) after starting from rest at up to ~20 px/frame (``v0`` = 900 px/s),
+    so the filter lags by well under a frame. A one-frame jump well beyond the gate floor
+    (2 px) is rejected and coasted over; two consecutive rejected measurements that agree
+    restart the track on them (``reacquire = 2``), so a lasting jump never drags the estimate
+    into a loss. It coasts through up to 1/3 s (10 frames at 30 Hz) without a measurement:
+    the hand passing over the target ring is hidden by the ring's tube for a few frames in
+    clean runs, and a short fault must still be bridged if it falls next to that
+    (docs/decisions.md); a longer loss is declared lost. The measurement noise is estimated
+    from the innovations over 1 s (:class:`FeatureSmoother`, ``noise_frames``): a camera's
+    noise of up to a pixel widens ``R``, the gate and the windows with it, instead of
+    being extrapolated by a filter that believes 0.05 px.
     """
-    return FeatureSmoother(sigma_z=0.05, sigma_a=3.0, v0_sigma=30.0, gate_floor=2.0, reacquire=2,
-                           max_coast=10)
+    s = width_px / 320
+    return FeatureSmoother.per_second(period_s, sigma_z=0.05 * s, accel=2700.0 * s, v0=900.0 * s,
+                                      gate_floor=2.0 * s, coast_s=1 / 3, noise_s=1.0, reacquire=2)
 
 
 class Perception(Protocol):
@@ -164,7 +171,8 @@ class StereoPerception:
                  corrupt: Corruption | None = None,
                  head_state: Callable[[], tuple | None] | None = None) -> None:
         self.readout, self.tracker, self.head_state = readout, tracker, head_state
-        self.smoothers = list(smoothers) if smoothers is not None else [servo_smoother(), servo_smoother()]
+        self.smoothers = (list(smoothers) if smoothers is not None
+                          else [servo_smoother(width_px=tracker.camera.width) for _ in range(2)])
         self.markers = tuple(markers)
         self._corrupt = corrupt
         self.k = 0

@@ -30,6 +30,10 @@ WINDOW_FACTOR = 1.5
 #: Smallest side of a tracking window [px] (that of :meth:`lvs.vision.blob.BlobTracker.window`).
 MIN_WINDOW_PX = 24
 
+#: The plant's window renderer draws at most this many samples a side (``k * w``, ``k * h``):
+#: a window is cut to ``MAX_WINDOW_SAMPLES // k`` px a side about its centre.
+MAX_WINDOW_SAMPLES = 4096
+
 #: Default ``k`` of the supersampled windows, for recording and servoing: the smallest that
 #: lets turning cameras meet the convergence test (docs/decisions.md).
 SUPERSAMPLE = 4
@@ -81,6 +85,8 @@ class Windows:
         for key, t in tracker.trackers.items():
             marker, eye = key
             rect = t.window(None, min_side=min_sides.get(key, MIN_WINDOW_PX))
+            if not (rect[2] >= W and rect[3] >= H):
+                rect = _capped(rect, MAX_WINDOW_SAMPLES // self.k, W, H)
             if rect[2] >= W and rect[3] >= H:  # no track: whole image, once per eye
                 if eye not in full:
                     full[eye] = plant.capture(eye, (0, 0, W, H), 1).image
@@ -88,7 +94,7 @@ class Windows:
                 by_eye.setdefault(eye, []).append((marker, rect))
         windows = {}
         for eye, items in by_eye.items():
-            for group in _overlapping(items):
+            for group in _overlapping(items, MAX_WINDOW_SAMPLES // self.k):
                 if len(group) == 1:
                     u0, v0, w, h = group[0][1]
                 else:  # their bounding box
@@ -101,13 +107,28 @@ class Windows:
         return {"left": full.get("left"), "right": full.get("right"), "windows": windows}
 
 
-def _overlapping(items: list) -> list[list]:
+def _capped(rect, side: int, W: int, H: int) -> tuple[int, int, int, int]:
+    """``rect`` (u0, v0, w, h) cut to at most ``side`` px a side about its centre, inside the
+    W x H image (the window renderer draws at most :data:`MAX_WINDOW_SAMPLES` a side)."""
+    u0, v0, w, h = rect
+    if w <= side and h <= side:
+        return rect
+    w2, h2 = min(w, side), min(h, side)
+    u = int(min(max(round(u0 + (w - w2) / 2), 0), max(W - w2, 0)))
+    v = int(min(max(round(v0 + (h - h2) / 2), 0), max(H - h2, 0)))
+    return u, v, w2, h2
+
+
+def _overlapping(items: list, side: int = MAX_WINDOW_SAMPLES) -> list[list]:
     """Group (marker, rect) pairs of one eye whose rectangles overlap (at most two here):
-    overlapping windows are rendered once, as their bounding box."""
+    overlapping windows are rendered once, as their bounding box (if it fits ``side``)."""
     if len(items) == 2:
         (_, a), (_, b) = items
         if a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3]:
-            return [items]
+            bw = max(a[0] + a[2], b[0] + b[2]) - min(a[0], b[0])
+            bh = max(a[1] + a[3], b[1] + b[3]) - min(a[1], b[1])
+            if bw <= side and bh <= side:
+                return [items]
     return [[it] for it in items]
 
 

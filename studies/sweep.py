@@ -33,7 +33,8 @@ What varies (``vary``; the rest stays at the ``lvs servo`` defaults):
 ``camera_turn``
     In-phase pan disturbance, amplitude U(0, 5) deg, frequency U(0.2, 1) Hz.
 ``noise``
-    Gaussian feature noise, sigma U(0, 0.5) px.
+    Gaussian feature noise, sigma U(0, NOISE_MAX_PX) px (1 px: a real camera's centres under
+    poor light).
 
 Faults: ``faults`` is a list of spec strings handed, in each worker and for each
 episode, to ``lvs.runtime.faults.parse_faults(list[str]) -> list``.
@@ -81,6 +82,9 @@ from lvs.studies.sweep_plots import column_floats, plot_summary
 
 __all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "OPTION_OF", "SweepError", "episode_params",
            "episode_spec", "batch_size", "run_sweep", "load_table", "summarise"]
+
+#: Largest feature noise sigma ``--vary noise`` draws [px].
+NOISE_MAX_PX = 1.0
 
 VARY = ("pair", "law", "miscalibration", "camera_turn", "noise")
 
@@ -144,7 +148,7 @@ def episode_params(i: int, seed: int, vary: Sequence[str], geometry=None, law: s
     if "camera_turn" in vary:
         p["camera_turn"] = f"{rng.uniform(0, 5):.4f},{rng.uniform(0.2, 1.0):.4f}"
     if "noise" in vary:
-        p["noise_px"] = round(float(rng.uniform(0, 0.5)), 4)
+        p["noise_px"] = round(float(rng.uniform(0, NOISE_MAX_PX)), 4)
     return p
 
 

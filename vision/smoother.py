@@ -11,6 +11,19 @@ outlier and treated like a missed frame (``z=None``): the filter coasts on its p
 More than ``max_coast`` consecutive coasted frames declare the track lost
 (:class:`SmootherLostError`, a :class:`lvs.vision.blob.FeatureLostError`); :meth:`reset` starts over.
 
+Adaptive measurement noise (``noise_frames`` > 0): ``R = r I`` is estimated online from the
+innovations of the accepted measurements by Mehra's correlation method. Per coordinate (all
+share ``F``, ``P`` and the gain ``K`` block ``k``), exponentially weighted averages over about
+``noise_frames`` frames give the innovation covariances ``C_0 = E[y_k^2]``, ``C_1 =
+E[y_k y_k-1]``, ``C_2 = E[y_k y_k-2]``; for a filter with gain ``k``, ``C_j = h (F (I - k h))^(j-1) F
+(P^- h^T - k C_0)`` (``h = [1 0]``), two equations for ``g = P^- h^T - k C_0``, whence ``r = C_0 - h
+(g + k C_0)``. White measurement noise makes consecutive innovations anticorrelated and motion
+the model lags makes them correlated, so the two are told apart, though a large ``sigma_a``
+explains both in ``S``. ``R = sigma_z^2`` stays until the estimate exceeds ``(2 sigma_z)^2`` (a
+noise clearly above the assumed one), then follows it: the gate (``S`` holds ``R``) widens with
+the noise, so noise alone is never rejected, and a rejection or a missing measurement is a
+real miss (an occluder, a lost marker, a jump).
+
 Tuning: only the ratio ``sigma_a dt^2 / sigma_z`` matters. Defaults (``dt`` = 1 frame,
 ``sigma_z`` = 0.5 px, ``sigma_a`` = 0.02 px/frame^2): on a 1 px/frame ramp with 0.5 px noise the
 RMS error falls ~2.2x with no mean lag (the constant-velocity model follows a ramp without
@@ -92,17 +105,22 @@ class FeatureSmoother:
     reacquire_step : float
         Largest frame-to-frame difference [units / dt] of rejected measurements that still
         counts as one consistent track.
+    noise_frames : int
+        0: ``R`` fixed at ``sigma_z^2``. Otherwise the measurement noise is estimated from the
+        innovations over about this many frames (see module).
     """
 
     def __init__(self, n: int = 4, dt: float = 1.0, sigma_z: float = 0.5, sigma_a: float = 0.02,
                  gate_probability: float = 1 - 1e-4, gate_floor: float = 2.0, max_coast: int = 5,
-                 v0_sigma: float = 5.0, reacquire: int = 0, reacquire_step: float = 30.0) -> None:
+                 v0_sigma: float = 5.0, reacquire: int = 0, reacquire_step: float = 30.0,
+                 noise_frames: int = 0) -> None:
         self.n, self.dt, self.sigma_z, self.sigma_a = n, dt, sigma_z, sigma_a
         self.gate = float(chi2.ppf(gate_probability, n))
         self.gate_floor = gate_floor
         self.max_coast = max_coast
         self.v0_sigma = v0_sigma
         self.reacquire, self.reacquire_step = int(reacquire), float(reacquire_step)
+        self.noise_frames = int(noise_frames)
         self._gate_floor_I = gate_floor ** 2 * np.eye(n)
         # S >= (gate_floor^2 + sigma_z^2) I (P^- is a covariance), so y^T S^-1 y is at most
         # |y|^2 / (gate_floor^2 + sigma_z^2): below half the gate no solve can reject it
@@ -122,6 +140,24 @@ class FeatureSmoother:
         self._gate_terms: tuple | None = None  # (z as numbers, x^-, P^-): last_d2's y and S
         self._last_d2: float | None = None
         self._predicted = False  # predict() ran for the coming update
+        self._C = np.zeros(3)  # E[y_k y_k-j], j = 0, 1, 2 (see module)
+        self._ys: list = []  # the last accepted innovations, (n,) each, while consecutive
+        self._n_C = 0
+        self.r_estimate: float | None = None  # the innovations' estimate of sigma_z^2
+
+    @classmethod
+    def per_second(cls, period_s: float, *, sigma_z: float, accel: float, v0: float, gate_floor: float,
+                   coast_s: float, noise_s: float = 0.0, **kw) -> FeatureSmoother:
+        """The smoother of a plant of period ``period_s`` [s], tuned in seconds: ``accel`` the
+        acceleration noise [units/s^2], ``v0`` the initial velocity's sigma [units/s],
+        ``coast_s`` the longest gap bridged [s], ``noise_s`` the noise estimate's time
+        constant [s] (0: off). It runs in frames (``dt = 1``): ``sigma_a = accel T^2``,
+        ``v0_sigma = v0 T``, ``max_coast = round(coast_s / T)``, ``noise_frames = round(noise_s / T)``."""
+        T = float(period_s)
+        if not T > 0:
+            raise ValueError(f"period_s must be > 0, got {period_s}")
+        return cls(sigma_z=sigma_z, sigma_a=accel * T * T, v0_sigma=v0 * T, gate_floor=gate_floor,
+                   max_coast=int(round(coast_s / T)), noise_frames=int(round(noise_s / T)), **kw)
 
     @property
     def x(self) -> np.ndarray:
@@ -253,9 +289,48 @@ class FeatureSmoother:
                 raise SmootherLostError(f"smoother: {self.missed} consecutive frames missed or rejected "
                                         f"(max_coast={self.max_coast}); reset the track")
         else:
+            if self.noise_frames:
+                self._adapt_R(zz)
             self.kf.update(zz[:, None], self.kf.R, self.kf.H)  # a column: no reshape in filterpy
             self.missed = 0
+        if zz is None:
+            self._ys = []  # a gap breaks the innovations' sequence
         return self.x
+
+    def _adapt_R(self, z: np.ndarray) -> None:
+        """Mehra's estimate of ``R`` from this accepted measurement's innovation (see module);
+        sets ``kf.R`` for its update."""
+        n = self.n
+        y = z - self.kf.x[:n, 0]
+        self._ys = (self._ys + [y])[-3:]
+        if len(self._ys) < 3:
+            return
+        a = 1.0 / self.noise_frames
+        prods = [float(y @ self._ys[-1 - j]) / n for j in range(3)]
+        self._C += a * (np.array(prods) - self._C)
+        self._n_C += 1
+        if self._n_C < self.noise_frames:
+            return
+        K = self.kf.K  # the last update's gain: the steady-state one
+        if K.shape != (2 * n, n):
+            return
+        k = np.array([K[0, 0], K[n, 0]])
+        F = np.array([[1.0, self.dt], [0.0, 1.0]])
+        A = F @ (np.eye(2) - np.outer(k, [1.0, 0.0]))
+        M = np.vstack([F[0], (A @ F)[0]])
+        C0, C1, C2 = self._C
+        try:
+            g = np.linalg.solve(M, [C1, C2])
+        except np.linalg.LinAlgError:
+            return
+        r = float(C0 - (g[0] + k[0] * C0))
+        self.r_estimate = r
+        s2 = self.sigma_z ** 2
+        R = r if r > 4.0 * s2 else s2
+        if R != self.kf.R[0, 0]:
+            self.kf.R = R * np.eye(n)
+            floor = self.gate_floor ** 2 + R
+            self._surely_inside = 0.5 * self.gate * floor if floor >= 1e-6 else 0.0
 
 
     def _consistent_run(self) -> bool:
