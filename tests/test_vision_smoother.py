@@ -118,3 +118,55 @@ def test_the_gate_accepts_by_its_bound_exactly_as_by_the_solve():
         shortcut += fast._last_d2 is None and fast._gate_terms is not None
         assert fast.last_d2 == solving.last_d2
     assert fast.rejected == solving.rejected > 10 and shortcut > 100
+
+
+def _servo_like(noise_frames=30):
+    """The loop's tuning (lvs.runtime.perception.servo_smoother at 320 px, 30 Hz)."""
+    return FeatureSmoother(n=4, sigma_z=0.05, sigma_a=3.0, v0_sigma=30.0, gate_floor=2.0, reacquire=2,
+                           max_coast=10, noise_frames=noise_frames)
+
+
+@pytest.mark.parametrize("sigma", [0.25, 0.5, 1.0])
+def test_measurement_noise_estimated_from_the_innovations(sigma):
+    rng = np.random.default_rng(int(sigma * 100))
+    t = np.arange(300, dtype=float)
+    # a servo-like approach: an exponential settle of 60 px with a 1 s time constant
+    truth = np.column_stack([100 + 60 * np.exp(-t / 30), 140 + 50 * np.exp(-t / 30),
+                             80 - 40 * np.exp(-t / 30), 90 - 45 * np.exp(-t / 30)])
+    z = truth + rng.normal(0, sigma, truth.shape)
+    sm, fixed = _servo_like(), _servo_like(0)
+    out, out_fixed, pred, pred_fixed = [], [], [], []
+    for k in range(len(t)):
+        pred.append(sm.predict_next() if k else z[0])
+        pred_fixed.append(fixed.predict_next() if k else z[0])
+        out.append(sm.update(z[k]))
+        out_fixed.append(fixed.update(z[k]))
+        assert sm.missed == 0, k  # noise alone is never rejected
+    # the truth's variance, to within a third, once a few time constants are in
+    assert sm.r_estimate == pytest.approx(sigma ** 2, rel=0.35)
+    assert sm.kf.R[0, 0] == pytest.approx(sigma ** 2, rel=0.35)
+    def rms(a):
+        return float(np.sqrt(np.mean((np.array(a)[150:] - truth[150:]) ** 2)))
+
+    assert rms(out) < sigma and rms(out) <= rms(out_fixed)
+    # the next frame's prediction (where the tracker's window goes): R = 0.05^2 extrapolates
+    # the noise with the velocity it takes from it
+    assert rms(pred) < 0.8 * rms(pred_fixed), (rms(pred), rms(pred_fixed))
+
+
+def test_noise_free_features_keep_the_assumed_noise_and_a_real_miss_is_lost():
+    t = np.arange(200, dtype=float)
+    truth = np.column_stack([100 + 60 * np.exp(-t / 30), 140 - 50 * np.exp(-t / 20),
+                             80 + 0.3 * t, 90 - 45 * np.exp(-t / 30)])
+    sm = _servo_like()
+    for k in range(len(t)):
+        sm.update(truth[k] + 0.01 * np.sin(k))  # ~0.01 px: a supersampled measurement
+    assert sm.kf.R[0, 0] == 0.05 ** 2  # below (2 sigma_z)^2: R stays the assumed one
+    noisy = _servo_like()
+    rng = np.random.default_rng(5)
+    for k in range(len(t)):
+        noisy.update(truth[k] + rng.normal(0, 0.8, 4))
+    assert noisy.update(truth[-1] + [30.0, 0, 0, 0]) is not None and noisy.missed == 1  # an outlier
+    with pytest.raises(SmootherLostError):
+        for _ in range(11):  # an occluder: no measurement for 11 frames
+            noisy.update(None)

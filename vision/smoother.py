@@ -11,18 +11,19 @@ outlier and treated like a missed frame (``z=None``): the filter coasts on its p
 More than ``max_coast`` consecutive coasted frames declare the track lost
 (:class:`SmootherLostError`, a :class:`lvs.vision.blob.FeatureLostError`); :meth:`reset` starts over.
 
-Adaptive measurement noise (``noise_frames`` > 0): ``R = r I`` is estimated online from the
-innovations of the accepted measurements by Mehra's correlation method. Per coordinate (all
-share ``F``, ``P`` and the gain ``K`` block ``k``), exponentially weighted averages over about
-``noise_frames`` frames give the innovation covariances ``C_0 = E[y_k^2]``, ``C_1 =
-E[y_k y_k-1]``, ``C_2 = E[y_k y_k-2]``; for a filter with gain ``k``, ``C_j = h (F (I - k h))^(j-1) F
-(P^- h^T - k C_0)`` (``h = [1 0]``), two equations for ``g = P^- h^T - k C_0``, whence ``r = C_0 - h
-(g + k C_0)``. White measurement noise makes consecutive innovations anticorrelated and motion
-the model lags makes them correlated, so the two are told apart, though a large ``sigma_a``
-explains both in ``S``. ``R = sigma_z^2`` stays until the estimate exceeds ``(2 sigma_z)^2`` (a
-noise clearly above the assumed one), then follows it: the gate (``S`` holds ``R``) widens with
-the noise, so noise alone is never rejected, and a rejection or a missing measurement is a
-real miss (an occluder, a lost marker, a jump).
+Adaptive measurement noise (``noise_frames`` > 0): ``R = r I`` is estimated online from
+innovations. The filter's own innovations cannot tell noise from motion when ``sigma_a`` is
+large (its ``S`` explains both, and a gain near 1 makes them a large difference of large
+numbers), so the estimate uses the innovations of the constant-velocity predictor through
+the last two accepted measurements, ``d_k = z_k - (2 z_k-1 - z_k-2)``: white noise of variance
+``r`` gives ``E[d_k^2] = 6 r`` and ``E[d_k d_k-1] = -4 r``, a smooth motion adds its
+acceleration ``a^2`` to both, so ``r = (E[d_k^2] - E[d_k d_k-1]) / 10`` (exponentially weighted
+averages over about ``noise_frames`` frames, plain averages over the first ones, over the
+coordinates; used from the second ``d``, the fifth measurement). ``R = sigma_z^2`` stays
+until the estimate exceeds ``(2 sigma_z)^2`` (a noise clearly above the assumed one), then
+follows it: the gate (``S`` holds ``R``) and the prediction's uncertainty widen with the noise,
+so noise alone is never rejected, and a rejection or a missing measurement is a real miss (an
+occluder, a lost marker, a jump).
 
 Tuning: only the ratio ``sigma_a dt^2 / sigma_z`` matters. Defaults (``dt`` = 1 frame,
 ``sigma_z`` = 0.5 px, ``sigma_a`` = 0.02 px/frame^2): on a 1 px/frame ramp with 0.5 px noise the
@@ -140,8 +141,8 @@ class FeatureSmoother:
         self._gate_terms: tuple | None = None  # (z as numbers, x^-, P^-): last_d2's y and S
         self._last_d2: float | None = None
         self._predicted = False  # predict() ran for the coming update
-        self._C = np.zeros(3)  # E[y_k y_k-j], j = 0, 1, 2 (see module)
-        self._ys: list = []  # the last accepted innovations, (n,) each, while consecutive
+        self._C = np.zeros(2)  # E[d_k^2], E[d_k d_k-1] (see module)
+        self._ys: list = []  # the last accepted measurements, (n,) each, while consecutive
         self._n_C = 0
         self.r_estimate: float | None = None  # the innovations' estimate of sigma_z^2
 
@@ -298,32 +299,20 @@ class FeatureSmoother:
         return self.x
 
     def _adapt_R(self, z: np.ndarray) -> None:
-        """Mehra's estimate of ``R`` from this accepted measurement's innovation (see module);
-        sets ``kf.R`` for its update."""
+        """The noise estimate from this accepted measurement (see module); sets ``kf.R`` for
+        its update."""
         n = self.n
-        y = z - self.kf.x[:n, 0]
-        self._ys = (self._ys + [y])[-3:]
-        if len(self._ys) < 3:
+        self._ys = (self._ys + [z])[-4:]
+        if len(self._ys) < 4:
             return
-        a = 1.0 / self.noise_frames
-        prods = [float(y @ self._ys[-1 - j]) / n for j in range(3)]
-        self._C += a * (np.array(prods) - self._C)
+        z0, z1, z2, z3 = self._ys[::-1]
+        d, d_prev = z0 - 2 * z1 + z2, z1 - 2 * z2 + z3
         self._n_C += 1
-        if self._n_C < self.noise_frames:
+        a = 1.0 / min(self._n_C, self.noise_frames)  # a running mean at first, then weighted
+        self._C[:2] += a * (np.array([float(d @ d), float(d @ d_prev)]) / n - self._C[:2])
+        if self._n_C < 2:
             return
-        K = self.kf.K  # the last update's gain: the steady-state one
-        if K.shape != (2 * n, n):
-            return
-        k = np.array([K[0, 0], K[n, 0]])
-        F = np.array([[1.0, self.dt], [0.0, 1.0]])
-        A = F @ (np.eye(2) - np.outer(k, [1.0, 0.0]))
-        M = np.vstack([F[0], (A @ F)[0]])
-        C0, C1, C2 = self._C
-        try:
-            g = np.linalg.solve(M, [C1, C2])
-        except np.linalg.LinAlgError:
-            return
-        r = float(C0 - (g[0] + k[0] * C0))
+        r = float(self._C[0] - self._C[1]) / 10.0
         self.r_estimate = r
         s2 = self.sigma_z ** 2
         R = r if r > 4.0 * s2 else s2
@@ -331,7 +320,6 @@ class FeatureSmoother:
             self.kf.R = R * np.eye(n)
             floor = self.gate_floor ** 2 + R
             self._surely_inside = 0.5 * self.gate * floor if floor >= 1e-6 else 0.0
-
 
     def _consistent_run(self) -> bool:
         run = self._rejected_run[-self.reacquire:] if self.reacquire else []
