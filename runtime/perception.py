@@ -113,11 +113,14 @@ def servo_smoother(period_s: float = 1 / 30, width_px: int = 320) -> FeatureSmoo
     (docs/decisions.md); a longer loss is declared lost. The measurement noise is estimated
     from the innovations over 1 s (:class:`FeatureSmoother`, ``noise_frames``): a camera's
     noise of up to a pixel widens ``R``, the gate and the windows with it, instead of
-    being extrapolated by a filter that believes 0.05 px.
+    being extrapolated by a filter that believes 0.05 px. It takes over from ``sigma_z``
+    above 0.25 px: noise-free runs estimate at most 0.22 px (plain pixels, k = 1; 0.17 px
+    under a camera turn), so they keep ``sigma_z`` (docs/decisions.md, issue 26).
     """
     s = width_px / 320
     return FeatureSmoother.per_second(period_s, sigma_z=0.05 * s, accel=2700.0 * s, v0=900.0 * s,
-                                      gate_floor=2.0 * s, coast_s=1 / 3, noise_s=1.0, reacquire=2)
+                                      gate_floor=2.0 * s, coast_s=1 / 3, noise_s=1.0,
+                                      noise_threshold=0.25 * s, reacquire=2)
 
 
 class Perception(Protocol):

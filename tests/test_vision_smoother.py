@@ -123,10 +123,10 @@ def test_the_gate_accepts_by_its_bound_exactly_as_by_the_solve():
 def _servo_like(noise_frames=30):
     """The loop's tuning (lvs.runtime.perception.servo_smoother at 320 px, 30 Hz)."""
     return FeatureSmoother(n=4, sigma_z=0.05, sigma_a=3.0, v0_sigma=30.0, gate_floor=2.0, reacquire=2,
-                           max_coast=10, noise_frames=noise_frames)
+                           max_coast=10, noise_frames=noise_frames, noise_threshold=0.25)
 
 
-@pytest.mark.parametrize("sigma", [0.25, 0.5, 1.0])
+@pytest.mark.parametrize("sigma", [0.4, 0.7, 1.0])
 def test_measurement_noise_estimated_from_the_innovations(sigma):
     rng = np.random.default_rng(int(sigma * 100))
     t = np.arange(300, dtype=float)

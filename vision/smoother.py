@@ -20,9 +20,9 @@ the last two accepted measurements, ``d_k = z_k - (2 z_k-1 - z_k-2)``: white noi
 acceleration ``a^2`` to both, so ``r = (E[d_k^2] - E[d_k d_k-1]) / 10`` (exponentially weighted
 averages over about ``noise_frames`` frames, plain averages over the first ones, over the
 coordinates; used from the second ``d``, the fifth measurement). ``R = sigma_z^2`` stays
-until the estimate exceeds ``(2 sigma_z)^2`` (a noise clearly above the assumed one), then
-follows it: the gate (``S`` holds ``R``) and the prediction's uncertainty widen with the noise,
-so noise alone is never rejected, and a rejection or a missing measurement is a real miss (an
+until the estimate exceeds ``noise_threshold^2`` (default ``2 sigma_z``: a noise clearly above
+the assumed one), then follows it: the gate (``S`` holds ``R``) and the prediction's
+uncertainty widen with the noise, so noise alone is never rejected, and a rejection or a missing measurement is a real miss (an
 occluder, a lost marker, a jump).
 
 Tuning: only the ratio ``sigma_a dt^2 / sigma_z`` matters. Defaults (``dt`` = 1 frame,
@@ -109,12 +109,15 @@ class FeatureSmoother:
     noise_frames : int
         0: ``R`` fixed at ``sigma_z^2``. Otherwise the measurement noise is estimated from the
         innovations over about this many frames (see module).
+    noise_threshold : float, optional
+        The estimated noise's standard deviation [units] above which it replaces ``sigma_z``
+        (default ``2 sigma_z``).
     """
 
     def __init__(self, n: int = 4, dt: float = 1.0, sigma_z: float = 0.5, sigma_a: float = 0.02,
                  gate_probability: float = 1 - 1e-4, gate_floor: float = 2.0, max_coast: int = 5,
                  v0_sigma: float = 5.0, reacquire: int = 0, reacquire_step: float = 30.0,
-                 noise_frames: int = 0) -> None:
+                 noise_frames: int = 0, noise_threshold: float | None = None) -> None:
         self.n, self.dt, self.sigma_z, self.sigma_a = n, dt, sigma_z, sigma_a
         self.gate = float(chi2.ppf(gate_probability, n))
         self.gate_floor = gate_floor
@@ -122,6 +125,7 @@ class FeatureSmoother:
         self.v0_sigma = v0_sigma
         self.reacquire, self.reacquire_step = int(reacquire), float(reacquire_step)
         self.noise_frames = int(noise_frames)
+        self.noise_threshold = 2.0 * sigma_z if noise_threshold is None else float(noise_threshold)
         self._gate_floor_I = gate_floor ** 2 * np.eye(n)
         # S >= (gate_floor^2 + sigma_z^2) I (P^- is a covariance), so y^T S^-1 y is at most
         # |y|^2 / (gate_floor^2 + sigma_z^2): below half the gate no solve can reject it
@@ -315,7 +319,7 @@ class FeatureSmoother:
         r = float(self._C[0] - self._C[1]) / 10.0
         self.r_estimate = r
         s2 = self.sigma_z ** 2
-        R = r if r > 4.0 * s2 else s2
+        R = r if r > self.noise_threshold ** 2 else s2
         if R != self.kf.R[0, 0]:
             self.kf.R = R * np.eye(n)
             floor = self.gate_floor ** 2 + R
