@@ -135,16 +135,17 @@ def test_measurement_noise_estimated_from_the_innovations(sigma):
                              80 - 40 * np.exp(-t / 30), 90 - 45 * np.exp(-t / 30)])
     z = truth + rng.normal(0, sigma, truth.shape)
     sm, fixed = _servo_like(), _servo_like(0)
-    out, out_fixed, pred, pred_fixed = [], [], [], []
+    out, out_fixed, pred, pred_fixed, r = [], [], [], [], []
     for k in range(len(t)):
         pred.append(sm.predict_next() if k else z[0])
         pred_fixed.append(fixed.predict_next() if k else z[0])
         out.append(sm.update(z[k]))
         out_fixed.append(fixed.update(z[k]))
         assert sm.missed == 0, k  # noise alone is never rejected
-    # the truth's variance, to within a third, once a few time constants are in
-    assert sm.r_estimate == pytest.approx(sigma ** 2, rel=0.35)
-    assert sm.kf.R[0, 0] == pytest.approx(sigma ** 2, rel=0.35)
+        r.append(sm.r_estimate)
+    # the truth's variance, to within a quarter (the median over the last 5 s), and R is it
+    assert np.median(r[150:]) == pytest.approx(sigma ** 2, rel=0.25)
+    assert sm.kf.R[0, 0] == sm.r_estimate
     def rms(a):
         return float(np.sqrt(np.mean((np.array(a)[150:] - truth[150:]) ** 2)))
 

@@ -22,8 +22,8 @@ averages over about ``noise_frames`` frames, plain averages over the first ones,
 coordinates; used from the second ``d``, the fifth measurement). ``R = sigma_z^2`` stays
 until the estimate exceeds ``noise_threshold^2`` (default ``2 sigma_z``: a noise clearly above
 the assumed one), then follows it: the gate (``S`` holds ``R``) and the prediction's
-uncertainty widen with the noise, so noise alone is never rejected, and a rejection or a missing measurement is a real miss (an
-occluder, a lost marker, a jump).
+uncertainty widen with the noise, so noise alone is never rejected, and a rejection or a
+missing measurement is a real miss (an occluder, a lost marker, a jump).
 
 Tuning: only the ratio ``sigma_a dt^2 / sigma_z`` matters. Defaults (``dt`` = 1 frame,
 ``sigma_z`` = 0.5 px, ``sigma_a`` = 0.02 px/frame^2): on a 1 px/frame ramp with 0.5 px noise the
