@@ -40,7 +40,8 @@ from lvs.vision.blob import BlobTracker, FeatureLostError, ImageReadError
 from lvs.vision.dot import DotParameters, DotTracker, find_dots, grey_level_bounds
 from lvs.vision.overlay import FrameSink
 
-__all__ = ["VIDEO_EXTENSIONS", "expand_inputs", "read_frames", "ColourDotTracker", "DotRecord",
+__all__ = ["VIDEO_EXTENSIONS", "expand_inputs", "read_frames", "read_one_channel", "ColourDotTracker",
+           "DotRecord",
            "SequenceTracker", "CsvLog", "Overlay", "DotLostError", "CENTRE_BGR"]
 
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".mpg", ".mpeg", ".m4v")
@@ -136,6 +137,13 @@ def read_frames(files: Sequence[str], grey: bool) -> Iterator[tuple[str, np.ndar
         if img is None:
             raise ImageReadError(f"{path}: not a readable image (PNG, JPEG, PGM) or video")
         yield path, img if grey else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def read_one_channel(path: str) -> np.ndarray | None:
+    """The image of ``path`` if it is a one-channel (grey) file, else None (a colour image, or
+    no readable image)."""
+    img = cv2.imread(path, cv2.IMREAD_UNCHANGED) if os.path.isfile(path) else None
+    return img if img is not None and img.ndim == 2 else None
 
 
 class ColourDotTracker:

@@ -137,8 +137,9 @@ def _run_images(args: argparse.Namespace) -> int:
     color = parse_color(args.color or "hand")
     failed = unreadable = 0  # exit 2 if any file was no image (bad input), else 1 if a blob was missed
     for path in args.images:
-        if args.color is None and _one_channel(path):
-            failed += _grey_image(path, args.json)
+        grey = _grey_image(path, args.json) if args.color is None else None
+        if grey is not None:
+            failed += grey
             continue
         try:
             blob = track_image(path, color)
@@ -160,24 +161,18 @@ def _run_images(args: argparse.Namespace) -> int:
     return 2 if unreadable else 1 if failed else 0
 
 
-def _one_channel(path: str) -> bool:
-    import os
-
-    import cv2  # import cost: see lvs.commands
-
-    img = cv2.imread(path, cv2.IMREAD_UNCHANGED) if os.path.isfile(path) else None
-    return img is not None and img.ndim == 2
-
-
-def _grey_image(path: str, as_json: bool) -> int:
-    """A one-channel image: its grey-level dots, one line each; 1 if none."""
-    import cv2  # import cost: see lvs.commands
-
+def _grey_image(path: str, as_json: bool) -> int | None:
+    """A one-channel image: its grey-level dots, one line each; 1 if none, None if the file
+    is no one-channel image."""
     from lvs.vision.dot import find_dots  # import cost: see lvs.commands
+    from lvs.vision.sequence import read_one_channel  # import cost: see lvs.commands
 
+    img = read_one_channel(path)
+    if img is None:
+        return None
     print(f"lvs track: {path}: one channel, treated as grey: searching grey-level dots "
           "(give --color to look for a coloured marker)", file=sys.stderr)
-    dots = find_dots(cv2.imread(path, cv2.IMREAD_GRAYSCALE))
+    dots = find_dots(img)
     if not dots:
         print(f"lvs track: {path}: no grey-level dot found", file=sys.stderr)
     for d in dots:
