@@ -126,9 +126,24 @@ def test_video_input_and_colour_markers(tmp_path, monkeypatch, capsys):
 
 @pytest.mark.parametrize("argv, what", [
     (["--gray"], "--init"), (["--init", "3,4", "--search"], "not both"),
-    (["--search", "--color", "hand"], "--gray"), (["--init", "x"], "U,V"), (["--area", "1,2,3"], "X,Y,W,H")])
+    (["--search", "--color", "hand"], "--gray"), (["--init", "x"], "U,V"), (["--area", "1,2,3"], "X,Y,W,H"),
+    (["--search", "--expect", "0"], "positive"), (["--init", "3,4", "--max-area-fraction", "2"], "]0, 1]"),
+    (["--init", "3,4", "--expect", "2"], "--search"), (["--init", "3,4", "--pattern", "rigid"], "four")])
 def test_bad_options_are_one_line(tmp_path, monkeypatch, capsys, argv, what):
     _sequence(tmp_path, n=2)
     code = _main(monkeypatch, ["track", str(tmp_path / "image.0001.png"), *argv])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and what in err and "Traceback" not in err
+
+
+def test_a_camera_of_another_image_size_is_refused(tmp_path, monkeypatch, capsys):
+    truth = _sequence(tmp_path, n=2)
+    cam = tmp_path / "cam.json"
+    cam.write_text(json.dumps({"px": 300.0, "py": 300.0, "u0": 159.5, "v0": 119.5, "resolution": [320, 240]}))
+    u, v = (round(x) for x in truth[0, 0])
+    argv = ["track", str(tmp_path / "image.%04d.png"), "--init", f"{u},{v}", "--camera", str(cam),
+            "--csv", str(tmp_path / "c.csv")]
+    assert _main(monkeypatch, argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "calibrated at 320x240" in err and "160x120" in err
+    assert not (tmp_path / "c.csv").exists()  # nothing half-written
