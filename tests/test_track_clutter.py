@@ -138,3 +138,20 @@ def test_ellipse1_border_cut_ellipse_with_max_area_fraction(monkeypatch, capsys)
         ys, xs = np.nonzero(lab == lab[int(round(dot["v"])), int(round(dot["u"]))])
         worst = max(worst, np.hypot(xs.mean() - dot["u"], ys.mean() - dot["v"]))
     assert worst <= 0.5, worst
+
+
+def test_search_and_init_agree_on_a_notched_disc():
+    from lvs.vision.dot import DotTracker, FeatureLostError, find_dots
+
+    for notch in (3.0, 9.0, 12.0):  # from a nick to a bite: the shape test decides, once
+        layers = [(syn.disc(SIZE, (100.3, 75.6), 14.0), (230,) * 3),
+                  (syn.disc(SIZE, (113.0, 75.6), notch), (30,) * 3)]
+        img = syn.to_uint8(syn.compose(SIZE, (30,) * 3, layers))[:, :, 0]
+        dropped = []
+        found = find_dots(img, dropped=dropped)
+        try:
+            d = DotTracker().init(img, (94, 76))
+        except FeatureLostError as exc:
+            assert not found and any(str(exc).split(": ", 1)[1] == why for _, why in dropped), notch
+            continue
+        assert len(found) == 1 and np.allclose(found[0].center, d.center, atol=1e-9), notch
