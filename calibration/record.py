@@ -191,7 +191,7 @@ def start_pose(spec: RecordSpec) -> tuple[np.ndarray, np.ndarray]:
 
 
 def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None = None,
-           plant: HandEyePlant | None = None) -> int:
+           plant: HandEyePlant | None = None, observer=None) -> int:
     """Drive the exploration and write the run log ``out``; return the frames written.
 
     The log is rewritten atomically about once a second, so an interrupted recording
@@ -209,6 +209,10 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
         on the region's centre); default a :class:`lvs.plant.sim.HandEyeSim` of
         ``spec.geometry`` put there. Ground truth is logged when it implements
         :class:`lvs.plant.interface.GroundTruth`. Its period is the log's clock.
+    observer : object, optional
+        ``observe(k, plant, percept, frame, events)`` after each period is logged, as the servo
+        loop's (e.g. :class:`lvs.runtime.bag.BagObserver`); its ``start(meta)``, when it has
+        one, gets the log's metadata first, and its ``close()`` runs at the end.
 
     Raises
     ------
@@ -242,15 +246,19 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                              f"resolution={size[0]}x{size[1]}")
         markers = spec.markers or getattr(plant, "markers", None)
         if capabilities_of(plant).images:
+            smoothers = None if dt == TUNED_DT else [servo_smoother(dt, camera.width) for _ in range(2)]
             eyes = StereoPerception(readout_for(plant, spec.readout or Windows()),
-                                    tracker_for(camera, markers, WINDOW_FACTOR),
-                                    None if dt == TUNED_DT else [servo_smoother(dt) for _ in range(2)],
+                                    tracker_for(camera, markers, WINDOW_FACTOR), smoothers,
                                     markers=("hand",), head_state=head_state)
         else:
             eyes = PointPerception(markers=("hand",))
         log = stack.enter_context(RunLogWriter(out, kind="record", geometry=g, camera=camera,
                                                seed=spec.seed, extra=extra))
         truth = plant if isinstance(plant, GroundTruth) else None
+        if observer is not None:
+            stack.callback(observer.close)
+            if hasattr(observer, "start"):
+                observer.start(log.meta)
         plan = _plan(spec, wps, g, centre, rng)
         k, t0 = 0, plant.time  # the log's clock is the plant's
         n_stall = max(2, int(round(spec.stall_s / dt)))
@@ -280,7 +288,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                 plant.set_joint_velocities(u)
                 plant.set_camera_velocities(w)
                 hand = truth.hand_position() if truth is not None else None
-                log.append(
+                frame = dict(
                     t=plant.time - t0, joints=j, joint_velocity_cmd=u,
                     camera_angles=alpha if spec.log_camera_angles else None,
                     hand_raw=p.raw[0], hand_smooth=p.smooth[0],
@@ -291,6 +299,9 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
                         truth_joints=truth.true_joint_angles(),
                         truth_camera_angles=truth.true_camera_angles(), truth_hand=hand,
                         truth_hand_px=stereo_px(truth, hand))))
+                log.append(**frame)
+                if observer is not None:
+                    observer.observe(k, plant, p, frame, [])
                 plant.step_frame()
                 k += 1
                 if done or stopped:

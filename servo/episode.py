@@ -413,8 +413,8 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                     eyes = PointPerception(corrupt)
                 else:
                     readout = readout_for(plant, READOUTS[spec.render](spec.supersample))
-                    smoothers = None if plant.FRAME_DT == TUNED_DT else [servo_smoother(plant.FRAME_DT)
-                                                                         for _ in range(2)]
+                    smoothers = None if plant.FRAME_DT == TUNED_DT else [  # in seconds (issue 26)
+                        servo_smoother(plant.FRAME_DT, camera.width) for _ in range(2)]
                     eyes = StereoPerception(readout, tracker_for(camera, markers, spec.window_factor),
                                             smoothers, corrupt=corrupt, head_state=head_state)
                 config = dataclasses.replace(spec.loop, planar=spec.scenario.planar,

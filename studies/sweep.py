@@ -33,7 +33,8 @@ What varies (``vary``; the rest stays at the ``lvs servo`` defaults):
 ``camera_turn``
     In-phase pan disturbance, amplitude U(0, 5) deg, frequency U(0.2, 1) Hz.
 ``noise``
-    Gaussian feature noise, sigma U(0, 0.5) px.
+    Gaussian feature noise, sigma U(0, NOISE_MAX_PX) px (1 px: a real camera's centres under
+    poor light).
 
 Faults: ``faults`` is a list of spec strings handed, in each worker and for each
 episode, to ``lvs.runtime.faults.parse_faults(list[str]) -> list``.
@@ -83,6 +84,9 @@ from lvs.studies.sweep_plots import column_floats, plot_summary
 
 __all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "OPTION_OF", "SweepError", "episode_params",
            "episode_spec", "batch_size", "run_sweep", "load_table", "summarise"]
+
+#: Largest feature noise sigma ``--vary noise`` draws [px].
+NOISE_MAX_PX = 1.0
 
 VARY = ("pair", "law", "miscalibration", "camera_turn", "noise")
 
@@ -146,7 +150,7 @@ def episode_params(i: int, seed: int, vary: Sequence[str], geometry=None, law: s
     if "camera_turn" in vary:
         p["camera_turn"] = f"{rng.uniform(0, 5):.4f},{rng.uniform(0.2, 1.0):.4f}"
     if "noise" in vary:
-        p["noise_px"] = round(float(rng.uniform(0, 0.5)), 4)
+        p["noise_px"] = round(float(rng.uniform(0, NOISE_MAX_PX)), 4)
     return p
 
 
@@ -200,19 +204,15 @@ def episode_spec(i: int, settings: dict):
                         latency_frames=settings["latency_frames"],
                         resume_on_reappear=settings["resume_on_reappear"]),
         faults=_faults(settings["faults"]),
-        plant=PlantSpec(**settings["plant"]) if settings.get("plant") else None,
+        plant=PlantSpec(**settings["plant"]) if isinstance(settings.get("plant"), dict) else None,
         markers=Markers.from_dict(settings["markers"]) if settings.get("markers") else None)
     return spec, p
 
 
-def _run_one(i: int, settings: dict) -> dict:
-    """Worker: episode ``i`` of the sweep; returns its CSV row (strings)."""
-
-    row = {"episode": i, "error": ""}
-    try:
-        spec, p = episode_spec(i, settings)
-        sc, turn = spec.scenario, spec.camera_turn
-        row.update({
+def _row_head(spec, p: dict, settings: dict) -> dict:
+    """The columns of a row that the episode's spec and draws give (before it runs)."""
+    sc, turn = spec.scenario, spec.camera_turn
+    return {
             "seed": spec.loop.seed, "law": spec.law,
             **{f"start_j{k}_deg": round(math.degrees(v), 6) for k, v in enumerate(sc.start_joints)},
             **{f"target_{a}_mm": round(v * 1e3, 6) for a, v in zip("xyz", sc.target, strict=True)},
@@ -224,7 +224,16 @@ def _run_one(i: int, settings: dict) -> dict:
             "map": settings.get("map") or "", "gain": spec.lambda_, "tol_px": spec.loop.tol_px,
             "resolution": "x".join(str(n) for n in spec.geometry.resolution),
             "render": spec.render, "supersample": spec.supersample,
-            "max_time_s": spec.loop.max_time_s, "latency_frames": spec.loop.latency_frames})
+            "max_time_s": spec.loop.max_time_s, "latency_frames": spec.loop.latency_frames}
+
+
+def _run_one(i: int, settings: dict) -> dict:
+    """Worker: episode ``i`` of the sweep; returns its CSV row (strings)."""
+
+    row = {"episode": i, "error": ""}
+    try:
+        spec, p = episode_spec(i, settings)
+        row.update(_row_head(spec, p, settings))
         m = run_episode(spec).metrics
         row.update({k: m.get(k) for k in COLUMNS if k in m})
     except Exception as exc:  # one bad episode is a row, not the end of the sweep
@@ -234,8 +243,26 @@ def _run_one(i: int, settings: dict) -> dict:
 
 
 def _run_batch(ids: Sequence[int], settings: dict) -> list[dict]:
-    """Worker: the episodes ``ids`` one after the other; their CSV rows."""
-    return [_run_one(i, settings) for i in ids]
+    """Worker: the episodes ``ids`` one after the other (on the kinematic plant: as batches of
+    the loop, :mod:`lvs.studies.sweep_kinematic`); their CSV rows."""
+    if settings.get("plant", "sim") != "kinematic":
+        return [_run_one(i, settings) for i in ids]
+    from lvs.studies.sweep_kinematic import run_kinematic_episodes  # a worker's import
+
+    rows, ready = {}, []
+    for i in ids:
+        rows[i] = {"episode": i, "error": ""}
+        try:
+            spec, p = episode_spec(i, settings)
+            rows[i].update(_row_head(spec, p, settings), render="kinematic", supersample=None)
+            ready.append((i, spec, p))
+        except Exception as exc:  # one bad episode is a row, not the end of the sweep
+            rows[i].update(converged=False, stop_reason="error",
+                           error=" ".join(str(exc).split())[:300] or type(exc).__name__)
+    for (i, _, _), m in zip(ready, run_kinematic_episodes(ready, settings.get("batch_loop", True)),
+                            strict=True):
+        rows[i].update({k: m.get(k) for k in COLUMNS if k in m})
+    return [{k: _fmt(rows[i].get(k)) for k in COLUMNS} for i in ids]
 
 
 def load_table(path: str | Path) -> list[dict]:
@@ -337,6 +364,12 @@ def batch_size(episodes: int, workers: int, task_overhead_s: float = 0.03, episo
     return max(1, min(need, episodes // (4 * max(1, workers)) or 1))
 
 
+def _kinematic_batch(episodes: int, workers: int, most: int = 2500) -> int:
+    """Episodes per task on the kinematic plant: each task one batch of the loop, several tasks
+    per worker, at most ``most`` episodes (the batch's log in memory)."""
+    return max(1, min(most, math.ceil(episodes / (4 * max(1, workers)))))
+
+
 def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, seed: int = 0,
               vary: Sequence[str] = ("pair",), faults: Sequence[str] = (), max_time_s: float = 20.0,
               render: str = "windows", supersample: int = SUPERSAMPLE, window_factor: float = WINDOW_FACTOR,
@@ -345,8 +378,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
               law: str | None = None, tol_px: float = TOL_PX, resolution: str | None = None,
               camera_turn: str | None = None, engine: str = "pool", scheduler: str | None = None,
               batch: int | None = None, executor: Executor | None = None,
-              progress: Callable[[int, int, dict], None] | None = None,
-              plant=None, markers=None) -> dict:
+              progress: Callable[[int, int, dict], None] | None = None, plant="sim",
+              batch_loop: bool = True, markers=None) -> dict:
     """Run (or resume) a sweep in ``out``; return :func:`summarise` of the full table.
 
     Parameters
@@ -372,9 +405,13 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
         of the caller's); see :func:`lvs.studies.runner.run_each`.
     start_method : "spawn" or "fork".
     progress : called ``(done, total, row)`` after each finished episode.
-    plant : lvs.plant.factory.PlantSpec, optional; markers : lvs.model.markers.Markers, optional
-        The plant every episode runs on (``--plant``) and what its trackers look for
-        (``--markers``); default the simulator and its markers.
+    plant : "sim" (PyBullet, images), "kinematic" (:mod:`lvs.studies.sweep_kinematic`: a
+        task's episodes as batches of the loop; ``batch_loop`` False runs them one by one, the
+        same rows), or a :class:`lvs.plant.factory.PlantSpec` (``--plant``; ``sim`` and
+        ``kinematic`` without ``--plant-arg`` are those two; any other plant runs each episode
+        through :func:`lvs.servo.episode.run_episode`).
+    markers : lvs.model.markers.Markers, optional
+        What the trackers look for (``--markers``); default the plant's own.
     """
     out = Path(out)
     settings = {"seed": int(seed), "vary": sorted(set(vary)), "faults": list(faults),
@@ -384,8 +421,17 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
                 "map": os.fspath(map_path) if map_path else None, "map_sha256": None,
                 "gain": float(gain), "law": law or "lvs", "tol_px": float(tol_px),
                 "resolution": resolution, "camera_turn": camera_turn}
-    if plant is not None and not plant.builtin_sim:  # absent for the simulator: old sweeps resume
+    if isinstance(plant, PlantSpec) and plant.name in ("sim", "kinematic") and not plant.args:
+        plant = plant.name  # the built-in plants, by name
+    if isinstance(plant, PlantSpec):  # any other plant: each episode through run_episode
         settings["plant"] = plant.describe()
+    elif plant != "sim":
+        if plant != "kinematic":
+            raise SweepError(f"--plant {plant}: choose sim or kinematic")
+        if faults:
+            raise SweepError("--faults: scene and feature faults need the simulator; drop them or "
+                             "use --plant sim")
+        settings["plant"] = plant
     if markers is not None:
         settings["markers"] = markers.to_dict()
     _check_settings(settings, vary, episodes, workers, batch)
@@ -404,7 +450,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     done = {int(r["episode"]) for r in rows}
     todo = [i for i in range(episodes) if i not in done]
     workers = workers or os.cpu_count() or 1
-    b = batch or batch_size(len(todo), workers)
+    sizer = _kinematic_batch if plant == "kinematic" else batch_size
+    b = batch or sizer(len(todo), workers)
     tasks = [tuple(todo[j:j + b]) for j in range(0, len(todo), b)]
     t0 = time.perf_counter()
     with open(table, "a", newline="") as fh:
@@ -423,9 +470,10 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
         with nullcontext(executor) if executor is not None or not tasks else \
                 open_executor(engine, min(workers, len(tasks)), scheduler, start_method) as ex:
             if ex is not None and not batch:  # size the batches for the cluster's workers
-                b = batch_size(len(todo), getattr(ex, "workers", workers))
+                b = sizer(len(todo), getattr(ex, "workers", workers))
                 tasks = [tuple(todo[j:j + b]) for j in range(0, len(todo), b)]
-            for _, batch_rows in run_each(_run_batch, tasks, settings, executor=ex):
+            task_settings = settings if batch_loop else {**settings, "batch_loop": False}
+            for _, batch_rows in run_each(_run_batch, tasks, task_settings, executor=ex):
                 for row in batch_rows:
                     keep(row)
     wall = time.perf_counter() - t0

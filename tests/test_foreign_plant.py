@@ -192,10 +192,8 @@ def test_settle_window_and_smoother_in_seconds():
     from lvs.servo.episode import in_periods
 
     assert in_periods(60, 1 / 30) == 60 and in_periods(60, 1 / 60) == 120 and in_periods(60, 1 / 15) == 30
-    a, b = servo_smoother(), servo_smoother(1 / 60)
-    assert (a.dt, a.max_coast) == (1.0, 10)
-    assert b.dt == pytest.approx(0.5) and b.max_coast == 20  # the same 1/3 s of coasting
-    assert b.sigma_a == a.sigma_a and b.v0_sigma == a.v0_sigma  # in units of the 30 Hz frame
+    a, b = servo_smoother(1 / 30), servo_smoother(1 / 60)
+    assert b.max_coast == 2 * a.max_coast  # the same 1/3 s of coasting at 60 Hz
 
 
 def test_the_plant_is_the_truth_about_itself():

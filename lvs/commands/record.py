@@ -12,6 +12,7 @@ Examples:
   lvs record --out explore.npz
   lvs record --out saccades.npz --cameras saccade --no-camera-angles
   lvs record --out explore3d.npz --region j0=-20:20,j1=20:60,j2=60:100 --samples 300
+  lvs record --out explore.npz --bag explore.mcap
 """
 
 from __future__ import annotations
@@ -35,6 +36,9 @@ HELP = "record exploration motions (images in the loop) for calibration"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, metavar="LOG", help="run log to write (.npz)")
+    p.add_argument("--bag", metavar="OUT.mcap",
+                   help="also write the run as a ROS 2 bag (MCAP): images, camera info, joint "
+                        "states, features, commands, truth (topics: README; needs .[ros])")
     p.add_argument("--motion", choices=["grid", "random", "sweep"], default="grid",
                    help="waypoints: raster sweeps along each joint over a grid of the others "
                         "(default), uniform random, or a Lissajous sweep")
@@ -87,15 +91,24 @@ def run(args) -> int:
                       seed=args.seed, camera=load_camera_file(args, g.resolution))
     plant_spec, markers = plant_from_args(args)
     spec.markers = markers
+    observer = None
+    if args.bag:
+        from lvs.model.camera import CameraParameters  # import cost: see lvs.commands
+        from lvs.runtime.bag import BagObserver, BagWriter  # import cost: see lvs.commands
+
+        camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+        observer = BagObserver(BagWriter(args.bag, camera))
     joints, alpha = start_pose(spec)
     plant = plant_spec.build(g, joints=joints, camera_angles=alpha, target=None)
     try:
-        n = record(spec, args.out, None if args.quiet else progress_bar("recording"), plant=plant)
+        n = record(spec, args.out, None if args.quiet else progress_bar("recording"), plant=plant,
+                   observer=observer)
     except RecordStopped as stop:
-        print(("" if args.quiet else "\n") + f"lvs record: stopped: {stop} in {args.out}")
+        print(("" if args.quiet else "\n") + f"lvs record: stopped: {stop} in {args.out}"
+              + (f" and {args.bag}" if args.bag else ""))
         return 1
     finally:
         if plant is not None and hasattr(plant, "close"):
             plant.close()
-    print(f"wrote {n} frames to {args.out}")
+    print(f"wrote {n} frames to {args.out}" + (f" and {args.bag}" if args.bag else ""))
     return 0
