@@ -298,7 +298,13 @@ def test_sweep_and_learn_take_the_plant_option(tmp_path, capsys):
                      "--max-time", "10", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["all"]["success_rate"] == 1.0
-    assert json.loads((out / "sweep.json").read_text())["settings"]["plant"]["name"] == "kinematic"
+    assert json.loads((out / "sweep.json").read_text())["settings"]["plant"] == "kinematic"  # batched
+    out = tmp_path / "sweep2"  # a plant with arguments: each episode through run_episode
+    assert cli.main(["sweep", "--out", str(out), "--episodes", "1", "--workers", "1", "--plant", "kinematic",
+                     "--plant-arg", "noise_px=0.01", "--max-time", "10", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["all"]["success_rate"] == 1.0
+    assert json.loads((out / "sweep.json").read_text())["settings"]["plant"] == {
+        "name": "kinematic", "args": {"noise_px": "0.01"}}
     start = tmp_path / "start.json"
     from lvs.calibration.design import model_map
     model_map(G, form="atan", dims="planar").save(str(start))
