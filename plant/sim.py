@@ -53,6 +53,7 @@ sees images.
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -376,6 +377,29 @@ class HandEyeSim:
             step()
         self.time += self.FRAME_DT
         self._changed()
+
+    @contextlib.contextmanager
+    def posed_at(self, dt: float):
+        """The arm, cameras and neck moved kinematically by ``dt`` [s] at their present joint
+        velocities (``q + q' dt``), for a sub-frame render of the exposure
+        (:mod:`lvs.plant.imaging`); on exit, every joint's angle and velocity is put back
+        exactly, so the physics goes on as if nothing happened."""
+        if dt == 0.0:
+            yield
+            return
+        p = self._p
+        joints = [(self._arm, ARM_JOINTS), (self._head, [*CAMERA_JOINTS, NECK])]
+        saved = [(body, i, *s[:2]) for body, ids in joints
+                 for i, s in zip(ids, p.getJointStates(body, ids), strict=True)]
+        try:
+            for body, i, q, qd in saved:
+                p.resetJointState(body, i, q + qd * dt, qd)
+            self._changed()
+            yield
+        finally:
+            for body, i, q, qd in saved:
+                p.resetJointState(body, i, q, qd)
+            self._changed()
 
     # ----- ground truth ----------------------------------------------------------------------
     # Read from PyBullet once per simulation state: a loop period asks for the same poses many

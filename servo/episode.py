@@ -27,8 +27,10 @@ from lvs.calibration.maps import CalibrationMap
 from lvs.calibration.online import OnlineForwardMap
 from lvs.model.camera import CameraParameters
 from lvs.model.geometry import Geometry
+from lvs.model.imaging import Imaging
 from lvs.model.kinematics import forward
 from lvs.plant import DEFAULT_RENDERER
+from lvs.plant.imaging import imaged
 from lvs.plant.interface import HandEyePlant
 from lvs.plant.kinematic import head_start
 from lvs.plant.pacing import Paced
@@ -108,6 +110,12 @@ class EpisodeSpec:
     camera : CameraParameters, optional
         The intrinsics the vision believes (``--camera CAM.json``); default the simulated
         camera's own.
+    imaging : lvs.model.imaging.Imaging, optional
+        The imaging model of every capture (:mod:`lvs.plant.imaging`; ``--imaging``, ``--set``);
+        default None, the ideal camera (no wrapper).
+    background : str, optional
+        A backdrop at infinity behind the scene: an image file, or ``"texture"``
+        (:func:`lvs.vision.synthetic.backdrop`).
     """
 
     geometry: Geometry
@@ -131,6 +139,8 @@ class EpisodeSpec:
     realtime: bool = False
     learner: OnlineForwardMap | None = None
     camera: CameraParameters | None = None
+    imaging: Imaging | None = None
+    background: str | None = None
 
     def describe(self) -> dict:
         """JSON-ready description (mm, deg) for the log and metrics."""
@@ -151,7 +161,21 @@ class EpisodeSpec:
             "model_geometry": None if self.model is None else self.model.to_cli_dict(),
             "learn": "online" if self.learner is not None else "off",
             "camera": None if self.camera is None else dataclasses.asdict(self.camera),
+            **_imaging_key(self),
         }
+
+
+def _imaging_key(spec: EpisodeSpec) -> dict:
+    """``{"imaging": ...}`` when the cameras are not ideal (the model's parameters, the
+    backdrop, and whether the believed camera knows the lens's ``kud``); else nothing."""
+    if (spec.imaging is None or spec.imaging.is_ideal) and spec.background is None:
+        return {}
+    im = spec.imaging or Imaging()
+    cam = spec.camera
+    return {"imaging": {**im.describe(), "background": spec.background,
+                        "camera_kud": 0.0 if cam is None else cam.kud,
+                        "camera_kdu": 0.0 if cam is None else cam.kdu,
+                        "camera_knows_kud": bool(im.kud) and cam is not None and cam.kud == im.kud}}
 
 
 def build_law(spec: EpisodeSpec, camera: CameraParameters):
@@ -313,6 +337,10 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                 alpha0, zeta0 = head_start(g, start_hand, spec.scenario.target, spec.neck)
                 plant.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target,
                             neck=zeta0)
+            if spec.imaging is not None or spec.background is not None:
+                from lvs.vision.synthetic import backdrop
+                plant = imaged(plant, spec.imaging, spec.loop.seed,
+                               None if spec.background is None else backdrop(spec.background, spec.loop.seed))
             paced = Paced(plant) if spec.realtime else None
             plant = paced or plant
             task = ServoTask(law, lambda_=spec.lambda_, vmax=spec.vmax, joint_lower=g.joint_lower,

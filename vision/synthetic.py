@@ -31,11 +31,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from lvs.model.camera import CameraParameters, project, to_camera
+from lvs.model.imaging import Imaging, bilinear, exposure_offsets, procedural_texture, vignetting_factor, \
+    window_rays
+from lvs.vision.blob import read_image
 
 __all__ = [
     "coverage_from_sdf", "disc", "annulus", "capsule", "ellipse", "conic", "compose", "add_noise",
     "blur", "brightness", "to_uint8", "random_disc_frame", "DiscFrame", "sphere_conic",
     "circle_conic", "stereo_scene", "StereoScene", "Sphere", "Ring", "Torus", "torus_coverage",
+    "camera_image", "exposure", "backdrop",
 ]
 
 Size = tuple[int, int]  # (width, height) [px]
@@ -203,6 +207,41 @@ def brightness(img: np.ndarray, gain: float, offset: float = 0.0) -> np.ndarray:
 def to_uint8(img: np.ndarray) -> np.ndarray:
     """Round and clip to an 8-bit RGB image, shape (height, width, 3)."""
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def exposure(render_at: Callable[[float], np.ndarray], imaging: Imaging) -> np.ndarray:
+    """Exposure blur: the mean of ``render_at(s)`` (an image of the scene ``s`` seconds after
+    the capture time) over the sub-frame times of :func:`lvs.model.imaging.exposure_offsets`,
+    as the plant's captures do."""
+    times = exposure_offsets(imaging.exposure_ms * 1e-3, imaging.blur_samples)
+    return np.mean([np.asarray(render_at(float(s)), dtype=float) for s in times], axis=0)
+
+
+def camera_image(img: np.ndarray, imaging: Imaging, rng: np.random.Generator,
+                 camera: CameraParameters | None = None) -> np.ndarray:
+    """An ideal (pinhole, noiseless) frame (h, w, 3) 0..255 through the plant's imaging model:
+    the lens's ``kud`` (bilinear resampling, clamped at the border) and vignetting (both need
+    ``camera``; default a pinhole centred on the frame with ``px = py = w``), then the EMVA 1288
+    sensor of :meth:`lvs.model.imaging.Imaging.sensor`. Returns float32 0..255."""
+    h, w = img.shape[:2]
+    cam = camera or CameraParameters(float(w), float(w), (w - 1) / 2, (h - 1) / 2, w, h)
+    out = np.asarray(img, dtype=np.float32)
+    if imaging.kud or imaging.vignetting:
+        xy, src_uv = window_rays(cam, imaging.kud, (0, 0, w, h))
+        if imaging.kud:
+            out = bilinear(out, src_uv)
+        if imaging.vignetting:
+            out = out * vignetting_factor(xy, imaging.vignetting)[..., None].astype(np.float32)
+    return imaging.sensor(out, rng)
+
+
+def backdrop(name: str, seed: int = 0) -> np.ndarray:
+    """A backdrop for the plant's imaging (``--background``): ``"texture"`` gives
+    :func:`lvs.model.imaging.procedural_texture` of ``seed``, anything else is an image file
+    read as RGB. Raises :class:`lvs.vision.blob.ImageReadError` for a file that cannot be read."""
+    if name == "texture":
+        return procedural_texture(seed)
+    return read_image(name).astype(np.float32)
 
 
 @dataclass(frozen=True)

@@ -80,7 +80,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v.add_argument("--max-time", type=float, default=20.0, metavar="S",
                    help="timeout [s] of simulated time (default 20)")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a geometry parameter of the true system, e.g. baseline_mm=65")
+                   help="override a geometry parameter of the true system, e.g. baseline_mm=65, "
+                        "or of the imaging model: exposure_ms, light, read_noise_e, full_well_e, "
+                        "gain_dn_per_e, bits, kud, vignetting, blur_samples, noise (0/1), qe, dark_e")
+    v.add_argument("--imaging", choices=["ideal", "realistic"], default="ideal",
+                   help="the cameras: ideal (rendered colours) or realistic (a typical 1/3-inch "
+                        "CMOS at 30 fps: noise, exposure blur, distortion, vignetting; "
+                        "lvs.model.imaging; default ideal)")
+    v.add_argument("--background", metavar="IMAGE",
+                   help="a backdrop at infinity behind the scene: an image file, or 'texture'")
     v.add_argument("--renderer", choices=["compiled", "tiny", "egl"], default=DEFAULT_RENDERER,
                    help="compiled: windows by the numba rasteriser, full frames by TinyRenderer; "
                         "tiny: TinyRenderer for both; egl: PyBullet's EGL plugin "
@@ -112,7 +120,13 @@ def spec_from_args(args):
         except ValueError:
             raise ValueError(f"--resolution {args.resolution}: expected WxH, 16 to 4096 pixels a side, "
                              "for example 640x480") from None
-    overrides = list(args.set) + ([f"resolution={args.resolution}"] if args.resolution else [])
+    from lvs.model.imaging import IMAGING_KEYS, PRESETS
+    imaging_sets = [x for x in args.set if x.partition("=")[0] in IMAGING_KEYS]
+    imaging = PRESETS[args.imaging].with_overrides(imaging_sets)
+    if args.background and args.background != "texture" and not os.path.isfile(args.background):
+        raise ValueError(f"--background {args.background}: no such file; give an image file or 'texture'")
+    overrides = [x for x in args.set if x not in imaging_sets] + (
+        [f"resolution={args.resolution}"] if args.resolution else [])
     g = Geometry().with_overrides(overrides)
     sc = scenario_from_args(g, args.scenario, args.start, args.target, args.start_joints,
                             args.target_joints)
@@ -149,6 +163,7 @@ def spec_from_args(args):
         render=args.render, supersample=args.supersample, lambda_=args.lambda_, renderer=args.renderer,
         faults=faults, realtime=args.realtime, learner=learner,
         camera=load_camera_file(args, g.resolution),
+        imaging=None if imaging.is_ideal else imaging, background=args.background,
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))

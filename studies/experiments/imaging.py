@@ -1,0 +1,174 @@
+"""What a camera like a real one does to L-VS: each effect of :mod:`lvs.model.imaging` alone and
+all together, on paper-1, paper-2, region and region-back (the PyBullet loop, L-VS arctangent).
+
+A section of ``lvs experiment paper``'s report (:func:`imaging_study`, :func:`imaging_result`),
+and ``docs/imaging.md`` by one command::
+
+    python -m lvs.studies.experiments.imaging --write docs/imaging.md [--workers 2]
+
+For each run: convergence, the final 3-D error [mm], the final image error [px] as measured and
+from ground truth, and the tracker's centre error against the ground-truth projection of each
+marker centre in each eye (the distance of the raw tracked centre from the true, distorted
+projection, median and 95th percentile over the run's tracked frames) [px].
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lvs.model.camera import CameraParameters
+from lvs.model.geometry import Geometry
+from lvs.model.imaging import IDEAL, REALISTIC, Imaging
+from lvs.servo.episode import EpisodeSpec, run_episode
+from lvs.servo.loop import LoopConfig
+from lvs.servo.scenarios import SCENARIOS
+from lvs.studies.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
+from lvs.studies.runner import open_executor, run_each
+
+__all__ = ["EFFECTS", "ImagingRun", "imaging_runs", "run_imaging", "imaging_study", "imaging_result",
+           "imaging_markdown"]
+
+SCENARIO_NAMES = ("paper-1", "paper-2", "region", "region-back")
+
+#: Each effect alone at the realistic preset's value, and all together (the realistic camera
+#: over the procedural backdrop). ``known``: the believed camera knows the lens's kud.
+EFFECTS: dict[str, tuple[Imaging | None, str | None, bool]] = {
+    "ideal": (None, None, False),
+    "sensor noise": (dataclasses.replace(IDEAL, noise=True), None, False),
+    "exposure blur": (dataclasses.replace(IDEAL, blur_samples=REALISTIC.blur_samples,
+                                          exposure_ms=REALISTIC.exposure_ms), None, False),
+    "distortion, kud unknown": (dataclasses.replace(IDEAL, kud=REALISTIC.kud), None, False),
+    "distortion, kud known": (dataclasses.replace(IDEAL, kud=REALISTIC.kud), None, True),
+    "vignetting": (dataclasses.replace(IDEAL, vignetting=REALISTIC.vignetting), None, False),
+    "backdrop": (None, "texture", False),
+    "all (realistic + backdrop)": (REALISTIC, "texture", False),
+}
+
+
+@dataclass(frozen=True)
+class ImagingRun:
+    """One episode of the study: a scenario under one effect."""
+
+    scenario: str
+    effect: str
+    max_time_s: float = 20.0
+
+    def spec(self, geometry: Geometry) -> EpisodeSpec:
+        imaging, background, known = EFFECTS[self.effect]
+        cam = None
+        if known:
+            cam = imaging.knowing_camera(CameraParameters.from_sensor(geometry.focal, geometry.sensor,
+                                                                      geometry.resolution))
+        return EpisodeSpec(geometry=geometry, scenario=SCENARIOS[self.scenario](geometry), imaging=imaging,
+                           background=background, camera=cam, loop=LoopConfig(max_time_s=self.max_time_s))
+
+
+def imaging_runs(scenarios=SCENARIO_NAMES, effects=tuple(EFFECTS)) -> list[ImagingRun]:
+    """Every effect on every scenario."""
+    return [ImagingRun(s, e) for s in scenarios for e in effects]
+
+
+def _centre_errors(log) -> np.ndarray:
+    """Per tracked frame, marker and eye, the raw centre's distance from the true projection [px]."""
+    out = []
+    for raw, truth in ((log.hand_raw, log.truth_hand_px), (log.target_raw, log.truth_target_px)):
+        d = np.asarray(raw) - np.asarray(truth)  # (N, 4): (u^L, u^R, v^L, v^R)
+        out += [np.hypot(d[:, 0], d[:, 2]), np.hypot(d[:, 1], d[:, 3])]
+    e = np.concatenate(out)
+    return e[np.isfinite(e)]
+
+
+def run_imaging(run: ImagingRun, geometry: Geometry) -> dict:
+    """Worker: one episode; its metrics and the tracker's centre errors (median, p95) [px]."""
+    ep = run_episode(run.spec(geometry))
+    e = _centre_errors(ep.log)
+    m = ep.metrics
+    return {"converged": m["converged"], "stop_reason": m["stop_reason"],
+            "final_error_mm": m["final_error_mm"], "final_image_error_px": m["final_image_error_px"],
+            "final_image_error_true_px": m["final_image_error_true_px"],
+            "time_to_converge_s": m["time_to_converge_s"],
+            "centre_error_median_px": float(np.median(e)) if len(e) else None,
+            "centre_error_p95_px": float(np.percentile(e, 95)) if len(e) else None,
+            "camera_knows_kud": m["spec"].get("imaging", {}).get("camera_knows_kud", False)}
+
+
+def imaging_study(geometry: Geometry, executor=None, runs: list[ImagingRun] | None = None):
+    """Submit every run (on ``executor``, or here): an iterator of ``(run, outcome)``."""
+    return run_each(run_imaging, runs or imaging_runs(), geometry, executor=executor)
+
+
+def _table(outcomes: dict) -> Table:
+    rows = [[r.scenario, r.effect, o["stop_reason"], o["final_error_mm"], o["final_image_error_px"],
+             o["final_image_error_true_px"], o["centre_error_median_px"], o["centre_error_p95_px"]]
+            for r, o in sorted(outcomes.items(), key=lambda ro: (SCENARIO_NAMES.index(ro[0].scenario)
+                                                                  if ro[0].scenario in SCENARIO_NAMES else 99,
+                                                                  list(EFFECTS).index(ro[0].effect)))]
+    return Table("L-VS (arctangent form, model map, gaze on) under each imaging effect alone and all "
+                 "together", ["scenario", "effect", "stop", "final error [mm]", "final image error [px]",
+                              "true image error [px]", "centre error, median [px]",
+                              "centre error, p95 [px]"], rows)
+
+
+def imaging_result(outcomes: dict) -> ExperimentResult:
+    """The report's section: one claim (L-VS converges under a realistic camera) and the table."""
+    allr = {r: o for r, o in outcomes.items() if r.effect.startswith("all")}
+    ok = [o["converged"] for o in allr.values()]
+    worst = max((o["final_error_mm"] for o in allr.values() if o["final_error_mm"] is not None), default=None)
+    numbers = {"runs": {f"{r.scenario} {r.effect}": o for r, o in outcomes.items()},
+               "realistic_converged": int(sum(ok)), "realistic_runs": len(ok),
+               "realistic_worst_final_error_mm": worst}
+    claim = Claim(
+        "The paper's experiments ran on real cameras (Sec 5). Ours: the simulated cameras made like "
+        "a typical 1/3-inch CMOS at 30 fps (lvs.model.imaging.REALISTIC: shot and read noise, 10-bit "
+        "quantisation, 10 ms exposure blur, barrel distortion kud = -0.05 the vision does not know, "
+        "vignetting) over a cluttered backdrop.",
+        "L-VS converges on real cameras",
+        f"{sum(ok)} of {len(ok)} runs converged; worst final error {fmt(worst)} mm",
+        verdict(bool(ok) and all(ok), any(ok)),
+        "held if every run with all effects converges by the loop's criterion. An unknown kud "
+        "bends the path but not the end: hand and target on the same pixel in both eyes are on "
+        "the same rays whatever the lens does to the pixels.")
+    notes = ("Each effect alone at the realistic preset's value (`--imaging realistic` sets them "
+             "all; `--set KEY=VALUE` one at a time), then all together over the procedural backdrop "
+             "(`--background texture`). Centre error: the distance of the tracker's raw centre from "
+             "the marker centre's true (distorted) projection, both markers, both eyes, every "
+             "tracked frame. Regenerate: `python -m lvs.studies.experiments.imaging --write "
+             "docs/imaging.md`.")
+    return ExperimentResult("imaging", "A camera like a real one: noise, blur, distortion, clutter",
+                            [claim], numbers, [_table(outcomes)], [], notes)
+
+
+def imaging_markdown(result: ExperimentResult) -> str:
+    """``docs/imaging.md``: the section on its own page."""
+    head = ["# Imaging effects on L-VS", "",
+            "Written by `python -m lvs.studies.experiments.imaging --write docs/imaging.md` (the same "
+            "section is in `lvs experiment paper`'s report). Parameters and their reasons: "
+            "`docs/decisions.md`, Issue 29.", ""]
+    return "\n".join(head) + result.to_markdown(1).replace("## 1. ", "## ", 1) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description="each imaging effect alone and all together, 4 scenarios")
+    p.add_argument("--write", metavar="FILE.md", help="write the markdown page here (else print it)")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--scenarios", default=",".join(SCENARIO_NAMES))
+    a = p.parse_args(argv)
+    runs = imaging_runs(tuple(a.scenarios.split(",")))
+    with open_executor("pool", a.workers) as pool:
+        outcomes = dict(imaging_study(Geometry(), pool, runs))
+    md = imaging_markdown(imaging_result(outcomes))
+    if a.write:
+        Path(a.write).write_text(md)
+    else:
+        sys.stdout.write(md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
