@@ -33,6 +33,9 @@ CASES: list[tuple[str, list[str], str]] = [
     ("lvs", ["nosuch"], "invalid choice"),
     # lvs servo: arguments
     ("servo", ["servo", "--gain", "abc"], "invalid float"),
+    ("servo", ["servo", "--set", "bits=9"], "bits"),
+    ("servo", ["servo", "--set", "exposure_ms=fast"], "exposure_ms"),
+    ("servo", ["servo", "--background", "no-such-image.png"], "--background"),
     ("servo", ["servo", "--gain", "nan"], "--gain"),
     ("servo", ["servo", "--gain", "inf"], "--gain"),
     ("servo", ["servo", "--gain", "-1"], "--gain"),

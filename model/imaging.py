@@ -141,7 +141,10 @@ class Imaging:
             if kind is not float and x != int(x):
                 raise ValueError(f"--set {item}: {key} needs an integer")
             changes[key] = kind(x)
-        return dataclasses.replace(self, **changes)
+        try:
+            return dataclasses.replace(self, **changes)
+        except ValueError as exc:
+            raise ValueError(f"--set {exc}") from None
 
     def describe(self) -> dict:
         """JSON-ready parameters (what ``metrics.json``'s ``spec.imaging`` holds)."""
@@ -182,9 +185,9 @@ class Imaging:
 IDEAL = Imaging()
 
 #: A typical 1/3-inch CMOS camera at 30 fps (docs/decisions.md, Issue 29, says why each value):
-#: 10 ms exposure, 5 sub-frame samples, QE 0.55, 6000 e- full well, 6 e- read noise, 60 e-
-#: dark level, 10 bits with the full well at the top code, kud = -0.05 (barrel), v = 0.6.
-REALISTIC = Imaging(noise=True, exposure_ms=10.0, blur_samples=5, kud=-0.05, vignetting=0.6)
+#: exposure_ms = 10 with 5 sub-frame samples, QE 0.55, 6000 e- full well, 6 e- read noise, 60 e-
+#: dark level, 10 bits with the full well at the top code, kud = -0.05 (barrel), v = 0.3.
+REALISTIC = Imaging(noise=True, exposure_ms=10.0, blur_samples=5, kud=-0.05, vignetting=0.3)
 
 PRESETS = {"ideal": IDEAL, "realistic": REALISTIC}
 

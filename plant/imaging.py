@@ -13,9 +13,11 @@ One capture of the pixels ``(u0, v0, w, h)`` of the true (distorted) image:
    what the renderer draws, at the readout's ``k``;
 2. that window is drawn at each sub-frame time of the exposure (the arm, cameras and neck at
    ``q + q' s``, :meth:`lvs.plant.sim.HandEyeSim.posed_at`) and the draws averaged;
-3. with a backdrop, the pixels left at the renderer's clear colour take the backdrop's colour
-   (:func:`lvs.model.imaging.background_at_infinity`; pixels partly covered keep their mix with
-   the clear colour, a rim of at most one pixel);
+3. with a backdrop, the share of each pixel the scene leaves at the renderer's clear colour takes
+   the backdrop's colour (:func:`lvs.model.imaging.background_at_infinity`). The compiled windows
+   draw a second time on black, which gives that share exactly (``(white - black) / 255``);
+   TinyRenderer and EGL clear to a fixed colour, so there only pixels wholly at it take the
+   backdrop, and pixels partly covered keep their mix with it (a rim of at most one pixel);
 4. it is sampled (bilinear) at the undistorted pixels of step 1, multiplied by the vignetting
    factor, and passed through the sensor (:meth:`lvs.model.imaging.Imaging.sensor`), drawing
    from the plant's own seeded generator.
@@ -32,8 +34,14 @@ import math
 import numpy as np
 
 from lvs.model.camera import CameraParameters
-from lvs.model.imaging import Imaging, background_at_infinity, bilinear, exposure_offsets, vignetting_factor, \
-    window_rays
+from lvs.model.imaging import (
+    Imaging,
+    background_at_infinity,
+    bilinear,
+    exposure_offsets,
+    vignetting_factor,
+    window_rays,
+)
 from lvs.plant.interface import Frame
 
 __all__ = ["ImagedPlant", "imaged"]
@@ -95,15 +103,18 @@ class ImagedPlant:
             box = (b0[0], b0[1], b1[0] - b0[0], b1[1] - b0[1])
         else:
             box = (u0, v0, w, h)
+        # the compiled windows draw on any clear colour: a second draw on black gives each
+        # pixel's exact share of background, (white - black) / 255
+        two = self.background is not None and getattr(plant, "renderer", None) == "compiled" and not (
+            full and not im.kud)
         acc = None
         for s in self._offsets:
             with plant.posed_at(s):
-                img = (plant.capture(side).image if full and not im.kud
-                       else plant.capture(side, box, k).image).astype(np.float32)
+                img = self._draw(side, None if full and not im.kud else box, k, two)
             acc = img if acc is None else acc + img
         img = acc / np.float32(len(self._offsets)) if len(self._offsets) > 1 else acc
         if self.background is not None:
-            img = self._backdrop(side, img, box)
+            img = self._backdrop(side, img, box, two)
         if im.kud:
             img = bilinear(img, src_uv - np.array(box[:2], dtype=float))
         if im.vignetting:
@@ -113,17 +124,43 @@ class ImagedPlant:
             return Frame(plant.time, np.clip(np.rint(img), 0, 255).astype(np.uint8))
         return Frame(plant.time, img.astype(np.float32), (u0, v0))
 
-    def _backdrop(self, side: str, img: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
-        """The pixels of ``img`` (the undistorted window ``box``) left at the clear colour,
-        replaced by the backdrop seen along their rays."""
-        clear = np.asarray(self.plant.background_rgb, dtype=np.float32)
-        empty = np.all(img == clear, axis=-1)
-        if not empty.any():
+    def _draw(self, side: str, box, k: int, two: bool) -> np.ndarray:
+        """One draw, float32 (h, w, 3); with ``two``, (h, w, 4): the draw on black and the
+        pixel's background share in the last channel."""
+        plant = self.plant
+        if box is None:
+            return plant.capture(side).image.astype(np.float32)
+        img = plant.capture(side, box, k).image.astype(np.float32)
+        if not two:
             return img
+        clear = plant.background_rgb
+        try:
+            plant.background_rgb = (0, 0, 0)
+            black = plant.capture(side, box, k).image.astype(np.float32)
+        finally:
+            plant.background_rgb = clear
+        share = (img[..., :1] - black[..., :1]) / np.float32(255)
+        return np.concatenate([black, share], axis=-1)
+
+    def _backdrop(self, side: str, img: np.ndarray, box: tuple[int, int, int, int], two: bool) -> np.ndarray:
+        """``img`` (the undistorted window ``box``) with the backdrop seen along each pixel's ray
+        where the scene left the clear colour: by each pixel's exact share of it (``two``), or
+        only on pixels left wholly at the clear colour."""
         cam = self.plant.camera
-        jj, ii = np.nonzero(empty)
+        if two:
+            share = img[..., 3]
+            img = img[..., :3]
+        else:
+            share = np.all(img == np.asarray(self.plant.background_rgb, dtype=np.float32), axis=-1)
+            share = share.astype(np.float32)
+        jj, ii = np.nonzero(share > 0)
+        if not len(jj):
+            return img
         xy = np.stack([(ii + box[0] - cam.u0) / cam.px, (jj + box[1] - cam.v0) / cam.py], axis=-1)
+        back = background_at_infinity(self.background, self.plant.camera_pose(side)[:3, :3], xy, cam.px)
         out = img.copy()
-        out[jj, ii] = background_at_infinity(self.background, self.plant.camera_pose(side)[:3, :3], xy,
-                                             cam.px)
+        if two:
+            out[jj, ii] += share[jj, ii, None] * back
+        else:
+            out[jj, ii] = back
         return out

@@ -109,15 +109,12 @@ def test_a_straight_edge_curves_as_kud_says_and_undistortion_straightens_it():
     believed = im.knowing_camera(CAM)
     xy = believed.pixel_to_meter(np.stack([got, np.arange(CAM.height)], axis=1))
     line = np.polyval(np.polyfit(xy[:, 1], xy[:, 0], 1), xy[:, 1])
-    print("straightness px", np.abs(xy[:, 0] - line).max() * CAM.px, "offset px", np.abs(xy[:, 0] - x0).max() * CAM.px,
-          "curve err", np.abs(got - expected).max())
     assert np.abs(xy[:, 0] - line).max() * CAM.px < 0.1  # straight: within 0.1 px of a line
     assert np.abs(xy[:, 0] - x0).max() * CAM.px < 0.15  # and where the pinhole puts it
     assert believed.kdu == pytest.approx(fit_kdu(kud, CAM)) and abs(believed.kdu + kud) < 0.02
 
 
 # ----- the plant's captures ---------------------------------------------------------------------
-@pytest.mark.slow
 def test_the_plant_captures_through_the_model():
     """Under kud and exposure blur, the tracked hand is where the plant's ground truth puts it
     (its distorted projection at the capture time), and the ideal model leaves the plant alone."""
@@ -142,3 +139,20 @@ def test_the_plant_captures_through_the_model():
             blob = BlobTracker("hand").track(f.image)
             assert np.abs(np.array(blob.center) + (u0, v0) - uv).max() < 0.15
         assert np.array_equal(sim.joint_angles(), q)  # the sub-frame poses are undone
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["paper-1", "paper-2", "region", "region-back"])
+def test_servo_converges_under_the_realistic_camera(scenario):
+    from lvs.model.geometry import Geometry
+    from lvs.servo.episode import EpisodeSpec, run_episode
+    from lvs.servo.loop import LoopConfig
+    from lvs.servo.scenarios import SCENARIOS
+
+    g = Geometry()
+    ep = run_episode(EpisodeSpec(geometry=g, scenario=SCENARIOS[scenario](g), imaging=REALISTIC,
+                                 loop=LoopConfig(max_time_s=15.0)))
+    m = ep.metrics
+    assert m["converged"], m["stop_detail"]
+    assert m["final_error_mm"] < 2.0  # the report's FINAL_MM, from the simulator's ground truth
+    assert m["spec"]["imaging"]["kud"] == REALISTIC.kud and not m["spec"]["imaging"]["camera_knows_kud"]

@@ -31,8 +31,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from lvs.model.camera import CameraParameters, project, to_camera
-from lvs.model.imaging import Imaging, bilinear, exposure_offsets, procedural_texture, vignetting_factor, \
-    window_rays
+from lvs.model.imaging import (
+    Imaging,
+    bilinear,
+    exposure_offsets,
+    procedural_texture,
+    vignetting_factor,
+    window_rays,
+)
 from lvs.vision.blob import read_image
 
 __all__ = [

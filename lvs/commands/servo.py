@@ -123,8 +123,12 @@ def spec_from_args(args):
     from lvs.model.imaging import IMAGING_KEYS, PRESETS
     imaging_sets = [x for x in args.set if x.partition("=")[0] in IMAGING_KEYS]
     imaging = PRESETS[args.imaging].with_overrides(imaging_sets)
-    if args.background and args.background != "texture" and not os.path.isfile(args.background):
-        raise ValueError(f"--background {args.background}: no such file; give an image file or 'texture'")
+    if args.background and args.background != "texture":
+        from lvs.vision.synthetic import backdrop  # import cost: see lvs.commands
+        try:
+            backdrop(args.background)
+        except OSError as exc:
+            raise ValueError(f"--background {exc}; give an image file or 'texture'") from None
     overrides = [x for x in args.set if x not in imaging_sets] + (
         [f"resolution={args.resolution}"] if args.resolution else [])
     g = Geometry().with_overrides(overrides)

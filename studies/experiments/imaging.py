@@ -31,13 +31,14 @@ from lvs.servo.scenarios import SCENARIOS
 from lvs.studies.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
 from lvs.studies.runner import open_executor, run_each
 
-__all__ = ["EFFECTS", "ImagingRun", "imaging_runs", "run_imaging", "imaging_study", "imaging_result",
-           "imaging_markdown"]
+__all__ = ["EFFECTS", "ImagingRun", "imaging_runs", "imaging_plan_runs", "run_imaging", "imaging_study",
+           "imaging_result", "imaging_markdown"]
 
 SCENARIO_NAMES = ("paper-1", "paper-2", "region", "region-back")
 
-#: Each effect alone at the realistic preset's value, and all together (the realistic camera
-#: over the procedural backdrop). ``known``: the believed camera knows the lens's kud.
+#: Each effect alone at the realistic preset's value (vignetting at a stronger one too), and all
+#: together (the realistic preset, then over the procedural backdrop too). ``known``: the
+#: believed camera knows the lens's kud.
 EFFECTS: dict[str, tuple[Imaging | None, str | None, bool]] = {
     "ideal": (None, None, False),
     "sensor noise": (dataclasses.replace(IDEAL, noise=True), None, False),
@@ -46,8 +47,10 @@ EFFECTS: dict[str, tuple[Imaging | None, str | None, bool]] = {
     "distortion, kud unknown": (dataclasses.replace(IDEAL, kud=REALISTIC.kud), None, False),
     "distortion, kud known": (dataclasses.replace(IDEAL, kud=REALISTIC.kud), None, True),
     "vignetting": (dataclasses.replace(IDEAL, vignetting=REALISTIC.vignetting), None, False),
+    "vignetting, strong (0.6)": (dataclasses.replace(IDEAL, vignetting=0.6), None, False),
     "backdrop": (None, "texture", False),
-    "all (realistic + backdrop)": (REALISTIC, "texture", False),
+    "realistic (all of the above, kud unknown)": (REALISTIC, None, False),
+    "realistic + backdrop": (REALISTIC, "texture", False),
 }
 
 
@@ -72,6 +75,15 @@ class ImagingRun:
 def imaging_runs(scenarios=SCENARIO_NAMES, effects=tuple(EFFECTS)) -> list[ImagingRun]:
     """Every effect on every scenario."""
     return [ImagingRun(s, e) for s in scenarios for e in effects]
+
+
+#: The study's scenarios in ``lvs experiment paper``'s plans (other plans: none).
+SCENARIOS_BY_PLAN = {"full": SCENARIO_NAMES, "quick": ("paper-1",)}
+
+
+def imaging_plan_runs(plan) -> list[ImagingRun]:
+    """The study's runs in a :class:`lvs.studies.experiments.plan.PaperPlan` (by its name)."""
+    return imaging_runs(SCENARIOS_BY_PLAN.get(plan.name, ()))
 
 
 def _centre_errors(log) -> np.ndarray:
@@ -100,7 +112,7 @@ def run_imaging(run: ImagingRun, geometry: Geometry) -> dict:
 
 def imaging_study(geometry: Geometry, executor=None, runs: list[ImagingRun] | None = None):
     """Submit every run (on ``executor``, or here): an iterator of ``(run, outcome)``."""
-    return run_each(run_imaging, runs or imaging_runs(), geometry, executor=executor)
+    return run_each(run_imaging, imaging_runs() if runs is None else runs, geometry, executor=executor)
 
 
 def _table(outcomes: dict) -> Table:
@@ -117,23 +129,31 @@ def _table(outcomes: dict) -> Table:
 
 def imaging_result(outcomes: dict) -> ExperimentResult:
     """The report's section: one claim (L-VS converges under a realistic camera) and the table."""
-    allr = {r: o for r, o in outcomes.items() if r.effect.startswith("all")}
-    ok = [o["converged"] for o in allr.values()]
-    worst = max((o["final_error_mm"] for o in allr.values() if o["final_error_mm"] is not None), default=None)
+    def group(prefix):
+        return [o for r, o in outcomes.items() if r.effect.startswith(prefix)]
+
+    real, back = group("realistic ("), group("realistic +")
+    ok, ok_back = [o["converged"] for o in real], [o["converged"] for o in back]
+    worst = max((o["final_error_mm"] for o in real if o["final_error_mm"] is not None), default=None)
+    worst_back = max((o["final_error_mm"] for o in back if o["final_error_mm"] is not None), default=None)
     numbers = {"runs": {f"{r.scenario} {r.effect}": o for r, o in outcomes.items()},
                "realistic_converged": int(sum(ok)), "realistic_runs": len(ok),
-               "realistic_worst_final_error_mm": worst}
+               "realistic_worst_final_error_mm": worst,
+               "realistic_backdrop_converged": int(sum(ok_back)), "realistic_backdrop_runs": len(ok_back),
+               "realistic_backdrop_worst_final_error_mm": worst_back}
     claim = Claim(
         "The paper's experiments ran on real cameras (Sec 5). Ours: the simulated cameras made like "
-        "a typical 1/3-inch CMOS at 30 fps (lvs.model.imaging.REALISTIC: shot and read noise, 10-bit "
+        "a typical 1/3-inch CMOS at 30 fps (`--imaging realistic`: shot and read noise, 10-bit "
         "quantisation, 10 ms exposure blur, barrel distortion kud = -0.05 the vision does not know, "
-        "vignetting) over a cluttered backdrop.",
+        f"vignetting {fmt(REALISTIC.vignetting)}).",
         "L-VS converges on real cameras",
-        f"{sum(ok)} of {len(ok)} runs converged; worst final error {fmt(worst)} mm",
+        f"{sum(ok)} of {len(ok)} runs converged, worst final error {fmt(worst)} mm; over the "
+        f"procedural backdrop too, {sum(ok_back)} of {len(ok_back)}, worst {fmt(worst_back)} mm",
         verdict(bool(ok) and all(ok), any(ok)),
-        "held if every run with all effects converges by the loop's criterion. An unknown kud "
-        "bends the path but not the end: hand and target on the same pixel in both eyes are on "
-        "the same rays whatever the lens does to the pixels.")
+        "held if every realistic run converges by the loop's criterion. An unknown kud bends the "
+        "path but not the end: hand and target on the same pixel in both eyes are on the same "
+        "rays whatever the lens does to the pixels. The backdrop biases the colour tracker's "
+        "centres (the table's centre error), which the end error in mm shows.")
     notes = ("Each effect alone at the realistic preset's value (`--imaging realistic` sets them "
              "all; `--set KEY=VALUE` one at a time), then all together over the procedural backdrop "
              "(`--background texture`). Centre error: the distance of the tracker's raw centre from "
@@ -155,7 +175,7 @@ def imaging_markdown(result: ExperimentResult) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="each imaging effect alone and all together, 4 scenarios")
-    p.add_argument("--write", metavar="FILE.md", help="write the markdown page here (else print it)")
+    p.add_argument("--write", metavar="PAGE", help="write the markdown page here (else print it)")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--scenarios", default=",".join(SCENARIO_NAMES))
     a = p.parse_args(argv)

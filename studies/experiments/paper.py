@@ -22,6 +22,7 @@ from lvs.studies.experiments.calibration import calibration_result, plot_calibra
 from lvs.studies.experiments.camera_turn import camera_turn_result, plot_turning
 from lvs.studies.experiments.design import design_result
 from lvs.studies.experiments.geometry import geometry_result
+from lvs.studies.experiments.imaging import imaging_plan_runs, imaging_result, imaging_study
 from lvs.studies.experiments.neck import neck_result
 from lvs.studies.experiments.plan import (
     PaperPlan,
@@ -184,10 +185,12 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
     te = time.perf_counter()
     with open_executor(engine, workers, scheduler) as pool:
         episodes = run_each(run_one, longest_first(runs), g, plan, executor=pool)
+        imaging = imaging_study(g, pool, imaging_plan_runs(plan))
         study, neck, figs, a, afigs, kin = analyses()  # meanwhile a pool runs the episodes
         for r, tr in episodes:
             traces[r] = tr
             bar.tick(r.name)
+        imaging = dict(imaging)
     t_episodes = time.perf_counter() - te
     t = time.perf_counter()
     fig12 = plot_trajectories(traces, plan, g, out)
@@ -204,7 +207,8 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
                attraction_result(a, afigs),
                trajectory_result(traces, plan, g, kin, fig12),
                calibration_result(traces, plan, g, fig_cal) if plan.cvs_knobs or plan.plants else None,
-               camera_turn_result(traces, plan, fig13) if plan.turn_scenarios else None]
+               camera_turn_result(traces, plan, fig13) if plan.turn_scenarios else None,
+               imaging_result(imaging) if imaging else None]
     results = [r for r in results if r is not None]
     report = PaperReport(plan, results, traces, 0.0, {k: round(v, 3) for k, v in timings.items()},
                          workers)
