@@ -9,6 +9,10 @@
           The simulated basin's 1,088 loop runs take most of the time; --quick (coarser
           grids, fewer episodes) a fraction of it (docs/performance.md).
 
+  imaging each effect of the imaging model (lvs.model.imaging) alone and all together on
+          the four scenarios, with the model's own checks: DIR/imaging.md (docs/imaging.md
+          is `lvs experiment imaging --out docs`).
+
 Examples:
   lvs experiment paper --out out/paper
   lvs experiment paper --quick --out /tmp/paper-quick
@@ -25,7 +29,8 @@ HELP = "run the paper's experiments end to end and write report.md with figures 
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("what", choices=["paper"], help="which experiment set (the paper's)")
+    p.add_argument("what", choices=["paper", "imaging"],
+                   help="which experiment set: the paper's, or the imaging effects")
     p.add_argument("--out", metavar="DIR", default="out/paper",
                    help="where report.md, figures and results go (default out/paper)")
     p.add_argument("--quick", action="store_true",
@@ -44,6 +49,13 @@ def run(args) -> int:
 
     if not 1 <= args.workers <= 64:
         raise ValueError(f"--workers {args.workers}: use 1 to 64 processes")
+    if args.what == "imaging":
+        from lvs.studies.experiments.imaging import write_page  # import cost: see lvs.commands
+        from lvs.studies.runner import open_executor  # import cost: see lvs.commands
+        with open_executor(args.engine, args.workers, args.scheduler) as pool:
+            path = write_page(args.out, pool)
+        print(f"wrote {path}")
+        return 0
     plan = PaperPlan.quick() if args.quick else PaperPlan.full()
     report = run_paper(args.out, plan, workers=args.workers, engine=args.engine,
                        scheduler=args.scheduler, progress_stream=None if args.no_progress else sys.stderr)

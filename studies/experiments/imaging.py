@@ -2,9 +2,10 @@
 all together, on paper-1, paper-2, region and region-back (the PyBullet loop, L-VS arctangent).
 
 A section of ``lvs experiment paper``'s report (:func:`imaging_study`, :func:`imaging_result`),
-and ``docs/imaging.md`` by one command::
+and ``docs/imaging.md`` by one command (:func:`write_page`, with the model's own checks,
+:func:`checks`)::
 
-    python -m lvs.studies.experiments.imaging --write docs/imaging.md [--workers 2]
+    lvs experiment imaging --out docs [--workers 2]
 
 For each run: convergence, the final 3-D error [mm], the final image error [px] as measured and
 from ground truth, and the tracker's centre error against the ground-truth projection of each
@@ -14,9 +15,7 @@ projection, median and 95th percentile over the run's tracked frames) [px].
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,10 +28,10 @@ from lvs.servo.episode import EpisodeSpec, run_episode
 from lvs.servo.loop import LoopConfig
 from lvs.servo.scenarios import SCENARIOS
 from lvs.studies.experiments.report import Claim, ExperimentResult, Table, fmt, verdict
-from lvs.studies.runner import open_executor, run_each
+from lvs.studies.runner import run_each
 
 __all__ = ["EFFECTS", "ImagingRun", "imaging_runs", "imaging_plan_runs", "run_imaging", "imaging_study",
-           "imaging_result", "imaging_markdown"]
+           "imaging_result", "imaging_markdown", "write_page", "checks"]
 
 SCENARIO_NAMES = ("paper-1", "paper-2", "region", "region-back")
 
@@ -158,37 +157,90 @@ def imaging_result(outcomes: dict) -> ExperimentResult:
              "all; `--set KEY=VALUE` one at a time), then all together over the procedural backdrop "
              "(`--background texture`). Centre error: the distance of the tracker's raw centre from "
              "the marker centre's true (distorted) projection, both markers, both eyes, every "
-             "tracked frame. Regenerate: `python -m lvs.studies.experiments.imaging --write "
-             "docs/imaging.md`.")
+             "tracked frame. Regenerate: `lvs experiment imaging --out docs`.")
     return ExperimentResult("imaging", "A camera like a real one: noise, blur, distortion, clutter",
                             [claim], numbers, [_table(outcomes)], [], notes)
 
 
-def imaging_markdown(result: ExperimentResult) -> str:
-    """``docs/imaging.md``: the section on its own page."""
-    head = ["# Imaging effects on L-VS", "",
-            "Written by `python -m lvs.studies.experiments.imaging --write docs/imaging.md` (the same "
-            "section is in `lvs experiment paper`'s report). Parameters and their reasons: "
-            "`docs/decisions.md`, Issue 29.", ""]
-    return "\n".join(head) + result.to_markdown(1).replace("## 1. ", "## ", 1) + "\n"
+def imaging_markdown(result: ExperimentResult, model_checks: dict | None = None) -> str:
+    """``docs/imaging.md``: the model's checks (:func:`checks`) and the report's section."""
+    out = ["# Imaging effects on L-VS", "",
+           "Written by `lvs experiment imaging --out docs` (the section below is also in `lvs "
+           "experiment paper`'s report). Parameters and their reasons: `docs/decisions.md`, Issue 29.", ""]
+    if model_checks:
+        out += [Table("The model against its truths (tests/test_imaging.py asserts these)",
+                      ["quantity", "value"], [[k, v] for k, v in model_checks.items()]).to_markdown(), ""]
+    return "\n".join(out) + result.to_markdown(1).replace("## 1. ", "## ", 1) + "\n"
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description="each imaging effect alone and all together, 4 scenarios")
-    p.add_argument("--write", metavar="PAGE", help="write the markdown page here (else print it)")
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--scenarios", default=",".join(SCENARIO_NAMES))
-    a = p.parse_args(argv)
-    runs = imaging_runs(tuple(a.scenarios.split(",")))
-    with open_executor("pool", a.workers) as pool:
-        outcomes = dict(imaging_study(Geometry(), pool, runs))
-    md = imaging_markdown(imaging_result(outcomes))
-    if a.write:
-        Path(a.write).write_text(md)
-    else:
-        sys.stdout.write(md)
-    return 0
+def write_page(out_dir: str | Path, executor=None, scenarios=SCENARIO_NAMES) -> Path:
+    """Run the study (on ``executor``) and write ``out_dir/imaging.md``."""
+    outcomes = dict(imaging_study(Geometry(), executor, imaging_runs(tuple(scenarios))))
+    path = Path(out_dir) / "imaging.md"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".md.tmp")
+    tmp.write_text(imaging_markdown(imaging_result(outcomes), checks()))
+    tmp.replace(path)
+    return path
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+def checks(seed: int = 7) -> dict:
+    """The model's figures against their truths (what ``tests/test_imaging.py`` asserts), for
+    the docs: photon transfer of :data:`REALISTIC` (12 white levels up to 70 % of the well, two
+    256 x 256 frames each: slope, intercept less 1/12, the level far past saturation), a streak
+    (12 px per period, 20 ms, 16 samples: length from the variance, centroid) and a straight edge
+    under kud = -0.05 (largest distance from ViSP's curve, and from a line once undistorted)."""
+    from lvs.vision import synthetic as syn
+
+    rng, im = np.random.default_rng(seed), REALISTIC
+    flat = np.full((256, 256), 255.0)
+    sat = im.full_well_e / im.mean_electrons(255.0)
+
+    def pair(light):
+        p = dataclasses.replace(im, light=light)
+        return p.expose(flat, rng), p.expose(flat, rng)
+
+    dark = np.mean(pair(0.0))
+    levels = np.linspace(0.02, 0.7, 12) * sat
+    mv = [(np.mean(ab) - dark, np.var(ab[0] - ab[1]) / 2) for ab in map(pair, levels)]
+    slope, icpt = np.polyfit(*np.array(mv).T, 1)
+    K, sd = im.gain_dn_per_e, im.read_noise_e
+    out = {"photon transfer: slope / K - 1 [%]": 100 * (slope / K - 1),
+           "photon transfer: (intercept - 1/12) / (sigma_d K)^2 - 1 [%]":
+               100 * ((icpt - 1 / 12) / (sd * K) ** 2 - 1),
+           "mean at 3x saturation [DN]": float(np.mean(pair(3 * sat)[0])),
+           "min(K (full well + dark), top code) [DN]": min(K * (im.full_well_e + im.dark_e), im.top_code)}
+    c0, period, T, v = np.array([100.3, 120.6]), 1 / 30, 0.020, 12.0
+
+    def at(s):
+        return syn.disc((320, 240), c0 + [v * s / period, 0], 5.0)
+
+    def mom(cov):
+        uu = np.arange(cov.shape[1])[None, :]
+        vv = np.arange(cov.shape[0])[:, None]
+        m = cov.sum()
+        cu = (cov * uu).sum() / m
+        return cu, (cov * vv).sum() / m, (cov * (uu - cu) ** 2).sum() / m
+
+    blurred = syn.exposure(at, dataclasses.replace(IDEAL, exposure_ms=T * 1e3, blur_samples=16))
+    cu, cv, var = mom(blurred)
+    out.update({"streak length [px]": float(np.sqrt(12 * (var - mom(at(0.0))[2]))),
+                "v T / period [px]": v * T / period,
+                "streak centroid - mid-exposure position [px]": float(np.hypot(cu - c0[0], cv - c0[1]))})
+    cam = CameraParameters.from_sensor(0.003, (0.0048, 0.0036), (320, 240))
+    kud, x0 = REALISTIC.kud, 0.45
+    row = np.clip(np.arange(cam.width) + 0.5 - (cam.u0 + cam.px * x0), 0, 1) * 255
+    ideal = np.repeat(np.repeat(row[None, :, None], cam.height, 0), 3, 2)
+    img = syn.camera_image(ideal, dataclasses.replace(IDEAL, kud=kud), rng, cam)
+    got = cam.width - 0.5 - img[..., 0].sum(axis=1) / 255
+    y = np.linspace(-0.8, 0.8, 4001)
+    sc = 1 + kud * (x0 ** 2 + y ** 2)
+    expected = np.interp(np.arange(cam.height), cam.v0 + cam.py * y * sc, cam.u0 + cam.px * x0 * sc)
+    xy = REALISTIC.knowing_camera(cam).pixel_to_meter(np.stack([got, np.arange(cam.height)], axis=1))
+    line = np.polyval(np.polyfit(xy[:, 1], xy[:, 0], 1), xy[:, 1])
+    out.update({"edge under kud: sag of ViSP's curve [px]": float(np.ptp(expected)),
+                "edge under kud: largest distance from ViSP's curve [px]":
+                    float(np.abs(got - expected).max()),
+                "undistorted (fitted kdu): largest distance from a line [px]":
+                    float(np.abs(xy[:, 0] - line).max() * cam.px)})
+    return {k: round(float(x), 4) for k, x in out.items()}
