@@ -117,27 +117,47 @@ def test_a_straight_edge_curves_as_kud_says_and_undistortion_straightens_it():
 # ----- the plant's captures ---------------------------------------------------------------------
 def test_the_plant_captures_through_the_model():
     """Under kud and exposure blur, the tracked hand is where the plant's ground truth puts it
-    (its distorted projection at the capture time), and the ideal model leaves the plant alone."""
+    (its distorted projection at the capture time), its streak is as long as its image velocity
+    times T, and the ideal model leaves the plant alone."""
     from lvs.plant.imaging import ImagedPlant, imaged
     from lvs.plant.sim import HandEyeSim
     from lvs.vision.blob import BlobTracker
 
+    def red_moments(img, d):  # centroid and variance along d of the red marker's coverage
+        c = np.clip((img[..., 0] - img[..., 1]) / 255, 0, 1)
+        vv, uu = np.mgrid[0:c.shape[0], 0:c.shape[1]]
+        x = uu * d[0] + vv * d[1]
+        m = (c * x).sum() / c.sum()
+        return m, (c * (x - m) ** 2).sum() / c.sum()
+
     with HandEyeSim() as sim:
         assert imaged(sim, IDEAL) is sim
         sim.reset(np.radians([0, 40, 80]))
-        im = dataclasses.replace(IDEAL, kud=-0.05, exposure_ms=20.0, blur_samples=9)
-        plant = ImagedPlant(sim, im)
-        sim.set_joint_velocities([0, 0.4, 0])
+        T = 0.020
+        im = dataclasses.replace(IDEAL, kud=-0.05, exposure_ms=T * 1e3, blur_samples=16)
+        plant, still = ImagedPlant(sim, im), ImagedPlant(sim, dataclasses.replace(im, blur_samples=1))
+        sim.set_joint_velocities([0, 1.0, 0])
         sim.step_frame()
         q = sim.joint_angles()
         for side in ("left", "right"):
             uv_pin = sim.project(side, sim.hand_position())
             uv = plant.project(side, sim.hand_position())
             assert np.linalg.norm(uv - uv_pin) > 1.0  # distortion moves it
+            ends = []
+            for s in (-0.002, 0.002):
+                with sim.posed_at(s):
+                    ends.append(plant.project(side, sim.hand_position()))
+            vel = (ends[1] - ends[0]) / 0.004  # [px/s]
+            d = vel / np.linalg.norm(vel)
             u0, v0 = int(uv[0]) - 15, int(uv[1]) - 15
             f = plant.capture(side, (u0, v0, 30, 30), 4)
             blob = BlobTracker("hand").track(f.image)
             assert np.abs(np.array(blob.center) + (u0, v0) - uv).max() < 0.15
+            _, var = red_moments(f.image, d)
+            _, var0 = red_moments(still.capture(side, (u0, v0, 30, 30), 4).image, d)
+            length = math.sqrt(12 * (var - var0))
+            assert np.linalg.norm(vel) * T > 3.0  # a streak worth measuring
+            assert abs(length - np.linalg.norm(vel) * T) < 0.3
         assert np.array_equal(sim.joint_angles(), q)  # the sub-frame poses are undone
 
 
@@ -156,3 +176,23 @@ def test_servo_converges_under_the_realistic_camera(scenario):
     assert m["converged"], m["stop_detail"]
     assert m["final_error_mm"] < 2.0  # the report's FINAL_MM, from the simulator's ground truth
     assert m["spec"]["imaging"]["kud"] == REALISTIC.kud and not m["spec"]["imaging"]["camera_knows_kud"]
+
+
+def test_the_report_section_counts_what_the_runs_gave():
+    from lvs.studies.experiments.imaging import ImagingRun, imaging_markdown, imaging_result
+
+    def outcome(ok, mm):
+        return {"converged": ok, "stop_reason": "converged" if ok else "feature_lost", "final_error_mm": mm,
+                "final_image_error_px": 0.01, "final_image_error_true_px": 0.02, "time_to_converge_s": 5.0,
+                "centre_error_median_px": 0.01, "centre_error_p95_px": 0.05, "camera_knows_kud": False}
+
+    runs = {ImagingRun("paper-1", "ideal"): outcome(True, 0.1),
+            ImagingRun("paper-1", "realistic (all of the above, kud unknown)"): outcome(True, 0.2),
+            ImagingRun("region", "realistic (all of the above, kud unknown)"): outcome(False, 400.0),
+            ImagingRun("region", "realistic + backdrop"): outcome(True, 3.0)}
+    r = imaging_result(runs)
+    assert (r.numbers["realistic_converged"], r.numbers["realistic_runs"]) == (1, 2)
+    assert r.numbers["realistic_worst_final_error_mm"] == 400.0
+    assert r.claims[0].verdict == "PARTLY"
+    md = imaging_markdown(r, {"x": 1.0})
+    assert md.count("| paper-1 |") == 2 and "| region | realistic + backdrop | converged | 3 |" in md
