@@ -103,7 +103,7 @@ def run_imaging(run: ImagingRun, geometry: Geometry) -> dict:
     return {"converged": m["converged"], "stop_reason": m["stop_reason"],
             "final_error_mm": m["final_error_mm"], "final_image_error_px": m["final_image_error_px"],
             "final_image_error_true_px": m["final_image_error_true_px"],
-            "time_to_converge_s": m["time_to_converge_s"],
+            "time_to_converge_s": m["time_to_converge_s"], "steps": m["steps"],
             "centre_error_median_px": float(np.median(e)) if len(e) else None,
             "centre_error_p95_px": float(np.percentile(e, 95)) if len(e) else None,
             "camera_knows_kud": m["spec"].get("imaging", {}).get("camera_knows_kud", False)}
@@ -139,7 +139,10 @@ def imaging_result(outcomes: dict) -> ExperimentResult:
                "realistic_converged": int(sum(ok)), "realistic_runs": len(ok),
                "realistic_worst_final_error_mm": worst,
                "realistic_backdrop_converged": int(sum(ok_back)), "realistic_backdrop_runs": len(ok_back),
-               "realistic_backdrop_worst_final_error_mm": worst_back}
+               "realistic_backdrop_worst_final_error_mm": worst_back,
+               "lost_at_the_first_period": sorted(
+                   f"{r.scenario} {r.effect}" for r, o in outcomes.items()
+                   if o["stop_reason"] == "feature_lost" and o.get("steps") == 1)}
     claim = Claim(
         "The paper's experiments ran on real cameras (Sec 5). Ours: the simulated cameras made like "
         "a typical 1/3-inch CMOS at 30 fps (`--imaging realistic`: shot and read noise, 10-bit "
@@ -152,7 +155,11 @@ def imaging_result(outcomes: dict) -> ExperimentResult:
         "held if every realistic run converges by the loop's criterion. An unknown kud bends the "
         "path but not the end: hand and target on the same pixel in both eyes are on the same "
         "rays whatever the lens does to the pixels. The backdrop biases the colour tracker's "
-        "centres (the table's centre error), which the end error in mm shows.")
+        "centres (the table's centre error), which the end error in mm shows"
+        + (f"; {len(numbers['lost_at_the_first_period'])} run(s) stopped in the first period, "
+           "where the tracker searches the whole image for hand and ring ("
+           + ", ".join(numbers["lost_at_the_first_period"]) + ")" if numbers["lost_at_the_first_period"]
+           else "") + ".")
     notes = ("Each effect alone at the realistic preset's value (`--imaging realistic` sets them "
              "all; `--set KEY=VALUE` one at a time), then all together over the procedural backdrop "
              "(`--background texture`). Centre error: the distance of the tracker's raw centre from "
@@ -170,7 +177,7 @@ def imaging_markdown(result: ExperimentResult, model_checks: dict | None = None)
     if model_checks:
         out += [Table("The model against its truths (tests/test_imaging.py asserts these)",
                       ["quantity", "value"], [[k, v] for k, v in model_checks.items()]).to_markdown(), ""]
-    return "\n".join(out) + result.to_markdown(1).replace("## 1. ", "## ", 1) + "\n"
+    return "\n".join(out) + "\n" + result.to_markdown(1).replace("## 1. ", "## ", 1) + "\n"
 
 
 def write_page(out_dir: str | Path, executor=None, scenarios=SCENARIO_NAMES) -> Path:
