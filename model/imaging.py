@@ -55,7 +55,8 @@ class Imaging:
     Attributes
     ----------
     noise : bool
-        The sensor (photons, shot and read noise, full well, gain, quantisation) is on.
+        The sensor (photons, shot and read noise, full well, gain, quantisation) is on; off,
+        the renderer's colours pass unchanged and ``light`` .. ``bits`` are not used.
     exposure_ms : float
         Exposure time T [ms] (the sensor's t_exp and the blur's length).
     blur_samples : int
