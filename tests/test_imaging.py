@@ -196,3 +196,15 @@ def test_the_report_section_counts_what_the_runs_gave():
     assert r.claims[0].verdict == "PARTLY"
     md = imaging_markdown(r, {"x": 1.0})
     assert md.count("| paper-1 |") == 2 and "| region | realistic + backdrop | converged | 3 |" in md
+
+
+def test_the_run_says_whether_the_believed_camera_knows_kud():
+    from lvs.model.geometry import Geometry
+    from lvs.studies.experiments.imaging import ImagingRun
+
+    g = Geometry()
+    known = ImagingRun("paper-1", "distortion, kud known").spec(g).describe()["imaging"]
+    unknown = ImagingRun("paper-1", "distortion, kud unknown").spec(g).describe()["imaging"]
+    assert known["camera_knows_kud"] and known["camera_kud"] == -0.05 and known["camera_kdu"] > 0
+    assert not unknown["camera_knows_kud"] and unknown["camera_kdu"] == 0
+    assert "imaging" not in ImagingRun("paper-1", "ideal").spec(g).describe()
