@@ -195,7 +195,7 @@ def checks(seed: int = 7) -> dict:
     """The model's figures against their truths (what ``tests/test_imaging.py`` asserts), for
     the docs: photon transfer of :data:`REALISTIC` (12 white levels up to 70 % of the well, two
     256 x 256 frames each: slope, intercept less 1/12, the level far past saturation), a streak
-    (12 px per period, 20 ms, 16 samples: length from the variance, centroid) and a straight edge
+    (12 px per period, exposure_ms = 20, 16 samples: length from the variance, centroid) and a straight edge
     under kud = -0.05 (largest distance from ViSP's curve, and from a line once undistorted)."""
     from lvs.vision import synthetic as syn
 
