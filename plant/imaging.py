@@ -43,14 +43,24 @@ from lvs.model.imaging import (
     window_rays,
 )
 from lvs.plant.interface import Frame
+from lvs.plant.scene import PlantError
 
 __all__ = ["ImagedPlant", "imaged"]
 
 
 def imaged(plant, imaging: Imaging | None, seed: int = 0, background: np.ndarray | None = None):
-    """``plant`` itself for the ideal model without a backdrop; else :class:`ImagedPlant`."""
+    """``plant`` itself for the ideal model without a backdrop; else :class:`ImagedPlant`.
+
+    Raises
+    ------
+    lvs.plant.scene.PlantError
+        A plant that draws no images (e.g. :class:`lvs.plant.kinematic.KinematicPlant`).
+    """
     if (imaging is None or imaging.is_ideal) and background is None:
         return plant
+    if not all(hasattr(plant, a) for a in ("posed_at", "camera_pose", "background_rgb", "camera")):
+        raise PlantError(f"the imaging model renders through a simulated camera (HandEyeSim); "
+                         f"{type(plant).__name__} has none: use --imaging ideal")
     return ImagedPlant(plant, imaging or Imaging(), seed, background)
 
 

@@ -208,3 +208,15 @@ def test_the_run_says_whether_the_believed_camera_knows_kud():
     assert known["camera_knows_kud"] and known["camera_kud"] == -0.05 and known["camera_kdu"] > 0
     assert not unknown["camera_knows_kud"] and unknown["camera_kdu"] == 0
     assert "imaging" not in ImagingRun("paper-1", "ideal").spec(g).describe()
+
+
+def test_a_plant_without_images_cannot_take_the_imaging_model():
+    from lvs.model.geometry import Geometry
+    from lvs.plant.imaging import imaged
+    from lvs.plant.kinematic import KinematicPlant
+    from lvs.plant.scene import PlantError
+
+    plant = KinematicPlant(Geometry())
+    assert imaged(plant, IDEAL) is plant
+    with pytest.raises(PlantError, match="imaging"):
+        imaged(plant, REALISTIC)
