@@ -216,7 +216,7 @@ def test_a_plant_without_images_cannot_take_the_imaging_model():
     from lvs.plant.kinematic import KinematicPlant
     from lvs.plant.scene import PlantError
 
-    plant = KinematicPlant(Geometry())
+    plant = KinematicPlant(Geometry(), joints=np.radians([0, 40, 80]))
     assert imaged(plant, IDEAL) is plant
     with pytest.raises(PlantError, match="imaging"):
         imaged(plant, REALISTIC)
