@@ -46,9 +46,10 @@ def test_photon_transfer_gives_the_gain_and_the_read_noise():
     assert abs((intercept - 1 / 12) / (im.read_noise_e * K) ** 2 - 1) < 0.10
 
 
-@pytest.mark.parametrize("gain", [REALISTIC.gain_dn_per_e, 0.12])
-def test_saturation_at_the_full_well_or_the_top_code(gain):
-    im = dataclasses.replace(REALISTIC, gain_dn_per_e=gain)
+@pytest.mark.parametrize(("gain", "dark"), [(REALISTIC.gain_dn_per_e, REALISTIC.dark_e),
+                                            (0.12, REALISTIC.dark_e), (0.12, 0.0)])
+def test_saturation_at_the_full_well_or_the_top_code(gain, dark):
+    im = dataclasses.replace(REALISTIC, gain_dn_per_e=gain, dark_e=dark)
     rng = np.random.default_rng(3)
     sat_light = im.full_well_e / im.mean_electrons(255.0)
     y = dataclasses.replace(im, light=3 * sat_light).expose(np.full((128, 128), 255.0), rng)
