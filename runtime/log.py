@@ -502,18 +502,30 @@ def _version_of(meta_arr: np.ndarray):
 
 class MemoryLog:
     """A run log kept in memory (the kinematic loop's many short runs): the same ``append``
-    as :class:`lvs.runtime.log.RunLogWriter`, frames as lists of arrays in :attr:`frames`."""
+    as :class:`lvs.runtime.log.RunLogWriter`, frames as lists of arrays in :attr:`frames`.
 
-    def __init__(self) -> None:
+    A batch of episodes appends with ``row``, the (R,) episodes whose rows the period's fields
+    hold (a field without that leading axis, such as ``t``, is every row's): :meth:`episodes`
+    gives one field per episode, its periods in order, and :attr:`extras` one dict each.
+    ``fields`` keeps only the fields named (a basin of a thousand episodes needs its joints).
+    """
+
+    def __init__(self, fields: tuple[str, ...] | None = None) -> None:
         self.frames: dict[str, list] = {}
         self.extra: dict = {}
+        self.rows: list[np.ndarray] = []
+        self.extras: dict[int, dict] = {}
+        self.fields = None if fields is None else frozenset(fields)  # None: every field
 
-    def append(self, **frame) -> None:
+    def append(self, row: np.ndarray | None = None, **frame) -> None:
+        if row is not None:
+            self.rows.append(np.asarray(row))
         for name, value in frame.items():
-            self.frames.setdefault(name, []).append(value)
+            if self.fields is None or name in self.fields:
+                self.frames.setdefault(name, []).append(value)
 
-    def update_extra(self, **items) -> None:
-        self.extra.update(items)
+    def update_extra(self, row: int | None = None, **items) -> None:
+        (self.extra if row is None else self.extras.setdefault(row, {})).update(items)
 
     def flush(self) -> None:
         """Nothing to write."""
@@ -521,3 +533,17 @@ class MemoryLog:
     def array(self, name: str) -> np.ndarray:
         """One field over all frames, first axis = frame."""
         return np.array(self.frames[name], dtype=float)
+
+    def episodes(self, name: str, n: int | None = None) -> list[np.ndarray]:
+        """A batch's field per episode: ``[episode 0's (frames_0, ...), ...]`` (``n``: the
+        number of episodes, default one past the largest row)."""
+        if getattr(self, "_order", (None,))[0] != (len(self.rows), n):  # one sort for every field
+            rows = np.concatenate(self.rows)
+            m = int(rows.max()) + 1 if n is None else n
+            self._order = ((len(self.rows), n), np.argsort(rows, kind="stable"),
+                           np.cumsum(np.bincount(rows, minlength=m))[:-1])
+        _, order, splits = self._order
+        values = [np.broadcast_to(np.asarray(v, dtype=float), (len(r),) + np.shape(v)[1:])
+                  if np.ndim(v) == 0 or np.shape(v)[0] != len(r) else np.asarray(v, dtype=float)
+                  for v, r in zip(self.frames[name], self.rows, strict=True)]
+        return np.split(np.concatenate(values)[order], splits)
