@@ -20,7 +20,8 @@ One capture of the pixels ``(u0, v0, w, h)`` of the true (distorted) image:
    backdrop, and pixels partly covered keep their mix with it (a rim of at most one pixel);
 4. it is sampled (bilinear) at the undistorted pixels of step 1, multiplied by the vignetting
    factor, and passed through the sensor (:meth:`lvs.model.imaging.Imaging.sensor`), drawing
-   from the plant's own seeded generator.
+   from a generator seeded by the run's seed, the period, the eye and the window (so that an
+   observer's extra captures, for a video or a bag, change nothing the loop reads).
 
 A full frame comes back as uint8 (rounded), a window as float32, as the plant gives them.
 Ground truth :meth:`ImagedPlant.project` is where a point appears in the true image: the
@@ -90,7 +91,7 @@ class ImagedPlant:
         self.imaging = imaging
         self.background = None if background is None else np.asarray(background, dtype=np.float32)
         self.true_camera: CameraParameters = imaging.true_camera(plant.camera)
-        self._rng = np.random.default_rng(seed)
+        self._seed = int(seed) % (1 << 32)
         self._offsets = exposure_offsets(imaging.exposure_ms * 1e-3, imaging.blur_samples).tolist()
 
     def __getattr__(self, name: str):
@@ -129,10 +130,19 @@ class ImagedPlant:
             img = bilinear(img, src_uv - np.array(box[:2], dtype=float))
         if im.vignetting:
             img = img * vignetting_factor(xy, im.vignetting)[..., None].astype(np.float32)
-        img = im.sensor(img, self._rng)
+        img = im.sensor(img, self._rng(side, full, (u0, v0, w, h), k))
         if full:
             return Frame(plant.time, np.clip(np.rint(img), 0, 255).astype(np.uint8))
         return Frame(plant.time, img.astype(np.float32), (u0, v0))
+
+    def _rng(self, side: str, full: bool, window: tuple[int, int, int, int], k: int) -> np.random.Generator:
+        """The sensor's generator of one capture, seeded by the run's seed, the period, the eye
+        and the pixels asked for: a capture's noise does not depend on what else was captured
+        before it (an observer's full frames for a video or a bag leave the run's draws alone)."""
+        period = int(round(self.plant.time / self.plant.FRAME_DT))
+        u0, v0, w, h = window
+        key = [self._seed, period, side == "right", full, u0 + (1 << 20), v0 + (1 << 20), w, h, k]
+        return np.random.default_rng([int(x) for x in key])
 
     def _draw(self, side: str, box, k: int, two: bool) -> np.ndarray:
         """One draw, float32 (h, w, 3); with ``two``, (h, w, 4): the draw on black and the

@@ -221,3 +221,17 @@ def test_a_plant_without_images_cannot_take_the_imaging_model():
     assert imaged(plant, IDEAL) is plant
     with pytest.raises(PlantError, match="imaging"):
         imaged(plant, REALISTIC)
+
+
+def test_an_extra_capture_leaves_the_next_captures_noise_alone():
+    from lvs.plant.imaging import ImagedPlant
+    from lvs.plant.sim import HandEyeSim
+
+    with HandEyeSim() as sim:
+        sim.reset(np.radians([0, 40, 80]))
+        a, b = ImagedPlant(sim, REALISTIC, seed=3), ImagedPlant(sim, REALISTIC, seed=3)
+        b.capture("left")  # what a video observer does
+        w1 = a.capture("left", (100, 100, 20, 20), 4).image
+        assert np.array_equal(w1, b.capture("left", (100, 100, 20, 20), 4).image)
+        sim.step_frame()
+        assert not np.array_equal(w1, a.capture("left", (100, 100, 20, 20), 4).image)  # a new period's noise
