@@ -46,7 +46,7 @@ from lvs.servo.stop import image_error_px
 from lvs.servo.task import LAMBDA, ServoTask
 from lvs.vision.stereo import StereoTracker
 
-__all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS"]
+__all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS", "parse_model", "ModelError"]
 
 #: Keys every metrics.json has.
 METRIC_KEYS = ("converged", "stop_reason", "final_error_mm", "final_image_error_px",
@@ -108,6 +108,20 @@ class EpisodeSpec:
     camera : CameraParameters, optional
         The intrinsics the vision believes (``--camera CAM.json``); default the simulated
         camera's own.
+    model_camera : CameraParameters, optional
+        The intrinsics of the model (what both laws and the gaze normalise pixels with;
+        the tracker keeps ``camera``): a model whose principal point is off
+        (:func:`parse_model`'s ``principal_px``). Default ``camera``, else the model
+        geometry's own.
+
+    Notes
+    -----
+    One framing for both laws: the controller is designed for ``model`` and runs on the plant
+    ``geometry``. C-VS's Jacobians come from the model, L-VS's R is the model's map, and both
+    normalise pixels with the model's intrinsics. ``miscalibration`` (``--miscalibrate``) is
+    C-VS's own model off that one (C-VS alone: the gaze and L-VS keep ``model``), and its
+    readout errors (an offset of the camera angle readings, frozen readings), which only C-VS
+    reads.
     """
 
     geometry: Geometry
@@ -131,6 +145,7 @@ class EpisodeSpec:
     realtime: bool = False
     learner: OnlineForwardMap | None = None
     camera: CameraParameters | None = None
+    model_camera: CameraParameters | None = None
 
     def describe(self) -> dict:
         """JSON-ready description (mm, deg) for the log and metrics."""
@@ -151,6 +166,9 @@ class EpisodeSpec:
             "model_geometry": None if self.model is None else self.model.to_cli_dict(),
             "learn": "online" if self.learner is not None else "off",
             "camera": None if self.camera is None else dataclasses.asdict(self.camera),
+            # only when set: the descriptions of today's runs stay as they were
+            **({} if self.model_camera is None else
+               {"model_camera": dataclasses.asdict(self.model_camera)}),
         }
 
 
@@ -170,6 +188,59 @@ def build_law(spec: EpisodeSpec, camera: CameraParameters):
         R = R[1:, :2]
     # a learned map holds R for the form of eq (4) it was fitted in; servo in that form
     return LinearVS(R=R, form=form, camera=camera)
+
+
+class ModelError(ValueError):
+    """A ``--model-set KEY=VALUE`` that cannot be applied."""
+
+
+def parse_model(geometry: Geometry, items: list[str]) -> tuple[Geometry | None, CameraParameters | None]:
+    """The model a controller is designed for, as edits of the true ``geometry``.
+
+    Parameters
+    ----------
+    geometry : Geometry
+        The true plant.
+    items : list of str
+        ``KEY=VALUE``: the keys of :meth:`lvs.model.geometry.Geometry.with_overrides`
+        (``focal_mm``, ``Lu_mm``, ``W_mm``, ...), and ``principal_px=DU,DV`` (or ``=D`` for
+        both): the model's principal point offset from the true one [px].
+
+    Returns
+    -------
+    (model, model_camera)
+        ``EpisodeSpec.model`` and ``EpisodeSpec.model_camera``: None where nothing was edited
+        (the controller calibrated for the plant).
+
+    Raises
+    ------
+    ModelError
+        One line naming the bad item.
+    """
+    shift, rest = None, []
+    for item in items:
+        key, _, value = item.partition("=")
+        if key.strip() != "principal_px":
+            rest.append(item)
+            continue
+        try:
+            d = [float(v) for v in value.split(",")]
+        except ValueError:
+            d = []
+        if len(d) not in (1, 2) or not all(math.isfinite(v) for v in d):
+            raise ModelError(f"--model-set {item}: expected principal_px=DU,DV [px], for "
+                             "example principal_px=20,0")
+        shift = (d[0], d[-1])
+    try:
+        model = geometry.with_overrides(rest) if rest else None
+    except ValueError as exc:
+        raise ModelError(str(exc).replace("--set", "--model-set", 1)) from None
+    cam = None
+    if shift is not None:
+        g = model or geometry
+        base = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+        cam = dataclasses.replace(base, u0=base.u0 + shift[0], v0=base.v0 + shift[1])
+    return model, cam
 
 
 @dataclass
@@ -295,7 +366,8 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
     g, design = spec.geometry, spec.model or spec.geometry
     # --camera CAM.json: what the vision (tracker, law, gaze, log) believes, instead of both
     camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
-    believed = spec.camera or CameraParameters.from_sensor(design.focal, design.sensor, design.resolution)
+    believed = spec.model_camera or spec.camera or CameraParameters.from_sensor(
+        design.focal, design.sensor, design.resolution)
     law = build_law(spec, believed)
     gaze = GazeControl(believed) if spec.gaze else GazeOff()
     if spec.neck:

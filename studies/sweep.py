@@ -69,7 +69,7 @@ from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
 from lvs.runtime.faults import parse_faults
 from lvs.runtime.readout import SUPERSAMPLE, WINDOW_FACTOR
-from lvs.servo.episode import EpisodeSpec, run_episode
+from lvs.servo.episode import EpisodeSpec, parse_model, run_episode
 from lvs.servo.gaze import CameraTurn
 from lvs.servo.laws import parse_miscalibration
 from lvs.servo.loop import LoopConfig
@@ -187,8 +187,11 @@ def episode_spec(i: int, settings: dict):
     path = settings.get("map")
     if path and path not in _MAPS:
         _MAPS[path] = load_map(path)
+    p["miscalibrate"] = p["miscalibrate"] + list(settings.get("miscalibrate") or [])
+    model, model_camera = parse_model(g, settings.get("model_set") or [])  # the controller's model
     spec = EpisodeSpec(
         geometry=g, scenario=p["scenario"], law=p["law"], map=_MAPS[path] if path else None,
+        model=model, model_camera=model_camera,
         miscalibration=parse_miscalibration(p["miscalibrate"]),
         camera_turn=CameraTurn.parse(p["camera_turn"]) if p["camera_turn"] else None,
         render=settings["render"], supersample=settings["supersample"],
@@ -221,7 +224,10 @@ def _run_one(i: int, settings: dict) -> dict:
             "resolution": "x".join(str(n) for n in spec.geometry.resolution),
             "render": spec.render, "supersample": spec.supersample,
             "max_time_s": spec.loop.max_time_s, "latency_frames": spec.loop.latency_frames})
-        m = run_episode(spec).metrics
+        ep = run_episode(spec)
+        m = ep.metrics
+        if settings.get("paths"):  # the true hand path, for comparisons between sweeps
+            np.save(Path(settings["paths"]) / f"{i}.npy", ep.log.truth_hand)
         row.update({k: m.get(k) for k in COLUMNS if k in m})
     except Exception as exc:  # one bad episode is a row, not the end of the sweep
         row.update(converged=False, stop_reason="error", error=" ".join(str(exc).split())[:300]
@@ -266,7 +272,8 @@ OPTION_OF = {"seed": "--seed", "vary": "--vary", "faults": "--faults", "max_time
              "set": "--set", "latency_frames": "--latency-frames",
              "resume_on_reappear": "--resume-on-reappear", "map": "--map", "map_sha256": "--map",
              "gain": "--gain", "law": "--law", "tol_px": "--tol-px", "resolution": "--resolution",
-             "camera_turn": "--camera-turn"}
+             "camera_turn": "--camera-turn", "model_set": "model_set", "miscalibrate": "miscalibrate",
+             "paths": "paths"}
 
 
 def _check_settings(settings: dict, vary: Sequence[str], episodes: int, workers: int | None,
@@ -304,6 +311,8 @@ def _check_settings(settings: dict, vary: Sequence[str], episodes: int, workers:
     if settings["map"]:
             load_map(settings["map"])  # raises MapError (a ValueError) naming the problem
     _faults(settings["faults"])  # fail before any work if the faults do not parse
+    parse_model(_geometry(settings), settings["model_set"] or [])
+    parse_miscalibration(settings["miscalibrate"] or [])
 
 
 def _refuse_other_settings(out: Path, old: dict, new: dict) -> None:
@@ -341,7 +350,9 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
               law: str | None = None, tol_px: float = TOL_PX, resolution: str | None = None,
               camera_turn: str | None = None, engine: str = "pool", scheduler: str | None = None,
               batch: int | None = None, executor: Executor | None = None,
-              progress: Callable[[int, int, dict], None] | None = None) -> dict:
+              progress: Callable[[int, int, dict], None] | None = None,
+              model_set: Sequence[str] = (), miscalibrate: Sequence[str] = (),
+              keep_paths: bool = False, plots: bool = True) -> dict:
     """Run (or resume) a sweep in ``out``; return :func:`summarise` of the full table.
 
     Parameters
@@ -367,6 +378,11 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
         of the caller's); see :func:`lvs.studies.runner.run_each`.
     start_method : "spawn" or "fork".
     progress : called ``(done, total, row)`` after each finished episode.
+    model_set : the model the controller is designed for, as edits of the true system
+        (:func:`lvs.servo.episode.parse_model`; default calibrated).
+    miscalibrate : ``--miscalibrate`` knobs of C-VS for every episode (after any drawn ones).
+    keep_paths : save each episode's true hand path, shape (N, 3) [m], as ``paths/<id>.npy``.
+    plots : draw :func:`lvs.studies.sweep_plots.plot_summary`'s figures.
     """
     out = Path(out)
     settings = {"seed": int(seed), "vary": sorted(set(vary)), "faults": list(faults),
@@ -375,13 +391,18 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
                 "latency_frames": int(latency_frames), "resume_on_reappear": bool(resume_on_reappear),
                 "map": os.fspath(map_path) if map_path else None, "map_sha256": None,
                 "gain": float(gain), "law": law or "lvs", "tol_px": float(tol_px),
-                "resolution": resolution, "camera_turn": camera_turn}
+                "resolution": resolution, "camera_turn": camera_turn,
+                # None when unused: a sweep on disk from before these keys still resumes
+                "model_set": list(model_set) or None, "miscalibrate": list(miscalibrate) or None,
+                "paths": os.fspath(Path(out) / "paths") if keep_paths else None}
     _check_settings(settings, vary, episodes, workers, batch)
     if executor is None:
         check_engine(engine, scheduler)
     if settings["map"]:
         settings["map_sha256"] = hashlib.sha256(Path(settings["map"]).read_bytes()).hexdigest()
     out.mkdir(parents=True, exist_ok=True)
+    if keep_paths:
+        (out / "paths").mkdir(exist_ok=True)
     cfg = out / "sweep.json"
     if cfg.exists():
         _refuse_other_settings(out, json.loads(cfg.read_text()).get("settings", {}), settings)
@@ -424,7 +445,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     summary = summarise(rows)
     summary.update(wall_time_s=round(wall, 3), episodes_run=len(todo), workers=workers, batch=b)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    plot_summary(rows, out)
+    if plots:
+        plot_summary(rows, out)
     return summary
 
 

@@ -7,6 +7,7 @@ supersampled marker windows. Everything the law sees comes from the rendered ima
 Examples:
   lvs servo
   lvs servo --scenario paper-2 --law cvs --miscalibrate baseline_pct=10 --out out/cvs
+  lvs servo --scenario region --model-set focal_mm=4.2 --model-set principal_px=20,0
   lvs servo --start -250,0,350 --target 0,40,420 --camera-turn 5,1 --json
   lvs servo --faults occluder:start=1 --out out/occluded --video out/occluded/run.mp4
   lvs servo --scenario region --learn online --map out/start.json --out out/learned
@@ -81,6 +82,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="timeout [s] of simulated time (default 20)")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter of the true system, e.g. baseline_mm=65")
+    v.add_argument("--model-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="the model the controller is designed for, as edits of the true system "
+                        "(both laws and the gaze; default calibrated): the --set keys, e.g. "
+                        "focal_mm=4.2, and principal_px=DU,DV (repeatable)")
     v.add_argument("--renderer", choices=["compiled", "tiny", "egl"], default=DEFAULT_RENDERER,
                    help="compiled: windows by the numba rasteriser, full frames by TinyRenderer; "
                         "tiny: TinyRenderer for both; egl: PyBullet's EGL plugin "
@@ -139,10 +144,11 @@ def spec_from_args(args):
         from lvs.calibration.online import OnlineForwardMap
         m = m or model_map(g, form=args.form, dims="planar" if sc.planar else "3d")
         learner = OnlineForwardMap(m.R, m.region, m.dims)
-    from lvs.servo.episode import EpisodeSpec  # import cost: see lvs.commands
+    from lvs.servo.episode import EpisodeSpec, parse_model  # import cost: see lvs.commands
 
+    model, model_camera = parse_model(g, args.model_set)
     return EpisodeSpec(
-        geometry=g, scenario=sc, law=args.law, form=args.form, map=m,
+        geometry=g, model=model, model_camera=model_camera, scenario=sc, law=args.law, form=args.form, map=m,
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         neck=args.neck == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
