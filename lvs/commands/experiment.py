@@ -9,7 +9,16 @@
           The simulated basin's 1,088 loop runs take most of the time; --quick (coarser
           grids, fewer episodes) a fraction of it (docs/performance.md).
 
+  robustness
+          where each law breaks: success of L-VS and C-VS against the size of each
+          calibration error of the model (focal length, links, baseline, head, principal
+          point, together; the angle readings C-VS reads), 20 seeded start/target pairs a
+          point, image loop and kinematic plant; DIR/report.md (claims 6.2 and 6.3 from the
+          break points), robustness.csv (counts per point), robustness_success.png; resumable.
+          lvs experiment paper runs it too (--quick: two magnitudes an error, 6 pairs).
+
 Examples:
+  lvs experiment robustness --quick --out /tmp/robustness
   lvs experiment paper --out out/paper
   lvs experiment paper --quick --out /tmp/paper-quick
   lvs experiment paper --quick --engine dask --out /tmp/paper-dask
@@ -25,9 +34,11 @@ HELP = "run the paper's experiments end to end and write report.md with figures 
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("what", choices=["paper"], help="which experiment set (the paper's)")
-    p.add_argument("--out", metavar="DIR", default="out/paper",
-                   help="where report.md, figures and results go (default out/paper)")
+    p.add_argument("what", choices=["paper", "robustness"],
+                   help="the paper's experiments, or the robustness curves alone")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="where report.md, figures and results go (default out/paper or "
+                        "out/robustness)")
     p.add_argument("--quick", action="store_true",
                    help="coarser grids, fewer knobs and turning runs (about 40 %% of the time)")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="K",
@@ -40,10 +51,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    from lvs.studies.experiments import PaperPlan, run_paper  # import cost: see lvs.commands
-
     if not 1 <= args.workers <= 64:
         raise ValueError(f"--workers {args.workers}: use 1 to 64 processes")
+    args.out = args.out or f"out/{args.what}"
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise ValueError(f"--out {args.out}: is a file; give a directory")
+    if args.what == "robustness":
+        return _robustness(args)
+    from lvs.studies.experiments import PaperPlan, run_paper  # import cost: see lvs.commands
+
     plan = PaperPlan.quick() if args.quick else PaperPlan.full()
     report = run_paper(args.out, plan, workers=args.workers, engine=args.engine,
                        scheduler=args.scheduler, progress_stream=None if args.no_progress else sys.stderr)
@@ -51,4 +67,25 @@ def run(args) -> int:
     for i, r in enumerate(report.results, 1):
         for j, c in enumerate(r.claims, 1):
             print(f"  {i}.{j} {r.key:12s} {c.verdict}")
+    return 0
+
+
+def _robustness(args) -> int:
+    from lvs.studies.experiments.robustness import robustness_claims, write_report  # import cost
+    from lvs.studies.robustness import RobustnessPlan, run_robustness  # import cost: see lvs.commands
+    from lvs.studies.runner import check_engine  # import cost: see lvs.commands
+
+    check_engine(args.engine, args.scheduler)
+    plan = RobustnessPlan.quick() if args.quick else RobustnessPlan.full()
+
+    def tick(what: str) -> None:
+        if not args.no_progress:
+            sys.stderr.write(f"  {what}\n")
+    res = run_robustness(args.out, plan, workers=args.workers, engine=args.engine,
+                         scheduler=args.scheduler, progress=tick)
+    path = write_report(res, args.out)
+    c62, c63, _ = robustness_claims(res)
+    print(f"wrote {path}, robustness.csv and robustness_success.png ({len(res.points)} points, "
+          f"{res.wall_time_s:.0f} s)")
+    print(f"  6.2 trajectories  {c62.verdict}\n  6.3 convergence   {c63.verdict}")
     return 0

@@ -33,8 +33,11 @@ from lvs.studies.experiments.plan import (
     run_one,
 )
 from lvs.studies.experiments.report import ExperimentResult, Table, fmt
+from lvs.studies.experiments.robustness import robustness_claims, robustness_result
 from lvs.studies.experiments.trajectory import _kinematic_run, plot_trajectories, trajectory_result
 from lvs.studies.neck import neck_study
+from lvs.studies.robustness import RobustnessPlan, run_robustness
+from lvs.studies.robustness_plots import FIGURE
 from lvs.studies.runner import open_executor, run_each
 from lvs.studies.stability import attraction_analysis, parse_movable
 
@@ -153,7 +156,7 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
     out.mkdir(parents=True, exist_ok=True)
     runs = plan_runs(plan, g)
     traj_runs = [Run(s, law) for s in plan.scenarios for law in plan.laws]
-    bar = Progress(len(runs) + 3 + len(traj_runs), progress_stream)
+    bar = Progress(len(runs) + 3 + len(traj_runs) + bool(plan.robustness), progress_stream)
     timings: dict[str, float] = {}
     traces: dict[Run, Trace] = {}
 
@@ -188,7 +191,15 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
         for r, tr in episodes:
             traces[r] = tr
             bar.tick(r.name)
-    t_episodes = time.perf_counter() - te
+        t_episodes = time.perf_counter() - te
+        rob = None
+        if plan.robustness:  # the curves on the same pool, resumable in out/robustness
+            t = time.perf_counter()
+            rplan = RobustnessPlan.quick() if plan.robustness == "quick" else RobustnessPlan.full()
+            rob = run_robustness(out / "robustness", rplan, workers=workers, engine=engine,
+                                 executor=pool)
+            timings["robustness curves"] = time.perf_counter() - t
+            bar.tick("robustness curves")
     t = time.perf_counter()
     fig12 = plot_trajectories(traces, plan, g, out)
     fig_cal = plot_calibration(traces, plan, g, out)
@@ -205,6 +216,13 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
                trajectory_result(traces, plan, g, kin, fig12),
                calibration_result(traces, plan, g, fig_cal) if plan.cvs_knobs or plan.plants else None,
                camera_turn_result(traces, plan, fig13) if plan.turn_scenarios else None]
+    if rob is not None:
+        c62, c63, numbers = robustness_claims(rob)
+        cal = next((r for r in results if r is not None and r.key == "calibration"), None)
+        if cal is not None:  # 6.2 and 6.3 judged from the curves; the knob runs stay in its table
+            cal.claims[1:3] = [c62, c63]
+            cal.numbers["robustness"] = numbers
+        results.append(robustness_result(rob, [f"robustness/{FIGURE}"]))
     results = [r for r in results if r is not None]
     report = PaperReport(plan, results, traces, 0.0, {k: round(v, 3) for k, v in timings.items()},
                          workers)

@@ -63,6 +63,10 @@ class PaperPlan:
         Episode timeouts [s] of simulated time.
     turn_amp_deg, turn_freq_hz : float
         The turning disturbance.
+    robustness : {"full", "quick"} or None
+        The robustness curves (:class:`lvs.studies.robustness.RobustnessPlan` of that name),
+        from which claims 6.2 and 6.3 are judged; None (the default of a plan made by hand):
+        not run, the claims judged from the knob runs.
     """
 
     name: str
@@ -85,6 +89,7 @@ class PaperPlan:
     turn_max_time_s: float = 20.0
     turn_amp_deg: float = 5.0
     turn_freq_hz: float = 1.0
+    robustness: str | None = None
 
     MODERATE_KNOBS = ("camera_position_mm=20", "baseline_pct=10", "focal_pct=10",
                       "camera_angle_deg=3", "link_pct=10", "camera_angles=frozen")
@@ -94,7 +99,7 @@ class PaperPlan:
     @classmethod
     def full(cls) -> PaperPlan:
         """Everything: 4 scenarios, 11 knobs, 6 true plants, all turning variants, gaze off too."""
-        return cls(name="full", study_step_deg=1.0,
+        return cls(name="full", study_step_deg=1.0, robustness="full",
                    cvs_knobs=cls.MODERATE_KNOBS + cls.LARGE_KNOBS, plants=PLANT_OVERRIDES,
                    gaze_off_scenarios=("region", "region-back", "paper-1", "paper-2"))
 
@@ -107,7 +112,8 @@ class PaperPlan:
         return cls(name="quick", fit_step_deg=1.0, study_step_deg=4.0, attraction_step_deg=1.0,
                    basin_step_deg=10.0, image_basin_step_deg=None, knob_scenarios=("region",),
                    cvs_knobs=knobs, plants=PLANT_OVERRIDES, turn_scenarios=("region",),
-                   turn_forms=("lvs-atan",), turn_cvs=("frozen",), turn_max_time_s=12.0)
+                   turn_forms=("lvs-atan",), turn_cvs=("frozen",), turn_max_time_s=12.0,
+                   robustness="quick")
 
 
 @dataclass(frozen=True)
