@@ -370,7 +370,7 @@ def run_robustness(out: str | Path, plan: RobustnessPlan | None = None, workers:
     t = time.perf_counter()
     result = RobustnessResult(plan, points, 0.0, timings)
     from lvs.studies.robustness_plots import plot_robustness
-    plot_robustness(result, out)
+    plot_robustness(result, out, {k: e.label for k, e in ERRORS.items()})
     timings["figures"] = round(time.perf_counter() - t, 3)
     result.wall_time_s = round(time.perf_counter() - t0, 3)
     result.write(out)

@@ -21,11 +21,11 @@ _COLOUR = {"lvs": "tab:blue", "cvs": "tab:red"}
 _NAME = {"lvs": "L-VS", "cvs": "C-VS"}
 
 
-def plot_robustness(result, out: str | Path) -> list[Path]:
+def plot_robustness(result, out: str | Path, labels: dict[str, str] | None = None) -> list[Path]:
     """``robustness_success.png`` (and .pdf): success rate [%] against magnitude, one panel per
-    error of the plan; return the paths."""
-    from lvs.studies.robustness import ERRORS
-
+    error of the plan (``labels``: error -> axis label, default the error's name); return the
+    paths."""
+    labels = labels or {}
     out = Path(out)
     errors = list(result.plan.errors)
     plants = [p for p in ("image", "kinematic") if any(q.plant == p for q in result.points)]
@@ -42,15 +42,17 @@ def plot_robustness(result, out: str | Path) -> list[Path]:
                     c = result.curve(plant, e, law)
                     if not c:
                         continue
+                    image = plant == "image"  # L-VS wide under C-VS: both show where they agree
                     ax.plot([p.magnitude for p in c], [100 * p.success_rate for p in c],
-                            color=_COLOUR[law], ls="-" if plant == "image" else "--",
-                            marker="o" if plant == "image" else "x", ms=3.5,
-                            lw=1.4 if plant == "image" else 1.0,
-                            label=f"{_NAME[law]}, {'image loop' if plant == 'image' else 'kinematic'}")
+                            color=_COLOUR[law], ls="-" if image else "--", marker="o" if image else "x",
+                            ms=(5 if law == "lvs" else 3) if image else 4,
+                            lw=(3.2 if law == "lvs" else 1.3) if image else 1.0,
+                            alpha=0.55 if law == "lvs" and image else 1.0, zorder=3 if law == "cvs" else 2,
+                            label=f"{_NAME[law]}, {'image loop' if image else 'kinematic'}")
             ax.axhline(50, color="0.5", lw=0.6, ls=":")
             n = sorted({p.episodes for p in result.points if p.error == e})
-            ax.set_title(ERRORS[e].key + f" (n = {'/'.join(str(k) for k in n)})")
-            ax.set_xlabel(ERRORS[e].label, fontsize="small")
+            ax.set_title(e + f" (n = {'/'.join(str(k) for k in n)})")
+            ax.set_xlabel(labels.get(e, e), fontsize="small")
             ax.set_ylim(-5, 105)
             ax.grid(alpha=0.3)
         for ax in axes[:, 0]:

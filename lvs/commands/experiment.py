@@ -40,7 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="where report.md, figures and results go (default out/paper or "
                         "out/robustness)")
     p.add_argument("--quick", action="store_true",
-                   help="coarser grids, fewer knobs and turning runs (about 40 %% of the time)")
+                   help="coarser grids, fewer knobs and turning runs; the robustness curves at two "
+                        "magnitudes an error, 6 pairs a point")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="K",
                    help="processes for the PyBullet episodes (default 2; 1 = none)")
     p.add_argument("--engine", choices=["pool", "dask"], default="pool",
