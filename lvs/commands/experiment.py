@@ -6,8 +6,9 @@
           13-15) in the PyBullet loop. Writes DIR/report.md (each claim of the paper, our
           number beside it, a verdict HELD / PARTLY / DID NOT HOLD and the likely reason),
           the figures, results.json and episodes/*.json. A progress bar on stderr.
-          The simulated basin's 1,088 loop runs take most of the time; --quick (coarser
-          grids, fewer episodes) a fraction of it (docs/performance.md).
+          The robustness curves below (about 2,500 episodes, resumable in DIR/robustness)
+          take most of the time; --quick (coarser grids, fewer episodes, the quick curves)
+          a fraction of it.
 
   robustness
           where each law breaks: success of L-VS and C-VS against the size of each
