@@ -118,3 +118,23 @@ def test_experiment_robustness_refuses_a_file_as_out(tmp_path):
     r = subprocess.run([sys.executable, "-m", "lvs.cli", "servo", "--model-set", "principal_px=x"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "--model-set principal_px=x" in r.stderr
+
+
+def test_image_loop_points_lvs_unmoved_by_the_angle_readings_and_resumed(tmp_path):
+    from lvs.studies.robustness import run_robustness
+
+    plan = RobustnessPlan(name="quick", errors=("angle",), episodes=2, kinematic=False)
+    res = run_robustness(tmp_path, plan, workers=1)
+    rows = (tmp_path / "robustness.csv").read_text().splitlines()
+    assert rows[0].startswith("plant,error,magnitude") and len(rows) == 1 + 6
+    assert all(r.split(",")[5] == "2" for r in rows[1:])          # episodes per point
+    ref, off = tmp_path / "image/reference/lvs/paths", tmp_path / "image/angle/-30/lvs/paths"
+    for i in range(2):  # L-VS reads no angle: its image-loop path is the calibrated one, bit for bit
+        assert np.array_equal(np.load(ref / f"{i}.npy"), np.load(off / f"{i}.npy"))
+    lvs = res.curve("image", "angle", "lvs")
+    assert [p.path_distance_mm_median for p in lvs] == [0.0, 0.0, 0.0]
+    cvs = {p.magnitude: p for p in res.curve("image", "angle", "cvs")}
+    assert cvs[0.0].successes == 2 and cvs[-30.0].path_distance_mm_median > 5.0
+    table = (tmp_path / "image/angle/-30/cvs/episodes.csv").read_text()
+    run_robustness(tmp_path, plan, workers=1)                    # resumed: nothing run again
+    assert (tmp_path / "image/angle/-30/cvs/episodes.csv").read_text() == table
