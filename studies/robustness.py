@@ -31,6 +31,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -341,7 +342,7 @@ def run_robustness(out: str | Path, plan: RobustnessPlan | None = None, workers:
     points: list[Point] = []
     folders = {law: out / "image" / "reference" / law for law in LAWS}  # calibrated, first
     folders |= {(e, m, law): _point_folder(out, ERRORS[e], m, law) for e, m, law in todo}
-    with (open_executor(engine, workers, scheduler) if executor is None else _given(executor)) as ex:
+    with (open_executor(engine, workers, scheduler) if executor is None else nullcontext(executor)) as ex:
         t = time.perf_counter()
         done: set[Path] = set()
         for key, folder in folders.items():
@@ -375,19 +376,6 @@ def run_robustness(out: str | Path, plan: RobustnessPlan | None = None, workers:
     result.wall_time_s = round(time.perf_counter() - t0, 3)
     result.write(out)
     return result
-
-
-class _given:
-    """A caller's executor in a ``with`` block (not closed here)."""
-
-    def __init__(self, ex) -> None:
-        self.ex = ex
-
-    def __enter__(self):
-        return self.ex
-
-    def __exit__(self, *exc) -> None:
-        return None
 
 
 def _kinematic_points(out: Path, plan: RobustnessPlan, folders: dict, todo: list, ex,
