@@ -33,7 +33,8 @@ What varies (``vary``; the rest stays at the ``lvs servo`` defaults):
 ``camera_turn``
     In-phase pan disturbance, amplitude U(0, 5) deg, frequency U(0.2, 1) Hz.
 ``noise``
-    Gaussian feature noise, sigma U(0, 0.5) px.
+    Gaussian feature noise, sigma U(0, NOISE_MAX_PX) px (1 px: a real camera's centres under
+    poor light).
 
 Faults: ``faults`` is a list of spec strings handed, in each worker and for each
 episode, to ``lvs.runtime.faults.parse_faults(list[str]) -> list``.
@@ -69,7 +70,7 @@ from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
 from lvs.runtime.faults import parse_faults
 from lvs.runtime.readout import SUPERSAMPLE, WINDOW_FACTOR
-from lvs.servo.episode import EpisodeSpec, run_episode
+from lvs.servo.episode import EpisodeSpec, parse_model, run_episode
 from lvs.servo.gaze import CameraTurn
 from lvs.servo.laws import parse_miscalibration
 from lvs.servo.loop import LoopConfig
@@ -81,6 +82,9 @@ from lvs.studies.sweep_plots import column_floats, plot_summary
 
 __all__ = ["VARY", "COLUMNS", "TIMING_COLUMNS", "OPTION_OF", "SweepError", "episode_params",
            "episode_spec", "batch_size", "run_sweep", "load_table", "summarise"]
+
+#: Largest feature noise sigma ``--vary noise`` draws [px].
+NOISE_MAX_PX = 1.0
 
 VARY = ("pair", "law", "miscalibration", "camera_turn", "noise")
 
@@ -144,7 +148,7 @@ def episode_params(i: int, seed: int, vary: Sequence[str], geometry=None, law: s
     if "camera_turn" in vary:
         p["camera_turn"] = f"{rng.uniform(0, 5):.4f},{rng.uniform(0.2, 1.0):.4f}"
     if "noise" in vary:
-        p["noise_px"] = round(float(rng.uniform(0, 0.5)), 4)
+        p["noise_px"] = round(float(rng.uniform(0, NOISE_MAX_PX)), 4)
     return p
 
 
@@ -187,8 +191,11 @@ def episode_spec(i: int, settings: dict):
     path = settings.get("map")
     if path and path not in _MAPS:
         _MAPS[path] = load_map(path)
+    p["miscalibrate"] = p["miscalibrate"] + list(settings.get("miscalibrate") or [])
+    model, model_camera = parse_model(g, settings.get("model_set") or [])  # the controller's model
     spec = EpisodeSpec(
         geometry=g, scenario=p["scenario"], law=p["law"], map=_MAPS[path] if path else None,
+        model=model, model_camera=model_camera,
         miscalibration=parse_miscalibration(p["miscalibrate"]),
         camera_turn=CameraTurn.parse(p["camera_turn"]) if p["camera_turn"] else None,
         render=settings["render"], supersample=settings["supersample"],
@@ -226,7 +233,10 @@ def _run_one(i: int, settings: dict) -> dict:
     try:
         spec, p = episode_spec(i, settings)
         row.update(_row_head(spec, p, settings))
-        m = run_episode(spec).metrics
+        ep = run_episode(spec)
+        m = ep.metrics
+        if settings.get("paths"):  # the true hand path, for comparisons between sweeps
+            np.save(Path(settings["paths"]) / f"{i}.npy", ep.log.truth_hand)
         row.update({k: m.get(k) for k in COLUMNS if k in m})
     except Exception as exc:  # one bad episode is a row, not the end of the sweep
         row.update(converged=False, stop_reason="error", error=" ".join(str(exc).split())[:300]
@@ -289,7 +299,8 @@ OPTION_OF = {"seed": "--seed", "vary": "--vary", "faults": "--faults", "max_time
              "set": "--set", "latency_frames": "--latency-frames",
              "resume_on_reappear": "--resume-on-reappear", "map": "--map", "map_sha256": "--map",
              "gain": "--gain", "law": "--law", "tol_px": "--tol-px", "resolution": "--resolution",
-             "camera_turn": "--camera-turn"}
+             "camera_turn": "--camera-turn", "model_set": "model_set", "miscalibrate": "miscalibrate",
+             "paths": "paths"}
 
 
 def _check_settings(settings: dict, vary: Sequence[str], episodes: int, workers: int | None,
@@ -327,6 +338,8 @@ def _check_settings(settings: dict, vary: Sequence[str], episodes: int, workers:
     if settings["map"]:
             load_map(settings["map"])  # raises MapError (a ValueError) naming the problem
     _faults(settings["faults"])  # fail before any work if the faults do not parse
+    parse_model(_geometry(settings), settings["model_set"] or [])
+    parse_miscalibration(settings["miscalibrate"] or [])
 
 
 def _refuse_other_settings(out: Path, old: dict, new: dict) -> None:
@@ -371,7 +384,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
               camera_turn: str | None = None, engine: str = "pool", scheduler: str | None = None,
               batch: int | None = None, executor: Executor | None = None,
               progress: Callable[[int, int, dict], None] | None = None, plant: str = "sim",
-              batch_loop: bool = True) -> dict:
+              batch_loop: bool = True, model_set: Sequence[str] = (), miscalibrate: Sequence[str] = (),
+              keep_paths: bool = False, plots: bool = True) -> dict:
     """Run (or resume) a sweep in ``out``; return :func:`summarise` of the full table.
 
     Parameters
@@ -400,6 +414,11 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     plant : "sim" (PyBullet, images) or "kinematic" (:mod:`lvs.studies.sweep_kinematic`: a
         task's episodes as batches of the loop; ``batch_loop`` False runs them one by one, the
         same rows).
+    model_set : the model the controller is designed for, as edits of the true system
+        (:func:`lvs.servo.episode.parse_model`; default calibrated).
+    miscalibrate : ``--miscalibrate`` knobs of C-VS for every episode (after any drawn ones).
+    keep_paths : save each episode's true hand path, shape (N, 3) [m], as ``paths/<id>.npy``.
+    plots : draw :func:`lvs.studies.sweep_plots.plot_summary`'s figures.
     """
     out = Path(out)
     settings = {"seed": int(seed), "vary": sorted(set(vary)), "faults": list(faults),
@@ -408,7 +427,10 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
                 "latency_frames": int(latency_frames), "resume_on_reappear": bool(resume_on_reappear),
                 "map": os.fspath(map_path) if map_path else None, "map_sha256": None,
                 "gain": float(gain), "law": law or "lvs", "tol_px": float(tol_px),
-                "resolution": resolution, "camera_turn": camera_turn}
+                "resolution": resolution, "camera_turn": camera_turn,
+                # None when unused: a sweep on disk from before these keys still resumes
+                "model_set": list(model_set) or None, "miscalibrate": list(miscalibrate) or None,
+                "paths": os.fspath(Path(out) / "paths") if keep_paths else None}
     if plant != "sim":
         if plant != "kinematic":
             raise SweepError(f"--plant {plant}: choose sim or kinematic")
@@ -422,6 +444,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     if settings["map"]:
         settings["map_sha256"] = hashlib.sha256(Path(settings["map"]).read_bytes()).hexdigest()
     out.mkdir(parents=True, exist_ok=True)
+    if keep_paths:
+        (out / "paths").mkdir(exist_ok=True)
     cfg = out / "sweep.json"
     if cfg.exists():
         _refuse_other_settings(out, json.loads(cfg.read_text()).get("settings", {}), settings)
@@ -466,7 +490,8 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     summary = summarise(rows)
     summary.update(wall_time_s=round(wall, 3), episodes_run=len(todo), workers=workers, batch=b)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    plot_summary(rows, out)
+    if plots:
+        plot_summary(rows, out)
     return summary
 
 
