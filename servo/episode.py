@@ -27,10 +27,12 @@ from lvs.calibration.maps import CalibrationMap
 from lvs.calibration.online import OnlineForwardMap
 from lvs.model.camera import CameraParameters
 from lvs.model.geometry import Geometry
+from lvs.model.imaging import Imaging
 from lvs.model.kinematics import forward
 from lvs.model.markers import DEFAULT_MARKERS, Markers
 from lvs.plant import DEFAULT_RENDERER
 from lvs.plant.factory import PlantSpec
+from lvs.plant.imaging import imaged
 from lvs.plant.interface import HandEyePlant, capabilities_of
 from lvs.plant.kinematic import head_start
 from lvs.plant.pacing import Paced
@@ -54,7 +56,8 @@ from lvs.servo.scenarios import Scenario
 from lvs.servo.stop import image_error_px
 from lvs.servo.task import LAMBDA, ServoTask
 
-__all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS", "EpisodeError", "check_plant"]
+__all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS", "parse_model", "ModelError",
+           "EpisodeError", "check_plant"]
 
 
 class EpisodeError(ValueError):
@@ -126,6 +129,26 @@ class EpisodeSpec:
     plant : lvs.plant.factory.PlantSpec, optional
         Which plant :func:`run_episode` builds when it is given none (``--plant``); default
         the PyBullet simulator.
+    imaging : lvs.model.imaging.Imaging, optional
+        The imaging model of every capture (:mod:`lvs.plant.imaging`; ``--imaging``, ``--set``);
+        default None, the ideal camera (no wrapper).
+    background : str, optional
+        A backdrop at infinity behind the scene: an image file, or ``"texture"``
+        (:func:`lvs.vision.synthetic.backdrop`).
+    model_camera : CameraParameters, optional
+        The intrinsics of the model (what both laws and the gaze normalise pixels with;
+        the tracker keeps ``camera``): a model whose principal point is off
+        (:func:`parse_model`'s ``principal_px``). Default ``camera``, else the model
+        geometry's own.
+
+    Notes
+    -----
+    One framing for both laws: the controller is designed for ``model`` and runs on the plant
+    ``geometry``. C-VS's Jacobians come from the model, L-VS's R is the model's map, and both
+    normalise pixels with the model's intrinsics. ``miscalibration`` (``--miscalibrate``) is
+    C-VS's own model off that one (C-VS alone: the gaze and L-VS keep ``model``), and its
+    readout errors (an offset of the camera angle readings, frozen readings), which only C-VS
+    reads.
     """
 
     geometry: Geometry
@@ -151,6 +174,9 @@ class EpisodeSpec:
     camera: CameraParameters | None = None
     markers: Markers | None = None
     plant: PlantSpec | None = None
+    imaging: Imaging | None = None
+    background: str | None = None
+    model_camera: CameraParameters | None = None
 
     def describe(self) -> dict:
         """JSON-ready description (mm, deg) for the log and metrics."""
@@ -179,7 +205,24 @@ class EpisodeSpec:
             "model_geometry": None if self.model is None else self.model.to_cli_dict(),
             "learn": "online" if self.learner is not None else "off",
             "camera": None if self.camera is None else dataclasses.asdict(self.camera),
+            # only when set: the descriptions of today's runs stay as they were
+            **({} if self.model_camera is None else
+               {"model_camera": dataclasses.asdict(self.model_camera)}),
+            **_imaging_key(self),
         }
+
+
+def _imaging_key(spec: EpisodeSpec) -> dict:
+    """``{"imaging": ...}`` when the cameras are not ideal (the model's parameters, the
+    backdrop, and whether the believed camera knows the lens's ``kud``); else nothing."""
+    if (spec.imaging is None or spec.imaging.is_ideal) and spec.background is None:
+        return {}
+    im = spec.imaging or Imaging()
+    cam = spec.camera
+    return {"imaging": {**im.describe(), "background": spec.background,
+                        "camera_kud": 0.0 if cam is None else cam.kud,
+                        "camera_kdu": 0.0 if cam is None else cam.kdu,
+                        "camera_knows_kud": bool(im.kud) and cam is not None and cam.kud == im.kud}}
 
 
 def build_law(spec: EpisodeSpec, camera: CameraParameters):
@@ -198,6 +241,59 @@ def build_law(spec: EpisodeSpec, camera: CameraParameters):
         R = R[1:, :2]
     # a learned map holds R for the form of eq (4) it was fitted in; servo in that form
     return LinearVS(R=R, form=form, camera=camera)
+
+
+class ModelError(ValueError):
+    """A ``--model-set KEY=VALUE`` that cannot be applied."""
+
+
+def parse_model(geometry: Geometry, items: list[str]) -> tuple[Geometry | None, CameraParameters | None]:
+    """The model a controller is designed for, as edits of the true ``geometry``.
+
+    Parameters
+    ----------
+    geometry : Geometry
+        The true plant.
+    items : list of str
+        ``KEY=VALUE``: the keys of :meth:`lvs.model.geometry.Geometry.with_overrides`
+        (``focal_mm``, ``Lu_mm``, ``W_mm``, ...), and ``principal_px=DU,DV`` (or ``=D`` for
+        both): the model's principal point offset from the true one [px].
+
+    Returns
+    -------
+    (model, model_camera)
+        ``EpisodeSpec.model`` and ``EpisodeSpec.model_camera``: None where nothing was edited
+        (the controller calibrated for the plant).
+
+    Raises
+    ------
+    ModelError
+        One line naming the bad item.
+    """
+    shift, rest = None, []
+    for item in items:
+        key, _, value = item.partition("=")
+        if key.strip() != "principal_px":
+            rest.append(item)
+            continue
+        try:
+            d = [float(v) for v in value.split(",")]
+        except ValueError:
+            d = []
+        if len(d) not in (1, 2) or not all(math.isfinite(v) for v in d):
+            raise ModelError(f"--model-set {item}: expected principal_px=DU,DV [px], for "
+                             "example principal_px=20,0")
+        shift = (d[0], d[-1])
+    try:
+        model = geometry.with_overrides(rest) if rest else None
+    except ValueError as exc:
+        raise ModelError(str(exc).replace("--set", "--model-set", 1)) from None
+    cam = None
+    if shift is not None:
+        g = model or geometry
+        base = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+        cam = dataclasses.replace(base, u0=base.u0 + shift[0], v0=base.v0 + shift[1])
+    return model, cam
 
 
 @dataclass
@@ -367,7 +463,8 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
     g, design = spec.geometry, spec.model or spec.geometry
     # --camera CAM.json: what the vision (tracker, law, gaze, log) believes, instead of both
     camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
-    believed = spec.camera or CameraParameters.from_sensor(design.focal, design.sensor, design.resolution)
+    believed = spec.model_camera or spec.camera or CameraParameters.from_sensor(
+        design.focal, design.sensor, design.resolution)
     law = build_law(spec, believed)
     gaze = GazeControl(believed) if spec.gaze else GazeOff()
     if spec.neck:
@@ -391,6 +488,10 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                     if hasattr(plant, "close"):
                         stack.callback(plant.close)
             markers = check_plant(spec, plant)
+            if spec.imaging is not None or spec.background is not None:
+                from lvs.vision.synthetic import backdrop
+                plant = imaged(plant, spec.imaging, spec.loop.seed,
+                               None if spec.background is None else backdrop(spec.background, spec.loop.seed))
             paced = Paced(plant) if spec.realtime else None
             plant = paced or plant
             task = ServoTask(law, lambda_=spec.lambda_, vmax=spec.vmax, joint_lower=g.joint_lower,

@@ -7,6 +7,7 @@ supersampled marker windows. Everything the law sees comes from the rendered ima
 Examples:
   lvs servo
   lvs servo --scenario paper-2 --law cvs --miscalibrate baseline_pct=10 --out out/cvs
+  lvs servo --scenario region --model-set focal_mm=4.2 --model-set principal_px=20,0
   lvs servo --start -250,0,350 --target 0,40,420 --camera-turn 5,1 --json
   lvs servo --faults occluder:start=1 --out out/occluded --video out/occluded/run.mp4
   lvs servo --scenario region --learn online --map out/start.json --out out/learned
@@ -88,7 +89,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v.add_argument("--max-time", type=float, default=20.0, metavar="S",
                    help="timeout [s] of simulated time (default 20)")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a geometry parameter of the true system, e.g. baseline_mm=65")
+                   help="override a geometry parameter of the true system, e.g. baseline_mm=65, "
+                        "or of the imaging model: exposure_ms, light, read_noise_e, full_well_e, "
+                        "gain_dn_per_e, bits, kud, vignetting, blur_samples, noise (0/1), qe, dark_e")
+    v.add_argument("--imaging", choices=["ideal", "realistic"], default="ideal",
+                   help="the cameras: ideal (rendered colours) or realistic (a typical 1/3-inch "
+                        "CMOS at 30 fps: noise, exposure blur, distortion, vignetting; "
+                        "lvs.model.imaging; default ideal)")
+    v.add_argument("--background", metavar="IMAGE",
+                   help="a backdrop at infinity behind the scene: an image file, or 'texture'")
+    v.add_argument("--model-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="the model the controller is designed for, as edits of the true system "
+                        "(both laws and the gaze; default calibrated): the --set keys, e.g. "
+                        "focal_mm=4.2, and principal_px=DU,DV (repeatable)")
     v.add_argument("--renderer", choices=["compiled", "tiny", "egl"], default=DEFAULT_RENDERER,
                    help="compiled: windows by the numba rasteriser, full frames by TinyRenderer; "
                         "tiny: TinyRenderer for both; egl: PyBullet's EGL plugin "
@@ -123,7 +136,17 @@ def spec_from_args(args):
         except ValueError:
             raise ValueError(f"--resolution {args.resolution}: expected WxH, 16 to 4096 pixels a side, "
                              "for example 640x480") from None
-    overrides = list(args.set) + ([f"resolution={args.resolution}"] if args.resolution else [])
+    from lvs.model.imaging import IMAGING_KEYS, PRESETS
+    imaging_sets = [x for x in args.set if x.partition("=")[0] in IMAGING_KEYS]
+    imaging = PRESETS[args.imaging].with_overrides(imaging_sets)
+    if args.background and args.background != "texture":
+        from lvs.vision.synthetic import backdrop  # import cost: see lvs.commands
+        try:
+            backdrop(args.background)
+        except OSError as exc:
+            raise ValueError(f"--background {exc}; give an image file or 'texture'") from None
+    overrides = [x for x in args.set if x not in imaging_sets] + (
+        [f"resolution={args.resolution}"] if args.resolution else [])
     g = Geometry().with_overrides(overrides)
     sc = scenario_from_args(g, args.scenario, args.start, args.target, args.start_joints,
                             args.target_joints)
@@ -151,16 +174,18 @@ def spec_from_args(args):
         from lvs.calibration.online import OnlineForwardMap
         m = m or model_map(g, form=args.form, dims="planar" if sc.planar else "3d")
         learner = OnlineForwardMap(m.R, m.region, m.dims)
-    from lvs.servo.episode import EpisodeSpec  # import cost: see lvs.commands
+    from lvs.servo.episode import EpisodeSpec, parse_model  # import cost: see lvs.commands
 
+    model, model_camera = parse_model(g, args.model_set)
     return EpisodeSpec(
-        geometry=g, scenario=sc, law=args.law, form=args.form, map=m,
+        geometry=g, model=model, model_camera=model_camera, scenario=sc, law=args.law, form=args.form, map=m,
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         neck=args.neck == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
         render=args.render, supersample=args.supersample, lambda_=args.lambda_, renderer=args.renderer,
         faults=faults, realtime=args.realtime, learner=learner,
         camera=load_camera_file(args, g.resolution), markers=markers, plant=plant,
+        imaging=None if imaging.is_ideal else imaging, background=args.background,
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))

@@ -22,6 +22,7 @@ from lvs.studies.experiments.calibration import calibration_result, plot_calibra
 from lvs.studies.experiments.camera_turn import camera_turn_result, plot_turning
 from lvs.studies.experiments.design import design_result
 from lvs.studies.experiments.geometry import geometry_result
+from lvs.studies.experiments.imaging import imaging_plan_runs, imaging_result, imaging_study
 from lvs.studies.experiments.neck import neck_result
 from lvs.studies.experiments.plan import (
     PaperPlan,
@@ -33,8 +34,11 @@ from lvs.studies.experiments.plan import (
     run_one,
 )
 from lvs.studies.experiments.report import ExperimentResult, Table, fmt
+from lvs.studies.experiments.robustness import robustness_claims, robustness_result
 from lvs.studies.experiments.trajectory import _kinematic_run, plot_trajectories, trajectory_result
 from lvs.studies.neck import neck_study
+from lvs.studies.robustness import RobustnessPlan, run_robustness
+from lvs.studies.robustness_plots import FIGURE
 from lvs.studies.runner import open_executor, run_each
 from lvs.studies.stability import attraction_analysis, parse_movable
 
@@ -153,7 +157,7 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
     out.mkdir(parents=True, exist_ok=True)
     runs = plan_runs(plan, g)
     traj_runs = [Run(s, law) for s in plan.scenarios for law in plan.laws]
-    bar = Progress(len(runs) + 3 + len(traj_runs), progress_stream)
+    bar = Progress(len(runs) + 3 + len(traj_runs) + bool(plan.robustness), progress_stream)
     timings: dict[str, float] = {}
     traces: dict[Run, Trace] = {}
 
@@ -184,11 +188,21 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
     te = time.perf_counter()
     with open_executor(engine, workers, scheduler) as pool:
         episodes = run_each(run_one, longest_first(runs), g, plan, executor=pool)
+        imaging = imaging_study(g, pool, imaging_plan_runs(plan))
         study, neck, figs, a, afigs, kin = analyses()  # meanwhile a pool runs the episodes
         for r, tr in episodes:
             traces[r] = tr
             bar.tick(r.name)
-    t_episodes = time.perf_counter() - te
+        imaging = dict(imaging)
+        t_episodes = time.perf_counter() - te
+        rob = None
+        if plan.robustness:  # the curves on the same pool, resumable in out/robustness
+            t = time.perf_counter()
+            rplan = RobustnessPlan.quick() if plan.robustness == "quick" else RobustnessPlan.full()
+            rob = run_robustness(out / "robustness", rplan, workers=workers, engine=engine,
+                                 executor=pool)
+            timings["robustness curves"] = time.perf_counter() - t
+            bar.tick("robustness curves")
     t = time.perf_counter()
     fig12 = plot_trajectories(traces, plan, g, out)
     fig_cal = plot_calibration(traces, plan, g, out)
@@ -204,7 +218,15 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
                attraction_result(a, afigs),
                trajectory_result(traces, plan, g, kin, fig12),
                calibration_result(traces, plan, g, fig_cal) if plan.cvs_knobs or plan.plants else None,
-               camera_turn_result(traces, plan, fig13) if plan.turn_scenarios else None]
+               camera_turn_result(traces, plan, fig13) if plan.turn_scenarios else None,
+               imaging_result(imaging) if imaging else None]
+    if rob is not None:
+        c62, c63, numbers = robustness_claims(rob)
+        cal = next((r for r in results if r is not None and r.key == "calibration"), None)
+        if cal is not None:  # 6.2 and 6.3 judged from the curves; the knob runs stay in its table
+            cal.claims[1:3] = [c62, c63]
+            cal.numbers["robustness"] = numbers
+        results.append(robustness_result(rob, [f"robustness/{FIGURE}"]))
     results = [r for r in results if r is not None]
     report = PaperReport(plan, results, traces, 0.0, {k: round(v, 3) for k, v in timings.items()},
                          workers)
