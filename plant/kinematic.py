@@ -25,7 +25,7 @@ from lvs.model.camera import CameraParameters, project, stereo_poses, to_camera
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
 from lvs.model.neck import binocular_from_point_neck, neck_rotation
-from lvs.plant.interface import Frame, rate_within_array
+from lvs.plant.interface import CameraCapabilities, Frame, rate_within_array
 
 __all__ = ["model_features_px", "fixation_angles", "gaze_angles", "head_start", "neck_poses",
            "PinholeCameras", "AngularCameras", "KinematicPlant"]
@@ -188,6 +188,9 @@ class KinematicPlant:
         What the cameras report (default :class:`PinholeCameras`).
     """
 
+    #: Its cameras report marker centres, no images.
+    camera_capabilities = CameraCapabilities(windows=False, supersample=False, images=False)
+
     def __init__(self, geometry: Geometry, camera: CameraParameters | None = None, *,
                  joints=(0.0, 0.0, 0.0), camera_angles=(0.0, 0.0, 0.0), neck=0.0, target=None,
                  noise_px: float = 0.0, latency_frames: int = 0, seed=0,
@@ -213,7 +216,7 @@ class KinematicPlant:
         self._target = None if target is None else np.array(
             np.broadcast_to(np.asarray(target, dtype=float), (B, 3)))
         self._u, self._w, self._v = np.zeros((B, 3)), np.zeros((B, 3)), np.zeros((B, 3))
-        self.time = 0.0
+        self.time, self._steps = 0.0, 0
         self._poses = None  # camera poses of the current camera angles, computed once
         self._features: dict = {}  # this period's features of a point (centres and truth alike)
         self._seen: deque = deque(maxlen=self.latency_frames + 1)  # the last periods' centres
@@ -255,7 +258,8 @@ class KinematicPlant:
         self._alpha = self._alpha + w * dt
         self._zeta = self._zeta + rate_within_array(self._w_neck, self._zeta, -g.neck_limit,
                                                     g.neck_limit, dt) * dt
-        self.time += self.FRAME_DT
+        self._steps += 1
+        self.time = self._steps * self.FRAME_DT  # the clock of period k is k FRAME_DT exactly
         self._poses, self._features = None, {}
         self._seen.append(self._centres())
 

@@ -53,6 +53,7 @@ sees images.
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -60,6 +61,7 @@ import numpy as np
 from lvs.model.camera import CameraParameters, project
 from lvs.model.frames import SIGMA_TO_WORLD, sigma_to_world, world_to_sigma
 from lvs.model.geometry import Geometry
+from lvs.model.markers import DEFAULT_MARKERS
 from lvs.plant import DEFAULT_RENDERER
 from lvs.plant.bullet import Client, pybullet, quiet_fds
 from lvs.plant.interface import Frame, rate_within_limits
@@ -141,6 +143,8 @@ class HandEyeSim:
     """
 
     FRAME_DT = 1.0 / 30.0
+    #: What its cameras see (lvs.plant.scene's red sphere and green ring).
+    markers = DEFAULT_MARKERS
     PHYSICS_DT = 1.0 / 240.0
     STEPS_PER_FRAME = 8
 
@@ -222,7 +226,7 @@ class HandEyeSim:
         self._camera_mode = "velocity"
         self._alpha_cmd = a.copy()
         self._sent_arm = self._sent_head = self._sent_neck = None
-        self.time = 0.0
+        self.time, self._steps = 0.0, 0
         if target is None:
             if self._target_body is not None:
                 self._p.removeBody(self._target_body)
@@ -374,8 +378,32 @@ class HandEyeSim:
                                             targetVelocities=u, forces=[ARM_FORCE_LIMIT] * 3)
                 self._sent_arm = u
             step()
-        self.time += self.FRAME_DT
+        self._steps += 1
+        self.time = self._steps * self.FRAME_DT  # the clock of period k is k FRAME_DT exactly
         self._changed()
+
+    @contextlib.contextmanager
+    def posed_at(self, dt: float):
+        """The arm, cameras and neck moved kinematically by ``dt`` [s] at their present joint
+        velocities (``q + q' dt``), for a sub-frame render of the exposure
+        (:mod:`lvs.plant.imaging`); on exit, every joint's angle and velocity is put back
+        exactly, so the physics goes on as if nothing happened."""
+        if dt == 0.0:
+            yield
+            return
+        p = self._p
+        joints = [(self._arm, ARM_JOINTS), (self._head, [*CAMERA_JOINTS, NECK])]
+        saved = [(body, i, *s[:2]) for body, ids in joints
+                 for i, s in zip(ids, p.getJointStates(body, ids), strict=True)]
+        try:
+            for body, i, q, qd in saved:
+                p.resetJointState(body, i, q + qd * dt, qd)
+            self._changed()
+            yield
+        finally:
+            for body, i, q, qd in saved:
+                p.resetJointState(body, i, q, qd)
+            self._changed()
 
     # ----- ground truth ----------------------------------------------------------------------
     # Read from PyBullet once per simulation state: a loop period asks for the same poses many

@@ -27,27 +27,42 @@ from lvs.calibration.maps import CalibrationMap
 from lvs.calibration.online import OnlineForwardMap
 from lvs.model.camera import CameraParameters
 from lvs.model.geometry import Geometry
+from lvs.model.imaging import Imaging
 from lvs.model.kinematics import forward
+from lvs.model.markers import DEFAULT_MARKERS, Markers
 from lvs.plant import DEFAULT_RENDERER
-from lvs.plant.interface import HandEyePlant
+from lvs.plant.factory import PlantSpec
+from lvs.plant.imaging import imaged
+from lvs.plant.interface import HandEyePlant, capabilities_of
 from lvs.plant.kinematic import head_start
 from lvs.plant.pacing import Paced
 from lvs.plant.sim import HandEyeSim
-from lvs.runtime.faults import FeatureCorruption
+from lvs.runtime.faults import FeatureCorruption, check_faults
 from lvs.runtime.log import RunLogWriter, load_log
-from lvs.runtime.perception import StereoPerception
+from lvs.runtime.perception import (
+    TUNED_DT,
+    PointPerception,
+    StereoPerception,
+    readout_for,
+    servo_smoother,
+    tracker_for,
+)
 from lvs.runtime.readout import READOUTS, SUPERSAMPLE, WINDOW_FACTOR
 from lvs.servo.gaze import CameraTurn, GazeControl, GazeOff, NeckGaze
 from lvs.servo.laws import ConventionalVS, LinearVS, Miscalibration, OnlineLVS
 from lvs.servo.loop import LoopConfig, ServoLoop
-from lvs.servo.metrics import hand_path_length_mm, joint_path_deviation_deg
+from lvs.servo.metrics import hand_path_length_mm, joint_path_deviation_deg, joints_or_truth
 from lvs.servo.scenarios import Scenario
 from lvs.servo.stop import image_error_px
 from lvs.servo.task import LAMBDA, ServoTask
 from lvs.vision._compiled import compile_ahead
-from lvs.vision.stereo import StereoTracker
 
-__all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS"]
+__all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS", "parse_model", "ModelError",
+           "EpisodeError", "check_plant"]
+
+
+class EpisodeError(ValueError):
+    """A spec that contradicts its plant (one line: what the plant says, what the spec says)."""
 
 #: Keys every metrics.json has.
 METRIC_KEYS = ("converged", "stop_reason", "final_error_mm", "final_image_error_px",
@@ -109,6 +124,32 @@ class EpisodeSpec:
     camera : CameraParameters, optional
         The intrinsics the vision believes (``--camera CAM.json``); default the simulated
         camera's own.
+    markers : lvs.model.markers.Markers, optional
+        What the trackers look for (``--markers FILE.json``); default the plant's own
+        ``markers`` when it offers them, else :data:`lvs.model.markers.DEFAULT_MARKERS`.
+    plant : lvs.plant.factory.PlantSpec, optional
+        Which plant :func:`run_episode` builds when it is given none (``--plant``); default
+        the PyBullet simulator.
+    imaging : lvs.model.imaging.Imaging, optional
+        The imaging model of every capture (:mod:`lvs.plant.imaging`; ``--imaging``, ``--set``);
+        default None, the ideal camera (no wrapper).
+    background : str, optional
+        A backdrop at infinity behind the scene: an image file, or ``"texture"``
+        (:func:`lvs.vision.synthetic.backdrop`).
+    model_camera : CameraParameters, optional
+        The intrinsics of the model (what both laws and the gaze normalise pixels with;
+        the tracker keeps ``camera``): a model whose principal point is off
+        (:func:`parse_model`'s ``principal_px``). Default ``camera``, else the model
+        geometry's own.
+
+    Notes
+    -----
+    One framing for both laws: the controller is designed for ``model`` and runs on the plant
+    ``geometry``. C-VS's Jacobians come from the model, L-VS's R is the model's map, and both
+    normalise pixels with the model's intrinsics. ``miscalibration`` (``--miscalibrate``) is
+    C-VS's own model off that one (C-VS alone: the gaze and L-VS keep ``model``), and its
+    readout errors (an offset of the camera angle readings, frozen readings), which only C-VS
+    reads.
     """
 
     geometry: Geometry
@@ -132,9 +173,22 @@ class EpisodeSpec:
     realtime: bool = False
     learner: OnlineForwardMap | None = None
     camera: CameraParameters | None = None
+    markers: Markers | None = None
+    plant: PlantSpec | None = None
+    imaging: Imaging | None = None
+    background: str | None = None
+    model_camera: CameraParameters | None = None
 
     def describe(self) -> dict:
         """JSON-ready description (mm, deg) for the log and metrics."""
+        d = self._describe()
+        if self.markers is not None:
+            d["markers"] = self.markers.to_dict()
+        if self.plant is not None and not self.plant.builtin_sim:
+            d["plant"] = self.plant.describe()
+        return d
+
+    def _describe(self) -> dict:
         return {
             "scenario": self.scenario.name,
             "start_joints_deg": np.round(np.degrees(self.scenario.start_joints), 6).tolist(),
@@ -152,7 +206,24 @@ class EpisodeSpec:
             "model_geometry": None if self.model is None else self.model.to_cli_dict(),
             "learn": "online" if self.learner is not None else "off",
             "camera": None if self.camera is None else dataclasses.asdict(self.camera),
+            # only when set: the descriptions of today's runs stay as they were
+            **({} if self.model_camera is None else
+               {"model_camera": dataclasses.asdict(self.model_camera)}),
+            **_imaging_key(self),
         }
+
+
+def _imaging_key(spec: EpisodeSpec) -> dict:
+    """``{"imaging": ...}`` when the cameras are not ideal (the model's parameters, the
+    backdrop, and whether the believed camera knows the lens's ``kud``); else nothing."""
+    if (spec.imaging is None or spec.imaging.is_ideal) and spec.background is None:
+        return {}
+    im = spec.imaging or Imaging()
+    cam = spec.camera
+    return {"imaging": {**im.describe(), "background": spec.background,
+                        "camera_kud": 0.0 if cam is None else cam.kud,
+                        "camera_kdu": 0.0 if cam is None else cam.kdu,
+                        "camera_knows_kud": bool(im.kud) and cam is not None and cam.kud == im.kud}}
 
 
 def build_law(spec: EpisodeSpec, camera: CameraParameters):
@@ -171,6 +242,59 @@ def build_law(spec: EpisodeSpec, camera: CameraParameters):
         R = R[1:, :2]
     # a learned map holds R for the form of eq (4) it was fitted in; servo in that form
     return LinearVS(R=R, form=form, camera=camera)
+
+
+class ModelError(ValueError):
+    """A ``--model-set KEY=VALUE`` that cannot be applied."""
+
+
+def parse_model(geometry: Geometry, items: list[str]) -> tuple[Geometry | None, CameraParameters | None]:
+    """The model a controller is designed for, as edits of the true ``geometry``.
+
+    Parameters
+    ----------
+    geometry : Geometry
+        The true plant.
+    items : list of str
+        ``KEY=VALUE``: the keys of :meth:`lvs.model.geometry.Geometry.with_overrides`
+        (``focal_mm``, ``Lu_mm``, ``W_mm``, ...), and ``principal_px=DU,DV`` (or ``=D`` for
+        both): the model's principal point offset from the true one [px].
+
+    Returns
+    -------
+    (model, model_camera)
+        ``EpisodeSpec.model`` and ``EpisodeSpec.model_camera``: None where nothing was edited
+        (the controller calibrated for the plant).
+
+    Raises
+    ------
+    ModelError
+        One line naming the bad item.
+    """
+    shift, rest = None, []
+    for item in items:
+        key, _, value = item.partition("=")
+        if key.strip() != "principal_px":
+            rest.append(item)
+            continue
+        try:
+            d = [float(v) for v in value.split(",")]
+        except ValueError:
+            d = []
+        if len(d) not in (1, 2) or not all(math.isfinite(v) for v in d):
+            raise ModelError(f"--model-set {item}: expected principal_px=DU,DV [px], for "
+                             "example principal_px=20,0")
+        shift = (d[0], d[-1])
+    try:
+        model = geometry.with_overrides(rest) if rest else None
+    except ValueError as exc:
+        raise ModelError(str(exc).replace("--set", "--model-set", 1)) from None
+    cam = None
+    if shift is not None:
+        g = model or geometry
+        base = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+        cam = dataclasses.replace(base, u0=base.u0 + shift[0], v0=base.v0 + shift[1])
+    return model, cam
 
 
 @dataclass
@@ -261,16 +385,60 @@ def episode_metrics(log, outcome, spec: EpisodeSpec, convergence=None) -> dict:
         "time_ms_per_frame": {k: round(1e3 * v / outcome.frames, 4) for k, v in outcome.time_s.items()},
         "law": spec.law,
         "scenario": spec.scenario.name,
-        "joint_path_deviation_deg": _finite_or_none(joint_path_deviation_deg(log.truth_joints)),
+        "joint_path_deviation_deg": _finite_or_none(joint_path_deviation_deg(joints_or_truth(log))),
         "hand_path_length_mm": _finite_or_none(hand_path_length_mm(log.truth_hand)),
         "max_abs_joint_velocity_rad_s": round(float(np.max(np.abs(log.joint_velocity_cmd))), 6),
         "command_finite": bool(np.all(np.isfinite(log.joint_velocity_cmd))),
         "command_within_limit": bool(np.max(np.abs(log.joint_velocity_cmd)) <= spec.vmax * (1 + 1e-9)),
-        "joints_within_limits": _within_limits(log.truth_joints, spec.geometry),
+        "joints_within_limits": _within_limits(joints_or_truth(log), spec.geometry),
         "joint_speed_after_stop_rad_s": round(outcome.joint_speed_after_stop_rad_s, 6),
         "fault_events": [[t_s, what] for t_s, what in outcome.events],
         "spec": spec.describe(),
     }
+
+
+def in_periods(frames: int, period: float) -> int:
+    """A window of ``frames`` frames of the paper's 30 Hz cameras (:data:`TUNED_DT`) in periods of
+    ``period`` [s]: the same time, ``max(3, round(frames TUNED_DT / period))`` (``frames`` at 30 Hz)."""
+    return frames if period == TUNED_DT else max(3, round(frames * TUNED_DT / period))
+
+
+def check_plant(spec: EpisodeSpec, plant) -> Markers:
+    """What the plant says about itself against the spec; the markers the run uses.
+
+    The plant's ``image_size`` must be the spec geometry's resolution, its ``geometry`` (when it
+    offers one) the spec's, its ``markers`` (when it offers them) those of ``spec.markers``
+    (when given), and every fault must find what it needs (:func:`lvs.runtime.faults.check_faults`).
+
+    Raises
+    ------
+    EpisodeError
+        One line naming the contradiction, before the first period.
+    """
+    g = spec.geometry
+    size = tuple(int(x) for x in plant.image_size)
+    if size != tuple(g.resolution):
+        raise EpisodeError(f"the plant's cameras are {size[0]}x{size[1]}, the options say "
+                           f"{g.resolution[0]}x{g.resolution[1]}: give --resolution {size[0]}x{size[1]}")
+    pg = getattr(plant, "geometry", None)
+    if isinstance(pg, Geometry) and pg != g:
+        diff = [k for k in pg.to_cli_dict() if pg.to_cli_dict()[k] != g.to_cli_dict().get(k)]
+        raise EpisodeError(f"the plant's geometry differs from the options' in "
+                           f"{', '.join(diff) or 'its fields'}: give them with --set (or leave them out)")
+    if not (math.isfinite(plant.FRAME_DT) and 1e-3 <= plant.FRAME_DT <= 1.0):
+        raise EpisodeError(f"the plant's period FRAME_DT = {plant.FRAME_DT} s: expected 0.001 to 1 s")
+    own = getattr(plant, "markers", None)
+    if own is not None and spec.markers is not None and own != spec.markers:
+        raise EpisodeError(f"--markers: {spec.markers.to_dict()} contradicts the plant's own markers "
+                           f"{own.to_dict()}; leave --markers out to use the plant's")
+    markers = spec.markers or own or DEFAULT_MARKERS
+    caps = capabilities_of(plant)
+    if caps.images and markers.gray != (caps.channels == 1):
+        raise EpisodeError("grey-level markers need a one-channel camera and coloured markers an RGB "
+                           f"one: the plant's cameras have {caps.channels} channel(s), the markers are "
+                           + ("grey levels" if markers.gray else "coloured"))
+    check_faults(plant, spec.faults)
+    return markers
 
 
 def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
@@ -296,7 +464,8 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
     g, design = spec.geometry, spec.model or spec.geometry
     # --camera CAM.json: what the vision (tracker, law, gaze, log) believes, instead of both
     camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
-    believed = spec.camera or CameraParameters.from_sensor(design.focal, design.sensor, design.resolution)
+    believed = spec.model_camera or spec.camera or CameraParameters.from_sensor(
+        design.focal, design.sensor, design.resolution)
     law = build_law(spec, believed)
     gaze = GazeControl(believed) if spec.gaze else GazeOff()
     if spec.neck:
@@ -305,20 +474,33 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
     if out_dir is None:
         tmp = tempfile.TemporaryDirectory(prefix="lvs-")
         out_dir = tmp.name
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
     try:
         with contextlib.ExitStack() as stack:
             if plant is None:
-                compile_ahead()  # a first run: half the tracker's kernels compiled beside the simulator
-                plant = stack.enter_context(HandEyeSim(g, renderer=spec.renderer, seed=spec.loop.seed))
                 start_hand = forward(spec.scenario.start_joints, g.Lu, g.Lf)
                 alpha0, zeta0 = head_start(g, start_hand, spec.scenario.target, spec.neck)
-                plant.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target,
-                            neck=zeta0)
+                if spec.plant is None or spec.plant.builtin_sim:
+                    compile_ahead()  # a first run: half the tracker's kernels compiled beside the simulator
+                    plant = stack.enter_context(HandEyeSim(g, renderer=spec.renderer, seed=spec.loop.seed))
+                    plant.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target,
+                                neck=zeta0)
+                else:
+                    plant = spec.plant.build(g, joints=spec.scenario.start_joints, camera_angles=alpha0,
+                                             target=spec.scenario.target)
+                    if hasattr(plant, "close"):
+                        stack.callback(plant.close)
+            markers = check_plant(spec, plant)
+            if spec.imaging is not None or spec.background is not None:
+                from lvs.vision.synthetic import backdrop
+                plant = imaged(plant, spec.imaging, spec.loop.seed,
+                               None if spec.background is None else backdrop(spec.background, spec.loop.seed))
             paced = Paced(plant) if spec.realtime else None
             plant = paced or plant
             task = ServoTask(law, lambda_=spec.lambda_, vmax=spec.vmax, joint_lower=g.joint_lower,
                              joint_upper=g.joint_upper, dt=plant.FRAME_DT)
+            for fault in spec.faults:
+                fault.use_period(plant.FRAME_DT)
+            Path(out_dir).mkdir(parents=True, exist_ok=True)  # after the checks: nothing half-written
             with RunLogWriter(str(Path(out_dir) / "run.npz"), kind="servo", geometry=g, camera=camera,
                               seed=spec.loop.seed, extra=spec.describe()) as log:
                 head, E = g.head, g.E  # of a frozen geometry: not rebuilt every period
@@ -328,11 +510,18 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                     alpha = plant.camera_angles()
                     return None if alpha is None else (alpha, head, E)
 
-                eyes = StereoPerception(READOUTS[spec.render](spec.supersample),
-                                        StereoTracker(camera, window_factor=spec.window_factor),
-                                        corrupt=FeatureCorruption(spec.loop.noise_px, spec.faults,
-                                                                  spec.loop.seed), head_state=head_state)
-                config = dataclasses.replace(spec.loop, planar=spec.scenario.planar)
+                corrupt = FeatureCorruption(spec.loop.noise_px, spec.faults, spec.loop.seed)
+                caps = capabilities_of(plant)
+                if not caps.images:  # a smart camera: the centres it reports
+                    eyes = PointPerception(corrupt)
+                else:
+                    readout = readout_for(plant, READOUTS[spec.render](spec.supersample))
+                    smoothers = None if plant.FRAME_DT == TUNED_DT else [  # in seconds (issue 26)
+                        servo_smoother(plant.FRAME_DT, camera.width) for _ in range(2)]
+                    eyes = StereoPerception(readout, tracker_for(camera, markers, spec.window_factor),
+                                            smoothers, corrupt=corrupt, head_state=head_state)
+                config = dataclasses.replace(spec.loop, planar=spec.scenario.planar,
+                                             hold_frames=in_periods(spec.loop.hold_frames, plant.FRAME_DT))
                 loop = ServoLoop(plant, eyes, task, gaze, config, log, turn=spec.camera_turn,
                                  faults=spec.faults, observer=observer)
                 # a paced run's schedule starts at its first step_frame: the first period (the

@@ -7,6 +7,7 @@ supersampled marker windows. Everything the law sees comes from the rendered ima
 Examples:
   lvs servo
   lvs servo --scenario paper-2 --law cvs --miscalibrate baseline_pct=10 --out out/cvs
+  lvs servo --scenario region --model-set focal_mm=4.2 --model-set principal_px=20,0
   lvs servo --start -250,0,350 --target 0,40,420 --camera-turn 5,1 --json
   lvs servo --faults occluder:start=1 --out out/occluded --video out/occluded/run.mp4
   lvs servo --scenario region --learn online --map out/start.json --out out/learned
@@ -22,7 +23,13 @@ import sys
 
 import numpy as np
 
-from lvs.commands import add_camera_file_option, add_camera_options, load_camera_file
+from lvs.commands import (
+    add_camera_file_option,
+    add_camera_options,
+    add_plant_options,
+    load_camera_file,
+    plant_from_args,
+)
 from lvs.model.geometry import Geometry
 from lvs.plant import DEFAULT_RENDERER
 from lvs.servo.stop import TOL_PX
@@ -62,6 +69,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
                    help="sinusoidal pan disturbance no law is told about, e.g. 5,1")
     v = p.add_argument_group("cameras and loop")
+    add_plant_options(v)
     v.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
     add_camera_options(v)
     add_camera_file_option(v)
@@ -81,7 +89,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v.add_argument("--max-time", type=float, default=20.0, metavar="S",
                    help="timeout [s] of simulated time (default 20)")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a geometry parameter of the true system, e.g. baseline_mm=65")
+                   help="override a geometry parameter of the true system, e.g. baseline_mm=65, "
+                        "or of the imaging model: exposure_ms, light, read_noise_e, full_well_e, "
+                        "gain_dn_per_e, bits, kud, vignetting, blur_samples, noise (0/1), qe, dark_e")
+    v.add_argument("--imaging", choices=["ideal", "realistic"], default="ideal",
+                   help="the cameras: ideal (rendered colours) or realistic (a typical 1/3-inch "
+                        "CMOS at 30 fps: noise, exposure blur, distortion, vignetting; "
+                        "lvs.model.imaging; default ideal)")
+    v.add_argument("--background", metavar="IMAGE",
+                   help="a backdrop at infinity behind the scene: an image file, or 'texture'")
+    v.add_argument("--model-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="the model the controller is designed for, as edits of the true system "
+                        "(both laws and the gaze; default calibrated): the --set keys, e.g. "
+                        "focal_mm=4.2, and principal_px=DU,DV (repeatable)")
     v.add_argument("--renderer", choices=["compiled", "tiny", "egl"], default=DEFAULT_RENDERER,
                    help="compiled: windows by the numba rasteriser, full frames by TinyRenderer; "
                         "tiny: TinyRenderer for both; egl: PyBullet's EGL plugin "
@@ -116,7 +136,17 @@ def spec_from_args(args):
         except ValueError:
             raise ValueError(f"--resolution {args.resolution}: expected WxH, 16 to 4096 pixels a side, "
                              "for example 640x480") from None
-    overrides = list(args.set) + ([f"resolution={args.resolution}"] if args.resolution else [])
+    from lvs.model.imaging import IMAGING_KEYS, PRESETS
+    imaging_sets = [x for x in args.set if x.partition("=")[0] in IMAGING_KEYS]
+    imaging = PRESETS[args.imaging].with_overrides(imaging_sets)
+    if args.background and args.background != "texture":
+        from lvs.vision.synthetic import backdrop  # import cost: see lvs.commands
+        try:
+            backdrop(args.background)
+        except OSError as exc:
+            raise ValueError(f"--background {exc}; give an image file or 'texture'") from None
+    overrides = [x for x in args.set if x not in imaging_sets] + (
+        [f"resolution={args.resolution}"] if args.resolution else [])
     g = Geometry().with_overrides(overrides)
     sc = scenario_from_args(g, args.scenario, args.start, args.target, args.start_joints,
                             args.target_joints)
@@ -132,6 +162,7 @@ def spec_from_args(args):
                          "record and calibrate with j0 in use")
     check_in_view(g, sc)
     faults = parse_faults(args.faults)
+    plant, markers = plant_from_args(args)
     if args.neck == "on" and (args.gaze == "off" or args.law != "lvs"):
         raise ValueError("--neck on turns the neck with the gaze for L-VS: use it with --gaze on "
                          "and --law lvs (C-VS's model has no neck)")
@@ -143,16 +174,18 @@ def spec_from_args(args):
         from lvs.calibration.online import OnlineForwardMap
         m = m or model_map(g, form=args.form, dims="planar" if sc.planar else "3d")
         learner = OnlineForwardMap(m.R, m.region, m.dims)
-    from lvs.servo.episode import EpisodeSpec  # import cost: see lvs.commands
+    from lvs.servo.episode import EpisodeSpec, parse_model  # import cost: see lvs.commands
 
+    model, model_camera = parse_model(g, args.model_set)
     return EpisodeSpec(
-        geometry=g, scenario=sc, law=args.law, form=args.form, map=m,
+        geometry=g, model=model, model_camera=model_camera, scenario=sc, law=args.law, form=args.form, map=m,
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         neck=args.neck == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
         render=args.render, supersample=args.supersample, lambda_=args.lambda_, renderer=args.renderer,
         faults=faults, realtime=args.realtime, learner=learner,
-        camera=load_camera_file(args, g.resolution),
+        camera=load_camera_file(args, g.resolution), markers=markers, plant=plant,
+        imaging=None if imaging.is_ideal else imaging, background=args.background,
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
@@ -212,8 +245,8 @@ def run(args) -> int:
         print(f"  final error {num(m['final_error_mm'], '.3f')} mm in 3-D; image error "
               f"{num(m['final_image_error_px'], '.4f')} px measured, "
               f"{num(m['final_image_error_true_px'], '.4f')} px true")
-        print(f"  joint path deviation {m['joint_path_deviation_deg']:.2f} deg, hand path "
-              f"{m['hand_path_length_mm']:.1f} mm")
+        print(f"  joint path deviation {num(m['joint_path_deviation_deg'], '.2f')} deg, hand path "
+              f"{num(m['hand_path_length_mm'], '.1f')} mm")
         if m["deadline_misses"] is not None:
             print(f"  real time (30 Hz): {m['deadline_misses']} deadline misses, worst "
                   f"overrun {m['worst_overrun_ms']:.1f} ms")
