@@ -39,7 +39,7 @@ instead of ``np.sort``, the components ordered by an insertion sort instead of
 ``np.argsort``, loops instead of ``np.where`` and of array expressions whose shape checks
 compile error messages, and :func:`_solve`, numba's own dgesv call without its messages; the
 numbers stay the same. :func:`compile_ahead` (called before the simulator loads) compiles the
-ring's kernels (:data:`AHEAD`) in a child process meanwhile.
+ring's kernels and the cone fit (:data:`AHEAD`) in a child process meanwhile.
 """
 # lvs: long module -- numba kernels that call each other compiled, kept in one module: numba's
 # cache (cache=True) is invalidated only by a change to the kernel's own file, so a kernel calling
@@ -998,9 +998,9 @@ SIGNATURES = {
 }
 
 _KERNELS = {name: globals()[name] for name in SIGNATURES}
-#: The ring's kernels, which share no compiled callee with the others but the medians: what
+#: The ring's kernels and the sphere's outline-cone fit, none called by :func:`track_blob`: what
 #: :func:`compile_ahead` hands to a second process (about half of the compile).
-AHEAD = ("robust_conic", "ray_profiles", "ring_edges", "ring_conics", "ring_pole")
+AHEAD = ("robust_conic", "ray_profiles", "ring_edges", "ring_conics", "ring_pole", "cone_axis")
 _warm = False
 _ahead: subprocess.Popen | None = None
 
