@@ -32,7 +32,7 @@ import numpy as np
 
 __all__ = ["MAP_SCHEMA_VERSION", "MapError", "CalibrationMap", "load_map", "PAPER_REGION",
            "PAPER_REGION_DEG", "REGION_3D", "in_region", "region_to_deg", "region_from_deg", "now_utc",
-           "row_relative"]
+           "row_relative", "check_R", "MAX_R_CONDITION", "R_SCALE_RANGE"]
 
 MAP_SCHEMA_VERSION = 1
 
@@ -179,6 +179,7 @@ class CalibrationMap:
     def save(self, path: str) -> None:
         """Write MAP.json atomically (temporary file, fsync, ``os.replace``)."""
         path = os.fspath(path)
+        check_R(self.R, self.dims, f"map {path}: refusing to write it:")  # what is written can be read
         try:
             text = json.dumps(self.to_json_dict(), indent=2, allow_nan=False)
         except ValueError:
@@ -250,7 +251,9 @@ class CalibrationMap:
             raise MapError(f"{where}: camera must hold finite {', '.join(keys)} with px, py > 0")
         if not isinstance(d["provenance"], dict):
             raise MapError(f"{where}: provenance is not an object")
-        return cls(R=matrix("R", (3, 3)), C=C, R_px=matrix("R_px", (3, 4)), mode=d["mode"],
+        R = matrix("R", (3, 3))
+        check_R(R, d["dims"], where)
+        return cls(R=R, C=C, R_px=matrix("R_px", (3, 4)), mode=d["mode"],
                    form=d["form"], dims=d["dims"], robust=d["robust"],
                    residual_rms_deg=matrix("residual_rms_deg", (3,)),
                    residual_space=d["residual_space"],
@@ -261,6 +264,52 @@ class CalibrationMap:
     def replace(self, **changes: Any) -> CalibrationMap:
         """A copy with some attributes changed."""
         return dataclasses.replace(self, **changes)
+
+
+#: R's fitted block must have its largest singular value in this range [rad/rad]: the paper's
+#: model map has about 20-27 (planar) and 21 (3-D); an R scaled far off (e.g. fitted with a
+#: wrong focal length or distortion) makes eq (7) creep or overshoot.
+R_SCALE_RANGE = (1.0, 1000.0)
+#: The largest condition number of R's fitted block a map may have: the online learner's
+#: bound (:class:`lvs.calibration.online.OnlineForwardMap` ``max_condition``); the model's is
+#: about 20-25. Beyond it one direction of the image error hardly moves the joints and L-VS
+#: idles in it until the timeout.
+MAX_R_CONDITION = 200.0
+
+
+def check_R(R: np.ndarray, dims: str, where: str = "map") -> None:
+    """Refuse an R that would leave L-VS idle or wrong, with one line naming ``where``.
+
+    ``R`` (3, 3) [rad/rad] must be finite; a planar map's j0 row and delta column must be zero
+    (eq 6; a servo run would silently cut them); and the fitted block (planar: (j1, j2) x
+    (gamma, theta), 3-D: all of it) must be neither zero, nor rank-deficient or ill-conditioned
+    (condition number over :data:`MAX_R_CONDITION`), nor scaled out of :data:`R_SCALE_RANGE`.
+    """
+    R = np.asarray(R, dtype=float)
+    if R.shape != (3, 3) or not np.isfinite(R).all():
+        raise MapError(f"{where}: R must be a finite 3x3 matrix")
+    rows, cols = ([1, 2], [0, 1]) if dims == "planar" else ([0, 1, 2], [0, 1, 2])
+    block = R[np.ix_(rows, cols)]
+    s = np.linalg.svd(block, compute_uv=False)
+    if dims == "planar":
+        rest = R.copy()
+        rest[np.ix_(rows, cols)] = 0.0
+        if np.abs(rest).max() > 1e-9 * max(s[0], 1e-300):
+            raise MapError(f"{where}: a planar map must have a zero j0 row and delta column (eq 6), "
+                           f"this one has {np.abs(rest).max():.3g}; write it as a 3d map or re-run "
+                           "lvs calibrate")
+    if s[0] == 0:
+        raise MapError(f"{where}: R is zero, L-VS would not move; re-run lvs calibrate")
+    cond = s[0] / s[-1] if s[-1] > 0 else math.inf
+    if cond > MAX_R_CONDITION:
+        raise MapError(f"{where}: R is {'rank-deficient' if not math.isfinite(cond) else 'ill-conditioned'}"
+                       f" (condition number {cond:.3g}, at most {MAX_R_CONDITION:g}), L-VS would idle "
+                       "in one direction; record a motion that moves every joint and re-run lvs calibrate")
+    lo, hi = R_SCALE_RANGE
+    if not lo <= s[0] <= hi:
+        raise MapError(f"{where}: R is badly scaled (largest singular value {s[0]:.3g} rad/rad, the "
+                       f"model's is about 20; {lo:g} to {hi:g} allowed); check the camera file "
+                       "(px, py, kud) it was calibrated with")
 
 
 def load_map(path: str) -> CalibrationMap:

@@ -82,14 +82,32 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `lvs ... --json | head`
         return 0
     except KeyboardInterrupt:
-        print(f"lvs {args.command}: interrupted; what was recorded so far is on disk",
-              file=sys.stderr)
+        print(f"lvs {args.command}: interrupted; what was recorded so far is on disk, "
+              "marked partial", file=sys.stderr)
         return 130
     except BaseException as exc:  # the one error boundary: one line, never a traceback
+        if interrupted(exc) and not isinstance(exc, SystemExit):
+            # Ctrl-C while compiled (numba) code ran: CPython reports the KeyboardInterrupt the
+            # signal handler set as the cause of a SystemError ("returned a result with an
+            # exception set"); it is the same interruption
+            print(f"lvs {args.command}: interrupted; what was recorded so far is on disk, "
+                  "marked partial", file=sys.stderr)
+            return 130
         if isinstance(exc, SystemExit) or os.environ.get("LVS_DEBUG"):
             raise
         print(error_line(args.command, exc), file=sys.stderr)
         return 2 if is_user_error(exc) else 3
+
+
+def interrupted(exc: BaseException | None) -> bool:
+    """Whether a KeyboardInterrupt is ``exc`` or among its causes and contexts."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def is_user_error(exc: BaseException) -> bool:

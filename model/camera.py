@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,20 +56,52 @@ class CameraParameters:
         OSError
             The file cannot be read.
         """
-        with open(path) as f:
-            try:
-                d = json.load(f)
-            except json.JSONDecodeError as exc:
-                raise ValueError(f"{path}: not a JSON camera file ({exc.msg})") from None
+        where = f"camera file {path}"
+        if os.path.isdir(path):
+            raise ValueError(f"{where}: is a directory; give the CAM.json of lvs calibrate-camera")
         try:
-            w, h = (int(x) for x in d["resolution"])
-            cam = cls(float(d["px"]), float(d["py"]), float(d["u0"]), float(d["v0"]), w, h,
-                      float(d.get("kud", 0.0)), float(d.get("kdu", 0.0)))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{path}: a camera file needs px, py, u0, v0 and resolution [w, h] "
-                             f"({type(exc).__name__}: {exc})") from None
-        if not (cam.px > 0 and cam.py > 0 and w > 0 and h > 0):
-            raise ValueError(f"{path}: px, py and the resolution must be positive")
+            with open(path, encoding="utf-8") as f:
+                d = json.load(f, parse_constant=lambda c: math.nan)
+        except UnicodeDecodeError:
+            raise ValueError(f"{where}: not a text (JSON) file; give the CAM.json of lvs "
+                             "calibrate-camera") from None
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{where}: not a JSON camera file ({exc.msg})") from None
+        return cls.from_json_dict(d, where)
+
+    @classmethod
+    def from_json_dict(cls, d, where: str = "camera") -> CameraParameters:
+        """Check a CAM.json object, key by key: numbers (not true/false), finite, in range.
+
+        ``px, py`` in (0, 100 w], ``u0`` in [0, w - 1], ``v0`` in [0, h - 1], ``resolution``
+        two whole numbers 16..8192, ``kud, kdu`` in [-5, 5] (the normalised radius of a
+        320x240 image's corner is about 0.3: larger coefficients fold the image)."""
+        if not isinstance(d, dict):
+            raise ValueError(f"{where}: not a JSON object; give the CAM.json of lvs calibrate-camera")
+        missing = [k for k in ("px", "py", "u0", "v0", "resolution") if k not in d]
+        if missing:
+            raise ValueError(f"{where}: a camera file needs px, py, u0, v0 and resolution [w, h]; "
+                             f"lacks {', '.join(missing)}")
+
+        def num(key: str, default: float | None = None) -> float:
+            v = d.get(key, default)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"{where}: {key} is {json.dumps(v)}, expected a finite number")
+            return float(v)
+
+        res = d["resolution"]
+        if (not isinstance(res, list) or len(res) != 2
+                or any(isinstance(x, bool) or not isinstance(x, int) or not 16 <= x <= 8192 for x in res)):
+            raise ValueError(f"{where}: resolution is {json.dumps(res)}, expected [w, h], whole "
+                             "numbers from 16 to 8192")
+        w, h = res
+        cam = cls(num("px"), num("py"), num("u0"), num("v0"), w, h, num("kud", 0.0), num("kdu", 0.0))
+        for key, lo, hi in (("px", 1e-9, 100.0 * w), ("py", 1e-9, 100.0 * h), ("u0", 0.0, w - 1.0),
+                            ("v0", 0.0, h - 1.0), ("kud", -5.0, 5.0), ("kdu", -5.0, 5.0)):
+            v = getattr(cam, key)
+            if not lo <= v <= hi:
+                raise ValueError(f"{where}: {key} = {v:g} is out of range {max(lo, 0):g} to {hi:g} for a "
+                                 f"{w}x{h} image; re-run lvs calibrate-camera")
         return cam
 
     @classmethod

@@ -57,7 +57,9 @@ code may read them. ``meta`` holds ``schema_version``, ``kind`` (``record`` or `
 ``geometry`` (:meth:`lvs.model.geometry.Geometry.to_cli_dict`), ``camera`` (px, py, u0, v0, width,
 height), ``seed``, ``package_version``, ``created_utc`` and a free-form ``extra`` dict (a servo run puts
 its spec there, and ``events``, ``[[t_s, text], ...]``, the loop's and the faults' events,
-rewritten as they happen).
+rewritten as they happen), and ``complete``: false in every rewrite while the run goes on and
+in the last one of a run cut short (Ctrl-C, an error; a kill leaves the last periodic rewrite),
+true once the run ended as planned (absent in logs written before it existed).
 
 Schema version 2 added ``marker_state``, ``blob_state``, ``window_px``, ``predicted_px`` and the two sphere
 positions; a version-1 log still loads, with those fields unknown (-1) or NaN.
@@ -71,6 +73,7 @@ long as the last one took, so writing takes at most about a tenth of the run's t
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import json
 import math
@@ -295,6 +298,7 @@ class RunLogWriter:
             "seed": seed, "package_version": package_version(),
             "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "extra": extra or {},
+            "complete": False,
         }
         _check_meta(self.meta, f"log {self.path}")
         try:
@@ -406,23 +410,36 @@ class RunLogWriter:
                 np.savez(fh, meta=np.array(self._meta_text),
                          **{name: a[: self._n] for name, a in self._buf.items()})
             os.replace(tmp, self.path)
-        except OSError as exc:
-            raise LogError(f"log {self.path}: cannot write ({exc.strerror or exc})") from None
+        except BaseException as exc:  # a Ctrl-C mid-write included: no temporary file left
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            if isinstance(exc, OSError):
+                raise LogError(f"log {self.path}: cannot write ({exc.strerror or exc})") from None
+            raise
         now = time.monotonic()
         self._interval = max(self.flush_interval_s, 10.0 * (now - t0))
         self._last_flush = now
 
-    def close(self) -> None:
-        """Write every frame and close; further appends are an error."""
-        if not self._closed:
-            self.flush()
-            self._closed = True
+    def close(self, complete: bool = True) -> None:
+        """Write every frame and close; further appends are an error. ``complete`` marks the
+        header (``meta["complete"]``): True for a run that ended as planned, False for one cut
+        short (an exception, Ctrl-C). A run that fails before its first frame leaves no file."""
+        if self._closed:
+            return
+        self._closed = True
+        if not complete and self._n == 0:
+            with contextlib.suppress(OSError):
+                os.unlink(self.path)
+            return
+        self.meta["complete"] = bool(complete)
+        self._meta_text = json.dumps(self.meta, allow_nan=False)
+        self.flush()
 
     def __enter__(self) -> RunLogWriter:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc: object) -> None:
+        self.close(complete=exc_type is None)
 
 
 # ----- reading ----------------------------------------------------------------------------------
