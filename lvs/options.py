@@ -21,7 +21,8 @@ import os
 from collections.abc import Callable, Iterable, Iterator
 
 __all__ = ["number", "whole", "SEED", "WORKERS", "MAX_WORKERS", "unique_keys", "owned_out",
-           "OutputBusyError", "refuse_unused", "warn_unused"]
+           "OutputBusyError", "refuse_unused", "warn_unused", "SET_RANGES", "check_set",
+           "check_camera_turn"]
 
 #: The most worker processes any command starts (``lvs sweep``, ``lvs experiment``).
 MAX_WORKERS = 64
@@ -74,6 +75,54 @@ def unique_keys(option: str, specs: Iterable[str], sep: str = ",") -> None:
             if key and key in seen:
                 raise ValueError(f"{option} '{spec}': {key} is given twice; give each key once")
             seen.add(key)
+
+
+#: The range of every ``--set KEY=VALUE`` geometry key (mm, deg; ``sensor_mm`` each side);
+#: ``resolution`` is checked by the geometry itself (16 to 4096 pixels a side).
+SET_RANGES = {"Lu_mm": (50.0, 2000.0), "Lf_mm": (50.0, 2000.0), "W_mm": (-2000.0, 2000.0),
+              "K_mm": (-2000.0, 2000.0), "G_mm": (-2000.0, 2000.0), "baseline_mm": (10.0, 1000.0),
+              "focal_mm": (0.5, 100.0), "sensor_mm": (0.5, 50.0), "pan_limit_deg": (1.0, 90.0),
+              "neck_limit_deg": (0.0, 180.0)}
+
+
+def check_set(items: Iterable[str], option: str = "--set") -> list[str]:
+    """Refuse ``--set`` values out of :data:`SET_RANGES` and keys given twice; returns the items
+    (the geometry reports unknown keys and malformed values)."""
+    items = list(items)
+    seen: set[str] = set()
+    for item in items:
+        key, _, value = item.partition("=")
+        key = key.strip()
+        if key in seen:
+            raise ValueError(f"{option} {key}: given twice; give each key once")
+        seen.add(key)
+        if key not in SET_RANGES:
+            continue
+        lo, hi = SET_RANGES[key]
+        try:
+            xs = [float(v) for v in value.lower().split("x")] if key == "sensor_mm" else [float(value)]
+        except ValueError:
+            continue  # the geometry names the malformed value
+        if not all(math.isfinite(x) for x in xs):
+            continue
+        if not all(lo <= x <= hi for x in xs):
+            raise ValueError(f"{option} {item}: out of range; use {lo:g} to {hi:g}")
+    return items
+
+
+def check_camera_turn(text: str | None, option: str = "--camera-turn") -> None:
+    """A pan disturbance within what the pans and the frame rate allow: amplitude 0 to 30 deg,
+    frequency 0 to 15 Hz (half the 30 Hz frame rate)."""
+    if text is None:
+        return
+    parts = text.split(",")
+    try:
+        amp, freq = float(parts[0]), float(parts[1])
+    except (ValueError, IndexError):
+        return  # CameraTurn.parse names the malformed value
+    if not (0 <= amp <= 30 and 0 <= freq <= 15):
+        raise ValueError(f"{option} {text}: amplitude 0 to 30 deg and frequency 0 to 15 Hz (half the "
+                         "frame rate), for example 5,1")
 
 
 def refuse_unused(option: str, given: bool, applies: bool, why: str) -> None:

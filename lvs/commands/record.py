@@ -20,6 +20,7 @@ import numpy as np
 
 from lvs.commands import add_camera_file_option, add_camera_options, load_camera_file
 from lvs.model.geometry import Geometry
+from lvs.options import SEED, check_set, owned_out, unique_keys, whole
 
 HELP = "record exploration motions (images in the loop) for calibration"
 
@@ -29,12 +30,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--motion", choices=["grid", "random", "sweep"], default="grid",
                    help="waypoints: raster sweeps along each joint over a grid of the others "
                         "(default), uniform random, or a Lissajous sweep")
-    p.add_argument("--samples", type=int, default=44, metavar="N",
-                   help="waypoints (default 44: grid sweeps 4 deg apart on the paper's region)")
+    p.add_argument("--samples", type=whole(2, 100000), default=44, metavar="N",
+                   help="waypoints, 2 to 100000 (default 44: grid sweeps 4 deg apart on the paper's "
+                        "region)")
     p.add_argument("--cameras", choices=["fixed", "saccade"], default="fixed",
                    help="fixed on the region (default) or re-pointed every --segment waypoints")
-    p.add_argument("--segment", type=int, default=8, metavar="N",
-                   help="waypoints between saccades (default 8)")
+    p.add_argument("--segment", type=whole(1, 100000), default=None, metavar="N",
+                   help="waypoints between saccades, with --cameras saccade (default 8)")
     p.add_argument("--no-camera-angles", action="store_true",
                    help="do not log the camera encoders (the differential calibration needs none)")
     p.add_argument("--region", metavar="j0=LO:HI,j1=LO:HI,j2=LO:HI",
@@ -43,19 +45,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_camera_file_option(p)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter, e.g. resolution=640x480")
-    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--seed", type=SEED, default=0, help="seed, 0 to 2^32-1 (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def run(args) -> int:
-    if not 2 <= args.samples <= 100000:
-        raise ValueError(f"--samples {args.samples}: use 2 to 100000 waypoints")
-    if not 1 <= args.segment <= 100000:
-        raise ValueError(f"--segment {args.segment}: must be at least 1")
+    if args.segment is not None and args.cameras != "saccade":
+        raise ValueError("--segment: the cameras re-point every --segment waypoints only with "
+                         "--cameras saccade; drop it or add --cameras saccade")
+    segment = 8 if args.segment is None else args.segment
+    if os.path.isdir(args.out):
+        raise ValueError(f"--out {args.out}: is a directory; give a file name ending in .npz")
+    if args.region:
+        unique_keys("--region", [args.region])
     out_dir = os.path.dirname(os.path.abspath(args.out))
     if not os.path.isdir(out_dir):
         raise ValueError(f"--out {args.out}: directory {out_dir} does not exist")
-    g = Geometry().with_overrides(args.set)
+    g = Geometry().with_overrides(check_set(args.set))
     from lvs.calibration.record import (  # import cost: see lvs.commands
         RecordSpec,
         parse_region,
@@ -71,8 +77,15 @@ def run(args) -> int:
                          f"{np.degrees(lo).round().tolist()}..{np.degrees(hi).round().tolist()} deg")
     spec = RecordSpec(geometry=g, motion=args.motion, samples=args.samples, region=region,
                       cameras=args.cameras, log_camera_angles=not args.no_camera_angles,
-                      segment=args.segment, readout=READOUTS[args.render](args.supersample),
+                      segment=segment, readout=READOUTS[args.render](args.supersample),
                       seed=args.seed, camera=load_camera_file(args, g.resolution))
-    n = record(spec, args.out, None if args.quiet else progress_bar("recording"))
-    print(f"wrote {n} frames to {args.out}")
+    with owned_out("--out", args.out, directory=False):
+        n = record(spec, args.out, None if args.quiet else progress_bar("recording"))
+    from lvs.runtime.log import load_log  # import cost: see lvs.commands
+
+    tracked = int(load_log(args.out).hand_valid.sum())
+    if tracked == 0:
+        raise ValueError(f"--region {args.region or 'j1=20:60'}: the hand was tracked in none of the "
+                         f"{n} frames written to {args.out}; choose joints where the cameras see it")
+    print(f"wrote {n} frames to {args.out}, the hand tracked in {tracked}")
     return 0

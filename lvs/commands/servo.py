@@ -15,6 +15,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -23,6 +24,7 @@ import numpy as np
 
 from lvs.commands import add_camera_file_option, add_camera_options, load_camera_file
 from lvs.model.geometry import Geometry
+from lvs.options import SEED, check_camera_turn, check_set, owned_out, refuse_unused, unique_keys
 from lvs.plant import DEFAULT_RENDERER
 from lvs.servo.stop import TOL_PX
 from lvs.servo.task import LAMBDA
@@ -88,7 +90,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v.add_argument("--realtime", action="store_true",
                    help="run at wall-clock rate (30 Hz), as a real robot must; metrics.json "
                         "reports deadline_misses and worst_overrun_ms")
-    v.add_argument("--seed", type=int, default=0, help="seed of every random source (default 0)")
+    v.add_argument("--seed", type=SEED, default=0,
+                   help="seed of every random source, 0 to 2^32-1 (default 0)")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write metrics.json, run.npz and plots here")
     o.add_argument("--json", action="store_true", help="print metrics.json on stdout, nothing else")
@@ -112,7 +115,14 @@ def spec_from_args(args):
         except ValueError:
             raise ValueError(f"--resolution {args.resolution}: expected WxH, 16 to 4096 pixels a side, "
                              "for example 640x480") from None
-    overrides = list(args.set) + ([f"resolution={args.resolution}"] if args.resolution else [])
+    overrides = check_set(args.set) + ([f"resolution={args.resolution}"] if args.resolution else [])
+    refuse_unused("--miscalibrate", bool(args.miscalibrate), args.law == "cvs",
+                  "only C-VS has a model to miscalibrate; use it with --law cvs")
+    refuse_unused("--map", bool(args.map), args.law == "lvs", "C-VS (--law cvs) uses no map; drop "
+                  "--map or use --law lvs")
+    unique_keys("--faults", args.faults)
+    unique_keys("--miscalibrate", args.miscalibrate)
+    check_camera_turn(args.camera_turn)
     g = Geometry().with_overrides(overrides)
     sc = scenario_from_args(g, args.scenario, args.start, args.target, args.start_joints,
                             args.target_joints)
@@ -126,8 +136,18 @@ def spec_from_args(args):
     if m is not None and sc.planar is False and m.dims == "planar":
         raise ValueError(f"--map {args.map}: a planar map cannot servo a 3-D target; "
                          "record and calibrate with j0 in use")
-    check_in_view(g, sc)
+    try:
+        check_in_view(g, sc)
+    except ValueError as exc:
+        if not (args.resolution or args.set):
+            raise
+        raise ValueError(f"{exc} (with {' '.join(f'--set {o}' for o in args.set)}"
+                         f"{' --resolution ' + args.resolution if args.resolution else ''})") from None
     faults = parse_faults(args.faults)
+    for f in faults:
+        if f.start_s >= args.max_time:
+            raise ValueError(f"--faults {f.kind}: starts at {f.start_s:g} s, after the run ends "
+                             f"(--max-time {args.max_time:g}); start it earlier or run longer")
     if args.neck == "on" and (args.gaze == "off" or args.law != "lvs"):
         raise ValueError("--neck on turns the neck with the gaze for L-VS: use it with --gaze on "
                          "and --law lvs (C-VS's model has no neck)")
@@ -167,16 +187,24 @@ def _check_outputs(video: str | None, frames: str | None) -> None:
 
 def run(args) -> int:
     spec = spec_from_args(args)
-    from lvs.servo.episode import run_episode  # import cost: see lvs.commands
     if args.out and os.path.exists(args.out) and not os.path.isdir(args.out):
         raise ValueError(f"--out {args.out}: is a file; give a directory for metrics.json, "
                          "run.npz and the plots")
-    observer = None
     if args.video or args.frames:
         _check_outputs(args.video, args.frames)
-        from lvs.studies.video import VideoObserver  # import cost: see lvs.commands
-        observer = VideoObserver(args.video, args.frames, planar=spec.scenario.planar)
+    with owned_out("--out", args.out) if args.out else contextlib.nullcontext():
+        observer = None
+        if args.video or args.frames:
+            from lvs.studies.video import VideoObserver  # import cost: see lvs.commands
+            observer = VideoObserver(args.video, args.frames, planar=spec.scenario.planar)
+        return _run(args, spec, observer)
+
+
+def _run(args, spec, observer) -> int:
+    from lvs.servo.episode import run_episode  # import cost: see lvs.commands
+
     ep = run_episode(spec, args.out, observer=observer)
+    ep.metrics["complete"] = True  # metrics.json is written once the run has ended
     if args.out:
         ep.save(args.out)
         ep.plot(args.out)
