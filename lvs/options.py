@@ -9,7 +9,8 @@ anything runs. A new option of any command fits in the same way (``type=number(0
 an exclusive :func:`fcntl.flock` on ``DIR/.lvs.lock`` (for a file output, ``FILE.lock``
 beside it), so a second run on the same output is refused with one line while the first runs.
 The kernel drops the lock when its process dies, however it dies, so a dead run never leaves a
-lock that blocks; the file itself is removed when the run ends.
+lock that blocks; the file itself is removed when the run ends (and the folder, when the run
+made it and left it empty).
 """
 
 from __future__ import annotations
@@ -152,7 +153,8 @@ def owned_out(option: str, path: str | os.PathLike, directory: bool = True) -> I
 
     path = os.fspath(path)
     lock = os.path.join(path, ".lvs.lock") if directory else f"{path}.lock"
-    if directory:
+    made = directory and not os.path.isdir(path)
+    if made:
         os.makedirs(path, exist_ok=True)
     while True:
         fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
@@ -180,5 +182,8 @@ def owned_out(option: str, path: str | os.PathLike, directory: bool = True) -> I
         finally:
             with contextlib.suppress(OSError):
                 os.unlink(lock)
+            if made:  # a run refused before it wrote anything leaves no empty folder either
+                with contextlib.suppress(OSError):
+                    os.rmdir(path)
     finally:
         os.close(fd)

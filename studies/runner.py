@@ -16,12 +16,17 @@ import contextlib
 import importlib.util
 import logging
 import multiprocessing
+import os
+import signal
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from contextlib import AbstractContextManager, nullcontext
 from typing import Any, TypeVar
 
-__all__ = ["ENGINES", "EngineError", "local_pool", "check_engine", "dask_executor", "open_executor",
+__all__ = ["ENGINES", "EngineError", "local_pool", "die_with_parent", "check_scheduler",
+           "check_engine", "dask_executor", "open_executor",
            "run_each"]
 
 #: Where tasks can run: a local process pool, or a Dask distributed cluster.
@@ -39,7 +44,35 @@ def local_pool(workers: int, start_method: str = "spawn") -> AbstractContextMana
     """
     if workers <= 1:
         return nullcontext(None)
-    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(start_method))
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(start_method),
+                               initializer=die_with_parent, initargs=(os.getpid(),))
+
+
+def die_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
+    """Pool initializer: end this worker when the process that started it dies, however it
+    dies (a SIGKILL runs no clean-up of its own), so no worker and no resource tracker (it
+    ends when the last worker holding its pipe has gone) outlives a killed sweep.
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` through ctypes, the kernel's own notice; and on
+    any system a daemon thread that ends the worker once ``os.getppid()`` is no longer
+    ``parent_pid`` (checked every ``poll_s`` seconds).
+    """
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent_pid:  # the parent died before the notice was in place
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(poll_s)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
 
 
 def run_each(fn: Callable[..., Any], tasks: Iterable[T], *args: Any,
@@ -110,6 +143,20 @@ def dask_executor(scheduler: str | None = None, workers: int = 1) -> Iterator[Ex
         yield ex
 
 
+def check_scheduler(scheduler: str) -> None:
+    """Refuse a ``--scheduler`` that is not an address ``[tcp|tls]://HOST:PORT`` (one line)."""
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(scheduler if "://" in scheduler else f"tcp://{scheduler}")
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if parts.scheme not in ("tcp", "tls") or not parts.hostname or port is None or parts.path:
+        raise EngineError(f"--scheduler {scheduler}: expected a scheduler address tcp://HOST:PORT, "
+                          "for example tcp://10.0.0.5:8786")
+
+
 def check_engine(engine: str, scheduler: str | None = None) -> None:
     """Raise :class:`EngineError` (one line naming the option) unless ``engine`` can start:
     a known name, ``scheduler`` only with dask, and Dask's distributed installed for dask."""
@@ -117,6 +164,8 @@ def check_engine(engine: str, scheduler: str | None = None) -> None:
         raise EngineError(f"--engine {engine}: choose from {', '.join(ENGINES)}")
     if scheduler and engine != "dask":
         raise EngineError(f"--scheduler {scheduler}: only with --engine dask")
+    if scheduler:
+        check_scheduler(scheduler)
     if engine == "dask" and importlib.util.find_spec("distributed") is None:
         raise EngineError("--engine dask needs Dask's distributed scheduler, which is not installed; "
                           "pip install '.[dask]' (or use the default --engine pool)")

@@ -51,6 +51,7 @@ already there and, once all are done, rewrites the table sorted by id),
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import json
@@ -59,7 +60,6 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
-from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -381,21 +381,25 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
         check_engine(engine, scheduler)
     if settings["map"]:
         settings["map_sha256"] = hashlib.sha256(Path(settings["map"]).read_bytes()).hexdigest()
-    out.mkdir(parents=True, exist_ok=True)
     cfg = out / "sweep.json"
     if cfg.exists():
         _refuse_other_settings(out, json.loads(cfg.read_text()).get("settings", {}), settings)
-    cfg.write_text(json.dumps({"settings": settings, "episodes": int(episodes)}, indent=1))
     table = out / "episodes.csv"
-    rows = load_table(table)
-    _write_table(table, rows)  # drop a cut last line before appending
+    # a row of an episode that raised is a failure, not a result: it is run again
+    rows = [r for r in load_table(table) if r["stop_reason"] != "error"]
     done = {int(r["episode"]) for r in rows}
     todo = [i for i in range(episodes) if i not in done]
     workers = workers or os.cpu_count() or 1
     b = batch or batch_size(len(todo), workers)
     tasks = [tuple(todo[j:j + b]) for j in range(0, len(todo), b)]
     t0 = time.perf_counter()
-    with open(table, "a", newline="") as fh:
+    with contextlib.ExitStack() as stack:  # the engine first: one that cannot start writes nothing
+        ex = executor if executor is not None or not tasks else \
+            stack.enter_context(open_executor(engine, min(workers, len(tasks)), scheduler, start_method))
+        out.mkdir(parents=True, exist_ok=True)
+        cfg.write_text(json.dumps({"settings": settings, "episodes": int(episodes)}, indent=1))
+        _write_table(table, rows)  # drop a cut last line and the failed rows before appending
+        fh = stack.enter_context(open(table, "a", newline=""))
         writer = csv.DictWriter(fh, COLUMNS)
 
         def keep(row: dict) -> None:
@@ -408,21 +412,22 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
             if progress:
                 progress(len(rows), episodes, row)
 
-        with nullcontext(executor) if executor is not None or not tasks else \
-                open_executor(engine, min(workers, len(tasks)), scheduler, start_method) as ex:
-            if ex is not None and not batch:  # size the batches for the cluster's workers
-                b = batch_size(len(todo), getattr(ex, "workers", workers))
-                tasks = [tuple(todo[j:j + b]) for j in range(0, len(todo), b)]
-            for _, batch_rows in run_each(_run_batch, tasks, settings, executor=ex):
-                for row in batch_rows:
-                    keep(row)
+        if ex is not None and not batch:  # size the batches for the cluster's workers
+            b = batch_size(len(todo), getattr(ex, "workers", workers))
+            tasks = [tuple(todo[j:j + b]) for j in range(0, len(todo), b)]
+        for _, batch_rows in run_each(_run_batch, tasks, settings, executor=ex):
+            for row in batch_rows:
+                keep(row)
     wall = time.perf_counter() - t0
     rows = [r for r in rows if int(r["episode"]) < episodes]
     if len({r["episode"] for r in rows}) == episodes:
         rows.sort(key=lambda r: int(r["episode"]))
         _write_table(table, rows)
     summary = summarise(rows)
-    summary.update(wall_time_s=round(wall, 3), episodes_run=len(todo), workers=workers, batch=b)
+    failed = [r for r in rows if r["stop_reason"] == "error"]
+    summary.update(wall_time_s=round(wall, 3), episodes_run=len(todo), workers=workers, batch=b,
+                   failed=len(failed), first_failure=(f"episode {failed[0]['episode']}: {failed[0]['error']}"
+                                                      if failed else None))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     plot_summary(rows, out)
     return summary

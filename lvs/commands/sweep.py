@@ -17,6 +17,7 @@ import json
 import sys
 
 from lvs.commands import add_camera_options
+from lvs.options import SEED, WORKERS, check_camera_turn, check_set, owned_out, unique_keys, whole
 from lvs.servo.stop import TOL_PX
 from lvs.servo.task import LAMBDA
 
@@ -26,15 +27,16 @@ HELP = "Monte Carlo sweep of servo episodes over targets, laws, miscalibration, 
 def add_arguments(p) -> None:
     p.add_argument("--out", required=True, metavar="DIR",
                    help="folder of episodes.csv, sweep.json, summary.json and plots (resumable)")
-    p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes (default 100)")
-    p.add_argument("--workers", type=int, metavar="K", help="processes (default: every core)")
-    p.add_argument("--seed", type=int, default=0, help="sweep seed (default 0)")
+    p.add_argument("--episodes", type=whole(1, 1_000_000), default=100, metavar="N",
+                   help="episodes, 1 to 1000000 (default 100)")
+    p.add_argument("--workers", type=WORKERS, metavar="K", help="processes, 1 to 64 (default: every core)")
+    p.add_argument("--seed", type=SEED, default=0, help="sweep seed, 0 to 2^32-1 (default 0)")
     p.add_argument("--vary", default="pair", metavar="A,B",
                    help="what is drawn at random: pair, law, miscalibration, camera_turn, noise "
                         "(comma-separated; default pair)")
     p.add_argument("--faults", action="append", default=[], metavar="SPEC",
                    help="fault spec for lvs.runtime.faults.parse_faults (repeatable)")
-    p.add_argument("--latency-frames", type=int, default=0, metavar="N",
+    p.add_argument("--latency-frames", type=whole(0, 30), default=0, metavar="N",
                    help="every episode's law sees the features of N frames ago (default 0)")
     p.add_argument("--resume-on-reappear", action="store_true",
                    help="a marker lost and measured again resumes the episode (default: stop)")
@@ -58,7 +60,7 @@ def add_arguments(p) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="with --engine dask: the scheduler's address, e.g. tcp://10.0.0.5:8786 "
                         "(default: a local cluster of --workers processes on 127.0.0.1)")
-    p.add_argument("--batch", type=int, metavar="B",
+    p.add_argument("--batch", type=whole(1, 1_000_000), metavar="B",
                    help="episodes per task (default: sized so the engine costs < 2 %% of the work)")
     p.add_argument("--start-method", choices=["spawn", "fork"], default="spawn",
                    help="how worker processes start (default spawn)")
@@ -66,24 +68,31 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from lvs.studies.sweep import run_sweep  # import cost: see lvs.commands
 
     vary = [v.strip() for v in args.vary.split(",") if v.strip()]
-    if not (0 <= args.latency_frames <= 30):
-        raise ValueError(f"--latency-frames {args.latency_frames}: must be between 0 and 30")
+    if len(set(vary)) != len(vary):
+        raise ValueError(f"--vary {args.vary}: names one thing twice; give each once")
+    unique_keys("--faults", args.faults)
+    check_set(args.set)
+    check_camera_turn(args.camera_turn)
+    if args.map and args.law == "cvs":
+        raise ValueError("--map: C-VS (--law cvs) uses no map; drop --map or use --law lvs")
+    for f in args.faults:
+        from lvs.runtime.faults import parse_faults  # import cost: see lvs.commands
+        start = parse_faults([f])[0].start_s
+        if start >= args.max_time:
+            raise ValueError(f"--faults {f}: starts at {start:g} s, after each episode ends "
+                             f"(--max-time {args.max_time:g}); start it earlier or run longer")
+    if args.scheduler and args.workers:
+        raise ValueError("--workers: the cluster at --scheduler has its own workers; drop --workers")
 
     def progress(done: int, total: int, row: dict) -> None:
         if not args.json:
             print(f"  {done}/{total} episode {row['episode']}: {row['stop_reason']} "
                   f"final error {row['final_error_mm'] or '-'} mm", file=sys.stderr, flush=True)
 
-    s = run_sweep(args.out, episodes=args.episodes, workers=args.workers, seed=args.seed, vary=vary,
-                  faults=args.faults, max_time_s=args.max_time, render=args.render,
-                  supersample=args.supersample, overrides=args.set, start_method=args.start_method,
-                  latency_frames=args.latency_frames, resume_on_reappear=args.resume_on_reappear,
-                  map_path=args.map, gain=args.gain, law=args.law, tol_px=args.tol_px,
-                  resolution=args.resolution, camera_turn=args.camera_turn, engine=args.engine,
-                  scheduler=args.scheduler, batch=args.batch, progress=progress)
+    with owned_out("--out", args.out):
+        s = _sweep(args, vary, progress)
     if args.json:
         json.dump(s, sys.stdout)
         sys.stdout.write("\n")
@@ -93,4 +102,20 @@ def run(args) -> int:
               f"{s['wall_time_s']} s of wall time on {s['workers']} worker"
               f"{'s' if s['workers'] != 1 else ''}): success rate {a['success_rate']}, "
               f"median final error {a['final_error_mm_median']} mm")
+    if s["failed"]:
+        print(f"lvs sweep: {s['failed']} episode(s) failed with an error ({s['first_failure']}); "
+              "run the same command again to retry them", file=sys.stderr)
+        return 1
     return 0
+
+
+def _sweep(args, vary, progress) -> dict:
+    from lvs.studies.sweep import run_sweep  # import cost: see lvs.commands
+
+    return run_sweep(args.out, episodes=args.episodes, workers=args.workers, seed=args.seed, vary=vary,
+                     faults=args.faults, max_time_s=args.max_time, render=args.render,
+                     supersample=args.supersample, overrides=args.set, start_method=args.start_method,
+                     latency_frames=args.latency_frames, resume_on_reappear=args.resume_on_reappear,
+                     map_path=args.map, gain=args.gain, law=args.law, tol_px=args.tol_px,
+                     resolution=args.resolution, camera_turn=args.camera_turn, engine=args.engine,
+                     scheduler=args.scheduler, batch=args.batch, progress=progress)
