@@ -15,6 +15,7 @@ is the learner, not the tracker, at a small part of a rendered episode's cost. I
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import os
@@ -32,7 +33,7 @@ from lvs.servo.laws import OnlineLVS
 from lvs.servo.task import LAMBDA
 
 __all__ = ["random_pairs", "LearningRun", "learn_episodes", "fixed_map_episodes",
-           "CSV_COLUMNS", "row_relative_error"]
+           "CSV_COLUMNS", "row_relative_error", "save_state", "load_state"]
 
 #: learning.csv's columns (R entries row-major, rad/rad), one row per episode.
 CSV_COLUMNS = (["episode", "converged", "stop_reason", "final_error_mm", "joint_path_deviation_deg",
@@ -70,10 +71,13 @@ class LearningRun:
     ----------
     rows : list of dict
     method : str
+    resumed_after : int
+        Episodes a resumed run took from the folder (0 for a fresh run).
     """
 
     rows: list[dict] = field(default_factory=list)
     method: str = "rls"
+    resumed_after: int = 0
 
     @property
     def R(self) -> np.ndarray:
@@ -159,9 +163,81 @@ def fixed_map_episodes(m: CalibrationMap, episodes: int, *, seed: int = 0,
     return [_episode(task, g, camera, a, b, max_time_s) for a, b in random_pairs(episodes, seed)]
 
 
+#: The learner's state after an episode, in ``learner.npz`` beside learning.csv: what a resumed
+#: run needs to go on exactly as an uninterrupted one (plain arrays, no pickle).
+_STATE = ("information", "dj_information", "_residual_sq", "_R")
+
+
+def save_state(learner: OnlineForwardMap, path: Path, episode: int, settings: dict) -> None:
+    """Write the learner's state after ``episode`` to ``path`` atomically."""
+    import dataclasses
+    import json
+
+    model = {f"model_{k}": np.asarray(v) for k, v in dataclasses.asdict(learner.model).items()}
+    h = learner._history
+    arrays = {k: np.asarray(getattr(learner, k)) for k in _STATE}
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, meta=np.array(json.dumps({"episode": episode, "settings": settings,
+                                                   "model": type(learner.model).__name__})),
+                     midpoints=np.array(learner.midpoints).reshape(-1, 3),
+                     history_j=np.array([j for j, _ in h]).reshape(-1, 3),
+                     history_e=np.array([e for _, e in h]).reshape(-1, len(learner.cols)),
+                     counts=np.array([learner.updates, learner.refused, int(learner.determined)]),
+                     **arrays, **model)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def load_state(learner: OnlineForwardMap, path: Path, settings: dict) -> int:
+    """Put the state of ``path`` into ``learner`` (built from the same start map); returns the
+    episode it was saved after. Raises ValueError naming the file and the option that differs."""
+    import json
+
+    from lvs.calibration.online import ESTIMATORS
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in z.files}
+        meta = json.loads(str(d["meta"]))
+        episode = int(meta["episode"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{path}: not a readable learner state ({' '.join(str(exc).split())}); "
+                         "remove it and learning.csv, or use another --out") from None
+    for key, option in (("method", "--method"), ("seed", "--seed"), ("start_R", "--map")):
+        if meta["settings"].get(key) != settings[key]:
+            raise ValueError(f"{option} differs from the run in {path.parent} (learner.npz); rerun "
+                             "with the same options or use another --out")
+    estimator = {c.__name__: c for c in ESTIMATORS.values()}[meta["model"]]
+    learner.model = estimator(**{k[len("model_"):]: (v if v.ndim else v.item())
+                                 for k, v in d.items() if k.startswith("model_")})
+    for k in _STATE:
+        setattr(learner, k, d[k])
+    learner.midpoints = list(d["midpoints"])
+    learner._history = list(zip(d["history_j"], d["history_e"], strict=True))
+    learner.updates, learner.refused, determined = (int(x) for x in d["counts"])
+    learner.determined = bool(determined)
+    return episode
+
+
+def _write_rows(path: Path, rows: list[dict]) -> None:
+    """learning.csv with ``rows`` (the header first), atomically."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, CSV_COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
 def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls", seed: int = 0,
                    geometry: Geometry | None = None, out_dir: str | Path | None = None,
-                   max_time_s: float = 20.0, lambda_: float = LAMBDA, vmax: float = 1.0) -> LearningRun:
+                   max_time_s: float = 20.0, lambda_: float = LAMBDA, vmax: float = 1.0,
+                   resume: bool = True) -> LearningRun:
     """Learn R over ``episodes`` successive L-VS episodes between :func:`random_pairs`.
 
     Parameters
@@ -177,7 +253,12 @@ def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls",
         The true system (default the paper's).
     out_dir : path, optional
         Receives ``learning.csv`` (a row appended and flushed per episode) and ``map.json``
-        (rewritten atomically after each episode), so an interrupted run keeps what it did.
+        (rewritten atomically after each episode) and ``learner.npz`` (the learner's state after
+        the episode, :func:`save_state`), so an interrupted run keeps what it did.
+    resume : bool
+        With ``out_dir`` holding a run of the same start map, method and seed: go on after its
+        last saved episode, with its learner state, so that the map at the end is the one an
+        uninterrupted run gives.
     max_time_s, lambda_, vmax :
         Per episode: time limit [s], lambda [1/s], joint speed limit [rad/s].
     """
@@ -197,13 +278,23 @@ def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls",
     run = LearningRun(method=method)
     out = Path(out_dir) if out_dir is not None else None
     fh = writer = None
+    done = 0
+    settings = {"method": method, "seed": int(seed), "start_R": np.asarray(start.R).tolist()}
+    if out is not None and resume and (out / "learner.npz").exists() and (out / "learning.csv").exists():
+        done = load_state(learner, out / "learner.npz", settings)
+        rows = LearningRun.read_csv(out / "learning.csv", method).rows
+        if len(rows) < done:
+            raise ValueError(f"{out / 'learning.csv'}: {len(rows)} rows, the learner state is after "
+                             f"episode {done}; remove learner.npz to start again")
+        run.rows, run.resumed_after = rows[:done], done  # a row after the last saved state: again
+        task = ServoTask(OnlineLVS(learner, camera, start.form), lambda_=lambda_, vmax=vmax,
+                         joint_lower=g.joint_lower, joint_upper=g.joint_upper)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        fh = open(out / "learning.csv", "w", newline="")
-        writer = csv.DictWriter(fh, CSV_COLUMNS)
-        writer.writeheader()
     try:
         for k, (a, b) in enumerate(random_pairs(episodes, seed), start=1):
+            if k <= done:
+                continue
             updates, refused = learner.updates, learner.refused
             r = _episode(task, g, camera, a, b, max_time_s)
             row = {"episode": k, "converged": bool(r.converged), "stop_reason": r.stop_reason,
@@ -213,12 +304,17 @@ def learn_episodes(start: CalibrationMap, episodes: int, *, method: str = "rls",
                    **{f"R_{i}{j}": float(learner.R[i, j]) for i in range(3) for j in range(3)},
                    "within_joint_limits": bool(np.all((r.joints >= lo - 1e-9) & (r.joints <= hi + 1e-9)))}
             run.rows.append(row)
-            if writer is not None:
+            if out is not None:
+                if writer is None:  # the header with the first row: never a header-only file
+                    _write_rows(out / "learning.csv", run.rows[:-1])
+                    fh = open(out / "learning.csv", "a", newline="")
+                    writer = csv.DictWriter(fh, CSV_COLUMNS)
                 writer.writerow(row)
                 fh.flush()
                 os.fsync(fh.fileno())
                 learned_map(learner, start, method=method, episodes=k, seed=seed).save(
                     str(out / "map.json"))
+                save_state(learner, out / "learner.npz", k, settings)
     finally:
         if fh is not None:
             fh.close()

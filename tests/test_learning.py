@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from test_online import eq5_R, wrong_start
@@ -102,3 +104,48 @@ def test_lvs_servo_learn_online_builds_the_learning_law(capsys):
     assert cli.main(["servo", "--learn", "online", "--law", "cvs"]) == 2
     err = capsys.readouterr().err
     assert "--law lvs" in err and err.count("\n") == 1
+
+
+@pytest.mark.slow
+def test_learn_killed_at_episode_k_resumes_at_k_plus_1_and_ends_with_the_uninterrupted_map(tmp_path):
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from lvs.calibration.design import model_map
+    from lvs.model.geometry import Geometry
+    from lvs.studies.learning import learn_episodes
+
+    root = Path(__file__).resolve().parents[1]
+    start = model_map(Geometry().with_overrides(["Lu_mm=325", "Lf_mm=494", "W_mm=-260", "K_mm=-260"]),
+                      step_deg=5.0)
+    start.save(str(tmp_path / "start.json"))
+    whole = learn_episodes(start, 8, seed=3)  # uninterrupted, no files
+    out = tmp_path / "learn"
+    argv = [sys.executable, "-m", "lvs.cli", "learn", "--map", str(tmp_path / "start.json"),
+            "--episodes", "8", "--seed", "3", "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    p = subprocess.Popen(argv, cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and p.poll() is None:
+        if (out / "learning.csv").exists() and len((out / "learning.csv").read_text().splitlines()) >= 3:
+            break  # two episodes written
+        time.sleep(0.02)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    with np.load(out / "learner.npz") as z:
+        k = json.loads(str(z["meta"]))["episode"]
+    assert 1 <= k < 8  # a row written after the last saved state is run again
+    first = (out / "learning.csv").read_text().splitlines()[: k + 1]
+    rerun = subprocess.run(argv, cwd=root, env=env, capture_output=True, text=True, timeout=300)
+    assert rerun.returncode in (0, 1), rerun.stderr
+    assert f"resumed after episode {k} " in rerun.stdout
+    lines = (out / "learning.csv").read_text().splitlines()
+    assert len(lines) == 9 and lines[: k + 1] == first
+    R = np.array(json.loads((out / "map.json").read_text())["R"])
+    assert np.array_equal(R, whole.R[-1])  # the same map, to the last bit
+    assert [r["updates"] for r in LearningRun.read_csv(out / "learning.csv").rows] == \
+        [r["updates"] for r in whole.rows]

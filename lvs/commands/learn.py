@@ -12,7 +12,10 @@ exact features of the model cameras, gaze on): what is measured is the learner, 
 tracker, and 20 episodes take seconds instead of minutes.
 
 Writes DIR/learning.csv (one row per episode, flushed as it goes), DIR/map.json (after
-every episode, the MAP.json format, mode "online") and DIR/learning.png. With --reference
+every episode, the MAP.json format, mode "online"), DIR/learner.npz (the learner's state after
+every episode) and DIR/learning.png. The same command again resumes after the last episode
+saved and ends with the map an uninterrupted run gives. Exit status 1 when an episode did not
+converge. With --reference
 MAP.json it also prints R's distance from that map after each episode (each entry relative
 to its row's largest), the episodes to 5 %, and servoes the same pairs with the reference's
 fixed R to compare the joint paths of the last 5 episodes.
@@ -27,8 +30,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 
 import numpy as np
+
+from lvs.options import SEED, owned_out
 
 HELP = "learn R online over L-VS episodes between random pairs of the region (RLS or Broyden)"
 
@@ -50,23 +56,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="where learning.csv, map.json go")
     p.add_argument("--method", choices=("rls", "broyden"), default="rls",
                    help="estimator: recursive least squares (default) or Broyden's update")
-    p.add_argument("--seed", type=int, default=0, help="seed of the start/target pairs (default 0)")
+    p.add_argument("--seed", type=SEED, default=0,
+                   help="seed of the start/target pairs, 0 to 2^32-1 (default 0)")
     p.add_argument("--reference", metavar="MAP.json",
                    help="a map to measure the learned R against (e.g. lvs record + lvs calibrate)")
 
 
 def run(args: argparse.Namespace) -> int:
     from lvs.calibration.maps import load_map
-    from lvs.studies.learning import fixed_map_episodes, learn_episodes, row_relative_error
 
     start = load_map(args.map)
     reference = load_map(args.reference) if args.reference else None
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise ValueError(f"--out {args.out}: is a file; give a directory")
+    with owned_out("--out", args.out):
+        return _learn(args, start, reference)
+
+
+def _learn(args, start, reference) -> int:
+    from lvs.studies.learning import fixed_map_episodes, learn_episodes, row_relative_error
+
     run = learn_episodes(start, args.episodes, method=args.method, seed=args.seed, out_dir=args.out)
     R_ref = reference.R if reference is not None else None
     run.plot(args.out, R_ref)
-    print(f"{args.method}: {len(run.rows)} episodes from {args.map}, seed {args.seed}")
+    print(f"{args.method}: {len(run.rows)} episodes from {args.map}, seed {args.seed}"
+          + (f", resumed after episode {run.resumed_after} of {args.out}/learning.csv"
+             if run.resumed_after else ""))
     for r, R in zip(run.rows, run.R, strict=True):
         far = f", R {100 * row_relative_error(R, R_ref):.1f} % off the reference" if R_ref is not None else ""
         print(f"  {r['episode']:3d} {r['stop_reason']:>12s} {r['final_error_mm']:.3f} mm, joint path "
@@ -87,5 +102,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"joint-path deviation, mean of the last {len(run.rows[last])} episodes: learned "
               f"{mine:.2f} deg, reference map on the same pairs {theirs:.2f} deg (ratio "
               f"{mine / theirs:.2f})")
-    print(f"wrote {args.out}/learning.csv, map.json, learning.png")
+    print(f"wrote {args.out}/learning.csv, map.json, learner.npz, learning.png")
+    if converged < len(run.rows):
+        print(f"lvs learn: {len(run.rows) - converged} of {len(run.rows)} episodes did not converge",
+              file=sys.stderr)
+        return 1
     return 0
