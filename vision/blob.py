@@ -489,6 +489,8 @@ def read_image(path: str) -> np.ndarray:
         The file is missing or not a readable image.
     """
     import os
+    if os.path.isdir(path):
+        raise ImageReadError(f"{path}: is a directory; give an image file")
     if not os.path.isfile(path):
         raise ImageReadError(f"{path}: no such file")
     img = cv2.imread(path, cv2.IMREAD_COLOR)

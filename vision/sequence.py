@@ -53,6 +53,19 @@ def _is_video(path: str) -> bool:
     return os.path.splitext(path)[1].lower() in VIDEO_EXTENSIONS
 
 
+def _looks_like_video(path: str) -> bool:
+    """The file starts as a video container does: ISO MP4/MOV (``ftyp``), AVI (``RIFF``),
+    Matroska/WebM, MPEG program or elementary stream, Ogg, FLV, GIF."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(12)
+    except OSError:
+        return True  # let the reader report it
+    return (head[4:8] in (b"ftyp", b"moov", b"mdat", b"free", b"wide") or head[:4] in
+            (b"RIFF", b"\x1a\x45\xdf\xa3", b"\x00\x00\x01\xba", b"\x00\x00\x01\xb3", b"OggS")
+            or head[:3] in (b"FLV", b"GIF"))
+
+
 def _printf_files(pattern: str) -> list[str]:
     """Existing files of a printf pattern with one integer field, by number, from the first
     up to the first gap (ViSP's ``vpVideoReader``)."""
@@ -89,6 +102,9 @@ def expand_inputs(inputs: Sequence[str]) -> list[str]:
         elif any(c in item for c in "*?["):
             files = sorted(glob.glob(item))
         else:
+            if os.path.isdir(item):
+                raise ImageReadError(f"{item}: is a directory; give image files, a glob, a pattern "
+                                     "such as image.%04d.png, or a video")
             files = [item] if os.path.isfile(item) else []
         if not files:
             raise ImageReadError(f"{item}: no such file (give image files, a glob, a pattern such as "
@@ -108,6 +124,8 @@ def read_frames(files: Sequence[str], grey: bool) -> Iterator[tuple[str, np.ndar
     """
     for path in files:
         if _is_video(path):
+            if not _looks_like_video(path):  # before FFmpeg, which would print its own line
+                raise ImageReadError(f"{path}: not a readable video (no video container inside)")
             cap = cv2.VideoCapture(path)
             if not cap.isOpened():
                 raise ImageReadError(f"{path}: not a readable video")

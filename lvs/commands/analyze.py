@@ -40,16 +40,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "0.5, dense)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter, e.g. W_mm=-160 (repeatable)")
-    p.add_argument("--target-joints", default="0,40,80", metavar="J0,J1,J2",
+    p.add_argument("--target-joints", default=None, metavar="J0,J1,J2",
                    help="attraction: target joints [deg], J0 = 0 (default 0,40,80, the centre "
                    "of the fitting region)")
-    p.add_argument("--movable", default="j2>=30", metavar="CONSTRAINTS",
+    p.add_argument("--movable", default=None, metavar="CONSTRAINTS",
                    help="attraction: the movable area besides the joint limits, e.g. j2>=30 or "
                    "'j2>=30,j1<=120' (deg); '' for the joint limits alone (default j2>=30)")
-    p.add_argument("--basin-deg", type=float, default=5.0, metavar="STEP",
+    p.add_argument("--basin-deg", type=float, default=None, metavar="STEP",
                    help="attraction: start grid step of the simulated basin, one servo-loop run "
                    "per start (default 5: 1,088 starts, 1-2 min) [deg]")
-    p.add_argument("--neck-deg", default="-20,0,20", metavar="Z1,Z2,...",
+    p.add_argument("--neck-deg", default=None, metavar="Z1,Z2,...",
                    help="geometry: neck angles at which Sec 2.4's folding of zeta into theta is "
                    "measured [deg] (default -20,0,20)")
     p.add_argument("--map-out", metavar="MAP.json",
@@ -173,7 +173,23 @@ def _attraction(args) -> dict:
 ANALYSES = {"geometry": _geometry, "attraction": _attraction}
 
 
+#: The options only one analysis reads, and their defaults there.
+ONLY = {"attraction": {"target_joints": "0,40,80", "movable": "j2>=30", "basin_deg": 5.0},
+        "geometry": {"neck_deg": "-20,0,20", "map_out": None}}
+
+
 def run(args) -> int:
+    from lvs.options import check_set
+
+    check_set(args.set)
+    for what, defaults in ONLY.items():
+        for key, default in defaults.items():
+            given = getattr(args, key) is not None
+            if given and what != args.what:
+                raise ValueError(f"--{key.replace('_', '-')}: applies to lvs analyze {what} only; "
+                                 "drop it")
+            if not given:
+                setattr(args, key, default)
     result = ANALYSES[args.what](args)
     if args.out:
         out = Path(args.out)

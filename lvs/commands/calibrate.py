@@ -78,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
         raise MapError(f"--out {args.out}: is the input log; choose another file name")
     if args.lag is not None and args.mode != "differential":
         raise ValueError("--lag applies to --mode differential only")
+    if args.loss is not None and not args.robust:
+        raise ValueError(f"--loss {args.loss}: the loss is that of the robust fit; add --robust")
     log = load_log(args.log)
     cam = load_camera_file(args, (log.camera.width, log.camera.height))
     if cam is not None:  # the features are normalised with the believed intrinsics

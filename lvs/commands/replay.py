@@ -62,6 +62,9 @@ def run(args: argparse.Namespace) -> int:
     log = load_log(args.log)
     if log.meta["kind"] != "servo":
         raise ValueError(f"{args.log}: a {log.meta['kind']} log; lvs replay replays lvs servo runs")
+    if len(log) == 0:
+        raise ValueError(f"{args.log}: holds no frames (the run was cut before its first period); "
+                         "nothing to replay")
     frames = _periods(args.periods, len(log))
     from lvs.model.geometry import Geometry  # import cost: see lvs.commands
     from lvs.plant.sim import HandEyeSim  # import cost: see lvs.commands

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 from lvs.commands import add_camera_file_option, load_camera_file
@@ -35,6 +36,9 @@ def _point(text: str) -> tuple[float, float]:
         u, v = (float(x) for x in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r}: give U,V in pixels, e.g. 160,213") from None
+    if not (math.isfinite(u) and math.isfinite(v) and 0 <= u <= 1e5 and 0 <= v <= 1e5):
+        raise argparse.ArgumentTypeError(f"{text!r}: U,V must be finite pixels in the image, "
+                                         "e.g. 160,213")
     return u, v
 
 
