@@ -24,7 +24,16 @@ import numpy as np
 
 from lvs.commands import add_camera_file_option, add_camera_options, load_camera_file
 from lvs.model.geometry import Geometry
-from lvs.options import SEED, check_camera_turn, check_set, owned_out, refuse_unused, unique_keys
+from lvs.options import (
+    SEED,
+    check_camera_turn,
+    check_set,
+    number,
+    owned_out,
+    refuse_unused,
+    unique_keys,
+    whole,
+)
 from lvs.plant import DEFAULT_RENDERER
 from lvs.servo.stop import TOL_PX
 from lvs.servo.task import LAMBDA
@@ -46,8 +55,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--map", metavar="MAP.json", help="L-VS map from 'lvs calibrate' (default: model-based)")
     c.add_argument("--form", choices=["atan", "linear"], default="atan",
                    help="eq (4) with atan(x) (default) or the paper's linear x")
-    c.add_argument("--gain", dest="lambda_", type=float, default=LAMBDA,
-                   help=f"the gain lambda [1/s] (default {LAMBDA})")
+    c.add_argument("--gain", dest="lambda_", type=number(1e-3, 100), default=LAMBDA,
+                   help=f"the gain lambda [1/s], 0.001 to 100 (default {LAMBDA})")
     c.add_argument("--miscalibrate", action="append", default=[], metavar="KEY=VALUE",
                    help="what C-VS believes wrongly: camera_position_mm, baseline_pct, focal_pct, "
                         "camera_angle_deg, link_pct, camera_angles=frozen (repeatable)")
@@ -66,21 +75,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
     add_camera_options(v)
     add_camera_file_option(v)
-    v.add_argument("--noise-px", type=float, default=0.0, metavar="S",
-                   help="Gaussian noise on every feature [px] (default 0)")
-    v.add_argument("--latency-frames", type=int, default=0, metavar="N",
-                   help="the law sees the features of N frames ago (default 0)")
+    v.add_argument("--noise-px", type=number(0, 50), default=0.0, metavar="S",
+                   help="Gaussian noise on every feature [px], 0 to 50 (default 0)")
+    v.add_argument("--latency-frames", type=whole(0, 30), default=0, metavar="N",
+                   help="the law sees the features of N frames ago, 0 to 30 (default 0)")
     v.add_argument("--faults", action="append", default=[], metavar="SPEC",
                    help="inject a fault (repeatable): occlusion:marker=hand,start=2,frames=10 | "
                         "drop:start=2,frames=3 | outlier:start=1.5,px=30 | jerk:start=2,deg=5 | "
                         "occluder:start=3 | distractor:start=1 (see runtime/faults.py)")
     v.add_argument("--resume-on-reappear", action="store_true",
                    help="a marker lost and measured again resumes the run (default: stop at the loss)")
-    v.add_argument("--tol-px", type=float, default=TOL_PX,
+    v.add_argument("--tol-px", type=number(1e-4, 100), default=TOL_PX,
                    help="convergence: the image error settled below this over 2 s, widened by the "
-                        "measured feature noise (lvs.servo.stop.SettledError; default %(default)s)")
-    v.add_argument("--max-time", type=float, default=20.0, metavar="S",
-                   help="timeout [s] of simulated time (default 20)")
+                        "measured feature noise (lvs.servo.stop.SettledError), 0.0001 to 100 "
+                        "(default %(default)s)")
+    v.add_argument("--max-time", type=number(0.1, 3600), default=20.0, metavar="S",
+                   help="timeout [s] of simulated time, 0.1 to 3600 (default 20)")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter of the true system, e.g. baseline_mm=65")
     v.add_argument("--renderer", choices=["compiled", "tiny", "egl"], default=DEFAULT_RENDERER,
@@ -126,12 +136,6 @@ def spec_from_args(args):
     g = Geometry().with_overrides(overrides)
     sc = scenario_from_args(g, args.scenario, args.start, args.target, args.start_joints,
                             args.target_joints)
-    bounds = (("--gain", args.lambda_, 1e-3, 100), ("--noise-px", args.noise_px, 0, 50),
-              ("--tol-px", args.tol_px, 1e-4, 100), ("--max-time", args.max_time, 0.1, 3600),
-              ("--latency-frames", args.latency_frames, 0, 30))
-    for name, value, lo, hi in bounds:
-        if not (np.isfinite(value) and lo <= value <= hi):
-            raise ValueError(f"{name} {value}: must be between {lo:g} and {hi:g}")
     m = load_map(args.map) if args.map else None
     if m is not None and sc.planar is False and m.dims == "planar":
         raise ValueError(f"--map {args.map}: a planar map cannot servo a 3-D target; "

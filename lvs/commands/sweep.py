@@ -17,7 +17,7 @@ import json
 import sys
 
 from lvs.commands import add_camera_options
-from lvs.options import SEED, WORKERS, check_camera_turn, check_set, owned_out, unique_keys, whole
+from lvs.options import SEED, WORKERS, check_camera_turn, check_set, number, owned_out, unique_keys, whole
 from lvs.servo.stop import TOL_PX
 from lvs.servo.task import LAMBDA
 
@@ -40,14 +40,16 @@ def add_arguments(p) -> None:
                    help="every episode's law sees the features of N frames ago (default 0)")
     p.add_argument("--resume-on-reappear", action="store_true",
                    help="a marker lost and measured again resumes the episode (default: stop)")
-    p.add_argument("--max-time", type=float, default=20.0, metavar="S",
-                   help="timeout of each episode [s] of simulated time (default 20)")
+    p.add_argument("--max-time", type=number(0.1, 3600), default=20.0, metavar="S",
+                   help="timeout of each episode [s] of simulated time, 0.1 to 3600 (default 20)")
     p.add_argument("--map", metavar="MAP.json", help="L-VS map from 'lvs calibrate' (default: model-based)")
-    p.add_argument("--gain", type=float, default=LAMBDA, help=f"lambda [1/s] (default {LAMBDA})")
+    p.add_argument("--gain", type=number(1e-3, 100), default=LAMBDA,
+                   help=f"lambda [1/s], 0.001 to 100 (default {LAMBDA})")
     p.add_argument("--law", choices=["lvs", "cvs"],
                    help="the law of every episode (default lvs; --vary law draws it instead)")
-    p.add_argument("--tol-px", type=float, default=TOL_PX, metavar="PX",
-                   help="convergence threshold of the settled image error [px] (default %(default)s)")
+    p.add_argument("--tol-px", type=number(1e-4, 100), default=TOL_PX, metavar="PX",
+                   help="convergence threshold of the settled image error [px], 0.0001 to 100 "
+                        "(default %(default)s)")
     p.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
     p.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
                    help="the same pan disturbance in every episode (--vary camera_turn draws it)")
