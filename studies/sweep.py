@@ -304,6 +304,13 @@ def _check_settings(settings: dict, vary: Sequence[str], episodes: int, workers:
     if settings["map"]:
             load_map(settings["map"])  # raises MapError (a ValueError) naming the problem
     _faults(settings["faults"])  # fail before any work if the faults do not parse
+    try:  # a sweep whose first episode cannot start (e.g. an image too small) would only fail
+        episode_spec(0, settings)
+    except ValueError as exc:
+        given = " ".join([f"--resolution {settings['resolution']}"] * bool(settings["resolution"])
+                         + [f"--set {o}" for o in settings["set"]])
+        raise SweepError(f"episode 0 cannot start{' with ' + given if given else ''}: "
+                         f"{' '.join(str(exc).split())}") from None
 
 
 def _refuse_other_settings(out: Path, old: dict, new: dict) -> None:

@@ -131,7 +131,10 @@ def spec_from_args(args):
     refuse_unused("--map", bool(args.map), args.law == "lvs", "C-VS (--law cvs) uses no map; drop "
                   "--map or use --law lvs")
     unique_keys("--faults", args.faults)
-    unique_keys("--miscalibrate", args.miscalibrate)
+    keys = [m.split("=", 1)[0].strip() for m in args.miscalibrate]
+    if len(set(keys)) != len(keys):
+        twice = sorted({k for k in keys if keys.count(k) > 1})
+        raise ValueError(f"--miscalibrate {', '.join(twice)}: given twice; give each key once")
     check_camera_turn(args.camera_turn)
     g = Geometry().with_overrides(overrides)
     sc = scenario_from_args(g, args.scenario, args.start, args.target, args.start_joints,
