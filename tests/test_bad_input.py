@@ -15,27 +15,31 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.bad_inputs import CASES, ROOT, make_fixtures, run_all
+from benchmarks.bad_inputs import CASES, ROOT, clean, make_fixtures, run_all, snapshot
 
 
 @pytest.fixture(scope="module")
 def answers(tmp_path_factory):
     d = tmp_path_factory.mktemp("bad")
     make_fixtures(d)
-    return run_all(d, workers=2)
+    before = snapshot(d)
+    results = run_all(d, workers=2)
+    return results, sorted(k for k, v in snapshot(d).items() if before.get(k) != v)
 
 
-def test_at_least_forty_cases_across_every_subcommand():
-    assert len(CASES) >= 40
+def test_at_least_two_hundred_cases_across_every_subcommand():
+    assert len(CASES) >= 200
     assert {c[0] for c in CASES} >= {"lvs", "servo", "record", "calibrate", "track", "analyze", "learn",
                                      "replay", "calibrate-camera", "sweep", "experiment", "bench"}
 
 
 @pytest.mark.slow
 def test_every_bad_input_gets_one_clear_line(answers):
-    for command, args, word, rc, err in answers:
+    results, left = answers
+    assert left == []  # nothing half-written: no case wrote or changed a file
+    for command, args, word, rc, err in results:
         lines = err.strip().splitlines()
-        assert rc != 0, (args, err)
+        assert clean((command, args, word, rc, err)), (args, rc, err)
         assert len(lines) == 1 and "Traceback" not in err, (args, err)
         assert word.lower() in lines[0].lower(), (args, lines[0], word)
         assert "internal error" not in lines[0], (args, lines[0])

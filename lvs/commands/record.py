@@ -84,9 +84,9 @@ def run(args) -> int:
     from lvs.runtime.log import load_log  # import cost: see lvs.commands
 
     tracked = int(load_log(args.out).hand_valid.sum())
-    if tracked == 0:  # a log of nothing is no result: removed, not left to be calibrated on
+    if tracked < 0.5 * n:  # a log mostly of nothing is no result: removed, not left to calibrate on
         os.unlink(args.out)
-        raise ValueError(f"--region {args.region or 'j1=20:60'}: the hand was tracked in none of the "
-                         f"{n} frames (nothing written); choose joints where the cameras see it")
+        raise ValueError(f"--region {args.region or 'j1=20:60'}: the hand was tracked in only {tracked} "
+                         f"of the {n} frames (nothing written); choose joints where the cameras see it")
     print(f"wrote {n} frames to {args.out}, the hand tracked in {tracked}")
     return 0
