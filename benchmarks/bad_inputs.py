@@ -304,6 +304,11 @@ CASES: list[tuple[str, list[str], str]] = [
     ("servo", ["servo", "--out", "{d}/s", "--video", "{d}"], "directory"),
     ("servo", ["servo", "--out", "{d}/s", "--frames", "{d}/good.png"], "is a file"),
     ("servo", ["servo", "--out", "{d}/s", "--map", "{d}/zero.json"], "zero"),
+    # sweep tables: checked where they are read
+    ("sweep", ["sweep", "--out", "{d}/sw_cut", "--episodes", "3"], "line 3"),
+    ("sweep", ["sweep", "--out", "{d}/sw_text", "--episodes", "3"], "final_error_mm"),
+    ("sweep", ["sweep", "--out", "{d}/sw_bool", "--episodes", "3"], "converged"),
+    ("sweep", ["sweep", "--out", "{d}/sw_header", "--episodes", "3"], "header"),
 ]
 
 
@@ -389,6 +394,16 @@ def make_fixtures(d: Path) -> None:
         np.savez(d / "zero.npz", **{k: (z[k] if k == "meta" else z[k][:0]) for k in z.files})
     np.savez(d / "servo.npz", **{**arrays, "meta": np.array(json.dumps({**meta, "kind": "servo"}))})
     (d / "fake.mp4").write_text("not a video\n")
+    from lvs.studies.sweep import COLUMNS
+    row = {c: "" for c in COLUMNS}
+    row.update(episode="0", seed="0", law="lvs", converged="1", stop_reason="converged", final_error_mm="0.1")
+    for name, rows in (("cut", [row, {**row, "episode": "1", "law": None}, {**row, "episode": "2"}]),
+                       ("text", [{**row, "final_error_mm": "abc"}]), ("bool", [{**row, "converged": "yes"}])):
+        (d / f"sw_{name}").mkdir()
+        lines = [",".join(COLUMNS)] + [",".join(v for v in r.values() if v is not None) for r in rows]
+        (d / f"sw_{name}" / "episodes.csv").write_text("\n".join(lines) + "\n")
+    (d / "sw_header").mkdir()
+    (d / "sw_header" / "episodes.csv").write_text("id,result\n0,ok\n")
     (d / "x.png").mkdir()
     # images
     img = np.full((60, 80, 3), 255, np.uint8)
@@ -435,8 +450,9 @@ def table(results, d: Path) -> str:
 
 
 def snapshot(d: Path) -> dict[str, tuple[int, int]]:
-    """Every file and folder under ``d``: relative path -> (size, modification time in ns)."""
-    return {str(p.relative_to(d)): (p.stat().st_size if p.is_file() else -1, p.stat().st_mtime_ns)
+    """Every file and folder under ``d``: relative path -> (size, modification time in ns) of a
+    file, (-1, 0) of a folder (a lock taken and removed in it changes its time, not its content)."""
+    return {str(p.relative_to(d)): (p.stat().st_size, p.stat().st_mtime_ns) if p.is_file() else (-1, 0)
             for p in d.rglob("*")}
 
 

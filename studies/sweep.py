@@ -245,10 +245,35 @@ def load_table(path: str | Path) -> list[dict]:
         raise SweepError(f"{path}: not an episodes table of this version (header differs); "
                          "use another --out")
     out = []
-    for r in rows[1:]:
+    for k, r in enumerate(rows[1:], start=2):
         if len(r) == len(COLUMNS) and r[0].isdigit():
-            out.append(dict(zip(COLUMNS, r, strict=True)))
+            row = dict(zip(COLUMNS, r, strict=True))
+            _check_row(row, f"{path}: line {k}")
+            out.append(row)
+        elif k < len(rows):  # only the last line may be cut (by a kill while it was written)
+            raise SweepError(f"{path}: line {k} has {len(r)} fields, expected {len(COLUMNS)}; "
+                             "the table is damaged: use another --out")
     return out
+
+
+#: Columns of episodes.csv that hold a number or nothing.
+_NUMERIC = tuple(c for c in COLUMNS if c.endswith(("_deg", "_mm", "_px", "_s", "_hz", "_rad_s"))
+                 or c in ("seed", "gain", "supersample", "steps", "latency_frames", "realtime_factor"))
+
+
+def _check_row(row: dict, where: str) -> None:
+    """A row of episodes.csv: booleans 0/1, numbers finite or empty, a known stop reason."""
+    for c in ("converged", "command_finite", "command_within_limit", "joints_within_limits"):
+        if row[c] not in ("0", "1", ""):
+            raise SweepError(f"{where}: {c} is {row[c]!r}, expected 0 or 1")
+    for c in _NUMERIC:
+        if row[c]:
+            try:
+                ok = math.isfinite(float(row[c]))
+            except ValueError:
+                ok = False
+            if not ok:
+                raise SweepError(f"{where}: {c} is {row[c]!r}, expected a finite number or nothing")
 
 
 def _write_table(path: Path, rows: list[dict]) -> None:
