@@ -38,6 +38,8 @@ RUNS = [
     ["--learn", "online", "--max-time", "6"],
 ]
 TIMING = {"wall_time_s", "realtime_factor", "time_ms_per_frame", "deadline_misses", "worst_overrun_ms"}
+#: Marks that say how a run ended, not what it did (``complete``: metrics.json and the log's header).
+MARKS = {"complete"}
 
 
 def run_all() -> dict[str, np.ndarray]:
@@ -50,7 +52,7 @@ def run_all() -> dict[str, np.ndarray]:
             if r.returncode not in (0, 1):
                 sys.exit(f"lvs servo {' '.join(args)} failed: {r.stderr.strip().splitlines()[-1]}")
             with open(os.path.join(d, "metrics.json")) as f:
-                m = {k: v for k, v in json.load(f).items() if k not in TIMING}
+                m = {k: v for k, v in json.load(f).items() if k not in TIMING | MARKS}
             out[f"{i}:metrics"] = np.array(json.dumps(m, sort_keys=True))
             with np.load(os.path.join(d, "run.npz"), allow_pickle=False) as z:
                 for name in z.files:
@@ -58,6 +60,8 @@ def run_all() -> dict[str, np.ndarray]:
                     if name == "meta":  # its creation time differs from run to run
                         meta = json.loads(str(v))
                         meta.pop("created_utc", None)
+                        for k in MARKS:
+                            meta.pop(k, None)
                         v = np.array(json.dumps(meta, sort_keys=True))
                     out[f"{i}:{name}"] = v
         print(i, " ".join(args) or "(default)", m.get("stop_reason"), m.get("final_error_mm"), flush=True)
