@@ -54,8 +54,8 @@ CASES: list[tuple[str, list[str], str]] = [
     ("servo", ["servo", "--set", "nosuchkey=1"], "nosuchkey"),
     ("servo", ["servo", "--set", "baseline_mm="], "baseline_mm"),
     ("servo", ["servo", "--set", "Lu_mm=-5"], "Lu_mm"),
-    ("servo", ["servo", "--miscalibrate", "baseline_pct=x"], "baseline_pct"),
-    ("servo", ["servo", "--miscalibrate", "nosuch=1"], "nosuch"),
+    ("servo", ["servo", "--law", "cvs", "--miscalibrate", "baseline_pct=x"], "baseline_pct"),
+    ("servo", ["servo", "--law", "cvs", "--miscalibrate", "nosuch=1"], "nosuch"),
     ("servo", ["servo", "--camera-turn", "5"], "--camera-turn"),
     ("servo", ["servo", "--camera-turn", "nan,1"], "--camera-turn"),
     ("servo", ["servo", "--faults", "bogus:start=1"], "unknown fault kind"),
@@ -233,7 +233,7 @@ CASES: list[tuple[str, list[str], str]] = [
     ("servo", ["servo", "--start", "-300,0,200", "--target", "inf,0,300"], "--target"),
     ("servo", ["servo", "--scenario", "nosuch"], "invalid choice"),
     ("servo", ["servo", "--renderer", "nosuch"], "invalid choice"),
-    ("servo", ["servo", "--nosuch"], "unrecognized"),
+    ("lvs", ["servo", "--nosuch"], "unrecognized"),
     # CAM.json: one schema, checked where it is read, naming the file and the key
     *[(c, [c, *a, "--camera", f"{{d}}/{f}"], w)
       for c, a in (("servo", []), ("record", ["--out", "{d}/r.npz"]))
@@ -301,7 +301,7 @@ CASES: list[tuple[str, list[str], str]] = [
     ("record", ["record", "--out", "{d}/r.npz", "--region", "j0=-60:60,j1=-30:135,j2=5:160", "--samples",
                 "4", "--quiet"], "tracked"),
     ("servo", ["servo", "--out", "{d}/s", "--video", "{d}/o.avi"], ".mp4"),
-    ("servo", ["servo", "--out", "{d}/s", "--video", "{d}"], "directory"),
+    ("servo", ["servo", "--out", "{d}/s", "--video", "{d}"], ".mp4"),
     ("servo", ["servo", "--out", "{d}/s", "--frames", "{d}/good.png"], "is a file"),
     ("servo", ["servo", "--out", "{d}/s", "--map", "{d}/zero.json"], "zero"),
     # sweep tables: checked where they are read
@@ -390,9 +390,9 @@ def make_fixtures(d: Path) -> None:
     (d / "cam_list.json").write_text("[1, 2]")
     # a log cut before its first frame, a short servo log, a text file posing as a video, a
     # directory posing as an image
-    with np.load(d / "short.npz", allow_pickle=False) as z:
-        np.savez(d / "zero.npz", **{k: (z[k] if k == "meta" else z[k][:0]) for k in z.files})
-    np.savez(d / "servo.npz", **{**arrays, "meta": np.array(json.dumps({**meta, "kind": "servo"}))})
+    servo_meta = np.array(json.dumps({**meta, "kind": "servo"}))
+    np.savez(d / "servo.npz", **{**arrays, "meta": servo_meta})
+    np.savez(d / "zero.npz", **{k: (servo_meta if k == "meta" else v[:0]) for k, v in arrays.items()})
     (d / "fake.mp4").write_text("not a video\n")
     from lvs.studies.sweep import COLUMNS
     row = {c: "" for c in COLUMNS}

@@ -302,7 +302,7 @@ def check_R(R: np.ndarray, dims: str, where: str = "map") -> None:
         raise MapError(f"{where}: R is zero, L-VS would not move; re-run lvs calibrate")
     cond = s[0] / s[-1] if s[-1] > 0 else math.inf
     if cond > MAX_R_CONDITION:
-        raise MapError(f"{where}: R is {'rank-deficient' if not math.isfinite(cond) else 'ill-conditioned'}"
+        raise MapError(f"{where}: R is {'rank-deficient' if cond > 1e10 else 'ill-conditioned'}"
                        f" (condition number {cond:.3g}, at most {MAX_R_CONDITION:g}), L-VS would idle "
                        "in one direction; record a motion that moves every joint and re-run lvs calibrate")
     lo, hi = R_SCALE_RANGE

@@ -22,7 +22,7 @@ import os
 from collections.abc import Callable, Iterable, Iterator
 
 __all__ = ["number", "whole", "SEED", "WORKERS", "MAX_WORKERS", "unique_keys", "owned_out",
-           "OutputBusyError", "refuse_unused", "warn_unused", "SET_RANGES", "check_set",
+           "OutputBusyError", "refuse_unused", "SET_RANGES", "check_set",
            "check_camera_turn"]
 
 #: The most worker processes any command starts (``lvs sweep``, ``lvs experiment``).
@@ -130,13 +130,6 @@ def refuse_unused(option: str, given: bool, applies: bool, why: str) -> None:
     """Refuse an option that was given but does nothing in this run (one line naming it)."""
     if given and not applies:
         raise ValueError(f"{option}: {why}")
-
-
-def warn_unused(command: str, option: str, given: bool, applies: bool, why: str) -> None:
-    """One warning line on stderr for an option given that does nothing in this run."""
-    import sys
-    if given and not applies:
-        print(f"lvs {command}: warning: {option}: {why}", file=sys.stderr)
 
 
 class OutputBusyError(ValueError):
