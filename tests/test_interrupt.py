@@ -160,3 +160,23 @@ def test_a_dead_run_leaves_no_lock_that_blocks(tmp_path):
         assert q.returncode != 0 and "OutputBusyError" in q.stderr
     assert not (out / ".lvs.lock").exists()
     assert OutputBusyError.__mro__[1] is ValueError
+
+
+def test_an_interrupt_reported_through_compiled_code_exits_130(monkeypatch, capsys):
+    """CPython turns the KeyboardInterrupt a signal handler raised while a numba function ran
+    into the cause of a SystemError ("returned a result with an exception set"); it is the same
+    Ctrl-C and ends the same way."""
+    from lvs import cli
+    from lvs.commands import analyze
+
+    def compiled(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("CPUDispatcher(track_blob) returned a result with an exception set") from exc
+
+    monkeypatch.setattr(analyze, "run", compiled)
+    monkeypatch.delenv("LVS_DEBUG", raising=False)
+    assert cli.main(["analyze", "geometry"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "interrupted" in err[0]
