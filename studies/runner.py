@@ -55,7 +55,8 @@ def die_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
 
     Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` through ctypes, the kernel's own notice; and on
     any system a daemon thread that ends the worker once ``os.getppid()`` is no longer
-    ``parent_pid`` (checked every ``poll_s`` seconds).
+    ``parent_pid`` (checked every ``poll_s`` seconds). A SIGINT (a Ctrl-C, which reaches the
+    whole process group) ends the worker at once and silently; the parent reports it.
     """
     try:
         import ctypes
@@ -65,6 +66,9 @@ def die_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
         pass
     if os.getppid() != parent_pid:  # the parent died before the notice was in place
         os._exit(1)
+    # a Ctrl-C reaches the whole process group: the parent reports it (exit 130, one line); a
+    # worker ends at once and silently (no traceback, no clean-up of a simulator mid-step)
+    signal.signal(signal.SIGINT, lambda *_: os._exit(130))
 
     def watch() -> None:
         while True:
