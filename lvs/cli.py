@@ -82,16 +82,16 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `lvs ... --json | head`
         return 0
     except KeyboardInterrupt:
-        print(f"lvs {args.command}: interrupted; what was recorded so far is on disk, "
-              "marked partial", file=sys.stderr)
+        print(f"lvs {args.command}: interrupted; what was written so far is kept "
+              "(a run log's header says complete: false)", file=sys.stderr)
         return 130
     except BaseException as exc:  # the one error boundary: one line, never a traceback
         if interrupted(exc) and not isinstance(exc, SystemExit):
             # Ctrl-C while compiled (numba) code ran: CPython reports the KeyboardInterrupt the
             # signal handler set as the cause of a SystemError ("returned a result with an
             # exception set"); it is the same interruption
-            print(f"lvs {args.command}: interrupted; what was recorded so far is on disk, "
-                  "marked partial", file=sys.stderr)
+            print(f"lvs {args.command}: interrupted; what was written so far is kept "
+                  "(a run log's header says complete: false)", file=sys.stderr)
             return 130
         if isinstance(exc, SystemExit) or os.environ.get("LVS_DEBUG"):
             raise
