@@ -9,6 +9,7 @@ Examples:
   lvs record --out explore.npz
   lvs record --out saccades.npz --cameras saccade --no-camera-angles
   lvs record --out explore3d.npz --region j0=-20:20,j1=20:60,j2=60:100 --samples 300
+  lvs record --out explore.npz --bag explore.mcap
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ HELP = "record exploration motions (images in the loop) for calibration"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, metavar="LOG", help="run log to write (.npz)")
+    p.add_argument("--bag", metavar="OUT.mcap",
+                   help="also write the run as a ROS 2 bag (MCAP): images, camera info, joint "
+                        "states, features, commands, truth (topics: README; needs .[ros])")
     p.add_argument("--motion", choices=["grid", "random", "sweep"], default="grid",
                    help="waypoints: raster sweeps along each joint over a grid of the others "
                         "(default), uniform random, or a Lissajous sweep")
@@ -79,14 +83,24 @@ def run(args) -> int:
                       cameras=args.cameras, log_camera_angles=not args.no_camera_angles,
                       segment=segment, readout=READOUTS[args.render](args.supersample),
                       seed=args.seed, camera=load_camera_file(args, g.resolution))
+    observer = None
     with owned_out("--out", args.out, directory=False):
-        n = record(spec, args.out, None if args.quiet else progress_bar("recording"))
+        if args.bag:
+            from lvs.model.camera import CameraParameters  # import cost: see lvs.commands
+            from lvs.runtime.bag import BagObserver, BagWriter  # import cost: see lvs.commands
+
+            camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+            observer = BagObserver(BagWriter(args.bag, camera))
+        n = record(spec, args.out, None if args.quiet else progress_bar("recording"), observer=observer)
     from lvs.runtime.log import load_log  # import cost: see lvs.commands
 
     tracked = int(load_log(args.out).hand_valid.sum())
     if tracked < 0.5 * n:  # a log mostly of nothing is no result: removed, not left to calibrate on
-        os.unlink(args.out)
+        for path in (args.out, args.bag):
+            if path and os.path.exists(path):
+                os.unlink(path)
         raise ValueError(f"--region {args.region or 'j1=20:60'}: the hand was tracked in only {tracked} "
                          f"of the {n} frames (nothing written); choose joints where the cameras see it")
-    print(f"wrote {n} frames to {args.out}, the hand tracked in {tracked}")
+    print(f"wrote {n} frames to {args.out}" + (f" and {args.bag}" if args.bag else "")
+          + f", the hand tracked in {tracked}")
     return 0
