@@ -304,6 +304,14 @@ CASES: list[tuple[str, list[str], str]] = [
     ("servo", ["servo", "--out", "{d}/s", "--video", "{d}"], ".mp4"),
     ("servo", ["servo", "--out", "{d}/s", "--frames", "{d}/good.png"], "is a file"),
     ("servo", ["servo", "--out", "{d}/s", "--map", "{d}/zero.json"], "zero"),
+    # lvs convert and --bag: the run log and the bag's path
+    ("convert", ["convert", "{d}/missing.npz", "{d}/o.mcap"], "missing.npz"),
+    ("convert", ["convert", "{d}/text.npz", "{d}/o.mcap"], "text.npz"),
+    ("convert", ["convert", "{d}/nan.npz", "{d}/o.mcap"], "NaN"),
+    ("convert", ["convert", "{d}/short.npz", "{d}/good.png"], "good.png"),
+    ("convert", ["convert", "{d}/short.npz", "{d}"], ".mcap"),
+    ("servo", ["servo", "--bag", "{d}/good.png"], "good.png"),
+    ("record", ["record", "--out", "{d}/r.npz", "--bag", "{d}/good.png"], "good.png"),
     # sweep tables: checked where they are read
     ("sweep", ["sweep", "--out", "{d}/sw_cut", "--episodes", "3"], "line 3"),
     ("sweep", ["sweep", "--out", "{d}/sw_text", "--episodes", "3"], "final_error_mm"),
