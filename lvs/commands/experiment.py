@@ -18,6 +18,10 @@
           break points), robustness.csv (counts per point), robustness_success.png; resumable.
           lvs experiment paper runs it too (--quick: two magnitudes an error, 6 pairs).
 
+  imaging each effect of the imaging model (lvs.model.imaging) alone and all together on
+          the four scenarios, with the model's own checks: DIR/imaging.md (docs/imaging.md
+          is `lvs experiment imaging --out docs`).
+
 Examples:
   lvs experiment robustness --quick --out /tmp/robustness
   lvs experiment paper --out out/paper
@@ -35,8 +39,8 @@ HELP = "run the paper's experiments end to end and write report.md with figures 
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("what", choices=["paper", "robustness"],
-                   help="the paper's experiments, or the robustness curves alone")
+    p.add_argument("what", choices=["paper", "robustness", "imaging"],
+                   help="the paper's experiments, the robustness curves alone, or the imaging effects")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="where report.md, figures and results go (default out/paper or "
                         "out/robustness)")
@@ -60,6 +64,13 @@ def run(args) -> int:
         raise ValueError(f"--out {args.out}: is a file; give a directory")
     if args.what == "robustness":
         return _robustness(args)
+    if args.what == "imaging":
+        from lvs.studies.experiments.imaging import write_page  # import cost: see lvs.commands
+        from lvs.studies.runner import open_executor  # import cost: see lvs.commands
+        with open_executor(args.engine, args.workers, args.scheduler) as pool:
+            path = write_page(args.out, pool)
+        print(f"wrote {path}")
+        return 0
     from lvs.studies.experiments import PaperPlan, run_paper  # import cost: see lvs.commands
 
     plan = PaperPlan.quick() if args.quick else PaperPlan.full()
