@@ -61,6 +61,7 @@ import numpy as np
 from lvs.model.camera import CameraParameters, project
 from lvs.model.frames import SIGMA_TO_WORLD, sigma_to_world, world_to_sigma
 from lvs.model.geometry import Geometry
+from lvs.model.markers import DEFAULT_MARKERS
 from lvs.plant import DEFAULT_RENDERER
 from lvs.plant.bullet import Client, pybullet, quiet_fds
 from lvs.plant.interface import Frame, rate_within_limits
@@ -142,6 +143,8 @@ class HandEyeSim:
     """
 
     FRAME_DT = 1.0 / 30.0
+    #: What its cameras see (lvs.plant.scene's red sphere and green ring).
+    markers = DEFAULT_MARKERS
     PHYSICS_DT = 1.0 / 240.0
     STEPS_PER_FRAME = 8
 
@@ -223,7 +226,7 @@ class HandEyeSim:
         self._camera_mode = "velocity"
         self._alpha_cmd = a.copy()
         self._sent_arm = self._sent_head = self._sent_neck = None
-        self.time = 0.0
+        self.time, self._steps = 0.0, 0
         if target is None:
             if self._target_body is not None:
                 self._p.removeBody(self._target_body)
@@ -375,7 +378,8 @@ class HandEyeSim:
                                             targetVelocities=u, forces=[ARM_FORCE_LIMIT] * 3)
                 self._sent_arm = u
             step()
-        self.time += self.FRAME_DT
+        self._steps += 1
+        self.time = self._steps * self.FRAME_DT  # the clock of period k is k FRAME_DT exactly
         self._changed()
 
     @contextlib.contextmanager

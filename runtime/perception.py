@@ -27,13 +27,23 @@ from typing import Protocol
 
 import numpy as np
 
-from lvs.plant.interface import HandEyePlant
-from lvs.runtime.readout import MIN_WINDOW_PX, Readout, read_rects
+from lvs.plant.interface import HandEyePlant, capabilities_of
+from lvs.runtime.readout import (
+    MIN_WINDOW_PX,
+    FullFrames,
+    Readout,
+    Windows,
+    grey_to_rgb,
+    read_rects,
+    timed_capture,
+)
 from lvs.vision.blob import FeatureLostError
 from lvs.vision.smoother import FeatureSmoother
 from lvs.vision.stereo import StereoTracker
 
-__all__ = ["Percept", "Perception", "StereoPerception", "PointPerception", "servo_smoother"]
+__all__ = ["Percept", "Perception", "StereoPerception", "PointPerception", "servo_smoother", "tracker_for",
+           "readout_for",
+           "TUNED_DT"]
 
 #: A window holds the blob and this many standard deviations of the smoother's predicted
 #: position on either side. While the velocity is unknown (the first frame of a track, the
@@ -95,6 +105,10 @@ class Percept:
     images: dict = field(default_factory=dict, repr=False)
 
 
+#: The period the smoother's tuning was first stated in [s] (the paper's 30 Hz cameras).
+TUNED_DT = 1.0 / 30.0
+
+
 def servo_smoother(period_s: float = 1 / 30, width_px: int = 320) -> FeatureSmoother:
     """The smoother tuned for the loop's own features, in seconds and in image widths.
 
@@ -121,6 +135,44 @@ def servo_smoother(period_s: float = 1 / 30, width_px: int = 320) -> FeatureSmoo
     return FeatureSmoother.per_second(period_s, sigma_z=0.05 * s, accel=2700.0 * s, v0=900.0 * s,
                                       gate_floor=2.0 * s, coast_s=1 / 3, noise_s=1.0,
                                       noise_threshold=0.25 * s, reacquire=2)
+
+
+def tracker_for(camera, markers=None, window_factor: float = 3.0) -> StereoTracker:
+    """The stereo tracker that looks for ``markers`` (:class:`lvs.model.markers.Markers`; default
+    the simulator's): each marker's colour and shape, and the background when it is given.
+
+    Grey-level markers (one bright, one dark: a monochrome camera) are tracked in the
+    pseudo-colour image of :func:`lvs.runtime.readout.grey_to_rgb` (grey g -> (g, 255 - g, 0)):
+    a bright marker is its red end, a dark one its green end; the tracker's ``channels`` is 1,
+    which the readout converts for. Two bright (or two dark) markers cannot be told apart.
+    """
+    if markers is None:
+        return StereoTracker(camera, window_factor=window_factor)
+    if markers.gray:
+        if markers.hand.gray == markers.target.gray:
+            raise ValueError(f"grey-level markers: hand and target are both {markers.hand.gray}; the "
+                             "tracker tells them apart by brightness: make one bright, one dark")
+        ends = {"bright": (255.0, 0.0, 0.0), "dark": (0.0, 255.0, 0.0)}
+        bg = None if markers.background is None else grey_to_rgb(np.array([[markers.background[0]]]))[0, 0]
+        tracker = StereoTracker(camera, hand=ends[markers.hand.gray], target=ends[markers.target.gray],
+                                hand_shape=markers.hand.shape, target_shape=markers.target.shape,
+                                background=bg, window_factor=window_factor, unmix=False)
+        tracker.channels = 1
+        return tracker
+    return StereoTracker(camera, hand=markers.hand.color, target=markers.target.color,
+                         hand_shape=markers.hand.shape, target_shape=markers.target.shape,
+                         background=markers.background, window_factor=window_factor)
+
+
+def readout_for(plant: HandEyePlant, readout: Readout) -> Readout:
+    """``readout`` as the plant's cameras can do it (:func:`lvs.plant.interface.capabilities_of`):
+    full frames for a camera without windows, ``k = 1`` for one without supersampling."""
+    caps = capabilities_of(plant)
+    if not caps.windows:
+        return FullFrames()
+    if not caps.supersample and isinstance(readout, Windows) and readout.k != 1:
+        return Windows(1)
+    return readout
 
 
 class Perception(Protocol):
@@ -180,7 +232,7 @@ class StereoPerception:
         self._corrupt = corrupt
         self.k = 0
         self._restarts = [sm.reacquired for sm in self.smoothers]
-        self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0}
+        self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0, "capture": 0.0}
         self._restart_k: list[int | None] = [None, None]
 
     def restart_lost(self) -> None:
@@ -202,7 +254,7 @@ class StereoPerception:
         for sm in self.smoothers:
             sm.predict()
         t1 = time.perf_counter()
-        frames = self.readout.capture(plant, self.tracker, self._window_sides())
+        frames = self.readout.capture(plant, self.tracker, self._window_sides(), self.markers, self.time_s)
         t2 = time.perf_counter()
         feats = self.tracker.update(**frames, head_state=head_state)
         t3 = time.perf_counter()
@@ -216,9 +268,16 @@ class StereoPerception:
         for (marker, eye), b in feats.blobs.items():
             if b is not None:
                 blob_state[2 * (marker == "target") + (eye == "right")] = 2 if b.ambiguous else int(b.partial)
+        self._errors = feats.errors
         return self._smooth(raw, time.perf_counter(), blob_state=np.array(blob_state).reshape(2, 2),
                             window_px=read_rects(frames, getattr(self.readout, "k", 1), *plant.image_size),
                             images=frames)
+
+    def _why(self, name: str) -> str:
+        """Why ``name`` has no first measurement: the tracker's own reasons, naming the eye."""
+        errors = getattr(self, "_errors", {})
+        why = [f"{eye} eye: {errors[(name, eye)]}" for eye in ("left", "right") if (name, eye) in errors]
+        return "; ".join(why) or "smoother: no measurement to start the track from"
 
     def _window_sides(self) -> dict[tuple[str, str], int]:
         """Smallest window side per (marker, eye) [px]: the blob plus :data:`WINDOW_SIGMAS`
@@ -262,10 +321,11 @@ class StereoPerception:
             if sm.initialised and not sm.lost:
                 predicted[i] = sm.predict_next()
             z = raw[i] if all(map(math.isfinite, rows[i])) else None
+            started = sm.initialised
             try:
                 smooth[i] = sm.update(z)
             except FeatureLostError as exc:
-                lost = lost or f"{name}: {exc}"
+                lost = lost or f"{name}: {self._why(name) if not started else exc}"
             if sm.reacquired != self._restarts[i]:
                 self._restarts[i], self._restart_k[i] = sm.reacquired, self.k
         states = [2 if not sm.initialised or sm.lost else int(sm.coasting) for sm in self.smoothers]
@@ -318,13 +378,13 @@ class PointPerception:
                  markers: Sequence[str] = ("hand", "target")) -> None:
         self._corrupt, self.markers = corrupt, tuple(markers)
         self.k = 0
-        self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0}
+        self.time_s = {"readout": 0.0, "track": 0.0, "smooth": 0.0, "capture": 0.0}
 
     def step(self, plant: HandEyePlant) -> Percept:
         """The reported centres of this period as (2, 4) raw = smoothed features; of a batched
         plant (``plant.batch`` = B, each centre (B,)), (B, 2, 4) and ``lost`` a (B,) text array."""
         t0 = time.perf_counter()
-        frames = [plant.capture(side).points for side in ("left", "right")]
+        frames = [timed_capture(plant, self.time_s, side).points for side in ("left", "right")]
         batch = getattr(plant, "batch", None)
         shape = () if batch is None else (batch,)
         raw = np.full(shape + (2, 4), np.nan)

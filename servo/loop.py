@@ -1,6 +1,7 @@
-"""The servo loop: the one loop that owns the clock, one control period as a diagram.
+"""The servo loop: the one loop that runs the periods, one control period as a diagram.
 
-One period (the plant's ``FRAME_DT``), each stage a small block with named ports::
+One period (the plant's ``FRAME_DT``; the loop's time ``t`` is the plant's clock ``plant.time``
+since the run began), each stage a small block with named ports::
 
     perception.step(plant)         -> Percept: raw and smoothed features, shape (2, 4) =
                                       (hand, target) x (u^L, u^R, v^L, v^R) [px], and its state
@@ -124,7 +125,7 @@ class LoopOutcome:
     """A batch's episode: the convergence criterion's attributes at its stop (e.g.
     :class:`lvs.servo.stop.SettledError`'s ``settled_px``, ``tolerance_px``)."""
     time_s: dict[str, float] = field(default_factory=dict)
-    """Wall time of the loop's stages over the run [s]: ``render`` (the plant's drawing),
+    """Wall time of the loop's stages over the run [s]: ``render`` (inside ``plant.capture``),
     ``readout`` (the rest of reading the cameras), ``track``, ``smooth``, ``control`` (latency
     line, law, gaze and supervisor), ``log``, ``physics`` (the plant's step, pacing included),
     and ``observe`` with an observer; ``wall_time_s`` less their sum is the loop's own
@@ -301,8 +302,9 @@ class ServoLoop:
         delay: deque = deque(maxlen=self.config.latency_frames + 1)
         self._reset()
         seen0, render0, wall0 = dict(self.perception.time_s), RENDER_CLOCK["wall_s"], time.perf_counter()
+        t0 = plant.time  # the loop's clock is the plant's (its periods' timestamps)
         for k in range(n_max + 1):
-            t = k * dt
+            t = plant.time - t0
             for fault in self.faults:
                 fault.before_frame(k, plant)
             p = self.perception.step(plant)
@@ -467,6 +469,7 @@ class ServoLoop:
         dt, wall = self.plant.FRAME_DT, time.perf_counter() - wall0
         render = RENDER_CLOCK["wall_s"] - render0 - self._unclocked
         seen = {key: v - seen0[key] for key, v in self.perception.time_s.items()}
+        render = seen.get("capture", render)  # the time inside plant.capture, for any plant
         spent = {"render": render, "readout": seen["readout"] - render, "track": seen["track"],
                  "smooth": seen["smooth"], "control": 0.0, "log": 0.0, "physics": 0.0, **watch.s}
         self.plant.step_frame()

@@ -68,6 +68,8 @@ import numpy as np
 from lvs.calibration.maps import PAPER_REGION_DEG, load_map
 from lvs.model.geometry import Geometry
 from lvs.model.kinematics import forward
+from lvs.model.markers import Markers
+from lvs.plant.factory import PlantSpec
 from lvs.runtime.faults import parse_faults
 from lvs.runtime.readout import SUPERSAMPLE, WINDOW_FACTOR
 from lvs.servo.episode import EpisodeSpec, parse_model, run_episode
@@ -204,7 +206,9 @@ def episode_spec(i: int, settings: dict):
                         noise_px=p["noise_px"], seed=p["seed"],
                         latency_frames=settings["latency_frames"],
                         resume_on_reappear=settings["resume_on_reappear"]),
-        faults=_faults(settings["faults"]))
+        faults=_faults(settings["faults"]),
+        plant=PlantSpec(**settings["plant"]) if isinstance(settings.get("plant"), dict) else None,
+        markers=Markers.from_dict(settings["markers"]) if settings.get("markers") else None)
     return spec, p
 
 
@@ -415,9 +419,9 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
               law: str | None = None, tol_px: float = TOL_PX, resolution: str | None = None,
               camera_turn: str | None = None, engine: str = "pool", scheduler: str | None = None,
               batch: int | None = None, executor: Executor | None = None,
-              progress: Callable[[int, int, dict], None] | None = None, plant: str = "sim",
+              progress: Callable[[int, int, dict], None] | None = None, plant="sim",
               batch_loop: bool = True, model_set: Sequence[str] = (), miscalibrate: Sequence[str] = (),
-              keep_paths: bool = False, plots: bool = True) -> dict:
+              keep_paths: bool = False, plots: bool = True, markers=None) -> dict:
     """Run (or resume) a sweep in ``out``; return :func:`summarise` of the full table.
 
     Parameters
@@ -443,9 +447,13 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
         of the caller's); see :func:`lvs.studies.runner.run_each`.
     start_method : "spawn" or "fork".
     progress : called ``(done, total, row)`` after each finished episode.
-    plant : "sim" (PyBullet, images) or "kinematic" (:mod:`lvs.studies.sweep_kinematic`: a
+    plant : "sim" (PyBullet, images), "kinematic" (:mod:`lvs.studies.sweep_kinematic`: a
         task's episodes as batches of the loop; ``batch_loop`` False runs them one by one, the
-        same rows).
+        same rows), or a :class:`lvs.plant.factory.PlantSpec` (``--plant``; ``sim`` and
+        ``kinematic`` without ``--plant-arg`` are those two; any other plant runs each episode
+        through :func:`lvs.servo.episode.run_episode`).
+    markers : lvs.model.markers.Markers, optional
+        What the trackers look for (``--markers``); default the plant's own.
     model_set : the model the controller is designed for, as edits of the true system
         (:func:`lvs.servo.episode.parse_model`; default calibrated).
     miscalibrate : ``--miscalibrate`` knobs of C-VS for every episode (after any drawn ones).
@@ -463,13 +471,19 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
                 # None when unused: a sweep on disk from before these keys still resumes
                 "model_set": list(model_set) or None, "miscalibrate": list(miscalibrate) or None,
                 "paths": os.fspath(Path(out) / "paths") if keep_paths else None}
-    if plant != "sim":
+    if isinstance(plant, PlantSpec) and plant.name in ("sim", "kinematic") and not plant.args:
+        plant = plant.name  # the built-in plants, by name
+    if isinstance(plant, PlantSpec):  # any other plant: each episode through run_episode
+        settings["plant"] = plant.describe()
+    elif plant != "sim":
         if plant != "kinematic":
             raise SweepError(f"--plant {plant}: choose sim or kinematic")
         if faults:
             raise SweepError("--faults: scene and feature faults need the simulator; drop them or "
                              "use --plant sim")
         settings["plant"] = plant
+    if markers is not None:
+        settings["markers"] = markers.to_dict()
     _check_settings(settings, vary, episodes, workers, batch)
     if executor is None:
         check_engine(engine, scheduler)
