@@ -30,8 +30,10 @@ from lvs.calibration.maps import PAPER_REGION
 from lvs.model.binocular import angles_from_binocular, binocular_from_point
 from lvs.model.camera import CameraParameters
 from lvs.model.geometry import Geometry
+from lvs.model.imaging import Imaging
 from lvs.model.kinematics import forward
 from lvs.model.markers import Markers
+from lvs.plant.imaging import imaged
 from lvs.plant.interface import GroundTruth, HandEyePlant, capabilities_of, stereo_px
 from lvs.plant.sim import HandEyeSim
 from lvs.runtime.log import RunLogWriter
@@ -133,6 +135,11 @@ class RecordSpec:
         The intrinsics the vision believes (``--camera CAM.json``); default the simulated camera's.
     markers : lvs.model.markers.Markers, optional
         What the tracker looks for (``--markers``); default the plant's own, else the simulator's.
+    imaging : lvs.model.imaging.Imaging, optional
+        The imaging model of every capture (``--imaging``, the imaging keys of ``--set``), as
+        :class:`lvs.servo.episode.EpisodeSpec`'s; default ideal. Needs a simulated camera.
+    background : str, optional
+        A backdrop at infinity behind the scene (``--background``): an image file or ``"texture"``.
     waypoint_timeout_s : float
         Plant time one motion may take before the recording stops [s].
     stall_s : float
@@ -155,6 +162,8 @@ class RecordSpec:
     seed: int = 0
     camera: CameraParameters | None = None
     markers: Markers | None = None
+    imaging: Imaging | None = None
+    background: str | None = None
     waypoint_timeout_s: float = 10.0
     stall_s: float = 1.0
     stall_deg: float = 0.05
@@ -228,7 +237,9 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
     centre = forward(centre_j, g.Lu, g.Lf)
     extra = {"motion": spec.motion, "samples": spec.samples, "cameras": spec.cameras,
              "region_deg": np.degrees(spec.region).round(6).tolist(), "segment": spec.segment,
-             "speed_rad_s": spec.speed, "camera_angles_logged": spec.log_camera_angles}
+             "speed_rad_s": spec.speed, "camera_angles_logged": spec.log_camera_angles,
+             "imaging": None if spec.imaging is None else spec.imaging.describe(),
+             "background": spec.background}
 
     def head_state():  # the period's camera angles (read below, and logged) refine the ring's centre
         return (alpha, g.head, g.E) if spec.log_camera_angles and alpha is not None else None
@@ -238,6 +249,10 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
         if plant is None:
             plant = stack.enter_context(HandEyeSim(g, seed=spec.seed))
             plant.reset(wps[0], camera_angles=_fixation(g, centre), target=None)
+        if spec.imaging is not None or spec.background is not None:
+            from lvs.vision.synthetic import backdrop
+            plant = imaged(plant, spec.imaging, spec.seed,
+                           None if spec.background is None else backdrop(spec.background, spec.seed))
         dt = plant.FRAME_DT
         size = tuple(int(x) for x in plant.image_size)
         if size != tuple(g.resolution):

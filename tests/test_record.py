@@ -37,6 +37,26 @@ def test_short_recording_tracks_the_hand_to_its_true_projection(tmp_path):
     assert log.meta["extra"]["camera_angles_logged"] is False
 
 
+def test_a_recording_through_the_realistic_camera_stays_on_the_true_projection(tmp_path):
+    """The imaging model reaches record's captures: the same motions give other centres (sensor
+    noise, blur), still within a fraction of a pixel of the simulator's exact projection (the
+    lens kept pinhole so the projection is the truth), and the log says which camera it had."""
+    from lvs.model.imaging import REALISTIC
+
+    small = np.radians([[0.0, 0.0], [30.0, 40.0], [70.0, 80.0]])
+    logs = []
+    for name, imaging in (("ideal", None), ("real", REALISTIC.with_overrides(["kud=0"]))):
+        path = str(tmp_path / f"{name}.npz")
+        record(RecordSpec(G, samples=4, region=small, seed=3, imaging=imaging), path)
+        logs.append(load_log(path))
+    ideal, real = logs
+    ok = ideal.hand_valid & real.hand_valid
+    assert ok.mean() > 0.95
+    assert np.median(np.abs(real.hand_raw[ok] - ideal.hand_raw[ok])) > 0.005  # the noise is there
+    assert np.max(np.abs(real.hand_raw[ok] - real.truth_hand_px[ok])) < 0.6
+    assert real.meta["extra"]["imaging"]["noise"] is True and ideal.meta["extra"]["imaging"] is None
+
+
 @pytest.mark.slow
 def test_killed_recording_leaves_a_log_that_calibrates(tmp_path):
     path = str(tmp_path / "killed.npz")

@@ -54,6 +54,39 @@ def load_camera_file(args, resolution=None):
     return cam
 
 
+IMAGING_SET_HELP = ("exposure_ms, light, read_noise_e, full_well_e, gain_dn_per_e, bits, kud, "
+                    "vignetting, blur_samples, noise (0/1), qe, dark_e")
+
+
+def add_imaging_options(p) -> None:
+    """``--imaging`` and ``--background``: the cameras' imaging model, alike for servo and record
+    (parsed by :func:`imaging_from_args` with the imaging keys of ``--set``)."""
+    p.add_argument("--imaging", choices=["ideal", "realistic"], default="ideal",
+                   help="the cameras: ideal (rendered colours) or realistic (a typical 1/3-inch "
+                        "CMOS at 30 fps: noise, exposure blur, distortion, vignetting; "
+                        "lvs.model.imaging; default ideal)")
+    p.add_argument("--background", metavar="IMAGE",
+                   help="a backdrop at infinity behind the scene: an image file, or 'texture'")
+
+
+def imaging_from_args(args) -> tuple:
+    """``(imaging or None, background or None, geometry_sets)``: the imaging model of
+    ``--imaging`` with the imaging keys of ``--set`` applied (None when ideal), the checked
+    ``--background``, and the ``--set`` items left for the geometry."""
+    from lvs.model.imaging import IMAGING_KEYS, PRESETS  # import cost: see lvs.commands
+
+    imaging_sets = [x for x in args.set if x.partition("=")[0] in IMAGING_KEYS]
+    imaging = PRESETS[args.imaging].with_overrides(imaging_sets)
+    if args.background and args.background != "texture":
+        from lvs.vision.synthetic import backdrop  # import cost: see lvs.commands
+        try:
+            backdrop(args.background)
+        except OSError as exc:
+            raise ValueError(f"--background {exc}; give an image file or 'texture'") from None
+    rest = [x for x in args.set if x not in imaging_sets]
+    return (None if imaging.is_ideal else imaging), args.background, rest
+
+
 def add_plant_options(p, default: str = "sim") -> None:
     """``--plant``, ``--plant-arg`` and ``--markers``: which plant a command runs on, alike for
     servo, record, learn and sweep (parsed by :func:`plant_from_args`); ``default`` the plant

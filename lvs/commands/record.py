@@ -23,9 +23,12 @@ import os
 import numpy as np
 
 from lvs.commands import (
+    IMAGING_SET_HELP,
     add_camera_file_option,
     add_camera_options,
+    add_imaging_options,
     add_plant_options,
+    imaging_from_args,
     load_camera_file,
     plant_from_args,
 )
@@ -58,7 +61,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_camera_file_option(p)
     add_plant_options(p)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a geometry parameter, e.g. resolution=640x480")
+                   help="override a geometry parameter, e.g. resolution=640x480, or of the "
+                        f"imaging model: {IMAGING_SET_HELP}")
+    add_imaging_options(p)
     p.add_argument("--seed", type=SEED, default=0, help="seed, 0 to 2^32-1 (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -75,7 +80,9 @@ def run(args) -> int:
     out_dir = os.path.dirname(os.path.abspath(args.out))
     if not os.path.isdir(out_dir):
         raise ValueError(f"--out {args.out}: directory {out_dir} does not exist")
-    g = Geometry().with_overrides(check_set(args.set))
+    check_set(args.set)
+    imaging, background, geometry_sets = imaging_from_args(args)
+    g = Geometry().with_overrides(geometry_sets)
     from lvs.calibration.record import (  # import cost: see lvs.commands
         RecordSpec,
         RecordStopped,
@@ -94,7 +101,8 @@ def run(args) -> int:
     spec = RecordSpec(geometry=g, motion=args.motion, samples=args.samples, region=region,
                       cameras=args.cameras, log_camera_angles=not args.no_camera_angles,
                       segment=segment, readout=READOUTS[args.render](args.supersample),
-                      seed=args.seed, camera=load_camera_file(args, g.resolution))
+                      seed=args.seed, camera=load_camera_file(args, g.resolution),
+                      imaging=imaging, background=background)
     plant_spec, markers = plant_from_args(args)
     spec.markers = markers
     observer = None

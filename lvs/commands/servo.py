@@ -25,9 +25,12 @@ import sys
 import numpy as np
 
 from lvs.commands import (
+    IMAGING_SET_HELP,
     add_camera_file_option,
     add_camera_options,
+    add_imaging_options,
     add_plant_options,
+    imaging_from_args,
     load_camera_file,
     plant_from_args,
 )
@@ -102,14 +105,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="timeout [s] of simulated time, 0.1 to 3600 (default 20)")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter of the true system, e.g. baseline_mm=65, "
-                        "or of the imaging model: exposure_ms, light, read_noise_e, full_well_e, "
-                        "gain_dn_per_e, bits, kud, vignetting, blur_samples, noise (0/1), qe, dark_e")
-    v.add_argument("--imaging", choices=["ideal", "realistic"], default="ideal",
-                   help="the cameras: ideal (rendered colours) or realistic (a typical 1/3-inch "
-                        "CMOS at 30 fps: noise, exposure blur, distortion, vignetting; "
-                        "lvs.model.imaging; default ideal)")
-    v.add_argument("--background", metavar="IMAGE",
-                   help="a backdrop at infinity behind the scene: an image file, or 'texture'")
+                        f"or of the imaging model: {IMAGING_SET_HELP}")
+    add_imaging_options(v)
     v.add_argument("--model-set", action="append", default=[], metavar="KEY=VALUE",
                    help="the model the controller is designed for, as edits of the true system "
                         "(both laws and the gaze; default calibrated): the --set keys, e.g. "
@@ -150,16 +147,8 @@ def spec_from_args(args):
             raise ValueError(f"--resolution {args.resolution}: expected WxH, 16 to 4096 pixels a side, "
                              "for example 640x480") from None
     check_set(args.set)
-    from lvs.model.imaging import IMAGING_KEYS, PRESETS
-    imaging_sets = [x for x in args.set if x.partition("=")[0] in IMAGING_KEYS]
-    imaging = PRESETS[args.imaging].with_overrides(imaging_sets)
-    if args.background and args.background != "texture":
-        from lvs.vision.synthetic import backdrop  # import cost: see lvs.commands
-        try:
-            backdrop(args.background)
-        except OSError as exc:
-            raise ValueError(f"--background {exc}; give an image file or 'texture'") from None
-    overrides = [x for x in args.set if x not in imaging_sets] + (
+    imaging, background, geometry_sets = imaging_from_args(args)
+    overrides = geometry_sets + (
         [f"resolution={args.resolution}"] if args.resolution else [])
     refuse_unused("--miscalibrate", bool(args.miscalibrate), args.law == "cvs",
                   "only C-VS has a model to miscalibrate; use it with --law cvs")
@@ -213,7 +202,7 @@ def spec_from_args(args):
         render=args.render, supersample=args.supersample, lambda_=args.lambda_, renderer=args.renderer,
         faults=faults, realtime=args.realtime, learner=learner,
         camera=load_camera_file(args, g.resolution), markers=markers, plant=plant,
-        imaging=None if imaging.is_ideal else imaging, background=args.background,
+        imaging=imaging, background=background,
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
