@@ -84,7 +84,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="sinusoidal pan disturbance no law is told about, e.g. 5,1")
     v = p.add_argument_group("cameras and loop")
     add_plant_options(v)
-    v.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
+    v.add_argument("--resolution", metavar="WxH",
+                   help="image size (default 320x240); the simulator's markers are tracked from "
+                        "240x180 to 4096x4096 (smaller images lose the hand: docs/decisions.md)")
     add_camera_options(v)
     add_camera_file_option(v)
     v.add_argument("--noise-px", type=number(0, 50), default=0.0, metavar="S",

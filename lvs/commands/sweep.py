@@ -50,7 +50,9 @@ def add_arguments(p) -> None:
     p.add_argument("--tol-px", type=number(1e-4, 100), default=TOL_PX, metavar="PX",
                    help="convergence threshold of the settled image error [px], 0.0001 to 100 "
                         "(default %(default)s)")
-    p.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
+    p.add_argument("--resolution", metavar="WxH",
+                   help="image size (default 320x240); the simulator's markers are tracked from "
+                        "240x180 to 4096x4096 (smaller images lose the hand: docs/decisions.md)")
     p.add_argument("--camera-turn", metavar="AMP_DEG,FREQ_HZ[,in-phase|opposite]",
                    help="the same pan disturbance in every episode (--vary camera_turn draws it)")
     add_camera_options(p)
