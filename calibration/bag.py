@@ -13,7 +13,7 @@ differential fit applies (the cameras are taken as still, ``cameras_moving`` Fal
 
 The intrinsics come from the first ``CameraInfo`` of the left camera when the bag has one,
 unless a camera is given (both eyes are taken to share them, as the tracker does); the
-markers from a ``--markers`` description (:func:`read_markers`). The pairs are not smoothed:
+markers from a ``--markers`` description (:class:`lvs.model.markers.Markers`). The pairs are not smoothed:
 the log's smoothed features are its raw ones.
 """
 
@@ -28,13 +28,15 @@ import numpy as np
 
 from lvs.model.camera import CameraParameters
 from lvs.model.geometry import Geometry
+from lvs.model.markers import Markers
 from lvs.runtime.bag import ARM_JOINTS, IMAGE_TYPES, JOINTS, Bag, BagError, camera_of, image_of
 from lvs.runtime.log import FIELDS, SCHEMA_VERSION, RunLog, _unknown, package_version
+from lvs.runtime.perception import tracker_for
 from lvs.runtime.readout import WINDOW_FACTOR
 from lvs.vision.centres import conic_from_moments, sphere_center_from_conic
 from lvs.vision.stereo import StereoTracker
 
-__all__ = ["BagPairs", "pair_stamps", "interpolate_joints", "log_from_bag", "read_markers"]
+__all__ = ["BagPairs", "pair_stamps", "interpolate_joints", "log_from_bag"]
 
 INFO = "sensor_msgs/msg/CameraInfo"
 #: A camera joint that moved more than this between two pairs was moving [rad].
@@ -95,33 +97,6 @@ def interpolate_joints(t_ns: np.ndarray, samples: dict[str, tuple[list, list]],
     return out
 
 
-def read_markers(path: str) -> dict:
-    """Keyword arguments of :class:`lvs.vision.stereo.StereoTracker` from a marker description
-    ``{"hand": {"shape", "color"}, "target": {...}, "background": [R, G, B]}`` (the JSON form of
-    issue 25's ``--markers``; a local reader until the shared one lands)."""
-    try:
-        with open(path) as f:
-            d = json.load(f)
-    except OSError as exc:
-        raise ValueError(f"--markers {path}: cannot read ({exc.strerror})") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"--markers {path}: not JSON ({exc.msg})") from None
-    kw: dict = {}
-    try:
-        for marker in ("hand", "target"):
-            m = d.get(marker) or {}
-            if "color" in m:
-                kw[marker] = tuple(float(x) for x in m["color"])
-            if "shape" in m:
-                kw[f"{marker}_shape"] = str(m["shape"])
-        if d.get("background") is not None:
-            kw["background"] = tuple(float(x) for x in d["background"])
-    except (TypeError, ValueError, AttributeError):
-        raise ValueError(f"--markers {path}: expected {{\"hand\": {{\"shape\": ..., \"color\": [R, G, B]}}, "
-                         "\"target\": {...}, \"background\": [R, G, B]}") from None
-    return kw
-
-
 def _lossy(msg) -> bool:
     """A JPEG-compressed image: its chroma ringing reads as an occluder to the tracker's
     occlusion test, so a blob it flags partial (but not on the border) is measured as whole
@@ -168,7 +143,7 @@ def _names(option: str, names: Sequence[str], have: set[str], topic: str) -> Non
 def log_from_bag(path: str, left: str, right: str, joints: str, *,
                  arm_joints: Sequence[str] = ARM_JOINTS, camera_joints: Sequence[str] | None = None,
                  max_skew_s: float = 0.010, camera: CameraParameters | None = None,
-                 markers: dict | None = None, geometry: Geometry | None = None) -> tuple[RunLog, BagPairs]:
+                 markers: Markers | None = None, geometry: Geometry | None = None) -> tuple[RunLog, BagPairs]:
     """The run log of a bag's stereo pairs, and the counts of what was used and dropped.
 
     Parameters
@@ -185,8 +160,8 @@ def log_from_bag(path: str, left: str, right: str, joints: str, *,
         Largest stamp difference of a left-right pair [s].
     camera : CameraParameters, optional
         The intrinsics; default the left ``camera_info`` beside the image topic, if any.
-    markers : dict, optional
-        :func:`read_markers`'s keyword arguments of the tracker.
+    markers : lvs.model.markers.Markers, optional
+        What the tracker looks for (``--markers``); default the simulator's markers.
     """
     g = geometry or Geometry()
     stats = BagPairs()
@@ -245,7 +220,7 @@ def log_from_bag(path: str, left: str, right: str, joints: str, *,
         keep = np.flatnonzero(have_joints)
         # second pass: each pair's images, decoded when both have come, then let go
         want = {left: {int(ln[il[k]]): k for k in keep}, right: {int(rn[ir[k]]): k for k in keep}}
-        tracker = StereoTracker(camera, window_factor=WINDOW_FACTOR, **(markers or {}))
+        tracker = tracker_for(camera, markers, WINDOW_FACTOR)
         lossy = (_lossy(firsts[left]), _lossy(firsts[right]))
         pending: dict[int, dict] = {}
         rows = []

@@ -287,18 +287,24 @@ def test_pairs_are_mutually_nearest_stamps_within_the_skew():
     assert il.tolist() == [0, 1, 2] and ir.tolist() == [0, 1, 2] and dropped == 2
 
 
-def test_the_marker_file_configures_the_tracker(tmp_path):
-    from lvs.calibration.bag import read_markers
+def test_the_marker_file_configures_the_bags_tracker(tmp_path):
+    """``calibrate BAG --markers`` reads the shared marker file: its colours reach the tracker."""
+    from lvs.model.camera import CameraParameters
+    from lvs.model.markers import MarkerError, Markers
+    from lvs.runtime.perception import tracker_for
 
     f = tmp_path / "m.json"
     f.write_text(json.dumps({"hand": {"shape": "sphere", "color": [200, 0, 0], "diameter_mm": 16},
-                             "target": {"shape": "ring", "color": [40, 190, 60]}, "background": [225] * 3}))
-    assert read_markers(str(f)) == {"hand": (200.0, 0.0, 0.0), "hand_shape": "sphere",
-                                    "target": (40.0, 190.0, 60.0), "target_shape": "ring",
-                                    "background": (225.0, 225.0, 225.0)}
+                             "target": {"shape": "ring", "color": [40, 190, 60], "inner_mm": 33,
+                                        "outer_mm": 47}, "background": [225] * 3}))
+    cam = CameraParameters.from_sensor(0.003, (0.0048, 0.0036), (320, 240))
+    t = tracker_for(cam, Markers.load(str(f)))
+    for eye in ("left", "right"):
+        assert tuple(t.trackers[("hand", eye)].color) == (200, 0, 0)
+        assert tuple(t.trackers[("target", eye)].color) == (40, 190, 60)
     f.write_text('{"hand": {"color": "red"}}')
-    with pytest.raises(ValueError, match="--markers"):
-        read_markers(str(f))
+    with pytest.raises(MarkerError, match="--markers"):
+        Markers.load(str(f))
 
 
 class _Interrupt:

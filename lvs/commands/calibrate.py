@@ -99,7 +99,8 @@ _BAG_ONLY = ("left", "right", "joints", "camera_joints", "markers")
 
 def _log_from_bag(args: argparse.Namespace):
     """The bag's pairs as a run log; prints what was used and dropped."""
-    from lvs.calibration.bag import log_from_bag, read_markers  # import cost: see lvs.commands
+    from lvs.calibration.bag import log_from_bag  # import cost: see lvs.commands
+    from lvs.model.markers import Markers  # import cost: see lvs.commands
     from lvs.runtime.bag import Bag  # import cost: see lvs.commands
 
     missing = [f"--{o}" for o in ("left", "right", "joints") if getattr(args, o) is None]
@@ -115,7 +116,7 @@ def _log_from_bag(args: argparse.Namespace):
     log, stats = log_from_bag(args.log, args.left, args.right, args.joints,
                               arm_joints=names["arm_joints"], camera_joints=names["camera_joints"],
                               max_skew_s=args.max_skew_ms * 1e-3, camera=cam,
-                              markers=read_markers(args.markers) if args.markers else None)
+                              markers=Markers.load(args.markers) if args.markers else None)
     print(f"bag: {stats.used} pairs used, {stats.dropped_skew} dropped for skew (> {args.max_skew_ms:g} ms), "
           f"{stats.dropped_marker} for a missing marker, {stats.dropped_joints} outside the joint states; "
           f"intrinsics from {stats.camera_source}", file=sys.stderr if args.json else sys.stdout)
