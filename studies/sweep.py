@@ -52,6 +52,7 @@ already there and, once all are done, rewrites the table sorted by id),
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import json
@@ -60,7 +61,6 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
-from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -282,10 +282,35 @@ def load_table(path: str | Path) -> list[dict]:
         raise SweepError(f"{path}: not an episodes table of this version (header differs); "
                          "use another --out")
     out = []
-    for r in rows[1:]:
+    for k, r in enumerate(rows[1:], start=2):
         if len(r) == len(COLUMNS) and r[0].isdigit():
-            out.append(dict(zip(COLUMNS, r, strict=True)))
+            row = dict(zip(COLUMNS, r, strict=True))
+            _check_row(row, f"{path}: line {k}")
+            out.append(row)
+        elif k < len(rows):  # only the last line may be cut (by a kill while it was written)
+            raise SweepError(f"{path}: line {k} has {len(r)} fields, expected {len(COLUMNS)}; "
+                             "the table is damaged: use another --out")
     return out
+
+
+#: Columns of episodes.csv that hold a number or nothing.
+_NUMERIC = tuple(c for c in COLUMNS if c.endswith(("_deg", "_mm", "_px", "_s", "_hz", "_rad_s"))
+                 or c in ("seed", "gain", "supersample", "steps", "latency_frames", "realtime_factor"))
+
+
+def _check_row(row: dict, where: str) -> None:
+    """A row of episodes.csv: booleans 0/1, numbers finite or empty, a known stop reason."""
+    for c in ("converged", "command_finite", "command_within_limit", "joints_within_limits"):
+        if row[c] not in ("0", "1", ""):
+            raise SweepError(f"{where}: {c} is {row[c]!r}, expected 0 or 1")
+    for c in _NUMERIC:
+        if row[c]:
+            try:
+                ok = math.isfinite(float(row[c]))
+            except ValueError:
+                ok = False
+            if not ok:
+                raise SweepError(f"{where}: {c} is {row[c]!r}, expected a finite number or nothing")
 
 
 def _write_table(path: Path, rows: list[dict]) -> None:
@@ -344,6 +369,13 @@ def _check_settings(settings: dict, vary: Sequence[str], episodes: int, workers:
     _faults(settings["faults"])  # fail before any work if the faults do not parse
     parse_model(_geometry(settings), settings["model_set"] or [])
     parse_miscalibration(settings["miscalibrate"] or [])
+    try:  # a sweep whose first episode cannot start (e.g. an image too small) would only fail
+        episode_spec(0, settings)
+    except ValueError as exc:
+        given = " ".join([f"--resolution {settings['resolution']}"] * bool(settings["resolution"])
+                         + [f"--set {o}" for o in settings["set"]])
+        raise SweepError(f"episode 0 cannot start{' with ' + given if given else ''}: "
+                         f"{' '.join(str(exc).split())}") from None
 
 
 def _refuse_other_settings(out: Path, old: dict, new: dict) -> None:
@@ -457,16 +489,12 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
         check_engine(engine, scheduler)
     if settings["map"]:
         settings["map_sha256"] = hashlib.sha256(Path(settings["map"]).read_bytes()).hexdigest()
-    out.mkdir(parents=True, exist_ok=True)
-    if keep_paths:
-        (out / "paths").mkdir(exist_ok=True)
     cfg = out / "sweep.json"
     if cfg.exists():
         _refuse_other_settings(out, json.loads(cfg.read_text()).get("settings", {}), settings)
-    cfg.write_text(json.dumps({"settings": settings, "episodes": int(episodes)}, indent=1))
     table = out / "episodes.csv"
-    rows = load_table(table)
-    _write_table(table, rows)  # drop a cut last line before appending
+    # a row of an episode that raised is a failure, not a result: it is run again
+    rows = [r for r in load_table(table) if r["stop_reason"] != "error"]
     done = {int(r["episode"]) for r in rows}
     todo = [i for i in range(episodes) if i not in done]
     workers = workers or os.cpu_count() or 1
@@ -474,7 +502,15 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
     b = batch or sizer(len(todo), workers)
     tasks = [tuple(todo[j:j + b]) for j in range(0, len(todo), b)]
     t0 = time.perf_counter()
-    with open(table, "a", newline="") as fh:
+    with contextlib.ExitStack() as stack:  # the engine first: one that cannot start writes nothing
+        ex = executor if executor is not None or not tasks else \
+            stack.enter_context(open_executor(engine, min(workers, len(tasks)), scheduler, start_method))
+        out.mkdir(parents=True, exist_ok=True)
+        if keep_paths:
+            (out / "paths").mkdir(exist_ok=True)
+        cfg.write_text(json.dumps({"settings": settings, "episodes": int(episodes)}, indent=1))
+        _write_table(table, rows)  # drop a cut last line and the failed rows before appending
+        fh = stack.enter_context(open(table, "a", newline=""))
         writer = csv.DictWriter(fh, COLUMNS)
 
         def keep(row: dict) -> None:
@@ -487,22 +523,23 @@ def run_sweep(out: str | Path, episodes: int = 100, workers: int | None = None, 
             if progress:
                 progress(len(rows), episodes, row)
 
-        with nullcontext(executor) if executor is not None or not tasks else \
-                open_executor(engine, min(workers, len(tasks)), scheduler, start_method) as ex:
-            if ex is not None and not batch:  # size the batches for the cluster's workers
-                b = sizer(len(todo), getattr(ex, "workers", workers))
-                tasks = [tuple(todo[j:j + b]) for j in range(0, len(todo), b)]
-            task_settings = settings if batch_loop else {**settings, "batch_loop": False}
-            for _, batch_rows in run_each(_run_batch, tasks, task_settings, executor=ex):
-                for row in batch_rows:
-                    keep(row)
+        if ex is not None and not batch:  # size the batches for the cluster's workers
+            b = sizer(len(todo), getattr(ex, "workers", workers))
+            tasks = [tuple(todo[j:j + b]) for j in range(0, len(todo), b)]
+        task_settings = settings if batch_loop else {**settings, "batch_loop": False}
+        for _, batch_rows in run_each(_run_batch, tasks, task_settings, executor=ex):
+            for row in batch_rows:
+                keep(row)
     wall = time.perf_counter() - t0
     rows = [r for r in rows if int(r["episode"]) < episodes]
     if len({r["episode"] for r in rows}) == episodes:
         rows.sort(key=lambda r: int(r["episode"]))
         _write_table(table, rows)
     summary = summarise(rows)
-    summary.update(wall_time_s=round(wall, 3), episodes_run=len(todo), workers=workers, batch=b)
+    failed = [r for r in rows if r["stop_reason"] == "error"]
+    summary.update(wall_time_s=round(wall, 3), episodes_run=len(todo), workers=workers, batch=b,
+                   failed=len(failed), first_failure=(f"episode {failed[0]['episode']}: {failed[0]['error']}"
+                                                      if failed else None))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     if plots:
         plot_summary(rows, out)

@@ -17,6 +17,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -24,13 +25,26 @@ import sys
 import numpy as np
 
 from lvs.commands import (
+    IMAGING_SET_HELP,
     add_camera_file_option,
     add_camera_options,
+    add_imaging_options,
     add_plant_options,
+    imaging_from_args,
     load_camera_file,
     plant_from_args,
 )
 from lvs.model.geometry import Geometry
+from lvs.options import (
+    SEED,
+    check_camera_turn,
+    check_set,
+    number,
+    owned_out,
+    refuse_unused,
+    unique_keys,
+    whole,
+)
 from lvs.plant import DEFAULT_RENDERER
 from lvs.servo.stop import TOL_PX
 from lvs.servo.task import LAMBDA
@@ -52,8 +66,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--map", metavar="MAP.json", help="L-VS map from 'lvs calibrate' (default: model-based)")
     c.add_argument("--form", choices=["atan", "linear"], default="atan",
                    help="eq (4) with atan(x) (default) or the paper's linear x")
-    c.add_argument("--gain", dest="lambda_", type=float, default=LAMBDA,
-                   help=f"the gain lambda [1/s] (default {LAMBDA})")
+    c.add_argument("--gain", dest="lambda_", type=number(1e-3, 100), default=LAMBDA,
+                   help=f"the gain lambda [1/s], 0.001 to 100 (default {LAMBDA})")
     c.add_argument("--miscalibrate", action="append", default=[], metavar="KEY=VALUE",
                    help="what C-VS believes wrongly: camera_position_mm, baseline_pct, focal_pct, "
                         "camera_angle_deg, link_pct, camera_angles=frozen (repeatable)")
@@ -70,34 +84,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="sinusoidal pan disturbance no law is told about, e.g. 5,1")
     v = p.add_argument_group("cameras and loop")
     add_plant_options(v)
-    v.add_argument("--resolution", metavar="WxH", help="image size (default 320x240)")
+    v.add_argument("--resolution", metavar="WxH",
+                   help="image size (default 320x240); the simulator's markers are tracked from "
+                        "240x180 to 4096x4096 (smaller images lose the hand: docs/decisions.md)")
     add_camera_options(v)
     add_camera_file_option(v)
-    v.add_argument("--noise-px", type=float, default=0.0, metavar="S",
-                   help="Gaussian noise on every feature [px] (default 0)")
-    v.add_argument("--latency-frames", type=int, default=0, metavar="N",
-                   help="the law sees the features of N frames ago (default 0)")
+    v.add_argument("--noise-px", type=number(0, 50), default=0.0, metavar="S",
+                   help="Gaussian noise on every feature [px], 0 to 50 (default 0)")
+    v.add_argument("--latency-frames", type=whole(0, 30), default=0, metavar="N",
+                   help="the law sees the features of N frames ago, 0 to 30 (default 0)")
     v.add_argument("--faults", action="append", default=[], metavar="SPEC",
                    help="inject a fault (repeatable): occlusion:marker=hand,start=2,frames=10 | "
                         "drop:start=2,frames=3 | outlier:start=1.5,px=30 | jerk:start=2,deg=5 | "
                         "occluder:start=3 | distractor:start=1 (see runtime/faults.py)")
     v.add_argument("--resume-on-reappear", action="store_true",
                    help="a marker lost and measured again resumes the run (default: stop at the loss)")
-    v.add_argument("--tol-px", type=float, default=TOL_PX,
+    v.add_argument("--tol-px", type=number(1e-4, 100), default=TOL_PX,
                    help="convergence: the image error settled below this over 2 s, widened by the "
-                        "measured feature noise (lvs.servo.stop.SettledError; default %(default)s)")
-    v.add_argument("--max-time", type=float, default=20.0, metavar="S",
-                   help="timeout [s] of simulated time (default 20)")
+                        "measured feature noise (lvs.servo.stop.SettledError), 0.0001 to 100 "
+                        "(default %(default)s)")
+    v.add_argument("--max-time", type=number(0.1, 3600), default=20.0, metavar="S",
+                   help="timeout [s] of simulated time, 0.1 to 3600 (default 20)")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a geometry parameter of the true system, e.g. baseline_mm=65, "
-                        "or of the imaging model: exposure_ms, light, read_noise_e, full_well_e, "
-                        "gain_dn_per_e, bits, kud, vignetting, blur_samples, noise (0/1), qe, dark_e")
-    v.add_argument("--imaging", choices=["ideal", "realistic"], default="ideal",
-                   help="the cameras: ideal (rendered colours) or realistic (a typical 1/3-inch "
-                        "CMOS at 30 fps: noise, exposure blur, distortion, vignetting; "
-                        "lvs.model.imaging; default ideal)")
-    v.add_argument("--background", metavar="IMAGE",
-                   help="a backdrop at infinity behind the scene: an image file, or 'texture'")
+                        f"or of the imaging model: {IMAGING_SET_HELP}")
+    add_imaging_options(v)
     v.add_argument("--model-set", action="append", default=[], metavar="KEY=VALUE",
                    help="the model the controller is designed for, as edits of the true system "
                         "(both laws and the gaze; default calibrated): the --set keys, e.g. "
@@ -109,7 +120,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v.add_argument("--realtime", action="store_true",
                    help="run at wall-clock rate (30 Hz), as a real robot must; metrics.json "
                         "reports deadline_misses and worst_overrun_ms")
-    v.add_argument("--seed", type=int, default=0, help="seed of every random source (default 0)")
+    v.add_argument("--seed", type=SEED, default=0,
+                   help="seed of every random source, 0 to 2^32-1 (default 0)")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write metrics.json, run.npz and plots here")
     o.add_argument("--json", action="store_true", help="print metrics.json on stdout, nothing else")
@@ -136,32 +148,39 @@ def spec_from_args(args):
         except ValueError:
             raise ValueError(f"--resolution {args.resolution}: expected WxH, 16 to 4096 pixels a side, "
                              "for example 640x480") from None
-    from lvs.model.imaging import IMAGING_KEYS, PRESETS
-    imaging_sets = [x for x in args.set if x.partition("=")[0] in IMAGING_KEYS]
-    imaging = PRESETS[args.imaging].with_overrides(imaging_sets)
-    if args.background and args.background != "texture":
-        from lvs.vision.synthetic import backdrop  # import cost: see lvs.commands
-        try:
-            backdrop(args.background)
-        except OSError as exc:
-            raise ValueError(f"--background {exc}; give an image file or 'texture'") from None
-    overrides = [x for x in args.set if x not in imaging_sets] + (
+    check_set(args.set)
+    imaging, background, geometry_sets = imaging_from_args(args)
+    overrides = geometry_sets + (
         [f"resolution={args.resolution}"] if args.resolution else [])
+    refuse_unused("--miscalibrate", bool(args.miscalibrate), args.law == "cvs",
+                  "only C-VS has a model to miscalibrate; use it with --law cvs")
+    refuse_unused("--map", bool(args.map), args.law == "lvs", "C-VS (--law cvs) uses no map; drop "
+                  "--map or use --law lvs")
+    unique_keys("--faults", args.faults)
+    keys = [m.split("=", 1)[0].strip() for m in args.miscalibrate]
+    if len(set(keys)) != len(keys):
+        twice = sorted({k for k in keys if keys.count(k) > 1})
+        raise ValueError(f"--miscalibrate {', '.join(twice)}: given twice; give each key once")
+    check_camera_turn(args.camera_turn)
     g = Geometry().with_overrides(overrides)
     sc = scenario_from_args(g, args.scenario, args.start, args.target, args.start_joints,
                             args.target_joints)
-    bounds = (("--gain", args.lambda_, 1e-3, 100), ("--noise-px", args.noise_px, 0, 50),
-              ("--tol-px", args.tol_px, 1e-4, 100), ("--max-time", args.max_time, 0.1, 3600),
-              ("--latency-frames", args.latency_frames, 0, 30))
-    for name, value, lo, hi in bounds:
-        if not (np.isfinite(value) and lo <= value <= hi):
-            raise ValueError(f"{name} {value}: must be between {lo:g} and {hi:g}")
     m = load_map(args.map) if args.map else None
     if m is not None and sc.planar is False and m.dims == "planar":
         raise ValueError(f"--map {args.map}: a planar map cannot servo a 3-D target; "
                          "record and calibrate with j0 in use")
-    check_in_view(g, sc)
+    try:
+        check_in_view(g, sc)
+    except ValueError as exc:
+        if not (args.resolution or args.set):
+            raise
+        raise ValueError(f"{exc} (with {' '.join(f'--set {o}' for o in args.set)}"
+                         f"{' --resolution ' + args.resolution if args.resolution else ''})") from None
     faults = parse_faults(args.faults)
+    for f in faults:
+        if f.start_s >= args.max_time:
+            raise ValueError(f"--faults {f.kind}: starts at {f.start_s:g} s, after the run ends "
+                             f"(--max-time {args.max_time:g}); start it earlier or run longer")
     plant, markers = plant_from_args(args)
     if args.neck == "on" and (args.gaze == "off" or args.law != "lvs"):
         raise ValueError("--neck on turns the neck with the gaze for L-VS: use it with --gaze on "
@@ -185,7 +204,7 @@ def spec_from_args(args):
         render=args.render, supersample=args.supersample, lambda_=args.lambda_, renderer=args.renderer,
         faults=faults, realtime=args.realtime, learner=learner,
         camera=load_camera_file(args, g.resolution), markers=markers, plant=plant,
-        imaging=None if imaging.is_ideal else imaging, background=args.background,
+        imaging=imaging, background=background,
         loop=LoopConfig(max_time_s=args.max_time, tol_px=args.tol_px, latency_frames=args.latency_frames,
                         noise_px=args.noise_px, seed=args.seed,
                         resume_on_reappear=args.resume_on_reappear))
@@ -204,23 +223,31 @@ def _check_outputs(video: str | None, frames: str | None) -> None:
 
 def run(args) -> int:
     spec = spec_from_args(args)
-    from lvs.servo.episode import run_episode  # import cost: see lvs.commands
     if args.out and os.path.exists(args.out) and not os.path.isdir(args.out):
         raise ValueError(f"--out {args.out}: is a file; give a directory for metrics.json, "
                          "run.npz and the plots")
-    observer = None
     if args.video or args.frames:
         _check_outputs(args.video, args.frames)
-        from lvs.studies.video import VideoObserver  # import cost: see lvs.commands
-        observer = VideoObserver(args.video, args.frames, planar=spec.scenario.planar)
-    if args.bag:
-        from lvs.model.camera import CameraParameters  # import cost: see lvs.commands
-        from lvs.runtime.bag import BagObserver, BagWriter  # import cost: see lvs.commands
+    with owned_out("--out", args.out) if args.out else contextlib.nullcontext():
+        observer = None
+        if args.video or args.frames:
+            from lvs.studies.video import VideoObserver  # import cost: see lvs.commands
+            observer = VideoObserver(args.video, args.frames, planar=spec.scenario.planar)
+        if args.bag:
+            from lvs.model.camera import CameraParameters  # import cost: see lvs.commands
+            from lvs.runtime.bag import BagObserver, BagWriter  # import cost: see lvs.commands
 
-        g = spec.geometry
-        camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
-        observer = BagObserver(BagWriter(args.bag, camera), then=observer)
+            g = spec.geometry
+            camera = spec.camera or CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
+            observer = BagObserver(BagWriter(args.bag, camera), then=observer)
+        return _run(args, spec, observer)
+
+
+def _run(args, spec, observer) -> int:
+    from lvs.servo.episode import run_episode  # import cost: see lvs.commands
+
     ep = run_episode(spec, args.out, observer=observer)
+    ep.metrics["complete"] = True  # metrics.json is written once the run has ended
     if args.out:
         ep.save(args.out)
         ep.plot(args.out)
