@@ -17,6 +17,8 @@ PyBullet simulator, built by the episode itself) and ``kinematic``
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -87,16 +89,26 @@ class PlantSpec:
         return {"name": self.name, "args": dict(self.args)}
 
 
+def _import_here(module: str):
+    """Import ``module`` as ``python -m`` would: the current folder first. The ``lvs`` console
+    script's ``sys.path`` starts at its own bin folder, so a plant beside the user's shell
+    would not be found by name alone."""
+    here = os.getcwd()
+    if here not in sys.path and "" not in sys.path:
+        sys.path.insert(0, here)
+    return importlib.import_module(module)
+
+
 def _load(name: str):
     module, sep, attr = name.partition(":")
     if not (sep and module and attr):
         raise PlantOptionError(f"--plant {name}: give sim, kinematic or MODULE:FACTORY, "
                                "e.g. examples.opencv_plant:make")
     try:
-        mod = importlib.import_module(module)
+        mod = _import_here(module)
     except ImportError as exc:
-        raise PlantOptionError(f"--plant {name}: cannot import {module} ({exc}); run from the folder "
-                               "that holds it or put it on PYTHONPATH") from None
+        raise PlantOptionError(f"--plant {name}: cannot import {module} ({exc}) from the current "
+                               "folder or PYTHONPATH; run from the folder that holds it") from None
     fn = getattr(mod, attr, None)
     if not callable(fn):
         raise PlantOptionError(f"--plant {name}: {module} has no callable {attr}")

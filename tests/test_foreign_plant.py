@@ -330,3 +330,15 @@ def test_record_and_calibrate_on_the_foreign_plant(tmp_path):
                                  loop=LoopConfig(max_time_s=20)))
     assert ep.metrics["converged"] and ep.metrics["final_error_mm"] < 0.5
     assert math.isfinite(ep.metrics["joint_path_deviation_deg"])
+
+
+def test_a_plant_module_in_the_current_folder_is_found_without_pythonpath(tmp_path, monkeypatch):
+    """The ``lvs`` console script's ``sys.path`` has no current folder: a plant module beside the
+    user's shell is still found by ``--plant MODULE:FACTORY`` (as ``python -m lvs.cli`` finds it)."""
+    import sys
+
+    (tmp_path / "my_toy_plant_mod.py").write_text("def make(**kw):\n    return kw\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
+    spec = parse_plant("my_toy_plant_mod:make")
+    assert spec.factory()(joints=1) == {"joints": 1}
