@@ -52,12 +52,18 @@ def rows(maps: dict[str, str]) -> list[tuple[str, str]]:
         out.append(("g", f"--scenario {sc} --camera-turn 5,1 --supersample 4"))
         out.append(("g", f"--scenario {sc} --law cvs --miscalibrate camera_angles=frozen"))
         out.append(("g", f"--scenario {sc} --law cvs --camera-turn 5,1 --miscalibrate camera_angles=frozen"))
+    # C-VS under each miscalibration knob; L-VS designed for a model off by the same amounts
+    # (its R is the model's map, so it reads them; lvs servo refuses --miscalibrate with L-VS)
     knobs = ("", "camera_position_mm=10", "baseline_pct=10", "focal_pct=10", "camera_angle_deg=2",
              "link_pct=5")
+    models = ("", "--model-set W_mm=-190 --model-set K_mm=-190 --model-set G_mm=10",
+              "--model-set baseline_mm=77", "--model-set focal_mm=3.3",
+              "--model-set Lu_mm=262.5 --model-set Lf_mm=399")
     for sc in ("paper-1",):
-        for law in ("lvs", "cvs"):
-            for k in knobs:
-                out.append(("h", f"--scenario {sc} --law {law}" + (f" --miscalibrate {k}" if k else "")))
+        for m in models:
+            out.append(("h", f"--scenario {sc} --law lvs" + (f" {m}" if m else "")))
+        for k in knobs:
+            out.append(("h", f"--scenario {sc} --law cvs" + (f" --miscalibrate {k}" if k else "")))
     out.append(("i", "--start-joints 0,45,85 --target-joints 12,35,75"))
     out.append(("i", "--start-joints 0,45,85 --target-joints 12,35,75 --resolution 640x480"))
     out.append(("i", "--start-joints 0,45,85 --target-joints 12,35,75 --law cvs"))

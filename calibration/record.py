@@ -34,7 +34,7 @@ from lvs.model.imaging import Imaging
 from lvs.model.kinematics import forward
 from lvs.model.markers import Markers
 from lvs.plant.imaging import imaged
-from lvs.plant.interface import GroundTruth, HandEyePlant, capabilities_of, stereo_px
+from lvs.plant.interface import GroundTruth, HandEyePlant, capabilities_of, missing_members, stereo_px
 from lvs.plant.sim import HandEyeSim
 from lvs.runtime.log import RunLogWriter
 from lvs.runtime.perception import (
@@ -253,6 +253,10 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
             from lvs.vision.synthetic import backdrop
             plant = imaged(plant, spec.imaging, spec.seed,
                            None if spec.background is None else backdrop(spec.background, spec.seed))
+        lacks = missing_members(plant)
+        if lacks:
+            raise ValueError(f"the plant {type(plant).__name__} lacks {', '.join(lacks)} of "
+                             "lvs.plant.interface.HandEyePlant (README: the plant interface)")
         dt = plant.FRAME_DT
         size = tuple(int(x) for x in plant.image_size)
         if size != tuple(g.resolution):

@@ -48,7 +48,7 @@ import numpy as np
 
 __all__ = ["Frame", "CameraCapabilities", "DEFAULT_CAPABILITIES", "capabilities_of",
            "HandEyePlant", "NeckPlant", "GroundTruth", "RENDER_CLOCK", "clocked", "stereo_px",
-           "rate_within", "rate_within_limits", "rate_within_array", "clip_number"]
+           "rate_within", "rate_within_limits", "rate_within_array", "clip_number", "missing_members"]
 
 #: Rendering done in this process so far by simulated cameras: calls, wall and CPU seconds
 #: (read by the loop and ``lvs bench`` to split a period into drawing and the rest).
@@ -203,6 +203,15 @@ class HandEyePlant(Protocol):
             image's (height, width, 3) without a window) and ``origin`` ``(u0, v0)``; or
             ``points``, the marker centres, for a camera that reports no image.
         """
+
+
+def missing_members(plant) -> list[str]:
+    """The members of :class:`HandEyePlant` that ``plant`` lacks (empty: it is one), so that a
+    plant written from the interface is refused before its first period, naming them, rather
+    than failing on the first missing one mid-run."""
+    names = [n for n in HandEyePlant.__dict__
+             if not n.startswith("_") and n not in ("FRAME_DT", "time")] + ["FRAME_DT", "time"]
+    return [n for n in dict.fromkeys(names) if not hasattr(plant, n)]
 
 
 @runtime_checkable

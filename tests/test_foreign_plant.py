@@ -342,3 +342,27 @@ def test_a_plant_module_in_the_current_folder_is_found_without_pythonpath(tmp_pa
     monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
     spec = parse_plant("my_toy_plant_mod:make")
     assert spec.factory()(joints=1) == {"joints": 1}
+
+
+def test_a_plant_missing_interface_members_is_refused_naming_them(tmp_path):
+    """A plant written from the interface but without ``time`` (and ``capture``) is refused
+    before its first period, naming both (the command line prints it as one line, exit 2)."""
+    from lvs.plant.interface import missing_members
+    from lvs.servo.episode import EpisodeError, EpisodeSpec, check_plant
+    from lvs.servo.scenarios import SCENARIOS
+
+    class NoClock:
+        FRAME_DT = 1 / 30
+        image_size = (320, 240)
+
+        def step_frame(self): ...
+        def joint_angles(self): ...
+        def joint_velocities(self): ...
+        def camera_angles(self): ...
+        def set_joint_velocities(self, u): ...
+        def set_camera_velocities(self, w): ...
+
+    assert missing_members(NoClock()) == ["capture", "time"]
+    g = Geometry()
+    with pytest.raises(EpisodeError, match="lacks capture, time"):
+        check_plant(EpisodeSpec(geometry=g, scenario=SCENARIOS["paper-1"](g)), NoClock())
