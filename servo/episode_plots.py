@@ -16,7 +16,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from lvs.model.geometry import Geometry  # noqa: E402
+from lvs.model.kinematics import forward  # noqa: E402
 from lvs.runtime.log import MARKER_STATES  # noqa: E402
+from lvs.servo.metrics import joints_or_truth  # noqa: E402
 from lvs.servo.stop import image_error_px  # noqa: E402
 
 #: Width of a paper column [in] and the type sizes of every episode figure.
@@ -128,6 +131,10 @@ def plot_episode(ep, out_dir: Path) -> list[Path]:
     paths: list[Path] = []
     with plt.rc_context(STYLE):
         hand, target = log.truth_hand * 1e3, log.truth_target * 1e3
+        if not np.isfinite(hand).any():  # no ground truth: the encoders through eq (1)
+            g = Geometry.from_cli_dict(log.meta["geometry"])
+            hand = forward(np.asarray(log.joints, float), g.Lu, g.Lf) * 1e3
+            title += "\n(no truth: the hand from the encoders, eq (1))"
         if planar:
             fig, ax = plt.subplots(figsize=(COLUMN_IN, 3.3), layout="constrained")
             _path_panel(ax, hand, target, 0, 2, ("x", "z"), True)
@@ -143,7 +150,7 @@ def plot_episode(ep, out_dir: Path) -> list[Path]:
         _legend_below(fig, axes, ncol=4)
         paths += save(fig, out_dir, "fig12_hand_path")
 
-        j = np.degrees(log.truth_joints)
+        j = np.degrees(joints_or_truth(log))
         fig, (a1, a2) = plt.subplots(2, 1, figsize=(COLUMN_IN, 5.0), layout="constrained",
                                      height_ratios=[3, 2])
         a1.plot(j[:, 1], j[:, 2], "b-", label="joint path")

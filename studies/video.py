@@ -45,7 +45,8 @@ def overlay_frame(k: int, row: dict, images: tuple, windows: dict, events: list,
     (u0, v0), k)``) and the events so far."""
     measured = np.stack([row["hand_raw"], row["target_raw"]])
     smooth = np.stack([row["hand_smooth"], row["target_smooth"]])
-    truth = np.stack([row["truth_hand_px"], row["truth_target_px"]])
+    nan4 = np.full(4, np.nan)  # a plant without ground truth logs none: nothing to draw
+    truth = np.stack([row.get("truth_hand_px", nan4), row.get("truth_target_px", nan4)])
     predicted = np.asarray(row.get("predicted_px", np.full((2, 4), np.nan)))
     return OverlayFrame(
         k=k, t=float(row["t"]), images=images, windows=windows, measured=measured, smooth=smooth,

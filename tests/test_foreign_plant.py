@@ -366,3 +366,19 @@ def test_a_plant_missing_interface_members_is_refused_naming_them(tmp_path):
     g = Geometry()
     with pytest.raises(EpisodeError, match="lacks capture, time"):
         check_plant(EpisodeSpec(geometry=g, scenario=SCENARIOS["paper-1"](g)), NoClock())
+
+
+def test_a_run_without_ground_truth_draws_its_video_and_its_plots(tmp_path):
+    """No truth logged (NaN): ``--video`` draws every period (it raised a KeyError on the
+    missing truth fields) and the plots are written."""
+    import cv2
+
+    from lvs.runtime.log import load_log
+
+    out, video = tmp_path / "run", tmp_path / "v.mp4"
+    code = cli.main(["servo", "--plant", PLANT, "--plant-arg", "truth=0", "--max-time", "1",
+                     "--out", str(out), "--video", str(video)])
+    log = load_log(str(out / "run.npz"))
+    assert code in (0, 1) and np.isnan(log.truth_hand).all()
+    assert int(cv2.VideoCapture(str(video)).get(cv2.CAP_PROP_FRAME_COUNT)) == len(log.t)
+    assert (out / "fig12_hand_path.png").is_file() and (out / "fig13_joint_paths.png").is_file()
