@@ -145,7 +145,7 @@ def test_third_party_bag_gives_R_within_2_percent_and_skew_is_counted(recording,
     assert main(["calibrate", str(bag), *THIRD, "--max-skew-ms", "1", "--out", str(d / "tight.json")]) == 2
     captured = capsys.readouterr()
     assert f"bag: 0 pairs used, {n} dropped for skew (> 1 ms)" in captured.out
-    assert len(captured.err.strip().splitlines()) == 1
+    assert len(captured.err.strip().splitlines()) == 1 and "raise --max-skew-ms" in captured.err
     assert not (d / "tight.json").exists()
 
 

@@ -120,6 +120,15 @@ def _log_from_bag(args: argparse.Namespace):
     print(f"bag: {stats.used} pairs used, {stats.dropped_skew} dropped for skew (> {args.max_skew_ms:g} ms), "
           f"{stats.dropped_marker} for a missing marker, {stats.dropped_joints} outside the joint states; "
           f"intrinsics from {stats.camera_source}", file=sys.stderr if args.json else sys.stdout)
+    if stats.used == 0:
+        hints = [h for n, h in ((stats.dropped_marker, "the markers were not found: give --markers "
+                                 "with the bag's marker colours"),
+                                (stats.dropped_skew, "the eyes' stamps are apart: raise --max-skew-ms"),
+                                (stats.dropped_joints,
+                                 "no joint states at the images' times: check --joints"))
+                 if n]
+        raise ValueError(f"{args.log}: no stereo pair to calibrate from; " + ("; ".join(hints) or
+                         "the bag has no image pairs on --left and --right"))
     return log
 
 
