@@ -34,7 +34,7 @@ from lvs.model.imaging import Imaging
 from lvs.model.kinematics import forward
 from lvs.model.markers import Markers
 from lvs.plant.imaging import imaged
-from lvs.plant.interface import GroundTruth, HandEyePlant, capabilities_of, missing_members, stereo_px
+from lvs.plant.interface import GroundTruth, HandEyePlant, capabilities_of, check_interface, stereo_px
 from lvs.plant.sim import HandEyeSim
 from lvs.runtime.log import RunLogWriter
 from lvs.runtime.perception import (
@@ -253,16 +253,8 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
             from lvs.vision.synthetic import backdrop
             plant = imaged(plant, spec.imaging, spec.seed,
                            None if spec.background is None else backdrop(spec.background, spec.seed))
-        lacks = missing_members(plant)
-        if lacks:
-            raise ValueError(f"the plant {type(plant).__name__} lacks {', '.join(lacks)} of "
-                             "lvs.plant.interface.HandEyePlant (README: the plant interface)")
+        check_interface(plant, g.resolution, option="--set resolution=")
         dt = plant.FRAME_DT
-        size = tuple(int(x) for x in plant.image_size)
-        if size != tuple(g.resolution):
-            raise ValueError(f"the plant's cameras are {size[0]}x{size[1]}, the options say "
-                             f"{g.resolution[0]}x{g.resolution[1]}: give --set "
-                             f"resolution={size[0]}x{size[1]}")
         markers = spec.markers or getattr(plant, "markers", None)
         if capabilities_of(plant).images:
             smoothers = None if dt == TUNED_DT else [servo_smoother(dt, camera.width) for _ in range(2)]

@@ -48,7 +48,8 @@ import numpy as np
 
 __all__ = ["Frame", "CameraCapabilities", "DEFAULT_CAPABILITIES", "capabilities_of",
            "HandEyePlant", "NeckPlant", "GroundTruth", "RENDER_CLOCK", "clocked", "stereo_px",
-           "rate_within", "rate_within_limits", "rate_within_array", "clip_number", "missing_members"]
+           "rate_within", "rate_within_limits", "rate_within_array", "clip_number", "missing_members",
+           "check_interface"]
 
 #: Rendering done in this process so far by simulated cameras: calls, wall and CPU seconds
 #: (read by the loop and ``lvs bench`` to split a period into drawing and the rest).
@@ -212,6 +213,26 @@ def missing_members(plant) -> list[str]:
     names = [n for n in HandEyePlant.__dict__
              if not n.startswith("_") and n not in ("FRAME_DT", "time")] + ["FRAME_DT", "time"]
     return [n for n in dict.fromkeys(names) if not hasattr(plant, n)]
+
+
+def check_interface(plant, resolution, option: str = "--resolution ") -> None:
+    """Refuse, before the first period, a plant that lacks members of :class:`HandEyePlant` or
+    whose cameras are not of ``resolution`` (w, h); ``option`` is how the user sets the
+    resolution, named in the message.
+
+    Raises
+    ------
+    ValueError
+        One line: what the plant lacks, or its image size against the options'.
+    """
+    lacks = missing_members(plant)
+    if lacks:
+        raise ValueError(f"the plant {type(plant).__name__} lacks {', '.join(lacks)} of "
+                         "lvs.plant.interface.HandEyePlant (README: the plant interface)")
+    w, h = (int(x) for x in plant.image_size)
+    if (w, h) != tuple(int(x) for x in resolution):
+        raise ValueError(f"the plant's cameras are {w}x{h}, the options say {resolution[0]}x"
+                         f"{resolution[1]}: give {option}{w}x{h}")
 
 
 @runtime_checkable

@@ -33,7 +33,7 @@ from lvs.model.markers import DEFAULT_MARKERS, Markers
 from lvs.plant import DEFAULT_RENDERER
 from lvs.plant.factory import PlantSpec
 from lvs.plant.imaging import imaged
-from lvs.plant.interface import HandEyePlant, capabilities_of, missing_members
+from lvs.plant.interface import HandEyePlant, capabilities_of, check_interface
 from lvs.plant.kinematic import head_start
 from lvs.plant.pacing import Paced
 from lvs.plant.sim import HandEyeSim
@@ -415,15 +415,11 @@ def check_plant(spec: EpisodeSpec, plant) -> Markers:
     EpisodeError
         One line naming the contradiction, before the first period.
     """
-    lacks = missing_members(plant)
-    if lacks:
-        raise EpisodeError(f"the plant {type(plant).__name__} lacks {', '.join(lacks)} of "
-                           "lvs.plant.interface.HandEyePlant (README: the plant interface)")
     g = spec.geometry
-    size = tuple(int(x) for x in plant.image_size)
-    if size != tuple(g.resolution):
-        raise EpisodeError(f"the plant's cameras are {size[0]}x{size[1]}, the options say "
-                           f"{g.resolution[0]}x{g.resolution[1]}: give --resolution {size[0]}x{size[1]}")
+    try:
+        check_interface(plant, g.resolution)
+    except ValueError as exc:
+        raise EpisodeError(str(exc)) from None
     pg = getattr(plant, "geometry", None)
     if isinstance(pg, Geometry) and pg != g:
         diff = [k for k in pg.to_cli_dict() if pg.to_cli_dict()[k] != g.to_cli_dict().get(k)]
