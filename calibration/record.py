@@ -38,11 +38,9 @@ from lvs.plant.interface import GroundTruth, HandEyePlant, capabilities_of, chec
 from lvs.plant.sim import HandEyeSim
 from lvs.runtime.log import RunLogWriter
 from lvs.runtime.perception import (
-    TUNED_DT,
     PointPerception,
     StereoPerception,
     readout_for,
-    servo_smoother,
     tracker_for,
 )
 from lvs.runtime.readout import WINDOW_FACTOR, Windows
@@ -257,10 +255,9 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
         dt = plant.FRAME_DT
         markers = spec.markers or getattr(plant, "markers", None)
         if capabilities_of(plant).images:
-            smoothers = None if dt == TUNED_DT else [servo_smoother(dt, camera.width) for _ in range(2)]
             eyes = StereoPerception(readout_for(plant, spec.readout or Windows()),
-                                    tracker_for(camera, markers, WINDOW_FACTOR), smoothers,
-                                    markers=("hand",), head_state=head_state)
+                                    tracker_for(camera, markers, WINDOW_FACTOR),
+                                    markers=("hand",), head_state=head_state, period_s=dt)
         else:
             eyes = PointPerception(markers=("hand",))
         log = stack.enter_context(RunLogWriter(out, kind="record", geometry=g, camera=camera,

@@ -208,7 +208,8 @@ class StereoPerception:
     readout : FullFrames or Windows
     tracker : lvs.vision.stereo.StereoTracker
     smoothers : pair of lvs.vision.smoother.FeatureSmoother, optional
-        Hand and target; default :func:`servo_smoother` each.
+        Hand and target; default :func:`servo_smoother` each, for ``period_s`` and the
+        tracker camera's width.
     markers : sequence of str
         Markers whose loss counts (``("hand",)`` when recording without a target).
     corrupt : callable, optional
@@ -218,16 +219,19 @@ class StereoPerception:
         ``() -> (alpha, head, E)`` or None, read every period: the measured camera angles,
         baseline centre and half baseline that refine the ring's centre
         (:class:`lvs.vision.stereo.StereoTracker`); default none (line of sight).
+    period_s : float
+        The plant's period [s], which the default smoothers are tuned in (default 1/30).
     """
 
     def __init__(self, readout: Readout, tracker: StereoTracker,
                  smoothers: Sequence[FeatureSmoother] | None = None,
                  markers: Sequence[str] = ("hand", "target"),
                  corrupt: Corruption | None = None,
-                 head_state: Callable[[], tuple | None] | None = None) -> None:
+                 head_state: Callable[[], tuple | None] | None = None,
+                 period_s: float = TUNED_DT) -> None:
         self.readout, self.tracker, self.head_state = readout, tracker, head_state
         self.smoothers = (list(smoothers) if smoothers is not None
-                          else [servo_smoother(width_px=tracker.camera.width) for _ in range(2)])
+                          else [servo_smoother(period_s, tracker.camera.width) for _ in range(2)])
         self.markers = tuple(markers)
         self._corrupt = corrupt
         self.k = 0

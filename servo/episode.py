@@ -44,7 +44,6 @@ from lvs.runtime.perception import (
     PointPerception,
     StereoPerception,
     readout_for,
-    servo_smoother,
     tracker_for,
 )
 from lvs.runtime.readout import READOUTS, SUPERSAMPLE, WINDOW_FACTOR
@@ -516,10 +515,9 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                     eyes = PointPerception(corrupt)
                 else:
                     readout = readout_for(plant, READOUTS[spec.render](spec.supersample))
-                    smoothers = None if plant.FRAME_DT == TUNED_DT else [  # in seconds (issue 26)
-                        servo_smoother(plant.FRAME_DT, camera.width) for _ in range(2)]
                     eyes = StereoPerception(readout, tracker_for(camera, markers, spec.window_factor),
-                                            smoothers, corrupt=corrupt, head_state=head_state)
+                                            corrupt=corrupt, head_state=head_state,
+                                            period_s=plant.FRAME_DT)
                 config = dataclasses.replace(spec.loop, planar=spec.scenario.planar,
                                              hold_frames=in_periods(spec.loop.hold_frames, plant.FRAME_DT))
                 loop = ServoLoop(plant, eyes, task, gaze, config, log, turn=spec.camera_turn,
