@@ -227,7 +227,11 @@ class SettledError:
 
     def keep(self, rows) -> None:
         """Keep only the episodes ``rows`` of a batch."""
-        self._braw, self._bsmooth, self._bn = self._braw[:, rows], self._bsmooth[:, rows], self._bn[rows]
+        # np.take keeps the rings in C order: ``a[:, rows]`` puts time in the middle of memory,
+        # where the window's sums over time run 5x slower (and it copies 8x slower)
+        ids = np.flatnonzero(rows) if np.asarray(rows).dtype == bool else rows
+        self._braw, self._bsmooth = (np.take(a, ids, axis=1) for a in (self._braw, self._bsmooth))
+        self._bn = self._bn[rows]
         self.tolerance_px, self.settled_px, self.frame_tolerance_px = (
             a[rows] for a in (self.tolerance_px, self.settled_px, self.frame_tolerance_px))
 
