@@ -3,9 +3,10 @@
 ``python benchmarks/batched_speed.py attraction`` runs ``lvs analyze attraction --json`` with
 ``--batch on`` and ``--batch off`` in this process, checks that every number but the wall time
 is the same, and prints both times and their ratio. ``python benchmarks/batched_speed.py sweep
---episodes N`` times ``lvs sweep --plant kinematic`` against the one-by-one loop on the first
-episodes of the same sweep (their rows must be equal but for the timing columns), and prints
-episodes per second of both.
+--episodes N`` times ``lvs sweep --plant kinematic`` against ``--one-by-one`` on the first
+``--single`` episodes of the same sweep, on the same ``--workers`` (their rows must be equal but
+for the timing columns), and prints episodes per second of both by the sweeps' own wall time
+(``summary.json``) and by this process's clock around each.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from lvs import cli
 def _run(argv: list[str]) -> tuple[str, float]:
     buf = io.StringIO()
     t0 = time.perf_counter()
-    with contextlib.redirect_stdout(buf):
+    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
         code = cli.main(argv)
     if code not in (0, None):
         raise SystemExit(f"lvs {' '.join(argv)} exited {code}")
@@ -45,21 +46,23 @@ def attraction() -> None:
 
 
 def sweep(episodes: int, workers: int, single: int) -> None:
+    from lvs.studies.sweep import TIMING_COLUMNS, load_table
     with tempfile.TemporaryDirectory() as tmp:
         big, small = os.path.join(tmp, "batched"), os.path.join(tmp, "single")
         _, wall = _run(["sweep", "--plant", "kinematic", "--episodes", str(episodes), "--workers",
                         str(workers), "--out", big])
-        _, wall1 = _run(["sweep", "--plant", "kinematic", "--episodes", str(single), "--workers", "1",
-                         "--one-by-one", "--out", small])
-        from lvs.studies.sweep import TIMING_COLUMNS, load_table
+        _, wall1 = _run(["sweep", "--plant", "kinematic", "--episodes", str(single), "--workers",
+                         str(workers), "--one-by-one", "--out", small])
+        own, own1 = (json.load(open(os.path.join(d, "summary.json")))["wall_time_s"] for d in (big, small))
         a = {r["episode"]: r for r in load_table(os.path.join(big, "episodes.csv"))}
         b = load_table(os.path.join(small, "episodes.csv"))
         same = all({k: v for k, v in r.items() if k not in TIMING_COLUMNS}
                    == {k: v for k, v in a[r["episode"]].items() if k not in TIMING_COLUMNS} for r in b)
-    fast, slow = episodes / wall, single / wall1
-    print(f"sweep --plant kinematic --episodes {episodes} --workers {workers}: {wall:.1f} s, "
-          f"{fast:.0f} episodes/s; one by one (--one-by-one, 1 worker, {single} episodes): {wall1:.1f} s, "
-          f"{slow:.1f} episodes/s; ratio {fast / slow:.0f}x; the {single} rows equal: {same} "
+    for label, t, t1 in (("sweeps' own wall time", own, own1), ("process clock", wall, wall1)):
+        fast, slow = episodes / t, single / t1
+        print(f"{label}: batched {episodes} in {t:.2f} s, {fast:.0f} episodes/s; one by one {single} "
+              f"in {t1:.2f} s, {slow:.1f} episodes/s; ratio {fast / slow:.1f}x")
+    print(f"both on {workers} workers; the {single} rows equal: {same} "
           f"(load average {os.getloadavg()[0]:.2f})")
 
 
@@ -68,6 +71,6 @@ if __name__ == "__main__":
     p.add_argument("what", choices=("attraction", "sweep"))
     p.add_argument("--episodes", type=int, default=10000)
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--single", type=int, default=100, help="episodes of the one-by-one run")
+    p.add_argument("--single", type=int, default=400, help="episodes of the one-by-one run")
     a = p.parse_args()
     attraction() if a.what == "attraction" else sweep(a.episodes, a.workers, a.single)

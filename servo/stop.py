@@ -82,9 +82,8 @@ def image_error_px(I_px: np.ndarray, planar: bool = False) -> float:
     if type(I_px) is np.ndarray and I_px.shape == (2, 4):  # one period's: by numbers
         e = [abs(x) for x in _differences(*I_px.tolist(), planar)]
         return math.nan if any(map(math.isnan, e)) else float(max(e))
-    I_px = np.asarray(I_px, dtype=float)  # the same rule on columns: hand[0] is every period's u^L
-    e = np.abs(np.stack(_differences(np.moveaxis(I_px[..., 0, :], -1, 0),
-                                     np.moveaxis(I_px[..., 1, :], -1, 0), planar), axis=-1))
+    I_px = np.asarray(I_px, dtype=float)  # the same rule on arrays
+    e = np.abs(_error_rows(I_px[..., 0, :], I_px[..., 1, :], planar))
     return np.max(e, axis=-1) if e.ndim > 1 else float(e.max())
 
 
@@ -161,6 +160,15 @@ def servo_error(I_px: np.ndarray, planar: bool = True) -> np.ndarray:
     :func:`image_error_px`.
     """
     return np.array(_differences(*np.asarray(I_px, dtype=float).tolist(), planar))
+
+
+def _error_rows(hand: np.ndarray, target: np.ndarray, planar: bool) -> np.ndarray:
+    """:func:`servo_error` of stacked periods or episodes, features last: ``hand`` and
+    ``target`` (..., 4) -> (..., 2) or (..., 3), by the operations of :func:`_differences`."""
+    d = hand - target
+    if planar:
+        return d[..., :2]
+    return np.concatenate([d[..., :2], 0.5 * (d[..., 2:3] + d[..., 3:4])], axis=-1)
 
 
 def _differences(hand, target, planar: bool) -> list:
@@ -243,8 +251,9 @@ class SettledError:
         if not len(idx):
             return out
         i = self._bn[idx] % n
-        r = np.stack(_differences(*np.moveaxis(percept.raw[idx], 1, 0).swapaxes(1, 2), self.planar), -1)
-        sm = np.stack(_differences(*np.moveaxis(percept.smooth[idx], 1, 0).swapaxes(1, 2), self.planar), -1)
+        raw, smooth = percept.raw[idx], percept.smooth[idx]
+        r = _error_rows(raw[:, 0], raw[:, 1], self.planar)
+        sm = _error_rows(smooth[:, 0], smooth[:, 1], self.planar)
         self._braw[i, idx] = self._braw[i + n, idx] = r
         self._bsmooth[i, idx] = self._bsmooth[i + n, idx] = sm
         self._bn[idx] += 1
