@@ -36,7 +36,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from lvs.calibration.maps import PAPER_REGION, REGION_3D, CalibrationMap, now_utc, region_from_deg
 from lvs.model.binocular import Form, T_matrix, binocular_error, binocular_from_image
@@ -117,6 +116,8 @@ def _fit_linear(X: np.ndarray, Y: np.ndarray, intercept: bool, loss: str,
     A = np.column_stack([X, np.ones(len(X))]) if intercept else X
     sol, *_ = np.linalg.lstsq(A, Y, rcond=None)  # (n[+1], m)
     if loss != "linear":
+        from scipy.optimize import least_squares  # imported here: 0.2 s, for robust fits only
+
         for i in range(Y.shape[1]):
             p = sol[:, i]
             # Two passes at the residual's own robust scale move the start away from what

@@ -23,7 +23,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -37,9 +37,11 @@ from lvs.runtime.readout import (
     read_rects,
     timed_capture,
 )
-from lvs.vision.blob import FeatureLostError
+from lvs.vision.segment import FeatureLostError
 from lvs.vision.smoother import FeatureSmoother
-from lvs.vision.stereo import StereoTracker
+
+if TYPE_CHECKING:
+    from lvs.vision.stereo import StereoTracker
 
 __all__ = ["Percept", "Perception", "StereoPerception", "PointPerception", "servo_smoother", "tracker_for",
            "readout_for",
@@ -146,6 +148,8 @@ def tracker_for(camera, markers=None, window_factor: float = 3.0) -> StereoTrack
     a bright marker is its red end, a dark one its green end; the tracker's ``channels`` is 1,
     which the readout converts for. Two bright (or two dark) markers cannot be told apart.
     """
+    from lvs.vision.stereo import StereoTracker  # import cost: the tracker's numba kernels (0.2 s)
+
     if markers is None:
         return StereoTracker(camera, window_factor=window_factor)
     if markers.gray:

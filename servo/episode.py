@@ -54,7 +54,6 @@ from lvs.servo.metrics import hand_path_length_mm, joint_path_deviation_deg, joi
 from lvs.servo.scenarios import Scenario
 from lvs.servo.stop import image_error_px
 from lvs.servo.task import LAMBDA, ServoTask
-from lvs.vision._compiled import compile_ahead
 
 __all__ = ["EpisodeSpec", "Episode", "run_episode", "METRIC_KEYS", "parse_model", "ModelError",
            "EpisodeError", "check_plant"]
@@ -479,6 +478,8 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                 start_hand = forward(spec.scenario.start_joints, g.Lu, g.Lf)
                 alpha0, zeta0 = head_start(g, start_hand, spec.scenario.target, spec.neck)
                 if spec.plant is None or spec.plant.builtin_sim:
+                    from lvs.vision._compiled import compile_ahead  # import cost: numba (0.2 s)
+
                     compile_ahead()  # a first run: half the tracker's kernels compiled beside the simulator
                     plant = stack.enter_context(HandEyeSim(g, renderer=spec.renderer, seed=spec.loop.seed))
                     plant.reset(spec.scenario.start_joints, camera_angles=alpha0, target=spec.scenario.target,

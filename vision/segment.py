@@ -29,8 +29,6 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from lvs.vision import _compiled
-
 __all__ = ["FeatureLostError", "coverage_map", "moments_of"]
 
 
@@ -78,6 +76,8 @@ def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[fl
     ``background`` None: the per-channel median of every other pixel of the region's outermost
     rows and columns (:func:`lvs.vision._compiled.edge_median`).
     """
+    from lvs.vision import _compiled  # import cost: numba (0.2 s), not for FeatureLostError's users
+
     p = _rgb32(region)
     b = _compiled.edge_median(p) if background is None else np.asarray(background, dtype=np.float32)
     dd, w = _score_vector(tuple(color), tuple(b.tolist()), tuple(tuple(c) for c in unmix), bool(achromatic))

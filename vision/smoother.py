@@ -37,18 +37,22 @@ accelerates harder than it is noisy.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import KalmanFilter, rts_smoother
-from scipy.stats import chi2
 
-from lvs.vision.blob import FeatureLostError
+from lvs.vision.segment import FeatureLostError
 
 __all__ = ["FeatureSmoother", "SmootherLostError", "rts_smooth", "cv_filter"]
 
 
 _FLOAT = np.dtype(float)
+
+if TYPE_CHECKING:
+    from filterpy.kalman import KalmanFilter
+
+# filterpy and scipy.stats are imported where they are used: together they take 0.4 s to import
+# (filterpy imports scipy.stats), which a run on the kinematic plant, with no smoother, never needs.
 
 
 class SmootherLostError(FeatureLostError):
@@ -57,6 +61,9 @@ class SmootherLostError(FeatureLostError):
 
 def cv_filter(n: int, dt: float, sigma_z: float, sigma_a: float) -> KalmanFilter:
     """filterpy KalmanFilter of the constant-velocity model for ``n`` coordinates (see module)."""
+    from filterpy.common import Q_discrete_white_noise  # import cost: see above
+    from filterpy.kalman import KalmanFilter
+
     kf = KalmanFilter(dim_x=2 * n, dim_z=n)
     I = np.eye(n)
     kf.F = np.block([[I, dt * I], [np.zeros((n, n)), I]])
@@ -118,6 +125,8 @@ class FeatureSmoother:
                  gate_probability: float = 1 - 1e-4, gate_floor: float = 2.0, max_coast: int = 5,
                  v0_sigma: float = 5.0, reacquire: int = 0, reacquire_step: float = 30.0,
                  noise_frames: int = 0, noise_threshold: float | None = None) -> None:
+        from scipy.stats import chi2  # import cost: see above
+
         self.n, self.dt, self.sigma_z, self.sigma_a = n, dt, sigma_z, sigma_a
         self.gate = float(chi2.ppf(gate_probability, n))
         self.gate_floor = gate_floor
@@ -363,5 +372,7 @@ def rts_smooth(zs: np.ndarray, dt: float = 1.0, sigma_z: float = 0.5, sigma_a: f
     kf.x, kf.P = _start(zs[first], np.zeros(n), sigma_z, v0_sigma)
     meas = [zs[i][:, None] if good[i] else None for i in range(T)]
     mu, cov, _, _ = kf.batch_filter(meas)
+    from filterpy.kalman import rts_smoother  # import cost: see above
+
     xs, _, _, _ = rts_smoother(mu, cov, [kf.F] * T, [kf.Q] * T)
     return xs[:, :n, 0]
