@@ -62,7 +62,8 @@ def gaze_angles(geometry: Geometry, P1: np.ndarray, P2: np.ndarray) -> np.ndarra
     """Camera angles that centre two points in each image: every camera angle the mean of
     the angles fixating either point, so that in each image the two lie symmetrically about
     the centre (the state :class:`lvs.servo.gaze.GazeControl` drives towards) [rad], (3,)."""
-    return 0.5 * (fixation_angles(geometry, P1) + fixation_angles(geometry, P2))
+    a = fixation_angles(geometry, np.stack([np.asarray(P1, dtype=float), np.asarray(P2, dtype=float)]))
+    return 0.5 * (a[0] + a[1])  # both points in one call: the same elementwise numbers
 
 
 def neck_poses(poses, head: np.ndarray, zeta) -> tuple[np.ndarray, np.ndarray]:

@@ -557,10 +557,12 @@ class MemoryLog:
         if getattr(self, "_order", (None,))[0] != (len(self.rows), n):  # one sort for every field
             rows = np.concatenate(self.rows)
             m = int(rows.max()) + 1 if n is None else n
+            ends = np.cumsum(np.bincount(rows, minlength=m)).tolist()
             self._order = ((len(self.rows), n), np.argsort(rows, kind="stable"),
-                           np.cumsum(np.bincount(rows, minlength=m))[:-1])
-        _, order, splits = self._order
+                           list(zip([0] + ends[:-1], ends, strict=True)))
+        _, order, bounds = self._order
         values = [np.broadcast_to(np.asarray(v, dtype=float), (len(r),) + np.shape(v)[1:])
                   if np.ndim(v) == 0 or np.shape(v)[0] != len(r) else np.asarray(v, dtype=float)
                   for v, r in zip(self.frames[name], self.rows, strict=True)]
-        return np.split(np.concatenate(values)[order], splits)
+        every = np.concatenate(values)[order]
+        return [every[a:b] for a, b in bounds]  # np.split's views, without its per-piece overhead

@@ -353,8 +353,9 @@ def episode_metrics(log, outcome, spec: EpisodeSpec, convergence=None) -> dict:
     """
     planar = spec.scenario.planar
     err = image_error_px(np.stack([log.hand_smooth, log.target_smooth], axis=1), planar)
-    err_raw = image_error_px(np.stack([log.hand_raw, log.target_raw], axis=1), planar)
-    err_true = image_error_px(np.stack([log.truth_hand_px, log.truth_target_px], axis=1), planar)
+    # of the raw and the true features only the last period's (the numbers of the whole column's last)
+    err_raw = image_error_px(np.stack([log.hand_raw[-1], log.target_raw[-1]]), planar)
+    err_true = image_error_px(np.stack([log.truth_hand_px[-1], log.truth_target_px[-1]]), planar)
     frame_tol = getattr(convergence, "frame_tolerance_px", spec.loop.tol_px)
     above = np.flatnonzero(~(err < (frame_tol if np.isfinite(frame_tol) else spec.loop.tol_px)))
     converged = outcome.stop_reason == "converged"
@@ -370,8 +371,8 @@ def episode_metrics(log, outcome, spec: EpisodeSpec, convergence=None) -> dict:
         "stop_detail": outcome.reason_text,
         "final_error_mm": _finite_or_none(final),
         "final_image_error_px": _finite_or_none(err[-1]),
-        "final_image_error_true_px": _finite_or_none(err_true[-1]),
-        "final_image_error_raw_px": _finite_or_none(err_raw[-1]),
+        "final_image_error_true_px": _finite_or_none(err_true),
+        "final_image_error_raw_px": _finite_or_none(err_raw),
         "settled_image_error_px": _finite_or_none(getattr(convergence, "settled_px", None)),
         "converge_tolerance_px": _finite_or_none(getattr(convergence, "tolerance_px", None)),
         "time_to_converge_s": _finite_or_none(t_conv),

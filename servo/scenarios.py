@@ -151,12 +151,16 @@ def check_in_view(g: Geometry, sc: Scenario, margin_px: float = 15.0) -> None:
     cam = CameraParameters.from_sensor(g.focal, g.sensor, g.resolution)
     hand = forward(sc.start_joints, g.Lu, g.Lf)
     poses = stereo_poses(gaze_angles(g, hand, sc.target), g.head, g.E)
-    for label, P in (("target", sc.target), ("hand at the start", hand)):
-        for o_M_c in poses:
-            if to_camera(o_M_c, P)[2] <= 0.05:
+    points = np.array([sc.target, hand])
+    depth = [to_camera(o_M_c, points)[:, 2] for o_M_c in poses]  # (2,) per camera
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pixels = [cam.meter_to_pixel(project(o_M_c, points)) for o_M_c in poses]  # (2, 2) per camera
+    for i, (label, P) in enumerate((("target", sc.target), ("hand at the start", hand))):
+        for c in range(2):
+            if depth[c][i] <= 0.05:
                 raise OutOfViewError(f"the {label} {np.round(P * 1e3).tolist()} mm is behind or too "
                                      "close to the cameras; choose a point in front of the head")
-            u, v = cam.meter_to_pixel(project(o_M_c, P))
+            u, v = pixels[c][i].tolist()
             inside = (margin_px <= u <= cam.width - 1 - margin_px
                       and margin_px <= v <= cam.height - 1 - margin_px)
             if not inside:

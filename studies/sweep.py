@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import hashlib
 import json
 import math
@@ -172,9 +173,15 @@ def _fmt(x) -> str:
 
 
 def _geometry(settings: dict):
-
+    """The sweep's true geometry: the defaults with ``--set`` and ``--resolution``."""
     res = settings.get("resolution")
-    return Geometry().with_overrides(list(settings.get("set", [])) + ([f"resolution={res}"] if res else []))
+    return _geometry_of(tuple(settings.get("set", [])) + ((f"resolution={res}",) if res else ()))
+
+
+@functools.lru_cache(maxsize=8)
+def _geometry_of(overrides: tuple[str, ...]) -> Geometry:
+    """:func:`_geometry` of the overrides, built once (every episode of a sweep shares it)."""
+    return Geometry().with_overrides(list(overrides))
 
 
 _MAPS: dict[str, object] = {}  # a worker loads each map file once
