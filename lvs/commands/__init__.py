@@ -33,11 +33,13 @@ def _supersample(text: str) -> int:
     return k
 
 
-def add_camera_file_option(p) -> None:
-    """``--camera CAM.json``: the intrinsics the vision believes (``lvs calibrate-camera``'s file)."""
+def add_camera_file_option(p, default: str = "the pinhole model of the geometry's focal length, "
+                           "sensor and resolution") -> None:
+    """``--camera CAM.json``: the intrinsics the vision believes (``lvs calibrate-camera``'s file);
+    ``default`` says what is used without it."""
     p.add_argument("--camera", metavar="CAM.json", default=None,
                    help="camera intrinsics px, py, u0, v0 (and kud, kdu) the vision believes, "
-                        "from lvs calibrate-camera (default: the simulated camera's own)")
+                        f"from lvs calibrate-camera (default: {default})")
 
 
 def load_camera_file(args, resolution=None):

@@ -8,8 +8,8 @@ Modes:
 
 The fit is planar (the paper's level plane: R 2x2 from (gamma, theta) to (j1, j2)) or 3-D
 (j0 in use, R 3x3, delta enters): chosen from the logged spread of j0 unless --dims says.
-Prints the residual RMS (deg), the condition numbers of the data and of R, the share of the region the data
-cover and the samples used. Degenerate data is refused with one line naming the cause;
+Prints the residual RMS (deg), the condition numbers of the data and of R, the share of the
+region the data cover and the samples used. Degenerate data is refused with one line naming the cause;
 data too thin to trust (under 25 % of the region, a planar fit of 3-D data) is refused too,
 or fitted with a warning under --force.
 
@@ -23,7 +23,7 @@ intrinsics are the left camera's CameraInfo unless --camera says otherwise.
 
 Examples:
   lvs calibrate explore.npz --out map.json
-  lvs calibrate explore.mcap --left /lvs/left/image/compressed --right /lvs/right/image/compressed \
+  lvs calibrate explore.mcap --left /lvs/left/image/compressed --right /lvs/right/image/compressed \\
       --joints /lvs/joint_states --camera-joints alpha_L,alpha_R,alpha_D --out map.json
 """
 

@@ -66,7 +66,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--map", metavar="MAP.json", help="L-VS map from 'lvs calibrate' (default: model-based)")
     c.add_argument("--form", choices=["atan", "linear"], default="atan",
                    help="eq (4) with atan(x) (default) or the paper's linear x")
-    c.add_argument("--gain", dest="lambda_", type=number(1e-3, 100), default=LAMBDA,
+    c.add_argument("--gain", dest="lambda_", metavar="LAMBDA", type=number(1e-3, 100), default=LAMBDA,
                    help=f"the gain lambda [1/s], 0.001 to 100 (default {LAMBDA})")
     c.add_argument("--miscalibrate", action="append", default=[], metavar="KEY=VALUE",
                    help="what C-VS believes wrongly: camera_position_mm, baseline_pct, focal_pct, "
@@ -96,7 +96,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     v.add_argument("--faults", action="append", default=[], metavar="SPEC",
                    help="inject a fault (repeatable): occlusion:marker=hand,start=2,frames=10 | "
                         "drop:start=2,frames=3 | outlier:start=1.5,px=30 | jerk:start=2,deg=5 | "
-                        "occluder:start=3 | distractor:start=1 (see runtime/faults.py)")
+                        "occluder:start=3 | distractor:start=1 (docs/faults.md)")
     v.add_argument("--resume-on-reappear", action="store_true",
                    help="a marker lost and measured again resumes the run (default: stop at the loss)")
     v.add_argument("--tol-px", type=number(1e-4, 100), default=TOL_PX,

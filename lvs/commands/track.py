@@ -2,10 +2,12 @@
 sequences and videos.
 
 Without --init or --search: one coloured blob per image file, one line per image:
-``IMAGE u v area flags`` (pixels, pixel centres at integers, u right, v down), or with --json
-one JSON object per line: ``{"image", "u", "v", "area", "bbox", "flags", "method"}`` or
-``{"image", "error"}``. The exit status is 2 if any file was no readable image, else 1 if a
-blob was not found.
+``IMAGE u=U v=V area=A flags=F`` (pixels, pixel centres at integers, u right, v down; F is
+``-``, or ``partial`` when part of the marker is hidden or cut off, so that its centre is that
+of what is seen, and ``border`` when it touches the image edge), or with --json one JSON
+object per line: ``{"image", "u", "v", "area", "bbox", "flags", "method"}`` or ``{"image",
+"error"}``. The exit status is 2 if any file was no readable image (named on standard error
+after ``error:``), else 1 if a blob was not found.
 
 A one-channel (grey) image without --init or --search is searched for grey-level dots
 instead (one line per dot), and the tool says so on standard error.
@@ -120,7 +122,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overlay", metavar="OUT.mp4|DIR",
                    help="write every frame with each dot's centre, window and number drawn")
     p.add_argument("--json", action="store_true", help="one JSON object per image and line")
-    add_camera_file_option(p)
+    add_camera_file_option(p, default="none: pixels only")
 
 
 def _bag_input(args: argparse.Namespace) -> str | None:
@@ -198,7 +200,8 @@ def _run_images(args: argparse.Namespace) -> int:
             if args.json:
                 print(json.dumps({"image": path, "error": str(exc)}))
             else:
-                print(f"lvs track: {exc}", file=sys.stderr)
+                print(f"lvs track: {'error: ' if isinstance(exc, ImageReadError) else ''}{exc}",
+                      file=sys.stderr)
             continue
         if args.json:
             print(json.dumps({"image": path, **blob.to_dict()}))
