@@ -63,7 +63,14 @@ def _score_vector(color: tuple, b: tuple, unmix: tuple, achromatic: bool):
         Q, _ = np.linalg.qr(np.column_stack(E))
         dp = dp - Q @ (Q.T @ dp)
     if float(dp @ d) < 0.05 * dd:
-        raise FeatureLostError("marker colour cannot be told from the colours it is unmixed from")
+        def rgb(c) -> str:
+            return "(" + ", ".join(str(int(round(float(x)))) for x in c) + ")"
+        parts = [f"{rgb(c)} (unmixed from it: a stereo tracker's other marker)" for c in unmix] + (
+            ["grey shading"] if achromatic else [])
+        raise FeatureLostError(
+            f"marker colour {rgb(color)} cannot be told from {' and '.join(parts)} on the background "
+            f"{rgb(b)}: under 5 % of its difference from the background is left once those are "
+            "taken out; choose a marker colour of another hue (e.g. (0, 0, 255) against an orange one)")
     w = (dp / float(dp @ d)).astype(np.float32)
     w.flags.writeable = False
     return dd, w
