@@ -195,6 +195,10 @@ class RobustnessResult:
     points: list[Point]
     wall_time_s: float = 0.0
     timings_s: dict[str, float] = field(default_factory=dict)
+    #: the sweeps (image points, references, kinematic points) run, and of them those found whole
+    #: in the folder from an earlier invocation and read back instead
+    sweeps: int = 0
+    read_back: int = 0
 
     def curve(self, plant: str, error: str, law: str) -> list[Point]:
         return sorted((p for p in self.points if (p.plant, p.error, p.law) == (plant, error, law)),
@@ -216,6 +220,7 @@ class RobustnessResult:
                             p.episodes, p.successes, _f(p.success_rate), _f(p.final_error_mm_median),
                             _f(p.path_distance_mm_median), p.failed_to_run])
         doc = {"plan": self.plan.__dict__, "wall_time_s": self.wall_time_s, "timings_s": self.timings_s,
+               "sweeps": self.sweeps, "read_back": self.read_back,
                "final_mm": FINAL_MM, "path_changed_mm": PATH_CHANGED_MM,
                "breaks": {plant: {what: {f"{e}/{law}": list(v) for (e, law), v in
                                          self.breaks(plant, what).items()}
@@ -345,12 +350,15 @@ def run_robustness(out: str | Path, plan: RobustnessPlan | None = None, workers:
     with (open_executor(engine, workers, scheduler) if executor is None else nullcontext(executor)) as ex:
         t = time.perf_counter()
         done: set[Path] = set()
+        read_back = 0
         for key, folder in folders.items():
             if folder in done:
                 continue
             o = ERRORS[key[0]].options(key[1], g) if isinstance(key, tuple) else \
                 {"camera_turn": None, "model_set": [], "miscalibrate": []}
             law = key[-1] if isinstance(key, tuple) else key
+            whole = sum(r["stop_reason"] != "error" for r in load_table(folder / "episodes.csv"))
+            read_back += whole >= plan.episodes
             run_sweep(folder, episodes=plan.episodes, workers=workers, seed=plan.seed,
                       vary=("pair",), law=law, camera_turn=o["camera_turn"],
                       model_set=o["model_set"], miscalibrate=o["miscalibrate"], keep_paths=True,
@@ -366,10 +374,13 @@ def run_robustness(out: str | Path, plan: RobustnessPlan | None = None, workers:
             points.append(Point("image", e, m, law, n, ok, fe, dp, bad))
         if plan.kinematic:
             t = time.perf_counter()
-            points += _kinematic_points(out, plan, folders, todo, ex, say)
+            kin, kin_read = _kinematic_points(out, plan, folders, todo, ex, say)
+            points += kin
+            read_back += kin_read
             timings["kinematic points"] = round(time.perf_counter() - t, 3)
     t = time.perf_counter()
-    result = RobustnessResult(plan, points, 0.0, timings)
+    result = RobustnessResult(plan, points, 0.0, timings, sweeps=len(done) * (2 if plan.kinematic else 1),
+                              read_back=read_back)
     from lvs.studies.robustness_plots import plot_robustness
     plot_robustness(result, out, {k: e.label for k, e in ERRORS.items()})
     timings["figures"] = round(time.perf_counter() - t, 3)
@@ -379,9 +390,10 @@ def run_robustness(out: str | Path, plan: RobustnessPlan | None = None, workers:
 
 
 def _kinematic_points(out: Path, plan: RobustnessPlan, folders: dict, todo: list, ex,
-                      say) -> list[Point]:
+                      say) -> tuple[list[Point], int]:
     """Every point on the kinematic plant (one task a point, the image point's sweep settings),
-    resumable through ``kinematic/<point>.npz`` (written when the point is done)."""
+    resumable through ``kinematic/<point>.npz`` (written when the point is done); and how many
+    of those files were there already."""
     store = out / "kinematic"
     store.mkdir(exist_ok=True)
 
@@ -393,6 +405,7 @@ def _kinematic_points(out: Path, plan: RobustnessPlan, folders: dict, todo: list
         if not file(folder).exists():
             tasks[folder] = json.loads((folder / "sweep.json").read_text())["settings"]
     order = list(tasks)
+    read_back = len(dict.fromkeys(folders.values())) - len(order)
     for k, rows in run_each(_kinematic_point, [tasks[f] for f in order], plan.episodes, executor=ex):
         folder = next(f for f in order if tasks[f] is k)
         tmp = file(folder).with_suffix(".tmp.npz")
@@ -413,7 +426,7 @@ def _kinematic_points(out: Path, plan: RobustnessPlan, folders: dict, todo: list
                                 float(np.median(finite)) if finite.size else None,
                                 float(np.median(dist)) if dist else None,
                                 int(np.sum(~np.isfinite(fe)))))
-    return points
+    return points, read_back
 
 
 def main(argv: list[str] | None = None) -> int:

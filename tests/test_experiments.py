@@ -191,3 +191,20 @@ def test_a_plant_run_out_of_view_is_not_run():
     runs = plan_runs(plan, G)
     assert Run("region", "lvs-atan", plant=allp) in runs
     assert Run("paper-1", "lvs-atan", plant=allp) not in runs
+
+
+def test_progress_note_shows_a_long_step_without_counting_it():
+    """`lvs experiment paper` shows the robustness curves' sweeps on its bar as they finish
+    (the bar stood still for two minutes before): a note rewrites the line, the count stays."""
+    import io
+
+    from lvs.studies.experiments.plan import Progress
+
+    s = io.StringIO()
+    bar = Progress(3, s)
+    bar.tick("first")
+    bar.note("robustness: 5 sweeps, image angle -30 cvs")
+    last = s.getvalue().split("\r")[-1]
+    assert " 1/3 " in last and "robustness: 5 sweeps" in last and bar.done == 1
+    bar.tick("second"), bar.tick("third")
+    assert s.getvalue().endswith("\n") and s.getvalue().count("\n") == 1

@@ -136,5 +136,7 @@ def test_image_loop_points_lvs_unmoved_by_the_angle_readings_and_resumed(tmp_pat
     cvs = {p.magnitude: p for p in res.curve("image", "angle", "cvs")}
     assert cvs[0.0].successes == 2 and cvs[-30.0].path_distance_mm_median > 5.0
     table = (tmp_path / "image/angle/-30/cvs/episodes.csv").read_text()
-    run_robustness(tmp_path, plan, workers=1)                    # resumed: nothing run again
+    assert (res.sweeps, res.read_back) == (2 * 3, 0)  # per law the reference (= 0 deg) and +-30: run
+    again = run_robustness(tmp_path, plan, workers=1)            # resumed: nothing run again
     assert (tmp_path / "image/angle/-30/cvs/episodes.csv").read_text() == table
+    assert (again.sweeps, again.read_back) == (6, 6)  # and it says so

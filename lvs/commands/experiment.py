@@ -98,7 +98,10 @@ def _robustness(args) -> int:
                          scheduler=args.scheduler, progress=tick)
     path = write_report(res, args.out)
     c62, c63, _ = robustness_claims(res)
+    again = "" if not res.read_back else (
+        f"; {res.read_back} of {res.sweeps} sweeps were already in {args.out} from an earlier run and "
+        "were read back, not run again (use another --out to run them anew)")
     print(f"wrote {path}, robustness.csv and robustness_success.png ({len(res.points)} points, "
-          f"{res.wall_time_s:.0f} s)")
+          f"{res.wall_time_s:.0f} s{again})")
     print(f"  6.2 trajectories  {c62.verdict}\n  6.3 convergence   {c63.verdict}")
     return 0

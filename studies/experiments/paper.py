@@ -5,6 +5,7 @@ returns a :class:`PaperReport`, which writes ``report.md``, ``results.json`` and
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import sys
@@ -199,8 +200,10 @@ def run_paper(out_dir: str | Path, plan: PaperPlan | None = None, workers: int =
         if plan.robustness:  # the curves on the same pool, resumable in out/robustness
             t = time.perf_counter()
             rplan = RobustnessPlan.quick() if plan.robustness == "quick" else RobustnessPlan.full()
+            seen = itertools.count(1)
             rob = run_robustness(out / "robustness", rplan, workers=workers, engine=engine,
-                                 executor=pool)
+                                 executor=pool,
+                                 progress=lambda s: bar.note(f"robustness: {next(seen)} sweeps, {s}"))
             timings["robustness curves"] = time.perf_counter() - t
             bar.tick("robustness curves")
     t = time.perf_counter()

@@ -290,15 +290,21 @@ class Progress:
         self.t0 = time.perf_counter()
 
     def tick(self, what: str) -> None:
+        """One more step done: ``what``."""
         self.done += 1
+        self.note(what)
+        if self.stream is not None and self.done >= self.total:
+            self.stream.write("\n")
+            self.stream.flush()
+
+    def note(self, what: str) -> None:
+        """Show ``what`` on the bar without a step: a long step's own progress."""
         if self.stream is None:
             return
         n = int(self.width * self.done / self.total)
         elapsed = time.perf_counter() - self.t0
         self.stream.write(f"\r[{'#' * n}{'.' * (self.width - n)}] {self.done}/{self.total} "
                           f"{elapsed:5.0f} s  {what[:48]:<48}")
-        if self.done >= self.total:
-            self.stream.write("\n")
         self.stream.flush()
 
 

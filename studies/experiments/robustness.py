@@ -199,7 +199,8 @@ def write_report(res: RobustnessResult, out) -> str:
     lines = ["# Robustness of L-VS and C-VS to calibration error", "",
              f"`lvs experiment robustness` ({res.plan.name} plan), {res.plan.episodes} episodes a "
              f"point, {len(res.points)} points; this invocation took {fmt(res.wall_time_s)} s "
-             "(points already in the folder are read back, not run again).", ""]
+             f"and read {res.read_back} of its {res.sweeps} sweeps back from the folder (an earlier "
+             "run's), running the others.", ""]
     for name, c in (("6.2", c62), ("6.3", c63)):
         lines += [f"**Claim {name}.** {c.claim}", "", f"- Paper: {c.paper}", f"- Ours: {c.ours}",
                   f"- **Verdict: {c.verdict}** - {c.reason}", ""]
