@@ -238,6 +238,10 @@ def log_from_bag(path: str, left: str, right: str, joints: str, *,
                 stats.dropped_marker += 1
             else:
                 rows.append((int(t_ns[k]), q[k], I))
+    if not rows and stats.dropped_marker:
+        raise BagError(f"{path}: the hand marker was found in none of the {stats.dropped_marker} stereo "
+                       f"pairs of {left} and {right}; give --markers M.json with the hand's colour "
+                       f"(lvs track {path} --topic {left} --color R,G,B tries one)")
     rows.sort(key=lambda r: r[0])
     stats.used = len(rows)
     return _as_log(rows, camera, g, camera_joints is not None, meta_lvs, path), stats

@@ -162,6 +162,24 @@ def test_a_missing_topic_names_the_topics_the_bag_has(recording, capsys):
     assert "/lvs/joint_states (JointState)" in err[0]
 
 
+
+@pytest.mark.slow
+@needs_ros
+def test_a_hand_colour_the_bag_does_not_show_is_one_line_naming_markers(recording, capsys):
+    """The recording's hand is red; a markers file that says blue finds it in no pair: one line
+    that counts the pairs and points to --markers (it was two lines, one naming "log :")."""
+    d, _ = recording
+    m = d / "blue.json"
+    m.write_text(json.dumps({"hand": {"shape": "sphere", "color": [0, 0, 255], "diameter_mm": 16},
+                             "target": {"shape": "ring", "color": [0, 200, 0], "inner_mm": 33,
+                                        "outer_mm": 47}}))
+    code = main(["calibrate", str(d / "rec.mcap"), "--left", "/lvs/left/image/compressed", "--right",
+                 "/lvs/right/image/compressed", "--joints", "/lvs/joint_states", "--markers", str(m),
+                 "--out", str(d / "x.json")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and not (d / "x.json").exists()
+    assert "the hand marker was found in none of the" in err[0] and "--markers" in err[0]
+
 def test_without_rosbags_one_line_says_how_to_install(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "rosbags", None)  # import rosbags raises ImportError
     (tmp_path / "x.mcap").write_bytes(b"")
