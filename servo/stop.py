@@ -172,8 +172,9 @@ def _error_rows(hand: np.ndarray, target: np.ndarray, planar: bool) -> np.ndarra
 
 
 def _differences(hand, target, planar: bool) -> list:
-    """:func:`servo_error` of one pair of feature rows, by numbers (or by arrays of periods, one
-    per feature): ``du^L, du^R`` and unless planar ``(dv^L + dv^R) / 2``, ``d = hand - target``."""
+    """:func:`servo_error` of one pair of feature rows, by numbers (a period of the single
+    loop): ``du^L, du^R`` and unless planar ``(dv^L + dv^R) / 2``, ``d = hand - target``;
+    :func:`_error_rows` is the same rule on arrays, by the same operations."""
     d = [hand[0] - target[0], hand[1] - target[1]]
     return d if planar else [*d, 0.5 * ((hand[2] - target[2]) + (hand[3] - target[3]))]
 
