@@ -53,12 +53,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"binocular-lvs {v}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
+    parser.commands = {}  # name -> its parser, for the usage errors of its own options
     for name, module_name in COMMANDS.items():
         module = importlib.import_module(f"lvs.commands.{module_name}")
         p = sub.add_parser(name, help=module.HELP, description=module.__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         module.add_arguments(p)
         p.set_defaults(run=module.run)
+        parser.commands[name] = p
     return parser
 
 
@@ -77,7 +79,9 @@ def _glue_negative_values(argv: list[str]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``lvs`` console script; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(_glue_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    args, extra = parser.parse_known_args(_glue_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    if extra:  # named by the command's parser: its --help lists the options it has
+        parser.commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         return int(args.run(args) or 0)
     except BrokenPipeError:  # e.g. `lvs ... --json | head`

@@ -84,6 +84,12 @@ class PlantSpec:
             raise PlantOptionError(f"--plant {self.name}: the factory refused its arguments ({exc}); "
                                    "it is called as FACTORY(*, joints, camera_angles, target, "
                                    "**plant_args)") from None
+        except PlantOptionError:
+            raise
+        except Exception as exc:  # the plant's own code failed: not an lvs bug
+            text = " ".join(str(exc).split()) or "no message"
+            raise PlantOptionError(f"--plant {self.name}: the factory raised {type(exc).__name__} "
+                                   f"({text}); the error is in the plant's code") from exc
 
     def describe(self) -> dict:
         return {"name": self.name, "args": dict(self.args)}

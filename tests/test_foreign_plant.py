@@ -344,6 +344,19 @@ def test_a_plant_module_in_the_current_folder_is_found_without_pythonpath(tmp_pa
     assert spec.factory()(joints=1) == {"joints": 1}
 
 
+
+def test_a_factory_that_raises_is_the_plants_error_not_an_lvs_bug(tmp_path, monkeypatch, capsys):
+    """A factory whose own code fails (a camera not connected) is one line naming the plant and
+    the exception, exit 2, and no --out folder; it was reported as an internal lvs bug (exit 3)."""
+    (tmp_path / "broken_plant_mod.py").write_text(
+        "def make(**kw):\n    raise RuntimeError('camera not connected')\n")
+    monkeypatch.chdir(tmp_path)
+    code = cli.main(["servo", "--plant", "broken_plant_mod:make", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and not (tmp_path / "o").exists()
+    assert "broken_plant_mod:make" in err[0] and "RuntimeError (camera not connected)" in err[0]
+    assert "internal error" not in err[0]
+
 def test_a_plant_missing_interface_members_is_refused_naming_them(tmp_path):
     """A plant written from the interface but without ``time`` (and ``capture``) is refused
     before its first period, naming both (the command line prints it as one line, exit 2)."""

@@ -15,7 +15,7 @@ Examples:
   lvs analyze geometry --json
   lvs analyze geometry --grid-deg 10 --set W_mm=-160 --out out/geometry
   lvs analyze geometry --set Lu_mm=325 --set Lf_mm=494 --map-out out/believed.json
-  lvs analyze attraction --target-joints 0,40,80 --movable j2>=30 --out out/attraction
+  lvs analyze attraction --target-joints 0,40,80 --movable 'j2>=30' --out out/attraction
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="attraction: target joints [deg], J0 = 0 (default 0,40,80, the centre "
                    "of the fitting region)")
     p.add_argument("--movable", default=None, metavar="CONSTRAINTS",
-                   help="attraction: the movable area besides the joint limits, e.g. j2>=30 or "
+                   help="attraction: the movable area besides the joint limits, e.g. 'j2>=30' or "
                    "'j2>=30,j1<=120' (deg); '' for the joint limits alone (default j2>=30)")
     p.add_argument("--basin-deg", type=float, default=None, metavar="STEP",
                    help="attraction: start grid step of the simulated basin, one servo-loop "

@@ -23,7 +23,7 @@
           is `lvs experiment imaging --out docs`).
 
 Examples:
-  lvs experiment robustness --quick --out /tmp/robustness
+  lvs experiment robustness --quick --out out/robustness-quick
   lvs experiment paper --out out/paper
   lvs experiment paper --quick --out /tmp/paper-quick
   lvs experiment paper --quick --engine dask --out /tmp/paper-dask
