@@ -165,6 +165,8 @@ CASES: list[tuple[str, list[str], str]] = [
     ("sweep", ["sweep", "--out", "{d}/sw", "--episodes", "0"], "--episodes"),
     ("sweep", ["sweep", "--out", "{d}/sw", "--workers", "0"], "--workers"),
     ("sweep", ["sweep", "--out", "{d}/sw", "--vary", "bogus"], "unknown"),
+    ("sweep", ["sweep", "--out", "{d}/sw", "--one-by-one"], "--one-by-one"),
+    ("learn", ["learn", "--map", "{d}/good.json", "--out", "{d}/l", "--set", "Lu_mm=300"], "lvs learn --help"),
     ("experiment", ["experiment", "nosuch"], "invalid choice"),
     ("experiment", ["experiment", "paper", "--out", "{d}/e", "--workers", "0"], "--workers"),
     ("bench", ["bench", "--resolution", "7"], "WxH"),

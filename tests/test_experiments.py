@@ -208,3 +208,17 @@ def test_progress_note_shows_a_long_step_without_counting_it():
     assert " 1/3 " in last and "robustness: 5 sweeps" in last and bar.done == 1
     bar.tick("second"), bar.tick("third")
     assert s.getvalue().endswith("\n") and s.getvalue().count("\n") == 1
+
+
+@pytest.mark.slow
+def test_imaging_quick_runs_paper_1_alone(tmp_path):
+    """``lvs experiment imaging --quick`` is the study on paper-1 alone: one row per effect, no
+    other scenario (it ran every scenario, as the full study does)."""
+    from lvs import cli
+    from lvs.studies.experiments.imaging import EFFECTS
+
+    assert cli.main(["experiment", "imaging", "--quick", "--out", str(tmp_path)]) == 0
+    rows = [line for line in (tmp_path / "imaging.md").read_text().splitlines() if line.startswith("| ")]
+    scenarios = [r.split("|")[1].strip() for r in rows]
+    assert scenarios.count("paper-1") == len(EFFECTS)
+    assert not {"paper-2", "region", "region-back"} & set(scenarios)

@@ -42,11 +42,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("what", choices=["paper", "robustness", "imaging"],
                    help="the paper's experiments, the robustness curves alone, or the imaging effects")
     p.add_argument("--out", metavar="DIR", default=None,
-                   help="where report.md, figures and results go (default out/paper or "
-                        "out/robustness)")
+                   help="where report.md, figures and results go (default out/paper, "
+                        "out/robustness or out/imaging)")
     p.add_argument("--quick", action="store_true",
                    help="coarser grids, fewer knobs and turning runs; the robustness curves at two "
-                        "magnitudes an error, 6 pairs a point")
+                        "magnitudes an error, 6 pairs a point; the imaging study on paper-1 alone")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="K",
                    help="processes for the PyBullet episodes (default 2; 1 = none)")
     p.add_argument("--engine", choices=["pool", "dask"], default="pool",
@@ -65,10 +65,10 @@ def run(args) -> int:
     if args.what == "robustness":
         return _robustness(args)
     if args.what == "imaging":
-        from lvs.studies.experiments.imaging import write_page  # import cost: see lvs.commands
+        from lvs.studies.experiments.imaging import SCENARIOS_BY_PLAN, write_page  # import cost
         from lvs.studies.runner import open_executor  # import cost: see lvs.commands
-        with open_executor(args.engine, args.workers, args.scheduler) as pool:
-            path = write_page(args.out, pool)
+        with open_executor(args.engine, args.workers, args.scheduler) as pool:  # --quick: paper-1 alone
+            path = write_page(args.out, pool, SCENARIOS_BY_PLAN["quick" if args.quick else "full"])
         print(f"wrote {path}")
         return 0
     from lvs.studies.experiments import PaperPlan, run_paper  # import cost: see lvs.commands

@@ -86,6 +86,9 @@ def run(args) -> int:
     check_camera_turn(args.camera_turn)
     if args.map and args.law == "cvs":
         raise ValueError("--map: C-VS (--law cvs) uses no map; drop --map or use --law lvs")
+    if args.one_by_one and plant.name != "kinematic":
+        raise ValueError(f"--one-by-one: only --plant kinematic runs a task's episodes as one batch; "
+                         f"--plant {plant.name} runs them one by one already: drop --one-by-one")
     for f in args.faults:
         from lvs.runtime.faults import parse_faults  # import cost: see lvs.commands
         start = parse_faults([f])[0].start_s
