@@ -501,6 +501,11 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                              joint_upper=g.joint_upper, dt=plant.FRAME_DT)
             for fault in spec.faults:
                 fault.use_period(plant.FRAME_DT)
+            caps = capabilities_of(plant)
+            asked = READOUTS[spec.render](spec.supersample)
+            readout = readout_for(plant, asked) if caps.images else None
+            if readout is not None and readout != asked:  # the plant's cameras cannot: record what runs
+                spec = dataclasses.replace(spec, render=readout.name, supersample=getattr(readout, "k", 1))
             Path(out_dir).mkdir(parents=True, exist_ok=True)  # after the checks: nothing half-written
             with RunLogWriter(str(Path(out_dir) / "run.npz"), kind="servo", geometry=g, camera=camera,
                               seed=spec.loop.seed, extra=spec.describe()) as log:
@@ -512,11 +517,9 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                     return None if alpha is None else (alpha, head, E)
 
                 corrupt = FeatureCorruption(spec.loop.noise_px, spec.faults, spec.loop.seed)
-                caps = capabilities_of(plant)
                 if not caps.images:  # a smart camera: the centres it reports
                     eyes = PointPerception(corrupt)
                 else:
-                    readout = readout_for(plant, READOUTS[spec.render](spec.supersample))
                     eyes = StereoPerception(readout, tracker_for(camera, markers, spec.window_factor),
                                             corrupt=corrupt, head_state=head_state,
                                             period_s=plant.FRAME_DT)

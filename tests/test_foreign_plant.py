@@ -115,6 +115,9 @@ def test_plain_pixels_at_320x240_converge():
     assert capabilities_of(parse_plant(PLANT, ["plain=1"]).build(G, joints=SC.start_joints)).windows is False
     assert ep.metrics["converged"] and ep.metrics["final_error_mm"] < 0.5
     assert np.all(np.asarray(ep.log.window_px)[..., 4][np.isfinite(ep.log.window_px[..., 4])] == 1)
+    # what ran, recorded: full frames at k = 1 (it said the default windows at k = 4)
+    assert (ep.metrics["spec"]["render"], ep.metrics["spec"]["supersample"]) == ("full", 1)
+    assert (ep.log.meta["extra"]["render"], ep.log.meta["extra"]["supersample"]) == ("full", 1)
 
 
 @pytest.mark.parametrize("period", [1 / 15, 1 / 60])
