@@ -356,8 +356,18 @@ def _plan(spec: RecordSpec, wps: np.ndarray, g: Geometry, centre: np.ndarray,
 
 
 def progress_bar(label: str, stream=sys.stderr) -> Callable[[float], None]:
-    """A one-line text progress bar on stderr: ``label [#####.....]  50%``."""
+    """A one-line text progress bar on stderr: ``label [#####.....]  50%``; on a stream that is
+    no terminal (a log file), a line at each quarter instead of a bar redrawn by ``\\r``."""
+    shown = [-1]
+
     def show(fraction: float) -> None:
+        if not (getattr(stream, "isatty", None) and stream.isatty()):
+            quarter = int(4 * min(fraction, 1.0))
+            if quarter > shown[0]:
+                shown[0] = quarter
+                stream.write(f"{label}: {25 * quarter}%\n")
+                stream.flush()
+            return
         n = int(round(30 * fraction))
         stream.write(f"\r{label} [{'#' * n}{'.' * (30 - n)}] {100 * fraction:3.0f}%")
         if fraction >= 1:

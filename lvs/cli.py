@@ -87,21 +87,27 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `lvs ... --json | head`
         return 0
     except KeyboardInterrupt:
-        print(f"lvs {args.command}: interrupted; what was written so far is kept "
-              "(a run log's header says complete: false)", file=sys.stderr)
+        print(f"lvs {args.command}: interrupted; {KEPT.get(args.command, KEPT[None])}", file=sys.stderr)
         return 130
     except BaseException as exc:  # the one error boundary: one line, never a traceback
         if interrupted(exc) and not isinstance(exc, SystemExit):
             # Ctrl-C while compiled (numba) code ran: CPython reports the KeyboardInterrupt the
             # signal handler set as the cause of a SystemError ("returned a result with an
             # exception set"); it is the same interruption
-            print(f"lvs {args.command}: interrupted; what was written so far is kept "
-                  "(a run log's header says complete: false)", file=sys.stderr)
+            print(f"lvs {args.command}: interrupted; {KEPT.get(args.command, KEPT[None])}",
+                  file=sys.stderr)
             return 130
         if isinstance(exc, SystemExit) or os.environ.get("LVS_DEBUG"):
             raise
         print(error_line(args.command, exc), file=sys.stderr)
         return 2 if is_user_error(exc) else 3
+
+
+#: What an interrupted command keeps, as its Ctrl-C line says.
+KEPT = {None: "what was written so far is kept (a run log's header says complete: false)",
+        "sweep": "episodes.csv keeps every finished episode; the same command runs the others",
+        "learn": "every finished episode is kept; the same command resumes after the last",
+        "experiment": "the finished sweeps are kept; the same command resumes"}
 
 
 def interrupted(exc: BaseException | None) -> bool:
@@ -120,7 +126,7 @@ def is_user_error(exc: BaseException) -> bool:
     errors deriving from it), files (``OSError``), lost features and refused servo inputs.
     Anything else (``TypeError``, ``KeyError``, ...) is a bug of the program."""
     from lvs.servo.task import ServoError  # import cost: see lvs.commands
-    from lvs.vision.blob import FeatureLostError  # import cost: see lvs.commands
+    from lvs.vision.segment import FeatureLostError  # import cost: see lvs.commands
 
     return isinstance(exc, (ValueError, OSError, FeatureLostError, ServoError))
 
@@ -130,7 +136,10 @@ def error_line(command: str, exc: BaseException) -> str:
     ``lvs CMD: internal error (Type: ...)`` with the way to the traceback for a bug."""
     text = " ".join(str(exc).split())
     if isinstance(exc, OSError) and exc.strerror and exc.filename:  # an OS call failed on a path
-        text = f"{exc.filename}: {exc.strerror}; check the path and that you may write there"
+        text = f"{exc.filename}: {exc.strerror}; " + (
+            "check the path" if isinstance(exc, FileNotFoundError) else
+            "check that you may read and write there" if isinstance(exc, PermissionError) else
+            "check the path and that you may write there")
     if is_user_error(exc):
         return f"lvs {command}: error: {text or type(exc).__name__}"
     if isinstance(exc, MemoryError):

@@ -20,7 +20,8 @@ def add_camera_options(p) -> None:
     p.add_argument("--render", choices=["windows", "full"], default="windows",
                    help="windows around the markers (default) or full frames")
     p.add_argument("--supersample", type=_supersample, default=SUPERSAMPLE, metavar="K",
-                   help=f"k x k supersampling of the windows (default {SUPERSAMPLE}; 1 = plain pixels)")
+                   help=f"k x k supersampling of the windows, 1 to 16 (default {SUPERSAMPLE}; 1 = plain "
+                        "pixels)")
 
 
 def _supersample(text: str) -> int:

@@ -71,8 +71,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="planar (j1, j2 from gamma, theta) or 3d; auto: 3d when j0 moves")
     p.add_argument("--features", choices=("raw", "smooth"), default="raw",
                    help="hand features to use (default: raw tracker output)")
-    p.add_argument("--lag", type=_positive_int, default=None,
-                   help="differential mode: frames between the two frames of a pair (default 5)")
+    p.add_argument("--lag", type=_positive_int, default=None, metavar="FRAMES",
+                   help="differential mode: frames between the two frames of a pair, at least 1 "
+                        "(default 5)")
     p.add_argument("--force", action="store_true",
                    help="fit data that is refused otherwise (coverage under 25 %%, e.g. a single "
                         "servo path; a planar fit of data whose j0 moves), with a warning")

@@ -52,7 +52,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cameras", choices=["fixed", "saccade"], default="fixed",
                    help="fixed on the region (default) or re-pointed every --segment waypoints")
     p.add_argument("--segment", type=whole(1, 100000), default=None, metavar="N",
-                   help="waypoints between saccades, with --cameras saccade (default 8)")
+                   help="waypoints between saccades, with --cameras saccade, 1 to 100000 (default 8)")
     p.add_argument("--no-camera-angles", action="store_true",
                    help="do not log the camera encoders (the differential calibration needs none)")
     p.add_argument("--region", metavar="j0=LO:HI,j1=LO:HI,j2=LO:HI",

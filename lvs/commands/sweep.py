@@ -66,7 +66,8 @@ def add_arguments(p) -> None:
                    help="with --engine dask: the scheduler's address, e.g. tcp://10.0.0.5:8786 "
                         "(default: a local cluster of --workers processes on 127.0.0.1)")
     p.add_argument("--batch", type=whole(1, 1_000_000), metavar="B",
-                   help="episodes per task (default: sized so the engine costs < 2 %% of the work)")
+                   help="episodes per task, 1 to 1000000 (default: sized so the engine costs < 2 %% of the "
+                        "work; on the kinematic plant a quarter of a worker's share, at most 2500)")
     p.add_argument("--one-by-one", action="store_true",
                    help="--plant kinematic: run each episode alone through the loop (the same "
                    "rows; to compare speed)")
