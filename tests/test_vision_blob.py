@@ -172,12 +172,20 @@ def test_parse_color():
 def test_a_marker_colour_that_the_unmixing_explains_is_refused_by_name():
     """A hand colour on the line from the background to the other marker's colour (here half
     way: (235, 185, 115) between (230, 230, 230) and (240, 140, 0)) is all explained by that
-    colour, so no score can see it: the refusal names the three colours. A blue hand against
-    the same orange ring is kept."""
+    colour, so no score can see it: the refusal names the three colours and a colour that
+    passes. A blue hand against the same orange ring is kept."""
+    import re
+
     from lvs.vision.segment import _score_vector
 
     bg, ring = (230.0, 230.0, 230.0), (240.0, 140.0, 0.0)
-    with pytest.raises(FeatureLostError, match=r"\(235, 185, 115\).*\(240, 140, 0\).*\(230, 230, 230\)"):
-        _score_vector((235.0, 185.0, 115.0), bg, (ring,), False)
+    for grey in (False, True):
+        named = r"\(235, 185, 115\).*\(240, 140, 0\).*\(230, 230, 230\)"
+        with pytest.raises(FeatureLostError, match=named) as e:
+            _score_vector((235.0, 185.0, 115.0), bg, (ring,), grey)
+        # the colour it suggests passes the same test, with a score that ignores the ring
+        suggested = tuple(float(x) for x in re.findall(r"e\.g\. \((\d+), (\d+), (\d+)\)", str(e.value))[0])
+        dd, w = _score_vector(suggested, bg, (ring,), grey)
+        assert dd >= 100 and abs(float(w @ (np.array(ring) - bg))) < 1e-6
     dd, w = _score_vector((0.0, 0.0, 255.0), bg, (ring,), True)
     assert dd > 0 and abs(float(w @ (np.array(ring) - bg))) < 1e-6  # the ring scores zero

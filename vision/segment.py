@@ -70,10 +70,32 @@ def _score_vector(color: tuple, b: tuple, unmix: tuple, achromatic: bool):
         raise FeatureLostError(
             f"marker colour {rgb(color)} cannot be told from {' and '.join(parts)} on the background "
             f"{rgb(b)}: under 5 % of its difference from the background is left once those are "
-            "taken out; choose a marker colour of another hue (e.g. (0, 0, 255) against an orange one)")
+            f"taken out; choose another, e.g. {rgb(_separable_colour(b, Q if E else None, dp, achromatic))}")
     w = (dp / float(dp @ d)).astype(np.float32)
     w.flags.writeable = False
     return dd, w
+
+
+def _separable_colour(b, Q: np.ndarray | None, dp: np.ndarray, achromatic: bool) -> np.ndarray:
+    """A colour that nothing a score vector is unmixed from explains, as saturated as RGB allows:
+    along the part of the refused colour left after the unmixing (``dp``; where none is left,
+    any direction orthogonal to ``Q``'s columns), from the background, or with grey shading
+    unmixed (which a grey level added does not change) from the grey that reaches farthest."""
+    v = np.asarray(dp, dtype=float)
+    if float(np.linalg.norm(v)) < 1e-6:
+        v = np.linalg.qr(np.column_stack([Q, np.eye(3)]) if Q is not None else np.eye(3))[0][:, -1]
+    v = v / float(np.linalg.norm(v))
+    if achromatic and float(np.ptp(v)) > 1e-9:  # v is orthogonal to grey: span [0, 255] exactly
+        t = 255.0 / float(np.ptp(v))
+        return np.clip(np.round(-t * v.min() + t * v), 0, 255)
+    b = np.asarray(b, dtype=float)
+
+    def reach(u: np.ndarray) -> float:  # the largest t with b + t u inside [0, 255]^3
+        with np.errstate(divide="ignore"):
+            t = np.where(u > 0, (255.0 - b) / u, np.where(u < 0, -b / u, np.inf))
+        return float(t.min())
+    t, s = max((reach(v), 1.0), (reach(-v), -1.0))
+    return np.clip(np.round(b + s * t * v), 0, 255)
 
 
 def _prepare(region: np.ndarray, color: Sequence[float], background: Sequence[float] | None,
