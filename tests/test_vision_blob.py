@@ -189,3 +189,30 @@ def test_a_marker_colour_that_the_unmixing_explains_is_refused_by_name():
         assert dd >= 100 and abs(float(w @ (np.array(ring) - bg))) < 1e-6
     dd, w = _score_vector((0.0, 0.0, 255.0), bg, (ring,), True)
     assert dd > 0 and abs(float(w @ (np.array(ring) - bg))) < 1e-6  # the ring scores zero
+
+
+def test_a_small_hand_inside_the_ring_in_plain_pixels_is_measured():
+    """A 6-px hand drawn inside a ring 3.7 px away (plain pixels, antialiased, as a 320x240
+    camera sees the 16 mm sphere in the 33/47 mm ring at 0.6 m): the ring's pixels lie within
+    the blob's support, so it was taken for an occluder, and where too little outline stood
+    clear of it the hand was an unreliable centroid in 58 of 100 frames (a plant without
+    windows lost it). With a gap of background all round it is a whole sphere: reliable in at
+    least 80 of 100 frames, each whole-sphere centre within 0.1 px of the drawn one."""
+    import cv2
+
+    from lvs.model.camera import CameraParameters
+
+    cam = CameraParameters.from_sensor(0.003, (0.0048, 0.0036), (320, 240))
+    rng = np.random.default_rng(0)
+    reliable, whole = 0, []
+    for _ in range(100):
+        c = np.round((150 + rng.uniform(0, 20, 2)) * 16).astype(int)  # 1/16 px, cv2's shift of 4
+        img = np.full((240, 320, 3), 200, np.uint8)
+        cv2.circle(img, tuple(c.tolist()), round(6.7 * 16), (255, 128, 0), 2, cv2.LINE_AA, 4)
+        cv2.circle(img, tuple(c.tolist()), round(3.0 * 16), (30, 60, 220), -1, cv2.LINE_AA, 4)
+        b = BlobTracker((30, 60, 220), shape="sphere", camera=cam, unmix=[(255, 128, 0)],
+                        achromatic=True).track(img)
+        reliable += b.reliable
+        if b.method == "sphere":
+            whole.append(float(np.hypot(b.u - c[0] / 16, b.v - c[1] / 16)))
+    assert reliable >= 80 and whole and max(whole) < 0.1, (reliable, max(whole, default=None))

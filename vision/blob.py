@@ -445,6 +445,12 @@ class BlobTracker:
                               (cu, cv), mu, border, cut, normal, sphere_uv)
         return dataclasses.replace(blob, ambiguous=True) if ambiguous else blob
 
+    def _whole_sphere(self, sphere_uv, c, mu) -> tuple[float, float]:
+        """The centre of an unhidden sphere's image: the compiled conic's, else the moments'."""
+        if math.isfinite(sphere_uv[0]) and math.isfinite(sphere_uv[1]):
+            return sphere_uv
+        return sphere_center_from_conic(conic_from_moments(c, mu), self.camera)
+
     def _conclude(self, origin, o, lab_s, group, group_box, comp, wts, foreign, n_foreign, m00, c, mu,
                   border, cut, normal, sphere_uv) -> Blob:
         """The blob from its weights and edge tests: flags, shape model, the reference size.
@@ -458,18 +464,18 @@ class BlobTracker:
         centre, method = c, "centroid"
         if self.shape == "sphere" and whole:
             if n_foreign < 2:
-                if math.isfinite(sphere_uv[0]) and math.isfinite(sphere_uv[1]):
-                    centre = sphere_uv
-                else:  # no finite conic compiled
-                    centre = sphere_center_from_conic(conic_from_moments(c, mu), self.camera)
-                method = "sphere"
+                centre, method = self._whole_sphere(sphere_uv, c, mu), "sphere"
             else:
                 try:
                     pieces = [lab_s == j for j in group]
                     centre, _ = sphere_center_arcs(wts, o, pieces, self.camera, foreign)
                     method = "sphere-arcs"
-                except FeatureLostError:
-                    pass  # too little outline visible: the centroid, flagged partial
+                except FeatureLostError:  # too little outline beside no foreign pixel
+                    if _apart(foreign, comp):
+                        # a gap of background all round (a small hand inside the ring, plain
+                        # pixels): nothing hides the outline, the whole blob's conic holds
+                        centre, method, partial = self._whole_sphere(sphere_uv, c, mu), "sphere", False
+                    # else the centroid, flagged partial
         elif self.shape == "ring" and normal is not None and whole:
             try:
                 centre, method = self._ring_pole(normal), "ring-pole"
@@ -480,6 +486,19 @@ class BlobTracker:
         bbox = (int(x0 + origin[0]), int(y0 + origin[1]), bw, bh)
         return Blob(float(centre[0]), float(centre[1]), m00, bbox, partial, bool(border),
                     (float(c[0]), float(c[1])), mu, method)
+
+
+def _apart(foreign: np.ndarray, comp: np.ndarray, touching: int = 2) -> bool:
+    """At most ``touching`` foreign pixels touch the component (4-neighbours): a gap of
+    background lies between the blob and whatever else is near, so it hides none of the blob's
+    outline (a pixel or two of the blob's antialiased edge may reach across a one-pixel gap; an
+    occluder crossing the blob borders it along its whole width)."""
+    near = comp.copy()
+    near[1:] |= comp[:-1]
+    near[:-1] |= comp[1:]
+    near[:, 1:] |= comp[:, :-1]
+    near[:, :-1] |= comp[:, 1:]
+    return int(np.count_nonzero(foreign & near)) <= touching
 
 
 def read_image(path: str) -> np.ndarray:
