@@ -285,7 +285,15 @@ class StereoPerception:
         """Why ``name`` has no first measurement: the tracker's own reasons, naming the eye."""
         errors = getattr(self, "_errors", {})
         why = [f"{eye} eye: {errors[(name, eye)]}" for eye in ("left", "right") if (name, eye) in errors]
-        return "; ".join(why) or "smoother: no measurement to start the track from"
+        if not why:
+            return "smoother: no measurement to start the track from"
+        text = "; ".join(why)
+        t = getattr(self.tracker, "trackers", {}).get((name, "left"))
+        if t is None or getattr(self.tracker, "channels", 3) == 1:
+            return text
+        colour = str(tuple(int(round(c)) for c in t.color))
+        sought = "" if colour in text else f"looking for a {t.shape} of colour {colour}; "
+        return f"{text} ({sought}if the plant's markers look otherwise, say how with --markers FILE.json)"
 
     def _window_sides(self) -> dict[tuple[str, str], int]:
         """Smallest window side per (marker, eye) [px]: the blob plus :data:`WINDOW_SIGMAS`

@@ -160,7 +160,8 @@ def test_a_colour_not_found_stops_at_period_1_naming_eye_and_colour():
     m = ep.metrics
     assert m["stop_reason"] == "feature_lost" and m["steps"] == 1
     assert "left eye: no blob of colour (255, 0, 0) in the 320x240 image" in m["stop_detail"]
-    assert "right eye" in m["stop_detail"]
+    assert "right eye" in m["stop_detail"] and m["stop_detail"].endswith("with --markers FILE.json)")
+    assert m["stop_detail"].count("(255, 0, 0)") == 2  # the colour once an eye, no third time
 
 
 def test_without_ground_truth_the_joint_metrics_come_from_the_encoders(default_run):
