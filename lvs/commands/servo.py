@@ -274,6 +274,11 @@ def _run(args, spec, observer) -> int:
               f"{num(m['final_image_error_true_px'], '.4f')} px true")
         print(f"  joint path deviation {num(m['joint_path_deviation_deg'], '.2f')} deg, hand path "
               f"{num(m['hand_path_length_mm'], '.1f')} mm")
+        ran = m.get("spec", {})
+        if (ran.get("render"), ran.get("supersample")) not in ((args.render, args.supersample), (None, None)):
+            k = f" at k = {ran['supersample']}" if ran["render"] == "windows" else ""
+            print(f"  read {'full frames' if ran['render'] == 'full' else 'windows'}{k}: the plant's "
+                  f"cameras cannot do --render {args.render} --supersample {args.supersample}")
         if m["deadline_misses"] is not None:
             print(f"  real time (30 Hz): {m['deadline_misses']} deadline misses, worst "
                   f"overrun {m['worst_overrun_ms']:.1f} ms")
