@@ -128,6 +128,9 @@ class RecordSpec:
     speed : float
         Largest joint speed of the exploration [rad/s].
     readout : FullFrames or Windows
+    readout_given : bool
+        ``readout`` was asked for (``--render``, ``--supersample``): a plant whose cameras cannot
+        read that way refuses it.
     seed : int
     camera : CameraParameters, optional
         The intrinsics the vision believes (``--camera CAM.json``); default the simulated camera's.
@@ -157,6 +160,7 @@ class RecordSpec:
     segment: int = 8
     speed: float = 0.8
     readout: object = None
+    readout_given: bool = False
     seed: int = 0
     camera: CameraParameters | None = None
     markers: Markers | None = None
@@ -255,7 +259,7 @@ def record(spec: RecordSpec, out: str, progress: Callable[[float], None] | None 
         dt = plant.FRAME_DT
         markers = spec.markers or getattr(plant, "markers", None)
         if capabilities_of(plant).images:
-            eyes = StereoPerception(readout_for(plant, spec.readout or Windows()),
+            eyes = StereoPerception(readout_for(plant, spec.readout or Windows(), spec.readout_given),
                                     tracker_for(camera, markers, WINDOW_FACTOR),
                                     markers=("hand",), head_state=head_state, period_s=dt)
         else:

@@ -168,15 +168,28 @@ def tracker_for(camera, markers=None, window_factor: float = 3.0) -> StereoTrack
                          background=markers.background, window_factor=window_factor)
 
 
-def readout_for(plant: HandEyePlant, readout: Readout) -> Readout:
+def readout_for(plant: HandEyePlant, readout: Readout, given: bool = False) -> Readout:
     """``readout`` as the plant's cameras can do it (:func:`lvs.plant.interface.capabilities_of`):
-    full frames for a camera without windows, ``k = 1`` for one without supersampling."""
+    full frames for a camera without windows, ``k = 1`` for one without supersampling.
+
+    Raises
+    ------
+    ValueError
+        ``given`` (``--render`` or ``--supersample`` on the command line) and the cameras cannot
+        read that way: the option would do nothing.
+    """
     caps = capabilities_of(plant)
+    out = readout
     if not caps.windows:
-        return FullFrames()
-    if not caps.supersample and isinstance(readout, Windows) and readout.k != 1:
-        return Windows(1)
-    return readout
+        out = FullFrames()
+    elif not caps.supersample and isinstance(readout, Windows) and readout.k != 1:
+        out = Windows(1)
+    if given and out != readout:
+        asked = "--render windows" + (f" --supersample {readout.k}" if isinstance(readout, Windows) else "")
+        why = ("have no windows: they read full frames" if not caps.windows
+               else "do not supersample: they read plain pixels (k = 1)")
+        raise ValueError(f"{asked}: the plant's cameras {why}; drop the option")
+    return out
 
 
 class Perception(Protocol):

@@ -176,6 +176,9 @@ class EpisodeSpec:
     imaging: Imaging | None = None
     background: str | None = None
     model_camera: CameraParameters | None = None
+    #: ``render`` and ``supersample`` were asked for (not defaults): a plant whose cameras
+    #: cannot read that way refuses them (not part of :meth:`describe`)
+    readout_given: bool = False
 
     def describe(self) -> dict:
         """JSON-ready description (mm, deg) for the log and metrics."""
@@ -503,7 +506,7 @@ def run_episode(spec: EpisodeSpec, out_dir: str | Path | None = None,
                 fault.use_period(plant.FRAME_DT)
             caps = capabilities_of(plant)
             asked = READOUTS[spec.render](spec.supersample)
-            readout = readout_for(plant, asked) if caps.images else None
+            readout = readout_for(plant, asked, spec.readout_given) if caps.images else None
             if readout is not None and readout != asked:  # the plant's cameras cannot: record what runs
                 spec = dataclasses.replace(spec, render=readout.name, supersample=getattr(readout, "k", 1))
             Path(out_dir).mkdir(parents=True, exist_ok=True)  # after the checks: nothing half-written

@@ -120,6 +120,19 @@ def test_plain_pixels_at_320x240_converge():
     assert (ep.log.meta["extra"]["render"], ep.log.meta["extra"]["supersample"]) == ("full", 1)
 
 
+
+def test_a_readout_the_plants_cameras_cannot_do_is_refused_when_asked(tmp_path, capsys):
+    """``--supersample 8`` (or ``--render windows``) on a plant without windows would do
+    nothing: one line, exit 2, nothing written (it was accepted and ignored). Left to its
+    default, the readout is the plant's, recorded as run (test above)."""
+    for extra in (["--supersample", "8"], ["--render", "windows"]):
+        out = tmp_path / extra[0].strip("-")
+        code = cli.main(["servo", "--plant", PLANT, "--plant-arg", "plain=1", *extra, "--out", str(out)])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and not out.exists(), err
+        assert "have no windows" in err[0] and err[0].startswith("lvs servo: error: --render windows")
+
+
 @pytest.mark.parametrize("period", [1 / 15, 1 / 60])
 def test_15_and_60_hz_converge_with_the_same_options(period):
     ep = _episode(f"period={period!r}")

@@ -17,11 +17,22 @@ from lvs.runtime.readout import SUPERSAMPLE
 def add_camera_options(p) -> None:
     """``--render`` and ``--supersample``: how the cameras are read, alike for every command
     that renders (servo, record, sweep)."""
-    p.add_argument("--render", choices=["windows", "full"], default="windows",
+    p.add_argument("--render", choices=["windows", "full"], default=None,
                    help="windows around the markers (default) or full frames")
-    p.add_argument("--supersample", type=_supersample, default=SUPERSAMPLE, metavar="K",
+    p.add_argument("--supersample", type=_supersample, default=None, metavar="K",
                    help=f"k x k supersampling of the windows, 1 to 16 (default {SUPERSAMPLE}; 1 = plain "
                         "pixels)")
+
+
+def resolve_camera_options(args) -> None:
+    """``--render`` and ``--supersample`` with their defaults filled in, and
+    ``args.readout_given``: whether either was given, so that a plant whose cameras cannot read
+    that way refuses it (:func:`lvs.runtime.perception.readout_for`) instead of ignoring it."""
+    if hasattr(args, "readout_given"):  # resolved already
+        return
+    args.readout_given = args.render is not None or args.supersample is not None
+    args.render = args.render or "windows"
+    args.supersample = args.supersample or SUPERSAMPLE
 
 
 def _supersample(text: str) -> int:

@@ -31,6 +31,7 @@ from lvs.commands import (
     imaging_from_args,
     load_camera_file,
     plant_from_args,
+    resolve_camera_options,
 )
 from lvs.model.geometry import Geometry
 from lvs.options import SEED, check_set, owned_out, unique_keys, whole
@@ -69,6 +70,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    resolve_camera_options(args)
     if args.segment is not None and args.cameras != "saccade":
         raise ValueError("--segment: the cameras re-point every --segment waypoints only with "
                          "--cameras saccade; drop it or add --cameras saccade")
@@ -101,6 +103,7 @@ def run(args) -> int:
     spec = RecordSpec(geometry=g, motion=args.motion, samples=args.samples, region=region,
                       cameras=args.cameras, log_camera_angles=not args.no_camera_angles,
                       segment=segment, readout=READOUTS[args.render](args.supersample),
+                      readout_given=args.readout_given,
                       seed=args.seed, camera=load_camera_file(args, g.resolution),
                       imaging=imaging, background=background)
     plant_spec, markers = plant_from_args(args)

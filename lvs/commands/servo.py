@@ -33,6 +33,7 @@ from lvs.commands import (
     imaging_from_args,
     load_camera_file,
     plant_from_args,
+    resolve_camera_options,
 )
 from lvs.model.geometry import Geometry
 from lvs.options import (
@@ -142,6 +143,7 @@ def spec_from_args(args):
     from lvs.servo.loop import LoopConfig  # import cost: see lvs.commands
     from lvs.servo.scenarios import check_in_view, scenario_from_args  # import cost: see lvs.commands
 
+    resolve_camera_options(args)
     if args.resolution:
         try:
             Geometry().with_overrides([f"resolution={args.resolution}"])
@@ -201,7 +203,8 @@ def spec_from_args(args):
         miscalibration=parse_miscalibration(args.miscalibrate), gaze=args.gaze == "on",
         neck=args.neck == "on",
         camera_turn=CameraTurn.parse(args.camera_turn) if args.camera_turn else None,
-        render=args.render, supersample=args.supersample, lambda_=args.lambda_, renderer=args.renderer,
+        render=args.render, supersample=args.supersample, readout_given=args.readout_given,
+        lambda_=args.lambda_, renderer=args.renderer,
         faults=faults, realtime=args.realtime, learner=learner,
         camera=load_camera_file(args, g.resolution), markers=markers, plant=plant,
         imaging=imaging, background=background,
@@ -278,7 +281,7 @@ def _run(args, spec, observer) -> int:
         if (ran.get("render"), ran.get("supersample")) not in ((args.render, args.supersample), (None, None)):
             k = f" at k = {ran['supersample']}" if ran["render"] == "windows" else ""
             print(f"  read {'full frames' if ran['render'] == 'full' else 'windows'}{k}: the plant's "
-                  f"cameras cannot do --render {args.render} --supersample {args.supersample}")
+                  f"cameras cannot read the default windows at k = {args.supersample}")
         if m["deadline_misses"] is not None:
             print(f"  real time (30 Hz): {m['deadline_misses']} deadline misses, worst "
                   f"overrun {m['worst_overrun_ms']:.1f} ms")

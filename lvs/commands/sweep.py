@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import sys
 
-from lvs.commands import add_camera_options, add_plant_options, plant_from_args
+from lvs.commands import add_camera_options, add_plant_options, plant_from_args, resolve_camera_options
 from lvs.options import SEED, WORKERS, check_camera_turn, check_set, number, owned_out, unique_keys, whole
 from lvs.servo.stop import TOL_PX
 from lvs.servo.task import LAMBDA
@@ -77,7 +77,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-
+    resolve_camera_options(args)
     vary = [v.strip() for v in args.vary.split(",") if v.strip()]
     plant, markers = plant_from_args(args)
     if len(set(vary)) != len(vary):
