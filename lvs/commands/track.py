@@ -195,20 +195,26 @@ def _run_images(args: argparse.Namespace) -> int:
         except (FeatureLostError, ImageReadError) as exc:
             failed += 1
             unreadable += isinstance(exc, ImageReadError)
-            if path not in str(exc):
-                exc = f"{path}: {exc}"
-            if args.json:
-                print(json.dumps({"image": path, "error": str(exc)}))
-            else:
-                print(f"lvs track: {'error: ' if isinstance(exc, ImageReadError) else ''}{exc}",
-                      file=sys.stderr)
+            _one_blob(path, None, exc, args.json, isinstance(exc, ImageReadError))
             continue
-        if args.json:
-            print(json.dumps({"image": path, **blob.to_dict()}))
-        else:
-            print(f"{path} u={blob.u:.4f} v={blob.v:.4f} area={blob.area:.2f} "
-                  f"flags={','.join(blob.flags) or '-'}")
+        _one_blob(path, blob, None, args.json)
     return 2 if unreadable else 1 if failed else 0
+
+
+def _one_blob(name: str, blob, exc, as_json: bool, bad_input: bool = False) -> None:
+    """One image's line: ``NAME u=U v=V area=A flags=F`` on stdout, or its failure on stderr
+    (after ``error:`` when the file was bad input); with ``as_json`` one JSON object either way."""
+    if exc is not None:
+        text = str(exc) if name in str(exc) else f"{name}: {exc}"
+        if as_json:
+            print(json.dumps({"image": name, "error": text}))
+        else:
+            print(f"lvs track: {'error: ' if bad_input else ''}{text}", file=sys.stderr)
+    elif as_json:
+        print(json.dumps({"image": name, **blob.to_dict()}))
+    else:
+        print(f"{name} u={blob.u:.4f} v={blob.v:.4f} area={blob.area:.2f} "
+              f"flags={','.join(blob.flags) or '-'}")
 
 
 def _grey_image(path: str, as_json: bool) -> int | None:
@@ -251,16 +257,9 @@ def _run_bag_images(args: argparse.Namespace) -> int:
             blob = BlobTracker(color).track(img)
         except FeatureLostError as exc:
             failed += 1
-            if args.json:
-                print(json.dumps({"image": name, "error": str(exc)}))
-            else:
-                print(f"lvs track: {name}: {exc}", file=sys.stderr)
+            _one_blob(name, None, exc, args.json)
             continue
-        if args.json:
-            print(json.dumps({"image": name, **blob.to_dict()}))
-        else:
-            print(f"{name} u={blob.u:.4f} v={blob.v:.4f} area={blob.area:.2f} "
-                  f"flags={','.join(blob.flags) or '-'}")
+        _one_blob(name, blob, None, args.json)
     return 1 if failed else 0
 
 
